@@ -1,0 +1,72 @@
+"""Benchmark: one LMI feasibility check on 28 vertices, cold (cvxpy build + solve) vs re-solve.
+
+Vertices: the paper's form (7 local models x 4 box corners, see tests/test_lmi.py and
+docs/lmi.md), gamma = 1e3, pole disk 6e4 rad/s. Cold = ``lmi.synthesize`` (build, solve,
+verify); re-solve = ``FeasibilityChecker.check`` (direct conic data + clarabel, verify) and the
+cvxpy-Parameter backend. Median over repeats after one warm-up. Last line: one JSON object.
+"""
+
+from __future__ import annotations
+
+import json
+import time
+
+import numpy as np
+
+from fricjax import lmi
+
+SIGMA0 = 1e4
+NODES = np.array([-0.5, -0.1, -0.01, 0.0, 0.01, 0.1, 0.5])
+LEVELS = np.array([0.1, 0.08, 0.05, 0.05, 0.05, 0.08, 0.1])
+L = np.array([0.0, -0.5, -1.5, -4.5, -1.5, 0.5, 0.0])
+
+
+def vertices(scale=1.0):
+    """The 28 paper vertices; ``scale`` multiplies the observer gains l_i (a tuner's move)."""
+    alpha = -SIGMA0 * np.abs(NODES) / LEVELS
+    kap = np.where(np.abs(NODES) <= 0.01, 0.001, 0.0)
+    kapp = np.where(np.abs(NODES) <= 0.01, 0.02, 0.0)
+    return lmi.paper_vertices(alpha, scale * L, kap, kapp, 0.5, 0.0, 0.1)
+
+
+def median_ms(fn, repeats):
+    fn(0)  # warm-up
+    ts = []
+    for k in range(repeats):
+        t = time.perf_counter()
+        fn(k)
+        ts.append(time.perf_counter() - t)
+    return 1e3 * float(np.median(ts))
+
+
+def main():
+    settings = dict(gamma=1e3, max_pole=6e4)
+    batch = [vertices(s) for s in np.linspace(0.8, 1.2, 16)]
+    cold = median_ms(lambda k: lmi.synthesize(batch[k % 16], **settings), 5)
+    fast = lmi.FeasibilityChecker(batch[0], **settings)
+    resolve = median_ms(lambda k: fast.check(batch[k % 16]), 16)
+    param = lmi.FeasibilityChecker(batch[0], backend="cvxpy", **settings)
+    resolve_cvxpy = median_ms(lambda k: param.check(batch[k % 16]), 8)
+    answers = {r.status for r in fast.check_many(batch)}
+    print(f"cold build+solve+verify : {cold:8.1f} ms")
+    print(f"re-solve (direct conic) : {resolve:8.1f} ms   speedup {cold / resolve:5.1f}x")
+    print(
+        f"re-solve (cvxpy params) : {resolve_cvxpy:8.1f} ms   speedup {cold / resolve_cvxpy:5.1f}x"
+    )
+    print(f"statuses over the batch : {sorted(answers)}")
+    print(
+        json.dumps(
+            {
+                "benchmark": "lmi",
+                "vertices": 28,
+                "cold_ms": round(cold, 2),
+                "resolve_ms": round(resolve, 2),
+                "resolve_cvxpy_ms": round(resolve_cvxpy, 2),
+                "speedup": round(cold / resolve, 2),
+            }
+        )
+    )
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,5 @@
+import sys
+
+from fricjax.cli import main
+
+sys.exit(main())

@@ -1,0 +1,162 @@
+"""``fricjax sweep CONTROLLER.json --samples N --out sweep/``: a Monte Carlo robustness sweep.
+
+Runs PD, DOB and the proposed controller on ``N`` joints drawn from a spec (default: every plant
+parameter of the built-in joint uniform within +-20 %) and writes ``samples.csv``,
+``summary.json`` and ``sweep.png`` into ``--out`` (``docs/sweep.md``).
+
+CONTROLLER.json is the file written by ``fricjax synthesize`` or ``fricjax tune``; its proposed
+gains are rebuilt by ``fricjax.synthesize.controller_from_json``. ``"pd"`` / ``"dob"`` entries
+(gain fields by name), when present, replace the baselines' defaults (Table II's PD; the DOB on
+Table II's PD with the joint's nominal inertia and viscous coefficient, a 20 Hz Q-filter and the
+joint's delay).
+"""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+from fricjax.errors import DataError, SpecError, message
+
+#: Q-filter cut-off of the default DOB [Hz] (its best value on the built-in joint with Table II's
+#: PD gains among 5, 10, 20, 40, 80 Hz: measured 0.00155 rad at 20 Hz).
+DEFAULT_DOB_CUTOFF = 20.0
+
+
+def register(subparsers) -> None:
+    p = subparsers.add_parser(
+        "sweep",
+        help="Monte Carlo robustness sweep of the controllers",
+        description=__doc__.splitlines()[0],
+    )
+    p.add_argument(
+        "controller",
+        metavar="CONTROLLER.json",
+        help="gains written by `fricjax synthesize` or `fricjax tune`",
+    )
+    p.add_argument("--samples", type=int, required=True, help="number of sampled joints N")
+    p.add_argument("--out", default="sweep", help="output folder (default sweep/)")
+    p.add_argument(
+        "--spec",
+        metavar="SPEC.json",
+        help="distributions (default: +-20%% on every plant parameter)",
+    )
+    p.add_argument("--seed", type=int, default=0, help="seed of the samples (default 0)")
+    p.add_argument(
+        "--chunk", type=int, help="samples per compiled batch (default: ~64 runs per device)"
+    )
+    p.add_argument("--no-progress", action="store_true", help="no progress bar")
+    p.set_defaults(func=run)
+
+
+def _read_json(path: str, what: str):
+    try:
+        with open(path) as f:
+            return json.load(f)
+    except FileNotFoundError:
+        raise DataError(message(what, "an existing JSON file", path, "check the path")) from None
+    except json.JSONDecodeError as err:
+        raise DataError(
+            message(what, "valid JSON", f"{path} ({err.msg} at line {err.lineno})", "fix the file")
+        ) from None
+
+
+def _baseline(kind: str, d):
+    """PD / DOB gains from a CONTROLLER.json entry (``fricjax.control.gains_from_dict``)."""
+    from fricjax.control import gains_from_dict
+
+    if not isinstance(d, dict):
+        raise SpecError(
+            message(
+                f"CONTROLLER.json: {kind}",
+                "an object of gain fields",
+                d,
+                'write e.g. {"kp": 3.6, "kd": 0.21}',
+            )
+        )
+    return gains_from_dict({"kind": kind, **d})
+
+
+def controllers_from_json(d: dict, joint=None) -> dict:
+    """The sweep's controller set ``{"pd", "dob", "proposed"} -> (Controller, gains)``."""
+    from fricjax.control import TABLE2_PD, dob, dob_gains, pd, proposed
+    from fricjax.plant import paper_joint, total_inertia
+
+    joint = paper_joint() if joint is None else joint
+    if not isinstance(d, dict):
+        raise SpecError(
+            message(
+                "CONTROLLER.json",
+                "a JSON object",
+                type(d).__name__,
+                "pass the file written by `fricjax synthesize`",
+            )
+        )
+    out = {"pd": (pd(), _baseline("pd", d["pd"]) if "pd" in d else TABLE2_PD)}
+    if "dob" in d:
+        out["dob"] = (dob(), _baseline("dob", d["dob"]))
+    else:
+        fr = joint.friction
+        fv = float(getattr(getattr(fr, "stribeck", fr), "fv", 0.0))
+        out["dob"] = (
+            dob(),
+            dob_gains(
+                TABLE2_PD.kp,
+                TABLE2_PD.kd,
+                float(total_inertia(joint)),
+                fv,
+                DEFAULT_DOB_CUTOFF,
+                delay=float(joint.delay),
+            ),
+        )
+    try:
+        from fricjax.synthesize import controller_from_json
+    except ImportError:
+        raise SpecError(
+            message(
+                "CONTROLLER.json",
+                "fricjax.synthesize.controller_from_json to read the proposed controller",
+                "no fricjax.synthesize",
+                "install a fricjax with `fricjax synthesize`",
+            )
+        ) from None
+    got = controller_from_json(d)
+    if isinstance(got, tuple) and len(got) == 2:
+        out["proposed"] = got
+    else:
+        out["proposed"] = (proposed(), got)
+    return out
+
+
+def run(args) -> int:
+    from fricjax.tune import sweep as sw
+
+    if args.samples is None or args.samples < 1:
+        raise SpecError(
+            message("--samples", "an integer >= 1", args.samples, "pass e.g. --samples 1000")
+        )
+    controllers = controllers_from_json(_read_json(args.controller, "CONTROLLER.json"))
+    spec = sw.spec_from_json(_read_json(args.spec, "--spec")) if args.spec else sw.default_spec()
+    result = sw.run_sweep(
+        controllers,
+        args.samples,
+        spec,
+        seed=args.seed,
+        chunk=args.chunk,
+        progress=not args.no_progress,
+    )
+    summary = sw.write_outputs(result, args.out)
+    out = Path(args.out)
+    for name, c in summary["controllers"].items():
+        print(
+            f"{name:>10}: RMS median {c['rms_median']:.4g} rad, p95 {c['rms_p95']:.4g} rad, "
+            f"diverged {c['diverged_fraction']:.1%}"
+        )
+    if summary["p_proposed_beats_dob"] is not None:
+        lo, hi = summary["p_proposed_beats_dob_ci95"]
+        print(
+            f"P(proposed beats DOB) = {summary['p_proposed_beats_dob']:.3f} "
+            f"(95% CI {lo:.3f}..{hi:.3f}) over {summary['n_samples']} samples"
+        )
+    print(f"wrote {out / 'samples.csv'}, {out / 'summary.json'}, {out / 'sweep.png'}")
+    return 0

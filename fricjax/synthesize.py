@@ -1,0 +1,263 @@
+"""``fricjax synthesize [PARAMS.json] --out controller.json``: the paper's outer loop by LMIs.
+
+Builds the vertices of the loop the code runs (:mod:`fricjax.loop_model`, docs/lmi_model.md)
+from identified parameters (as written by ``fricjax identify``) or the built-in joint, solves
+the polytopic H-infinity problem (:func:`fricjax.lmi.synthesize`) and writes ``controller.json``:
+the certificate of :func:`fricjax.lmi.controller_json` (``K``, ``P``, ``gamma``, ``status``,
+``vertices``) plus ``"controller"``, the gains of the proposed controller with the synthesized
+``K`` (``k_z, k_p, k_d``), so that other commands rebuild it with :func:`controller_from_json`.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+
+import numpy as np
+
+from fricjax.errors import DataError, ParameterError, message
+
+#: Default mismatch box relative to the model: |dsigma0| <= 10% sigma0, |dd0| <= 50% d0.
+DEFAULT_DSIGMA0 = 0.1
+DEFAULT_DD0 = 0.5
+#: The outer loop's pole disk [rad/s] (half the Nyquist rate of a 1 kHz loop); the observer's
+#: own stiff poles (|alpha_i| up to sigma0 |v_i| / F_i) are integrated exactly and may exceed it.
+MAX_POLE = 3000.0
+
+
+def params_from_json(d: dict):
+    """``(joint_like, fuzzy, inertia, box)`` from an identify PARAMS dict.
+
+    Required keys: ``inertia``, and ``fuzzy`` {nodes, alpha, sigma0, d0} or ``stribeck``
+    {fc_pos, fc_neg, fs_pos, fs_neg, vs, delta, fv} with ``sigma0``; optional ``uncertainty``
+    {dsigma0, dd0} (absolute half-widths).
+    """
+    from fricjax.control import fuzzy_from_dict
+    from fricjax.friction import StribeckParams
+    from fricjax.fuzzy import fuzzy_from_stribeck
+
+    if not isinstance(d, dict):
+        raise DataError(
+            message(
+                "PARAMS",
+                "a JSON object",
+                type(d).__name__,
+                "pass the file written by `fricjax identify`",
+            )
+        )
+    if "inertia" not in d:
+        raise DataError(
+            message(
+                "PARAMS.inertia",
+                "the joint inertia in kg m^2",
+                "nothing",
+                'add "inertia" (written by `fricjax identify`)',
+            )
+        )
+    inertia = float(d["inertia"])
+    if not (math.isfinite(inertia) and inertia > 0):
+        raise ParameterError(
+            message(
+                "PARAMS.inertia",
+                "a positive inertia in kg m^2",
+                inertia,
+                "fix the identified inertia",
+            )
+        )
+    if "fuzzy" in d:
+        fz = fuzzy_from_dict(d["fuzzy"], "PARAMS.fuzzy")
+    elif "stribeck" in d:
+        st = d["stribeck"]
+        keys = ("fc_pos", "fc_neg", "fs_pos", "fs_neg", "vs", "delta", "fv")
+        for k in keys:
+            if k not in st:
+                raise DataError(
+                    message(f"PARAMS.stribeck.{k}", "a value", "nothing", f'add "{k}" to stribeck')
+                )
+        if "sigma0" not in d:
+            raise DataError(
+                message(
+                    "PARAMS.sigma0",
+                    "the presliding stiffness in N m/rad",
+                    "nothing",
+                    'add "sigma0" or a "fuzzy" block',
+                )
+            )
+        fz = fuzzy_from_stribeck(
+            StribeckParams(*[float(st[k]) for k in keys]), sigma0=float(d["sigma0"])
+        )
+    else:
+        raise DataError(
+            message(
+                "PARAMS",
+                'a "fuzzy" or a "stribeck" block',
+                sorted(d),
+                "write PARAMS with `fricjax identify`",
+            )
+        )
+    unc = d.get("uncertainty", {})
+    ds = float(unc.get("dsigma0", DEFAULT_DSIGMA0 * float(fz.sigma0)))
+    dd = float(unc.get("dd0", DEFAULT_DD0 * float(fz.d0)))
+    return fz, inertia, (ds, dd)
+
+
+def builtin_params():
+    """``(fuzzy, inertia, box)`` of :func:`fricjax.plant.paper_joint` (total inertia)."""
+    from fricjax.control import table2_proposed
+    from fricjax.plant import paper_joint, total_inertia
+
+    j = paper_joint()
+    fz = table2_proposed(j).fuzzy
+    return (
+        fz,
+        float(total_inertia(j)),
+        (DEFAULT_DSIGMA0 * float(fz.sigma0), DEFAULT_DD0 * float(fz.d0)),
+    )
+
+
+def synthesize_controller(
+    fuzzy,
+    inertia,
+    box,
+    *,
+    gamma=None,
+    max_pole=None,
+    control_weight=0.0,
+    friction="exogenous",
+    reading="consistent",
+    template=None,
+):
+    """Solve the LMI for the proposed controller on ``fuzzy``; returns ``(result, vertices,
+    gains)``, ``gains`` Table II's observer gains with the synthesized ``K`` (or ``template``'s).
+
+    ``max_pole`` defaults to ``max(MAX_POLE, 1.5 max|alpha_i|)``: the disk must hold the
+    observer's own stiff poles, which no bounded gain moves.
+    """
+    from fricjax.control import table2_proposed
+    from fricjax.lmi import synthesize
+    from fricjax.loop_model import gains_from_state_feedback, loop_vertices
+
+    g = table2_proposed(fuzzy) if template is None else template._replace(fuzzy=fuzzy)
+    amax = float(np.max(np.abs(np.asarray(fuzzy.alpha))))
+    mp = max(MAX_POLE, 1.5 * amax) if max_pole is None else float(max_pole)
+    V = loop_vertices(
+        g,
+        inertia,
+        box[0],
+        box[1],
+        reading=reading,
+        control_weight=control_weight,
+        friction=friction,
+    )
+    res = synthesize(V, gamma=gamma, max_pole=mp)
+    gs = gains_from_state_feedback(g, res.K, reading) if res.verified else None
+    return res, V, gs
+
+
+def controller_to_json(result, vertices, gains, **settings) -> dict:
+    """``controller.json``: :func:`fricjax.lmi.controller_json` plus ``"controller"``."""
+    from fricjax.control import gains_to_dict
+    from fricjax.lmi import controller_json
+
+    d = controller_json(result, vertices)
+    d["controller"] = None if gains is None else gains_to_dict(gains)
+    d["model"] = {
+        "state": ["z_hat", "e", "e_dot"],
+        "u": "tau*",
+        "K_to_gains": "K = (s_z k_z, -k_p, -k_d)",
+        **settings,
+    }
+    return d
+
+
+def controller_from_json(d: dict):
+    """The proposed controller's gains from a ``controller.json`` dict (or its
+    ``"controller"`` block); raises :class:`fricjax.errors.DataError` if there is none."""
+    from fricjax.control import gains_from_dict
+
+    if isinstance(d, dict) and "controller" in d:
+        d = d["controller"]
+        if d is None:
+            raise DataError(
+                message(
+                    "controller",
+                    "gains of a verified synthesis",
+                    None,
+                    "the synthesis failed; see its status",
+                )
+            )
+    return gains_from_dict(d)
+
+
+def register(subparsers) -> None:
+    p = subparsers.add_parser("synthesize", help="H-infinity outer loop by LMIs (paper eq. 11)")
+    p.add_argument(
+        "params",
+        nargs="?",
+        help="PARAMS.json from `fricjax identify` (default: the built-in joint)",
+    )
+    p.add_argument("--out", default="controller.json", help="output file")
+    p.add_argument(
+        "--gamma",
+        type=float,
+        default=None,
+        help="feasibility at this level (default: minimize gamma)",
+    )
+    p.add_argument(
+        "--max-pole",
+        type=float,
+        default=None,
+        help="pole disk [rad/s] (default max(3000, 1.5 max|alpha_i|))",
+    )
+    p.add_argument(
+        "--control-weight",
+        type=float,
+        default=0.0,
+        help="rho: add rho tau* to the performance output",
+    )
+    p.add_argument(
+        "--friction",
+        choices=("exogenous", "estimate"),
+        default="exogenous",
+        help="linear friction model (docs/lmi_model.md)",
+    )
+    p.set_defaults(func=run)
+
+
+def run(args) -> int:
+    from fricjax.io import write_json_atomic
+
+    if args.params:
+        try:
+            with open(args.params) as f:
+                d = json.load(f)
+        except (OSError, ValueError) as err:
+            raise DataError(
+                message("PARAMS", "a readable JSON file", args.params, f"check the path ({err})")
+            ) from err
+        fz, inertia, box = params_from_json(d)
+    else:
+        fz, inertia, box = builtin_params()
+    res, V, gs = synthesize_controller(
+        fz,
+        inertia,
+        box,
+        gamma=args.gamma,
+        max_pole=args.max_pole,
+        control_weight=args.control_weight,
+        friction=args.friction,
+    )
+    out = controller_to_json(
+        res,
+        V,
+        gs,
+        friction=args.friction,
+        inertia=inertia,
+        dsigma0=box[0],
+        dd0=box[1],
+        control_weight=args.control_weight,
+    )
+    write_json_atomic(args.out, out)
+    k = np.asarray(res.K).ravel().tolist()
+    print(f"status {res.status}, gamma {res.gamma:.4g}, K {k} -> {args.out}")
+    return 0 if res.verified else 1

@@ -1,0 +1,67 @@
+"""fricjax.identify: friction identification from logged joint data (issue 5).
+
+Pipeline: :func:`load_log` -> :func:`prepare` -> :func:`identify` (static inverse-dynamics fit,
+sigma0 from the reversals, the fuzzy model of eq. 9 fitted through its own ``lax.scan``,
+uncertainty box) -> params JSON (:func:`load_params`, :func:`params_to_joint`). See
+``docs/identify.md``.
+"""
+
+from .dynamic import DynamicFit, auto_nodes, fit_fuzzy, fit_sigma0, simulate_fuzzy
+from .log import Log, load_log
+from .params import (
+    FORMAT,
+    load_params,
+    params_to_fuzzy,
+    params_to_joint,
+    params_to_lugre,
+    params_to_stribeck,
+)
+from .pipeline import Identification, identify, uncertainty_box
+from .prepare import (
+    Prepared,
+    Reversal,
+    Segment,
+    StribeckData,
+    auto_cutoff,
+    butter_filtfilt,
+    find_constant_velocity,
+    find_reversals,
+    prepare,
+    segment_stats,
+)
+from .static import IdimResult, Rows, StaticFit, fit_static, idim_ls, idim_predict
+
+__all__ = [
+    "FORMAT",
+    "DynamicFit",
+    "IdimResult",
+    "Identification",
+    "Log",
+    "Prepared",
+    "Reversal",
+    "Rows",
+    "Segment",
+    "StaticFit",
+    "StribeckData",
+    "auto_cutoff",
+    "auto_nodes",
+    "butter_filtfilt",
+    "find_constant_velocity",
+    "find_reversals",
+    "fit_fuzzy",
+    "fit_sigma0",
+    "fit_static",
+    "identify",
+    "idim_ls",
+    "idim_predict",
+    "load_log",
+    "load_params",
+    "prepare",
+    "params_to_fuzzy",
+    "params_to_joint",
+    "params_to_lugre",
+    "params_to_stribeck",
+    "segment_stats",
+    "simulate_fuzzy",
+    "uncertainty_box",
+]

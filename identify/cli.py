@@ -1,0 +1,132 @@
+"""``fricjax identify LOG --out params.json [--plots DIR] ...``: the identification subcommand.
+
+``register(subparsers)`` adds it to the lead's parser (``fricjax/cli.py``); ``run(args)`` returns
+the exit code. Bad input raises :class:`fricjax.errors.FricjaxError` (one line, exit code 2 from
+the main entry point); outputs are written atomically, so a failure leaves no partial file.
+"""
+
+from __future__ import annotations
+
+import json
+import sys
+
+
+def register(subparsers) -> None:
+    """Add the ``identify`` subcommand to an ``argparse`` subparsers object."""
+    p = subparsers.add_parser(
+        "identify",
+        help="identify inertia, bias, friction (Stribeck, sigma0, fuzzy model) from a log",
+        description="Identify J, bias, the static Stribeck map, sigma0 and the fuzzy friction "
+        "model (paper eq. 9) from a joint log (CSV with header or NPZ; columns t, q, tau "
+        "[, qd]). Writes a params JSON (format fricjax.params/1, see docs/identify.md).",
+    )
+    p.add_argument("log", help="the log file (.csv with a header row, or .npz)")
+    p.add_argument("--out", help="params JSON to write (default: print it to stdout)")
+    p.add_argument("--plots", metavar="DIR", help="folder for the diagnostic plots (PNG)")
+    p.add_argument(
+        "--position-unit",
+        choices=["rad", "deg", "m"],
+        default="rad",
+        help="unit of q (m: a prismatic drive; deg is converted to rad)",
+    )
+    p.add_argument(
+        "--effort-unit",
+        choices=["Nm", "N"],
+        default="Nm",
+        help="unit of tau (N m for a revolute joint, N for a prismatic one)",
+    )
+    p.add_argument("--columns", help="map fields to log columns, e.g. t=time,q=pos,tau=torque")
+    p.add_argument(
+        "--drop-bad-rows",
+        action="store_true",
+        help="drop rows with NaN/inf or bad timestamps (the count is reported)",
+    )
+    p.add_argument(
+        "--no-unit-check",
+        action="store_true",
+        help="accept a radian column that looks like degrees",
+    )
+    p.add_argument("--cutoff", type=float, help="low-pass cutoff in Hz (default: automatic)")
+    p.add_argument(
+        "--resonance",
+        type=float,
+        help="first resonance of the joint in Hz: caps the cutoff at a quarter of it",
+    )
+    p.add_argument(
+        "--bias",
+        type=float,
+        help="known constant bias effort (default: fitted, symmetric Coulomb level)",
+    )
+    p.add_argument("--sigma0", type=float, help="fix sigma0 instead of fitting it")
+    p.add_argument("--segments", help="explicit constant-velocity segments t0:t1,t0:t1 (s)")
+    p.add_argument("--nodes", help="fuzzy node velocities, comma separated (default: automatic)")
+    p.add_argument(
+        "--method", choices=["lm", "lbfgs"], default="lm", help="optimizer of the dynamic fit"
+    )
+    p.add_argument("--no-progress", action="store_true", help="no progress bar")
+    p.set_defaults(func=run)
+
+
+def _floats(text, name):
+    from fricjax.errors import SpecError
+
+    try:
+        return [float(x) for x in text.split(",") if x.strip()]
+    except ValueError:
+        raise SpecError(
+            f"{name}: expected comma-separated numbers, got {text!r}; pass e.g. -0.1,0,0.1"
+        ) from None
+
+
+def run(args) -> int:
+    """Run the identification described by parsed ``args``; returns 0."""
+    from fricjax.errors import SpecError
+    from fricjax.io import to_jsonable, write_json_atomic
+
+    from .log import load_log
+    from .pipeline import identify
+
+    log = load_log(
+        args.log,
+        position_unit=args.position_unit,
+        effort_unit=args.effort_unit,
+        columns=args.columns,
+        drop_bad_rows=args.drop_bad_rows,
+        check_units=not args.no_unit_check,
+    )
+    if log.info["dropped_rows"] or log.info["resampled"]:
+        for note in log.info["notes"]:
+            print(f"fricjax identify: {note}", file=sys.stderr)
+    segments = None
+    if args.segments:
+        segments = []
+        for part in args.segments.split(","):
+            try:
+                a, b = (float(x) for x in part.split(":"))
+            except ValueError:
+                raise SpecError(
+                    f"--segments: expected t0:t1 pairs in s, got {part!r}; pass "
+                    "e.g. 1.0:3.0,4.5:6.5"
+                ) from None
+            segments.append((a, b))
+    nodes = _floats(args.nodes, "--nodes") if args.nodes else None
+    res = identify(
+        log,
+        cutoff=args.cutoff,
+        resonance=args.resonance,
+        bias=args.bias,
+        segments=segments,
+        nodes=nodes,
+        sigma0=args.sigma0,
+        method=args.method,
+        progress=not args.no_progress,
+    )
+    if args.plots:
+        from .plots import save_plots
+
+        save_plots(res, args.plots)
+    if args.out:
+        write_json_atomic(args.out, res.params)
+    else:
+        print(json.dumps(to_jsonable(res.params), indent=2))
+    return 0

@@ -1,0 +1,272 @@
+"""The fuzzy model (paper eq. 9) fitted through its own simulation, driven by logged velocity.
+
+``z' = alpha(v) z + v``, ``F = sigma0 z + d0 v``, ``alpha(v) = sum_i mu_i(v) alpha_i <= 0``,
+integrated exactly per sample by :func:`fricjax.friction.exp_step` (``a = -alpha(v) >= 0``) in a
+jit-compiled ``lax.scan``. The node levels ``F_i`` (eq. 8: ``alpha_i = -sigma0 |v_i| / F_i``)
+are the unknowns (positive, through ``F_i = F_i0 exp(u_i)``), and ``d0 = d00 exp(u_d)``:
+levels in N m are well scaled, unlike the rates ``alpha_i`` (1e3..1e6 /s).
+
+The fit minimizes the mean squared difference to the measured friction ``tau - J qdd - bias``
+by Levenberg-Marquardt on the forward-mode (``jax.jacfwd``) Jacobian of the residual, or by
+optax L-BFGS (``method="lbfgs"``).
+"""
+
+from __future__ import annotations
+
+from functools import partial
+from typing import NamedTuple
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from fricjax.friction import exp_step
+from fricjax.fuzzy import FuzzyParams, Triangular, memberships
+
+
+def auto_nodes(v_lo: float, v_hi: float, per_decade: int = 4, symmetric: bool = True):
+    """Node velocities ``(n,)``: 0 and ``+-`` log-spaced speeds from ``v_lo`` to ``v_hi``
+    (``per_decade`` nodes per decade, at least 2 per side)."""
+    m = max(2, int(np.ceil(per_decade * np.log10(v_hi / v_lo))) + 1)
+    pos = np.geomspace(v_lo, v_hi, m)
+    return np.concatenate([-pos[::-1], [0.0], pos])
+
+
+def simulate_fuzzy(p: FuzzyParams, v, dt, z0=0.0):
+    """Friction of eq. 9 driven by the velocity samples ``v`` ``(n,)`` [rad/s], ``dt`` [s]
+    (scalar or ``(n-1,)`` for irregular steps); the velocity is held at the mean of two samples.
+    Returns ``F`` ``(n,)`` [N m] at the sample times."""
+    v = jnp.asarray(v)
+    vm = 0.5 * (v[1:] + v[:-1])
+    dts = jnp.broadcast_to(jnp.asarray(dt, dtype=v.dtype), vm.shape)
+    a = -(memberships(p.nodes, vm, p.membership) @ jnp.asarray(p.alpha))
+
+    def body(z, x):
+        vk, ak, hk = x
+        z1, _ = exp_step(z, vk, ak, hk)
+        return z1, z1
+
+    _, zs = jax.lax.scan(body, jnp.asarray(z0, dtype=v.dtype), (vm, a, dts))
+    z = jnp.concatenate([jnp.asarray(z0, dtype=v.dtype)[None], zs])
+    return p.sigma0 * z + p.d0 * v
+
+
+class _Masked:
+    """``u -> residual(u * free)`` (hashable by identity, for jit's static argument)."""
+
+    def __init__(self, residual, free):
+        self.residual, self.free = residual, free
+
+    def __call__(self, u):
+        return self.residual(u * self.free)
+
+
+class DynamicFit(NamedTuple):
+    """Fitted fuzzy model and its fit on the driving data."""
+
+    fuzzy: FuzzyParams
+    levels: np.ndarray  # (n,) node levels F_i [N m] (nan at the zero node)
+    loss: float  # mean squared residual [N m^2]
+    loss_start: float  # at the eq. 8 start
+    iterations: int
+    method: str
+
+
+def _make_residual(
+    nodes, levels0, d00, sigma0, v, dt, target, weight, membership, fit_d0, steady=None
+):
+    nodes = jnp.asarray(nodes)
+    nz = jnp.asarray(np.abs(np.asarray(nodes)) > 0)
+    lv0 = jnp.asarray(np.where(np.asarray(nz), levels0, 1.0))
+    v = jnp.asarray(v)
+    target = jnp.asarray(target)
+    wtot = float(np.sum(weight)) + (float(np.sum(steady[2])) if steady is not None else 0.0)
+    sw = jnp.sqrt(jnp.asarray(weight) / wtot)
+    # start of the friction state: the measured friction at the first sample, within the levels
+    zmax = float(np.max(levels0[np.asarray(nz)])) / sigma0
+    z0 = jnp.clip((target[0] - d00 * v[0]) / sigma0, -zmax, zmax)
+
+    def params(u):
+        lev = lv0 * jnp.exp(u[: nodes.shape[0]])
+        alpha = jnp.where(nz, -sigma0 * jnp.abs(nodes) / lev, 0.0)
+        d0 = d00 * jnp.exp(u[-1]) if fit_d0 else d00
+        return FuzzyParams(nodes, alpha, sigma0, d0, membership), lev
+
+    def residual(u):
+        p, _ = params(u)
+        r = sw * (simulate_fuzzy(p, v, dt, z0) - target)
+        if steady is None:
+            return r
+        from fricjax.fuzzy import fuzzy_steady_state
+
+        vk, fk, wk = (jnp.asarray(x) for x in steady)
+        rs = jnp.sqrt(wk / wtot) * (fuzzy_steady_state(p, vk) - fk)
+        return jnp.concatenate([r, rs])
+
+    return residual, params
+
+
+def fit_fuzzy(
+    nodes,
+    levels0,
+    d0,
+    sigma0,
+    v,
+    dt,
+    target,
+    *,
+    weight=None,
+    membership=None,
+    fit_d0: bool = True,
+    steady=None,
+    method: str = "lm",
+    maxiter: int = 50,
+    progress=None,
+) -> DynamicFit:
+    """Refine the node levels (hence ``alpha_i``) and ``d0`` of eq. 9 against ``target``.
+
+    ``nodes`` ``(n,)`` rad/s, ``levels0`` ``(n,)`` N m the start (eq. 8), ``d0`` the start
+    viscous term, ``sigma0`` fixed; ``v`` ``(m,)`` the driving velocity, ``dt`` the step,
+    ``target`` ``(m,)`` the measured friction, ``weight`` ``(m,)`` (default ones). ``steady``:
+    optional Stribeck data ``(v_k, F_k, w_k)``: segment means whose residual against the model's
+    steady state enters with weight ``w_k`` (a segment of ``n`` samples counts ``n`` times),
+    anchoring the steady state where the transients do not fit eq. 9 (e.g. LuGre's
+    ``sigma1``). ``method``:
+    ``"lm"`` (Levenberg-Marquardt, forward-mode Jacobian) or ``"lbfgs"`` (optax).
+    """
+    membership = Triangular() if membership is None else membership
+    nodes = np.asarray(nodes, float)
+    levels0 = np.asarray(levels0, float)
+    weight = np.ones(len(v)) if weight is None else np.asarray(weight, float)
+    d00 = max(float(d0), 1e-12)
+    residual, params = _make_residual(
+        nodes, levels0, d00, float(sigma0), v, dt, target, weight, membership, fit_d0, steady
+    )
+    n_u = len(nodes) + 1
+    u0 = jnp.zeros(n_u)
+    mask = np.abs(nodes) > 0
+    free = jnp.asarray(np.append(mask, fit_d0).astype(float))
+    loss_fn = jax.jit(lambda u: jnp.sum(residual(u * free) ** 2))
+    loss_start = float(loss_fn(u0))
+    if method == "lm":
+        u, it = _levenberg_marquardt(_Masked(residual, free), u0, maxiter, progress)
+    elif method == "lbfgs":
+        from .static import minimize_lbfgs
+
+        u, _, it = minimize_lbfgs(loss_fn, u0, maxiter=maxiter * 10, progress=progress)
+    else:
+        from fricjax.errors import ParameterError, message
+
+        raise ParameterError(message("method", "'lm' or 'lbfgs'", method, "pass one of them"))
+    u = u * free
+    p, lev = params(u)
+    lev = np.where(mask, np.asarray(lev), np.nan)
+    p = FuzzyParams(
+        jnp.asarray(nodes), jnp.asarray(p.alpha), float(sigma0), float(p.d0), membership
+    )
+    return DynamicFit(p, lev, float(loss_fn(u)), loss_start, it, method)
+
+
+@partial(jax.jit, static_argnums=0)
+def _lm_lin(residual, u):
+    r = residual(u)
+    Jm = jax.jacfwd(residual)(u)
+    return r @ r, Jm.T @ Jm, Jm.T @ r
+
+
+@partial(jax.jit, static_argnums=0)
+def _lm_cost(residual, u):
+    r = residual(u)
+    return r @ r
+
+
+@jax.jit
+def _lm_solve(H, g, lam):
+    d = jnp.diag(H)
+    return jnp.linalg.solve(H + lam * jnp.diag(jnp.maximum(d, 1e-12 * jnp.max(d))), -g)
+
+
+def _levenberg_marquardt(residual, u0, maxiter, progress, tol=1e-8):
+    """Minimize ``sum(residual(u)**2)``: damped Gauss-Newton on the ``jacfwd`` Jacobian (all
+    tangents in one forward pass, no stored residuals); stops when a step lowers the cost by
+    less than ``tol`` (relative, as scipy's ftol). ``residual`` is a static jit argument:
+    calling again with the same function object reuses the compiled code."""
+    u = u0
+    c, H, g = _lm_lin(residual, u)
+    lam = 1e-3
+    it = 0
+    for it in range(1, maxiter + 1):  # noqa: B007 (the count is returned)
+        step = _lm_solve(H, g, lam)
+        cn = _lm_cost(residual, u + step)
+        if progress is not None:
+            progress.update(1)
+        if np.isfinite(float(cn)) and cn < c:
+            dec = float(c - cn)
+            u = u + step
+            c_old = c
+            c, H, g = _lm_lin(residual, u)
+            lam = max(lam / 3, 1e-9)
+            if dec <= tol * float(c_old):
+                break
+        else:
+            lam *= 4
+            if lam > 1e8:
+                break
+    return u, it
+
+
+def fit_sigma0(nodes, levels, d0, v, dt, target, windows, *, grid=None):
+    """Presliding stiffness ``sigma0`` [N m/rad] from Dahl data.
+
+    Eq. 9 with the node levels held (``alpha_i = -sigma0 |v_i| / F_i``) is simulated over each
+    reversal window ``(start, stop)`` of ``v``/``target`` and ``sigma0`` chosen to minimize the
+    squared error: a log-spaced grid (default 1e1..1e8) refined by golden section in
+    ``log sigma0``. Returns ``(sigma0, rmse, curve)``; ``curve`` the (grid, rmse) pairs, so a
+    flat curve (sigma0 not identifiable at the log's resolution) can be seen.
+    """
+    nodes = jnp.asarray(nodes, float)
+    lev = np.where(np.abs(np.asarray(nodes)) > 0, levels, 1.0)
+    if grid is None:
+        grid = np.geomspace(1e1, 1e8, 36)
+    L = max(b - a for a, b in windows)
+    k = len(windows)
+    V = np.zeros((k, L))
+    T = np.zeros((k, L))
+    M = np.zeros((k, L))
+    for i, (a, b) in enumerate(windows):
+        V[i, : b - a] = v[a:b]
+        T[i, : b - a] = target[a:b]
+        M[i, : b - a] = 1.0
+    V, T, M = jnp.asarray(V), jnp.asarray(T), jnp.asarray(M)
+    lev_j = jnp.asarray(lev)
+
+    @jax.jit
+    def err_j(s0):
+        alpha = jnp.where(jnp.abs(nodes) > 0, -s0 * jnp.abs(nodes) / lev_j, 0.0)
+        p = FuzzyParams(nodes, alpha, s0, d0, Triangular())
+        zmax = jnp.max(lev_j) / s0
+
+        def one(vv, tt):
+            z0 = jnp.clip((tt[0] - d0 * vv[0]) / s0, -zmax, zmax)
+            return simulate_fuzzy(p, vv, dt, z0)
+
+        f = jax.vmap(one)(V, T)
+        return jnp.sqrt(jnp.sum(M * (f - T) ** 2) / jnp.sum(M))
+
+    def err(s0):
+        return float(err_j(jnp.asarray(s0, float)))
+
+    curve = [(float(s), err(float(s))) for s in grid]
+    i = int(np.argmin([c[1] for c in curve]))
+    lo = np.log(grid[max(i - 1, 0)])
+    hi = np.log(grid[min(i + 1, len(grid) - 1)])
+    g = (np.sqrt(5) - 1) / 2
+    a, b = lo, hi
+    for _ in range(20):
+        c1, c2 = b - g * (b - a), a + g * (b - a)
+        if err(np.exp(c1)) < err(np.exp(c2)):
+            b = c2
+        else:
+            a = c1
+    s = float(np.exp(0.5 * (a + b)))
+    return s, err(s), curve

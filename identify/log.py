@@ -1,0 +1,423 @@
+"""Loading joint logs: CSV (header row), NPZ or a pandas DataFrame.
+
+A log has the columns ``t`` [s], ``q`` (position), ``tau`` (effort) and optionally ``qd``
+(velocity). Units are what the user declares: ``position_unit`` is ``"rad"`` (default), ``"deg"``
+(converted to rad) or ``"m"`` (a prismatic drive, kept in m); ``effort_unit`` is ``"Nm"`` (default)
+or ``"N"``. Inside fricjax everything is SI: rad, rad/s, N m for a revolute joint, m, m/s, N for a
+prismatic one.
+
+Every problem with the data raises :class:`fricjax.errors.DataError` with a one-line message that
+names the row (1-based data row, the header not counted) or the column and says how to fix it.
+Nothing is silently dropped: with ``drop_bad_rows=True`` rows with NaN/inf, duplicated or
+backwards timestamps are removed and their count is reported in ``Log.info["dropped_rows"]``.
+
+Irregular sampling (timestamps whose spacing varies by more than ``jitter_tol`` of the median) is
+resampled onto a uniform grid at the median period by linear interpolation, and said so in
+``Log.info["resampled"]`` and ``Log.info["notes"]``.
+"""
+
+from __future__ import annotations
+
+import os
+from pathlib import Path
+from typing import Any, NamedTuple
+
+import numpy as np
+
+from fricjax.errors import DataError, message
+
+POSITION_UNITS = {"rad": 1.0, "deg": np.pi / 180.0, "m": 1.0}
+EFFORT_UNITS = ("Nm", "N")
+REQUIRED = ("t", "q", "tau")
+MIN_ROWS = 50
+
+
+class Log(NamedTuple):
+    """A validated joint log on a uniform time grid, in SI units.
+
+    ``t, q, tau`` and (if logged) ``qd`` are float64 arrays of shape ``(n,)``; ``dt`` the sampling
+    period [s]; ``kind`` ``"revolute"`` (rad, N m) or ``"prismatic"`` (m, N); ``info`` a dict with
+    the source (file, rows read, rows used, dropped rows, sampling, resampling, units, notes).
+    """
+
+    t: np.ndarray  # (n,) time [s]
+    q: np.ndarray  # (n,) position [rad] or [m]
+    tau: np.ndarray  # (n,) effort [N m] or [N]
+    qd: np.ndarray | None  # (n,) logged velocity [rad/s] or [m/s], or None
+    dt: float  # sampling period [s]
+    kind: str  # "revolute" | "prismatic"
+    info: dict
+
+    @property
+    def units(self) -> dict:
+        """SI units of the columns (``{"q": "rad", "qd": "rad/s", "tau": "N m", ...}``)."""
+        return units_for(self.kind)
+
+
+def units_for(kind: str) -> dict:
+    """The SI unit names used for a ``"revolute"`` or ``"prismatic"`` joint."""
+    if kind == "prismatic":
+        return {
+            "t": "s",
+            "q": "m",
+            "qd": "m/s",
+            "qdd": "m/s^2",
+            "tau": "N",
+            "inertia": "kg",
+            "sigma0": "N/m",
+            "viscous": "N s/m",
+            "level": "N",
+        }
+    return {
+        "t": "s",
+        "q": "rad",
+        "qd": "rad/s",
+        "qdd": "rad/s^2",
+        "tau": "N m",
+        "inertia": "kg m^2",
+        "sigma0": "N m/rad",
+        "viscous": "N m s/rad",
+        "level": "N m",
+    }
+
+
+def _parse_columns(columns) -> dict:
+    """``{"t": "time", ...}`` from a dict or a ``"t=time,q=pos"`` string (log name per field)."""
+    if columns is None:
+        return {}
+    if isinstance(columns, dict):
+        return dict(columns)
+    out = {}
+    for part in str(columns).split(","):
+        part = part.strip()
+        if not part:
+            continue
+        if "=" not in part:
+            raise DataError(
+                message(
+                    "--columns",
+                    "FIELD=NAME pairs such as t=time,q=pos",
+                    part,
+                    "write each mapping as field=column_name",
+                )
+            )
+        k, v = part.split("=", 1)
+        out[k.strip()] = v.strip()
+    return out
+
+
+def _read_csv(path: Path) -> dict:
+    import pandas as pd
+
+    if path.stat().st_size == 0:
+        raise DataError(
+            f"{path}: the file is empty; pass a CSV with a header row t,q,tau[,qd] "
+            "and one sample per row"
+        )
+    with open(path, errors="replace") as f:
+        first = ""
+        for line in f:
+            if line.strip():
+                first = line.strip()
+                break
+    if not first:
+        raise DataError(
+            f"{path}: the file has no data (only blank lines); pass a CSV with a "
+            "header row t,q,tau[,qd]"
+        )
+    cells = [c.strip().strip('"') for c in first.replace(";", ",").split(",")]
+    if all(_is_number(c) for c in cells if c):
+        raise DataError(
+            f"{path}: row 1 is numbers, not a header; add a header row naming the "
+            "columns (t,q,tau[,qd]) or map them with --columns t=...,q=...,tau=..."
+        )
+    sep = ";" if first.count(";") > first.count(",") else ","
+    try:
+        df = pd.read_csv(path, sep=sep, skipinitialspace=True)
+    except Exception as e:  # pandas parser errors carry their own line numbers
+        raise DataError(
+            f"{path}: cannot parse as CSV ({str(e).splitlines()[0]}); "
+            "pass a comma-separated file with a header row"
+        ) from None
+    return _frame_to_dict(df, str(path))
+
+
+def _is_number(s: str) -> bool:
+    try:
+        float(s)
+        return True
+    except ValueError:
+        return False
+
+
+def _frame_to_dict(df, source: str) -> dict:
+    out = {}
+    for c in df.columns:
+        col = df[c]
+        name = str(c).strip()
+        try:
+            out[name] = col.to_numpy(dtype=float, na_value=np.nan)
+        except (ValueError, TypeError):
+            vals = col.to_numpy()
+            bad = next((i for i, x in enumerate(vals) if not _is_number(str(x))), 0)
+            out[name] = _NonNumeric(bad, vals[bad])
+    if not out or len(df) == 0:
+        raise DataError(f"{source}: no data rows after the header; pass a log with samples")
+    return out
+
+
+class _NonNumeric(NamedTuple):
+    row: int
+    value: Any
+
+
+def _read_npz(path: Path) -> dict:
+    try:
+        with np.load(path, allow_pickle=False) as z:
+            return {k: np.asarray(z[k], dtype=float).reshape(-1) for k in z.files}
+    except Exception as e:
+        raise DataError(
+            f"{path}: cannot read as NPZ ({e}); pass an .npz with arrays t, q, tau "
+            "[, qd] of equal length"
+        ) from None
+
+
+def load_log(
+    source,
+    *,
+    position_unit: str = "rad",
+    effort_unit: str = "Nm",
+    columns=None,
+    drop_bad_rows: bool = False,
+    jitter_tol: float = 0.01,
+    check_units: bool = True,
+    min_rows: int = MIN_ROWS,
+) -> Log:
+    """Read and validate a joint log.
+
+    ``source``: a path to a ``.csv`` (header row) or ``.npz`` file, a pandas ``DataFrame``, or a
+    dict of arrays. ``columns`` maps the fields ``t, q, tau, qd`` to the log's own column names
+    (dict or ``"t=time,q=pos,tau=torque"``). ``position_unit``: ``rad`` | ``deg`` | ``m``;
+    ``effort_unit``: ``Nm`` | ``N``. ``check_units``: refuse a revolute log whose position looks
+    like degrees when radians were declared. Returns a :class:`Log` in SI units on a uniform grid.
+    """
+    if position_unit not in POSITION_UNITS:
+        raise DataError(
+            message(
+                "--position-unit",
+                "one of rad, deg, m",
+                position_unit,
+                "pass rad or deg for a revolute joint, m for a prismatic one",
+            )
+        )
+    if effort_unit not in EFFORT_UNITS:
+        raise DataError(
+            message(
+                "--effort-unit", "one of Nm, N", effort_unit, "pass Nm for a torque, N for a force"
+            )
+        )
+    kind = "prismatic" if position_unit == "m" else "revolute"
+    if kind == "prismatic" and effort_unit != "N":
+        raise DataError(
+            message(
+                "--effort-unit",
+                "N for a prismatic drive (--position-unit m)",
+                effort_unit,
+                "pass --effort-unit N (a force in newtons)",
+            )
+        )
+    if kind == "revolute" and effort_unit != "Nm":
+        raise DataError(
+            message(
+                "--effort-unit",
+                "Nm for a revolute joint",
+                effort_unit,
+                "pass --effort-unit Nm, or --position-unit m for a linear axis",
+            )
+        )
+    mapping = _parse_columns(columns)
+
+    if isinstance(source, (str, os.PathLike)):
+        path = Path(source)
+        name = str(path)
+        if not path.exists():
+            raise DataError(f"{path}: no such file; pass the path of a .csv or .npz log")
+        if path.suffix.lower() == ".npz":
+            raw = _read_npz(path)
+        else:
+            raw = _read_csv(path)
+    elif isinstance(source, dict):
+        name = "<dict>"
+        raw = {k: np.asarray(v, dtype=float).reshape(-1) for k, v in source.items()}
+    elif hasattr(source, "columns") and hasattr(source, "to_numpy"):
+        name = "<DataFrame>"
+        raw = _frame_to_dict(source, name)
+    else:
+        from fricjax.errors import FricjaxTypeError
+
+        raise FricjaxTypeError(
+            message(
+                "log",
+                "a path, a pandas DataFrame or a dict of arrays",
+                type(source).__name__,
+                "pass one of those",
+            )
+        )
+
+    data = {}
+    for field in ("t", "q", "tau", "qd"):
+        col = mapping.get(field, field)
+        if col not in raw:
+            if field == "qd" and "qd" not in mapping:
+                continue
+            have = ", ".join(map(str, raw)) or "none"
+            raise DataError(
+                f"{name}: missing column {col!r} (field {field}); the log has "
+                f"columns: {have}; rename it or map it with --columns {field}=NAME"
+            )
+        v = raw[col]
+        if isinstance(v, _NonNumeric):
+            raise DataError(
+                f"{name}: row {v.row + 1}, column {col!r}: {v.value!r} is not a "
+                "number; fix or remove that row (or pass --drop-bad-rows if it is "
+                "empty)"
+            )
+        data[field] = np.asarray(v, dtype=float).reshape(-1)
+    n_read = len(data["t"])
+    for k, v in data.items():
+        if len(v) != n_read:
+            raise DataError(
+                f"{name}: column {mapping.get(k, k)!r} has {len(v)} values but "
+                f"column 't' has {n_read}; pass columns of equal length"
+            )
+    names = {k: mapping.get(k, k) for k in data}
+
+    notes: list[str] = []
+    keep = np.ones(n_read, bool)
+    bad = np.zeros(n_read, bool)
+    for v in data.values():
+        bad |= ~np.isfinite(v)
+    dropped = {"non_finite": 0, "duplicate_time": 0, "backwards_time": 0}
+    if bad.any():
+        if not drop_bad_rows:
+            i = int(np.argmax(bad))
+            col = next(names[k] for k, v in data.items() if not np.isfinite(v[i]))
+            raise DataError(
+                f"{name}: row {i + 1}, column {col!r} is {data_val(data, names, i, col)}"
+                f" ({int(bad.sum())} such rows); fix the log or pass --drop-bad-rows "
+                "to remove them (the count is reported)"
+            )
+        dropped["non_finite"] = int(bad.sum())
+        keep &= ~bad
+    t = data["t"]
+    # timestamps: strictly increasing among the kept rows
+    idx = np.flatnonzero(keep)
+    if len(idx) >= 2:
+        dtt = np.diff(t[idx])
+        dup = np.flatnonzero(dtt == 0)
+        back = np.flatnonzero(dtt < 0)
+        if (len(dup) or len(back)) and not drop_bad_rows:
+            if len(dup):
+                i = int(idx[dup[0] + 1])
+                raise DataError(
+                    f"{name}: row {i + 1}, column {names['t']!r}: timestamp "
+                    f"{t[i]!r} repeats row {int(idx[dup[0]]) + 1} ({len(dup)} "
+                    "duplicates); remove the repeated rows or pass --drop-bad-rows"
+                )
+            i = int(idx[back[0] + 1])
+            raise DataError(
+                f"{name}: row {i + 1}, column {names['t']!r}: timestamp {t[i]!r} is "
+                f"before the previous one {t[idx[back[0]]]!r} (time must increase); "
+                "sort the log by time or pass --drop-bad-rows"
+            )
+        if len(dup) or len(back):
+            # keep a row only if its time is after the last kept time (running maximum)
+            tk = t[idx]
+            runmax = np.maximum.accumulate(tk)
+            ok = np.ones(len(idx), bool)
+            ok[1:] = tk[1:] > runmax[:-1]
+            dropped["duplicate_time"] = int(np.sum(np.diff(tk) == 0))
+            dropped["backwards_time"] = int((~ok).sum()) - dropped["duplicate_time"]
+            keep[idx[~ok]] = False
+    n_drop = int(n_read - keep.sum())
+    if n_drop:
+        notes.append(
+            f"dropped {n_drop} bad rows ({dropped['non_finite']} with NaN/inf, "
+            f"{dropped['duplicate_time']} duplicated and "
+            f"{dropped['backwards_time']} backwards timestamps)"
+        )
+    data = {k: v[keep] for k, v in data.items()}
+    n = len(data["t"])
+    if n < min_rows:
+        raise DataError(
+            f"{name}: only {n} usable rows (need at least {min_rows}); log a longer "
+            "experiment (several seconds of motion)"
+        )
+
+    t = data["t"]
+    steps = np.diff(t)
+    dt = float(np.median(steps))
+    jitter = float(np.max(np.abs(steps - dt)) / dt)
+    resampled = False
+    if jitter > jitter_tol:
+        m = int(np.floor((t[-1] - t[0]) / dt + 1e-9)) + 1
+        tg = t[0] + dt * np.arange(m)
+        for k in list(data):
+            data[k] = np.interp(tg, t, data[k])
+        gap = float(steps.max())
+        notes.append(
+            f"irregular sampling (spacing {steps.min():.6g}..{gap:.6g} s, median "
+            f"{dt:.6g} s): resampled by linear interpolation onto a uniform "
+            f"{dt:.6g} s grid ({m} samples)"
+        )
+        resampled = True
+        t = tg
+
+    scale = POSITION_UNITS[position_unit]
+    q = data["q"] * scale
+    qd = data["qd"] * scale if "qd" in data else None
+    tau = data["tau"]
+
+    span = float(np.ptp(q))
+    steps_q = np.abs(np.diff(q))
+    res = float(np.min(steps_q[steps_q > 0])) if np.any(steps_q > 0) else 0.0
+    if span == 0.0 or (res > 0 and span < 5 * res):
+        raise DataError(
+            f"{name}: column {names['q']!r} shows no motion (range {span:.3g}); log "
+            "an experiment in which the joint moves"
+        )
+    if check_units and kind == "revolute" and position_unit == "rad":
+        vmax = float(np.percentile(np.abs(np.diff(q)) / np.diff(t), 99.5))
+        if span > 2 * 360.0 or (span > 90.0 and vmax > 50.0):
+            raise DataError(
+                f"{name}: column {names['q']!r} spans {span:.4g} with speeds up to "
+                f"{vmax:.3g} per s, which looks like degrees, not radians; pass "
+                "--position-unit deg (or --no-unit-check if these are radians)"
+            )
+
+    u = units_for(kind)
+    info = {
+        "file": name,
+        "rows_read": int(n_read),
+        "rows_used": int(keep.sum()),
+        "dropped_rows": n_drop,
+        "dropped": dropped,
+        "samples": int(len(t)),
+        "dt": dt,
+        "rate_hz": 1.0 / dt,
+        "duration": float(t[-1] - t[0]),
+        "timestamp_jitter": jitter,
+        "resampled": resampled,
+        "columns": names,
+        "declared_units": {"position": position_unit, "effort": effort_unit},
+        "units": u,
+        "notes": notes,
+    }
+    return Log(t=t, q=q, tau=tau, qd=qd, dt=dt, kind=kind, info=info)
+
+
+def data_val(data, names, i, col):
+    for k, nm in names.items():
+        if nm == col:
+            return repr(float(data[k][i]))
+    return "?"

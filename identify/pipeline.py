@@ -1,0 +1,359 @@
+"""The whole identification: log -> prepared signals -> static fit -> sigma0 -> fuzzy fit ->
+uncertainty box -> params dict (``"format": "fricjax.params/1"``)."""
+
+from __future__ import annotations
+
+import sys
+from typing import NamedTuple
+
+import numpy as np
+
+from fricjax.errors import DataError
+
+from .dynamic import DynamicFit, auto_nodes, fit_fuzzy, fit_sigma0, simulate_fuzzy
+from .log import Log, load_log
+from .params import FORMAT
+from .prepare import (
+    Prepared,
+    Segment,
+    StribeckData,
+    _velocity_noise,
+    find_constant_velocity,
+    find_reversals,
+    prepare,
+    segment_stats,
+)
+from .static import Rows, StaticFit, fit_static
+
+
+class Identification(NamedTuple):
+    """Everything :func:`identify` found; ``params`` is the JSON-ready dict."""
+
+    log: Log
+    prep: Prepared
+    segments: list
+    reversals: list
+    static: StaticFit
+    stribeck_data: StribeckData
+    sigma0: float
+    sigma0_curve: list
+    dynamic: DynamicFit
+    friction_measured: np.ndarray  # (n,) tau - J qdd - bias (filtered)
+    friction_model: np.ndarray  # (n,) eq. 9 driven by the log's velocity
+    params: dict
+
+
+def _rows(prep: Prepared, segments, reversals, v_min):
+    mask = np.abs(prep.qd) > v_min
+    for s in segments:
+        mask[s.start : s.stop] = False
+    for r in reversals:
+        mask[r.start : r.stop] = False
+    k = max(1, int(np.floor(1.0 / prep.dt / (5 * prep.cutoff))))
+    idx = np.flatnonzero(mask)[::k]
+    parts = [(prep.qdd[idx], prep.qd[idx], prep.tau[idx], np.full(len(idx), float(k)))]
+    for s in segments:
+        sl = slice(s.start, s.stop)
+        parts.append(
+            (
+                [prep.qdd[sl].mean()],
+                [s.velocity],
+                [prep.tau_raw[sl].mean()],
+                [float(s.stop - s.start)],
+            )
+        )
+    return Rows(*(np.concatenate([np.asarray(p[i], float) for p in parts]) for i in range(4)))
+
+
+def identify(
+    log,
+    *,
+    cutoff: float | None = None,
+    resonance: float | None = None,
+    bias: float | None = None,
+    segments=None,
+    nodes=None,
+    nodes_per_decade: int = 4,
+    sigma0: float | None = None,
+    method: str = "lm",
+    steady_weight: float = 1.0,
+    maxiter: int = 40,
+    progress: bool = False,
+    **load_kwargs,
+) -> Identification:
+    """Identify inertia, bias, static Stribeck map, ``sigma0`` and the fuzzy model from a log.
+
+    ``log``: a :class:`Log` or anything :func:`load_log` reads (``load_kwargs`` go to it).
+    ``cutoff`` [Hz]: filter cutoff (default :func:`auto_cutoff`, capped at ``resonance/4`` when
+    the joint's first resonance ``resonance`` [Hz] is given). ``bias``: None to fit it, or known.
+    ``segments``: explicit constant-velocity segments as ``(t0, t1)`` pairs [s] (default:
+    detected). ``nodes``: fuzzy node velocities (default :func:`auto_nodes` over the log's speed
+    range). ``sigma0``: fixed presliding stiffness (default: fitted on the reversals).
+    ``method``: ``"lm"`` or ``"lbfgs"`` for the dynamic fit. ``steady_weight``: weight of the
+    Stribeck data (segment means, per sample) in the dynamic fit, 0 for the transients alone.
+    ``progress``: tqdm bar on stderr.
+    """
+    if not isinstance(log, Log):
+        log = load_log(log, **load_kwargs)
+    from .prepare import auto_cutoff
+
+    fc = cutoff
+    if fc is None:
+        fc = auto_cutoff(log.q, log.dt)
+        if resonance:
+            fc = min(fc, resonance / 4.0)
+    prep = prepare(log, cutoff=fc)
+    bar = None
+    if progress:
+        from tqdm import tqdm
+
+        bar = tqdm(total=None, desc="identify", unit="it", file=sys.stderr, leave=False)
+
+    if segments is None:
+        segs = find_constant_velocity(prep)
+    else:
+        segs = []
+        for a, b in segments:
+            i0, i1 = np.searchsorted(prep.t, [a, b])
+            if i1 - i0 < 3:
+                raise DataError(
+                    f"segments: ({a}, {b}) s holds fewer than 3 samples; pass "
+                    "segments inside the log's time range"
+                )
+            vel = (prep.q_raw[i1 - 1] - prep.q_raw[i0]) / (prep.t[i1 - 1] - prep.t[i0])
+            segs.append(Segment(int(i0), int(i1), float(vel)))
+    revs = find_reversals(prep)
+    v_noise = _velocity_noise(prep)
+    v_min = 10 * v_noise
+    rows = _rows(prep, segs, revs, v_min)
+    static = fit_static(rows, bias=bias, progress=bar)
+    J, b, st = static.inertia, static.bias, static.stribeck
+    sdata = segment_stats(prep, segs, J, b)
+    # raw effort: the filter would smear the presliding transients the dynamic model must fit
+    f_meas = prep.tau_raw - J * prep.qdd - b
+
+    moving = np.abs(prep.qd) > v_min
+    speeds = np.abs(prep.qd[moving])
+    # node range: the slowest steady speed or the 1st percentile of the moving speeds, whichever
+    # is lower (but above the velocity noise), up to the fastest speed in the log
+    v_lo = float(max(np.percentile(speeds, 1), 3 * v_min))
+    if len(sdata.velocity):
+        v_lo = min(v_lo, float(np.min(np.abs(sdata.velocity))))
+    v_hi = float(np.percentile(speeds, 99.9))
+    v_lo = min(v_lo, v_hi / 10)
+    if nodes is None:
+        nodes = auto_nodes(v_lo, v_hi, nodes_per_decade)
+    nodes = np.asarray(nodes, float)
+    from fricjax.friction import stribeck_level
+
+    levels0 = np.asarray(stribeck_level(st, nodes))
+    windows = [(r.start, r.stop) for r in revs]
+    if sigma0 is None:
+        if not windows:
+            raise DataError(
+                "log: no velocity reversal found to fit sigma0 (presliding "
+                "stiffness); log a motion that reverses, or pass --sigma0"
+            )
+        s0, s0_rmse, curve = fit_sigma0(nodes, levels0, st.fv, prep.qd, prep.dt, f_meas, windows)
+    else:
+        s0, s0_rmse, curve = float(sigma0), float("nan"), []
+    steady = None
+    if len(sdata.velocity):
+        steady = (sdata.velocity, sdata.friction, sdata.n * steady_weight)
+    dyn = fit_fuzzy(
+        nodes,
+        levels0,
+        st.fv,
+        s0,
+        prep.qd,
+        prep.dt,
+        f_meas,
+        method=method,
+        steady=steady,
+        maxiter=maxiter,
+        progress=bar,
+    )
+    if bar is not None:
+        bar.close()
+    f_model = np.asarray(simulate_fuzzy(dyn.fuzzy, prep.qd, prep.dt, _z0(dyn, f_meas, prep)))
+    params = _assemble(
+        log,
+        prep,
+        segs,
+        revs,
+        static,
+        sdata,
+        s0,
+        s0_rmse,
+        dyn,
+        f_meas,
+        f_model,
+        v_lo,
+        v_hi,
+        windows,
+        method,
+    )
+    return Identification(
+        log, prep, segs, revs, static, sdata, s0, curve, dyn, f_meas, f_model, params
+    )
+
+
+def _z0(dyn, f_meas, prep):
+    p = dyn.fuzzy
+    lev = dyn.levels[np.isfinite(dyn.levels)]
+    zmax = float(np.max(lev)) / p.sigma0
+    return float(np.clip((f_meas[0] - p.d0 * prep.qd[0]) / p.sigma0, -zmax, zmax))
+
+
+def _quality(y, yhat):
+    r = y - yhat
+    return {
+        "rmse": float(np.sqrt(np.mean(r**2))),
+        "r2": float(1 - np.sum(r**2) / max(np.sum((y - np.mean(y)) ** 2), 1e-300)),
+        "samples": int(len(y)),
+    }
+
+
+def uncertainty_box(f_meas, f_model, z, v, windows, *, quantile=0.95):
+    """Compensation mismatch box ``(dsigma0, dd0)`` from the residuals.
+
+    In each window ``(start, stop)`` the residual ``f_meas - f_model`` is regressed on
+    ``[z, v]`` (the model's internal state [rad] and the velocity): the local mismatch
+    ``(ds0_w, dd0_w)``. The box is the ``quantile`` of ``|ds0_w|`` and ``|dd0_w|`` over the
+    windows (the worst mismatch over the operating range, as the LMI takes it). Returns
+    ``(dsigma0, dd0, per_window)`` with ``per_window`` an ``(k, 2)`` array.
+    """
+    out = []
+    r = f_meas - f_model
+    for a, b in windows:
+        X = np.c_[z[a:b], v[a:b]]
+        if b - a < 5 or np.linalg.matrix_rank(X) < 2:
+            continue
+        th, *_ = np.linalg.lstsq(X, r[a:b], rcond=None)
+        out.append(th)
+    if not out:
+        return float("nan"), float("nan"), np.zeros((0, 2))
+    arr = np.abs(np.asarray(out))
+    return float(np.quantile(arr[:, 0], quantile)), float(np.quantile(arr[:, 1], quantile)), arr
+
+
+def _assemble(
+    log,
+    prep,
+    segs,
+    revs,
+    static,
+    sdata,
+    s0,
+    s0_rmse,
+    dyn,
+    f_meas,
+    f_model,
+    v_lo,
+    v_hi,
+    windows,
+    method,
+):
+    from fricjax.fuzzy import fuzzy_steady_state
+
+    u = log.info["units"]
+    J, b, st = static.inertia, static.bias, static.stribeck
+    p = dyn.fuzzy
+    z = (f_model - p.d0 * prep.qd) / p.sigma0
+    chunk = max(10, int(round(1.0 / prep.dt)))
+    win = [(s.start, s.stop) for s in segs] + list(windows)
+    win += [(i, min(i + chunk, len(z))) for i in range(0, len(z), chunk)]
+    ds0, dd0, _ = uncertainty_box(f_meas, f_model, z, prep.qd, win)
+    vv = np.geomspace(v_lo, v_hi, 100)
+    vel = np.concatenate([-vv[::-1], [0.0], vv])
+    ss = np.asarray(fuzzy_steady_state(p, vel))
+    from fricjax.friction import stribeck
+
+    tau_pred = J * prep.qdd + f_model + b
+    seg_q = []
+    for s, vk, fk, sp in zip(segs, sdata.velocity, sdata.friction, sdata.spread):
+        fm = float(np.mean(f_model[s.start : s.stop]))
+        seg_q.append(
+            {
+                "t0": float(prep.t[s.start]),
+                "t1": float(prep.t[s.stop - 1]),
+                "velocity": vk,
+                "friction": fk,
+                "spread": sp,
+                "static_map": float(stribeck(st, vk)),
+                "fuzzy_model": fm,
+                "error": fm - fk,
+            }
+        )
+    nodes = np.asarray(p.nodes)
+    return {
+        "format": FORMAT,
+        "kind": log.kind,
+        "units": {
+            "position": u["q"],
+            "velocity": u["qd"],
+            "effort": u["tau"],
+            "inertia": u["inertia"],
+            "sigma0": u["sigma0"],
+            "viscous": u["viscous"],
+            "alpha": "1/s",
+            "time": "s",
+        },
+        "inertia": J,
+        "bias": b,
+        "stribeck": {k: float(v) for k, v in st._asdict().items()},
+        "sigma0": float(s0),
+        "fuzzy": {
+            "nodes": nodes.tolist(),
+            "alpha": np.asarray(p.alpha).tolist(),
+            "levels": [None if not np.isfinite(x) else float(x) for x in dyn.levels],
+            "sigma0": float(p.sigma0),
+            "d0": float(p.d0),
+            "membership": "triangular",
+        },
+        "uncertainty": {
+            "dsigma0": ds0,
+            "dd0": dd0,
+            "method": "95th percentile over windows (segments, reversals, 1 s "
+            "chunks) of the residual regressed on [z, v]",
+        },
+        "steady_state": {"velocity": vel.tolist(), "friction": ss.tolist()},
+        "quality": {
+            "effort_static": {
+                "rmse": static.rmse,
+                "r2": static.r2,
+                "rows": int(len(static.rows.v)),
+            },
+            "effort_dynamic": _quality(prep.tau, tau_pred),
+            "friction_dynamic": _quality(f_meas, f_model),
+            "sigma0_rmse_on_reversals": s0_rmse,
+            "dynamic_loss_start": dyn.loss_start,
+            "dynamic_loss": dyn.loss,
+            "segments": seg_q,
+        },
+        "fit": {
+            "method": method,
+            "iterations": {"static": static.iterations, "dynamic": dyn.iterations},
+            "cutoff_hz": prep.cutoff,
+            "velocity_source": prep.velocity_source,
+            "segments": len(segs),
+            "reversals": len(revs),
+        },
+        "source": {
+            k: log.info[k]
+            for k in (
+                "file",
+                "rows_read",
+                "rows_used",
+                "dropped_rows",
+                "dropped",
+                "samples",
+                "dt",
+                "rate_hz",
+                "duration",
+                "resampled",
+                "declared_units",
+                "notes",
+            )
+        },
+    }

@@ -1,0 +1,281 @@
+"""Inverse-dynamics fits: the IDIM-LS baseline and the static Stribeck map with optax.
+
+Model (per sample or per constant-velocity segment mean)::
+
+    tau = J qdd + F(qd) + bias,   F(v) = sign(v) g(v) + fv v,
+    g(v) = fc + (fs - fc) exp(-(|v|/vs)**delta)    (levels per side of v)
+
+A constant Coulomb asymmetry ``(fc_pos - fc_neg)/2`` is, for every ``v != 0``, the same torque
+as a bias, so the two cannot be told apart from sliding data. Convention: with ``bias=None``
+(fitted) the Coulomb level is symmetric (``fc_pos == fc_neg``) and the offset goes to ``bias``;
+the static levels ``fs_pos, fs_neg`` stay free. With a known ``bias`` (e.g. 0) the Coulomb
+levels are fitted per side.
+"""
+
+from __future__ import annotations
+
+from typing import NamedTuple
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import optax
+
+from fricjax.errors import DataError
+from fricjax.friction import StribeckParams
+
+from .log import Log
+from .prepare import butter_filtfilt
+
+
+class IdimResult(NamedTuple):
+    """IDIM-LS estimate: ``tau = J qdd + fv qd + fc sign(qd) + offset``."""
+
+    inertia: float
+    fv: float
+    fc: float
+    offset: float
+    rmse: float
+    r2: float
+    cutoff: float
+    decimation: int
+
+
+def idim_ls(log: Log, *, cutoff: float, decimation: int | None = None) -> IdimResult:
+    """The industrial IDIM-LS baseline (Janot, Gautier et al.).
+
+    ``filtfilt`` 4th-order Butterworth at ``cutoff`` Hz of ``q`` and ``tau`` (parallel filtering),
+    central differences for ``qd`` and ``qdd``, decimation by ``decimation`` (default
+    ``floor(fs / (5 cutoff))``, at least 1), ordinary least squares on
+    ``[qdd, qd, sign(qd), 1]``. Units of the log (SI).
+    """
+    dt = log.dt
+    qf = butter_filtfilt(log.q, dt, cutoff)
+    qd = np.gradient(qf, dt)
+    qdd = np.gradient(qd, dt)
+    tf = butter_filtfilt(log.tau, dt, cutoff)
+    k = decimation or max(1, int(np.floor(1.0 / dt / (5 * cutoff))))
+    sl = slice(0, None, k)
+    X = np.c_[qdd[sl], qd[sl], np.sign(qd[sl]), np.ones_like(qd[sl])]
+    y = tf[sl]
+    th, *_ = np.linalg.lstsq(X, y, rcond=None)
+    r = y - X @ th
+    return IdimResult(
+        float(th[0]),
+        float(th[1]),
+        float(th[2]),
+        float(th[3]),
+        float(np.sqrt(np.mean(r**2))),
+        float(1 - np.var(r) / np.var(y)),
+        cutoff,
+        k,
+    )
+
+
+def idim_predict(res: IdimResult, log: Log, *, cutoff: float | None = None):
+    """Effort predicted by an IDIM-LS model on ``log`` (same filter), ``(n,)``; and the filtered
+    measured effort ``(n,)``."""
+    c = res.cutoff if cutoff is None else cutoff
+    qf = butter_filtfilt(log.q, log.dt, c)
+    qd = np.gradient(qf, log.dt)
+    qdd = np.gradient(qd, log.dt)
+    pred = res.inertia * qdd + res.fv * qd + res.fc * np.sign(qd) + res.offset
+    return pred, butter_filtfilt(log.tau, log.dt, c)
+
+
+class Rows(NamedTuple):
+    """Regression rows: acceleration, velocity, effort and weight, each ``(m,)``."""
+
+    qdd: np.ndarray
+    v: np.ndarray
+    tau: np.ndarray
+    w: np.ndarray
+
+
+class StaticFit(NamedTuple):
+    """Result of :func:`fit_static`: inertia, bias, Stribeck map and fit quality."""
+
+    inertia: float
+    bias: float
+    stribeck: StribeckParams
+    rmse: float
+    r2: float
+    loss: float
+    iterations: int
+    rows: Rows
+
+
+def _basis(v, vs, delta):
+    av = np.abs(v)
+    e = np.exp(-((av / vs) ** delta))
+    return e
+
+
+def _linear_design(rows: Rows, vs, delta, fit_bias: bool, with_stribeck: bool = True):
+    v = rows.v
+    pos = (v > 0).astype(float)
+    neg = (v < 0).astype(float)
+    e = _basis(v, vs, delta)
+    cols = [rows.qdd]
+    if fit_bias:
+        cols.append(np.sign(v))  # symmetric Coulomb
+    else:
+        cols += [pos, -neg]
+    cols += [pos * e, -neg * e, v] if with_stribeck else [0 * v, 0 * v, v]
+    if fit_bias:
+        cols.append(np.ones_like(v))
+    return np.stack(cols, axis=1)
+
+
+def _unpack_linear(th, vs, delta, fit_bias, bias_value):
+    J = th[0]
+    if fit_bias:
+        fcp = fcn = th[1]
+        i = 2
+    else:
+        fcp, fcn = th[1], th[2]
+        i = 3
+    dsp, dsn, fv = th[i], th[i + 1], th[i + 2]
+    b = th[i + 3] if fit_bias else bias_value
+    return J, b, StribeckParams(fcp, fcn, fcp + dsp, fcn + dsn, vs, delta, fv)
+
+
+def model_effort(J, b, p: StribeckParams, qdd, v):
+    """``J qdd + F(v) + b`` with the Stribeck map ``p`` (jax), shape of ``v``."""
+    from fricjax.friction import stribeck
+
+    return J * qdd + stribeck(p, v) + b
+
+
+def fit_static(
+    rows: Rows,
+    *,
+    bias: float | None = None,
+    with_stribeck: bool = True,
+    maxiter: int = 300,
+    progress=None,
+) -> StaticFit:
+    """Fit ``J``, ``bias`` and the Stribeck map to regression ``rows`` (weighted least squares).
+
+    Start: a grid over ``(vs, delta)`` (``vs`` log-spaced over the rows' speed range, ``delta``
+    in {0.5, 1, 1.5, 2, 3}) with the model linear in the rest, solved exactly; then optax L-BFGS
+    on all parameters through an unconstrained map (``J, fc, fs, vs, delta`` = start x exp(u),
+    ``fv`` by softplus, ``bias`` affine). ``bias``: ``None`` to fit it (symmetric Coulomb), or a
+    known value (Coulomb per side). ``with_stribeck=False`` fits Coulomb + viscous only
+    (``fs = fc``; the IDIM-LS model class, solved by the same optimizer). ``progress``: a tqdm
+    bar to advance, or None.
+    """
+    fit_bias = bias is None
+    bias_value = 0.0 if bias is None else float(bias)
+    av = np.abs(rows.v[rows.v != 0])
+    if len(av) < 8 or np.sum(rows.v > 0) < 2 or np.sum(rows.v < 0) < 2:
+        raise DataError(
+            "log: too little motion in both directions to fit friction (need "
+            "samples moving at positive and negative velocity); log motion in both "
+            "directions"
+        )
+    sw = np.sqrt(rows.w)
+    y = rows.tau if fit_bias else rows.tau - bias_value
+    best = None
+    lo, hi = np.percentile(av, 1), np.percentile(av, 99)
+    grid_vs = np.geomspace(max(lo / 3, 1e-12), hi, 25) if with_stribeck else [hi]
+    grid_d = (0.5, 1.0, 1.5, 2.0, 3.0) if with_stribeck else (2.0,)
+    for vs in grid_vs:
+        for delta in grid_d:
+            X = _linear_design(rows, vs, delta, fit_bias, with_stribeck)
+            th, *_ = np.linalg.lstsq(X * sw[:, None], y * sw, rcond=None)
+            r = (X @ th - y) * sw
+            c = float(r @ r)
+            if best is None or c < best[0]:
+                best = (c, th, vs, delta)
+    _, th, vs0, d0 = best
+    J0, b0, p0 = _unpack_linear(th, vs0, d0, fit_bias, bias_value)
+    # unconstrained map around the start
+    scale_f = max(abs(p0.fc_pos), abs(p0.fc_neg), abs(p0.fs_pos), abs(p0.fs_neg), 1e-12)
+    pos0 = {
+        "J": max(J0, 1e-12),
+        "fcp": max(p0.fc_pos, 1e-3 * scale_f),
+        "fcn": max(p0.fc_neg, 1e-3 * scale_f),
+        "fsp": max(p0.fs_pos, 1e-3 * scale_f),
+        "fsn": max(p0.fs_neg, 1e-3 * scale_f),
+        "vs": vs0,
+        "delta": d0,
+    }
+    fv_scale = max(abs(p0.fv), scale_f / max(hi, 1e-12) * 1e-2)
+    fv_u0 = float(np.log(np.expm1(max(p0.fv, 1e-6 * fv_scale) / fv_scale)))
+    b_scale = max(abs(b0), scale_f, 1e-12)
+    names = list(pos0)
+    base = jnp.asarray([pos0[k] for k in names])
+    jr = Rows(*(jnp.asarray(a) for a in rows))
+    yj = jnp.asarray(rows.tau)
+    wsum = float(np.sum(rows.w))
+
+    def unpack(u):
+        x = base * jnp.exp(u[: len(names)])
+        J, fcp, fcn, fsp, fsn, vs, delta = (x[i] for i in range(len(names)))
+        if fit_bias:
+            fcn = fcp = jnp.sqrt(fcp * fcn)
+        if not with_stribeck:
+            fsp, fsn, vs, delta = fcp, fcn, jnp.asarray(vs0), jnp.asarray(d0)
+        fv = fv_scale * jax.nn.softplus(u[len(names)])
+        b = b0 + b_scale * u[len(names) + 1] if fit_bias else bias_value
+        return J, b, StribeckParams(fcp, fcn, fsp, fsn, vs, delta, fv)
+
+    def loss(u):
+        J, b, p = unpack(u)
+        r = model_effort(J, b, p, jr.qdd, jr.v) - yj
+        return jnp.sum(jr.w * r * r) / wsum
+
+    u0 = jnp.concatenate([jnp.zeros(len(names)), jnp.asarray([fv_u0, 0.0])])
+    if fit_bias:
+        # fcp, fcn share one level: start both at the symmetric value
+        u0 = u0.at[1].set(0.0).at[2].set(0.0)
+    u, loss_val, it = minimize_lbfgs(loss, u0, maxiter=maxiter, progress=progress)
+    J, b, p = unpack(u)
+    J, b = float(J), float(b)
+    p = StribeckParams(*(float(x) for x in p))
+    pred = np.asarray(model_effort(J, b, p, rows.qdd, rows.v))
+    r = pred - rows.tau
+    rmse = float(np.sqrt(np.sum(rows.w * r**2) / wsum))
+    ym = np.sum(rows.w * rows.tau) / wsum
+    r2 = float(1 - np.sum(rows.w * r**2) / np.sum(rows.w * (rows.tau - ym) ** 2))
+    return StaticFit(J, b, p, rmse, r2, float(loss_val), it, rows)
+
+
+def minimize_lbfgs(loss, u0, *, maxiter=300, tol=1e-12, progress=None):
+    """Minimize a scalar jax ``loss(u)`` with optax L-BFGS (zoom line search) from ``u0``.
+
+    The whole loop is one jit-compiled ``lax.while_loop`` (one compilation); it stops when the
+    loss decreased by less than ``tol`` (relative) over 5 iterations or after ``maxiter``.
+    Returns ``(u, loss, iterations)``.
+    """
+    opt = optax.lbfgs()
+    vg = optax.value_and_grad_from_state(loss)
+
+    def strong(tree):  # optax's init leaves weak types that its update makes strong
+        return jax.tree_util.tree_map(lambda x: jnp.array(x, dtype=jnp.asarray(x).dtype), tree)
+
+    @jax.jit
+    def run(u):
+        state = strong(opt.init(u))
+        hist0 = jnp.full(6, jnp.inf)
+
+        def cond(c):
+            _, _, k, hist = c
+            stalled = hist[0] - hist[-1] <= tol * jnp.abs(hist[-1])
+            return (k < maxiter) & ~(stalled & (k > 5)) & ((k == 0) | jnp.isfinite(hist[-1]))
+
+        def body(c):
+            u, state, k, hist = c
+            val, g = vg(u, state=state)
+            upd, state = opt.update(g, state, u, value=val, grad=g, value_fn=loss)
+            hist = jnp.concatenate([hist[1:], val[None]])
+            return optax.apply_updates(u, upd), strong(state), k + 1, hist
+
+        u, _, k, _ = jax.lax.while_loop(cond, body, (u, state, 0, hist0))
+        return u, loss(u), k
+
+    u, val, k = run(jnp.asarray(u0))
+    if progress is not None:
+        progress.update(int(k))
+    return u, float(val), int(k)

@@ -1,0 +1,113 @@
+"""Synthetic identification logs from a simulated joint (for tests, benchmarks and demos).
+
+:func:`identification_experiment` runs the closed loop of :func:`fricjax.simulate.simulate` with
+a PID controller on a reference made of constant-velocity holds (log-spaced speeds, both signs,
+Stribeck data), smooth ramps between them (inertia data) and small sinusoidal reversals (Dahl
+data), and returns what a real drive would log: the encoder position ``q_meas`` and the
+commanded torque ``tau_cmd`` (the amplifier noise, delay and lag are not in the log).
+"""
+
+from __future__ import annotations
+
+from typing import NamedTuple
+
+import numpy as np
+
+
+def identification_reference(
+    speeds,
+    *,
+    hold=2.0,
+    ramp=0.3,
+    dt=1e-3,
+    reversal_amplitude=None,
+    reversal_frequency=1.0,
+    reversal_cycles=3,
+):
+    """Reference: holds at ``+s, -s`` for each speed in ``speeds`` (rad/s), then optional small
+    reversals of ``reversal_amplitude`` rad. Returns a :class:`fricjax.reference.Reference`."""
+    from fricjax.reference import Reference, constant_velocity, reversals
+
+    vel = []
+    for s in speeds:
+        vel += [float(s), -float(s)]
+    ref = constant_velocity(vel, hold=hold, ramp=ramp, dt=dt)
+    if reversal_amplitude:
+        rv = reversals(reversal_amplitude, reversal_frequency, cycles=reversal_cycles, dt=dt)
+        q = np.concatenate([ref.q, ref.q[-1] + rv.q[1:]])
+        qd = np.concatenate([ref.qd, rv.qd[1:]])
+        qdd = np.concatenate([ref.qdd, rv.qdd[1:]])
+        t = dt * np.arange(len(q))
+        ref = Reference(t, q, qd, qdd)
+    return ref
+
+
+class PIDGains(NamedTuple):
+    """PID position-loop gains (integral action lets the loop hold low speeds through stiction)."""
+
+    kp: float  # [N m/rad]
+    kd: float  # [N m s/rad]
+    ki: float  # [N m/(rad s)]
+
+
+def pid():
+    """A PID position controller in the :class:`fricjax.simulate.Controller` protocol:
+    ``tau = -kp e - kd e_dot - ki int(e)``, ``e = q - q_ref``; state: the integral of ``e``."""
+    import jax.numpy as jnp
+
+    from fricjax.simulate import Controller
+
+    def init(gains, obs0):
+        return jnp.zeros(())
+
+    def step(gains, integ, obs):
+        e = obs.q - obs.q_ref
+        integ = integ + e * obs.dt
+        tau = -gains.kp * e - gains.kd * (obs.qd - obs.qd_ref) - gains.ki * integ
+        return integ, tau, ()
+
+    return Controller(init, step)
+
+
+def identification_experiment(
+    joint=None,
+    *,
+    speeds=None,
+    hold=3.0,
+    ramp=0.5,
+    dt=1e-3,
+    bandwidth=8.0,
+    reversal_amplitude=2e-4,
+    seed=0,
+):
+    """Simulate an identification experiment on ``joint`` (default :func:`paper_joint`).
+
+    Returns ``(log, truth)``: ``log`` a dict ``{"t", "q", "tau"}`` of ``(n,)`` arrays (encoder
+    position [rad], commanded torque [N m]); ``truth`` a dict with the joint, its total inertia,
+    the true friction parameters and the trajectory.
+    """
+    import jax
+
+    from fricjax.plant import paper_joint, total_inertia
+    from fricjax.simulate import simulate
+
+    if joint is None:
+        joint = paper_joint()
+    if speeds is None:
+        speeds = np.geomspace(0.002, 0.5, 9)
+    J = float(total_inertia(joint))
+    w = 2 * np.pi * bandwidth  # PID on the total inertia: poles near -w (triple)
+    gains = PIDGains(3 * J * w * w, 3 * J * w, J * w**3)
+    ref = identification_reference(
+        speeds, hold=hold, ramp=ramp, dt=dt, reversal_amplitude=reversal_amplitude
+    )
+    traj = simulate(joint, pid(), gains, ref, dt=dt, key=jax.random.PRNGKey(seed))
+    log = {"t": np.asarray(traj.t), "q": np.asarray(traj.q_meas), "tau": np.asarray(traj.tau_cmd)}
+    truth = {
+        "joint": joint,
+        "inertia": J,
+        "friction": joint.friction,
+        "bias": joint.bias,
+        "trajectory": traj,
+    }
+    return log, truth

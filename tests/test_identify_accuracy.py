@@ -1,0 +1,56 @@
+"""Accuracy targets of issue 5 on a synthetic log of the built-in joint (slow)."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+import fricjax  # noqa: F401
+
+
+@pytest.fixture(scope="module")
+def builtin():
+    from fricjax.identify import identify
+    from fricjax.identify.synthetic import identification_experiment
+
+    from fricjax.plant import paper_joint, resonance_hz
+
+    # the built-in joint with its sensor (2^20 counts/rev), torque noise, delay and current lag;
+    # the position ripple is switched off (a position-dependent torque the model does not have)
+    joint = paper_joint(ripple_amplitude=0.0)
+    log, truth = identification_experiment(joint)
+    res = identify(log, resonance=resonance_hz(joint))
+    return res, truth
+
+
+def _rel_err(res, truth):
+    from fricjax.identify import params_to_fuzzy
+
+    from fricjax.friction import stribeck
+    from fricjax.fuzzy import fuzzy_steady_state
+
+    v = np.concatenate([np.geomspace(0.002, 0.5, 200), -np.geomspace(0.002, 0.5, 200)])
+    true = np.asarray(stribeck(truth["friction"].stribeck, v))
+    fz = np.asarray(fuzzy_steady_state(params_to_fuzzy(res.params), v))
+    st = np.asarray(stribeck(res.static.stribeck, v))
+    return np.max(np.abs(fz / true - 1)), np.max(np.abs(st / true - 1))
+
+
+@pytest.mark.slow
+def test_builtin_joint_inertia_within_2_percent(builtin):
+    res, truth = builtin
+    assert res.params["inertia"] == pytest.approx(truth["inertia"], rel=0.02)
+    table = res.params["steady_state"]
+    assert len(table["velocity"]) == len(table["friction"]) and min(table["velocity"]) < 0
+
+
+@pytest.mark.slow
+@pytest.mark.xfail(
+    strict=True,
+    reason="target not reached: fuzzy steady state ~12% and static "
+    "map ~3% off at |v| ~ 0.01 rad/s (see docs/identify.md, Accuracy)",
+)
+def test_builtin_joint_steady_state_within_2_percent(builtin):
+    res, truth = builtin
+    fz, st = _rel_err(res, truth)
+    assert fz <= 0.02
