@@ -23,9 +23,29 @@ import numba
 import numpy as np
 
 #: Column order of :func:`joint_table` (one row of constants per plant).
-FIELDS = ("J", "Jl", "k", "c", "bias", "ripple_amp", "ripple_period", "limit", "delay", "lag",
-          "cpr", "cutoff", "sigma0", "sigma1", "fv", "fc_pos", "fc_neg", "fs_pos", "fs_neg",
-          "vs", "delta")
+FIELDS = (
+    "J",
+    "Jl",
+    "k",
+    "c",
+    "bias",
+    "ripple_amp",
+    "ripple_period",
+    "limit",
+    "delay",
+    "lag",
+    "cpr",
+    "cutoff",
+    "sigma0",
+    "sigma1",
+    "fv",
+    "fc_pos",
+    "fc_neg",
+    "fs_pos",
+    "fs_neg",
+    "vs",
+    "delta",
+)
 _I = {f: i for i, f in enumerate(FIELDS)}
 
 
@@ -34,10 +54,31 @@ def joint_table(joints) -> np.ndarray:
     rows = []
     for j in joints:
         fr, st, tr, se = j.friction, j.friction.stribeck, j.transmission, j.sensor
-        rows.append([j.inertia, tr.link_inertia, tr.stiffness, tr.damping, j.bias,
-                     j.ripple_amplitude, j.ripple_period, j.torque_limit, j.delay, j.current_lag,
-                     se.counts_per_rev, se.velocity_cutoff, fr.sigma0, fr.sigma1, st.fv,
-                     st.fc_pos, st.fc_neg, st.fs_pos, st.fs_neg, st.vs, st.delta])
+        rows.append(
+            [
+                j.inertia,
+                tr.link_inertia,
+                tr.stiffness,
+                tr.damping,
+                j.bias,
+                j.ripple_amplitude,
+                j.ripple_period,
+                j.torque_limit,
+                j.delay,
+                j.current_lag,
+                se.counts_per_rev,
+                se.velocity_cutoff,
+                fr.sigma0,
+                fr.sigma1,
+                st.fv,
+                st.fc_pos,
+                st.fc_neg,
+                st.fs_pos,
+                st.fs_neg,
+                st.vs,
+                st.delta,
+            ]
+        )
     return np.asarray(rows, dtype=np.float64)
 
 
@@ -153,8 +194,13 @@ def _period(P, k, st, qr, qdr, qddr, nz, kp, kd, dt, substeps, beta, lag_gain):
         tm = tm + lag_gain * (tau_app - tm)
         nq, nqd, nz_, nql, nqdl, f = _substep(P, nq, nqd, nz_, nql, nqdl, tm, h)
         fsum += f
-    bad = not (math.isfinite(nq) and math.isfinite(nqd) and math.isfinite(nz_)
-               and abs(nq) < 1e3 and abs(nqd) < 1e4)
+    bad = not (
+        math.isfinite(nq)
+        and math.isfinite(nqd)
+        and math.isfinite(nz_)
+        and abs(nq) < 1e3
+        and abs(nqd) < 1e4
+    )
     frozen = st[9] >= 0 or bad
     if bad and st[9] < 0:
         st[9] = k
@@ -188,8 +234,21 @@ def numba_single(P, ref_q, ref_qd, ref_qdd, noise, kp, kd, dt, substeps):
     beta, lag_gain = _gains(P, dt, substeps)
     q_out = np.empty(n)
     for k in range(n):
-        q_out[k], _, _, _ = _period(P, k, st, ref_q[k], ref_qd[k], ref_qdd[k], noise[k], kp, kd,
-                                    dt, substeps, beta, lag_gain)
+        q_out[k], _, _, _ = _period(
+            P,
+            k,
+            st,
+            ref_q[k],
+            ref_qd[k],
+            ref_qdd[k],
+            noise[k],
+            kp,
+            kd,
+            dt,
+            substeps,
+            beta,
+            lag_gain,
+        )
     return q_out
 
 
@@ -211,9 +270,21 @@ def numba_batch(Ptab, ref_q, ref_qd, ref_qdd, noise, kp, kd, dt, substeps, n_chu
             coef[b - lo, 0], coef[b - lo, 1] = _gains(Ptab[b], dt, substeps)
         for k in range(n):
             for b in range(lo, hi):
-                q_out[b, k], _, _, _ = _period(Ptab[b], k, st[b - lo], ref_q[k], ref_qd[k],
-                                               ref_qdd[k], noise[b, k], kp, kd, dt, substeps,
-                                               coef[b - lo, 0], coef[b - lo, 1])
+                q_out[b, k], _, _, _ = _period(
+                    Ptab[b],
+                    k,
+                    st[b - lo],
+                    ref_q[k],
+                    ref_qd[k],
+                    ref_qdd[k],
+                    noise[b, k],
+                    kp,
+                    kd,
+                    dt,
+                    substeps,
+                    coef[b - lo, 0],
+                    coef[b - lo, 1],
+                )
     return q_out
 
 
@@ -302,8 +373,7 @@ def numpy_loop(Ptab, ref_q, ref_qd, ref_qdd, noise, kp, kd, dt, substeps, n_step
     qd_filt, tau_prev, tm = np.full(B, ref_qd[0]), np.zeros(B), np.zeros(B)
     beta = np.exp(-2.0 * np.pi * P["cutoff"] * dt)
     h = dt / substeps
-    lag_gain = np.where(P["lag"] > 0, -np.expm1(-h / np.where(P["lag"] > 0, P["lag"], 1.0)),
-                        1.0)
+    lag_gain = np.where(P["lag"] > 0, -np.expm1(-h / np.where(P["lag"] > 0, P["lag"], 1.0)), 1.0)
     out = np.empty((B, n))
     for k in range(n):
         out[:, k] = q

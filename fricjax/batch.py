@@ -25,8 +25,12 @@ from fricjax.simulate import Controller, Trajectory, _check_inputs, _simulate
 @functools.partial(jax.jit, static_argnames=("controller", "dt", "substeps", "axes"))
 def _vmapped(joint, controller, gains, reference, keys, disturbance, dt, substeps, axes):
     (tree_j, leaves_j), (tree_g, leaves_g), axis_d = axes
-    in_axes = (jax.tree_util.tree_unflatten(tree_j, leaves_j),
-               jax.tree_util.tree_unflatten(tree_g, leaves_g), 0, axis_d)
+    in_axes = (
+        jax.tree_util.tree_unflatten(tree_j, leaves_j),
+        jax.tree_util.tree_unflatten(tree_g, leaves_g),
+        0,
+        axis_d,
+    )
 
     def one(j, g, k, d):
         return _simulate(j, controller, g, reference, k, d, dt, substeps)
@@ -38,8 +42,14 @@ def _batch_size(tree, name):
     sizes = {np.shape(x)[0] if np.ndim(x) else None for x in jax.tree_util.tree_leaves(tree)}
     sizes.discard(None)
     if len(sizes) > 1:
-        raise ShapeError(message(name, "leaves batched along one leading axis of one size",
-                                 sorted(sizes), "stack B samples of every batched field"))
+        raise ShapeError(
+            message(
+                name,
+                "leaves batched along one leading axis of one size",
+                sorted(sizes),
+                "stack B samples of every batched field",
+            )
+        )
     return sizes.pop() if sizes else None
 
 
@@ -50,10 +60,19 @@ def _axes_of(tree):
     return treedef, tuple(0 if np.ndim(x) else None for x in leaves)
 
 
-def simulate_batch(joint: Joint, controller: Controller, gains, reference: Reference, *,
-                   keys: jax.Array | None = None, disturbance: jax.Array | None = None,
-                   dt: float = 1e-3, substeps: int = 10, chunk_size: int = 1024,
-                   devices=None) -> Trajectory:
+def simulate_batch(
+    joint: Joint,
+    controller: Controller,
+    gains,
+    reference: Reference,
+    *,
+    keys: jax.Array | None = None,
+    disturbance: jax.Array | None = None,
+    dt: float = 1e-3,
+    substeps: int = 10,
+    chunk_size: int = 1024,
+    devices=None,
+) -> Trajectory:
     """``B`` closed-loop runs of :func:`fricjax.simulate.simulate`, sharded over ``devices``.
 
     Args:
@@ -78,20 +97,30 @@ def simulate_batch(joint: Joint, controller: Controller, gains, reference: Refer
         b_sizes.add(int(np.shape(disturbance)[0]))
     b_sizes.discard(None)
     if len(b_sizes) != 1:
-        raise ShapeError(message("joint/gains/keys/disturbance", "one batch size B",
-                                 sorted(b_sizes) or "no batched input",
-                                 "stack B samples along the leading axis of what varies"))
+        raise ShapeError(
+            message(
+                "joint/gains/keys/disturbance",
+                "one batch size B",
+                sorted(b_sizes) or "no batched input",
+                "stack B samples along the leading axis of what varies",
+            )
+        )
     B = b_sizes.pop()
     if not (isinstance(chunk_size, (int, np.integer)) and chunk_size >= 1):
-        raise ParameterError(message("chunk_size", "an integer >= 1", chunk_size,
-                                     "pass e.g. 1024"))
+        raise ParameterError(message("chunk_size", "an integer >= 1", chunk_size, "pass e.g. 1024"))
     if keys is None:
         keys = jax.random.split(jax.random.PRNGKey(0), B)
     if disturbance is None:
         disturbance = jnp.zeros((n,))
     if np.shape(disturbance) not in ((n,), (B, n)):
-        raise ShapeError(message("disturbance", f"shape ({n},) or ({B}, {n})",
-                                 np.shape(disturbance), "give one torque per control period"))
+        raise ShapeError(
+            message(
+                "disturbance",
+                f"shape ({n},) or ({B}, {n})",
+                np.shape(disturbance),
+                "give one torque per control period",
+            )
+        )
     devices = list(jax.devices() if devices is None else devices)
     nd = len(devices)
     chunk = -(-min(chunk_size, B) // nd) * nd
@@ -111,15 +140,28 @@ def simulate_batch(joint: Joint, controller: Controller, gains, reference: Refer
 
         return jax.tree_util.tree_map(one, tree)
 
-    ref = jax.device_put(jax.tree_util.tree_map(lambda x: jnp.asarray(x, dtype=float),
-                                                reference), rep)
+    ref = jax.device_put(
+        jax.tree_util.tree_map(lambda x: jnp.asarray(x, dtype=float), reference), rep
+    )
     outs = []
     for lo in range(0, B, chunk):
         hi = min(B, lo + chunk)
-        dist = take(disturbance, lo, hi) if np.ndim(disturbance) == 2 else \
-            jax.device_put(jnp.asarray(disturbance, dtype=float), rep)
-        out = _vmapped(take(joint, lo, hi), controller, take(gains, lo, hi), ref,
-                       take(keys, lo, hi), dist, float(dt), int(substeps), axes)
+        dist = (
+            take(disturbance, lo, hi)
+            if np.ndim(disturbance) == 2
+            else jax.device_put(jnp.asarray(disturbance, dtype=float), rep)
+        )
+        out = _vmapped(
+            take(joint, lo, hi),
+            controller,
+            take(gains, lo, hi),
+            ref,
+            take(keys, lo, hi),
+            dist,
+            float(dt),
+            int(substeps),
+            axes,
+        )
         outs.append(jax.tree_util.tree_map(lambda x, m=hi - lo: x[:m], out))
     if len(outs) == 1:
         return outs[0]

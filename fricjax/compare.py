@@ -65,7 +65,11 @@ def score(traj: Trajectory, t0: float = 0.5) -> Score:
 
 
 def scale_gains(base, fields: Sequence[str], x):
-    """``base`` with each named field multiplied by ``exp(x_f)`` (log-scale parameters)."""
+    """``base`` with each named field multiplied by ``exp(x_f)`` (log-scale parameters).
+
+    ``x``: ``(len(fields),)`` log-scales [-]; an array field (e.g. ``l``, ``(n,)``) is scaled
+    as a whole.
+    """
     upd = {}
     for f, xf in zip(fields, x):
         upd[f] = (
@@ -77,6 +81,9 @@ def scale_gains(base, fields: Sequence[str], x):
 
 
 class TuneResult(NamedTuple):
+    """Outcome of :func:`tune`: the best feasible ``gains``, its :class:`Score`, its
+    log-scales ``x`` ``(len(fields),)`` [-] relative to the start, the simulations used and the
+    history ``(x, cost, Score)`` of every simulation."""
     gains: Any  # the best feasible gains found
     score: Score  # its score
     x: np.ndarray  # its log-scales relative to the start

@@ -227,6 +227,9 @@ def observer_terms(gains: ProposedGains, reading: Reading, z_hat, e, e_dot, v, v
     (default ``v``; the linear model freezes it at a node). Returns
     ``(tau*, rate a, drive b, F_hat, friction_hat, tau)`` where ``z_hat' = a z_hat + b`` exactly
     (``a`` collects every term in ``z_hat``, ``b`` the rest) and ``tau = lambda tau* + F_hat``.
+
+    Scalars: ``z_hat`` [rad], ``e`` [rad], ``e_dot``, ``v``, ``v_sched`` [rad/s]; returns
+    ``tau*`` [N m], ``a`` [1/s], ``b`` [rad/s], ``F_hat``, ``friction_hat``, ``tau`` [N m].
     """
     fz = gains.fuzzy
     mu = memberships(fz.nodes, v if v_sched is None else v_sched, fz.membership)
@@ -403,7 +406,11 @@ def table2_proposed(
 
 
 def dob_gains(kp, kd, inertia, fv, cutoff, *, ff_inertia=0.0, delay=0.0, dt=1e-3) -> DOBGains:
-    """Checked :class:`DOBGains` (the cut-off must be below the Nyquist rate ``1/(2 dt)``)."""
+    """Checked :class:`DOBGains` (the cut-off must be below the Nyquist rate ``1/(2 dt)``).
+
+    ``kp`` [N m/rad], ``kd`` [N m s/rad], nominal ``inertia`` J_n [kg m^2], ``fv`` [N m s/rad],
+    ``cutoff`` [Hz], ``ff_inertia`` [kg m^2], ``delay`` [samples, 0 or 1], ``dt`` [s].
+    """
     g = DOBGains(
         float(kp),
         float(kd),
@@ -422,7 +429,7 @@ def validate_gains(gains, *, dt: float = 1e-3) -> None:
 
     Checks concrete values only (call it before tracing): ``l``/``kappa``/``kappa_prime`` of the
     node count, ``lambda > 0``, finite gains, a DOB cut-off in ``(0, 1/(2 dt))`` and a positive
-    nominal inertia.
+    nominal inertia. ``dt``: the control period [s].
     """
 
     def conc(x):
@@ -635,7 +642,8 @@ def _require(d, keys, name):
 
 
 def gains_from_dict(d: dict, *, dt: float = 1e-3):
-    """The inverse of :func:`gains_to_dict` (validated)."""
+    """The inverse of :func:`gains_to_dict` (validated; ``dt`` [s] the control period that the
+    DOB cut-off is checked against)."""
     _require(d, ("kind",), "gains")
     kind = d["kind"]
     if kind == "pd":

@@ -71,6 +71,7 @@ class Context:
 
 
 def step_table2(ctx: Context) -> None:
+    """Demo step 1: PD, the DOB cut-off sweep and the proposed controller with Table II's gains."""
     from fricjax.compare import default_chatter_bound, score
     from fricjax.control import TABLE2_PD, dob, dob_gains, proposed, table2_proposed
     from fricjax.plant import total_inertia
@@ -115,6 +116,7 @@ def step_table2(ctx: Context) -> None:
 
 
 def step_calibration(ctx: Context) -> None:
+    """Demo step 2: PD on the joint without Coulomb/Stribeck friction (friction must dominate)."""
     from fricjax.control import TABLE2_PD
     from fricjax.plant import without_coulomb
 
@@ -127,6 +129,7 @@ def step_calibration(ctx: Context) -> None:
 
 
 def step_tuned(ctx: Context) -> None:
+    """Demo step 3: the three controllers tuned alike (cached gains, or ``--retune``)."""
     from fricjax.compare import TUNED_GAINS_PATH, fair_comparison, load_tuned, save_tuned
 
     if ctx.retune:
@@ -158,6 +161,7 @@ def step_tuned(ctx: Context) -> None:
 
 
 def step_synthesized(ctx: Context) -> None:
+    """Demo step 4: the proposed controller with the LMI's ``K``."""
     import numpy as np
 
     from fricjax.control import table2_proposed
@@ -183,6 +187,7 @@ def step_synthesized(ctx: Context) -> None:
 
 
 def step_plots(ctx: Context) -> None:
+    """Demo step 5: Fig. 6, Fig. 7, friction estimates, Stribeck vs fuzzy, memberships."""
     import matplotlib
 
     matplotlib.use("Agg")
@@ -328,6 +333,7 @@ def format_table(res: dict) -> str:
 
 
 def register(subparsers) -> None:
+    """Add the ``demo`` subcommand to ``subparsers``."""
     p = subparsers.add_parser("demo", help="run the paper's experiment on the built-in joint")
     p.add_argument("--out", default="fricjax-demo", help="output folder (default fricjax-demo/)")
     p.add_argument("--json", action="store_true", help="print results JSON instead of the table")
@@ -340,6 +346,7 @@ def register(subparsers) -> None:
 
 
 def run(args) -> int:
+    """Run the demo for parsed ``args``; print Table I; returns 0."""
     from fricjax.io import to_jsonable
 
     res = run_demo(args.out, retune=args.retune)

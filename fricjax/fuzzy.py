@@ -33,8 +33,8 @@ class Triangular(NamedTuple):
 
 
 class Gaussian(NamedTuple):
-    """Normalized Gaussian memberships; ``width`` is the standard deviation of node i relative to
-    its mean distance to its neighbours."""
+    """Normalized Gaussian memberships; ``width`` [-] is the standard deviation of node i relative
+    to its mean distance to its neighbours."""
 
     width: float = 0.5
 
@@ -96,7 +96,8 @@ def fuzzy_from_stribeck(
 ) -> FuzzyParams:
     """Fuzzy model whose steady state passes through the Stribeck map at the nodes.
 
-    ``F_i = g(v_i)`` (the Coulomb + Stribeck level of that side), ``d0 = fv``.
+    ``F_i = g(v_i)`` (the Coulomb + Stribeck level of that side), ``d0 = fv``. ``nodes``
+    ``(n,)`` [rad/s], ``sigma0`` [N m/rad].
     """
     nodes = jnp.asarray(nodes, dtype=float)
     levels = stribeck_level(stribeck, nodes)

@@ -245,7 +245,10 @@ class HinfResult(NamedTuple):
     active at the optimum (non-zero dual) or part of the infeasibility certificate;
     ``verified`` whether :func:`verify` passed; ``max_pole`` (rad/s, inf if none) and
     ``gain_bound`` (inf if none) the implementability constraints imposed; ``info`` a one-line
-    reason.
+    reason; ``pole_vertices`` the vertices the pole disk applies to (None: all);
+    ``gain_max`` the per-state gain scales of the ellipsoidal gain bound
+    ``sum_j (K_kj / gain_max_j)^2 <= 1`` (None: no bound; a scalar ``gain_bound`` k is the
+    same with ``gain_max = (k, ..., k)``).
     """
 
     K: np.ndarray
@@ -259,6 +262,8 @@ class HinfResult(NamedTuple):
     max_pole: float = math.inf
     gain_bound: float = math.inf
     info: str = ""
+    pole_vertices: tuple | None = None
+    gain_max: tuple | None = None
 
 
 class VerifyReport(NamedTuple):
@@ -283,19 +288,114 @@ class VerifyReport(NamedTuple):
     reasons: tuple
 
 
-def _nan_result(n, nu, status, solver, margin, binding, gamma, max_pole, gain_bound, info):
+class _Settings(NamedTuple):
+    """Validated constraint settings shared by every path (slow, direct, fast, verify)."""
+
+    gamma: float | None  # None: minimize gamma
+    max_pole: float  # disk radius [rad/s], inf: none
+    pole_vertices: tuple | None  # vertices the disk applies to, None: all
+    gain_bound: float  # scalar ||K||_2 bound as given, inf if none or per-state
+    gain_max: np.ndarray | None  # (n,) per-state gain scales, None: no gain bound
+    margin: float
+
+    def pole_index(self, m: int) -> np.ndarray:
+        """Indices of the vertices that carry the pole-disk LMI (empty when no disk)."""
+        if math.isinf(self.max_pole):
+            return np.zeros(0, int)
+        if self.pole_vertices is None:
+            return np.arange(m)
+        return np.asarray(self.pole_vertices, int)
+
+    def kwargs(self) -> dict:
+        """Keyword arguments of :func:`synthesize` that rebuild these settings."""
+        gb = None
+        if self.gain_max is not None:
+            gb = self.gain_bound if math.isfinite(self.gain_bound) else self.gain_max
+        return dict(
+            gamma=self.gamma,
+            max_pole=None if math.isinf(self.max_pole) else self.max_pole,
+            pole_vertices=self.pole_vertices,
+            gain_bound=gb,
+            margin=self.margin,
+        )
+
+
+def _check_settings(gamma, max_pole, gain_bound, margin, pole_vertices, m, n) -> _Settings:
+    if gamma is not None and not (np.isfinite(gamma) and gamma > 0):
+        raise ParameterError(message("gamma", "a positive level or None", gamma, "pass gamma > 0"))
+    mp = math.inf if max_pole is None else float(max_pole)
+    if not mp > 0:
+        raise ParameterError(
+            message("max_pole", "a positive radius in rad/s or None", max_pole, "e.g. 3000.0")
+        )
+    pv = None
+    if pole_vertices is not None:
+        pv = tuple(sorted({int(i) for i in np.asarray(pole_vertices, int).ravel()}))
+        if any(i < 0 or i >= m for i in pv):
+            raise ShapeError(
+                message(
+                    "pole_vertices",
+                    f"vertex indices in [0, {m})",
+                    list(pv),
+                    "pass indices of the vertices that carry the disk",
+                )
+            )
+    gb, gmax = math.inf, None
+    if gain_bound is not None:
+        arr = np.asarray(gain_bound, float)
+        if arr.ndim == 0:
+            gb = float(arr)
+            arr = np.full(n, gb)
+        if arr.shape != (n,) or not np.all(np.isfinite(arr) & (arr > 0)):
+            raise ParameterError(
+                message(
+                    "gain_bound",
+                    f"a positive bound or {n} positive per-state gain scales",
+                    np.asarray(gain_bound).tolist(),
+                    "e.g. 1e4 or (k_z_max, k_p_max, k_d_max)",
+                )
+            )
+        gmax = arr
+    if not (np.isfinite(margin) and margin > 0):
+        raise ParameterError(message("margin", "a small positive number", margin, "e.g. 1e-6"))
+    g = None if gamma is None else float(gamma)
+    return _Settings(g, mp, pv, gb, gmax, float(margin))
+
+
+def _result(K, P, gamma, status, solver, st, binding, verified, info) -> HinfResult:
     return HinfResult(
-        np.full((nu, n), np.nan),
-        np.full((n, n), np.nan),
+        K,
+        P,
         float(gamma),
         status,
         solver,
-        float(margin),
+        float(st.margin),
         tuple(int(i) for i in binding),
-        False,
-        float(max_pole),
-        float(gain_bound),
+        bool(verified),
+        float(st.max_pole),
+        float(st.gain_bound),
         info,
+        st.pole_vertices,
+        None if st.gain_max is None else tuple(float(x) for x in st.gain_max),
+    )
+
+
+def _nan_result(n, nu, status, solver, st, binding, gamma, info) -> HinfResult:
+    nan_k, nan_p = np.full((nu, n), np.nan), np.full((n, n), np.nan)
+    return _result(nan_k, nan_p, gamma, status, solver, st, binding, False, info)
+
+
+def _settings_of(result: HinfResult, n: int) -> _Settings:
+    gmax = None if result.gain_max is None else np.asarray(result.gain_max, float)
+    if gmax is None and math.isfinite(result.gain_bound):
+        gmax = np.full(n, float(result.gain_bound))
+    return _Settings(
+        None,
+        float(result.max_pole),
+        result.pole_vertices,
+        float(result.gain_bound),
+        gmax,
+        float(result.margin),
     )
 
 
@@ -343,16 +443,21 @@ def _pole_blocks(A, B2, P, Y, r):
     return out
 
 
-def _gain_block(P, Y, kb):
-    """Gain-bound LMI ``[[kb^2 I, Y], [Y^T, P]] >= 0`` as the matrix that must be ``<= 0``."""
+def _gain_blocks(P, Y, kmax, c):
+    """Gain-bound LMIs as matrices that must be ``<= 0``: ``-[[c I, Y], [Y^T, P]]`` and
+    ``c diag(kmax^-2) - P`` (``c > 0`` a free scalar variable, so that the bound does not fix
+    the scale of ``P``). Together: ``c K diag(kmax^-2) K^T <= K P K^T <= c I``, i.e.
+    ``||K diag(1/kmax)||_2 <= 1`` (per input row: ``sum_j (K_kj / kmax_j)^2 <= 1``)."""
     nu, n = Y.shape[-2:]
     shape = np.broadcast_shapes(Y.shape[:-2], P.shape[:-2])
-    out = np.zeros(shape + (nu + n, nu + n))
-    out[..., :nu, :nu] = -(kb**2) * np.eye(nu)
-    out[..., :nu, nu:] = -Y
-    out[..., nu:, :nu] = -np.swapaxes(Y, -1, -2)
-    out[..., nu:, nu:] = -P
-    return out
+    c = np.asarray(c, float)[..., None, None]
+    g1 = np.zeros(shape + (nu + n, nu + n))
+    g1[..., :nu, :nu] = -c * np.eye(nu)
+    g1[..., :nu, nu:] = -Y
+    g1[..., nu:, :nu] = -np.swapaxes(Y, -1, -2)
+    g1[..., nu:, nu:] = -P
+    g2 = c * np.diag(1.0 / np.asarray(kmax, float) ** 2) - P
+    return g1, np.broadcast_to(g2, shape + (n, n))
 
 
 # ----------------------------------------------------------------------------------------------
@@ -437,8 +542,13 @@ def _check_P(P, n) -> np.ndarray:
     return 0.5 * (P + P.T)
 
 
-def _verify_arrays(A, B1, B2, C1, D2, D1, K, P, gamma, margin, max_pole, gain_bound, rtol_hinf):
-    """Numpy-only core of :func:`verify` / :func:`verify_json`; returns a :class:`VerifyReport`."""
+def _verify_arrays(A, B1, B2, C1, D2, D1, K, P, gamma, margin, st, rtol_hinf, hinf=True):
+    """Numpy-only core of :func:`verify` / :func:`verify_json`; returns a :class:`VerifyReport`.
+
+    ``st`` supplies the pole disk (radius, vertices) and the gain scales; ``hinf=False`` skips
+    the Hamiltonian norms (the bounded-real LMI checked by ``eigvalsh`` already proves the
+    bound; the fast checker uses this, tests run the full check on its answers).
+    """
     m, n, _ = A.shape
     K = np.asarray(K, float).reshape(B2.shape[2], n)
     reasons = []
@@ -457,15 +567,15 @@ def _verify_arrays(A, B1, B2, C1, D2, D1, K, P, gamma, margin, max_pole, gain_bo
     bad = np.flatnonzero(lmi_max > -(margin + floor_b))
     if bad.size:
         reasons.append(f"bounded-real LMI not < -margin at vertices {bad.tolist()}")
-    if np.isfinite(max_pole):
-        pole = _pole_blocks(A, B2, P, Y, float(max_pole))
-        pole_max = np.linalg.eigvalsh(pole)[:, -1]
+    pidx = st.pole_index(m)
+    pole_max = np.full(m, -np.inf)
+    if pidx.size:
+        pole = _pole_blocks(A[pidx], B2[pidx], P, Y, float(st.max_pole))
+        pole_max[pidx] = np.linalg.eigvalsh(pole)[:, -1]
         floor_p = 100 * pole.shape[-1] * _EPS * np.linalg.norm(pole, 2, axis=(1, 2))
-        bad = np.flatnonzero(pole_max > -(margin + floor_p))
+        bad = pidx[pole_max[pidx] > -(margin + floor_p)]
         if bad.size:
             reasons.append(f"pole-disk LMI not < -margin at vertices {bad.tolist()}")
-    else:
-        pole_max = np.full(m, -np.inf)
     p_min = float(np.linalg.eigvalsh(P)[0])
     if p_min <= margin + 100 * n * _EPS * np.linalg.norm(P, 2):
         reasons.append(f"P not > margin*I (min eig {p_min:.3g})")
@@ -475,17 +585,25 @@ def _verify_arrays(A, B1, B2, C1, D2, D1, K, P, gamma, margin, max_pole, gain_bo
     max_real = np.max(ev.real, axis=1)
     if np.any(max_real >= 0):
         reasons.append(f"unstable closed loop at vertices {np.flatnonzero(max_real >= 0).tolist()}")
-    if np.isfinite(max_pole) and np.any(radius > max_pole * (1 + 1e-9)):
-        reasons.append(f"pole radius > {max_pole} rad/s at {np.flatnonzero(radius > max_pole)}")
-    Ccl = C1 + D2 @ K
-    hinf = np.array([hinf_norm(Acl[i], B1[i], Ccl, D1, rtol=rtol_hinf) for i in range(m)])
-    if not np.all(hinf <= float(gamma) * (1 + 4 * rtol_hinf)):
-        reasons.append(f"H-inf norm {np.max(hinf):.6g} > gamma {float(gamma):.6g}")
+    if pidx.size and np.any(radius[pidx] > st.max_pole * (1 + 1e-9)):
+        out = pidx[radius[pidx] > st.max_pole * (1 + 1e-9)].tolist()
+        reasons.append(f"pole radius > {st.max_pole} rad/s at vertices {out}")
+    if hinf:
+        Ccl = C1 + D2 @ K
+        hn = np.array([hinf_norm(Acl[i], B1[i], Ccl, D1, rtol=rtol_hinf) for i in range(m)])
+        if not np.all(hn <= float(gamma) * (1 + 4 * rtol_hinf)):
+            reasons.append(f"H-inf norm {np.max(hn):.6g} > gamma {float(gamma):.6g}")
+    else:
+        hn = np.full(m, np.nan)
     gnorm = float(np.linalg.norm(K, 2))
-    if np.isfinite(gain_bound) and gnorm > gain_bound * (1 + 1e-9):
-        reasons.append(f"||K||_2 = {gnorm:.6g} > gain_bound {gain_bound:.6g}")
+    if st.gain_max is not None:
+        scaled = float(np.linalg.norm(K / np.asarray(st.gain_max, float), 2))
+        if scaled > 1 + 1e-9:
+            reasons.append(
+                f"||K diag(1/gain_max)||_2 = {scaled:.6g} > 1 (gain_max {st.gain_max.tolist()})"
+            )
     return VerifyReport(
-        lmi_max, pole_max, p_min, hinf, radius, max_real, gnorm, not reasons, tuple(reasons)
+        lmi_max, pole_max, p_min, hn, radius, max_real, gnorm, not reasons, tuple(reasons)
     )
 
 
@@ -495,25 +613,31 @@ def verify(
     *,
     margin: float | None = None,
     max_pole: float | None = None,
-    gain_bound: float | None = None,
+    gain_bound=None,
 ) -> VerifyReport:
     """Independent numpy check of ``result``'s certificate on ``vertices``.
 
     At ``P`` and ``Y = K P`` every bounded-real LMI must have ``eigvalsh`` maximum below
-    ``-(margin + 100 N eps ||LMI||_2)`` (strict beyond rounding), likewise the pole-disk LMI
-    when ``max_pole`` is finite; ``P`` symmetric (else :class:`ParameterError`) with
-    ``eig(P) > margin``; every closed loop ``A_i + B2_i K`` stable with ``|eig| <= max_pole``;
-    the H-infinity norm of ``(A_i + B2_i K, B1_i, C1 + D2 K, D1)`` (Hamiltonian iteration)
-    at most ``gamma``; ``||K||_2 <= gain_bound``. Defaults: ``margin = 0``
-    (the solver imposes ``result.margin`` so that its own residuals, ~1e-8 relative, cannot
-    push the point out; the certificate itself only needs strict negativity beyond rounding),
-    ``max_pole`` and ``gain_bound`` from ``result``.
+    ``-(margin + 100 N eps ||LMI||_2)`` (strict beyond rounding), likewise the pole-disk LMI on
+    the vertices that carry it (``result.pole_vertices``, all if None) when ``max_pole`` is
+    finite; ``P`` symmetric (else :class:`ParameterError`) with ``eig(P) > margin``; every
+    closed loop ``A_i + B2_i K`` stable, with ``|eig| <= max_pole`` on the disk's vertices;
+    the H-infinity norm of ``(A_i + B2_i K, B1_i, C1 + D2 K, D1)`` (Hamiltonian iteration) at
+    most ``gamma``; ``||K diag(1/gain_max)||_2 <= 1`` (``||K||_2 <= gain_bound`` for a scalar
+    bound). Defaults: ``margin = 0`` (the solver imposes ``result.margin`` so that its own
+    residuals, ~1e-8 relative, cannot push the point out; the certificate itself only needs
+    strict negativity beyond rounding), ``max_pole`` and ``gain_bound`` from ``result``.
     """
     v = _check_vertices(vertices)
+    m, n = v.sizes[:2]
+    st = _settings_of(result, n)
     margin = 0.0 if margin is None else float(margin)
-    max_pole = result.max_pole if max_pole is None else float(max_pole)
-    gain_bound = result.gain_bound if gain_bound is None else float(gain_bound)
-    return _verify_arrays(*v, result.K, result.P, result.gamma, margin, max_pole, gain_bound, 1e-9)
+    if max_pole is not None:
+        st = st._replace(max_pole=float(max_pole))
+    if gain_bound is not None:
+        gm = np.asarray(gain_bound, float)
+        st = st._replace(gain_max=np.broadcast_to(gm, (n,)).astype(float))
+    return _verify_arrays(*v, result.K, result.P, result.gamma, margin, st, 1e-9)
 
 
 # ----------------------------------------------------------------------------------------------
@@ -547,60 +671,6 @@ def _check_solver(solver: str) -> str:
     return s
 
 
-def _check_settings(gamma, max_pole, gain_bound, margin):
-    if gamma is not None and not (np.isfinite(gamma) and gamma > 0):
-        raise ParameterError(message("gamma", "a positive level or None", gamma, "pass gamma > 0"))
-    mp = math.inf if max_pole is None else float(max_pole)
-    if not mp > 0:
-        raise ParameterError(
-            message("max_pole", "a positive radius in rad/s or None", max_pole, "e.g. 3000.0")
-        )
-    gb = math.inf if gain_bound is None else float(gain_bound)
-    if not gb > 0:
-        raise ParameterError(
-            message("gain_bound", "a positive bound or None", gain_bound, "e.g. 1e4")
-        )
-    if not (np.isfinite(margin) and margin > 0):
-        raise ParameterError(message("margin", "a small positive number", margin, "e.g. 1e-6"))
-    return mp, gb
-
-
-def _cvxpy_problem(data, n, nu, nw, p, *, gamma_sq, max_pole, gain_bound, margin):
-    """Build the LMI problem; ``data`` entries may be numpy constants or ``cp.Parameter``s.
-
-    ``data = (As, B1s, B2s, C1, D2, D1)`` with ``As`` etc. lists over vertices. ``gamma_sq``:
-    ``None`` (minimize ``gamma^2``), a number or a parameter. Returns ``(problem, P, Y, g,
-    brl_constraints, pole_constraints)``. Products are parameter @ variable only (DPP).
-    """
-    cp = _cvxpy()
-    As, B1s, B2s, C1, D2, D1 = data
-    P = cp.Variable((n, n), symmetric=True, name="P")
-    Y = cp.Variable((nu, n), name="Y")
-    g = cp.Variable(name="gamma_sq") if gamma_sq is None else gamma_sq
-    cons = [P - margin * np.eye(n) >> 0]
-    brl, pole = [], []
-    for A, B1, B2 in zip(As, B1s, B2s):
-        M = A @ P + B2 @ Y
-        CP = C1 @ P + D2 @ Y
-        L = cp.bmat(
-            [
-                [M + M.T, B1, CP.T],
-                [B1.T, -np.eye(nw), D1.T],
-                [CP, D1, -g * np.eye(p)],
-            ]
-        )
-        brl.append(-L - margin * np.eye(n + nw + p) >> 0)
-        if np.isfinite(max_pole):
-            R = cp.bmat([[-max_pole * P, M], [M.T, -max_pole * P]])
-            pole.append(-R - margin * np.eye(2 * n) >> 0)
-    cons += brl + pole
-    if np.isfinite(gain_bound):
-        cons.append(cp.bmat([[gain_bound**2 * np.eye(nu), Y], [Y.T, P]]) >> 0)
-        cons.append(P - np.eye(n) >> 0)
-    obj = cp.Minimize(g) if gamma_sq is None else cp.Minimize(0)
-    return cp.Problem(obj, cons), P, Y, g, brl, pole
-
-
 def _solve_cvxpy(prob, solver):
     cp = _cvxpy()
     kwargs = {}
@@ -616,11 +686,55 @@ def _solve_cvxpy(prob, solver):
     return prob.status, ""
 
 
+def _cvxpy_problem(data, n, nu, nw, p, *, gamma_sq, st: _Settings, K=None):
+    """Build the LMI problem; ``data`` entries may be numpy constants or ``cp.Parameter``s.
+
+    ``data = (As, B1s, B2s, C1, D2, D1)`` with ``As`` etc. lists over vertices. ``gamma_sq``:
+    ``None`` (minimize ``gamma^2``), a number or a parameter. Returns ``(problem, P, Y, g,
+    brl_constraints, pole_constraints)`` (``pole_constraints[i]`` None where vertex ``i`` has
+    no disk). Products are parameter @ variable only (DPP). ``K`` given: analysis of that gain,
+    ``Y = K P`` (only ``P`` is sought).
+    """
+    cp = _cvxpy()
+    As, B1s, B2s, C1, D2, D1 = data
+    margin = st.margin
+    P = cp.Variable((n, n), symmetric=True, name="P")
+    Y = cp.Variable((nu, n), name="Y") if K is None else np.asarray(K, float) @ P
+    g = cp.Variable(name="gamma_sq") if gamma_sq is None else gamma_sq
+    cons = [P - margin * np.eye(n) >> 0]
+    brl, pole = [], []
+    disk = set(st.pole_index(len(As)).tolist())
+    r = st.max_pole
+    for i, (A, B1, B2) in enumerate(zip(As, B1s, B2s)):
+        M = A @ P + B2 @ Y
+        CP = C1 @ P + D2 @ Y
+        L = cp.bmat(
+            [
+                [M + M.T, B1, CP.T],
+                [B1.T, -np.eye(nw), D1.T],
+                [CP, D1, -g * np.eye(p)],
+            ]
+        )
+        brl.append(-L - margin * np.eye(n + nw + p) >> 0)
+        if i in disk:
+            R = cp.bmat([[-r * P, M], [M.T, -r * P]])
+            pole.append(-R - margin * np.eye(2 * n) >> 0)
+        else:
+            pole.append(None)
+    cons += brl + [c for c in pole if c is not None]
+    if st.gain_max is not None:
+        c = cp.Variable(name="gain_scale")
+        cons.append(cp.bmat([[c * np.eye(nu), Y], [Y.T, P]]) >> 0)
+        cons.append(P - c * np.diag(1.0 / st.gain_max**2) >> 0)
+    obj = cp.Minimize(g) if gamma_sq is None else cp.Minimize(0)
+    return cp.Problem(obj, cons), P, Y, g, brl, pole
+
+
 def _binding_from_duals(brl, pole, m, rel=1e-4):
     norms = np.zeros(m)
     for cons in (brl, pole):
         for i, c in enumerate(cons):
-            dv = c.dual_value
+            dv = None if c is None else c.dual_value
             if dv is not None:
                 norms[i] = max(norms[i], float(np.linalg.norm(dv)))
     top = norms.max(initial=0.0)
@@ -632,41 +746,52 @@ def synthesize(
     *,
     gamma: float | None = None,
     max_pole: float | None = 3000.0,
-    gain_bound: float | None = None,
+    gain_bound=None,
     margin: float = 1e-6,
     solver: str = "CLARABEL",
+    pole_vertices=None,
+    K=None,
 ) -> HinfResult:
     """Polytopic H-infinity state feedback ``u = K x`` by LMIs (cvxpy, built and solved cold).
 
     ``gamma=None``: minimize ``gamma^2`` subject to the bounded-real LMI at every vertex (module
     docstring); ``gamma`` given: feasibility at that level. All LMIs are imposed ``<=
     -margin I`` and ``P >= margin I``. ``max_pole`` (rad/s, ``None`` = no disk): every
-    closed-loop pole of every vertex in ``|s| < max_pole``. ``gain_bound``: ``||K||_2 <=
-    gain_bound`` via ``[[k^2 I, Y], [Y^T, P]] >= 0`` and ``P >= I`` (conservative).
-    ``solver`` is tried first, then the other of CLARABEL / SCS (SCS with eps 1e-9) when it
-    fails, is inaccurate or its point does not verify. Returns :class:`HinfResult`; its status
-    is ``"optimal"``/``"feasible"`` only if :func:`verify` passed.
+    closed-loop pole of the vertices ``pole_vertices`` (default all) in ``|s| < max_pole``.
+    ``gain_bound``: a scalar ``k`` (``||K||_2 <= k``) or per-state scales ``(n,)``
+    (``||K diag(1/gain_bound)||_2 <= 1``), by ``[[c I, Y], [Y^T, P]] >= 0`` and ``P >=
+    c diag(gain_bound^-2)`` with a free scalar ``c`` (sufficient, conservative). ``solver`` is tried first, then the
+    other of CLARABEL / SCS (SCS with eps 1e-9) when it fails, is inaccurate or its point does
+    not verify. ``K (nu, n)`` given: analysis of that gain (find ``P`` only, ``Y = K P``).
+    Returns :class:`HinfResult`; its status is ``"optimal"``/``"feasible"`` only if
+    :func:`verify` passed.
     """
     v = _check_vertices(vertices)
     solver = _check_solver(solver)
-    max_pole, gain_bound = _check_settings(gamma, max_pole, gain_bound, margin)
+    m, n, nu, nw, p = v.sizes
+    st = _check_settings(gamma, max_pole, gain_bound, margin, pole_vertices, m, n)
+    return _synthesize(v, st, solver, _check_K(K, nu, n))
+
+
+def _check_K(K, nu, n):
+    if K is None:
+        return None
+    K = _finite_array("K", K, (1, 2))
+    if K.size != nu * n:
+        raise ShapeError(
+            message("K", f"shape ({nu}, {n})", f"shape {K.shape}", "one gain row per input")
+        )
+    return K.reshape(nu, n)
+
+
+def _synthesize(v: Vertices, st: _Settings, solver: str, K=None) -> HinfResult:
     m, n, nu, nw, p = v.sizes
     data = (list(v.A), list(v.B1), list(v.B2), v.C1, v.D2, v.D1)
-    gsq = None if gamma is None else float(gamma) ** 2
+    gsq = None if st.gamma is None else st.gamma**2
     order = [solver] + [s for s in _SOLVERS if s != solver and s in _cvxpy().installed_solvers()]
     notes, infeasible_by, last = [], None, None
     for s in order:
-        prob, P, Y, g, brl, pole = _cvxpy_problem(
-            data,
-            n,
-            nu,
-            nw,
-            p,
-            gamma_sq=gsq,
-            max_pole=max_pole,
-            gain_bound=gain_bound,
-            margin=margin,
-        )
+        prob, P, Y, g, brl, pole = _cvxpy_problem(data, n, nu, nw, p, gamma_sq=gsq, st=st, K=K)
         status, err = _solve_cvxpy(prob, s)
         notes.append(f"{s}: {status}{' ' + err if err else ''}")
         if status in ("infeasible", "infeasible_inaccurate"):
@@ -677,97 +802,80 @@ def synthesize(
         if status not in ("optimal", "optimal_inaccurate") or P.value is None:
             continue
         Pv = 0.5 * (P.value + P.value.T)
-        K = Y.value @ np.linalg.inv(Pv)
-        gam = float(gamma) if gamma is not None else math.sqrt(max(float(g.value), 0.0))
-        res = HinfResult(
-            K,
+        Kv = Y.value @ np.linalg.inv(Pv) if K is None else K
+        gam = st.gamma if st.gamma is not None else math.sqrt(max(float(g.value), 0.0))
+        res = _result(
+            Kv,
             Pv,
             gam,
             "unverified",
             s,
-            float(margin),
+            st,
             _binding_from_duals(brl, pole, m),
             False,
-            max_pole,
-            gain_bound,
             "; ".join(notes),
         )
-        res = _finish(res, v, gamma is not None)
+        res = _finish(res, v, st)
         if res.verified:
             return res
         last = res
     if infeasible_by is not None:
-        return _infeasible_result(v, gamma, max_pole, gain_bound, margin, infeasible_by, notes)
+        return _infeasible_result(v, st, infeasible_by, notes, K)
     if last is not None:
         return last
-    return _nan_result(
-        n,
-        nu,
-        "solver_error",
-        order[-1],
-        margin,
-        (),
-        np.nan,
-        max_pole,
-        gain_bound,
-        "; ".join(notes),
-    )
+    return _nan_result(n, nu, "solver_error", order[-1], st, (), np.nan, "; ".join(notes))
 
 
-def _finish(res: HinfResult, v: Vertices, fixed_gamma: bool) -> HinfResult:
+def _finish(res: HinfResult, v: Vertices, st: _Settings, hinf: bool = True) -> HinfResult:
     """Verify ``res``; set status/verified; for a fixed gamma report near-active vertices.
 
     With a fixed gamma the interior-point answer is central and every dual is ~0, so
     "binding" means primal near-activity instead: LMI maximum eigenvalue above ``-10 margin``.
     """
-    rep = verify(res, v)
+    rep = _verify_arrays(*v, res.K, res.P, res.gamma, 0.0, st, 1e-9, hinf=hinf)
     if not rep.ok:
         info = (res.info + " | verify: " + "; ".join(rep.reasons)).strip(" |")
         return res._replace(status="unverified", verified=False, info=info)
     binding = res.binding
-    if fixed_gamma:
+    fixed = st.gamma is not None
+    if fixed:
         near = np.maximum(rep.lmi_max_eig, rep.pole_lmi_max_eig)
         binding = tuple(np.flatnonzero(near > -10 * res.margin).tolist())
-    status = "feasible" if fixed_gamma else "optimal"
+    status = "feasible" if fixed else "optimal"
     return res._replace(status=status, verified=True, binding=binding)
 
 
-def _infeasible_result(v, gamma, max_pole, gain_bound, margin, solver, notes):
+def _infeasible_result(v, st: _Settings, solver, notes, K=None):
     """Status "infeasible" with binding vertices from a dual certificate, best gamma if any."""
     m, n, nu, nw, p = v.sizes
-    gsq = None if gamma is None else float(gamma) ** 2
-    binding = _alone_infeasible(v, gsq, max_pole, gain_bound, margin)
+    gsq = None if st.gamma is None else st.gamma**2
+    binding = _alone_infeasible(v, st, gsq, K)
     how = "infeasible alone"
     if not binding:  # only jointly infeasible: the vertices carrying the dual certificate
-        sol = _Conic(v.sizes, gamma is not None, max_pole, gain_bound, margin).solve(v, gsq)
+        sol = _Conic(v.sizes, st, K).solve(v, gsq)
         binding = sol.binding if sol.status == "infeasible" else ()
         how = "in the dual certificate"
     best = np.nan
-    if gamma is not None:  # report the best level this polytope admits, if it admits one
-        free = synthesize(
-            v,
-            gamma=None,
-            max_pole=None if math.isinf(max_pole) else max_pole,
-            gain_bound=None if math.isinf(gain_bound) else gain_bound,
-            margin=margin,
-            solver=solver,
-        )
+    if st.gamma is not None:  # report the best level this polytope admits, if it admits one
+        free = _synthesize(v, st._replace(gamma=None), solver, K)
         if free.verified:
             best = free.gamma
     info = "; ".join(notes) + f" | vertices {how}: {list(binding)}"
-    return _nan_result(
-        n, nu, "infeasible", solver, margin, binding, best, max_pole, gain_bound, info
-    )
+    return _nan_result(n, nu, "infeasible", solver, st, binding, best, info)
 
 
-def _alone_infeasible(v, gamma_sq, max_pole, gain_bound, margin) -> tuple:
+def _alone_infeasible(v, st: _Settings, gamma_sq, K=None) -> tuple:
     """Indices of vertices whose LMIs are infeasible on their own (one tiny solve each)."""
     m = v.sizes[0]
-    one = _Conic((1,) + v.sizes[1:], gamma_sq is not None, max_pole, gain_bound, margin)
+    disk = set(st.pole_index(m).tolist())
     out = []
     for i in range(m):
         vi = Vertices(v.A[i : i + 1], v.B1[i : i + 1], v.B2[i : i + 1], v.C1, v.D2, v.D1)
-        if one.solve(vi, gamma_sq).status in ("infeasible", "inaccurate_infeasible"):
+        sti = st._replace(pole_vertices=(0,) if i in disk else ())
+        if _Conic((1,) + v.sizes[1:], sti, K).solve(vi, gamma_sq).status in (
+            "infeasible",
+            "inaccurate_infeasible",
+        ):
             out.append(i)
     return tuple(out)
 
@@ -788,6 +896,73 @@ def _svec_index(N):
     return rows, cols, np.where(rows == cols, 1.0, math.sqrt(2.0))
 
 
+def _basis(n, nu, fixed_gamma, K=None, gain=False):
+    """Basis of the decision variables, evaluated as ``(P, Y, g)`` stacks with a leading axis
+    ``nv + 1`` (row 0 = all zero: the constant term; row k + 1 = unit variable k).
+
+    Synthesis: ``x = (P upper triangle, Y row-major, [gamma^2])``. Analysis of a given ``K``
+    (``K`` not None): ``x = (P upper triangle, [gamma^2])`` with ``Y = K P``. ``gain``: the
+    scale ``c`` of the gain-bound LMIs comes before ``gamma^2``. Returns ``(iu, nv, Pb, Yb,
+    gb, cb)``.
+    """
+    iu = np.triu_indices(n)
+    npv = len(iu[0])
+    nyv = 0 if K is not None else nu * n
+    nv = npv + nyv + (1 if gain else 0) + (0 if fixed_gamma else 1)
+    Pb = np.zeros((nv + 1, n, n))
+    cb = np.zeros(nv + 1)
+    Yb = np.zeros((nv + 1, nu, n))
+    gb = np.zeros(nv + 1)
+    for k, (i, j) in enumerate(zip(*iu)):
+        Pb[k + 1, i, j] = Pb[k + 1, j, i] = 1.0
+    if K is None:
+        for k in range(nyv):
+            Yb[npv + k + 1].flat[k] = 1.0
+    else:
+        Yb = np.asarray(K, float).reshape(nu, n) @ Pb
+    if gain:
+        cb[npv + nyv + 1] = 1.0
+    if not fixed_gamma:
+        gb[nv] = 1.0
+    return iu, nv, Pb, Yb, gb, cb
+
+
+def _unpack(x, iu, n, nu, K=None):
+    """``(P, Y)`` from a variable vector of :func:`_basis`."""
+    P = np.zeros((n, n))
+    P[iu] = x[: len(iu[0])]
+    P = P + np.triu(P, 1).T
+    if K is None:
+        npv = len(iu[0])
+        Y = np.asarray(x[npv : npv + nu * n]).reshape(nu, n)
+    else:
+        Y = np.asarray(K, float).reshape(nu, n) @ P
+    return P, Y
+
+
+def _lmi_groups(v: Vertices, st: _Settings, basis, gamma_sq, p_cap=None):
+    """Every LMI as ``(kind, G, margin)``, ``G (nv + 1, nb, N, N)`` evaluated at the basis.
+
+    Each block must satisfy ``G(x) <= -margin I`` with ``G(x) = G[0] + sum_k x_k (G[k+1] -
+    G[0])``: affine, so the basis evaluation gives the exact conic data, batched over vertices.
+    Kinds: ``"P"`` (``-P``), ``"brl"`` (one per vertex), ``"pole"`` (the disk's vertices),
+    ``"gain1"``, ``"gain2"`` (non-strict, margin 0).
+    """
+    iu, nv, Pb, Yb, gb, cb = basis
+    P4, Y4 = Pb[:, None], Yb[:, None]
+    g = gb[:, None] if gamma_sq is None else np.full((nv + 1, 1), float(gamma_sq))
+    out = [("P", -P4, st.margin), ("brl", _brl_blocks(*v, P4, Y4, g), st.margin)]
+    pidx = st.pole_index(v.sizes[0])
+    if pidx.size:
+        out.append(("pole", _pole_blocks(v.A[pidx], v.B2[pidx], P4, Y4, st.max_pole), st.margin))
+    if st.gain_max is not None:
+        g1, g2 = _gain_blocks(P4, Y4, st.gain_max, cb[:, None])
+        out += [("gain1", g1, 0.0), ("gain2", g2, 0.0)]
+    if p_cap is not None:  # fast path only: P <= p_cap I keeps the barrier's P well scaled
+        out.append(("cap", P4 - p_cap * np.eye(P4.shape[-1]), 0.0))
+    return out
+
+
 class _ConicSolution(NamedTuple):
     status: str  # "optimal", "infeasible", "inaccurate", "error"
     P: np.ndarray
@@ -800,103 +975,63 @@ class _ConicSolution(NamedTuple):
 class _Conic:
     """The LMI problem as ``min q^T x  s.t.  A x + s = b, s in PSD cones`` for clarabel.
 
-    Variables ``x = (P upper triangle, Y row-major, [gamma^2])``. Every block ``G(x) <= -mI``
-    is affine: ``G(x) = G0 + sum_k x_k G_k``; the ``G_k`` are got by evaluating the numpy LMI
-    functions at the basis vectors, all vertices at once, so a new set of vertex matrices
-    costs one batched evaluation, no cvxpy canonicalization.
+    Variables of :func:`_basis`. Every block ``G(x) <= -mI`` is affine; its coefficient
+    matrices are got by evaluating the numpy LMI functions at the basis vectors, all vertices
+    at once (:func:`_lmi_groups`), so new vertex matrices cost one batched evaluation, no
+    cvxpy canonicalization.
     """
 
-    def __init__(self, sizes, fixed_gamma, max_pole, gain_bound, margin):
-        m, n, nu, nw, p = sizes
-        self.sizes = sizes
-        self.fixed = fixed_gamma
-        self.max_pole, self.gain_bound, self.margin = max_pole, gain_bound, margin
-        iu = np.triu_indices(n)
-        self.iu = iu
-        npv, nyv = len(iu[0]), nu * n
-        nv = npv + nyv + (0 if fixed_gamma else 1)
-        self.nv = nv
-        # basis: row 0 = zero (constant term), row k+1 = k-th unit variable
-        Pb = np.zeros((nv + 1, n, n))
-        Yb = np.zeros((nv + 1, nu, n))
-        gb = np.zeros(nv + 1)
-        for k, (i, j) in enumerate(zip(*iu)):
-            Pb[k + 1, i, j] = Pb[k + 1, j, i] = 1.0
-        for k in range(nyv):
-            Yb[npv + k + 1].flat[k] = 1.0
-        if not fixed_gamma:
-            gb[nv] = 1.0
-        self.Pb, self.Yb, self.gb = Pb[:, None], Yb[:, None], gb[:, None]
-        self.Nb, self.Np = n + nw + p, 2 * n
-        self.sv_b, self.sv_p = _svec_index(self.Nb), _svec_index(self.Np)
-        self.sv_n, self.sv_g = _svec_index(n), _svec_index(nu + n)
+    def __init__(self, sizes, st: _Settings, K=None):
         import clarabel
-
-        self._cl = clarabel
-        cones = [clarabel.PSDTriangleConeT(n)]
-        for _ in range(m):
-            cones.append(clarabel.PSDTriangleConeT(self.Nb))
-            if np.isfinite(max_pole):
-                cones.append(clarabel.PSDTriangleConeT(self.Np))
-        if np.isfinite(gain_bound):
-            cones += [clarabel.PSDTriangleConeT(nu + n), clarabel.PSDTriangleConeT(n)]
-        self.cones = cones
-        st = clarabel.DefaultSettings()
-        st.verbose = False
-        self.settings = st
-        q = np.zeros(nv)
-        if not fixed_gamma:
-            q[-1] = 1.0
-        self.q = q
         from scipy import sparse
 
-        self._sparse = sparse
-        self.Pobj = sparse.csc_matrix((nv, nv))
+        m, n, nu, nw, p = sizes
+        self.sizes, self.st = sizes, st
+        self.fixed = st.gamma is not None
+        self.K = K
+        self.basis = _basis(n, nu, self.fixed, K, st.gain_max is not None)
+        self.nv = self.basis[1]
+        self._cl, self._sparse = clarabel, sparse
+        st_ = clarabel.DefaultSettings()
+        st_.verbose = False
+        self.settings = st_
+        q = np.zeros(self.nv)
+        if not self.fixed:
+            q[-1] = 1.0
+        self.q = q
+        self.Pobj = sparse.csc_matrix((self.nv, self.nv))
+        self._svec_cache = {}
 
-    @staticmethod
-    def _svec(G, idx):
-        r, c, s = idx
-        return G[..., r, c] * s
+    def _sv(self, N):
+        if N not in self._svec_cache:
+            self._svec_cache[N] = _svec_index(N)
+        return self._svec_cache[N]
 
     def data(self, v: Vertices, gamma_sq):
-        """Conic ``(A, b)`` for these vertices (``gamma_sq`` used when gamma is fixed)."""
-        m, n, nu, nw, p = self.sizes
-        g = self.gb if not self.fixed else np.full_like(self.gb, gamma_sq)
-        blocks = []  # each (nv+1, m_or_1, L) svec'd
-        Pm = np.broadcast_to(-self.Pb, self.Pb.shape)
-        blocks.append(self._svec(Pm[:, 0], self.sv_n)[:, None])  # -P <= -m I
-        brl = self._svec(_brl_blocks(*v, self.Pb, self.Yb, g), self.sv_b)
-        per_vertex = [brl]
-        if np.isfinite(self.max_pole):
-            per_vertex.append(
-                self._svec(_pole_blocks(v.A, v.B2, self.Pb, self.Yb, self.max_pole), self.sv_p)
-            )
-        # interleave per vertex: (nv+1, m, Lb + Lp) in cone order
-        blocks.append(np.concatenate(per_vertex, axis=-1))
-        margins = [np.full(len(self.sv_n[0]), 1.0) * self.margin * (self.sv_n[0] == self.sv_n[1])]
-        mb = self.margin * (self.sv_b[0] == self.sv_b[1])
-        mv = [mb]
-        if np.isfinite(self.max_pole):
-            mv.append(self.margin * (self.sv_p[0] == self.sv_p[1]))
-        margins.append(np.tile(np.concatenate(mv), m))
-        if np.isfinite(self.gain_bound):
-            gbk = self._svec(_gain_block(self.Pb[:, 0], self.Yb[:, 0], self.gain_bound), self.sv_g)
-            eye = np.eye(n)
-            onep = self._svec(eye[None] - self.Pb[:, 0], self.sv_n)
-            blocks.append(gbk[:, None])
-            blocks.append(onep[:, None])
-            margins += [np.zeros(gbk.shape[-1]), np.zeros(onep.shape[-1])]
-        G = np.concatenate([b.reshape(b.shape[0], -1) for b in blocks], axis=1)  # (nv+1, rows)
-        G0 = G[0]
-        Gk = G[1:] - G0  # linear part
+        """Conic ``(A, b, cones, layout)`` for these vertices (``gamma_sq`` when fixed)."""
+        groups = _lmi_groups(v, self.st, self.basis, None if not self.fixed else gamma_sq)
+        cols, margins, cones, layout = [], [], [], []
+        row = 0
+        for kind, G, marg in groups:
+            nb, N = G.shape[1], G.shape[-1]
+            r, c, s = self._sv(N)
+            sv = G[..., r, c] * s  # (nv+1, nb, L)
+            cols.append(sv.reshape(sv.shape[0], -1))
+            margins.append(np.tile(marg * (r == c), nb))
+            cones += [self._cl.PSDTriangleConeT(N)] * nb
+            layout.append((kind, row, nb, len(r)))
+            row += nb * len(r)
+        Gs = np.concatenate(cols, axis=1)
+        G0 = Gs[0]
+        Gk = Gs[1:] - G0
         b = -G0 - np.concatenate(margins)
-        return self._sparse.csc_matrix(Gk.T), b
+        return self._sparse.csc_matrix(Gk.T), b, cones, layout
 
     def solve(self, v: Vertices, gamma_sq=None) -> _ConicSolution:
         m, n, nu, nw, p = self.sizes
-        A, b = self.data(v, gamma_sq)
+        A, b, cones, layout = self.data(v, gamma_sq)
         try:
-            s = self._cl.DefaultSolver(self.Pobj, self.q, A, b, self.cones, self.settings)
+            s = self._cl.DefaultSolver(self.Pobj, self.q, A, b, cones, self.settings)
             sol = s.solve()
         except Exception as exc:  # clarabel panics surface as generic exceptions
             return _ConicSolution("error", None, None, np.nan, (), str(exc).splitlines()[0])
@@ -910,35 +1045,220 @@ class _Conic:
             status = "inaccurate_infeasible" if almost else "infeasible"
         else:
             status = "inaccurate" if almost else "error"
-        binding = self._binding(z, m)
+        binding = self._binding(z, layout, m)
         if status in ("optimal", "inaccurate"):
-            P = np.zeros((n, n))
-            P[self.iu] = x[: len(self.iu[0])]
-            P = P + np.triu(P, 1).T
-            npv = len(self.iu[0])
-            Y = x[npv : npv + nu * n].reshape(nu, n)
+            P, Y = _unpack(x, self.basis[0], n, nu, self.K)
             g = float(gamma_sq) if self.fixed else float(x[-1])
             return _ConicSolution(status, P, Y, g, binding, raw)
         return _ConicSolution(status, None, None, np.nan, binding, raw)
 
-    def _binding(self, z, m, rel=1e-2):
-        nP = len(self.sv_n[0])
-        per = len(self.sv_b[0]) + (len(self.sv_p[0]) if np.isfinite(self.max_pole) else 0)
-        zz = z[nP : nP + m * per].reshape(m, per)
-        norms = np.linalg.norm(zz, axis=1)
+    def _binding(self, z, layout, m, rel=1e-2):
+        norms = np.zeros(m)
+        pidx = self.st.pole_index(m)
+        for kind, row, nb, L in layout:
+            if kind not in ("brl", "pole"):
+                continue
+            seg = np.linalg.norm(z[row : row + nb * L].reshape(nb, L), axis=1)
+            idx = np.arange(m) if kind == "brl" else pidx
+            norms[idx] = np.maximum(norms[idx], seg)
         top = norms.max(initial=0.0)
         return tuple(np.flatnonzero(norms > rel * top).tolist()) if top > 0 else ()
+
+
+class _Phase1(NamedTuple):
+    status: str  # "feasible" or "undecided"
+    x: np.ndarray  # last iterate (the strictly feasible point when "feasible")
+    s: float  # its shift: max eig of every block F_b(x) < s
+    lower: float  # lower bound on the optimal shift (-inf if none)
+    newton: int  # Newton steps taken
+    dual: np.ndarray | None  # reserved (None)
+
+
+def _phase1(F0, Gk, x0, *, mu=20.0, max_newton=60, gap_tol=1e-10) -> _Phase1:
+    """Phase-I barrier method for ``exists x: F_b(x) = F0_b + sum_k x_k Gk_kb < 0`` (all b).
+
+    Solves ``min s s.t. F_b(x) <= s I`` by the primal log-det barrier (Boyd & Vandenberghe
+    11.3, 11.6): ``f_t(x, s) = t s - sum_b log det(s I - F_b(x))``, damped Newton with
+    backtracking, ``t <- mu t`` after each centering. Stops as soon as ``s < 0`` (a strictly
+    feasible point: ``F_b(x) < s I < 0``, beyond float64 resolution). Every other outcome
+    (``max_newton`` steps, the central-path bound ``s - (nu + sqrt(nu)) / t > 0``, the optimum
+    within ``gap_tol`` of 0) is "undecided": it never claims infeasibility (the caller asks
+    clarabel). ``F0 (nb, N, N)``, ``Gk (nv, nb, N, N)`` symmetric; numpy only.
+    """
+    nv = Gk.shape[0]
+    nb, N = F0.shape[0], F0.shape[-1]
+    nu_b = float(nb * N)
+    eye = np.eye(N)
+    Gf = Gk.reshape(nv, -1)
+
+    def F(x):
+        return F0 + (x @ Gf).reshape(nb, N, N)
+
+    x = np.asarray(x0, float).copy()
+    lmax = float(np.linalg.eigvalsh(F(x))[:, -1].max())
+    if lmax < 0:
+        return _Phase1("feasible", x, lmax, -np.inf, 0, None)
+    s = lmax + max(0.1 * abs(lmax), 1e-9)
+    t = nu_b / max(s, 1e-12)
+    z = np.append(x, s)
+
+    def logdet(S):
+        try:
+            L = np.linalg.cholesky(S)
+        except np.linalg.LinAlgError:
+            return None
+        return 2.0 * float(np.sum(np.log(np.diagonal(L, axis1=-2, axis2=-1))))
+
+    def S_of(z):
+        return z[-1] * eye - F(z[:-1])
+
+    S = S_of(z)
+    ld = logdet(S)
+    steps = 0
+    lower = -np.inf
+    centred = False
+    while steps < max_newton:
+        # centering at t
+        while True:
+            W = np.linalg.inv(S)
+            M = np.empty((nv + 1, nb, N, N))
+            M[:nv] = -(W[None] @ Gk)  # W dS/dx_k, dS/dx_k = -G_k
+            M[nv] = W  # W dS/ds
+            Mf = M.reshape(nv + 1, -1)
+            H = Mf @ np.swapaxes(M, -1, -2).reshape(nv + 1, -1).T
+            grad = -np.trace(M, axis1=-2, axis2=-1).sum(axis=1)
+            grad[-1] += t
+            d = 1.0 / np.sqrt(np.maximum(np.diag(H), 1e-300))  # Jacobi scaling
+            try:
+                dz = -d * np.linalg.solve(H * d[:, None] * d[None, :], d * grad)
+            except np.linalg.LinAlgError:
+                return _Phase1("undecided", z[:-1], float(z[-1]), lower, steps, None)
+            lam2 = float(-grad @ dz)
+            steps += 1
+            f0 = t * z[-1] - ld
+            a = 1.0
+            while a > 1e-12:
+                zn = z + a * dz
+                Sn = S_of(zn)
+                ldn = logdet(Sn)
+                if ldn is not None and t * zn[-1] - ldn <= f0 - 0.25 * a * lam2:
+                    break
+                a *= 0.5
+            else:
+                return _Phase1("undecided", z[:-1], float(z[-1]), lower, steps, None)
+            z, S, ld = zn, Sn, ldn
+            # strictly feasible beyond what a re-check in float64 can resolve
+            if z[-1] < -1e3 * N * _EPS * float(np.max(np.abs(S))):
+                return _Phase1("feasible", z[:-1], float(z[-1]), lower, steps, None)
+            centred = lam2 < 1e-8
+            if centred or steps >= max_newton:
+                break
+        if not centred:
+            break
+        gap = (nu_b + math.sqrt(nu_b)) / t
+        # central-path bound s* >= s - gap: reported, but not trusted as an infeasibility
+        # certificate (on the badly scaled loop models it was wrong when the centring test
+        # passed on an inexact Newton step), so the caller hands such cases to clarabel
+        lower = max(lower, float(z[-1]) - gap)
+        if lower > 0:
+            return _Phase1("undecided", z[:-1], float(z[-1]), lower, steps, None)
+        if gap < gap_tol * max(1.0, abs(float(z[-1]))):
+            break
+        t *= mu
+    return _Phase1("undecided", z[:-1], float(z[-1]), lower, steps, None)
+
+
+#: The fast path looks for ``P <= P_CAP_OVER_MARGIN * margin * I`` (with ``P >= margin I``:
+#: condition number <= 1e12), so that ``K = Y P^-1`` re-checks in float64; an infeasible answer
+#: whose certificate leans on that cap is undecided and goes to the slow path.
+P_CAP_OVER_MARGIN = 1e12
+
+
+class _Barrier:
+    """Fast fixed-gamma feasibility: the LMI data of :func:`_lmi_groups` padded into one stack
+    ``(nb, N, N)`` (padding: a constant ``-1`` on the diagonal, inactive since every shift
+    ``s`` of interest is > -1) and :func:`_phase1`. Synthesis (``K=None``: find ``P, Y``) or
+    analysis of a given ``K`` (find ``P``). The last point found is the next start (a tuner's
+    candidates are close to each other, so it is often feasible already: zero Newton steps).
+    """
+
+    def __init__(self, sizes, st: _Settings):
+        self.sizes, self.st = sizes, st
+        self.p_cap = P_CAP_OVER_MARGIN * st.margin
+        self._last = {}
+
+    def data(self, v: Vertices, K=None):
+        m, n, nu, nw, p = self.sizes
+        basis = _basis(n, nu, True, K, self.st.gain_max is not None)
+        groups = _lmi_groups(v, self.st, basis, self.st.gamma**2, self.p_cap)
+        N = max(G.shape[-1] for _, G, _ in groups)
+        nb = sum(G.shape[1] for _, G, _ in groups)
+        F0 = np.zeros((nb, N, N))
+        Gk = np.zeros((basis[1], nb, N, N))
+        self.vertex_of_block = np.full(nb, -1)
+        pidx = self.st.pole_index(m)
+        row = 0
+        for kind, G, marg in groups:
+            k, Nb = G.shape[1], G.shape[-1]
+            F0[row : row + k, :Nb, :Nb] = G[0] + marg * np.eye(Nb)  # F = G + margin I < s I
+            Gk[:, row : row + k, :Nb, :Nb] = G[1:] - G[0]
+            if Nb < N:
+                F0[row : row + k, Nb:, Nb:] = -np.eye(N - Nb)
+            if kind in ("brl", "pole"):
+                self.vertex_of_block[row : row + k] = np.arange(m) if kind == "brl" else pidx
+            if kind == "cap":
+                self.vertex_of_block[row : row + k] = -2
+            row += k
+        return basis, F0, Gk
+
+    def remember(self, P, K, analysis: bool):
+        """Start the next run from the certificate ``(P, Y = K P)``."""
+        iu = np.triu_indices(self.sizes[1])
+        x = P[iu] if analysis else np.concatenate([P[iu], (K @ P).ravel()])
+        if self.st.gain_max is not None:  # c between lambda_max(K P K^T) and P's floor
+            lo = float(np.linalg.eigvalsh(K @ P @ K.T)[-1])
+            d = 1.0 / np.asarray(self.st.gain_max)
+            hi = float(np.linalg.eigvalsh(P / np.outer(d, d))[0])
+            x = np.append(x, math.sqrt(lo * hi) if 0 < lo <= hi else lo)
+        self._last["analysis" if analysis else "synthesis"] = x
+
+    def solve(self, v: Vertices, K=None):
+        m, n, nu, nw, p = self.sizes
+        basis, F0, Gk = self.data(v, K)
+        key = "analysis" if K is not None else "synthesis"
+        x0 = self._last.get(key)
+        if x0 is None:
+            P0 = np.eye(n)
+            x0 = np.concatenate([P0[basis[0]], np.zeros(basis[1] - len(basis[0][0]))])
+            if self.st.gain_max is not None:
+                x0[-1] = 1.0  # c
+        sol = _phase1(F0, Gk, x0)
+        if sol.status == "feasible":
+            self._last[key] = sol.x
+        P, Y = _unpack(sol.x, basis[0], n, nu, K)
+        return sol, P, Y
 
 
 class FeasibilityChecker:
     """Fast repeated LMI checks for vertex sets of one fixed size (the tuner's inner loop).
 
-    Built once for ``(m, n, nu, nw, p)`` and the settings of :func:`synthesize`; each
-    :meth:`check` only evaluates the new vertex matrices into the conic data (numpy, batched
-    over vertices) and calls clarabel directly (``backend="direct"``), or re-solves a cvxpy
-    problem built once with ``cp.Parameter`` data (``backend="cvxpy"``, DPP). Every answer
-    other than infeasible goes through :func:`verify`; a clarabel answer that is inaccurate or
-    does not verify is redone by the slow path :func:`synthesize` (CLARABEL then SCS).
+    Built once for ``(m, n, nu, nw, p)`` and the settings of :func:`synthesize`. Backends:
+
+    * ``"barrier"`` (default when ``gamma`` is given): the conic data are the numpy LMI
+      functions evaluated at the basis vectors (batched over vertices, ~1 ms), solved by a
+      dedicated phase-I log-det barrier method (:func:`_phase1`, ~10 unknowns) that stops at
+      the first strictly feasible point and starts from the last point found;
+    * ``"direct"`` (default when ``gamma`` is None, i.e. minimizing gamma): the same data
+      handed to clarabel directly;
+    * ``"cvxpy"``: a DPP cvxpy problem built once with ``cp.Parameter`` vertex data.
+
+    :meth:`check` ``(vertices, K=None)``: with ``K`` the analysis of that gain (find ``P``
+    only: a candidate's own gains), otherwise synthesis (find ``P`` and ``Y``). Every feasible
+    answer is re-checked by ``eigvalsh`` of every LMI at the returned point (``full_verify=True``
+    adds the Hamiltonian H-infinity norms of :func:`verify`); a barrier answer that is
+    undecided (optimum within 1e-10 of the boundary) or fails the check, and a clarabel answer
+    that is inaccurate or fails it, is redone by the slow path :func:`synthesize` (CLARABEL then
+    SCS) when ``fallback``.
     """
 
     def __init__(
@@ -947,24 +1267,40 @@ class FeasibilityChecker:
         *,
         gamma: float | None = None,
         max_pole: float | None = 3000.0,
-        gain_bound: float | None = None,
+        gain_bound=None,
         margin: float = 1e-6,
-        backend: str = "direct",
+        backend: str = "auto",
         fallback: bool = True,
+        pole_vertices=None,
+        full_verify: bool = False,
     ):
         v = _check_vertices(template)
         _check_solver("CLARABEL")
-        self.max_pole, self.gain_bound = _check_settings(gamma, max_pole, gain_bound, margin)
+        m, n, nu, nw, p = v.sizes
+        self.st = _check_settings(gamma, max_pole, gain_bound, margin, pole_vertices, m, n)
+        self.max_pole, self.gain_bound = self.st.max_pole, self.st.gain_bound
         self.gamma, self.margin, self.sizes, self.fallback = gamma, float(margin), v.sizes, fallback
-        if backend not in ("direct", "cvxpy"):
+        self.full_verify = bool(full_verify)
+        if backend == "auto":
+            backend = "direct"
+        if backend not in ("barrier", "direct", "cvxpy"):
             raise SolverError(
-                message("backend", "'direct' or 'cvxpy'", backend, "pass backend='direct'")
+                message("backend", "'auto', 'barrier', 'direct' or 'cvxpy'", backend, "pass 'auto'")
+            )
+        if backend == "barrier" and gamma is None:
+            raise SolverError(
+                message(
+                    "backend",
+                    "'direct' or 'cvxpy' when minimizing gamma",
+                    "'barrier' with gamma=None",
+                    "give gamma for the barrier (feasibility) backend",
+                )
             )
         self.backend = backend
-        m, n, nu, nw, p = v.sizes
-        if backend == "direct":
-            self._conic = _Conic(v.sizes, gamma is not None, self.max_pole, self.gain_bound, margin)
-        else:
+        self._conics = {}
+        if backend == "barrier":
+            self._barrier = _Barrier(v.sizes, self.st)
+        elif backend == "cvxpy":
             cp = _cvxpy()
             self._pA = [cp.Parameter((n, n)) for _ in range(m)]
             self._pB1 = [cp.Parameter((n, nw)) for _ in range(m)]
@@ -978,22 +1314,23 @@ class FeasibilityChecker:
                 nw,
                 p,
                 gamma_sq=gsq,
-                max_pole=self.max_pole,
-                gain_bound=self.gain_bound,
-                margin=margin,
+                st=self.st,
             )
             self._D1 = v.D1
 
-    def _settings(self):
-        return dict(
-            gamma=self.gamma,
-            max_pole=None if math.isinf(self.max_pole) else self.max_pole,
-            gain_bound=None if math.isinf(self.gain_bound) else self.gain_bound,
-            margin=self.margin,
-        )
+    def _conic(self, K):
+        key = None if K is None else K.tobytes()
+        if key not in self._conics:
+            if len(self._conics) > 8:
+                self._conics.clear()
+            self._conics[key] = _Conic(self.sizes, self.st, K)
+        return self._conics[key]
 
-    def check(self, vertices: Vertices) -> HinfResult:
-        """Feasibility (or min gamma) of the LMIs for ``vertices``; a verified HinfResult."""
+    def check(self, vertices: Vertices, K=None) -> HinfResult:
+        """Feasibility (or min gamma) of the LMIs for ``vertices``; a verified HinfResult.
+
+        ``K (nu, n)``: certify that gain (analysis, find ``P``); None: synthesize ``K``.
+        """
         v = _check_vertices(vertices)
         if v.sizes != self.sizes:
             raise ShapeError(
@@ -1004,12 +1341,26 @@ class FeasibilityChecker:
                     "build one FeasibilityChecker per problem size",
                 )
             )
+        m, n, nu, nw, p = self.sizes
+        K = _check_K(K, nu, n)
+        if self.backend == "cvxpy" and K is not None:
+            raise SolverError(
+                message("K", "None with backend='cvxpy'", "a gain", "use backend='auto'")
+            )
         if self.backend == "cvxpy" and not np.array_equal(v.D1, self._D1):
             raise ShapeError(message("D1", "the template's D1", "a different D1", "rebuild"))
-        m, n, nu, nw, p = self.sizes
+        st = self.st
         gsq = None if self.gamma is None else float(self.gamma) ** 2
-        if self.backend == "direct":
-            sol = self._conic.solve(v, gsq)
+        info = ""
+        if self.backend == "barrier":
+            sol, P, Y = self._barrier.solve(v, K)
+            tag = "barrier"
+            info = f"barrier: {sol.status} after {sol.newton} Newton steps"
+            status, g, binding = sol.status, gsq, ()
+            if sol.status == "feasible":
+                status = "optimal"
+        elif self.backend == "direct":
+            sol = self._conic(K).solve(v, gsq)
             status, P, Y, g, binding = sol.status, sol.P, sol.Y, sol.g, sol.binding
             tag = "CLARABEL(direct)"
         else:
@@ -1027,56 +1378,38 @@ class FeasibilityChecker:
             binding = _binding_from_duals(self._brl, self._pole, m) if status == "optimal" else ()
             tag = "CLARABEL(cvxpy-param)"
         if status == "infeasible":
-            return _nan_result(
-                n,
-                nu,
-                "infeasible",
-                tag,
-                self.margin,
-                binding,
-                np.nan,
-                self.max_pole,
-                self.gain_bound,
-                "clarabel primal infeasibility certificate",
-            )
+            why = info or "clarabel primal infeasibility certificate"
+            return _nan_result(n, nu, "infeasible", tag, st, binding, np.nan, why)
         if status == "optimal" and P is not None:
             P = 0.5 * (P + P.T)
-            K = Y @ np.linalg.inv(P)
+            Kr = Y @ np.linalg.inv(P) if K is None else K
             gam = float(self.gamma) if self.gamma is not None else math.sqrt(max(g, 0.0))
-            res = HinfResult(
-                K,
-                P,
-                gam,
-                "unverified",
-                tag,
-                self.margin,
-                binding,
-                False,
-                self.max_pole,
-                self.gain_bound,
-                "",
-            )
-            res = _finish(res, v, self.gamma is not None)
+            res = _result(Kr, P, gam, "unverified", tag, st, binding, False, info)
+            res = _finish(res, v, st, hinf=self.full_verify)
             if res.verified:
                 return res
         if not self.fallback:
             return _nan_result(
-                n,
-                nu,
-                "unverified",
-                tag,
-                self.margin,
-                binding,
-                np.nan,
-                self.max_pole,
-                self.gain_bound,
-                f"fast path: {status}",
+                n, nu, "unverified", tag, st, binding, np.nan, f"fast path: {status}"
             )
-        return synthesize(v, solver="CLARABEL", **self._settings())
+        res = _synthesize(v, st, "CLARABEL", K)
+        if self.backend == "barrier" and res.verified:  # the next barrier run starts here
+            self._barrier.remember(res.P, res.K, K is not None)
+        return res
 
-    def check_many(self, batch: Sequence[Vertices]) -> list[HinfResult]:
-        """:meth:`check` for each vertex set of ``batch`` (same sizes); a list of results."""
-        return [self.check(v) for v in batch]
+    def check_many(self, batch: Sequence[Vertices], K=None) -> list[HinfResult]:
+        """:meth:`check` for each vertex set of ``batch`` (same sizes), in order, each
+        starting from the previous certificate; ``K`` None, one ``(nu, n)`` gain for all, or a
+        sequence of gains (one per vertex set). A list of results."""
+        if K is None or np.ndim(K) <= 2 and not isinstance(K, (list, tuple)):
+            Ks = [K] * len(batch)
+        else:
+            Ks = list(K)
+            if len(Ks) != len(batch):
+                raise ShapeError(
+                    message("K", f"{len(batch)} gains (one per vertex set)", len(Ks), "match them")
+                )
+        return [self.check(v, k) for v, k in zip(batch, Ks)]
 
 
 # ----------------------------------------------------------------------------------------------
@@ -1088,12 +1421,17 @@ def controller_json(result: HinfResult, vertices: Vertices) -> dict:
     """A plain-JSON certificate: ``K``, ``P``, ``gamma``, ``status``, settings and the vertices.
 
     Nested lists of floats, so :func:`verify_json` (or any numpy script) can re-check it.
+    ``max_pole`` is the disk radius when the disk applies to every vertex (else null, and
+    ``pole_disk = {"radius", "vertices"}`` names the vertices that carry it); ``gain_bound`` a
+    scalar ``||K||_2`` bound (or null), ``gain_max`` the per-state scales of the ellipsoidal
+    bound ``||K diag(1/gain_max)||_2 <= 1`` (or null).
     """
     v = _check_vertices(vertices)
 
     def lst(a):
         return np.asarray(a, float).tolist()
 
+    finite_mp = math.isfinite(result.max_pole)
     return {
         "K": lst(result.K),
         "P": lst(result.P),
@@ -1101,8 +1439,14 @@ def controller_json(result: HinfResult, vertices: Vertices) -> dict:
         "status": result.status,
         "solver": result.solver,
         "margin": float(result.margin),
-        "max_pole": None if math.isinf(result.max_pole) else float(result.max_pole),
+        "max_pole": float(result.max_pole) if finite_mp and result.pole_vertices is None else None,
+        "pole_disk": (
+            {"radius": float(result.max_pole), "vertices": list(result.pole_vertices)}
+            if finite_mp and result.pole_vertices is not None
+            else None
+        ),
         "gain_bound": None if math.isinf(result.gain_bound) else float(result.gain_bound),
+        "gain_max": None if result.gain_max is None else [float(x) for x in result.gain_max],
         "verified": bool(result.verified),
         "vertices": [
             {
@@ -1129,11 +1473,22 @@ def verify_json(d: dict) -> VerifyReport:
         D2 = np.array(verts[0].get("D2", np.zeros((C1.shape[0], B2.shape[2]))), float)
         D1 = np.array(verts[0].get("D1", np.zeros((C1.shape[0], B1.shape[2]))), float)
         K, P, gamma = np.array(d["K"], float), np.array(d["P"], float), float(d["gamma"])
-    except (KeyError, TypeError, IndexError) as exc:
+        n = A.shape[1]
+        mp, pv = math.inf, None
+        if d.get("max_pole") is not None:
+            mp = float(d["max_pole"])
+        elif d.get("pole_disk") is not None:
+            mp = float(d["pole_disk"]["radius"])
+            pv = tuple(int(i) for i in d["pole_disk"]["vertices"])
+        gb = math.inf if d.get("gain_bound") is None else float(d["gain_bound"])
+        gmax = None
+        if d.get("gain_max") is not None:
+            gmax = np.array(d["gain_max"], float)
+        elif math.isfinite(gb):
+            gmax = np.full(n, gb)
+    except (KeyError, TypeError, IndexError, ValueError) as exc:
         raise ShapeError(
             message("certificate", "a dict from controller_json", repr(exc), "regenerate it")
         ) from exc
-    mp = math.inf if d.get("max_pole") is None else float(d["max_pole"])
-    gb = math.inf if d.get("gain_bound") is None else float(d["gain_bound"])
-    margin = 0.0
-    return _verify_arrays(A, B1, B2, C1, D2, D1, K, P, gamma, margin, mp, gb, 1e-9)
+    st = _Settings(gamma, mp, pv, gb, gmax, float(d.get("margin", 1e-6)))
+    return _verify_arrays(A, B1, B2, C1, D2, D1, K, P, gamma, 0.0, st, 1e-9)

@@ -208,7 +208,9 @@ def closed_loop_jacobian(
     reading="consistent",
     friction="estimate",
 ):
-    """``jax.jacfwd`` of :func:`loop_rhs` at the origin, memberships frozen at node ``i``."""
+    """``jax.jacfwd`` of :func:`loop_rhs` at the origin, memberships frozen at node ``i``:
+    ``(3, 3)`` over ``(z_hat, e, e_dot)``. ``inertia`` [kg m^2], ``dsigma0`` [N m/rad], ``dd0``
+    [N m s/rad]."""
     v_i = jnp.asarray(gains.fuzzy.nodes)[i]
 
     def f(x):

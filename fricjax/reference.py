@@ -106,7 +106,8 @@ def constant_velocity(velocities, *, hold: float = 2.0, ramp: float = 0.3, dt: f
 def reversals(amplitude: float, frequency: float, *, cycles: int = 5, dt: float = 1e-3,
               rest: float = 0.2) -> Reference:
     """Small-amplitude sinusoidal reversals (Dahl / presliding experiments):
-    ``q = A sin(2 pi f t) w(t)`` with a smooth one-period fade-in ``w`` and fade-out."""
+    ``q = A sin(2 pi f t) w(t)`` with a smooth one-period fade-in ``w`` and fade-out.
+    ``amplitude`` A [rad], ``frequency`` f [Hz], ``dt`` [s], ``rest`` [s] before and after."""
     require_positive("amplitude", amplitude, "pass the amplitude in rad, e.g. 1e-4")
     require_positive("frequency", frequency, "pass the frequency in Hz, e.g. 1")
     period = 1.0 / frequency

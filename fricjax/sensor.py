@@ -33,7 +33,8 @@ def quantize(q, counts_per_rev):
 
 
 def filter_coefficient(cutoff_hz, dt):
-    """Pole ``beta = exp(-2 pi f_c dt)`` of the discretized first-order low-pass (0 if inf)."""
+    """Pole ``beta = exp(-2 pi f_c dt)`` of the discretized first-order low-pass (0 if inf);
+    ``cutoff_hz`` f_c [Hz], ``dt`` [s]; the shape of the broadcast inputs."""
     return jnp.exp(-2.0 * jnp.pi * cutoff_hz * dt)
 
 

@@ -59,7 +59,7 @@ class Controller(NamedTuple):
 
 
 class Status(NamedTuple):
-    """Outcome of one run (per sample under ``vmap``)."""
+    """Outcome of one run: scalars (shape ``(batch,)`` per sample under ``vmap``)."""
 
     diverged: jax.Array  # bool: the state left the finite range
     diverged_at: jax.Array  # int: first control period that diverged, -1 if none
@@ -164,7 +164,7 @@ def _is_scalar_float(x) -> bool:
 
 
 def _pack(aux):
-    """Split ``aux``'s leaves into float64 scalars (stacked with the trajectory row) and the rest."""
+    """Split ``aux``'s leaves into float64 scalars (stacked into the trajectory row) and rest."""
     leaves = jax.tree_util.tree_leaves(aux)
     return ([x for x in leaves if _is_scalar_float(x)],
             [x for x in leaves if not _is_scalar_float(x)])
@@ -209,11 +209,16 @@ def _simulate(joint, controller, gains, reference, key, disturbance, dt, substep
         ctrl, tau_cmd, aux = controller.step(gains, c.ctrl, obs)
         tau_sent = jnp.where(joint.delay > 0.5, c.tau_prev, tau_cmd)
         tau_app = jnp.clip(tau_sent, -joint.torque_limit, joint.torque_limit) + nz + dist
-        new, tau_m, f_sum = p, c.tau_lag, 0.0
-        for _ in range(substeps):  # unrolled: XLA fuses the whole period
+        def substep(_, sub):
+            state, tau_m, f_sum = sub
             tau_m = tau_m + lag_gain * (tau_app - tau_m)
-            new, f = plant_substep(joint, new, tau_m, h)
-            f_sum = f_sum + f
+            state, f = plant_substep(joint, state, tau_m, h)
+            return state, tau_m, f_sum + f
+
+        # A loop, not unrolled: a 10x smaller program compiles several times faster, and on
+        # the CPU the run time is set by kernel launches either way (docs/performance.md).
+        new, tau_m, f_sum = jax.lax.fori_loop(0, substeps, substep,
+                                              (p, c.tau_lag, jnp.zeros(())))
         bad = ~(jnp.isfinite(new.q) & jnp.isfinite(new.qd) & jnp.isfinite(new.z)
                 & (jnp.abs(new.q) < DIVERGENCE_POSITION) & (jnp.abs(new.qd) < DIVERGENCE_VELOCITY))
         first = bad & (c.diverged_at < 0)

@@ -24,6 +24,7 @@ DEFAULT_DOB_CUTOFF = 20.0
 
 
 def register(subparsers) -> None:
+    """Add the ``sweep`` subcommand to ``subparsers``."""
     p = subparsers.add_parser(
         "sweep",
         help="Monte Carlo robustness sweep of the controllers",
@@ -129,6 +130,7 @@ def controllers_from_json(d: dict, joint=None) -> dict:
 
 
 def run(args) -> int:
+    """Run the sweep for parsed ``args`` and write its outputs; returns 0."""
     from fricjax.tune import sweep as sw
 
     if args.samples is None or args.samples < 1:

@@ -190,6 +190,7 @@ def controller_from_json(d: dict):
 
 
 def register(subparsers) -> None:
+    """Add the ``synthesize`` subcommand to ``subparsers``."""
     p = subparsers.add_parser("synthesize", help="H-infinity outer loop by LMIs (paper eq. 11)")
     p.add_argument(
         "params",
@@ -225,6 +226,7 @@ def register(subparsers) -> None:
 
 
 def run(args) -> int:
+    """Synthesize for parsed ``args``; returns 0 if the certificate verified, else 1."""
     from fricjax.io import write_json_atomic
 
     if args.params:

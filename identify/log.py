@@ -417,6 +417,7 @@ def load_log(
 
 
 def data_val(data, names, i, col):
+    """The value of log column ``col`` at row ``i`` as text (for error messages)."""
     for k, nm in names.items():
         if nm == col:
             return repr(float(data[k][i]))

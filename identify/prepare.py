@@ -41,7 +41,8 @@ class Prepared(NamedTuple):
 
 
 class Segment(NamedTuple):
-    """A constant-velocity segment: samples ``start:stop``; ``velocity`` the chord velocity."""
+    """A constant-velocity segment: samples ``start:stop``; ``velocity`` the chord velocity
+    [rad/s] (m/s for a prismatic axis)."""
 
     start: int
     stop: int
@@ -222,7 +223,8 @@ def find_constant_velocity(
 
 def segment_stats(prep: Prepared, segments, inertia: float = 0.0, bias: float = 0.0):
     """:class:`StribeckData` of ``segments``: mean friction ``tau - J qdd - bias`` (raw ``tau``,
-    filtered ``qdd``) over each segment, its std, and the chord velocity."""
+    filtered ``qdd``) over each segment, its std, and the chord velocity. ``inertia`` J
+    [kg m^2], ``bias`` [N m] (kg, N for a prismatic axis)."""
     vel, fr, sp, nn, t0, t1 = [], [], [], [], [], []
     for s in segments:
         f = prep.tau_raw[s.start : s.stop] - inertia * prep.qdd[s.start : s.stop] - bias

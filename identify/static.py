@@ -29,7 +29,9 @@ from .prepare import butter_filtfilt
 
 
 class IdimResult(NamedTuple):
-    """IDIM-LS estimate: ``tau = J qdd + fv qd + fc sign(qd) + offset``."""
+    """IDIM-LS estimate: ``tau = J qdd + fv qd + fc sign(qd) + offset``, SI units of the log:
+    ``inertia`` [kg m^2], ``fv`` [N m s/rad], ``fc``, ``offset``, ``rmse`` [N m], ``r2`` [-],
+    ``cutoff`` [Hz] (kg, N s/m, N for a prismatic axis)."""
 
     inertia: float
     fv: float
@@ -93,7 +95,8 @@ class Rows(NamedTuple):
 
 
 class StaticFit(NamedTuple):
-    """Result of :func:`fit_static`: inertia, bias, Stribeck map and fit quality."""
+    """Result of :func:`fit_static`: ``inertia`` [kg m^2], ``bias`` [N m], the Stribeck map, fit
+    quality ``rmse`` [N m], ``r2`` [-] (SI units of the log: kg, N for a prismatic axis)."""
 
     inertia: float
     bias: float

@@ -206,3 +206,62 @@ def test_controller_json_roundtrip(poly):
     assert lmi.verify_json(d).ok
     d["gamma"] = 0.5 * d["gamma"]
     assert not lmi.verify_json(d).ok
+
+
+def test_per_state_gain_bound_and_partial_disk():
+    import json
+
+    v = random_polytope(seed=2)
+    kmax = np.array([40.0, 20.0, 10.0])
+    r = lmi.synthesize(v, gamma=50.0, max_pole=100.0, pole_vertices=[0, 2], gain_bound=kmax)
+    assert r.verified, r.info
+    assert np.linalg.norm(r.K / kmax, 2) <= 1 + 1e-9
+    assert r.pole_vertices == (0, 2) and r.gain_max == tuple(kmax)
+    rep = lmi.verify(r, v)
+    assert rep.ok and np.all(rep.pole_radius[[0, 2]] <= 100.0)
+    assert np.all(np.isinf(rep.pole_lmi_max_eig[[1, 3]]))  # no disk LMI there
+    d = json.loads(json.dumps(lmi.controller_json(r, v)))
+    assert d["max_pole"] is None and d["pole_disk"] == {"radius": 100.0, "vertices": [0, 2]}
+    assert lmi.verify_json(d).ok
+    d["gain_max"] = (0.5 * kmax).tolist()  # the same K violates a halved bound
+    assert not lmi.verify_json(d).ok
+    with pytest.raises(ShapeError, match="pole_vertices"):
+        lmi.synthesize(v, pole_vertices=[7])
+    with pytest.raises(ParameterError, match="gain_bound"):
+        lmi.synthesize(v, gain_bound=[1.0, -1.0, 1.0])
+
+
+def test_analysis_of_a_given_gain(poly):
+    v, r = poly
+    g = 1.2 * r.gamma
+    ok = lmi.synthesize(v, gamma=g, max_pole=100.0, K=r.K)
+    assert ok.status == "feasible" and np.array_equal(ok.K, r.K) and lmi.verify(ok, v).ok
+    bad = lmi.synthesize(v, gamma=g, max_pole=100.0, K=np.zeros((1, 3)))  # open loop
+    assert lmi.verify(lmi.synthesize(v, max_pole=None, K=r.K), v).ok
+    chk = lmi.FeasibilityChecker(v, gamma=g, max_pole=100.0)
+    assert chk.check(v, K=r.K).status == ok.status
+    assert chk.check(v, K=np.zeros((1, 3))).status == bad.status
+    with pytest.raises(ShapeError, match="K"):
+        chk.check(v, K=np.zeros(4))
+
+
+@pytest.mark.parametrize("seed", [0, 4])
+def test_barrier_agrees_with_slow_near_the_boundary(seed):
+    """The barrier backend: every feasible answer passes the full verify (Hamiltonian norms
+    included); it never claims infeasibility itself, so near the optimal level the answers
+    (barrier or its clarabel fallback) agree with the cvxpy path."""
+    v = random_polytope(seed=seed)
+    gmin = lmi.synthesize(v, max_pole=100.0).gamma
+    for f in (0.98, 0.995, 1.005, 1.02, 1.5):
+        slow = lmi.synthesize(v, gamma=f * gmin, max_pole=100.0)
+        chk = lmi.FeasibilityChecker(v, gamma=f * gmin, max_pole=100.0, backend="barrier")
+        fast = chk.check(v)
+        assert fast.status == slow.status, (f, fast.info, slow.info)
+        if fast.verified:
+            assert lmi.verify(fast, v).ok
+        alone = lmi.FeasibilityChecker(
+            v, gamma=f * gmin, max_pole=100.0, backend="barrier", fallback=False
+        ).check(v)
+        assert alone.status in ("feasible", "unverified")  # never a barrier "infeasible"
+        if alone.verified:
+            assert slow.status == "feasible" and lmi.verify(alone, v).ok

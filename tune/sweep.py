@@ -108,7 +108,9 @@ class Dist(NamedTuple):
     half-width: uniform on ``nominal * [1 - b, 1 + b]``). Normal and lognormal draws are truncated
     at ``truncate`` standard deviations (of the value, resp. of its log), by inverse-CDF sampling
     (a true truncated law, not clipping), so every support is a bounded interval that
-    :func:`validate_spec` checks against the physical range.
+    :func:`validate_spec` checks against the physical range. ``a`` and ``b`` are in the
+    parameter's own SI units (docs/sweep.md), except the dimensionless [-] ``b`` of
+    ``"lognormal"`` and ``"relative"``.
     """
 
     kind: str
@@ -1065,7 +1067,8 @@ def _rankdata(x):
 
 
 def spearman(x, y) -> float:
-    """Spearman rank correlation of two 1-D arrays (``nan`` if either is constant)."""
+    """Spearman rank correlation of two 1-D arrays ``x``, ``y`` of shape ``(n,)`` (``nan`` if
+    either is constant)."""
     rx, ry = _rankdata(np.asarray(x)), _rankdata(np.asarray(y))
     if np.std(rx) == 0 or np.std(ry) == 0:
         return math.nan

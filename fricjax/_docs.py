@@ -1,0 +1,191 @@
+"""Generate docs/cli.md from the command-line parser, so the reference cannot drift.
+
+``python -m fricjax._docs`` rewrites ``docs/cli.md``; ``python -m fricjax._docs --check`` exits 1
+if the committed file differs from what the parser gives (``tests/test_docs.py`` runs the same
+comparison). Arguments, defaults and help texts come from :func:`fricjax.cli.build_parser`;
+what each subcommand reads and writes, and its exit codes, from :data:`IO` below, and a
+subcommand of the parser without an entry there is an error, so a new subcommand cannot go
+undocumented.
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from pathlib import Path
+
+#: Exit codes of every subcommand (``fricjax.cli.main``).
+EXIT_CODES = (
+    ("0", "success"),
+    (
+        "2",
+        "bad input: a `fricjax.errors.FricjaxError` (one line on stderr, no traceback, no "
+        "partial output file) or a usage error of the arguments",
+    ),
+    ("130", "interrupted (Ctrl-C)"),
+)
+
+#: Per subcommand: what it reads, what it writes, and exit codes beyond EXIT_CODES.
+IO: dict[str, dict[str, object]] = {
+    "demo": {
+        "inputs": "nothing: the built-in joint `fricjax.plant.paper_joint()` and the paper's "
+        "reference; the tuned gains shipped in `fricjax/data/tuned_gains.json` (recomputed "
+        "with `--retune`).",
+        "outputs": "in `--out`: `results.json` (RMS, chatter, ratios, DOB cut-off sweep, "
+        "calibration, synthesis) and the figures `fig6_position.png`, `fig7_errors.png`, "
+        "`friction_estimate.png`, `stribeck_vs_fuzzy.png`, `memberships.png`; Table I on "
+        "stdout (or the results JSON with `--json`).",
+    },
+    "identify": {
+        "inputs": "`LOG`: a CSV with a header row or an NPZ with columns `t` [s], `q` [rad or "
+        "m], `tau` [N m or N] and optionally `qd` (docs/identify.md, docs/your_joint.md).",
+        "outputs": "a params JSON (`fricjax.params/1`, docs/formats.md) in `--out`, or on "
+        "stdout; diagnostic PNG plots in `--plots DIR`.",
+    },
+    "synthesize": {
+        "inputs": "`params` (optional): a params JSON from `fricjax identify`; without it the "
+        "built-in joint.",
+        "outputs": "`--out` (default `controller.json`): the LMI certificate and the gains of "
+        "the proposed controller (docs/formats.md); one status line on stdout.",
+        "exit": (
+            (
+                "1",
+                "the solver returned no verified certificate (the file is written, "
+                "with its `status`)",
+            ),
+        ),
+    },
+    "tune": {
+        "inputs": "see docs/tune.md",
+        "outputs": "a tuned-gains JSON (docs/formats.md, docs/tune.md).",
+    },
+    "sweep": {
+        "inputs": "`CONTROLLER.json`: from `fricjax synthesize` or `fricjax tune` (optional "
+        "`pd` / `dob` entries); `--spec SPEC.json`: the distributions (docs/sweep.md).",
+        "outputs": "in `--out`: `samples.csv`, `summary.json`, `sweep.png` (docs/sweep.md, "
+        "docs/formats.md); the median and p95 RMS per controller on stdout.",
+    },
+}
+
+_WIDTH = 100
+DOC_PATH = Path(__file__).resolve().parent.parent / "docs" / "cli.md"
+
+
+def _subparsers(parser: argparse.ArgumentParser) -> dict[str, argparse.ArgumentParser]:
+    for action in parser._actions:
+        if isinstance(action, argparse._SubParsersAction):
+            return dict(action.choices)
+    return {}
+
+
+def _help_of(parser: argparse.ArgumentParser, name: str) -> str:
+    for action in parser._actions:
+        if isinstance(action, argparse._SubParsersAction):
+            for choice in action._choices_actions:
+                if choice.dest == name:
+                    return choice.help or ""
+    return ""
+
+
+def _cell(text: str) -> str:
+    return " ".join(str(text).split()).replace("|", "\\|")
+
+
+def _argument_rows(sub: argparse.ArgumentParser) -> list[str]:
+    fmt = argparse.HelpFormatter(sub.prog, width=_WIDTH)
+    rows = []
+    for a in sub._actions:
+        if isinstance(a, argparse._HelpAction):
+            continue
+        if a.option_strings:
+            name = ", ".join(f"`{s}`" for s in a.option_strings)
+        else:
+            name = f"`{a.metavar or a.dest}`"
+        if a.choices is not None:
+            value = " \\| ".join(f"`{c}`" for c in a.choices)
+        elif a.nargs == 0:
+            value = "flag"
+        else:
+            value = f"`{a.metavar or a.dest.upper()}`" if a.option_strings else "positional"
+        if a.nargs == "?":
+            value += " (optional)"
+        if a.required and a.option_strings:
+            value += " (required)"
+        default = "" if a.default in (None, False, argparse.SUPPRESS) else f"`{a.default}`"
+        help_text = fmt._expand_help(a) if a.help else ""
+        rows.append(f"| {name} | {value} | {default} | {_cell(help_text)} |")
+    return rows
+
+
+def _usage(sub: argparse.ArgumentParser) -> str:
+    fmt = argparse.HelpFormatter(sub.prog, width=_WIDTH)
+    fmt.add_usage(sub.usage, sub._actions, sub._mutually_exclusive_groups)
+    return fmt.format_help().strip()
+
+
+def cli_markdown(parser: argparse.ArgumentParser | None = None) -> str:
+    """The text of docs/cli.md for ``parser`` (default :func:`fricjax.cli.build_parser`).
+
+    Raises ``KeyError`` naming a subcommand that :data:`IO` does not describe.
+    """
+    from fricjax.cli import build_parser
+
+    parser = build_parser() if parser is None else parser
+    subs = _subparsers(parser)
+    missing = sorted(set(subs) - set(IO))
+    if missing:
+        raise KeyError(f"fricjax._docs.IO: no inputs/outputs for subcommands {missing}; add them")
+    lines = [
+        "# Command-line reference",
+        "",
+        "<!-- Generated by `python -m fricjax._docs` from `fricjax.cli.build_parser()`; do not",
+        "edit by hand (tests/test_docs.py checks that this file equals the generated text). -->",
+        "",
+        f"`fricjax COMMAND [options]`, or `python -m fricjax COMMAND`. {parser.description}",
+        "`fricjax --version` prints the version. File formats: [formats.md](formats.md).",
+        "",
+        "Exit codes of every subcommand:",
+        "",
+        "| code | meaning |",
+        "| --- | --- |",
+        *[f"| {c} | {m} |" for c, m in EXIT_CODES],
+        "",
+        "Subcommands: " + ", ".join(f"[`{n}`](#fricjax-{n})" for n in subs) + ".",
+    ]
+    for name, sub in subs.items():
+        io = IO[name]
+        lines += ["", f"## fricjax {name}", "", _cell(_help_of(parser, name)) + "."]
+        if sub.description:
+            lines += ["", _cell(sub.description)]
+        lines += ["", "```", _usage(sub), "```", ""]
+        lines += ["| argument | value | default | meaning |", "| --- | --- | --- | --- |"]
+        lines += _argument_rows(sub)
+        lines += ["", f"**Inputs.** {io['inputs']}", "", f"**Outputs.** {io['outputs']}", ""]
+        extra = io.get("exit", ())
+        codes = ", ".join(f"{c} ({m})" for c, m in extra)
+        lines.append("**Exit codes.** 0, 2, 130 as above" + (f"; also {codes}." if codes else "."))
+    return "\n".join(lines) + "\n"
+
+
+def main(argv: list[str] | None = None) -> int:
+    """Write docs/cli.md (``--check``: only compare; returns 1 if it differs)."""
+    p = argparse.ArgumentParser(prog="python -m fricjax._docs", description=__doc__.split("\n")[0])
+    p.add_argument("--check", action="store_true", help="compare instead of writing")
+    args = p.parse_args(argv)
+    text = cli_markdown()
+    if args.check:
+        same = DOC_PATH.exists() and DOC_PATH.read_text() == text
+        print(f"{DOC_PATH}: {'up to date' if same else 'differs; run python -m fricjax._docs'}")
+        return 0 if same else 1
+    from fricjax.io import write_atomic
+
+    def write(tmp):
+        Path(tmp).write_text(text)
+
+    write_atomic(DOC_PATH, write)
+    print(f"wrote {DOC_PATH}")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

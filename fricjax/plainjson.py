@@ -1,0 +1,322 @@
+"""Read fricjax's JSON files and re-check a controller certificate with numpy and json only.
+
+This module imports nothing but the standard library and numpy, so a machine without JAX (a
+controller PC, a CI job, a colleague's laptop) can read what ``fricjax identify`` and
+``fricjax synthesize`` wrote and check the LMI certificate independently of the code that
+solved it. ``import fricjax.plainjson`` runs the package ``__init__`` (which imports JAX to turn
+on float64); without JAX, load this one file by path (it is self-contained)::
+
+    import importlib.util
+    spec = importlib.util.spec_from_file_location("plainjson", "fricjax/plainjson.py")
+    plainjson = importlib.util.module_from_spec(spec); spec.loader.exec_module(plainjson)
+
+Formats: docs/formats.md. Arrays come back as float64 ``numpy.ndarray``; JSON ``null`` inside a
+numeric list (e.g. the level of the zero node) becomes ``nan``; the strings ``"inf"`` /
+``"-inf"`` (how :func:`fricjax.io.to_jsonable` writes infinities) become ``inf`` / ``-inf``.
+
+The certificate check (:func:`verify_controller`) is a second, independent implementation of
+:func:`fricjax.lmi.verify_json`: the bounded-real LMI and the pole-disk LMI are rebuilt here and
+their eigenvalues taken with ``numpy.linalg.eigvalsh``; the H-infinity bound is checked by the
+Hamiltonian test at ``gamma`` (no eigenvalue on the imaginary axis), not by the norm iteration
+``fricjax.lmi`` uses.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import os
+
+import numpy as np
+
+if __package__:  # imported as fricjax.plainjson: the package's exception tree
+    from fricjax.errors import DataError
+else:  # loaded alone by path (no fricjax package, possibly no JAX)
+
+    class DataError(ValueError):
+        """A file that is not the fricjax JSON it claims to be (stand-in for
+        :class:`fricjax.errors.DataError` when this file is loaded alone)."""
+
+
+PARAMS_FORMAT = "fricjax.params/1"
+#: Keys of a params file that hold numeric lists (converted to arrays).
+_PARAMS_ARRAYS = {
+    "fuzzy": ("nodes", "alpha", "levels"),
+    "steady_state": ("velocity", "friction"),
+}
+_EPS = np.finfo(float).eps
+
+
+def _read(src, what: str) -> dict:
+    """``src`` as a dict: a dict is returned as is, a path is read as JSON."""
+    if isinstance(src, dict):
+        return src
+    if not isinstance(src, (str, os.PathLike)):
+        raise DataError(
+            f"{what}: expected a path or a dict, got {type(src).__name__}; "
+            "pass the JSON file's path"
+        )
+    try:
+        with open(src) as f:
+            d = json.load(f)
+    except FileNotFoundError:
+        raise DataError(
+            f"{what}: expected an existing file, got {str(src)!r}; check the path"
+        ) from None
+    except json.JSONDecodeError as err:
+        raise DataError(
+            f"{what}: expected valid JSON, got {str(src)!r} ({err.msg} at line {err.lineno}); "
+            "regenerate the file"
+        ) from None
+    if not isinstance(d, dict):
+        raise DataError(
+            f"{what}: expected a JSON object, got {type(d).__name__}; regenerate the file"
+        )
+    return d
+
+
+def _num(x):
+    """A JSON number, ``null`` or ``"inf"`` as a float."""
+    if x is None:
+        return math.nan
+    if isinstance(x, str):
+        return float(x)  # "inf", "-inf", "nan"
+    return float(x)
+
+
+def array(x) -> np.ndarray:
+    """A (nested) JSON list of numbers as a float64 array, any shape; ``null`` -> ``nan``,
+    ``"inf"`` -> ``inf``."""
+    if isinstance(x, list):
+        return np.array([array(v) for v in x], dtype=float) if x else np.zeros(0)
+    return np.asarray(_num(x), dtype=float)
+
+
+def _require(d: dict, keys, where: str, fix: str) -> None:
+    for k in keys:
+        if k not in d:
+            raise DataError(f"{where}.{k}: expected a value, got nothing (missing key); {fix}")
+
+
+def load_params(src) -> dict:
+    """A ``fricjax.params/1`` file (``fricjax identify --out``) as a plain dict.
+
+    ``src``: a path or an already parsed dict. Numbers stay floats (SI units of its ``units``
+    block: rad, rad/s, N m, kg m^2, N m/rad, N m s/rad, 1/s); ``fuzzy.nodes`` [rad/s],
+    ``fuzzy.alpha`` [1/s], ``fuzzy.levels`` [N m] become ``(n,)`` arrays (the zero node's level
+    is ``nan``), ``steady_state.velocity`` [rad/s] / ``friction`` [N m] ``(201,)`` arrays.
+    Raises :class:`DataError` for another format tag or a missing field.
+    """
+    d = _read(src, "params")
+    if d.get("format") != PARAMS_FORMAT:
+        raise DataError(
+            f"params.format: expected {PARAMS_FORMAT!r}, got {d.get('format')!r}; pass a file "
+            "written by fricjax identify"
+        )
+    _require(
+        d, ("inertia", "bias", "stribeck", "sigma0", "fuzzy"), "params", "re-run fricjax identify"
+    )
+    _require(
+        d["fuzzy"], ("nodes", "alpha", "sigma0", "d0"), "params.fuzzy", "re-run fricjax identify"
+    )
+    out = dict(d)
+    out["inertia"], out["bias"], out["sigma0"] = (
+        float(d["inertia"]),
+        float(d["bias"]),
+        float(d["sigma0"]),
+    )
+    out["stribeck"] = {k: _num(v) for k, v in d["stribeck"].items()}
+    for block, keys in _PARAMS_ARRAYS.items():
+        if isinstance(d.get(block), dict):
+            out[block] = dict(d[block])
+            for k in keys:
+                if k in d[block]:
+                    out[block][k] = array(d[block][k])
+    out["fuzzy"]["sigma0"] = float(d["fuzzy"]["sigma0"])
+    out["fuzzy"]["d0"] = float(d["fuzzy"]["d0"])
+    return out
+
+
+def load_gains(d: dict) -> dict:
+    """A gains dict (``fricjax.control.gains_to_dict`` form, ``"kind"`` pd / dob / proposed)
+    with its numeric lists as arrays: ``l`` [rad/(N m s)], ``kappa`` [1/s], ``kappa_prime``
+    [N m/rad] ``(n,)``, ``fuzzy.nodes`` [rad/s] and ``fuzzy.alpha`` [1/s] ``(n,)``."""
+    if not isinstance(d, dict) or "kind" not in d:
+        raise DataError(
+            f"gains: expected a JSON object with a 'kind', got {type(d).__name__}; pass a "
+            "controller block written by fricjax"
+        )
+    out = {}
+    for k, v in d.items():
+        if k == "fuzzy" and isinstance(v, dict):
+            out[k] = {kk: (array(vv) if kk in ("nodes", "alpha") else vv) for kk, vv in v.items()}
+        elif isinstance(v, list):
+            out[k] = array(v)
+        elif isinstance(v, (int, float)) and not isinstance(v, bool):
+            out[k] = float(v)
+        else:
+            out[k] = v
+    return out
+
+
+def load_controller(src) -> dict:
+    """A ``controller.json`` (``fricjax synthesize --out``) as a plain dict of numpy arrays.
+
+    Returns the file's keys with ``K (nu, n)``, ``P (n, n)``, ``gamma`` (float), ``max_pole``
+    [rad/s] and ``gain_bound`` (``inf`` when the file has ``null``), and the vertices stacked:
+    ``A (m, n, n)``, ``B1 (m, n, nw)``, ``B2 (m, n, nu)``, ``C1 (p, n)``, ``D2 (p, nu)``,
+    ``D1 (p, nw)``; ``controller`` is :func:`load_gains` of the gains block (or None). With the
+    built-in joint: ``n = 3`` (state ``(z_hat, e, e_dot)`` in rad, rad, rad/s), ``m = 28``.
+    """
+    d = _read(src, "controller")
+    _require(
+        d,
+        ("K", "P", "gamma", "vertices"),
+        "controller",
+        "pass a file written by fricjax synthesize",
+    )
+    verts = d["vertices"]
+    if not isinstance(verts, list) or not verts:
+        raise DataError(
+            f"controller.vertices: expected a non-empty list, got {type(verts).__name__}; "
+            "regenerate the file with fricjax synthesize"
+        )
+    out = dict(d)
+    try:
+        out["A"] = np.stack([array(v["A"]) for v in verts])
+        out["B1"] = np.stack([array(v["B1"]) for v in verts])
+        out["B2"] = np.stack([array(v["B2"]) for v in verts])
+        out["C1"] = array(verts[0]["C1"])
+        p, nu, nw = out["C1"].shape[0], out["B2"].shape[2], out["B1"].shape[2]
+        out["D2"] = array(verts[0]["D2"]) if "D2" in verts[0] else np.zeros((p, nu))
+        out["D1"] = array(verts[0]["D1"]) if "D1" in verts[0] else np.zeros((p, nw))
+        out["K"] = array(d["K"]).reshape(nu, -1)
+        out["P"] = array(d["P"])
+    except (KeyError, TypeError, ValueError, IndexError) as err:
+        raise DataError(
+            f"controller.vertices: expected A, B1, B2, C1 matrices per vertex, got an error "
+            f"({err!r}); regenerate the file with fricjax synthesize"
+        ) from None
+    out["gamma"] = _num(d["gamma"])
+    out["max_pole"] = math.inf if d.get("max_pole") is None else float(d["max_pole"])
+    out["gain_bound"] = math.inf if d.get("gain_bound") is None else float(d["gain_bound"])
+    ctrl = d.get("controller")
+    out["controller"] = None if ctrl is None else load_gains(ctrl)
+    return out
+
+
+def _brl(A, B1, B2, C1, D2, D1, P, Y, g):
+    """Bounded-real LMI matrix of one vertex at ``P``, ``Y = K P``, ``g = gamma^2``."""
+    nw, p = B1.shape[1], C1.shape[0]
+    M = A @ P + B2 @ Y
+    CP = C1 @ P + D2 @ Y
+    return np.block(
+        [
+            [M + M.T, B1, CP.T],
+            [B1.T, -np.eye(nw), D1.T],
+            [CP, D1, -g * np.eye(p)],
+        ]
+    )
+
+
+def hinf_below(A, B, C, D, gamma) -> bool:
+    """True if ``||C (sI - A)^-1 B + D||_inf < gamma`` for a Hurwitz ``A (n, n)``, ``B (n, nw)``,
+    ``C (p, n)``, ``D (p, nw)`` (Hamiltonian test: ``sigma_max(D) < gamma`` and no eigenvalue of
+    the Hamiltonian within ``1e-9 max|eig(A)|`` of the imaginary axis)."""
+    if np.linalg.norm(D, 2) >= gamma:
+        return False
+    R = gamma**2 * np.eye(D.shape[1]) - D.T @ D
+    Ri = np.linalg.inv(R)
+    Ah = A + B @ Ri @ D.T @ C
+    H = np.block([[Ah, B @ Ri @ B.T], [-C.T @ (np.eye(C.shape[0]) + D @ Ri @ D.T) @ C, -Ah.T]])
+    ev = np.linalg.eigvals(H)
+    scale = max(1.0, float(np.max(np.abs(np.linalg.eigvals(A)))))
+    return not np.any(np.abs(ev.real) <= 1e-9 * scale)
+
+
+def verify_controller(src) -> dict:
+    """Re-check the certificate of a ``controller.json`` with numpy only.
+
+    ``src``: a path, the raw dict or :func:`load_controller`'s dict. Checks, for every vertex
+    ``i`` at ``Y = K P``: ``P`` symmetric positive definite; the largest eigenvalue of the
+    bounded-real LMI below ``-100 N eps ||LMI||_2`` (strict beyond rounding); with a finite
+    ``max_pole`` [rad/s] the pole-disk LMI likewise and ``|eig(A_i + B2_i K)| <= max_pole``;
+    ``A_i + B2_i K`` Hurwitz; ``||(A_i + B2_i K, B1_i, C1 + D2 K, D1)||_inf < gamma`` by the
+    Hamiltonian test; ``||K||_2 <= gain_bound``.
+
+    Returns ``{"ok": bool, "reasons": [str], "lmi_max_eig": (m,), "pole_lmi_max_eig": (m,),
+    "p_min_eig": float, "max_real": (m,) [1/s], "pole_radius": (m,) [rad/s],
+    "hinf_below_gamma": (m,) bool, "gain_norm": float}``.
+    """
+    d = src if isinstance(src, dict) and "A" in src else load_controller(src)
+    A, B1, B2, C1, D2, D1 = (np.asarray(d[k], float) for k in ("A", "B1", "B2", "C1", "D2", "D1"))
+    K, P, gamma = np.asarray(d["K"], float), np.asarray(d["P"], float), float(d["gamma"])
+    max_pole, gain_bound = float(d["max_pole"]), float(d["gain_bound"])
+    m, n = A.shape[0], A.shape[1]
+    reasons = []
+    nanv = np.full(m, np.nan)
+    report = {
+        "ok": False,
+        "reasons": reasons,
+        "lmi_max_eig": nanv,
+        "pole_lmi_max_eig": nanv,
+        "p_min_eig": math.nan,
+        "max_real": nanv,
+        "pole_radius": nanv,
+        "hinf_below_gamma": np.zeros(m, bool),
+        "gain_norm": math.nan,
+    }
+    if not (np.all(np.isfinite(K)) and np.all(np.isfinite(P)) and math.isfinite(gamma)):
+        reasons.append("no certificate: K, P or gamma is not finite")
+        return report
+    if P.shape != (n, n) or np.max(np.abs(P - P.T)) > 1e-9 * max(1.0, np.max(np.abs(P))):
+        reasons.append("P is not a symmetric (n, n) matrix")
+        return report
+    P = 0.5 * (P + P.T)
+    Y = K @ P
+    lmi, pole_lmi = np.empty(m), np.full(m, -np.inf)
+    for i in range(m):
+        L = _brl(A[i], B1[i], B2[i], C1, D2, D1, P, Y, gamma**2)
+        floor = 100 * L.shape[0] * _EPS * np.linalg.norm(L, 2)
+        lmi[i] = np.linalg.eigvalsh(L)[-1] + floor  # > 0 means "not negative beyond rounding"
+        if math.isfinite(max_pole):
+            M = A[i] @ P + B2[i] @ Y
+            R = np.block([[-max_pole * P, M], [M.T, -max_pole * P]])
+            pole_lmi[i] = np.linalg.eigvalsh(R)[-1] + 100 * R.shape[0] * _EPS * np.linalg.norm(R, 2)
+    report["lmi_max_eig"], report["pole_lmi_max_eig"] = lmi, pole_lmi
+    if np.any(lmi >= 0):
+        reasons.append(
+            f"bounded-real LMI not negative at vertices {np.flatnonzero(lmi >= 0).tolist()}"
+        )
+    if np.any(pole_lmi >= 0):
+        reasons.append(
+            f"pole-disk LMI not negative at vertices {np.flatnonzero(pole_lmi >= 0).tolist()}"
+        )
+    p_min = float(np.linalg.eigvalsh(P)[0])
+    report["p_min_eig"] = p_min
+    if p_min <= 100 * n * _EPS * np.linalg.norm(P, 2):
+        reasons.append(f"P is not positive definite (min eig {p_min:.3g})")
+    Acl = A + B2 @ K
+    ev = np.linalg.eigvals(Acl)
+    report["max_real"] = np.max(ev.real, axis=1)
+    report["pole_radius"] = np.max(np.abs(ev), axis=1)
+    unstable = np.flatnonzero(report["max_real"] >= 0)
+    if unstable.size:
+        reasons.append(f"closed loop unstable at vertices {unstable.tolist()}")
+    if math.isfinite(max_pole) and np.any(report["pole_radius"] > max_pole * (1 + 1e-9)):
+        reasons.append(f"closed-loop pole beyond {max_pole} rad/s")
+    Ccl = C1 + D2 @ K
+    below = np.array(
+        [report["max_real"][i] < 0 and hinf_below(Acl[i], B1[i], Ccl, D1, gamma) for i in range(m)]
+    )
+    report["hinf_below_gamma"] = below
+    if not np.all(below):
+        reasons.append(
+            f"H-infinity norm not below gamma at vertices {np.flatnonzero(~below).tolist()}"
+        )
+    gnorm = float(np.linalg.norm(K, 2))
+    report["gain_norm"] = gnorm
+    if math.isfinite(gain_bound) and gnorm > gain_bound * (1 + 1e-9):
+        reasons.append(f"||K||_2 = {gnorm:.6g} above gain_bound {gain_bound:.6g}")
+    report["ok"] = not reasons
+    return report
