@@ -3,7 +3,9 @@
 Vertices: the paper's form (7 local models x 4 box corners, see tests/test_lmi.py and
 docs/lmi.md), gamma = 1e3, pole disk 6e4 rad/s. Cold = ``lmi.synthesize`` (build, solve,
 verify); re-solve = ``FeasibilityChecker.check`` (direct conic data + clarabel, verify) and the
-cvxpy-Parameter backend. Median over repeats after one warm-up. Last line: one JSON object.
+cvxpy-Parameter backend, and the barrier backend (phase-I log-det barrier from the last
+certificate, clarabel fallback when undecided). Median over repeats after one warm-up.
+Last line: one JSON object.
 """
 
 from __future__ import annotations
@@ -45,6 +47,12 @@ def main():
     cold = median_ms(lambda k: lmi.synthesize(batch[k % 16], **settings), 5)
     fast = lmi.FeasibilityChecker(batch[0], **settings)
     resolve = median_ms(lambda k: fast.check(batch[k % 16]), 16)
+    bar = lmi.FeasibilityChecker(batch[0], backend="barrier", **settings)
+    resolve_barrier = median_ms(lambda k: bar.check(batch[k % 16]), 16)
+    bar_alone = lmi.FeasibilityChecker(batch[0], backend="barrier", fallback=False, **settings)
+    bar_alone.check(batch[0])
+    alone = [bar_alone.check(b) for b in batch]
+    n_fast = sum(r.verified for r in alone)
     param = lmi.FeasibilityChecker(batch[0], backend="cvxpy", **settings)
     resolve_cvxpy = median_ms(lambda k: param.check(batch[k % 16]), 8)
     answers = {r.status for r in fast.check_many(batch)}
@@ -52,6 +60,10 @@ def main():
     print(f"re-solve (direct conic) : {resolve:8.1f} ms   speedup {cold / resolve:5.1f}x")
     print(
         f"re-solve (cvxpy params) : {resolve_cvxpy:8.1f} ms   speedup {cold / resolve_cvxpy:5.1f}x"
+    )
+    print(
+        f"re-solve (barrier+fb)   : {resolve_barrier:8.1f} ms   speedup "
+        f"{cold / resolve_barrier:5.1f}x   (barrier alone decided {n_fast}/16, rest -> clarabel)"
     )
     print(f"statuses over the batch : {sorted(answers)}")
     print(
@@ -62,6 +74,8 @@ def main():
                 "cold_ms": round(cold, 2),
                 "resolve_ms": round(resolve, 2),
                 "resolve_cvxpy_ms": round(resolve_cvxpy, 2),
+                "resolve_barrier_ms": round(resolve_barrier, 2),
+                "barrier_decided": n_fast,
                 "speedup": round(cold / resolve, 2),
             }
         )

@@ -256,6 +256,38 @@ def step_plots(ctx: Context) -> None:
     ctx.results["figures"] = files
 
 
+#: Samples of the demo's Monte Carlo sweep (``fricjax sweep`` runs larger ones).
+DEMO_SWEEP_SAMPLES = 16
+
+
+def step_sweep(ctx: Context) -> None:
+    """Demo step: a small Monte Carlo sweep (default +/-20 % spec) of the three tuned
+    controllers; writes ``sweep.png`` and the summary into ``results["sweep"]``."""
+    from fricjax.control import controller_for
+    from fricjax.io import save_figure_atomic
+    from fricjax.tune.sweep import plot_sweep, run_sweep, summarize
+
+    names = [n for n in ("pd_tuned", "dob_tuned", "proposed_tuned") if n in ctx.gains]
+    controllers = {n.removesuffix("_tuned"): (controller_for(ctx.gains[n]), ctx.gains[n])
+                   for n in names}
+    result = run_sweep(controllers, DEMO_SWEEP_SAMPLES, joint=ctx.joint,
+                       reference=ctx.reference, seed=0, progress=False)
+    summary = summarize(result)
+    ctx.results["sweep"] = {
+        "samples": DEMO_SWEEP_SAMPLES,
+        "controllers": "tuned gains",
+        "rms_median": {k: v["rms_median"] for k, v in summary["controllers"].items()},
+        "rms_p95": {k: v["rms_p95"] for k, v in summary["controllers"].items()},
+        "p_proposed_beats_dob": summary.get("p_proposed_beats_dob"),
+    }
+    fig = plot_sweep(result)
+    save_figure_atomic(fig, ctx.out / "sweep.png", dpi=110)
+    import matplotlib.pyplot as plt
+
+    plt.close(fig)
+    ctx.results.setdefault("figures", []).append(str(ctx.out / "sweep.png"))
+
+
 #: The demo, in order: (name, description for the progress bar, step).
 STEPS: list[tuple[str, str, Callable[[Context], None]]] = [
     ("table2", "Table II gains (PD, DOB sweep, proposed)", step_table2),
@@ -263,6 +295,7 @@ STEPS: list[tuple[str, str, Callable[[Context], None]]] = [
     ("tuned", "tuned controllers", step_tuned),
     ("synthesized", "LMI synthesis", step_synthesized),
     ("plots", "plots", step_plots),
+    ("sweep", f"Monte Carlo sweep ({DEMO_SWEEP_SAMPLES} joints)", step_sweep),
 ]
 
 
@@ -303,18 +336,24 @@ def format_table(res: dict) -> str:
     rms, ch = res["rms"], res["chatter"]
 
     def f(x):
-        return "   n/a   " if x is None else f"{x:9.2e}"
+        return "      n/a" if x is None else f"{x:9.2e}"
 
     lines = [
         "Table I: RMS tracking error [rad] on the built-in joint, scored over [0.5, 10.5] s",
-        f"{'controller':24s}{'paper':>10s}{'Table II':>11s}{'tuned':>11s}{'chatter':>11s}",
+        "(chatter: RMS of the torque's sample-to-sample change [N m])",
+        f"{'controller':24s}{'paper':>8s}{'Table II':>11s}{'chatter':>10s}"
+        f"{'tuned':>11s}{'chatter':>10s}",
     ]
     for k, label in (("pd", "PD"), ("dob", "DOB"), ("proposed", "proposed (LMI based)")):
         lines.append(
-            f"{label:24s}{PAPER_TABLE1[k]:10.4f} {f(rms.get(k))}  "
-            f"{f(rms.get(k + '_tuned'))}  {f(ch.get(k + '_tuned'))}"
+            f"{label:24s}{PAPER_TABLE1[k]:8.4f}  {f(rms.get(k))} {f(ch.get(k))}  "
+            f"{f(rms.get(k + '_tuned'))} {f(ch.get(k + '_tuned'))}"
         )
-    lines.append(f"{'proposed, LMI K':24s}{'':10s} {f(rms.get('proposed_synthesized'))}")
+    extra = (("proposed_synthesized", "proposed, LMI K"),
+             ("proposed_gradient_tuned", "proposed, gradient-tuned"))
+    for k, label in extra:
+        if k in rms:
+            lines.append(f"{label:24s}{'':8s}  {f(rms.get(k))} {f(ch.get(k))}")
     r = res["ratios"]
 
     def g(x):
@@ -329,6 +368,12 @@ def format_table(res: dict) -> str:
         f"{res['chatter_bound']:g} N m; PD without Coulomb/Stribeck "
         f"{res['calibration']['pd_no_coulomb']:.3g} rad",
     ]
+    sw = res.get("sweep")
+    if sw:
+        med = ", ".join(f"{k} {v:.3g}" for k, v in sw["rms_median"].items())
+        p = sw["p_proposed_beats_dob"]
+        lines.append(f"Monte Carlo sweep ({sw['samples']} joints, +/-20 %, tuned gains): median "
+                     f"RMS {med} rad; P(proposed beats DOB) = {g(p)}")
     return "\n".join(lines)
 
 

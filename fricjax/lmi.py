@@ -760,9 +760,10 @@ def synthesize(
     closed-loop pole of the vertices ``pole_vertices`` (default all) in ``|s| < max_pole``.
     ``gain_bound``: a scalar ``k`` (``||K||_2 <= k``) or per-state scales ``(n,)``
     (``||K diag(1/gain_bound)||_2 <= 1``), by ``[[c I, Y], [Y^T, P]] >= 0`` and ``P >=
-    c diag(gain_bound^-2)`` with a free scalar ``c`` (sufficient, conservative). ``solver`` is tried first, then the
-    other of CLARABEL / SCS (SCS with eps 1e-9) when it fails, is inaccurate or its point does
-    not verify. ``K (nu, n)`` given: analysis of that gain (find ``P`` only, ``Y = K P``).
+    c diag(gain_bound^-2)`` with a free scalar ``c`` (sufficient, conservative). ``solver``
+    is tried first, then the other of CLARABEL / SCS (SCS with eps 1e-9) when it fails, is
+    inaccurate or its point does not verify. ``K (nu, n)`` given: analysis of that gain
+    (find ``P`` only, ``Y = K P``).
     Returns :class:`HinfResult`; its status is ``"optimal"``/``"feasible"`` only if
     :func:`verify` passed.
     """

@@ -1,0 +1,774 @@
+"""Gradient tuning of controller gains through the closed-loop simulation, LMI-certified.
+
+The paper tuned the observer gains ``l_i`` by hand; :func:`tune` tunes them (and optionally
+``kappa_i``, ``kappa'_i``, ``k_p``, ``k_d``, ``k_z`` of eq. 12, or the PD / DOB gains, so the
+baselines can be tuned by the same machinery) by gradient descent on a differentiable objective
+through :func:`fricjax.simulate.simulate`'s ``lax.scan``, and accepts a step only if the
+candidate's closed loop passes an LMI certificate (proposed controller only).
+
+Parameters (:class:`Param`). Each tuned gain entry is an unconstrained coordinate ``x``:
+``"linear"`` fields are the gain itself (``l_i``: signed), ``"log"`` fields are
+``start * exp(x)`` (positive gains stay positive; an entry that is 0 in the start stays 0 and is
+not a parameter, e.g. ``kappa'_i`` outside the presliding band).
+
+Objective (:func:`make_objective`), per plant ``p`` of the batch, on the trajectory scored over
+``[t0, end]``:
+
+    c_p = rms_p                                   if chatter_p <= bound
+        = rms_p (1 + w (chatter_p / bound - 1))   otherwise      (w = 100, as fricjax.compare)
+        + effort_weight * rms(tau_cmd)_p
+    c_p = 1 rad                                   if the run diverged
+
+``chatter`` and ``bound`` are :func:`fricjax.compare.chatter` and
+:func:`fricjax.compare.default_chatter_bound`: the same cost the fair comparison's Nelder-Mead
+minimizes, so a gradient-tuned controller is comparable to the fair-comparison ones. The batch
+cost is the mean over plants (``robust="mean"``) or the CVaR: the mean of the worst
+``ceil(alpha N)`` plants (``robust="cvar"``). Gradients by forward mode (``jax.jacfwd``: all
+tangents in one pass, no stored residuals; DESIGN.md point 10) or reverse mode (``jax.grad``),
+vmapped over starts and plants, one compiled function per problem.
+
+Certificate (:class:`Certifier`, proposed controller): the closed-loop vertices
+``A_i + B2_i K`` of :func:`fricjax.loop_model.loop_vertices`, built from the candidate's own
+``l_i, kappa_i, kappa'_i, lambda, alpha_i`` and ``K = (s_z k_z, -k_p, -k_d)``, every node times
+every corner of the mismatch box ``|dsigma0| <= ds, |dd0| <= dd``, must admit one ``P > 0`` with
+the bounded-real LMI at level ``gamma`` (an *analysis* problem: ``B2`` is set to 0 so the
+checker's ``Y`` has no effect). Feasible means: the frozen local loops are quadratically stable
+over the whole polytope (one Lyapunov function) and the rms gain from a torque disturbance to
+the position error is below ``gamma`` [rad/(N m)]. Every feasible answer is re-checked by
+:func:`fricjax.lmi.verify` (``eigvalsh`` of each LMI, ``P > 0``, Hamiltonian H-inf norms of the
+vertices) on vertices rebuilt from the candidate's gains. docs/tune.md says which loop model
+and level make this meaningful on the built-in joint.
+
+Search (:func:`tune`): optax Adam directions, a step multiplier halved on a candidate that is
+LMI-infeasible (checked first, no simulation spent on it) or does not lower the cost (strict
+decrease), up to ``max_backtracks`` halvings; every accepted iterate is recorded with its RMS,
+cost, chatter, gamma and certificate status. A start outside the certified set is reported and
+moved to the nearest feasible point found by a restoration phase (:func:`restore`) or the run
+stops with the reason. Several starts run as one batch (``vmap``); their LMI checks run together
+(``check_many``). The state after every iteration can be checkpointed (atomic JSON) and resumed
+bit for bit.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import math
+from collections.abc import Sequence
+from pathlib import Path
+from typing import Any, NamedTuple
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from fricjax.control import DOBGains, PDGains, ProposedGains, controller_for, validate_gains
+from fricjax.errors import (
+    CheckpointError,
+    FricjaxTypeError,
+    ParameterError,
+    SolverError,
+    SpecError,
+    message,
+)
+
+#: Chatter penalty slope above the bound (the fair comparison's, fricjax.compare.tune).
+CHATTER_WEIGHT = 100.0
+#: Cost of a diverged run [rad] (as fricjax.compare.tune).
+DIVERGED_COST = 1.0
+#: Shipped result of `fricjax tune` on the built-in joint (the demo's cached row).
+GRADIENT_TUNED_PATH = Path(__file__).resolve().parent.parent / "fricjax" / "data"
+GRADIENT_TUNED_PATH = GRADIENT_TUNED_PATH / "gradient_tuned.json"
+
+# --------------------------------------------------------------------------------------------
+# Parameters
+
+
+class Param(NamedTuple):
+    """One tuned gain field: ``transform`` is ``"linear"`` (``field = x``) or ``"log"``
+    (``field = start * exp(x)``, elementwise)."""
+
+    field: str
+    transform: str
+
+
+#: Fields tuned by default, per gains type.
+DEFAULT_PARAMS = {
+    ProposedGains: (
+        Param("l", "linear"),
+        Param("k_p", "log"),
+        Param("k_d", "log"),
+        Param("k_z", "log"),
+        Param("kappa_prime", "log"),
+    ),
+    PDGains: (Param("kp", "log"), Param("kd", "log")),
+    DOBGains: (Param("kp", "log"), Param("kd", "log"), Param("cutoff", "log")),
+}
+
+
+class Layout(NamedTuple):
+    """Where each coordinate of ``x`` goes: ``names`` (e.g. ``"l[3]"``), and per parameter
+    field the slice of ``x`` and the entry indices it fills."""
+
+    names: tuple[str, ...]
+    params: tuple[Param, ...]
+    slots: tuple[tuple[int, int, tuple[int, ...] | None], ...]  # (lo, hi, entries or None)
+
+
+def layout(start, params: Sequence[Param]) -> Layout:
+    """The coordinates of ``params`` on ``start`` (validated; raises :class:`SpecError`)."""
+    names, slots, lo = [], [], 0
+    seen = set()
+    for p in params:
+        if not isinstance(p, Param):
+            p = Param(*p)
+        if p.field not in start._fields or p.field in ("fuzzy",):
+            raise SpecError(
+                message(
+                    "params",
+                    f"a float field of {type(start).__name__} {start._fields}",
+                    p.field,
+                    "name a gain field, e.g. Param('l', 'linear')",
+                )
+            )
+        if p.transform not in ("linear", "log"):
+            raise SpecError(
+                message(f"params.{p.field}", "'linear' or 'log'", p.transform, "pick one")
+            )
+        if p.field in seen:
+            raise SpecError(message("params", "each field once", p.field, "remove the repeat"))
+        seen.add(p.field)
+        val = np.asarray(getattr(start, p.field), float)
+        if val.ndim == 0:
+            if p.transform == "log" and not val > 0:
+                raise SpecError(
+                    message(
+                        f"params.{p.field}",
+                        "a positive start for a 'log' field",
+                        float(val),
+                        "use 'linear' or start from a positive gain",
+                    )
+                )
+            names.append(p.field)
+            slots.append((lo, lo + 1, None))
+            lo += 1
+        else:
+            if p.transform == "log" and np.any(val < 0):
+                raise SpecError(
+                    message(
+                        f"params.{p.field}",
+                        "entries >= 0 for a 'log' field",
+                        val.tolist(),
+                        "use 'linear' for signed gains",
+                    )
+                )
+            idx = tuple(int(i) for i in np.flatnonzero(val != 0)) if p.transform == "log" else (
+                tuple(range(val.size))
+            )
+            names += [f"{p.field}[{i}]" for i in idx]
+            slots.append((lo, lo + len(idx), idx))
+            lo += len(idx)
+        # Params are kept in the normalized form.
+    params = tuple(p if isinstance(p, Param) else Param(*p) for p in params)
+    if lo == 0:
+        raise SpecError(
+            message("params", "at least one tunable entry", "none", "tune e.g. Param('l', 'linear')")
+        )
+    return Layout(tuple(names), params, tuple(slots))
+
+
+def pack(start, lay: Layout) -> np.ndarray:
+    """``x`` of ``start`` itself (``log`` coordinates 0, ``linear`` the gains), ``(P,)``."""
+    x = np.zeros(len(lay.names))
+    for p, (lo, hi, idx) in zip(lay.params, lay.slots):
+        if p.transform == "linear":
+            val = np.asarray(getattr(start, p.field), float)
+            x[lo:hi] = val if idx is None else val.reshape(-1)[list(idx)]
+    return x
+
+
+def unpack(start, lay: Layout, x):
+    """The gains of coordinates ``x`` ``(P,)`` (traceable)."""
+    upd = {}
+    for p, (lo, hi, idx) in zip(lay.params, lay.slots):
+        base = jnp.asarray(getattr(start, p.field), float)
+        xs = x[lo:hi]
+        if idx is None:
+            upd[p.field] = xs[0] if p.transform == "linear" else base * jnp.exp(xs[0])
+        else:
+            new = xs if p.transform == "linear" else base[jnp.asarray(idx)] * jnp.exp(xs)
+            upd[p.field] = base.at[jnp.asarray(idx)].set(new)
+    return start._replace(**upd)
+
+
+def concrete_gains(start, lay: Layout, x):
+    """:func:`unpack` with concrete floats (for JSON, the LMI and the controller)."""
+    g = unpack(start, lay, jnp.asarray(x, float))
+    out = {}
+    for p in lay.params:
+        v = np.asarray(getattr(g, p.field), float)
+        out[p.field] = float(v) if v.ndim == 0 else jnp.asarray(v)
+    return start._replace(**out)
+
+
+# --------------------------------------------------------------------------------------------
+# Objective
+
+
+class Objective(NamedTuple):
+    """The compiled objective of a problem.
+
+    ``value_and_grad(X (S, P)) -> (cost (S,), grad (S, P), rms (S,), chatter (S,),
+    diverged (S,))`` where ``rms``/``chatter`` are batch means over the plants and ``diverged``
+    the number of diverged plants; ``value(X)`` the same without the gradient (grad zeros).
+    """
+
+    value_and_grad: Any
+    value: Any
+    mode: str
+
+
+def stack_joints(joints):
+    """One :class:`fricjax.plant.Joint` whose leaves have a leading plant axis."""
+    return jax.tree_util.tree_map(lambda *xs: jnp.stack([jnp.asarray(x, float) for x in xs]),
+                                  *joints)
+
+
+def make_objective(
+    joints,
+    start,
+    lay: Layout,
+    reference,
+    *,
+    key=None,
+    t0: float = 0.5,
+    chatter_bound: float,
+    effort_weight: float = 0.0,
+    robust: str = "mean",
+    cvar_alpha: float = 0.25,
+    mode: str = "forward",
+    dt: float = 1e-3,
+    substeps: int = 10,
+) -> Objective:
+    """The objective of the module docstring over the plants ``joints`` (a list), jitted.
+
+    ``mode="forward"`` differentiates by ``jax.jacfwd`` (one pass, ``P`` tangents),
+    ``"reverse"`` by ``jax.grad`` (stores the scan's residuals: memory ~ steps).
+    """
+    from fricjax.compare import chatter
+    from fricjax.simulate import _check_inputs, _simulate, rms_error
+
+    if mode not in ("forward", "reverse"):
+        raise SpecError(message("mode", "'forward' or 'reverse'", mode, "use 'forward'"))
+    if robust not in ("mean", "cvar"):
+        raise SpecError(message("robust", "'mean' or 'cvar'", robust, "use 'mean'"))
+    if not (0 < cvar_alpha <= 1):
+        raise ParameterError(message("cvar_alpha", "a fraction in (0, 1]", cvar_alpha, "e.g. 0.25"))
+    controller = controller_for(start)
+    for j in joints:  # concrete checks before tracing (the plant sub-step, the reference)
+        _check_inputs(j, controller, reference, dt, substeps, None)
+    jb = stack_joints(joints)
+    n_plants = len(joints)
+    n_worst = max(1, math.ceil(cvar_alpha * n_plants))
+    key = jax.random.PRNGKey(0) if key is None else key
+    ref = jax.tree_util.tree_map(lambda a: jnp.asarray(a, float), reference)
+    dist = jnp.zeros_like(ref.t)
+    bound = float(chatter_bound)
+
+    def one_plant(j, g):
+        tr = _simulate(j, controller, g, ref, key, dist, float(dt), int(substeps))
+        rms = rms_error(tr, t0)
+        ch = chatter(tr, t0)
+        c = jnp.where(ch > bound, rms * (1.0 + CHATTER_WEIGHT * (ch / bound - 1.0)), rms)
+        if effort_weight:
+            mask = tr.t >= t0 - 1e-9
+            eff = jnp.sqrt(jnp.sum(jnp.where(mask, tr.tau_cmd**2, 0.0)) / jnp.sum(mask))
+            c = c + effort_weight * eff
+        bad = tr.status.diverged | ~jnp.isfinite(c)
+        c = jnp.where(bad, DIVERGED_COST, c)
+        return c, (rms, ch, bad)
+
+    def cost(x):
+        g = unpack(start, lay, x)
+        c, (rms, ch, bad) = jax.vmap(one_plant, in_axes=(0, None))(jb, g)
+        if robust == "cvar" and n_plants > 1:
+            total = jnp.mean(jax.lax.top_k(c, n_worst)[0])
+        else:
+            total = jnp.mean(c)
+        aux = (total, jnp.mean(rms), jnp.mean(ch), jnp.sum(bad))
+        return total, aux
+
+    if mode == "forward":
+
+        def vg(x):
+            grad, aux = jax.jacfwd(cost, has_aux=True)(x)
+            return (aux[0], grad) + aux[1:]
+    else:
+
+        def vg(x):
+            (_, aux), grad = jax.value_and_grad(cost, has_aux=True)(x)
+            return (aux[0], grad) + aux[1:]
+
+    def val(x):
+        _, aux = cost(x)
+        return (aux[0], jnp.zeros_like(x)) + aux[1:]
+
+    return Objective(jax.jit(jax.vmap(vg)), jax.jit(jax.vmap(val)), mode)
+
+
+# --------------------------------------------------------------------------------------------
+# LMI certificate
+
+
+class Certificate(NamedTuple):
+    """Settings of the LMI certificate (module docstring): the loop model (``friction`` of
+    :func:`fricjax.loop_model.loop_vertices`), the mismatch box [N m/rad, N m s/rad], the
+    prescribed level ``gamma`` [rad/(N m)], the pole disk [rad/s] (None: none) and the
+    controller reading."""
+
+    friction: str = "estimate"
+    dsigma0: float = 0.0
+    dd0: float = 0.0
+    gamma: float = 100.0
+    max_pole: float | None = None
+    reading: str = "consistent"
+
+
+class CertStatus(NamedTuple):
+    """One candidate's certificate: ``feasible`` (checker found a verified ``P``),
+    ``verified`` (independent :func:`fricjax.lmi.verify` on vertices rebuilt from the gains),
+    the level, the checker's status, the largest LMI eigenvalue and the largest real part of
+    the closed-loop vertex eigenvalues [1/s], and a reason."""
+
+    feasible: bool
+    verified: bool
+    gamma: float
+    status: str
+    lmi_max_eig: float
+    max_real: float
+    info: str
+
+
+def closed_loop_vertices(gains: ProposedGains, inertia: float, cert: Certificate):
+    """Analysis vertices of the candidate: ``A = A_i + B2_i K``, ``B2 = 0``, ``C1 + D2 K``."""
+    from fricjax.lmi import make_vertices
+    from fricjax.loop_model import loop_vertices, state_feedback_gain
+
+    V = loop_vertices(
+        gains, inertia, cert.dsigma0, cert.dd0, reading=cert.reading, friction=cert.friction
+    )
+    K = state_feedback_gain(gains, cert.reading)
+    return make_vertices(V.A + V.B2 @ K, V.B1, np.zeros_like(V.B2), V.C1 + V.D2 @ K, None, V.D1)
+
+
+class Certifier:
+    """LMI certificates of candidate gains, checked in batches (:meth:`check_many`)."""
+
+    def __init__(self, template: ProposedGains, inertia: float, cert: Certificate):
+        from fricjax.lmi import FeasibilityChecker
+
+        if not isinstance(template, ProposedGains):
+            raise FricjaxTypeError(
+                message(
+                    "gains",
+                    "ProposedGains (the LMI certifies the proposed controller's loop)",
+                    type(template).__name__,
+                    "tune PD/DOB without a certificate (certificate=None)",
+                )
+            )
+        if not (math.isfinite(cert.gamma) and cert.gamma > 0):
+            raise ParameterError(message("gamma", "a level > 0", cert.gamma, "e.g. 100"))
+        self.cert, self.inertia = cert, float(inertia)
+        self.checker = FeasibilityChecker(
+            closed_loop_vertices(template, inertia, cert), gamma=cert.gamma,
+            max_pole=cert.max_pole,
+        )
+        self.n_checks = 0
+
+    def check_many(self, gains_list) -> list[CertStatus]:
+        """The certificate of each gain set (one LMI solve each, run together)."""
+        from fricjax.lmi import verify
+
+        Vs = [closed_loop_vertices(g, self.inertia, self.cert) for g in gains_list]
+        self.n_checks += len(Vs)
+        results = self.checker.check_many(Vs)
+        out = []
+        for g, V, r in zip(gains_list, Vs, results):
+            max_real = float(np.max(np.linalg.eigvals(V.A).real))
+            feasible = bool(r.verified and r.status in ("feasible", "optimal"))
+            ok, lmax, info = False, math.nan, r.info or r.status
+            if feasible:
+                # independent re-check on vertices rebuilt from the concrete gains
+                rep = verify(r, closed_loop_vertices(g, self.inertia, self.cert), margin=0.0)
+                ok, lmax = bool(rep.ok), float(np.max(rep.lmi_max_eig))
+                info = "; ".join(rep.reasons) or "verified"
+            out.append(CertStatus(feasible, ok, float(self.cert.gamma), r.status, lmax,
+                                  max_real, info))
+        return out
+
+
+def restore(
+    certifier: Certifier,
+    start,
+    lay: Layout,
+    x0,
+    *,
+    steps: int = 300,
+    lr: float = 0.02,
+):
+    """Move ``x0`` (infeasible) to a nearby certified point, or return None with the reason.
+
+    Gradient descent (Adam) on ``phi(x) = sum_vertices softplus(s (max Re eig(A_cl) + m)) / s``
+    from ``x0``, the margin ``m`` doubling while the vertices are all stable but the LMI (one
+    common P) is still infeasible; the LMI is checked at every iterate and the first certified
+    one is returned: the nearest feasible point *found along this path* (not a projection).
+    Returns ``(x, n_steps, cert, reason)``.
+    """
+    import optax
+
+    cert = certifier.cert
+    inertia = certifier.inertia
+    nodes = np.asarray(start.fuzzy.nodes)
+
+    def acl(x):
+        from fricjax.loop_model import loop_rhs
+
+        g = unpack(start, lay, x)
+        mats = []
+        for v_i in nodes:
+            for ds in (-cert.dsigma0, cert.dsigma0):
+                for dd in (-cert.dd0, cert.dd0):
+                    f = lambda s, v_i=v_i, ds=ds, dd=dd: loop_rhs(  # noqa: E731
+                        s, g, inertia, v_i, ds, dd, cert.reading, friction=cert.friction
+                    )
+                    mats.append(jax.jacfwd(f)(jnp.zeros(3)))
+        return jnp.stack(mats)
+
+    def phi(x, m):
+        ev = jnp.linalg.eigvals(acl(x)).real.max(axis=1)
+        s = 0.1
+        return jnp.sum(jax.nn.softplus(s * (ev + m)) / s)
+
+    grad = jax.jit(jax.grad(phi))
+    x = jnp.asarray(x0, float)
+    opt = optax.adam(lr)
+    st = opt.init(x)
+    m = 1.0
+    for k in range(steps):
+        c = certifier.check_many([concrete_gains(start, lay, x)])[0]
+        if c.feasible and c.verified:
+            return np.asarray(x), k, c, "certified"
+        ev = np.linalg.eigvals(np.asarray(acl(x))).real.max()
+        if ev < -m:
+            m *= 2.0  # all vertices stable with margin m but no common P: ask for more
+        g = grad(x, m)
+        if not bool(jnp.all(jnp.isfinite(g))):
+            return None, k, c, "restoration gradient is not finite"
+        u, st = opt.update(g, st)
+        x = x + u
+    return None, steps, c, f"no certified point within {steps} restoration steps"
+
+
+# --------------------------------------------------------------------------------------------
+# The search
+
+
+class TuneSettings(NamedTuple):
+    """Settings of :func:`tune` (part of the problem hash except ``steps``)."""
+
+    steps: int = 40
+    lr: float = 0.1
+    max_backtracks: int = 4
+    b1: float = 0.9
+    b2: float = 0.999
+
+
+class TuneResult(NamedTuple):
+    """Outcome of :func:`tune`: the best accepted gains over all starts and its figures."""
+
+    gains: Any
+    x: np.ndarray
+    rms_initial: float
+    rms_final: float
+    cost_initial: float
+    cost_final: float
+    history: list  # one dict per accepted iterate (all starts)
+    n_sims: int  # closed-loop simulations (each with its tangents in forward mode)
+    n_lmi: int  # LMI checks
+    stopped: str  # why the search stopped
+    best_start: int
+    names: tuple
+
+
+def problem_hash(settings: dict) -> str:
+    """SHA-256 of the canonical JSON of a problem's settings."""
+    from fricjax.io import to_jsonable
+
+    txt = json.dumps(to_jsonable(settings), sort_keys=True, separators=(",", ":"))
+    return hashlib.sha256(txt.encode()).hexdigest()
+
+
+def _tree_to_lists(tree):
+    leaves, _ = jax.tree_util.tree_flatten(tree)
+    return [np.asarray(x).tolist() for x in leaves]
+
+
+def _tree_from_lists(template, lists):
+    leaves, treedef = jax.tree_util.tree_flatten(template)
+    if len(leaves) != len(lists):
+        raise CheckpointError(message("checkpoint.opt_state", f"{len(leaves)} leaves",
+                                      len(lists), "start afresh without --resume"))
+    return jax.tree_util.tree_unflatten(
+        treedef, [jnp.asarray(v, dtype=jnp.asarray(t).dtype) for t, v in zip(leaves, lists)]
+    )
+
+
+def tune(
+    objective: Objective,
+    start,
+    lay: Layout,
+    x_starts,
+    *,
+    certifier: Certifier | None = None,
+    settings: TuneSettings = TuneSettings(),
+    restore_infeasible: bool = True,
+    problem_id: str = "",
+    checkpoint: str | Path | None = None,
+    resume: bool = False,
+    progress=None,
+    stop_after: int | None = None,
+) -> TuneResult:
+    """Constrained gradient search from each row of ``x_starts`` ``(S, P)`` (module docstring).
+
+    Per iteration: the Adam direction of every start; candidate ``x - lr t d`` with ``t = 1,
+    1/2, ...``; a candidate is accepted iff its certificate is feasible and verified (when a
+    ``certifier`` is given; all starts' candidates are checked together) and its cost is
+    strictly below the current one. ``checkpoint``: the state is written after every iteration
+    (atomic JSON, with ``problem_id``); ``resume`` continues from it (refused with
+    :class:`CheckpointError` if it belongs to another problem). ``stop_after``: return after
+    that many iterations of this call (to test resuming). ``progress``: a tqdm bar (updated per
+    iteration with the best RMS and gamma).
+    """
+    import optax
+
+    from fricjax.io import write_json_atomic
+
+    X = np.array(x_starts, dtype=float, ndmin=2)
+    S, P = X.shape
+    if P != len(lay.names):
+        raise SpecError(message("x_starts", f"(S, {len(lay.names)})", X.shape, "use pack()"))
+    st = settings
+    if not (isinstance(st.steps, int) and st.steps >= 0):
+        raise ParameterError(message("steps", "an integer >= 0", st.steps, "e.g. --steps 40"))
+    opt = optax.scale_by_adam(b1=st.b1, b2=st.b2)
+    gamma = float(certifier.cert.gamma) if certifier is not None else math.nan
+
+    def cert_many(Xc):
+        if certifier is None:
+            return [CertStatus(True, True, math.nan, "none", math.nan, math.nan, "no LMI")] * len(
+                Xc
+            )
+        return certifier.check_many([concrete_gains(start, lay, x) for x in Xc])
+
+    ck = Path(checkpoint) if checkpoint is not None else None
+    state = None
+    if resume:
+        if ck is None or not ck.exists():
+            raise CheckpointError(
+                message("--resume", "an existing checkpoint file", str(ck),
+                        "run without --resume first, or pass --checkpoint PATH")
+            )
+        try:
+            state = json.loads(ck.read_text())
+        except ValueError as err:
+            raise CheckpointError(
+                message("checkpoint", "a JSON checkpoint", str(ck), f"delete it ({err})")
+            ) from err
+        if state.get("problem") != problem_id:
+            raise CheckpointError(
+                message(
+                    "checkpoint",
+                    f"a checkpoint of this problem (hash {problem_id[:12]})",
+                    f"hash {str(state.get('problem'))[:12]} from {ck}",
+                    "the settings, joint, start or trajectory differ: rerun without --resume "
+                    "or with the original settings",
+                )
+            )
+
+    counters = {"sims": 0, "lmi": 0}
+
+    def evaluate(Xe):
+        counters["sims"] += Xe.shape[0] * objective_plants(objective)
+        out = objective.value_and_grad(jnp.asarray(Xe))
+        return [np.asarray(o) for o in out]
+
+    if state is None:
+        # --- certify the starts (all together), restore or stop ---------------------------
+        notes = []
+        certs = cert_many(X)
+        counters["lmi"] += len(certs) if certifier else 0
+        for s_i, c in enumerate(certs):
+            if c.feasible and c.verified:
+                continue
+            why = f"start {s_i} is outside the LMI-feasible set ({c.status}; max Re eig of " \
+                  f"the closed-loop vertices {c.max_real:.4g} 1/s)"
+            if not restore_infeasible:
+                raise SolverError(message("start", "gains with a feasible LMI certificate",
+                                          why, "pass restore=True or a certified start"))
+            n0 = certifier.n_checks
+            xr, k, cr, reason = restore(certifier, start, lay, X[s_i])
+            counters["lmi"] += certifier.n_checks - n0
+            if xr is None:
+                raise SolverError(message("start", "a certified start", why,
+                                          f"restoration failed: {reason}"))
+            notes.append(
+                f"{why}: moved to the nearest certified point found ({k} restoration steps, "
+                f"|dx| = {float(np.linalg.norm(xr - X[s_i])):.3g}, changes "
+                + ", ".join(f"{n} {a:.4g}->{b:.4g}" for n, a, b in zip(lay.names, X[s_i], xr)
+                            if abs(a - b) > 1e-9) + ")"
+            )
+            X[s_i] = xr
+            certs[s_i] = cr
+        cost, grad, rms, chat, div = evaluate(X)
+        opt_state = jax.vmap(opt.init)(jnp.asarray(X))
+        history = [
+            _entry(0, s, 1.0, cost[s], rms[s], chat[s], div[s], certs[s], X[s], lay) for s in
+            range(S)
+        ]
+        state = {
+            "problem": problem_id,
+            "iteration": 0,
+            "x": X.tolist(),
+            "cost": cost.tolist(),
+            "grad": grad.tolist(),
+            "rms": rms.tolist(),
+            "t": [1.0] * S,
+            "opt_state": _tree_to_lists(opt_state),
+            "history": history,
+            "rms_initial": rms.tolist(),
+            "cost_initial": cost.tolist(),
+            "notes": notes,
+            "sims": counters["sims"],
+            "lmi": counters["lmi"],
+            "stopped": "",
+            "done": [False] * S,
+        }
+        _check_grad(grad, lay, 0)
+        if ck is not None:
+            write_json_atomic(ck, state)
+    counters["sims"], counters["lmi"] = state["sims"], state["lmi"]
+    X = np.array(state["x"], float)
+    cost = np.array(state["cost"], float)
+    grad = np.array(state["grad"], float)
+    tmul = np.array(state["t"], float)
+    done = np.array(state["done"], bool)
+    opt_state = _tree_from_lists(jax.vmap(opt.init)(jnp.asarray(X)), state["opt_state"])
+    history = state["history"]
+    upd_fn = jax.jit(jax.vmap(opt.update))
+    calls = 0
+    while state["iteration"] < st.steps and not np.all(done):
+        it = state["iteration"] + 1
+        d, new_opt = upd_fn(jnp.asarray(grad), opt_state, jnp.asarray(X))
+        d = np.asarray(d)
+        accepted = np.zeros(S, bool)
+        t = tmul.copy()
+        new = dict(X=X.copy(), cost=cost.copy(), grad=grad.copy(), rms=None)
+        pending = ~done
+        for _ in range(st.max_backtracks + 1):
+            if not np.any(pending):
+                break
+            Xc = X - st.lr * t[:, None] * d
+            idx = np.flatnonzero(pending)
+            certs = cert_many(Xc[idx])
+            counters["lmi"] += len(idx) if certifier else 0
+            ok = np.array([c.feasible and c.verified for c in certs])
+            if np.any(ok):
+                Xe = X.copy()  # every start is evaluated in one vmapped call
+                Xe[idx[ok]] = Xc[idx[ok]]
+                c_e, g_e, r_e, ch_e, dv_e = evaluate(Xe)
+                for s_i, c in zip(idx[ok], [c for c, o in zip(certs, ok) if o]):
+                    if c_e[s_i] < cost[s_i] and np.isfinite(c_e[s_i]):
+                        _check_grad(g_e[s_i:s_i + 1], lay, it)
+                        accepted[s_i] = True
+                        new["X"][s_i], new["cost"][s_i], new["grad"][s_i] = Xc[s_i], c_e[s_i], \
+                            g_e[s_i]
+                        history.append(_entry(it, s_i, t[s_i], c_e[s_i], r_e[s_i], ch_e[s_i],
+                                              dv_e[s_i], c, Xc[s_i], lay))
+            pending = pending & ~accepted
+            t[pending] *= 0.5
+        # accepted starts take the Adam state update; others keep theirs and a smaller step
+        acc = jnp.asarray(accepted)
+        opt_state = jax.tree_util.tree_map(
+            lambda a, b: jnp.where(acc.reshape((-1,) + (1,) * (a.ndim - 1)), a, b),
+            new_opt, opt_state)
+        X, cost, grad = new["X"], new["cost"], new["grad"]
+        tmul = np.where(accepted, np.minimum(1.0, 2.0 * t), t)
+        done = done | (~accepted & (tmul < 0.5 ** (st.max_backtracks + 2)))
+        state.update(iteration=it, x=X.tolist(), cost=cost.tolist(), grad=grad.tolist(),
+                     t=tmul.tolist(), opt_state=_tree_to_lists(opt_state), history=history,
+                     sims=counters["sims"], lmi=counters["lmi"], done=done.tolist())
+        if ck is not None:
+            write_json_atomic(ck, state)
+        if progress is not None:
+            best = min((h for h in history), key=lambda h: h["cost"])
+            progress.update(1)
+            progress.set_postfix(rms=f"{best['rms']:.4g}", gamma=f"{gamma:.3g}",
+                                 acc=int(accepted.sum()))
+        calls += 1
+        if stop_after is not None and calls >= stop_after:
+            break
+    finished = state["iteration"] >= st.steps or bool(np.all(done))
+    stopped = (
+        "steps reached" if state["iteration"] >= st.steps
+        else "no improving certified step (step multiplier exhausted)" if finished
+        else "interrupted"
+    )
+    best_s = int(np.argmin(cost))
+    rms0 = np.array(state["rms_initial"])
+    final = [h for h in history if h["start"] == best_s][-1]
+    gains = concrete_gains(start, lay, X[best_s])
+    validate_gains(gains)
+    return TuneResult(
+        gains, X[best_s], float(rms0[best_s]), float(final["rms"]),
+        float(state["cost_initial"][best_s]), float(cost[best_s]), history,
+        int(counters["sims"]), int(counters["lmi"]),
+        stopped + ("; " + " | ".join(state["notes"]) if state["notes"] else ""), best_s,
+        lay.names,
+    )
+
+
+def objective_plants(objective: Objective) -> int:
+    """Plants per start of a compiled objective (recorded by :func:`build_problem`)."""
+    return getattr(objective.value_and_grad, "_n_plants", 1)
+
+
+def _check_grad(grad, lay: Layout, it: int) -> None:
+    bad = ~np.isfinite(np.asarray(grad))
+    if np.any(bad):
+        s, p = np.argwhere(bad)[0]
+        raise ParameterError(
+            message(
+                f"gradient at step {it}",
+                "finite values",
+                f"{grad[s, p]} for parameter {lay.names[p]} (start {s})",
+                "the simulation is not differentiable there: change the start or the fields",
+            )
+        )
+
+
+def _entry(it, s, t, cost, rms, ch, div, c: CertStatus, x, lay) -> dict:
+    return {
+        "iteration": int(it),
+        "start": int(s),
+        "step": float(t),
+        "cost": float(cost),
+        "rms": float(rms),
+        "chatter": float(ch),
+        "diverged_plants": int(div),
+        "gamma": None if math.isnan(c.gamma) else float(c.gamma),
+        "feasible": bool(c.feasible),
+        "verified": bool(c.verified),
+        "lmi_status": c.status,
+        "lmi_max_eig": None if math.isnan(c.lmi_max_eig) else float(c.lmi_max_eig),
+        "x": [float(v) for v in x],
+    }
