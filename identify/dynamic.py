@@ -70,10 +70,12 @@ class DynamicFit(NamedTuple):
     loss_start: float  # at the eq. 8 start
     iterations: int
     method: str
+    d0_halfwidth: float = float("nan")  # 95% confidence half-width of d0 [N m s/rad]
 
 
 def _make_residual(
-    nodes, levels0, d00, sigma0, v, dt, target, weight, membership, fit_d0, steady=None
+    nodes, levels0, d00, sigma0, v, dt, target, weight, membership, fit_d0, steady=None,
+    anchor=None,
 ):
     nodes = jnp.asarray(nodes)
     nz = jnp.asarray(np.abs(np.asarray(nodes)) > 0)
@@ -86,10 +88,17 @@ def _make_residual(
     zmax = float(np.max(levels0[np.asarray(nz)])) / sigma0
     z0 = jnp.clip((target[0] - d00 * v[0]) / sigma0, -zmax, zmax)
 
+    anc = None if anchor is None else jnp.asarray(np.where(np.asarray(nz), anchor, 1.0))
+
     def params(u):
-        lev = lv0 * jnp.exp(u[: nodes.shape[0]])
-        alpha = jnp.where(nz, -sigma0 * jnp.abs(nodes) / lev, 0.0)
         d0 = d00 * jnp.exp(u[-1]) if fit_d0 else d00
+        if anc is None:
+            lev = lv0 * jnp.exp(u[: nodes.shape[0]])
+        else:
+            # hard steady-state constraint: sign(v_i) F_i + d0 v_i = +-anchor_i at every node,
+            # whatever d0 is (kept positive: eq. 8 needs F_i > 0)
+            lev = jnp.maximum(anc - d0 * jnp.abs(nodes), 1e-3 * anc)
+        alpha = jnp.where(nz, -sigma0 * jnp.abs(nodes) / lev, 0.0)
         return FuzzyParams(nodes, alpha, sigma0, d0, membership), lev
 
     def residual(u):
@@ -121,6 +130,8 @@ def fit_fuzzy(
     steady=None,
     method: str = "lm",
     maxiter: int = 50,
+    anchor=None,
+    n_eff: float | None = None,
     progress=None,
 ) -> DynamicFit:
     """Refine the node levels (hence ``alpha_i``) and ``d0`` of eq. 9 against ``target``.
@@ -131,8 +142,14 @@ def fit_fuzzy(
     optional Stribeck data ``(v_k, F_k, w_k)``: segment means whose residual against the model's
     steady state enters with weight ``w_k`` (a segment of ``n`` samples counts ``n`` times),
     anchoring the steady state where the transients do not fit eq. 9 (e.g. LuGre's
-    ``sigma1``). ``method``:
+    ``sigma1``). ``anchor`` ``(n,)`` [N m]: hard steady-state constraint, the magnitude of the
+    target steady-state friction at each node (e.g. the static map); the levels are then
+    ``F_i = anchor_i - d0 |v_i|`` so that the steady state of eq. 9 passes through it at every
+    node exactly, and only ``d0`` is fitted to the transients. ``method``:
     ``"lm"`` (Levenberg-Marquardt, forward-mode Jacobian) or ``"lbfgs"`` (optax).
+    ``n_eff``: the number of independent residual samples (default ``len(v)``; a filtered log
+    has fewer), for the Gauss-Newton confidence half-width of ``d0`` returned in
+    ``d0_halfwidth`` (``1.96 sqrt(cov)``, ``cov = loss / (n_eff - p) * H^-1``, nan if not fitted).
     """
     membership = Triangular() if membership is None else membership
     nodes = np.asarray(nodes, float)
@@ -140,12 +157,13 @@ def fit_fuzzy(
     weight = np.ones(len(v)) if weight is None else np.asarray(weight, float)
     d00 = max(float(d0), 1e-12)
     residual, params = _make_residual(
-        nodes, levels0, d00, float(sigma0), v, dt, target, weight, membership, fit_d0, steady
+        nodes, levels0, d00, float(sigma0), v, dt, target, weight, membership, fit_d0, steady,
+        anchor,
     )
     n_u = len(nodes) + 1
     u0 = jnp.zeros(n_u)
     mask = np.abs(nodes) > 0
-    free = jnp.asarray(np.append(mask, fit_d0).astype(float))
+    free = jnp.asarray(np.append(mask & (anchor is None), fit_d0).astype(float))
     loss_fn = jax.jit(lambda u: jnp.sum(residual(u * free) ** 2))
     loss_start = float(loss_fn(u0))
     if method == "lm":
@@ -159,12 +177,25 @@ def fit_fuzzy(
 
         raise ParameterError(message("method", "'lm' or 'lbfgs'", method, "pass one of them"))
     u = u * free
+    hw = float("nan")
+    if fit_d0:
+        # Gauss-Newton covariance of u (loss = mean squared residual): loss/(n_eff - p) H^-1
+        c, H, _ = _lm_lin(_Masked(residual, free), u)
+        fr = np.flatnonzero(np.asarray(free) > 0)
+        Hf = np.asarray(H)[np.ix_(fr, fr)]
+        ne = float(len(v) if n_eff is None else n_eff)
+        try:
+            cov = float(c) / max(ne - len(fr), 1.0) * np.linalg.inv(Hf)
+            var_u = float(cov[-1, -1])  # d0 is the last free parameter
+            hw = 1.96 * float(params(u)[0].d0) * np.sqrt(var_u) if var_u >= 0 else float("inf")
+        except np.linalg.LinAlgError:
+            hw = float("inf")
     p, lev = params(u)
     lev = np.where(mask, np.asarray(lev), np.nan)
     p = FuzzyParams(
         jnp.asarray(nodes), jnp.asarray(p.alpha), float(sigma0), float(p.d0), membership
     )
-    return DynamicFit(p, lev, float(loss_fn(u)), loss_start, it, method)
+    return DynamicFit(p, lev, float(loss_fn(u)), loss_start, it, method, hw)
 
 
 @partial(jax.jit, static_argnums=0)
@@ -270,3 +301,59 @@ def fit_sigma0(nodes, levels, d0, v, dt, target, windows, *, grid=None):
             a = c1
     s = float(np.exp(0.5 * (a + b)))
     return s, err(s), curve
+
+
+def profile_halfwidth(curve, n_eff: float, *, chi2: float = 3.84):
+    """95% profile-likelihood half-width of ``sigma0`` from the error curve of
+    :func:`fit_sigma0` (``(sigma0, rmse)`` pairs): the set where the sum of squares
+    ``n rmse^2`` stays within ``SSE_min (1 + chi2 / n_eff)`` (``n_eff`` independent samples),
+    interpolated in ``log sigma0``. Returns ``(lo, hi, bounded)`` [N m/rad]; ``bounded`` is False
+    when the set reaches the end of the curve (a flat curve: not identifiable)."""
+    s = np.asarray([c[0] for c in curve], float)
+    e = np.asarray([c[1] for c in curve], float) ** 2
+    o = np.argsort(s)
+    s, e = np.log(s[o]), e[o]
+    i = int(np.argmin(e))
+    lim = e[i] * (1.0 + chi2 / max(float(n_eff), 1.0))
+    inside = e <= lim
+    a = i
+    while a > 0 and inside[a - 1]:
+        a -= 1
+    b = i
+    while b < len(s) - 1 and inside[b + 1]:
+        b += 1
+    bounded = a > 0 and b < len(s) - 1
+
+    def cross(j, k):  # between grid j (inside) and k (outside)
+        t = (lim - e[j]) / (e[k] - e[j]) if e[k] != e[j] else 0.0
+        return float(np.exp(s[j] + t * (s[k] - s[j])))
+
+    lo = cross(a, a - 1) if a > 0 else float(np.exp(s[0]))
+    hi = cross(b, b + 1) if b < len(s) - 1 else float(np.exp(s[-1]))
+    return lo, hi, bounded
+
+
+def refine_nodes(nodes, target, steady, *, tol: float = 0.005, max_nodes: int = 64):
+    """Insert nodes (log-midpoints) until the steady state of eq. 9 with the levels on
+    ``target`` interpolates it within ``tol`` (relative) between every pair of nodes.
+
+    ``nodes`` ``(n,)`` sorted with 0; ``target(v)`` the magnitude of the steady-state friction
+    to reproduce (numpy, e.g. the static map); ``steady(nodes, v)`` the model's steady-state
+    magnitude at ``v`` with levels on ``target`` at ``nodes``. Checked on 16 log-spaced points
+    per interval; returns the refined nodes.
+    """
+    nodes = np.asarray(nodes, float)
+    while len(nodes) < max_nodes:
+        pos = nodes[nodes > 0]
+        neg = -nodes[nodes < 0][::-1]
+        added = []
+        for side, sg in ((pos, 1.0), (neg, -1.0)):
+            for a, b in zip(side[:-1], side[1:]):
+                vv = sg * np.geomspace(a, b, 18)[1:-1]
+                err = np.max(np.abs(steady(nodes, vv) / target(vv) - 1))
+                if err > tol:
+                    added.append(sg * np.sqrt(a * b))
+        if not added:
+            break
+        nodes = np.sort(np.concatenate([nodes, added]))[: max_nodes + len(added)]
+    return nodes

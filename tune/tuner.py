@@ -14,9 +14,11 @@ not a parameter, e.g. ``kappa'_i`` outside the presliding band).
 Objective (:func:`make_objective`), per plant ``p`` of the batch, on the trajectory scored over
 ``[t0, end]``:
 
-    c_p = rms_p                                   if chatter_p <= bound
-        = rms_p (1 + w (chatter_p / bound - 1))   otherwise      (w = 100, as fricjax.compare)
-        + effort_weight * rms(tau_cmd)_p
+    c_p = rms_p (1 + w s softplus((chatter_p / bound - 1) / s)) + effort_weight rms(tau_cmd)_p
+
+with ``w = 100`` and ``s = 0.02``: the fair comparison's ``rms (1 + w max(0, chatter/bound - 1))``
+(fricjax.compare.tune) with its kink smoothed over 2% of the bound (below 0.9 bound the
+difference is < 1.4%; the gradient then sees the bound before a step crosses it),
     c_p = 1 rad                                   if the run diverged
 
 ``chatter`` and ``bound`` are :func:`fricjax.compare.chatter` and
@@ -74,6 +76,8 @@ from fricjax.errors import (
 
 #: Chatter penalty slope above the bound (the fair comparison's, fricjax.compare.tune).
 CHATTER_WEIGHT = 100.0
+#: Width (in chatter / bound) over which the chatter penalty's kink is smoothed.
+CHATTER_SMOOTH = 0.02
 #: Cost of a diverged run [rad] (as fricjax.compare.tune).
 DIVERGED_COST = 1.0
 #: Shipped result of `fricjax tune` on the built-in joint (the demo's cached row).
@@ -162,8 +166,10 @@ def layout(start, params: Sequence[Param]) -> Layout:
                         "use 'linear' for signed gains",
                     )
                 )
-            idx = tuple(int(i) for i in np.flatnonzero(val != 0)) if p.transform == "log" else (
-                tuple(range(val.size))
+            idx = (
+                tuple(int(i) for i in np.flatnonzero(val != 0))
+                if p.transform == "log"
+                else (tuple(range(val.size)))
             )
             names += [f"{p.field}[{i}]" for i in idx]
             slots.append((lo, lo + len(idx), idx))
@@ -172,7 +178,9 @@ def layout(start, params: Sequence[Param]) -> Layout:
     params = tuple(p if isinstance(p, Param) else Param(*p) for p in params)
     if lo == 0:
         raise SpecError(
-            message("params", "at least one tunable entry", "none", "tune e.g. Param('l', 'linear')")
+            message(
+                "params", "at least one tunable entry", "none", "tune e.g. Param('l', 'linear')"
+            )
         )
     return Layout(tuple(names), params, tuple(slots))
 
@@ -226,12 +234,14 @@ class Objective(NamedTuple):
     value_and_grad: Any
     value: Any
     mode: str
+    n_plants: int
 
 
 def stack_joints(joints):
     """One :class:`fricjax.plant.Joint` whose leaves have a leading plant axis."""
-    return jax.tree_util.tree_map(lambda *xs: jnp.stack([jnp.asarray(x, float) for x in xs]),
-                                  *joints)
+    return jax.tree_util.tree_map(
+        lambda *xs: jnp.stack([jnp.asarray(x, float) for x in xs]), *joints
+    )
 
 
 def make_objective(
@@ -279,7 +289,11 @@ def make_objective(
         tr = _simulate(j, controller, g, ref, key, dist, float(dt), int(substeps))
         rms = rms_error(tr, t0)
         ch = chatter(tr, t0)
-        c = jnp.where(ch > bound, rms * (1.0 + CHATTER_WEIGHT * (ch / bound - 1.0)), rms)
+        # The fair comparison's kink rms (1 + w max(0, r - 1)), r = chatter / bound, smoothed
+        # over a width CHATTER_SMOOTH of r, so the gradient sees an active bound before a
+        # step crosses it (with the kink, steps along the bound are rejected, not slid along).
+        r = (ch / bound - 1.0) / CHATTER_SMOOTH
+        c = rms * (1.0 + CHATTER_WEIGHT * CHATTER_SMOOTH * jax.nn.softplus(r))
         if effort_weight:
             mask = tr.t >= t0 - 1e-9
             eff = jnp.sqrt(jnp.sum(jnp.where(mask, tr.tau_cmd**2, 0.0)) / jnp.sum(mask))
@@ -313,7 +327,7 @@ def make_objective(
         _, aux = cost(x)
         return (aux[0], jnp.zeros_like(x)) + aux[1:]
 
-    return Objective(jax.jit(jax.vmap(vg)), jax.jit(jax.vmap(val)), mode)
+    return Objective(jax.jit(jax.vmap(vg)), jax.jit(jax.vmap(val)), mode, n_plants)
 
 
 # --------------------------------------------------------------------------------------------
@@ -380,7 +394,8 @@ class Certifier:
             raise ParameterError(message("gamma", "a level > 0", cert.gamma, "e.g. 100"))
         self.cert, self.inertia = cert, float(inertia)
         self.checker = FeasibilityChecker(
-            closed_loop_vertices(template, inertia, cert), gamma=cert.gamma,
+            closed_loop_vertices(template, inertia, cert),
+            gamma=cert.gamma,
             max_pole=cert.max_pole,
         )
         self.n_checks = 0
@@ -402,8 +417,9 @@ class Certifier:
                 rep = verify(r, closed_loop_vertices(g, self.inertia, self.cert), margin=0.0)
                 ok, lmax = bool(rep.ok), float(np.max(rep.lmi_max_eig))
                 info = "; ".join(rep.reasons) or "verified"
-            out.append(CertStatus(feasible, ok, float(self.cert.gamma), r.status, lmax,
-                                  max_real, info))
+            out.append(
+                CertStatus(feasible, ok, float(self.cert.gamma), r.status, lmax, max_real, info)
+            )
         return out
 
 
@@ -516,8 +532,14 @@ def _tree_to_lists(tree):
 def _tree_from_lists(template, lists):
     leaves, treedef = jax.tree_util.tree_flatten(template)
     if len(leaves) != len(lists):
-        raise CheckpointError(message("checkpoint.opt_state", f"{len(leaves)} leaves",
-                                      len(lists), "start afresh without --resume"))
+        raise CheckpointError(
+            message(
+                "checkpoint.opt_state",
+                f"{len(leaves)} leaves",
+                len(lists),
+                "start afresh without --resume",
+            )
+        )
     return jax.tree_util.tree_unflatten(
         treedef, [jnp.asarray(v, dtype=jnp.asarray(t).dtype) for t, v in zip(leaves, lists)]
     )
@@ -530,7 +552,7 @@ def tune(
     x_starts,
     *,
     certifier: Certifier | None = None,
-    settings: TuneSettings = TuneSettings(),
+    settings: TuneSettings | None = None,
     restore_infeasible: bool = True,
     problem_id: str = "",
     checkpoint: str | Path | None = None,
@@ -552,6 +574,8 @@ def tune(
     import optax
 
     from fricjax.io import write_json_atomic
+
+    settings = TuneSettings() if settings is None else settings
 
     X = np.array(x_starts, dtype=float, ndmin=2)
     S, P = X.shape
@@ -575,8 +599,12 @@ def tune(
     if resume:
         if ck is None or not ck.exists():
             raise CheckpointError(
-                message("--resume", "an existing checkpoint file", str(ck),
-                        "run without --resume first, or pass --checkpoint PATH")
+                message(
+                    "--resume",
+                    "an existing checkpoint file",
+                    str(ck),
+                    "run without --resume first, or pass --checkpoint PATH",
+                )
             )
         try:
             state = json.loads(ck.read_text())
@@ -598,7 +626,7 @@ def tune(
     counters = {"sims": 0, "lmi": 0}
 
     def evaluate(Xe):
-        counters["sims"] += Xe.shape[0] * objective_plants(objective)
+        counters["sims"] += Xe.shape[0] * objective.n_plants
         out = objective.value_and_grad(jnp.asarray(Xe))
         return [np.asarray(o) for o in out]
 
@@ -610,30 +638,43 @@ def tune(
         for s_i, c in enumerate(certs):
             if c.feasible and c.verified:
                 continue
-            why = f"start {s_i} is outside the LMI-feasible set ({c.status}; max Re eig of " \
-                  f"the closed-loop vertices {c.max_real:.4g} 1/s)"
+            why = (
+                f"start {s_i} is outside the LMI-feasible set ({c.status}; max Re eig of "
+                f"the closed-loop vertices {c.max_real:.4g} 1/s)"
+            )
             if not restore_infeasible:
-                raise SolverError(message("start", "gains with a feasible LMI certificate",
-                                          why, "pass restore=True or a certified start"))
+                raise SolverError(
+                    message(
+                        "start",
+                        "gains with a feasible LMI certificate",
+                        why,
+                        "pass restore=True or a certified start",
+                    )
+                )
             n0 = certifier.n_checks
             xr, k, cr, reason = restore(certifier, start, lay, X[s_i])
             counters["lmi"] += certifier.n_checks - n0
             if xr is None:
-                raise SolverError(message("start", "a certified start", why,
-                                          f"restoration failed: {reason}"))
+                raise SolverError(
+                    message("start", "a certified start", why, f"restoration failed: {reason}")
+                )
             notes.append(
                 f"{why}: moved to the nearest certified point found ({k} restoration steps, "
                 f"|dx| = {float(np.linalg.norm(xr - X[s_i])):.3g}, changes "
-                + ", ".join(f"{n} {a:.4g}->{b:.4g}" for n, a, b in zip(lay.names, X[s_i], xr)
-                            if abs(a - b) > 1e-9) + ")"
+                + ", ".join(
+                    f"{n} {a:.4g}->{b:.4g}"
+                    for n, a, b in zip(lay.names, X[s_i], xr)
+                    if abs(a - b) > 1e-9
+                )
+                + ")"
             )
             X[s_i] = xr
             certs[s_i] = cr
         cost, grad, rms, chat, div = evaluate(X)
         opt_state = jax.vmap(opt.init)(jnp.asarray(X))
         history = [
-            _entry(0, s, 1.0, cost[s], rms[s], chat[s], div[s], certs[s], X[s], lay) for s in
-            range(S)
+            _entry(0, s, 1.0, cost[s], rms[s], chat[s], div[s], certs[s], X[s], lay)
+            for s in range(S)
         ]
         state = {
             "problem": problem_id,
@@ -688,39 +729,68 @@ def tune(
                 c_e, g_e, r_e, ch_e, dv_e = evaluate(Xe)
                 for s_i, c in zip(idx[ok], [c for c, o in zip(certs, ok) if o]):
                     if c_e[s_i] < cost[s_i] and np.isfinite(c_e[s_i]):
-                        _check_grad(g_e[s_i:s_i + 1], lay, it)
+                        _check_grad(g_e[s_i : s_i + 1], lay, it)
                         accepted[s_i] = True
-                        new["X"][s_i], new["cost"][s_i], new["grad"][s_i] = Xc[s_i], c_e[s_i], \
-                            g_e[s_i]
-                        history.append(_entry(it, s_i, t[s_i], c_e[s_i], r_e[s_i], ch_e[s_i],
-                                              dv_e[s_i], c, Xc[s_i], lay))
+                        new["X"][s_i], new["cost"][s_i], new["grad"][s_i] = (
+                            Xc[s_i],
+                            c_e[s_i],
+                            g_e[s_i],
+                        )
+                        history.append(
+                            _entry(
+                                it,
+                                s_i,
+                                t[s_i],
+                                c_e[s_i],
+                                r_e[s_i],
+                                ch_e[s_i],
+                                dv_e[s_i],
+                                c,
+                                Xc[s_i],
+                                lay,
+                            )
+                        )
             pending = pending & ~accepted
             t[pending] *= 0.5
         # accepted starts take the Adam state update; others keep theirs and a smaller step
         acc = jnp.asarray(accepted)
         opt_state = jax.tree_util.tree_map(
-            lambda a, b: jnp.where(acc.reshape((-1,) + (1,) * (a.ndim - 1)), a, b),
-            new_opt, opt_state)
+            lambda a, b, acc=acc: jnp.where(acc.reshape((-1,) + (1,) * (a.ndim - 1)), a, b),
+            new_opt,
+            opt_state,
+        )
         X, cost, grad = new["X"], new["cost"], new["grad"]
         tmul = np.where(accepted, np.minimum(1.0, 2.0 * t), t)
         done = done | (~accepted & (tmul < 0.5 ** (st.max_backtracks + 2)))
-        state.update(iteration=it, x=X.tolist(), cost=cost.tolist(), grad=grad.tolist(),
-                     t=tmul.tolist(), opt_state=_tree_to_lists(opt_state), history=history,
-                     sims=counters["sims"], lmi=counters["lmi"], done=done.tolist())
+        state.update(
+            iteration=it,
+            x=X.tolist(),
+            cost=cost.tolist(),
+            grad=grad.tolist(),
+            t=tmul.tolist(),
+            opt_state=_tree_to_lists(opt_state),
+            history=history,
+            sims=counters["sims"],
+            lmi=counters["lmi"],
+            done=done.tolist(),
+        )
         if ck is not None:
             write_json_atomic(ck, state)
         if progress is not None:
             best = min((h for h in history), key=lambda h: h["cost"])
             progress.update(1)
-            progress.set_postfix(rms=f"{best['rms']:.4g}", gamma=f"{gamma:.3g}",
-                                 acc=int(accepted.sum()))
+            progress.set_postfix(
+                rms=f"{best['rms']:.4g}", gamma=f"{gamma:.3g}", acc=int(accepted.sum())
+            )
         calls += 1
         if stop_after is not None and calls >= stop_after:
             break
     finished = state["iteration"] >= st.steps or bool(np.all(done))
     stopped = (
-        "steps reached" if state["iteration"] >= st.steps
-        else "no improving certified step (step multiplier exhausted)" if finished
+        "steps reached"
+        if state["iteration"] >= st.steps
+        else "no improving certified step (step multiplier exhausted)"
+        if finished
         else "interrupted"
     )
     best_s = int(np.argmin(cost))
@@ -729,17 +799,19 @@ def tune(
     gains = concrete_gains(start, lay, X[best_s])
     validate_gains(gains)
     return TuneResult(
-        gains, X[best_s], float(rms0[best_s]), float(final["rms"]),
-        float(state["cost_initial"][best_s]), float(cost[best_s]), history,
-        int(counters["sims"]), int(counters["lmi"]),
-        stopped + ("; " + " | ".join(state["notes"]) if state["notes"] else ""), best_s,
+        gains,
+        X[best_s],
+        float(rms0[best_s]),
+        float(final["rms"]),
+        float(state["cost_initial"][best_s]),
+        float(cost[best_s]),
+        history,
+        int(counters["sims"]),
+        int(counters["lmi"]),
+        stopped + ("; " + " | ".join(state["notes"]) if state["notes"] else ""),
+        best_s,
         lay.names,
     )
-
-
-def objective_plants(objective: Objective) -> int:
-    """Plants per start of a compiled objective (recorded by :func:`build_problem`)."""
-    return getattr(objective.value_and_grad, "_n_plants", 1)
 
 
 def _check_grad(grad, lay: Layout, it: int) -> None:
@@ -772,3 +844,244 @@ def _entry(it, s, t, cost, rms, ch, div, c: CertStatus, x, lay) -> dict:
         "lmi_max_eig": None if math.isnan(c.lmi_max_eig) else float(c.lmi_max_eig),
         "x": [float(v) for v in x],
     }
+
+
+# --------------------------------------------------------------------------------------------
+# A problem from the command line's inputs; tuned.json; the demo step
+
+
+class Problem(NamedTuple):
+    """Everything :func:`tune` needs, built by :func:`build_problem`."""
+
+    start: Any
+    layout: Layout
+    x_starts: np.ndarray
+    objective: Objective
+    certifier: Certifier | None
+    settings: TuneSettings
+    problem_id: str
+    description: dict
+
+
+def perturbed_joints(joint, n_plants: int, *, width: float = 0.2, seed: int = 0):
+    """The nominal joint and ``n_plants - 1`` joints drawn from
+    :func:`fricjax.tune.sweep.default_spec` (every plant parameter uniform within +-width)."""
+    from fricjax.tune.sweep import default_spec, draw_samples, perturb, validate_spec
+
+    if not (isinstance(n_plants, int) and n_plants >= 1):
+        raise ParameterError(message("plants", "an integer >= 1", n_plants, "e.g. --plants 4"))
+    if n_plants == 1:
+        return [joint]
+    vs = validate_spec(default_spec(width), joint)
+    vals = draw_samples(vs, n_plants - 1, seed, joint=joint)
+    return [joint] + [perturb(joint, dict(zip(vs.names, map(float, row)))) for row in vals]
+
+
+def start_offsets(lay: Layout, x0, n_starts: int, *, seed: int = 0) -> np.ndarray:
+    """``(n_starts, P)``: ``x0`` and ``n_starts - 1`` seeded perturbations of it (log fields
+    by a factor in [1/2, 2], linear fields by +-50% of their value)."""
+    if not (isinstance(n_starts, int) and n_starts >= 1):
+        raise ParameterError(message("starts", "an integer >= 1", n_starts, "e.g. --starts 2"))
+    rng = np.random.default_rng(seed)
+    X = [np.asarray(x0, float)]
+    lin = np.zeros(len(x0), bool)
+    for p, (lo, hi, _) in zip(lay.params, lay.slots):
+        lin[lo:hi] = p.transform == "linear"
+    for _ in range(n_starts - 1):
+        u = rng.uniform(-1.0, 1.0, len(x0))
+        X.append(np.where(lin, x0 * (1 + 0.5 * u), x0 + math.log(2.0) * u))
+    return np.stack(X)
+
+
+def build_problem(
+    joint=None,
+    *,
+    start=None,
+    params: Sequence[Param] | None = None,
+    reference=None,
+    plants: int = 1,
+    starts: int = 1,
+    robust: str = "mean",
+    cvar_alpha: float = 0.25,
+    effort_weight: float = 0.0,
+    chatter_bound: float | None = None,
+    certificate: Certificate | None | str = "default",
+    settings: TuneSettings | None = None,
+    mode: str = "forward",
+    t0: float = 0.5,
+    seed: int = 0,
+) -> Problem:
+    """A tuning problem: defaults are the built-in joint, Table II's gains on its fuzzy model
+    (:func:`fricjax.control.table2_proposed`), :data:`DEFAULT_PARAMS`, the paper reference,
+    the fair comparison's chatter bound and the default :class:`Certificate` (``"estimate"``
+    loop model, box ``dsigma0 = 0``, ``dd0 = 0.5 d0``, ``gamma = 100``; docs/tune.md)."""
+    from fricjax.compare import default_chatter_bound
+    from fricjax.control import table2_proposed
+    from fricjax.plant import paper_joint, total_inertia
+    from fricjax.reference import paper_reference
+
+    settings = TuneSettings() if settings is None else settings
+    joint = paper_joint() if joint is None else joint
+    start = table2_proposed(joint) if start is None else start
+    validate_gains(start)
+    reference = paper_reference() if reference is None else reference
+    params = DEFAULT_PARAMS.get(type(start)) if params is None else params
+    if params is None:
+        raise FricjaxTypeError(
+            message(
+                "start",
+                "PDGains, DOBGains or ProposedGains",
+                type(start).__name__,
+                "build gains with fricjax.control",
+            )
+        )
+    lay = layout(start, params)
+    bound = default_chatter_bound(joint) if chatter_bound is None else float(chatter_bound)
+    joints = perturbed_joints(joint, plants, seed=seed)
+    objective = make_objective(
+        joints,
+        start,
+        lay,
+        reference,
+        t0=t0,
+        chatter_bound=bound,
+        effort_weight=effort_weight,
+        robust=robust,
+        cvar_alpha=cvar_alpha,
+        mode=mode,
+    )
+    if certificate == "default":
+        certificate = (
+            Certificate(dd0=0.5 * float(start.fuzzy.d0))
+            if isinstance(start, ProposedGains)
+            else None
+        )
+    certifier = (
+        None if certificate is None else Certifier(start, float(total_inertia(joint)), certificate)
+    )
+    X = start_offsets(lay, pack(start, lay), starts, seed=seed)
+    from fricjax.control import gains_to_dict
+
+    desc = {
+        "joint": jax.tree_util.tree_map(lambda a: np.asarray(a, float).tolist(), joint),
+        "reference_sha": hashlib.sha256(
+            np.ascontiguousarray(np.stack([np.asarray(reference.t), np.asarray(reference.q)]))
+        ).hexdigest(),
+        "start": gains_to_dict(start),
+        "params": [list(p) for p in lay.params],
+        "x_starts": X.tolist(),
+        "plants": plants,
+        "robust": robust,
+        "cvar_alpha": cvar_alpha,
+        "effort_weight": effort_weight,
+        "chatter_bound": bound,
+        "certificate": None if certificate is None else certificate._asdict(),
+        "settings": {k: v for k, v in settings._asdict().items() if k != "steps"},
+        "mode": mode,
+        "t0": t0,
+        "seed": seed,
+    }
+    return Problem(start, lay, X, objective, certifier, settings, problem_hash(desc), desc)
+
+
+def run_problem(problem: Problem, **kw) -> TuneResult:
+    """:func:`tune` on a :class:`Problem`."""
+    return tune(
+        problem.objective,
+        problem.start,
+        problem.layout,
+        problem.x_starts,
+        certifier=problem.certifier,
+        settings=problem.settings,
+        problem_id=problem.problem_id,
+        **kw,
+    )
+
+
+def tuned_to_json(result: TuneResult, problem: Problem) -> dict:
+    """``tuned.json``: ``controller`` (the :func:`fricjax.control.gains_to_dict` form that
+    :func:`fricjax.synthesize.controller_from_json` reads), ``rms_initial``, ``rms_final``,
+    ``history`` (one entry per accepted iterate) and the settings."""
+    from fricjax.control import gains_to_dict
+
+    d = problem.description
+    return {
+        "format": "fricjax.tuned/1",
+        "controller": gains_to_dict(result.gains),
+        "rms_initial": result.rms_initial,
+        "rms_final": result.rms_final,
+        "cost_initial": result.cost_initial,
+        "cost_final": result.cost_final,
+        "parameters": list(result.names),
+        "x": [float(v) for v in result.x],
+        "history": result.history,
+        "n_simulations": result.n_sims,
+        "n_lmi_checks": result.n_lmi,
+        "stopped": result.stopped,
+        "best_start": result.best_start,
+        "problem": problem.problem_id,
+        "settings": {k: d[k] for k in d if k not in ("joint", "start")},
+    }
+
+
+def plot_history(tuned: dict):
+    """Figure of the tuning history: RMS of every accepted iterate per start, and gamma."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, ax = plt.subplots(figsize=(7, 3.8))
+    h = tuned["history"]
+    for s in sorted({e["start"] for e in h}):
+        e = [x for x in h if x["start"] == s]
+        ax.semilogy(
+            [x["iteration"] for x in e], [x["rms"] for x in e], "o-", ms=3, label=f"start {s}"
+        )
+    ax.axhline(tuned["rms_initial"], color="k", ls=":", lw=0.8, label="start (Table II l_i)")
+    g = next((x["gamma"] for x in h if x["gamma"] is not None), None)
+    ok = all(x["feasible"] and x["verified"] for x in h)
+    ax.set(
+        xlabel="iteration (accepted iterates)",
+        ylabel="RMS error [rad]",
+        title=f"gradient tuning, LMI certificate at gamma = {g}: "
+        f"{'every' if ok else 'NOT every'} accepted iterate feasible and verified",
+    )
+    ax.title.set_fontsize(9)
+    ax.legend(fontsize=8)
+    fig.tight_layout()
+    return fig
+
+
+def demo_step(ctx) -> None:
+    """Demo step: the row ``proposed_gradient_tuned`` and ``tuning_history.png``.
+
+    Uses the shipped :data:`GRADIENT_TUNED_PATH` (a `fricjax tune` result on the built-in
+    joint) unless ``ctx.retune`` (then the CLI defaults are rerun, minutes).
+    """
+    import matplotlib.pyplot as plt
+
+    from fricjax.io import save_figure_atomic, write_json_atomic
+    from fricjax.synthesize import controller_from_json
+
+    if ctx.retune:
+        prob = build_problem(ctx.joint, reference=ctx.reference)
+        res = run_problem(prob, progress=getattr(ctx, "progress", None))
+        d = tuned_to_json(res, prob)
+        write_json_atomic(GRADIENT_TUNED_PATH, d)
+    d = json.loads(GRADIENT_TUNED_PATH.read_text())
+    gains = controller_from_json(d)
+    _, s = ctx.run("proposed_gradient_tuned", gains)
+    ctx.results["gradient_tuning"] = {
+        "rms_initial": d["rms_initial"],
+        "rms_final_recorded": d["rms_final"],
+        "rms_resimulated": s.rms,
+        "iterations": len({h["iteration"] for h in d["history"]}),
+        "all_feasible_verified": all(h["feasible"] and h["verified"] for h in d["history"]),
+        "n_simulations": d["n_simulations"],
+        "stopped": d["stopped"],
+    }
+    fig = plot_history(d)
+    path = save_figure_atomic(fig, Path(ctx.out) / "tuning_history.png", dpi=110)
+    plt.close(fig)
+    ctx.results.setdefault("figures", []).append(str(path))

@@ -1,0 +1,109 @@
+"""``fricjax tune [PARAMS.json] --out tuned.json``: gradient tuning of the proposed controller.
+
+Every accepted iterate is LMI-certified (:mod:`fricjax.tune.tuner`, docs/tune.md). The state is
+checkpointed after every iteration (``--checkpoint``, default ``OUT.ckpt.json``); ``--resume``
+continues an interrupted run to the same result and refuses a checkpoint of another problem.
+"""
+
+from __future__ import annotations
+
+import sys
+
+
+def register(subparsers) -> None:
+    p = subparsers.add_parser(
+        "tune", help="gradient-tune the observer gains l_i (every step LMI-certified)"
+    )
+    p.add_argument(
+        "params",
+        nargs="?",
+        help="PARAMS.json from `fricjax identify` (default: the built-in joint); the identified "
+        "mechanics and friction run with the built-in joint's drive and sensor",
+    )
+    p.add_argument("--out", default="tuned.json", help="output file (default tuned.json)")
+    p.add_argument("--plants", type=int, default=1, help="plants: nominal + N-1 at +-20%%")
+    p.add_argument("--starts", type=int, default=1, help="starts (Table II + N-1 perturbed)")
+    p.add_argument("--steps", type=int, default=40, help="iterations (default 40)")
+    p.add_argument("--lr", type=float, default=0.1, help="Adam step (default 0.1)")
+    p.add_argument(
+        "--robust", choices=("mean", "cvar"), default="mean", help="batch cost over the plants"
+    )
+    p.add_argument("--gamma", type=float, default=100.0, help="LMI level [rad/(N m)]")
+    p.add_argument(
+        "--dsigma0", type=float, default=0.0, help="LMI box half-width of sigma0 [N m/rad]"
+    )
+    p.add_argument(
+        "--dd0", type=float, default=None, help="LMI box half-width of d0 (default 0.5 d0)"
+    )
+    p.add_argument(
+        "--friction",
+        choices=("estimate", "exogenous"),
+        default="estimate",
+        help="loop model of the certificate (docs/lmi_model.md)",
+    )
+    p.add_argument("--duration", type=float, default=10.0, help="trajectory length [s]")
+    p.add_argument("--checkpoint", default=None, help="checkpoint file (default OUT.ckpt.json)")
+    p.add_argument("--resume", action="store_true", help="continue from the checkpoint")
+    p.add_argument("--no-progress", action="store_true", help="no progress bar")
+    p.set_defaults(func=run)
+
+
+def _joint(path):
+    from fricjax.identify.params import load_params, params_to_joint
+
+    from fricjax.plant import paper_joint
+
+    drive = paper_joint()
+    return params_to_joint(
+        load_params(path),
+        torque_limit=drive.torque_limit,
+        torque_noise=drive.torque_noise,
+        delay=drive.delay,
+        current_lag=drive.current_lag,
+        sensor=drive.sensor,
+    )
+
+
+def run(args) -> int:
+    from fricjax.tune.tuner import (
+        Certificate,
+        TuneSettings,
+        build_problem,
+        run_problem,
+        tuned_to_json,
+    )
+    from tqdm import tqdm
+
+    from fricjax.control import table2_proposed
+    from fricjax.io import write_json_atomic
+    from fricjax.plant import paper_joint
+    from fricjax.reference import paper_reference
+
+    joint = _joint(args.params) if args.params else paper_joint()
+    start = table2_proposed(joint)
+    dd0 = 0.5 * float(start.fuzzy.d0) if args.dd0 is None else args.dd0
+    cert = Certificate(args.friction, float(args.dsigma0), float(dd0), float(args.gamma))
+    prob = build_problem(
+        joint,
+        start=start,
+        reference=paper_reference(duration=args.duration),
+        plants=args.plants,
+        starts=args.starts,
+        robust=args.robust,
+        certificate=cert,
+        settings=TuneSettings(steps=args.steps, lr=args.lr),
+    )
+    ck = args.checkpoint or f"{args.out}.ckpt.json"
+    bar = tqdm(total=args.steps, desc="fricjax tune", file=sys.stderr, disable=args.no_progress)
+    res = run_problem(prob, checkpoint=ck, resume=args.resume, progress=bar)
+    bar.close()
+    write_json_atomic(args.out, tuned_to_json(res, prob))
+    ok = all(h["feasible"] and h["verified"] for h in res.history)
+    print(
+        f"RMS {res.rms_initial:.4g} -> {res.rms_final:.4g} rad "
+        f"({100 * (1 - res.rms_final / res.rms_initial):.1f}% lower), "
+        f"{len(res.history)} accepted iterates, {'all' if ok else 'NOT all'} LMI-certified "
+        f"at gamma {args.gamma:g}; "
+        f"{res.n_sims} simulations, {res.n_lmi} LMI checks; {res.stopped} -> {args.out}"
+    )
+    return 0
