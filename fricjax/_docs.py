@@ -56,8 +56,12 @@ IO: dict[str, dict[str, object]] = {
         ),
     },
     "tune": {
-        "inputs": "see docs/tune.md",
-        "outputs": "a tuned-gains JSON (docs/formats.md, docs/tune.md).",
+        "inputs": "`PARAMS.json` from `fricjax identify` (optional: the built-in joint when "
+        "omitted); `--resume` with the `--checkpoint` file of an interrupted run of the same "
+        "problem.",
+        "outputs": "`--out tuned.json`: the tuned gains (readable by `fricjax sweep`), "
+        "`rms_initial`, `rms_final` and `history` (one entry per accepted, LMI-certified "
+        "iterate); the checkpoint after every iteration (docs/tune.md, docs/formats.md).",
     },
     "sweep": {
         "inputs": "`CONTROLLER.json`: from `fricjax synthesize` or `fricjax tune` (optional "

@@ -256,6 +256,14 @@ def step_plots(ctx: Context) -> None:
     ctx.results["figures"] = files
 
 
+def _gradient_tuned(ctx: Context) -> None:
+    """Demo step: the proposed controller with observer gains tuned by :mod:`fricjax.tune`
+    (row ``proposed_gradient_tuned``, plot ``tuning_history.png``)."""
+    from fricjax.tune.tuner import demo_step
+
+    demo_step(ctx)
+
+
 #: Samples of the demo's Monte Carlo sweep (``fricjax sweep`` runs larger ones).
 DEMO_SWEEP_SAMPLES = 16
 
@@ -268,10 +276,17 @@ def step_sweep(ctx: Context) -> None:
     from fricjax.tune.sweep import plot_sweep, run_sweep, summarize
 
     names = [n for n in ("pd_tuned", "dob_tuned", "proposed_tuned") if n in ctx.gains]
-    controllers = {n.removesuffix("_tuned"): (controller_for(ctx.gains[n]), ctx.gains[n])
-                   for n in names}
-    result = run_sweep(controllers, DEMO_SWEEP_SAMPLES, joint=ctx.joint,
-                       reference=ctx.reference, seed=0, progress=False)
+    controllers = {
+        n.removesuffix("_tuned"): (controller_for(ctx.gains[n]), ctx.gains[n]) for n in names
+    }
+    result = run_sweep(
+        controllers,
+        DEMO_SWEEP_SAMPLES,
+        joint=ctx.joint,
+        reference=ctx.reference,
+        seed=0,
+        progress=False,
+    )
     summary = summarize(result)
     ctx.results["sweep"] = {
         "samples": DEMO_SWEEP_SAMPLES,
@@ -295,6 +310,7 @@ STEPS: list[tuple[str, str, Callable[[Context], None]]] = [
     ("tuned", "tuned controllers", step_tuned),
     ("synthesized", "LMI synthesis", step_synthesized),
     ("plots", "plots", step_plots),
+    ("gradient_tuned", "gradient-tuned observer gains", _gradient_tuned),
     ("sweep", f"Monte Carlo sweep ({DEMO_SWEEP_SAMPLES} joints)", step_sweep),
 ]
 
@@ -349,8 +365,10 @@ def format_table(res: dict) -> str:
             f"{label:24s}{PAPER_TABLE1[k]:8.4f}  {f(rms.get(k))} {f(ch.get(k))}  "
             f"{f(rms.get(k + '_tuned'))} {f(ch.get(k + '_tuned'))}"
         )
-    extra = (("proposed_synthesized", "proposed, LMI K"),
-             ("proposed_gradient_tuned", "proposed, gradient-tuned"))
+    extra = (
+        ("proposed_synthesized", "proposed, LMI K"),
+        ("proposed_gradient_tuned", "proposed, gradient-tuned"),
+    )
     for k, label in extra:
         if k in rms:
             lines.append(f"{label:24s}{'':8s}  {f(rms.get(k))} {f(ch.get(k))}")
@@ -372,8 +390,10 @@ def format_table(res: dict) -> str:
     if sw:
         med = ", ".join(f"{k} {v:.3g}" for k, v in sw["rms_median"].items())
         p = sw["p_proposed_beats_dob"]
-        lines.append(f"Monte Carlo sweep ({sw['samples']} joints, +/-20 %, tuned gains): median "
-                     f"RMS {med} rad; P(proposed beats DOB) = {g(p)}")
+        lines.append(
+            f"Monte Carlo sweep ({sw['samples']} joints, +/-20 %, tuned gains): median "
+            f"RMS {med} rad; P(proposed beats DOB) = {g(p)}"
+        )
     return "\n".join(lines)
 
 

@@ -188,32 +188,63 @@ def validate_friction(p, name: str = "friction") -> None:
             raise ParameterError(message(f"{name}.{field}", expected, a.tolist(), fix))
 
     if isinstance(p, LuGreParams):
-        check("sigma0", p.sigma0, lambda a: a > 0, "a positive stiffness in N m/rad",
-              "pass the presliding stiffness (typ. 1e3..1e6)")
-        check("sigma1", p.sigma1, lambda a: a >= 0, "a damping >= 0 in N m s/rad",
-              "pass 0 or a positive bristle damping")
+        check(
+            "sigma0",
+            p.sigma0,
+            lambda a: a > 0,
+            "a positive stiffness in N m/rad",
+            "pass the presliding stiffness (typ. 1e3..1e6)",
+        )
+        check(
+            "sigma1",
+            p.sigma1,
+            lambda a: a >= 0,
+            "a damping >= 0 in N m s/rad",
+            "pass 0 or a positive bristle damping",
+        )
         validate_friction(p.stribeck, f"{name}.stribeck")
     elif isinstance(p, StribeckParams):
         for f in ("fc_pos", "fc_neg"):
-            check(f, getattr(p, f), lambda a: a >= 0, "a level >= 0 in N m",
-                  "pass Coulomb levels as magnitudes")
+            check(
+                f,
+                getattr(p, f),
+                lambda a: a >= 0,
+                "a level >= 0 in N m",
+                "pass Coulomb levels as magnitudes",
+            )
         for f in ("fs_pos", "fs_neg"):
-            check(f, getattr(p, f), lambda a: a >= 0, "a level >= 0 in N m",
-                  "pass static levels as magnitudes")
-        check("vs", p.vs, lambda a: a > 0, "a positive Stribeck velocity in rad/s",
-              "pass e.g. 0.01")
+            check(
+                f,
+                getattr(p, f),
+                lambda a: a >= 0,
+                "a level >= 0 in N m",
+                "pass static levels as magnitudes",
+            )
+        check(
+            "vs", p.vs, lambda a: a > 0, "a positive Stribeck velocity in rad/s", "pass e.g. 0.01"
+        )
         check("delta", p.delta, lambda a: a > 0, "a positive shape exponent", "pass e.g. 2")
         check("fv", p.fv, lambda a: a >= 0, "a viscous coefficient >= 0", "pass 0 or more")
         if isinstance(p, StribeckParams):
             for s in ("pos", "neg"):
                 fc, fs = val(getattr(p, f"fc_{s}")), val(getattr(p, f"fs_{s}"))
                 if fc is not None and fs is not None and np.any(fc + fs <= 0):
-                    raise ParameterError(message(f"{name}.fc_{s}", "fc + fs > 0",
-                                                 (fc.tolist(), fs.tolist()),
-                                                 "a LuGre/Dahl model needs a positive level"))
+                    raise ParameterError(
+                        message(
+                            f"{name}.fc_{s}",
+                            "fc + fs > 0",
+                            (fc.tolist(), fs.tolist()),
+                            "a LuGre/Dahl model needs a positive level",
+                        )
+                    )
     elif isinstance(p, DahlParams):
-        check("sigma0", p.sigma0, lambda a: a > 0, "a positive stiffness in N m/rad",
-              "pass the presliding stiffness")
+        check(
+            "sigma0",
+            p.sigma0,
+            lambda a: a > 0,
+            "a positive stiffness in N m/rad",
+            "pass the presliding stiffness",
+        )
         check("fc", p.fc, lambda a: a > 0, "a positive Coulomb level in N m", "pass e.g. 0.05")
     else:
         from fricjax.fuzzy import FuzzyParams, validate_fuzzy
@@ -223,6 +254,11 @@ def validate_friction(p, name: str = "friction") -> None:
         else:
             from fricjax.errors import FricjaxTypeError
 
-            raise FricjaxTypeError(message(name, "StribeckParams, DahlParams, LuGreParams or "
-                                           "FuzzyParams", type(p).__name__,
-                                           "build one of the fricjax.friction models"))
+            raise FricjaxTypeError(
+                message(
+                    name,
+                    "StribeckParams, DahlParams, LuGreParams or FuzzyParams",
+                    type(p).__name__,
+                    "build one of the fricjax.friction models",
+                )
+            )

@@ -101,8 +101,9 @@ def fuzzy_from_stribeck(
     """
     nodes = jnp.asarray(nodes, dtype=float)
     levels = stribeck_level(stribeck, nodes)
-    return FuzzyParams(nodes, alpha_from_levels(nodes, levels, sigma0), sigma0, stribeck.fv,
-                       membership)
+    return FuzzyParams(
+        nodes, alpha_from_levels(nodes, levels, sigma0), sigma0, stribeck.fv, membership
+    )
 
 
 def alpha_bounds(nodes, sigma0, fc, fs):
@@ -131,18 +132,48 @@ def validate_fuzzy(p: FuzzyParams, name: str = "fuzzy") -> None:
     except Exception:  # traced
         return
     if nodes.ndim != 1 or nodes.size == 0:
-        raise ShapeError(message(f"{name}.nodes", "a 1-D array of node velocities",
-                                 f"shape {nodes.shape}", "pass e.g. fuzzy.PAPER_NODES"))
+        raise ShapeError(
+            message(
+                f"{name}.nodes",
+                "a 1-D array of node velocities",
+                f"shape {nodes.shape}",
+                "pass e.g. fuzzy.PAPER_NODES",
+            )
+        )
     if alpha.shape != nodes.shape:
-        raise ShapeError(message(f"{name}.alpha", f"shape {nodes.shape} (one rate per node)",
-                                 f"shape {alpha.shape}", "give one alpha_i per node"))
+        raise ShapeError(
+            message(
+                f"{name}.alpha",
+                f"shape {nodes.shape} (one rate per node)",
+                f"shape {alpha.shape}",
+                "give one alpha_i per node",
+            )
+        )
     if not np.all(np.isfinite(nodes)) or np.any(np.diff(nodes) <= 0):
-        raise ParameterError(message(f"{name}.nodes", "sorted, distinct, finite velocities",
-                                     nodes.tolist(), "sort them and remove duplicates"))
+        raise ParameterError(
+            message(
+                f"{name}.nodes",
+                "sorted, distinct, finite velocities",
+                nodes.tolist(),
+                "sort them and remove duplicates",
+            )
+        )
     if not np.all(np.isfinite(alpha)) or np.any(alpha > 0):
-        raise ParameterError(message(f"{name}.alpha", "rates <= 0 (stable local models)",
-                                     alpha.tolist(), "use eq. 8: alpha_i = -sigma0 |v_i| / F_i"))
+        raise ParameterError(
+            message(
+                f"{name}.alpha",
+                "rates <= 0 (stable local models)",
+                alpha.tolist(),
+                "use eq. 8: alpha_i = -sigma0 |v_i| / F_i",
+            )
+        )
     s0 = np.asarray(p.sigma0, dtype=float)
     if not (np.all(np.isfinite(s0)) and np.all(s0 > 0)):
-        raise ParameterError(message(f"{name}.sigma0", "a positive stiffness in N m/rad",
-                                     s0.tolist(), "pass the presliding stiffness"))
+        raise ParameterError(
+            message(
+                f"{name}.sigma0",
+                "a positive stiffness in N m/rad",
+                s0.tolist(),
+                "pass the presliding stiffness",
+            )
+        )

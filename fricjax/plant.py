@@ -100,16 +100,18 @@ def plant_substep(joint: Joint, s: PlantState, tau, dt):
     h = 0.5 * dt
     _, f_half = friction_step(joint.friction, s.z, s.qd, h)
     am, al = _derivatives(joint, s, f_half, tau)
-    mid = PlantState(s.q + h * s.qd, s.qd + h * am, s.z, s.q_link + h * s.qd_link,
-                     s.qd_link + h * al)
+    mid = PlantState(
+        s.q + h * s.qd, s.qd + h * am, s.z, s.q_link + h * s.qd_link, s.qd_link + h * al
+    )
     # velocity taken linear through the midpoint: v0 -> 2 v_mid - v0
     z_new, f = friction_step_ramp(joint.friction, s.z, s.qd, 2.0 * mid.qd - s.qd, dt)
     am, al = _derivatives(joint, mid, f, tau)
     if joint.transmission is None:
         q_new, qd_new = s.q + dt * mid.qd, s.qd + dt * am
         return PlantState(q_new, qd_new, z_new, q_new, qd_new), f
-    return PlantState(s.q + dt * mid.qd, s.qd + dt * am, z_new, s.q_link + dt * mid.qd_link,
-                      s.qd_link + dt * al), f
+    return PlantState(
+        s.q + dt * mid.qd, s.qd + dt * am, z_new, s.q_link + dt * mid.qd_link, s.qd_link + dt * al
+    ), f
 
 
 def rigid(joint: Joint) -> Joint:
@@ -119,8 +121,13 @@ def rigid(joint: Joint) -> Joint:
 
 def without_limits(joint: Joint) -> Joint:
     """The same joint with every drive limit off (ideal actuator and sensor)."""
-    return joint._replace(torque_limit=math.inf, torque_noise=0.0, delay=0.0, current_lag=0.0,
-                          sensor=Sensor(math.inf, math.inf))
+    return joint._replace(
+        torque_limit=math.inf,
+        torque_noise=0.0,
+        delay=0.0,
+        current_lag=0.0,
+        sensor=Sensor(math.inf, math.inf),
+    )
 
 
 def without_coulomb(joint: Joint) -> Joint:
@@ -128,8 +135,14 @@ def without_coulomb(joint: Joint) -> Joint:
     fr = joint.friction
     st = fr.stribeck if isinstance(fr, LuGreParams) else fr
     if not isinstance(st, StribeckParams):
-        raise FricjaxTypeError(message("joint.friction", "LuGreParams or StribeckParams",
-                                       type(fr).__name__, "use a Stribeck-based model"))
+        raise FricjaxTypeError(
+            message(
+                "joint.friction",
+                "LuGreParams or StribeckParams",
+                type(fr).__name__,
+                "use a Stribeck-based model",
+            )
+        )
     # A tiny level keeps LuGre's rate finite; the force it leaves is < 1e-9 N m.
     zero = st._replace(fc_pos=1e-9, fc_neg=1e-9, fs_pos=1e-9, fs_neg=1e-9)
     return joint._replace(friction=fr._replace(stribeck=zero) if fr is not st else zero)
@@ -151,8 +164,11 @@ def paper_joint(**overrides) -> Joint:
     sigma0 = 1e4
     joint = Joint(
         inertia=jm,
-        friction=LuGreParams(StribeckParams.symmetric(0.042, 0.067, 0.02, 2.0, 0.02), sigma0,
-                             2 * math.sqrt(sigma0 * jm)),
+        friction=LuGreParams(
+            StribeckParams.symmetric(0.042, 0.067, 0.02, 2.0, 0.02),
+            sigma0,
+            2 * math.sqrt(sigma0 * jm),
+        ),
         bias=0.0,
         ripple_amplitude=0.002,
         ripple_period=2 * math.pi / 36,
@@ -173,8 +189,14 @@ def validate_joint(joint: Joint, *, dt_sub: float | None = None) -> None:
     the fastest mode (bristle and gear springs); the friction state itself is exact at any step.
     """
     if not isinstance(joint, Joint):
-        raise FricjaxTypeError(message("joint", "a fricjax.plant.Joint", type(joint).__name__,
-                                       "build one with Joint(...) or paper_joint()"))
+        raise FricjaxTypeError(
+            message(
+                "joint",
+                "a fricjax.plant.Joint",
+                type(joint).__name__,
+                "build one with Joint(...) or paper_joint()",
+            )
+        )
 
     def num(x):
         try:
@@ -185,34 +207,83 @@ def validate_joint(joint: Joint, *, dt_sub: float | None = None) -> None:
     def check(name, x, ok, expected, fix):
         a = num(x)
         if a is not None and not np.all(ok(a)):
-            raise ParameterError(message(name, expected, a.tolist() if a.size < 9 else
-                                         f"array of shape {a.shape}", fix))
+            raise ParameterError(
+                message(
+                    name, expected, a.tolist() if a.size < 9 else f"array of shape {a.shape}", fix
+                )
+            )
 
     pos = lambda a: np.isfinite(a) & (a > 0)  # noqa: E731
     nonneg = lambda a: ~np.isnan(a) & (a >= 0)  # noqa: E731
-    check("inertia", joint.inertia, pos, "a positive inertia in kg m^2",
-          "pass the joint's (motor-side) inertia, e.g. 0.01")
-    check("torque_limit", joint.torque_limit, lambda a: a > 0, "a positive limit in N m",
-          "pass math.inf to disable the limit")
+    check(
+        "inertia",
+        joint.inertia,
+        pos,
+        "a positive inertia in kg m^2",
+        "pass the joint's (motor-side) inertia, e.g. 0.01",
+    )
+    check(
+        "torque_limit",
+        joint.torque_limit,
+        lambda a: a > 0,
+        "a positive limit in N m",
+        "pass math.inf to disable the limit",
+    )
     check("torque_noise", joint.torque_noise, nonneg, "an RMS >= 0 in N m", "pass 0 to disable")
-    check("delay", joint.delay, lambda a: (a == 0) | (a == 1), "0 or 1 (samples)",
-          "pass 1 for a one-sample computation delay, 0 for none")
-    check("current_lag", joint.current_lag, nonneg, "a time constant >= 0 in s",
-          "pass 0 to disable")
-    check("ripple_period", joint.ripple_period, pos, "a positive period in rad",
-          "pass 2*pi/N for N ripple cycles per revolution")
-    check("sensor.counts_per_rev", joint.sensor.counts_per_rev, lambda a: a > 0,
-          "a positive count", "pass math.inf for a perfect encoder")
-    check("sensor.velocity_cutoff", joint.sensor.velocity_cutoff, lambda a: a > 0,
-          "a positive cut-off in Hz", "pass math.inf for no filter")
+    check(
+        "delay",
+        joint.delay,
+        lambda a: (a == 0) | (a == 1),
+        "0 or 1 (samples)",
+        "pass 1 for a one-sample computation delay, 0 for none",
+    )
+    check(
+        "current_lag", joint.current_lag, nonneg, "a time constant >= 0 in s", "pass 0 to disable"
+    )
+    check(
+        "ripple_period",
+        joint.ripple_period,
+        pos,
+        "a positive period in rad",
+        "pass 2*pi/N for N ripple cycles per revolution",
+    )
+    check(
+        "sensor.counts_per_rev",
+        joint.sensor.counts_per_rev,
+        lambda a: a > 0,
+        "a positive count",
+        "pass math.inf for a perfect encoder",
+    )
+    check(
+        "sensor.velocity_cutoff",
+        joint.sensor.velocity_cutoff,
+        lambda a: a > 0,
+        "a positive cut-off in Hz",
+        "pass math.inf for no filter",
+    )
     tr = joint.transmission
     if tr is not None:
-        check("transmission.link_inertia", tr.link_inertia, pos, "a positive inertia in kg m^2",
-              "pass the link inertia, or transmission=None for a rigid joint")
-        check("transmission.stiffness", tr.stiffness, pos, "a positive stiffness in N m/rad",
-              "pass the gear stiffness, or transmission=None for a rigid joint")
-        check("transmission.damping", tr.damping, nonneg, "a damping >= 0 in N m s/rad",
-              "pass 0 or more")
+        check(
+            "transmission.link_inertia",
+            tr.link_inertia,
+            pos,
+            "a positive inertia in kg m^2",
+            "pass the link inertia, or transmission=None for a rigid joint",
+        )
+        check(
+            "transmission.stiffness",
+            tr.stiffness,
+            pos,
+            "a positive stiffness in N m/rad",
+            "pass the gear stiffness, or transmission=None for a rigid joint",
+        )
+        check(
+            "transmission.damping",
+            tr.damping,
+            nonneg,
+            "a damping >= 0 in N m s/rad",
+            "pass 0 or more",
+        )
     validate_friction(joint.friction, "joint.friction")
     if dt_sub is not None:
         _check_substep(joint, dt_sub)
@@ -228,8 +299,9 @@ def _check_substep(joint: Joint, dt_sub: float) -> None:
     if isinstance(fr, LuGreParams):
         s0, s1 = num_or_none(fr.sigma0), num_or_none(fr.sigma1)
         if s0 is not None and s1 is not None:
-            fastest = max(fastest, float(np.max(np.sqrt(s0 / inertia))),
-                          float(np.max(s1 / inertia)))
+            fastest = max(
+                fastest, float(np.max(np.sqrt(s0 / inertia))), float(np.max(s1 / inertia))
+            )
     tr = joint.transmission
     if tr is not None:
         k, jl = num_or_none(tr.stiffness), num_or_none(tr.link_inertia)
@@ -237,10 +309,14 @@ def _check_substep(joint: Joint, dt_sub: float) -> None:
             fastest = max(fastest, float(np.max(np.sqrt(k * (1 / inertia + 1 / jl)))))
     if fastest * dt_sub > 1.0:
         need = int(math.ceil(fastest * dt_sub))
-        raise ParameterError(message(
-            "substeps", f"a plant sub-step below {1 / fastest:.3g} s (fastest mode "
-            f"{fastest:.4g} rad/s)", f"{dt_sub:.3g} s",
-            f"raise substeps by a factor of at least {need}"))
+        raise ParameterError(
+            message(
+                "substeps",
+                f"a plant sub-step below {1 / fastest:.3g} s (fastest mode {fastest:.4g} rad/s)",
+                f"{dt_sub:.3g} s",
+                f"raise substeps by a factor of at least {need}",
+            )
+        )
 
 
 def num_or_none(x):

@@ -35,8 +35,14 @@ def _quintic(t, T, q0, q1, v1, a1):
     return q, qd, qdd
 
 
-def paper_reference(dt: float = 1e-3, *, f: float = 0.1, t0: float = 0.5, duration: float = 10.0,
-                    warmup: bool = True) -> Reference:
+def paper_reference(
+    dt: float = 1e-3,
+    *,
+    f: float = 0.1,
+    t0: float = 0.5,
+    duration: float = 10.0,
+    warmup: bool = True,
+) -> Reference:
     """The paper's trajectory ``q = (1 - 0.1 (t - t0)) sin(2 pi f (t - t0))`` on ``[t0, t0+T]``.
 
     With ``warmup`` (default) the samples start at ``t = 0`` and a quintic brings the joint from
@@ -82,15 +88,22 @@ def _smooth_steps(t, times, levels, ramp):
     return x, dx, ddx
 
 
-def constant_velocity(velocities, *, hold: float = 2.0, ramp: float = 0.3, dt: float = 1e-3,
-                      rest: float = 0.5) -> Reference:
+def constant_velocity(
+    velocities, *, hold: float = 2.0, ramp: float = 0.3, dt: float = 1e-3, rest: float = 0.5
+) -> Reference:
     """Constant-velocity holds (Stribeck experiments): each velocity [rad/s] held ``hold`` s,
     reached by a smooth (raised-cosine) ``ramp`` from the previous one, after ``rest`` s at rest.
     """
     velocities = np.asarray(velocities, dtype=float)
     if velocities.ndim != 1 or velocities.size == 0:
-        raise ParameterError(message("velocities", "a non-empty 1-D list of velocities",
-                                     velocities.tolist(), "pass e.g. [0.01, 0.1, -0.01]"))
+        raise ParameterError(
+            message(
+                "velocities",
+                "a non-empty 1-D list of velocities",
+                velocities.tolist(),
+                "pass e.g. [0.01, 0.1, -0.01]",
+            )
+        )
     for name, x in (("hold", hold), ("ramp", ramp), ("dt", dt)):
         require_positive(name, x)
     times = rest + np.arange(velocities.size) * (hold + ramp)
@@ -103,8 +116,9 @@ def constant_velocity(velocities, *, hold: float = 2.0, ramp: float = 0.3, dt: f
     return Reference(t, q, qd, qdd)
 
 
-def reversals(amplitude: float, frequency: float, *, cycles: int = 5, dt: float = 1e-3,
-              rest: float = 0.2) -> Reference:
+def reversals(
+    amplitude: float, frequency: float, *, cycles: int = 5, dt: float = 1e-3, rest: float = 0.2
+) -> Reference:
     """Small-amplitude sinusoidal reversals (Dahl / presliding experiments):
     ``q = A sin(2 pi f t) w(t)`` with a smooth one-period fade-in ``w`` and fade-out.
     ``amplitude`` A [rad], ``frequency`` f [Hz], ``dt`` [s], ``rest`` [s] before and after."""

@@ -96,42 +96,88 @@ class _Carry(NamedTuple):
 
 def _check_inputs(joint, controller, reference, dt, substeps, disturbance):
     if not isinstance(controller, Controller):
-        raise FricjaxTypeError(message("controller", "a fricjax.simulate.Controller",
-                                       type(controller).__name__,
-                                       "use fricjax.control.pd() or another (init, step) pair"))
+        raise FricjaxTypeError(
+            message(
+                "controller",
+                "a fricjax.simulate.Controller",
+                type(controller).__name__,
+                "use fricjax.control.pd() or another (init, step) pair",
+            )
+        )
     if not isinstance(reference, Reference):
-        raise FricjaxTypeError(message("reference", "a fricjax.reference.Reference",
-                                       type(reference).__name__,
-                                       "build one with fricjax.reference.paper_reference()"))
+        raise FricjaxTypeError(
+            message(
+                "reference",
+                "a fricjax.reference.Reference",
+                type(reference).__name__,
+                "build one with fricjax.reference.paper_reference()",
+            )
+        )
     if not (isinstance(dt, (int, float)) and np.isfinite(dt) and dt > 0):
-        raise ParameterError(message("dt", "a positive control period in s", dt,
-                                     "pass e.g. dt=1e-3 for a 1 kHz controller"))
+        raise ParameterError(
+            message(
+                "dt",
+                "a positive control period in s",
+                dt,
+                "pass e.g. dt=1e-3 for a 1 kHz controller",
+            )
+        )
     if not (isinstance(substeps, (int, np.integer)) and substeps >= 1):
-        raise ParameterError(message("substeps", "an integer >= 1", substeps,
-                                     "pass the number of plant sub-steps per control period"))
+        raise ParameterError(
+            message(
+                "substeps",
+                "an integer >= 1",
+                substeps,
+                "pass the number of plant sub-steps per control period",
+            )
+        )
     shapes = {f: np.shape(getattr(reference, f)) for f in Reference._fields}
     if len(set(shapes.values())) != 1 or len(shapes["t"]) != 1 or shapes["t"][0] < 1:
-        raise ShapeError(message("reference", "t, q, qd, qdd of one shape (n,)", shapes,
-                                 "sample all four at the control rate"))
+        raise ShapeError(
+            message(
+                "reference",
+                "t, q, qd, qdd of one shape (n,)",
+                shapes,
+                "sample all four at the control rate",
+            )
+        )
     if shapes["t"][0] > 1:
         try:
             step = np.diff(np.asarray(reference.t))
             if not np.allclose(step, dt, rtol=1e-6, atol=1e-12):
-                raise ParameterError(message(
-                    "reference.t", f"samples spaced by dt = {dt} s",
-                    f"spacing {float(np.median(step))} s",
-                    "build the reference with the same dt as the simulation"))
+                raise ParameterError(
+                    message(
+                        "reference.t",
+                        f"samples spaced by dt = {dt} s",
+                        f"spacing {float(np.median(step))} s",
+                        "build the reference with the same dt as the simulation",
+                    )
+                )
         except jax.errors.TracerArrayConversionError:
             pass
     if disturbance is not None and np.shape(disturbance) != shapes["t"]:
-        raise ShapeError(message("disturbance", f"shape {shapes['t']}",
-                                 np.shape(disturbance), "give one torque per control period"))
+        raise ShapeError(
+            message(
+                "disturbance",
+                f"shape {shapes['t']}",
+                np.shape(disturbance),
+                "give one torque per control period",
+            )
+        )
     validate_joint(joint, dt_sub=dt / substeps)
 
 
-def simulate(joint: Joint, controller: Controller, gains, reference: Reference, *,
-             dt: float = 1e-3, substeps: int = 10, key: jax.Array | None = None,
-             disturbance: jax.Array | None = None) -> Trajectory:
+def simulate(
+    joint: Joint,
+    controller: Controller,
+    gains,
+    reference: Reference,
+    *,
+    dt: float = 1e-3,
+    substeps: int = 10,
+    key: jax.Array | None = None,
+    disturbance: jax.Array | None = None,
+) -> Trajectory:
     """Simulate the closed loop over the reference's samples.
 
     Args:
@@ -150,8 +196,9 @@ def simulate(joint: Joint, controller: Controller, gains, reference: Reference, 
         key = jax.random.PRNGKey(0)
     if disturbance is None:
         disturbance = jnp.zeros_like(jnp.asarray(reference.t, dtype=float))
-    return _simulate(joint, controller, gains, reference, key, disturbance, float(dt),
-                     int(substeps))
+    return _simulate(
+        joint, controller, gains, reference, key, disturbance, float(dt), int(substeps)
+    )
 
 
 #: ``unroll`` of the period scan: fewer loop iterations (each costs a fixed overhead on the
@@ -166,16 +213,20 @@ def _is_scalar_float(x) -> bool:
 def _pack(aux):
     """Split ``aux``'s leaves into float64 scalars (stacked into the trajectory row) and rest."""
     leaves = jax.tree_util.tree_leaves(aux)
-    return ([x for x in leaves if _is_scalar_float(x)],
-            [x for x in leaves if not _is_scalar_float(x)])
+    return (
+        [x for x in leaves if _is_scalar_float(x)],
+        [x for x in leaves if not _is_scalar_float(x)],
+    )
 
 
 def _unpack(aux_def, stacked, rest):
     """Inverse of :func:`_pack` on the scan's stacked outputs."""
     shapes, treedef = jax.tree_util.tree_flatten(aux_def)
     it_f, it_r = iter(range(stacked.shape[1])), iter(rest)
-    leaves = [stacked[:, next(it_f)] if s.shape == () and s.dtype == jnp.float64
-              else next(it_r) for s in shapes]
+    leaves = [
+        stacked[:, next(it_f)] if s.shape == () and s.dtype == jnp.float64 else next(it_r)
+        for s in shapes
+    ]
     return jax.tree_util.tree_unflatten(treedef, leaves)
 
 
@@ -186,16 +237,25 @@ def _simulate(joint, controller, gains, reference, key, disturbance, dt, substep
     h = dt / substeps
     noise = joint.torque_noise * jax.random.normal(key, (n,))
     beta = filter_coefficient(joint.sensor.velocity_cutoff, dt)
-    lag_gain = jnp.where(joint.current_lag > 0,
-                         -jnp.expm1(-h / jnp.where(joint.current_lag > 0, joint.current_lag, 1.0)),
-                         1.0)
+    lag_gain = jnp.where(
+        joint.current_lag > 0,
+        -jnp.expm1(-h / jnp.where(joint.current_lag > 0, joint.current_lag, 1.0)),
+        1.0,
+    )
 
     q0 = ref.q[0]
     plant0 = PlantState(q0, ref.qd[0], friction_init(joint.friction), q0, ref.qd[0])
     qm0 = quantize(q0, joint.sensor.counts_per_rev)
     obs0 = Observation(ref.t[0], jnp.asarray(dt), qm0, ref.qd[0], q0, ref.qd[0], ref.qdd[0])
-    carry0 = _Carry(plant0, qm0, ref.qd[0], jnp.zeros(()), jnp.zeros(()),
-                    controller.init(gains, obs0), jnp.asarray(-1))
+    carry0 = _Carry(
+        plant0,
+        qm0,
+        ref.qd[0],
+        jnp.zeros(()),
+        jnp.zeros(()),
+        controller.init(gains, obs0),
+        jnp.asarray(-1),
+    )
     aux_def = jax.eval_shape(lambda: controller.step(gains, carry0.ctrl, obs0)[2])
 
     def period(c: _Carry, xs):
@@ -203,12 +263,14 @@ def _simulate(joint, controller, gains, reference, key, disturbance, dt, substep
         t, qr, qdr, qddr, nz, dist = (row[i] for i in range(6))
         p = c.plant
         q_meas = quantize(p.q, joint.sensor.counts_per_rev)
-        qd_meas = jnp.where(k == 0, c.qd_filt,
-                            velocity_filter(c.qd_filt, q_meas, c.q_meas_prev, beta, dt))
+        qd_meas = jnp.where(
+            k == 0, c.qd_filt, velocity_filter(c.qd_filt, q_meas, c.q_meas_prev, beta, dt)
+        )
         obs = Observation(t, jnp.asarray(dt), q_meas, qd_meas, qr, qdr, qddr)
         ctrl, tau_cmd, aux = controller.step(gains, c.ctrl, obs)
         tau_sent = jnp.where(joint.delay > 0.5, c.tau_prev, tau_cmd)
         tau_app = jnp.clip(tau_sent, -joint.torque_limit, joint.torque_limit) + nz + dist
+
         def substep(_, sub):
             state, tau_m, f_sum = sub
             tau_m = tau_m + lag_gain * (tau_app - tau_m)
@@ -217,24 +279,34 @@ def _simulate(joint, controller, gains, reference, key, disturbance, dt, substep
 
         # A loop, not unrolled: a 10x smaller program compiles several times faster, and on
         # the CPU the run time is set by kernel launches either way (docs/performance.md).
-        new, tau_m, f_sum = jax.lax.fori_loop(0, substeps, substep,
-                                              (p, c.tau_lag, jnp.zeros(())))
-        bad = ~(jnp.isfinite(new.q) & jnp.isfinite(new.qd) & jnp.isfinite(new.z)
-                & (jnp.abs(new.q) < DIVERGENCE_POSITION) & (jnp.abs(new.qd) < DIVERGENCE_VELOCITY))
+        new, tau_m, f_sum = jax.lax.fori_loop(0, substeps, substep, (p, c.tau_lag, jnp.zeros(())))
+        bad = ~(
+            jnp.isfinite(new.q)
+            & jnp.isfinite(new.qd)
+            & jnp.isfinite(new.z)
+            & (jnp.abs(new.q) < DIVERGENCE_POSITION)
+            & (jnp.abs(new.qd) < DIVERGENCE_VELOCITY)
+        )
         first = bad & (c.diverged_at < 0)
         frozen = (c.diverged_at >= 0) | bad
         # After divergence the state is frozen so no NaN/inf leaks into the batch or gradients.
         keep = lambda old, nw: jnp.where(frozen, old, nw)  # noqa: E731
-        carry = _Carry(jax.tree_util.tree_map(keep, p, new), q_meas, qd_meas,
-                       keep(c.tau_prev, tau_cmd), keep(c.tau_lag, tau_m),
-                       jax.tree_util.tree_map(keep, c.ctrl, ctrl),
-                       jnp.where(first, k, c.diverged_at))
+        carry = _Carry(
+            jax.tree_util.tree_map(keep, p, new),
+            q_meas,
+            qd_meas,
+            keep(c.tau_prev, tau_cmd),
+            keep(c.tau_lag, tau_m),
+            jax.tree_util.tree_map(keep, c.ctrl, ctrl),
+            jnp.where(first, k, c.diverged_at),
+        )
         sat = jnp.where(jnp.abs(tau_cmd) > joint.torque_limit, 1.0, 0.0)
         logged, rest = _pack(aux)
         # One stacked row per period: one dynamic-update-slice per step instead of one per
         # field (on the CPU each is a separate kernel launch, which dominates a single run).
-        row = jnp.stack([p.q, p.qd, p.q_link, q_meas, qd_meas, tau_cmd, tau_app, f_sum / substeps,
-                         sat, *logged])
+        row = jnp.stack(
+            [p.q, p.qd, p.q_link, q_meas, qd_meas, tau_cmd, tau_app, f_sum / substeps, sat, *logged]
+        )
         return carry, (row, rest)
 
     # The inputs of a period as one (n, 6) array: one slice per step instead of six.

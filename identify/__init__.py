@@ -6,7 +6,16 @@ uncertainty box) -> params JSON (:func:`load_params`, :func:`params_to_joint`). 
 ``docs/identify.md``.
 """
 
-from .dynamic import DynamicFit, auto_nodes, fit_fuzzy, fit_sigma0, simulate_fuzzy
+from .dynamic import (
+    DynamicFit,
+    auto_nodes,
+    effective_samples,
+    fit_fuzzy,
+    fit_sigma0,
+    profile_halfwidth,
+    refine_nodes,
+    simulate_fuzzy,
+)
 from .log import Log, load_log
 from .params import (
     FORMAT,
@@ -49,7 +58,10 @@ __all__ = [
     "find_constant_velocity",
     "find_reversals",
     "fit_fuzzy",
+    "effective_samples",
     "fit_sigma0",
+    "profile_halfwidth",
+    "refine_nodes",
     "fit_static",
     "identify",
     "idim_ls",

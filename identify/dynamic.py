@@ -74,7 +74,17 @@ class DynamicFit(NamedTuple):
 
 
 def _make_residual(
-    nodes, levels0, d00, sigma0, v, dt, target, weight, membership, fit_d0, steady=None,
+    nodes,
+    levels0,
+    d00,
+    sigma0,
+    v,
+    dt,
+    target,
+    weight,
+    membership,
+    fit_d0,
+    steady=None,
     anchor=None,
 ):
     nodes = jnp.asarray(nodes)
@@ -91,7 +101,7 @@ def _make_residual(
     anc = None if anchor is None else jnp.asarray(np.where(np.asarray(nz), anchor, 1.0))
 
     def params(u):
-        d0 = d00 * jnp.exp(u[-1]) if fit_d0 else d00
+        d0 = d00 * jnp.exp(u[-1])  # u[-1] is masked to 0 when d0 is held
         if anc is None:
             lev = lv0 * jnp.exp(u[: nodes.shape[0]])
         else:
@@ -147,9 +157,10 @@ def fit_fuzzy(
     ``F_i = anchor_i - d0 |v_i|`` so that the steady state of eq. 9 passes through it at every
     node exactly, and only ``d0`` is fitted to the transients. ``method``:
     ``"lm"`` (Levenberg-Marquardt, forward-mode Jacobian) or ``"lbfgs"`` (optax).
-    ``n_eff``: the number of independent residual samples (default ``len(v)``; a filtered log
-    has fewer), for the Gauss-Newton confidence half-width of ``d0`` returned in
-    ``d0_halfwidth`` (``1.96 sqrt(cov)``, ``cov = loss / (n_eff - p) * H^-1``, nan if not fitted).
+    ``n_eff``: the number of independent residual samples (default
+    :func:`effective_samples` of the residual at the optimum), for the Gauss-Newton
+    confidence half-width of ``d0`` returned in ``d0_halfwidth`` (``1.96 sqrt(cov)``,
+    ``cov = loss / (n_eff - p) * H^-1``).
     """
     membership = Triangular() if membership is None else membership
     nodes = np.asarray(nodes, float)
@@ -157,7 +168,17 @@ def fit_fuzzy(
     weight = np.ones(len(v)) if weight is None else np.asarray(weight, float)
     d00 = max(float(d0), 1e-12)
     residual, params = _make_residual(
-        nodes, levels0, d00, float(sigma0), v, dt, target, weight, membership, fit_d0, steady,
+        nodes,
+        levels0,
+        d00,
+        float(sigma0),
+        v,
+        dt,
+        target,
+        weight,
+        membership,
+        fit_d0,
+        steady,
         anchor,
     )
     n_u = len(nodes) + 1
@@ -178,18 +199,20 @@ def fit_fuzzy(
         raise ParameterError(message("method", "'lm' or 'lbfgs'", method, "pass one of them"))
     u = u * free
     hw = float("nan")
-    if fit_d0:
-        # Gauss-Newton covariance of u (loss = mean squared residual): loss/(n_eff - p) H^-1
-        c, H, _ = _lm_lin(_Masked(residual, free), u)
-        fr = np.flatnonzero(np.asarray(free) > 0)
-        Hf = np.asarray(H)[np.ix_(fr, fr)]
-        ne = float(len(v) if n_eff is None else n_eff)
-        try:
-            cov = float(c) / max(ne - len(fr), 1.0) * np.linalg.inv(Hf)
-            var_u = float(cov[-1, -1])  # d0 is the last free parameter
-            hw = 1.96 * float(params(u)[0].d0) * np.sqrt(var_u) if var_u >= 0 else float("inf")
-        except np.linalg.LinAlgError:
-            hw = float("inf")
+    # Gauss-Newton covariance of u (loss = mean squared residual): loss/(n_eff - p) H^-1,
+    # with d0 free even where it was held (its confidence at the held value)
+    free_c = jnp.asarray(np.append(mask & (anchor is None), True).astype(float))
+    c, H, _ = _lm_lin(_Masked(residual, free_c), u)
+    fr = np.flatnonzero(np.asarray(free_c) > 0)
+    Hf = np.asarray(H)[np.ix_(fr, fr)]
+    if n_eff is None:
+        n_eff = effective_samples(np.asarray(residual(u))[: len(v)])
+    ne = float(n_eff)
+    # pseudo-inverse: levels of nodes the log never reaches have no information (zero
+    # columns); they do not widen d0's interval
+    cov = float(c) / max(ne - len(fr), 1.0) * np.linalg.pinv(Hf, rcond=1e-12, hermitian=True)
+    var_u = float(cov[-1, -1])  # d0 is the last free parameter
+    hw = 1.96 * d00 * float(np.exp(u[-1])) * np.sqrt(var_u) if var_u > 0 else float("inf")
     p, lev = params(u)
     lev = np.where(mask, np.asarray(lev), np.nan)
     p = FuzzyParams(
@@ -219,15 +242,23 @@ def _lm_solve(H, g, lam):
 
 def _levenberg_marquardt(residual, u0, maxiter, progress, tol=1e-8):
     """Minimize ``sum(residual(u)**2)``: damped Gauss-Newton on the ``jacfwd`` Jacobian (all
-    tangents in one forward pass, no stored residuals); stops when a step lowers the cost by
-    less than ``tol`` (relative, as scipy's ftol). ``residual`` is a static jit argument:
-    calling again with the same function object reuses the compiled code."""
+    tangents in one forward pass, no stored residuals). Stops at convergence: when an accepted
+    step lowered the cost by less than ``tol`` (relative, as scipy's ftol), when the
+    Gauss-Newton model predicts less than that for the next step (no evaluation spent on it),
+    or when the step is below ``tol`` relative to ``u`` (scipy's xtol). ``residual`` is a
+    static jit argument: calling again with the same function object reuses the compiled
+    code."""
     u = u0
     c, H, g = _lm_lin(residual, u)
     lam = 1e-3
     it = 0
     for it in range(1, maxiter + 1):  # noqa: B007 (the count is returned)
         step = _lm_solve(H, g, lam)
+        # predicted decrease of the linearized model for this step
+        pred = -float(2 * g @ step + step @ H @ step)
+        small = float(jnp.linalg.norm(step)) <= tol * (tol + float(jnp.linalg.norm(u)))
+        if 0 <= pred <= tol * float(c) or small:
+            break
         cn = _lm_cost(residual, u + step)
         if progress is not None:
             progress.update(1)
@@ -246,14 +277,16 @@ def _levenberg_marquardt(residual, u0, maxiter, progress, tol=1e-8):
     return u, it
 
 
-def fit_sigma0(nodes, levels, d0, v, dt, target, windows, *, grid=None):
+def fit_sigma0(nodes, levels, d0, v, dt, target, windows, *, grid=None, return_residual=False):
     """Presliding stiffness ``sigma0`` [N m/rad] from Dahl data.
 
     Eq. 9 with the node levels held (``alpha_i = -sigma0 |v_i| / F_i``) is simulated over each
     reversal window ``(start, stop)`` of ``v``/``target`` and ``sigma0`` chosen to minimize the
     squared error: a log-spaced grid (default 1e1..1e8) refined by golden section in
     ``log sigma0``. Returns ``(sigma0, rmse, curve)``; ``curve`` the (grid, rmse) pairs, so a
-    flat curve (sigma0 not identifiable at the log's resolution) can be seen.
+    flat curve (sigma0 not identifiable at the log's resolution) can be seen. With
+    ``return_residual`` also the list of per-window residuals at the optimum (for
+    :func:`effective_samples`).
     """
     nodes = jnp.asarray(nodes, float)
     lev = np.where(np.abs(np.asarray(nodes)) > 0, levels, 1.0)
@@ -271,8 +304,7 @@ def fit_sigma0(nodes, levels, d0, v, dt, target, windows, *, grid=None):
     V, T, M = jnp.asarray(V), jnp.asarray(T), jnp.asarray(M)
     lev_j = jnp.asarray(lev)
 
-    @jax.jit
-    def err_j(s0):
+    def sim(s0):
         alpha = jnp.where(jnp.abs(nodes) > 0, -s0 * jnp.abs(nodes) / lev_j, 0.0)
         p = FuzzyParams(nodes, alpha, s0, d0, Triangular())
         zmax = jnp.max(lev_j) / s0
@@ -281,7 +313,11 @@ def fit_sigma0(nodes, levels, d0, v, dt, target, windows, *, grid=None):
             z0 = jnp.clip((tt[0] - d0 * vv[0]) / s0, -zmax, zmax)
             return simulate_fuzzy(p, vv, dt, z0)
 
-        f = jax.vmap(one)(V, T)
+        return jax.vmap(one)(V, T)
+
+    @jax.jit
+    def err_j(s0):
+        f = sim(s0)
         return jnp.sqrt(jnp.sum(M * (f - T) ** 2) / jnp.sum(M))
 
     def err(s0):
@@ -300,7 +336,42 @@ def fit_sigma0(nodes, levels, d0, v, dt, target, windows, *, grid=None):
         else:
             a = c1
     s = float(np.exp(0.5 * (a + b)))
-    return s, err(s), curve
+    # a fine profile around the optimum (1% steps over +-0.3 decade, 10% over +-1.5), so the
+    # confidence interval of profile_halfwidth is resolved
+    fine = s * 10.0 ** np.concatenate([np.linspace(-0.3, 0.3, 61), np.linspace(-1.5, 1.5, 31)])
+    curve = sorted(curve + [(float(x), err(float(x))) for x in fine] + [(s, err(s))])
+    if not return_residual:
+        return s, err(s), curve
+    R = np.asarray(jax.jit(sim)(jnp.asarray(s, float)) - T)
+    res = [R[i, : bb - aa] for i, (aa, bb) in enumerate(windows)]
+    return s, err(s), curve, res
+
+
+def effective_samples(residuals) -> float:
+    """Effective number of independent samples of a correlated residual: ``N / tau`` with
+    ``tau = 1 + 2 sum_k rho_k`` the integrated autocorrelation time (``rho`` pooled over the
+    pieces, summed up to the first negative lag, Geyer's initial positive sequence).
+    ``residuals``: one ``(n,)`` array or a list of them (e.g. one per window)."""
+    if isinstance(residuals, np.ndarray) and residuals.ndim == 1:
+        residuals = [residuals]
+    parts = [np.asarray(r, float) - np.mean(r) for r in residuals if len(r) > 1]
+    if not parts:
+        return 1.0
+    N = sum(len(r) for r in parts)
+    L = min(max(len(r) for r in parts) - 1, 2000)
+    acov = np.zeros(L + 1)
+    for r in parts:
+        n = len(r)
+        f = np.fft.rfft(r, 2 * n)
+        ac = np.fft.irfft(f * np.conj(f))[: min(n, L + 1)]
+        acov[: len(ac)] += ac
+    if acov[0] <= 0:
+        return float(N)
+    rho = acov / acov[0]
+    neg = np.flatnonzero(rho[1:] < 0)
+    k = int(neg[0]) if len(neg) else L
+    tau = 1.0 + 2.0 * float(np.sum(rho[1 : k + 1]))
+    return float(np.clip(N / max(tau, 1.0), 1.0, N))
 
 
 def profile_halfwidth(curve, n_eff: float, *, chi2: float = 3.84):

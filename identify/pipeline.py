@@ -10,7 +10,16 @@ import numpy as np
 
 from fricjax.errors import DataError
 
-from .dynamic import DynamicFit, auto_nodes, fit_fuzzy, fit_sigma0, simulate_fuzzy
+from .dynamic import (
+    DynamicFit,
+    auto_nodes,
+    effective_samples,
+    fit_fuzzy,
+    fit_sigma0,
+    profile_halfwidth,
+    refine_nodes,
+    simulate_fuzzy,
+)
 from .log import Log, load_log
 from .params import FORMAT
 from .prepare import (
@@ -77,6 +86,8 @@ def identify(
     sigma0: float | None = None,
     method: str = "lm",
     steady_weight: float = 1.0,
+    steady_constraint: str = "hard",
+    node_tol: float = 0.005,
     maxiter: int = 40,
     progress: bool = False,
     **load_kwargs,
@@ -91,6 +102,11 @@ def identify(
     range). ``sigma0``: fixed presliding stiffness (default: fitted on the reversals).
     ``method``: ``"lm"`` or ``"lbfgs"`` for the dynamic fit. ``steady_weight``: weight of the
     Stribeck data (segment means, per sample) in the dynamic fit, 0 for the transients alone.
+    ``steady_constraint``: ``"hard"`` (default) ties the fuzzy model's steady state to the
+    static map at every node (only ``d0`` is fitted to the transients), ``"weighted"`` frees
+    the node levels (the Stribeck data then enter with ``steady_weight``). ``node_tol``: with
+    the default nodes, nodes are added until the fuzzy steady state interpolates the static
+    map within this relative error (:func:`refine_nodes`).
     ``progress``: tqdm bar on stderr.
     """
     if not isinstance(log, Log):
@@ -141,10 +157,23 @@ def identify(
         v_lo = min(v_lo, float(np.min(np.abs(sdata.velocity))))
     v_hi = float(np.percentile(speeds, 99.9))
     v_lo = min(v_lo, v_hi / 10)
+    from fricjax.friction import stribeck, stribeck_level
+
+    if steady_constraint not in ("hard", "weighted"):
+        from fricjax.errors import ParameterError, message
+
+        raise ParameterError(
+            message("steady_constraint", "'hard' or 'weighted'", steady_constraint, "pass one")
+        )
+
+    def _static_mag(vv):
+        return np.abs(np.asarray(stribeck(st, np.asarray(vv, float))))
+
     if nodes is None:
         nodes = auto_nodes(v_lo, v_hi, nodes_per_decade)
+        if node_tol:
+            nodes = refine_nodes(nodes, _static_mag, _steady_on_map(st), tol=node_tol)
     nodes = np.asarray(nodes, float)
-    from fricjax.friction import stribeck_level
 
     levels0 = np.asarray(stribeck_level(st, nodes))
     windows = [(r.start, r.stop) for r in revs]
@@ -154,12 +183,16 @@ def identify(
                 "log: no velocity reversal found to fit sigma0 (presliding "
                 "stiffness); log a motion that reverses, or pass --sigma0"
             )
-        s0, s0_rmse, curve = fit_sigma0(nodes, levels0, st.fv, prep.qd, prep.dt, f_meas, windows)
+        s0, s0_rmse, curve, rev_res = fit_sigma0(
+            nodes, levels0, st.fv, prep.qd, prep.dt, f_meas, windows, return_residual=True
+        )
+        n_eff_rev = effective_samples(rev_res)
     else:
-        s0, s0_rmse, curve = float(sigma0), float("nan"), []
+        s0, s0_rmse, curve, n_eff_rev = float(sigma0), float("nan"), [], float("nan")
     steady = None
     if len(sdata.velocity):
         steady = (sdata.velocity, sdata.friction, sdata.n * steady_weight)
+    anchor = _static_mag(nodes) if steady_constraint == "hard" else None
     dyn = fit_fuzzy(
         nodes,
         levels0,
@@ -170,6 +203,8 @@ def identify(
         f_meas,
         method=method,
         steady=steady,
+        anchor=anchor,
+        fit_d0=anchor is None,
         maxiter=maxiter,
         progress=bar,
     )
@@ -192,6 +227,7 @@ def identify(
         v_hi,
         windows,
         method,
+        uncertainty_box(s0, curve, n_eff_rev, float(dyn.fuzzy.d0), dyn.d0_halfwidth),
     )
     return Identification(
         log, prep, segs, revs, static, sdata, s0, curve, dyn, f_meas, f_model, params
@@ -214,27 +250,51 @@ def _quality(y, yhat):
     }
 
 
-def uncertainty_box(f_meas, f_model, z, v, windows, *, quantile=0.95):
-    """Compensation mismatch box ``(dsigma0, dd0)`` from the residuals.
+def uncertainty_box(sigma0, sigma0_curve, n_eff_sigma0, d0, d0_halfwidth):
+    """The mismatch box ``(dsigma0, dd0)`` for the LMI: 95% confidence half-widths.
 
-    In each window ``(start, stop)`` the residual ``f_meas - f_model`` is regressed on
-    ``[z, v]`` (the model's internal state [rad] and the velocity): the local mismatch
-    ``(ds0_w, dd0_w)``. The box is the ``quantile`` of ``|ds0_w|`` and ``|dd0_w|`` over the
-    windows (the worst mismatch over the operating range, as the LMI takes it). Returns
-    ``(dsigma0, dd0, per_window)`` with ``per_window`` an ``(k, 2)`` array.
+    ``dsigma0`` [N m/rad]: profile-likelihood interval of ``sigma0`` from its error curve on
+    the reversals (:func:`profile_halfwidth`, with ``n_eff_sigma0`` independent samples), the
+    larger side; ``dd0`` [N m s/rad]: the Gauss-Newton half-width of ``d0`` from the dynamic
+    fit (``d0_halfwidth``). Both absolute (not divided by ``J``), as
+    :func:`fricjax.loop_model.loop_vertices` and ``fricjax synthesize`` take them, and bounded
+    by the estimate itself (``sigma0 - dsigma0 >= 0``, ``d0 - dd0 >= 0``: the box keeps the
+    model physical); a curve that stays flat to the grid's end (``sigma0`` not identifiable)
+    gives the bound. Returns a dict with ``dsigma0``, ``dd0`` (``dsigma0`` absent when
+    ``sigma0`` was given, not fitted), the interval, the flags and the method.
     """
-    out = []
-    r = f_meas - f_model
-    for a, b in windows:
-        X = np.c_[z[a:b], v[a:b]]
-        if b - a < 5 or np.linalg.matrix_rank(X) < 2:
-            continue
-        th, *_ = np.linalg.lstsq(X, r[a:b], rcond=None)
-        out.append(th)
-    if not out:
-        return float("nan"), float("nan"), np.zeros((0, 2))
-    arr = np.abs(np.asarray(out))
-    return float(np.quantile(arr[:, 0], quantile)), float(np.quantile(arr[:, 1], quantile)), arr
+    out = {}
+    if sigma0_curve:
+        lo, hi, bounded = profile_halfwidth(sigma0_curve, n_eff_sigma0)
+        ds = max(sigma0 - lo, hi - sigma0)
+        out["dsigma0"] = float(min(ds, sigma0)) if bounded else float(sigma0)
+        out["sigma0_interval"] = [float(lo), float(hi)]
+        out["sigma0_identifiable"] = bool(bounded)
+        out["n_eff_reversals"] = float(n_eff_sigma0)
+    dd = float(d0_halfwidth)
+    out["dd0"] = float(min(dd, d0)) if np.isfinite(dd) else float(d0)
+    out["d0_halfwidth"] = dd if np.isfinite(dd) else None
+    out["method"] = (
+        "95% confidence half-widths, absolute (not divided by J): sigma0 by profile "
+        "likelihood on the reversals, d0 by Gauss-Newton on the dynamic fit, both with the "
+        "effective sample count of the correlated residual; each bounded by its estimate"
+    )
+    return out
+
+
+def _steady_on_map(st):
+    """``(nodes, v) -> |F_ss(v)|`` of eq. 9 with the levels on the static map ``st``."""
+    from fricjax.friction import stribeck_level
+    from fricjax.fuzzy import FuzzyParams, fuzzy_steady_state
+
+    def f(nodes, v):
+        nodes = np.asarray(nodes, float)
+        lev = np.where(nodes != 0, np.asarray(stribeck_level(st, nodes)), 1.0)
+        alpha = np.where(nodes != 0, -np.abs(nodes) / lev, 0.0)  # sigma0 = 1 cancels
+        p = FuzzyParams(nodes, alpha, 1.0, st.fv)
+        return np.abs(np.asarray(fuzzy_steady_state(p, np.asarray(v, float))))
+
+    return f
 
 
 def _assemble(
@@ -253,17 +313,13 @@ def _assemble(
     v_hi,
     windows,
     method,
+    unc,
 ):
     from fricjax.fuzzy import fuzzy_steady_state
 
     u = log.info["units"]
     J, b, st = static.inertia, static.bias, static.stribeck
     p = dyn.fuzzy
-    z = (f_model - p.d0 * prep.qd) / p.sigma0
-    chunk = max(10, int(round(1.0 / prep.dt)))
-    win = [(s.start, s.stop) for s in segs] + list(windows)
-    win += [(i, min(i + chunk, len(z))) for i in range(0, len(z), chunk)]
-    ds0, dd0, _ = uncertainty_box(f_meas, f_model, z, prep.qd, win)
     vv = np.geomspace(v_lo, v_hi, 100)
     vel = np.concatenate([-vv[::-1], [0.0], vv])
     ss = np.asarray(fuzzy_steady_state(p, vel))
@@ -311,12 +367,7 @@ def _assemble(
             "d0": float(p.d0),
             "membership": "triangular",
         },
-        "uncertainty": {
-            "dsigma0": ds0,
-            "dd0": dd0,
-            "method": "95th percentile over windows (segments, reversals, 1 s "
-            "chunks) of the residual regressed on [z, v]",
-        },
+        "uncertainty": unc,
         "steady_state": {"velocity": vel.tolist(), "friction": ss.tolist()},
         "quality": {
             "effort_static": {

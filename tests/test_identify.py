@@ -375,3 +375,51 @@ def test_params_roundtrip_to_joint(tmp_path):
     (tmp_path / "q.json").write_text(json.dumps({"format": "other"}))
     with pytest.raises(DataError, match="format"):
         load_params(tmp_path / "q.json")
+
+
+def test_effective_samples_of_ar1_matches_its_autocorrelation_time():
+    from fricjax.identify.dynamic import effective_samples
+
+    rho, n = 0.9, 40000
+    rng = np.random.default_rng(3)
+    e = rng.standard_normal(n)
+    x = np.zeros(n)
+    for k in range(1, n):
+        x[k] = rho * x[k - 1] + e[k]
+    tau = (1 + rho) / (1 - rho)  # integrated autocorrelation time of an AR(1)
+    assert effective_samples(x) == pytest.approx(n / tau, rel=0.2)
+    assert effective_samples(e) == pytest.approx(n, rel=0.1)
+
+
+def test_uncertainty_box_covers_the_truth_of_a_synthetic_fuzzy_joint():
+    """Friction of eq. 9 with known sigma0, d0 plus coloured noise: the box's sigma0 interval
+    and d0 half-width contain the truth, and are narrow (bounded well inside the estimate)."""
+    from fricjax.identify import uncertainty_box
+    from fricjax.identify.dynamic import effective_samples, fit_sigma0
+    from scipy import signal
+
+    nodes = np.array([-0.5, -0.05, -0.005, 0, 0.005, 0.05, 0.5])
+    lev = np.array([0.05, 0.045, 0.065, 1, 0.065, 0.045, 0.05])
+    s0, d0, dt = 300.0, 0.02, 1e-3
+    alpha = np.where(nodes != 0, -s0 * np.abs(nodes) / lev, 0)
+    p = FuzzyParams(jnp.asarray(nodes), jnp.asarray(alpha), s0, d0)
+    t = np.arange(0, 6, dt)
+    v = 0.5 * np.sin(2 * np.pi * t)
+    b, a = signal.butter(2, 0.05)
+    noise = signal.lfilter(b, a, np.random.default_rng(1).standard_normal(len(t)))
+    y = np.asarray(simulate_fuzzy(p, v, dt)) + 0.002 * noise / noise.std()
+    rev = np.flatnonzero(np.diff(np.sign(v)) != 0)
+    wins = [(max(0, i - 150), min(len(t), i + 150)) for i in rev]
+    s_hat, _, curve, res = fit_sigma0(nodes, lev, d0, v, dt, y, wins, return_residual=True)
+    fit = fit_fuzzy(nodes, lev, 0.03, s_hat, v, dt, y)
+    box = uncertainty_box(
+        s_hat, curve, effective_samples(res), float(fit.fuzzy.d0), fit.d0_halfwidth
+    )
+    lo, hi = box["sigma0_interval"]
+    assert box["sigma0_identifiable"] and lo <= s0 <= hi
+    assert abs(s_hat - s0) <= box["dsigma0"] < 0.2 * s_hat
+    assert abs(float(fit.fuzzy.d0) - d0) <= box["dd0"] < 0.5 * float(fit.fuzzy.d0)
+    # a flat error curve (not identifiable): the box is the bound, sigma0 itself
+    flat = [(float(s), 1.0) for s in np.geomspace(10, 1e6, 20)]
+    box = uncertainty_box(1e3, flat, 100.0, 0.02, float("inf"))
+    assert not box["sigma0_identifiable"] and box["dsigma0"] == 1e3 and box["dd0"] == 0.02

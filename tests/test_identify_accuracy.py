@@ -47,8 +47,8 @@ def test_builtin_joint_inertia_within_2_percent(builtin):
 @pytest.mark.slow
 @pytest.mark.xfail(
     strict=True,
-    reason="target not reached: fuzzy steady state ~12% and static "
-    "map ~3% off at |v| ~ 0.01 rad/s (see docs/identify.md, Accuracy)",
+    reason="target not reached: fuzzy steady state 3.4% and static "
+    "map 3.0% off at |v| ~ 0.012 rad/s: the loop hunts there (see docs/identify.md)",
 )
 def test_builtin_joint_steady_state_within_2_percent(builtin):
     res, truth = builtin

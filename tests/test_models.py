@@ -34,6 +34,7 @@ from fricjax.fuzzy import (
 
 ST = StribeckParams(0.04, 0.05, 0.07, 0.08, 0.02, 2.0, 0.02)
 
+
 def hold(model, v, dt, n, z0=0.0):
     """State and force after ``n`` steps at constant velocity (one compiled scan)."""
 
@@ -45,14 +46,15 @@ def hold(model, v, dt, n, z0=0.0):
     return z, f[-1]
 
 
-nodes_strategy = st.lists(
-    st.floats(-1.0, 1.0, allow_nan=False), min_size=1, max_size=9, unique=True
-).map(sorted).filter(lambda x: len(x) == 1 or np.min(np.diff(x)) > 1e-4)
+nodes_strategy = (
+    st.lists(st.floats(-1.0, 1.0, allow_nan=False), min_size=1, max_size=9, unique=True)
+    .map(sorted)
+    .filter(lambda x: len(x) == 1 or np.min(np.diff(x)) > 1e-4)
+)
 
 
 @settings(max_examples=25, deadline=None)
-@given(nodes=nodes_strategy, v=st.floats(-5.0, 5.0, allow_nan=False),
-       width=st.floats(0.1, 2.0))
+@given(nodes=nodes_strategy, v=st.floats(-5.0, 5.0, allow_nan=False), width=st.floats(0.1, 2.0))
 def test_memberships_sum_to_one_everywhere(nodes, v, width):
     for m in (Triangular(), Gaussian(width)):
         mu = np.asarray(memberships(jnp.asarray(nodes), jnp.asarray(v), m))
@@ -90,8 +92,7 @@ def test_fuzzy_steady_state_near_zero_tends_to_neighbour_level():
     p = fuzzy_from_stribeck(ST, PAPER_NODES, 1e4)
     assert float(fuzzy_steady_state(p, 0.0)) == 0.0
     np.testing.assert_allclose(fuzzy_steady_state(p, 1e-9), stribeck_level(ST, 0.01), rtol=1e-6)
-    np.testing.assert_allclose(fuzzy_steady_state(p, -1e-9), -stribeck_level(ST, -0.01),
-                               rtol=1e-6)
+    np.testing.assert_allclose(fuzzy_steady_state(p, -1e-9), -stribeck_level(ST, -0.01), rtol=1e-6)
 
 
 def test_eq8_alpha_within_bounds():
@@ -163,6 +164,7 @@ def test_gradients_at_and_around_zero_velocity_are_finite():
             assert np.isfinite(gs), (type(model).__name__, v)
     # parameter gradients too, against central differences
     for v in (0.0, 1e-3, -0.2):
+
         def f(s0, v=v):
             return fuzzy_steady_state(fz._replace(alpha=fz.alpha * s0 / 1e4), v)
 

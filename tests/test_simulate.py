@@ -31,8 +31,9 @@ REPLAY = Controller(lambda g, o: jnp.asarray(0), lambda g, k, o: (k + 1, g[k], (
 def _swing(n=250, amp=0.05, f=5.0):
     t = 1e-3 * np.arange(n)
     w = 2 * np.pi * f
-    return Reference(t, amp * (1 - np.cos(w * t)), amp * w * np.sin(w * t),
-                     amp * w * w * np.cos(w * t))
+    return Reference(
+        t, amp * (1 - np.cos(w * t)), amp * w * np.sin(w * t), amp * w * w * np.cos(w * t)
+    )
 
 
 def _radau(joint, t, tau, q0):
@@ -48,8 +49,12 @@ def _radau(joint, t, tau, q0):
         q, v, z, ql, vl = x
         zd = v - fr.sigma0 * abs(v) / g(v) * z
         force = fr.sigma0 * z + fr.sigma1 * zd + st.fv * v
-        load = u - force - joint.bias - joint.ripple_amplitude * math.sin(
-            2 * math.pi * q / joint.ripple_period)
+        load = (
+            u
+            - force
+            - joint.bias
+            - joint.ripple_amplitude * math.sin(2 * math.pi * q / joint.ripple_period)
+        )
         if tr is None:
             return [v, load / joint.inertia, zd, v, load / joint.inertia]
         spring = tr.stiffness * (q - ql) + tr.damping * (v - vl)
@@ -58,8 +63,9 @@ def _radau(joint, t, tau, q0):
     x = np.array([q0, 0.0, 0.0, q0, 0.0])
     out = [x[0]]
     for k in range(len(t) - 1):
-        sol = solve_ivp(rhs, (t[k], t[k + 1]), x, method="Radau", rtol=1e-10, atol=1e-13,
-                        args=(tau[k],))
+        sol = solve_ivp(
+            rhs, (t[k], t[k + 1]), x, method="Radau", rtol=1e-10, atol=1e-13, args=(tau[k],)
+        )
         x = sol.y[:, -1]
         out.append(x[0])
     return np.array(out)
@@ -119,7 +125,7 @@ def test_hard_pd_still_leaves_friction_error_at_reversals():
     assert rev.size >= 1
     near = np.zeros_like(t, bool)
     for k in rev:
-        near[max(k - 100, 0):k + 300] = True
+        near[max(k - 100, 0) : k + 300] = True
     scored = t >= 0.5
     counts = 2 * np.pi / joint.sensor.counts_per_rev
     free_rms = float(rms_error(free)[best])
@@ -196,15 +202,39 @@ def test_no_recompile_for_new_values():
         (dict(substeps=0), ParameterError, "substeps"),
         (dict(joint=paper_joint(torque_limit=-1.0)), ParameterError, "torque_limit"),
         (dict(joint=paper_joint(delay=0.5)), ParameterError, "delay"),
-        (dict(joint=paper_joint(transmission=Transmission(0.006, -1.0, 0.0))), ParameterError,
-         "stiffness"),
-        (dict(joint=paper_joint(friction=LuGreParams(
-            StribeckParams.symmetric(0.04, 0.06, 0.02), -1e4, 1.0))), ParameterError, "sigma0"),
-        (dict(joint=paper_joint(friction=FuzzyParams(
-            jnp.array([0.1, 0.0]), jnp.array([-1.0, 0.0]), 1e4, 0.0))), ParameterError, "nodes"),
+        (
+            dict(joint=paper_joint(transmission=Transmission(0.006, -1.0, 0.0))),
+            ParameterError,
+            "stiffness",
+        ),
+        (
+            dict(
+                joint=paper_joint(
+                    friction=LuGreParams(StribeckParams.symmetric(0.04, 0.06, 0.02), -1e4, 1.0)
+                )
+            ),
+            ParameterError,
+            "sigma0",
+        ),
+        (
+            dict(
+                joint=paper_joint(
+                    friction=FuzzyParams(jnp.array([0.1, 0.0]), jnp.array([-1.0, 0.0]), 1e4, 0.0)
+                )
+            ),
+            ParameterError,
+            "nodes",
+        ),
         (dict(joint=paper_joint(friction="lugre")), FricjaxTypeError, "friction"),
-        (dict(joint=paper_joint(friction=LuGreParams(
-            StribeckParams.symmetric(0.04, 0.06, 0.02), 1e8, 1.0))), ParameterError, "substeps"),
+        (
+            dict(
+                joint=paper_joint(
+                    friction=LuGreParams(StribeckParams.symmetric(0.04, 0.06, 0.02), 1e8, 1.0)
+                )
+            ),
+            ParameterError,
+            "substeps",
+        ),
         (dict(disturbance=jnp.zeros(3)), ShapeError, "disturbance"),
         (dict(reference="paper"), FricjaxTypeError, "reference"),
         (dict(dt=2e-3), ParameterError, "reference.t"),
@@ -224,9 +254,14 @@ def test_joint_variants_run():
     """Rigid, compliant, fuzzy-friction and static-friction joints all simulate."""
     ref = paper_reference(duration=0.5)
     fz = pytest.importorskip("fricjax.fuzzy").fuzzy_from_stribeck(
-        paper_joint().friction.stribeck, sigma0=1e4)
-    for joint in (paper_joint(), rigid(paper_joint()), paper_joint(friction=fz),
-                  Joint(0.01, StribeckParams.symmetric(0.01, 0.015, 0.02, 2.0, 0.02))):
+        paper_joint().friction.stribeck, sigma0=1e4
+    )
+    for joint in (
+        paper_joint(),
+        rigid(paper_joint()),
+        paper_joint(friction=fz),
+        Joint(0.01, StribeckParams.symmetric(0.01, 0.015, 0.02, 2.0, 0.02)),
+    ):
         traj = simulate(joint, pd(), TABLE2_PD, ref)
         assert not bool(traj.status.diverged)
         assert float(rms_error(traj, t0=0.1)) < 0.05

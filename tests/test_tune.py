@@ -8,13 +8,6 @@ import math
 import jax.numpy as jnp
 import numpy as np
 import pytest
-
-from fricjax.control import table2_proposed
-from fricjax.errors import CheckpointError, ParameterError, SpecError
-from fricjax.lmi import verify
-from fricjax.plant import paper_joint
-from fricjax.reference import paper_reference
-from fricjax.sensor import Sensor
 from fricjax.tune.tuner import (
     Certificate,
     Certifier,
@@ -29,6 +22,13 @@ from fricjax.tune.tuner import (
     tuned_to_json,
     unpack,
 )
+
+from fricjax.control import table2_proposed
+from fricjax.errors import CheckpointError, ParameterError, SpecError
+from fricjax.lmi import verify
+from fricjax.plant import paper_joint
+from fricjax.reference import paper_reference
+from fricjax.sensor import Sensor
 
 
 @pytest.fixture(scope="module")
@@ -65,6 +65,7 @@ def test_layout_errors():
         layout(g, [Param("k_p", "exp")])
 
 
+@pytest.mark.slow  # its own compiled objective (~5-20 s of compile on 2 cores)
 def test_gradient_vs_finite_differences(ref):
     """Forward-mode gradient of the objective against central differences, on an ideal-encoder
     joint without noise (the quantizer's gradient is straight-through, so with quantization
@@ -130,6 +131,7 @@ def test_resume_refuses_other_problem(problem, ref, tmp_path):
         run_problem(problem, checkpoint=tmp_path / "none.json", resume=True)
 
 
+@pytest.mark.slow  # ~150 restoration steps with an LMI check each (~13 s)
 def test_infeasible_start_is_restored():
     """With a stiffness mismatch box of 1% sigma0, Table II's gains are not quadratically stable
     at the v = 0 node (the observer's integral action cancels k_p; docs/tune.md): the start is
@@ -163,7 +165,20 @@ def test_cli_bad_checkpoint(tmp_path, capsys):
 
     ck = tmp_path / "x.json"
     ck.write_text(json.dumps({"problem": "0" * 64}))
-    rc = main(["tune", "--out", str(tmp_path / "t.json"), "--duration", "1.5", "--steps", "1",
-               "--checkpoint", str(ck), "--resume", "--no-progress"])
+    rc = main(
+        [
+            "tune",
+            "--out",
+            str(tmp_path / "t.json"),
+            "--duration",
+            "1.5",
+            "--steps",
+            "1",
+            "--checkpoint",
+            str(ck),
+            "--resume",
+            "--no-progress",
+        ]
+    )
     assert rc == 2
     assert "checkpoint" in capsys.readouterr().err

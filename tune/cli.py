@@ -11,6 +11,7 @@ import sys
 
 
 def register(subparsers) -> None:
+    """Add the ``fricjax tune`` subcommand to the CLI's ``subparsers``."""
     p = subparsers.add_parser(
         "tune", help="gradient-tune the observer gains l_i (every step LMI-certified)"
     )
@@ -65,6 +66,7 @@ def _joint(path):
 
 
 def run(args) -> int:
+    """Run ``fricjax tune``: build the problem, tune (or resume), write ``tuned.json``; exit code."""
     from fricjax.tune.tuner import (
         Certificate,
         TuneSettings,

@@ -18,8 +18,8 @@ Objective (:func:`make_objective`), per plant ``p`` of the batch, on the traject
 
 with ``w = 100`` and ``s = 0.02``: the fair comparison's ``rms (1 + w max(0, chatter/bound - 1))``
 (fricjax.compare.tune) with its kink smoothed over 2% of the bound (below 0.9 bound the
-difference is < 1.4%; the gradient then sees the bound before a step crosses it),
-    c_p = 1 rad                                   if the run diverged
+difference is < 1.4%; the gradient then sees the bound before a step crosses it), and
+``c_p = 1 rad`` if the run diverged.
 
 ``chatter`` and ``bound`` are :func:`fricjax.compare.chatter` and
 :func:`fricjax.compare.default_chatter_bound`: the same cost the fair comparison's Nelder-Mead
@@ -210,7 +210,10 @@ def unpack(start, lay: Layout, x):
 
 
 def concrete_gains(start, lay: Layout, x):
-    """:func:`unpack` with concrete floats (for JSON, the LMI and the controller)."""
+    """:func:`unpack` with concrete floats (for JSON, the LMI and the controller).
+
+    ``x``: the tuned coordinates, shape ``(layout.size,)``; returns the gains NamedTuple.
+    """
     g = unpack(start, lay, jnp.asarray(x, float))
     out = {}
     for p in lay.params:
@@ -263,7 +266,8 @@ def make_objective(
     """The objective of the module docstring over the plants ``joints`` (a list), jitted.
 
     ``mode="forward"`` differentiates by ``jax.jacfwd`` (one pass, ``P`` tangents),
-    ``"reverse"`` by ``jax.grad`` (stores the scan's residuals: memory ~ steps).
+    ``"reverse"`` by ``jax.grad`` (stores the scan's residuals: memory ~ steps). ``dt`` is the
+    control period [s]; the objective maps coordinates of shape ``(starts, P)`` to costs [rad].
     """
     from fricjax.compare import chatter
     from fricjax.simulate import _check_inputs, _simulate, rms_error
@@ -364,7 +368,11 @@ class CertStatus(NamedTuple):
 
 
 def closed_loop_vertices(gains: ProposedGains, inertia: float, cert: Certificate):
-    """Analysis vertices of the candidate: ``A = A_i + B2_i K``, ``B2 = 0``, ``C1 + D2 K``."""
+    """Analysis vertices of the candidate: ``A = A_i + B2_i K``, ``B2 = 0``, ``C1 + D2 K``.
+
+    ``inertia``: the nominal joint inertia [kg m^2]; returns :class:`fricjax.lmi.Vertices` with
+    ``A`` of shape ``(m, 3, 3)`` (m = nodes x box corners).
+    """
     from fricjax.lmi import make_vertices
     from fricjax.loop_model import loop_vertices, state_feedback_gain
 
@@ -466,6 +474,7 @@ def restore(
         return jnp.sum(jax.nn.softplus(s * (ev + m)) / s)
 
     grad = jax.jit(jax.grad(phi))
+    max_real = jax.jit(lambda x: jnp.max(jnp.linalg.eigvals(acl(x)).real))
     x = jnp.asarray(x0, float)
     opt = optax.adam(lr)
     st = opt.init(x)
@@ -474,7 +483,7 @@ def restore(
         c = certifier.check_many([concrete_gains(start, lay, x)])[0]
         if c.feasible and c.verified:
             return np.asarray(x), k, c, "certified"
-        ev = np.linalg.eigvals(np.asarray(acl(x))).real.max()
+        ev = float(max_real(x))
         if ev < -m:
             m *= 2.0  # all vertices stable with margin m but no common P: ask for more
         g = grad(x, m)
@@ -492,22 +501,22 @@ def restore(
 class TuneSettings(NamedTuple):
     """Settings of :func:`tune` (part of the problem hash except ``steps``)."""
 
-    steps: int = 40
-    lr: float = 0.1
-    max_backtracks: int = 4
-    b1: float = 0.9
-    b2: float = 0.999
+    steps: int = 40  # optimizer iterations per start [-]
+    lr: float = 0.1  # Adam step size in the tuned coordinates [-]
+    max_backtracks: int = 4  # halvings of a rejected step [-]
+    b1: float = 0.9  # Adam first-moment decay [-]
+    b2: float = 0.999  # Adam second-moment decay [-]
 
 
 class TuneResult(NamedTuple):
     """Outcome of :func:`tune`: the best accepted gains over all starts and its figures."""
 
     gains: Any
-    x: np.ndarray
-    rms_initial: float
-    rms_final: float
-    cost_initial: float
-    cost_final: float
+    x: np.ndarray  # best tuned coordinates, shape (layout.size,)
+    rms_initial: float  # RMS tracking error of the start [rad]
+    rms_final: float  # RMS tracking error of the result [rad]
+    cost_initial: float  # objective of the start [rad]
+    cost_final: float  # objective of the result [rad]
     history: list  # one dict per accepted iterate (all starts)
     n_sims: int  # closed-loop simulations (each with its tangents in forward mode)
     n_lmi: int  # LMI checks
@@ -673,7 +682,9 @@ def tune(
         cost, grad, rms, chat, div = evaluate(X)
         opt_state = jax.vmap(opt.init)(jnp.asarray(X))
         history = [
-            _entry(0, s, 1.0, cost[s], rms[s], chat[s], div[s], certs[s], X[s], lay)
+            _entry(
+                0, s, 1.0, cost[s], rms[s], chat[s], div[s], certs[s], X[s], lay, counters["sims"]
+            )
             for s in range(S)
         ]
         state = {
@@ -748,6 +759,7 @@ def tune(
                                 c,
                                 Xc[s_i],
                                 lay,
+                                counters["sims"],
                             )
                         )
             pending = pending & ~accepted
@@ -828,8 +840,9 @@ def _check_grad(grad, lay: Layout, it: int) -> None:
         )
 
 
-def _entry(it, s, t, cost, rms, ch, div, c: CertStatus, x, lay) -> dict:
+def _entry(it, s, t, cost, rms, ch, div, c: CertStatus, x, lay, sims=0) -> dict:
     return {
+        "simulations": int(sims),  # cumulative simulations when this iterate was accepted
         "iteration": int(it),
         "start": int(s),
         "step": float(t),
@@ -855,7 +868,7 @@ class Problem(NamedTuple):
 
     start: Any
     layout: Layout
-    x_starts: np.ndarray
+    x_starts: np.ndarray  # starting coordinates, shape (starts, layout.size)
     objective: Objective
     certifier: Certifier | None
     settings: TuneSettings
