@@ -84,6 +84,7 @@ class TuneResult(NamedTuple):
     """Outcome of :func:`tune`: the best feasible ``gains``, its :class:`Score`, its
     log-scales ``x`` ``(len(fields),)`` [-] relative to the start, the simulations used and the
     history ``(x, cost, Score)`` of every simulation."""
+
     gains: Any  # the best feasible gains found
     score: Score  # its score
     x: np.ndarray  # its log-scales relative to the start

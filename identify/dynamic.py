@@ -162,6 +162,10 @@ def fit_fuzzy(
     confidence half-width of ``d0`` returned in ``d0_halfwidth`` (``1.96 sqrt(cov)``,
     ``cov = loss / (n_eff - p) * H^-1``).
     """
+    if method not in ("lm", "lbfgs"):
+        from fricjax.errors import ParameterError, message
+
+        raise ParameterError(message("method", "'lm' or 'lbfgs'", method, "pass one of them"))
     membership = Triangular() if membership is None else membership
     nodes = np.asarray(nodes, float)
     levels0 = np.asarray(levels0, float)
@@ -187,7 +191,9 @@ def fit_fuzzy(
     free = jnp.asarray(np.append(mask & (anchor is None), fit_d0).astype(float))
     loss_fn = jax.jit(lambda u: jnp.sum(residual(u * free) ** 2))
     loss_start = float(loss_fn(u0))
-    if method == "lm":
+    if not np.any(np.asarray(free) > 0):  # everything held (hard constraint, d0 held)
+        u, it = u0, 0
+    elif method == "lm":
         u, it = _levenberg_marquardt(_Masked(residual, free), u0, maxiter, progress)
     elif method == "lbfgs":
         from .static import minimize_lbfgs
@@ -250,7 +256,7 @@ def _levenberg_marquardt(residual, u0, maxiter, progress, tol=1e-8):
     code."""
     u = u0
     c, H, g = _lm_lin(residual, u)
-    lam = 1e-3
+    lam, nu = 1e-3, 2.0
     it = 0
     for it in range(1, maxiter + 1):  # noqa: B007 (the count is returned)
         step = _lm_solve(H, g, lam)
@@ -267,11 +273,16 @@ def _levenberg_marquardt(residual, u0, maxiter, progress, tol=1e-8):
             u = u + step
             c_old = c
             c, H, g = _lm_lin(residual, u)
-            lam = max(lam / 3, 1e-9)
+            # Nielsen's damping update from the gain ratio (actual / predicted decrease): no
+            # accept-reject oscillation of lam in a curved valley
+            rho = dec / pred if pred > 0 else 1.0
+            lam = max(lam * max(1 / 3, 1 - (2 * rho - 1) ** 3), 1e-9)
+            nu = 2.0
             if dec <= tol * float(c_old):
                 break
         else:
-            lam *= 4
+            lam *= nu
+            nu *= 2
             if lam > 1e8:
                 break
     return u, it
