@@ -66,7 +66,7 @@ def _joint(path):
 
 
 def run(args) -> int:
-    """Run ``fricjax tune``: build the problem, tune (or resume), write ``tuned.json``; exit code."""
+    """Run ``fricjax tune``: build, tune (or resume), write ``tuned.json``; the exit code."""
     from fricjax.tune.tuner import (
         Certificate,
         TuneSettings,
