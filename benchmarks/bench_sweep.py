@@ -154,6 +154,7 @@ def main(argv=None) -> int:
     print(
         json.dumps(
             {
+                "benchmark": "sweep",
                 "samples": args.samples,
                 "controllers": K,
                 "substeps_total": total,

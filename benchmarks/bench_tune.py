@@ -169,6 +169,7 @@ def main():
     )
     print(f"  Nelder-Mead needed {k_f} simulations to reach that cost")
     out = {
+        "benchmark": "tune",
         "duration_s": args.duration,
         "n_params": P,
         "forward_ms": t_f * 1e3,
