@@ -3,6 +3,16 @@
 from __future__ import annotations
 
 import jax.numpy as jnp
+import numpy as np
+
+
+def concrete(x):
+    """``np.asarray(x, float)`` for a concrete value, None for a traced one (nothing to check
+    before tracing)."""
+    try:
+        return np.asarray(x, dtype=float)
+    except Exception:
+        return None
 
 
 def safe_pow_abs(x, p):

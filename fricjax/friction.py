@@ -19,7 +19,7 @@ from typing import NamedTuple
 
 import jax.numpy as jnp
 
-from fricjax._util import phi1, phi2, safe_pow_abs
+from fricjax._util import concrete, phi1, phi2, safe_pow_abs
 from fricjax.errors import ParameterError, message
 
 
@@ -176,14 +176,8 @@ def validate_friction(p, name: str = "friction") -> None:
     """Raise :class:`ParameterError` for non-physical concrete parameters (before tracing)."""
     import numpy as np
 
-    def val(x):
-        try:
-            return np.asarray(x, dtype=float)
-        except Exception:  # traced: nothing to check
-            return None
-
     def check(field, x, ok, expected, fix):
-        a = val(x)
+        a = concrete(x)
         if a is not None and not np.all(ok(a)):
             raise ParameterError(message(f"{name}.{field}", expected, a.tolist(), fix))
 
@@ -227,7 +221,7 @@ def validate_friction(p, name: str = "friction") -> None:
         check("fv", p.fv, lambda a: a >= 0, "a viscous coefficient >= 0", "pass 0 or more")
         if isinstance(p, StribeckParams):
             for s in ("pos", "neg"):
-                fc, fs = val(getattr(p, f"fc_{s}")), val(getattr(p, f"fs_{s}"))
+                fc, fs = concrete(getattr(p, f"fc_{s}")), concrete(getattr(p, f"fs_{s}"))
                 if fc is not None and fs is not None and np.any(fc + fs <= 0):
                     raise ParameterError(
                         message(

@@ -18,6 +18,7 @@ from typing import NamedTuple
 import jax.numpy as jnp
 import numpy as np
 
+from fricjax._util import concrete
 from fricjax.errors import FricjaxTypeError, ParameterError, message
 from fricjax.friction import (
     LuGreParams,
@@ -198,14 +199,8 @@ def validate_joint(joint: Joint, *, dt_sub: float | None = None) -> None:
             )
         )
 
-    def num(x):
-        try:
-            return np.asarray(x, dtype=float)
-        except Exception:
-            return None
-
     def check(name, x, ok, expected, fix):
-        a = num(x)
+        a = concrete(x)
         if a is not None and not np.all(ok(a)):
             raise ParameterError(
                 message(
@@ -292,19 +287,19 @@ def validate_joint(joint: Joint, *, dt_sub: float | None = None) -> None:
 def _check_substep(joint: Joint, dt_sub: float) -> None:
     """The midpoint step is stable for ``omega dt < 2``; ask for < 1 to stay accurate."""
     fr = joint.friction
-    inertia = num_or_none(joint.inertia)
+    inertia = concrete(joint.inertia)
     if inertia is None:
         return
     fastest = 0.0
     if isinstance(fr, LuGreParams):
-        s0, s1 = num_or_none(fr.sigma0), num_or_none(fr.sigma1)
+        s0, s1 = concrete(fr.sigma0), concrete(fr.sigma1)
         if s0 is not None and s1 is not None:
             fastest = max(
                 fastest, float(np.max(np.sqrt(s0 / inertia))), float(np.max(s1 / inertia))
             )
     tr = joint.transmission
     if tr is not None:
-        k, jl = num_or_none(tr.stiffness), num_or_none(tr.link_inertia)
+        k, jl = concrete(tr.stiffness), concrete(tr.link_inertia)
         if k is not None and jl is not None:
             fastest = max(fastest, float(np.max(np.sqrt(k * (1 / inertia + 1 / jl)))))
     if fastest * dt_sub > 1.0:
@@ -317,11 +312,3 @@ def _check_substep(joint: Joint, dt_sub: float) -> None:
                 f"raise substeps by a factor of at least {need}",
             )
         )
-
-
-def num_or_none(x):
-    """``np.asarray(x, float)``, or None for a traced value."""
-    try:
-        return np.asarray(x, dtype=float)
-    except Exception:
-        return None
