@@ -303,6 +303,18 @@ TABLE2_L = (0.0, -0.5, -1.5, -4.5, -1.5, 0.5, 0.0)
 KAPPA_BAND = 0.01
 
 
+def _l_on_nodes(l, nodes):
+    """``l`` as given, or, when it is Table II's 7-value row and the fuzzy model has other
+    nodes (e.g. refined by ``fricjax identify``), Table II's schedule ``l(v) = sum_i mu_i(v)
+    l_i`` over the paper's nodes evaluated at ``nodes`` (triangular memberships: piecewise-linear
+    in v, constant beyond +-0.5 rad/s). Returns ``(n,)`` [rad/(N m s)]."""
+    a = np.asarray(l, dtype=float)
+    nodes = np.asarray(nodes, dtype=float)
+    if a.shape == (len(PAPER_NODES),) and nodes.shape != a.shape and np.allclose(a, TABLE2_L):
+        return memberships(jnp.asarray(PAPER_NODES), jnp.asarray(nodes)) @ jnp.asarray(a)
+    return jnp.asarray(a)
+
+
 def table2_proposed(
     source=None,
     *,
@@ -324,7 +336,9 @@ def table2_proposed(
     curve by :func:`fricjax.fuzzy.fuzzy_from_stribeck`, with the joint's ``sigma0``), a
     :class:`FuzzyParams` (used as is; ``nodes`` ignored), or None for
     :func:`fricjax.plant.paper_joint`. ``kappa``/``kappa_prime`` (scalars) go on the nodes with
-    ``|v_i| <= kappa_band`` and 0 elsewhere, or pass ``(n,)`` arrays.
+    ``|v_i| <= kappa_band`` and 0 elsewhere, or pass ``(n,)`` arrays. On a fuzzy model with
+    other nodes than the paper's seven, Table II's ``l`` row is carried over as its schedule
+    ``l(v)`` evaluated at those nodes.
     """
     from fricjax.friction import LuGreParams, StribeckParams
     from fricjax.fuzzy import Triangular
@@ -386,7 +400,7 @@ def table2_proposed(
         float(k_d),
         float(k_z),
         float(lam),
-        jnp.asarray(l, float),
+        _l_on_nodes(l, fz.nodes),
         per_node(kappa, "kappa"),
         per_node(kappa_prime, "kappa_prime"),
         fz,

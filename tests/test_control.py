@@ -217,3 +217,25 @@ def test_jit_vmap_grad(table2):
 
 def test_readings_table_complete():
     assert {"consistent", "literal", "b2_sign"} <= set(READINGS)
+
+
+def test_table2_l_carried_to_other_nodes():
+    """An identified model with more nodes gets Table II's l(v) schedule at its nodes."""
+    import jax.numpy as jnp
+    import numpy as np
+
+    from fricjax.control import TABLE2_L, table2_proposed
+    from fricjax.fuzzy import PAPER_NODES, fuzzy_from_stribeck, memberships
+    from fricjax.plant import paper_joint
+
+    nodes = np.concatenate([-np.geomspace(0.6, 0.004, 6), [0.0], np.geomspace(0.004, 0.6, 6)])
+    fz = fuzzy_from_stribeck(paper_joint().friction.stribeck, nodes, 1e4)
+    g = table2_proposed(fz)
+    assert g.l.shape == (13,)
+    v = jnp.linspace(-0.7, 0.7, 57)
+    on_paper = memberships(jnp.asarray(PAPER_NODES), v) @ jnp.asarray(TABLE2_L)
+    np.testing.assert_allclose(
+        memberships(fz.nodes, nodes) @ g.l,
+        memberships(jnp.asarray(PAPER_NODES), nodes) @ jnp.asarray(TABLE2_L),
+    )
+    assert float(jnp.max(jnp.abs(g.l))) <= float(jnp.max(jnp.abs(on_paper))) + 1e-12
