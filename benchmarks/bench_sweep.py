@@ -55,23 +55,11 @@ def main(argv=None) -> int:
             controllers = controllers_from_json(json.load(f), joint)
         source = args.controller
     else:
-        from fricjax.control import dob, dob_gains, pd, proposed, table2_proposed
-        from fricjax.plant import total_inertia
-        from fricjax.sweep_cli import DEFAULT_DOB_CUTOFF
+        from fricjax.control import dob, pd, proposed, table2_dob, table2_proposed
 
         controllers = {
             "pd": (pd(), TABLE2_PD),
-            "dob": (
-                dob(),
-                dob_gains(
-                    TABLE2_PD.kp,
-                    TABLE2_PD.kd,
-                    total_inertia(joint),
-                    0.02,
-                    DEFAULT_DOB_CUTOFF,
-                    delay=1.0,
-                ),
-            ),
+            "dob": (dob(), table2_dob(joint)),
             "proposed": (proposed(), table2_proposed(joint)),
         }
         source = "Table II gains"

@@ -203,24 +203,21 @@ def default_chatter_bound(joint) -> float:
 TUNED_GAINS_PATH = __import__("pathlib").Path(__file__).parent / "data" / "tuned_gains.json"
 
 
-def fair_starts(joint, *, dob_cutoff: float = 20.0):
+def fair_starts(joint, *, dob_cutoff: float | None = None):
     """The start of each controller and the fields tuned (the same procedure for all three).
 
     Every start has the acceleration feed-forward of the joint's total inertia, the DOB uses
     the joint's inertia, viscous coefficient and delay as its nominal model, the proposed
     controller Table II's gains on the fuzzy model of the joint's Stribeck curve.
     """
-    from fricjax.control import PDGains, dob_gains, table2_proposed
+    from fricjax.control import TABLE2_DOB_CUTOFF, TABLE2_PD, table2_dob, table2_proposed
     from fricjax.plant import total_inertia
 
     J = float(total_inertia(joint))
-    fv = float(joint.friction.stribeck.fv) if hasattr(joint.friction, "stribeck") else 0.0
+    cutoff = TABLE2_DOB_CUTOFF if dob_cutoff is None else dob_cutoff
     return {
-        "pd": (PDGains(3.6, 0.21, J), ("kp", "kd")),
-        "dob": (
-            dob_gains(3.6, 0.21, J, fv, dob_cutoff, ff_inertia=J, delay=float(joint.delay)),
-            ("kp", "kd", "cutoff"),
-        ),
+        "pd": (TABLE2_PD._replace(ff_inertia=J), ("kp", "kd")),
+        "dob": (table2_dob(joint, cutoff=cutoff, ff_inertia=J), ("kp", "kd", "cutoff")),
         "proposed": (
             table2_proposed(joint, ff_inertia=J),
             ("k_p", "k_d", "k_z", "l", "kappa_prime"),

@@ -438,6 +438,31 @@ def dob_gains(kp, kd, inertia, fv, cutoff, *, ff_inertia=0.0, delay=0.0, dt=1e-3
     return g
 
 
+#: Q-filter cut-off of the Table II DOB [Hz]: the best of the demo's documented sweep
+#: (:data:`fricjax.demo.DOB_SWEEP_HZ`) on the built-in joint under the chatter bound.
+TABLE2_DOB_CUTOFF = 20.0
+
+
+def table2_dob(joint=None, *, cutoff=TABLE2_DOB_CUTOFF, ff_inertia=0.0) -> DOBGains:
+    """Table II's PD gains with a DOB whose nominal model is the joint's: total inertia [kg m^2],
+    viscous coefficient [N m s/rad] (0 for a friction model without one), its delay; Q-filter
+    ``cutoff`` [Hz]. ``joint`` defaults to :func:`fricjax.plant.paper_joint`."""
+    from fricjax.plant import paper_joint, total_inertia
+
+    joint = paper_joint() if joint is None else joint
+    fr = joint.friction
+    fv = float(getattr(getattr(fr, "stribeck", fr), "fv", 0.0))
+    return dob_gains(
+        TABLE2_PD.kp,
+        TABLE2_PD.kd,
+        float(total_inertia(joint)),
+        fv,
+        cutoff,
+        ff_inertia=ff_inertia,
+        delay=float(joint.delay),
+    )
+
+
 def validate_gains(gains, *, dt: float = 1e-3) -> None:
     """Raise a one-line :mod:`fricjax.errors` exception for gains no controller can run.
 

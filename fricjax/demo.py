@@ -73,18 +73,16 @@ class Context:
 def step_table2(ctx: Context) -> None:
     """Demo step 1: PD, the DOB cut-off sweep and the proposed controller with Table II's gains."""
     from fricjax.compare import default_chatter_bound, score
-    from fricjax.control import TABLE2_PD, dob, dob_gains, proposed, table2_proposed
-    from fricjax.plant import total_inertia
+    from fricjax.control import TABLE2_PD, dob, proposed, table2_dob, table2_proposed
     from fricjax.simulate import simulate
 
     j = ctx.joint
     ctx.run("pd", TABLE2_PD)
     ctx.run("proposed", table2_proposed(j))
-    J, fv = float(total_inertia(j)), float(j.friction.stribeck.fv)
     bound = default_chatter_bound(j)
     sweep = []
     for fc in DOB_SWEEP_HZ:
-        g = dob_gains(TABLE2_PD.kp, TABLE2_PD.kd, J, fv, fc, delay=float(j.delay))
+        g = table2_dob(j, cutoff=fc)
         s = score(simulate(j, dob(2), g, ctx.reference))
         sweep.append(
             {
@@ -102,9 +100,7 @@ def step_table2(ctx: Context) -> None:
         "runs": sweep,
         "chosen_cutoff_hz": best["cutoff_hz"],
     }
-    ctx.run(
-        "dob", dob_gains(TABLE2_PD.kp, TABLE2_PD.kd, J, fv, best["cutoff_hz"], delay=float(j.delay))
-    )
+    ctx.run("dob", table2_dob(j, cutoff=best["cutoff_hz"]))
     # The literal reading of eq. 12 (tau* = +k_z z_hat): the observer diverges.
     lit = simulate(j, proposed("literal"), table2_proposed(j), ctx.reference)
     import numpy as np

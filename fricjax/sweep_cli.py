@@ -18,10 +18,6 @@ from pathlib import Path
 
 from fricjax.errors import DataError, SpecError, message
 
-#: Q-filter cut-off of the default DOB [Hz] (its best value on the built-in joint with Table II's
-#: PD gains among 5, 10, 20, 40, 80 Hz: measured 0.00155 rad at 20 Hz).
-DEFAULT_DOB_CUTOFF = 20.0
-
 
 def register(subparsers) -> None:
     """Add the ``sweep`` subcommand to ``subparsers``."""
@@ -80,8 +76,8 @@ def _baseline(kind: str, d):
 
 def controllers_from_json(d: dict, joint=None) -> dict:
     """The sweep's controller set ``{"pd", "dob", "proposed"} -> (Controller, gains)``."""
-    from fricjax.control import TABLE2_PD, dob, dob_gains, pd, proposed
-    from fricjax.plant import paper_joint, total_inertia
+    from fricjax.control import TABLE2_PD, dob, pd, proposed, table2_dob
+    from fricjax.plant import paper_joint
 
     joint = paper_joint() if joint is None else joint
     if not isinstance(d, dict):
@@ -97,19 +93,7 @@ def controllers_from_json(d: dict, joint=None) -> dict:
     if "dob" in d:
         out["dob"] = (dob(), _baseline("dob", d["dob"]))
     else:
-        fr = joint.friction
-        fv = float(getattr(getattr(fr, "stribeck", fr), "fv", 0.0))
-        out["dob"] = (
-            dob(),
-            dob_gains(
-                TABLE2_PD.kp,
-                TABLE2_PD.kd,
-                float(total_inertia(joint)),
-                fv,
-                DEFAULT_DOB_CUTOFF,
-                delay=float(joint.delay),
-            ),
-        )
+        out["dob"] = (dob(), table2_dob(joint))
     try:
         from fricjax.synthesize import controller_from_json
     except ImportError:
