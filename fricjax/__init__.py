@@ -2,7 +2,25 @@
 
 Importing fricjax turns on float64 (friction stiffness ~1e4..1e5 next to positions of 1e-6 rad
 needs it). Without JAX installed, the plain-JSON readers (:mod:`fricjax.plainjson`) still work.
+
+Importing fricjax also sets two XLA options for the CPU (:func:`fricjax._xla.configure`,
+docs/performance.md), appended to ``XLA_FLAGS`` before JAX creates its CPU client, unless the
+user set them already (a user's value is never overridden) or ``FRICJAX_XLA_FLAGS=0``:
+
+* ``--xla_backend_extra_options=xla_cpu_small_while_loop_byte_threshold=...``: XLA compiles
+  each closed-loop ``lax.scan`` into one kernel instead of ~285 kernel launches per period
+  (4-5x faster for one trajectory);
+* ``--xla_force_host_platform_device_count=N`` (N: the cores this process may use, or
+  ``FRICJAX_HOST_DEVICES``): N CPU devices, so batches are sharded over every core
+  (:mod:`fricjax.batch`); ``jax.devices()`` then lists N CPU devices.
+
+If JAX's backend was started before fricjax is imported, the options cannot take effect any
+more; fricjax then warns once, naming the fix (import fricjax first).
 """
+
+from fricjax import _xla
+
+_xla.configure()
 
 try:
     import jax

@@ -1,10 +1,20 @@
-"""Batches of closed-loop runs: :func:`fricjax.simulate.simulate` vmapped, sharded over devices.
+"""One batch runner for every batch of closed-loop runs: ``vmap`` inside ``shard_map``.
 
-``jax.vmap(simulate)`` runs a batch on one device. On a CPU host JAX exposes one device unless
-the process starts with ``XLA_FLAGS=--xla_force_host_platform_device_count=N`` (set before jax is
-imported); with N devices :func:`simulate_batch` splits the batch's leading axis over them, so the
-N cores each run a slice (measured in benchmarks/bench_simulate.py). The batch is processed in
-chunks so memory stays bounded for large batches.
+:func:`sharded_vmap` maps a function over the leading axis of its batched arguments, with the
+batch split over every local device (``jax.local_devices()``) by ``jax.shard_map`` and
+``jax.vmap`` over each device's slice. :func:`simulate_batch` (batches of
+:func:`fricjax.simulate.simulate`), the Monte Carlo sweep (``fricjax.tune.sweep``) and the
+tuner's batch of starts (``fricjax.tune.tuner``) all run through it.
+
+Why this layout (measured in benchmarks/bench_simulate.py, docs/performance.md): with fricjax's
+XLA options (:mod:`fricjax._xla`) a closed-loop scan compiles into one kernel, which runs on one
+thread; so a batch uses every core only when it is split over several CPU devices, one per core
+(``import fricjax`` asks for them). ``shard_map`` gives each device its own program over its
+slice (``vmap`` inside: the batch is the vector axis of the loop), with no cross-device
+communication. The batch size must divide evenly over the devices: callers pad
+(:func:`pad_batch`). Results do not depend on the device count when every device's slice is a
+multiple of the vector width (``fricjax.tune.sweep`` pads so; XLA's CPU code may round a run in
+the scalar remainder loop differently from one in a vector lane, at ~1e-14 relative).
 """
 
 from __future__ import annotations
@@ -17,25 +27,75 @@ import numpy as np
 from jax.sharding import Mesh, NamedSharding, PartitionSpec
 
 from fricjax.errors import ParameterError, ShapeError, message
+from fricjax.friction import static_exponents
 from fricjax.plant import Joint
 from fricjax.reference import Reference
 from fricjax.simulate import Controller, Trajectory, _check_inputs, _simulate
 
+#: Name of the batch axis of :func:`device_mesh`.
+AXIS = "batch"
 
-@functools.partial(jax.jit, static_argnames=("controller", "dt", "substeps", "axes"))
-def _vmapped(joint, controller, gains, reference, keys, disturbance, dt, substeps, axes):
+
+def device_mesh(devices=None) -> Mesh:
+    """A 1-D :class:`jax.sharding.Mesh` (axis :data:`AXIS`) over ``devices`` (default
+    ``jax.local_devices()``: every core of a CPU host with fricjax's XLA options)."""
+    devices = list(jax.local_devices() if devices is None else devices)
+    if not devices:
+        raise ParameterError(message("devices", "at least one device", devices, "pass None"))
+    return Mesh(np.asarray(devices), (AXIS,))
+
+
+def sharded_vmap(fn, in_axes, mesh: Mesh):
+    """``jax.vmap(fn, in_axes)`` with the batch split over ``mesh``'s devices (``shard_map``).
+
+    ``in_axes``: as for ``vmap``, 0 (batched along the leading axis) or None (shared) per
+    argument or per leaf (a prefix tree of the arguments). Every output is batched along its
+    leading axis. The batch size must be a multiple of ``mesh.size`` (see :func:`pad_batch`).
+    Returns a function of the same arguments; wrap it in ``jax.jit`` (it traces once per shape).
+    Each device runs ``vmap(fn)`` over its contiguous slice of ``B / mesh.size`` runs.
+    """
+    in_axes = tuple(in_axes) if isinstance(in_axes, list) else in_axes
+    specs = jax.tree_util.tree_map(
+        lambda a: PartitionSpec() if a is None else PartitionSpec(AXIS),
+        in_axes,
+        is_leaf=lambda a: a is None,
+    )
+    vf = jax.vmap(fn, in_axes=in_axes)
+    if mesh.size == 1:  # nothing to split: the same per-device program, no shard_map wrapper
+        return vf
+    return jax.shard_map(
+        vf, mesh=mesh, in_specs=specs, out_specs=PartitionSpec(AXIS), check_vma=False
+    )
+
+
+def pad_batch(tree, size: int):
+    """Pad every leaf's leading axis up to ``size`` by repeating its last row (a padded run is
+    a copy of the last real one; drop it from the outputs)."""
+
+    def one(x):
+        x = jnp.asarray(x)
+        if x.shape[0] == size:
+            return x
+        return jnp.concatenate([x, jnp.repeat(x[-1:], size - x.shape[0], axis=0)])
+
+    return jax.tree_util.tree_map(one, tree)
+
+
+@functools.partial(jax.jit, static_argnames=("controller", "dt", "substeps", "axes", "mesh"))
+def _vmapped(joint, controller, gains, reference, keys, disturbance, dt, substeps, axes, mesh):
     (tree_j, leaves_j), (tree_g, leaves_g), axis_d = axes
     in_axes = (
         jax.tree_util.tree_unflatten(tree_j, leaves_j),
         jax.tree_util.tree_unflatten(tree_g, leaves_g),
         0,
         axis_d,
+        None,
     )
 
-    def one(j, g, k, d):
-        return _simulate(j, controller, g, reference, k, d, dt, substeps)
+    def one(j, g, k, d, ref):
+        return _simulate(j, controller, g, ref, k, d, dt, substeps)
 
-    return jax.vmap(one, in_axes=in_axes)(joint, gains, keys, disturbance)
+    return sharded_vmap(one, in_axes, mesh)(joint, gains, keys, disturbance, reference)
 
 
 def _batch_size(tree, name):
@@ -83,7 +143,8 @@ def simulate_batch(
       keys: ``(B, 2)`` PRNG keys of the torque noise (default: ``split(PRNGKey(0), B)``).
       disturbance: ``(n,)`` shared or ``(B, n)`` per run [N m].
       chunk_size: runs per call (memory bound); rounded up to a multiple of the device count.
-      devices: devices to shard over (default ``jax.devices()``).
+      devices: devices to shard over (default ``jax.local_devices()``), by
+        :func:`sharded_vmap`.
 
     Returns a :class:`~fricjax.simulate.Trajectory` whose fields have a leading ``(B,)`` axis,
     identical (to rounding) to ``jax.vmap(simulate)`` over the same inputs.
@@ -106,6 +167,7 @@ def simulate_batch(
             )
         )
     B = b_sizes.pop()
+    joint = static_exponents(joint)  # one integer Stribeck exponent: products, no pow
     if not (isinstance(chunk_size, (int, np.integer)) and chunk_size >= 1):
         raise ParameterError(message("chunk_size", "an integer >= 1", chunk_size, "pass e.g. 1024"))
     if keys is None:
@@ -121,11 +183,10 @@ def simulate_batch(
                 "give one torque per control period",
             )
         )
-    devices = list(jax.devices() if devices is None else devices)
-    nd = len(devices)
+    mesh = device_mesh(devices)
+    nd = mesh.size
     chunk = -(-min(chunk_size, B) // nd) * nd
-    mesh = Mesh(np.asarray(devices), ("batch",))
-    shard, rep = NamedSharding(mesh, PartitionSpec("batch")), NamedSharding(mesh, PartitionSpec())
+    shard, rep = NamedSharding(mesh, PartitionSpec(AXIS)), NamedSharding(mesh, PartitionSpec())
     axes = (_axes_of(joint), _axes_of(gains), 0 if np.ndim(disturbance) == 2 else None)
 
     def take(tree, lo, hi):
@@ -161,6 +222,7 @@ def simulate_batch(
             float(dt),
             int(substeps),
             axes,
+            mesh,
         )
         outs.append(jax.tree_util.tree_map(lambda x, m=hi - lo: x[:m], out))
     if len(outs) == 1:

@@ -17,7 +17,9 @@ from __future__ import annotations
 
 from typing import NamedTuple
 
+import jax
 import jax.numpy as jnp
+import numpy as np
 
 from fricjax._util import concrete, phi1, phi2, safe_pow_abs
 from fricjax.errors import ParameterError, message
@@ -74,7 +76,72 @@ def stribeck_level(p: StribeckParams, v):
     pos = v >= 0
     fc = jnp.where(pos, p.fc_pos, p.fc_neg)
     fs = jnp.where(pos, p.fs_pos, p.fs_neg)
-    return fc + (fs - fc) * jnp.exp(-safe_pow_abs(v / p.vs, p.delta))
+    return fc + (fs - fc) * jnp.exp(-abs_pow(v / p.vs, p.delta))
+
+
+class StaticExponent(float):
+    """A Stribeck exponent known when the program is traced: a float that JAX treats as part of
+    the pytree structure (no leaves), so ``jit`` compiles :func:`abs_pow` for its value.
+
+    Made by :func:`static_exponents`; arithmetic is a Python float's. A jit cache entry per value.
+    """
+
+    def __repr__(self):
+        return f"StaticExponent({float(self)!r})"
+
+
+jax.tree_util.register_pytree_node(
+    StaticExponent, lambda x: ((), float(x)), lambda aux, _: StaticExponent(aux)
+)
+
+
+def _integer_exponent(p):
+    """``p`` as a Python int when it is concrete at trace time and one integer value >= 1
+    (all entries equal for an array), else None."""
+    if isinstance(p, jax.core.Tracer):
+        return None
+    a = concrete(p)
+    if a is None or a.size == 0:
+        return None
+    k = float(a.flat[0])
+    if not (np.all(a == k) and k == round(k) and 1 <= k <= 16):
+        return None
+    return int(k)
+
+
+def abs_pow(x, p):
+    """``|x|**p`` (shape of ``x``), specialized at trace time for an integer exponent.
+
+    ``p`` concrete (a float, a NumPy value or :class:`StaticExponent`) and integer-valued: ``x*x``
+    for 2 and ``lax.integer_pow`` otherwise (multiplications, no ``pow``: the paper's
+    ``delta = 2`` costs three vectorized ``pow`` per plant sub-step in the general form); the
+    results agree with the general :func:`fricjax._util.safe_pow_abs` to rounding (~1e-16
+    relative). Any other ``p`` (traced, e.g. under ``grad`` with respect to ``delta``): the
+    general form, with finite gradients at ``x = 0``.
+    """
+    k = _integer_exponent(p)
+    if k is None:
+        return safe_pow_abs(x, p)
+    if k == 2:
+        return x * x
+    ax = x if k % 2 == 0 else jnp.abs(x)
+    return jax.lax.integer_pow(ax, k)
+
+
+def static_exponents(p):
+    """``p`` (a friction model, a :class:`fricjax.plant.Joint` or any NamedTuple holding one)
+    with every concrete, integer-valued Stribeck ``delta`` replaced by a
+    :class:`StaticExponent`, so that a jitted simulation compiles :func:`abs_pow` for it. An
+    array of one repeated value (a stacked batch of joints) becomes one scalar. Traced or
+    non-integer exponents are left as they are."""
+    if isinstance(p, StribeckParams):
+        k = _integer_exponent(p.delta)
+        return p if k is None else p._replace(delta=StaticExponent(k))
+    if isinstance(p, tuple) and hasattr(p, "_fields"):
+        new = [static_exponents(x) for x in p]
+        if any(a is not b for a, b in zip(new, p)):
+            return type(p)(*new)
+    return p
 
 
 def stribeck(p: StribeckParams, v):

@@ -25,7 +25,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from fricjax.errors import FricjaxTypeError, ParameterError, ShapeError, message
-from fricjax.friction import friction_init
+from fricjax.friction import friction_init, static_exponents
 from fricjax.plant import Joint, PlantState, plant_substep, validate_joint
 from fricjax.reference import Reference
 from fricjax.sensor import filter_coefficient, quantize, velocity_filter
@@ -197,7 +197,8 @@ def simulate(
     if disturbance is None:
         disturbance = jnp.zeros_like(jnp.asarray(reference.t, dtype=float))
     return _simulate(
-        joint, controller, gains, reference, key, disturbance, float(dt), int(substeps)
+        static_exponents(joint),  # an integer Stribeck exponent compiles to products
+        controller, gains, reference, key, disturbance, float(dt), int(substeps)
     )
 
 

@@ -32,7 +32,7 @@ from typing import Any, NamedTuple
 import jax
 import jax.numpy as jnp
 import numpy as np
-from jax.sharding import Mesh, NamedSharding
+from jax.sharding import NamedSharding
 from jax.sharding import PartitionSpec as P
 
 from fricjax.errors import FricjaxError, FricjaxTypeError, SpecError, message
@@ -740,14 +740,18 @@ class _Setup(NamedTuple):
     joint: Joint | None  # the nominal joint as a compile-time constant when it is hashable
 
 
-def _evaluate(setup: _Setup, joint, gains, reference, values, keys, index):
-    """Metrics of the runs ``(values[r], keys[r], controller index[r])``: vmap of simulate."""
+def _evaluate(setup: _Setup, joint, gains, reference, values, keys, index, mesh=None):
+    """Metrics of the runs ``(values[r], keys[r], controller index[r])``: ``vmap`` of simulate
+    inside ``shard_map`` over ``mesh`` (:func:`fricjax.batch.sharded_vmap`; one device when
+    None). The runs must divide evenly over the mesh's devices."""
+    from fricjax.batch import device_mesh, sharded_vmap
+
     names = setup.vspec.names
     if setup.joint is not None:  # constants fold into the compiled loop
         joint = setup.joint
     ctrl = fused(setup.controllers)
 
-    def one(vals, key, cidx):
+    def one(vals, key, cidx, joint, gains, reference):
         v = {n: vals[k] for k, n in enumerate(names)}
         amp = v.pop("ref_amplitude", 1.0)
         fscale = v.pop("ref_frequency", 1.0)
@@ -761,10 +765,12 @@ def _evaluate(setup: _Setup, joint, gains, reference, values, keys, index):
         traj = simulate(jj, ctrl, (cidx, gains), ref, dt=setup.dt, substeps=setup.substeps, key=key)
         return run_metrics(traj, setup.vspec.t0)
 
-    return jax.vmap(one)(values, keys, index)
+    mesh = device_mesh(jax.local_devices()[:1]) if mesh is None else mesh
+    run = sharded_vmap(one, (0, 0, 0, None, None, None), mesh)
+    return run(values, keys, index, joint, gains, reference)
 
 
-_evaluate_jit = jax.jit(_evaluate, static_argnums=(0,))
+_evaluate_jit = jax.jit(_evaluate, static_argnums=(0, 7))
 
 
 class SweepResult(NamedTuple):
@@ -929,16 +935,23 @@ def run_sweep(
     # 5e-14 relative in RMS), so full lanes make every result independent of chunk and devices.
     while (chunk * G) % (ndev * _LANES):
         chunk += 1
-    mesh = Mesh(np.array(devices), ("runs",))
-    sharding = NamedSharding(mesh, P("runs"))
+    from fricjax.batch import AXIS, device_mesh
+
+    mesh = device_mesh(devices)
+    sharding = NamedSharding(mesh, P(AXIS))
     replicated = NamedSharding(mesh, P())
     try:
         hash(joint)
         static_joint, joint_d = joint, None
     except TypeError:  # array-valued fields: pass it as data
         static_joint = None
+        from fricjax.friction import static_exponents
+
         joint_d = jax.device_put(
-            jax.tree_util.tree_map(lambda x: jnp.asarray(x, dtype=float), joint), replicated
+            jax.tree_util.tree_map(
+                lambda x: jnp.asarray(x, dtype=float), static_exponents(joint)
+            ),
+            replicated,
         )
     ref_d = jax.device_put(reference, replicated)
     cidx = np.tile(np.arange(G), chunk)
@@ -961,7 +974,7 @@ def run_sweep(
         )
         gains_d = jax.device_put(tuple(gains[k] for k in group), replicated)
         lowered.append(
-            (group, _evaluate_jit.lower(setup, joint_d, gains_d, ref_d, *inputs(0)), gains_d)
+            (group, _evaluate_jit.lower(setup, joint_d, gains_d, ref_d, *inputs(0), mesh), gains_d)
         )
     # XLA compiles outside the GIL: the programs compile side by side on the cores.
     from concurrent.futures import ThreadPoolExecutor
