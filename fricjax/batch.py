@@ -81,6 +81,31 @@ def pad_batch(tree, size: int):
     return jax.tree_util.tree_map(one, tree)
 
 
+def batched(fn, devices=None):
+    """``jax.jit(jax.vmap(fn))`` over the leading axis of every argument (one batch size ``B``),
+    run by :func:`sharded_vmap` over ``devices`` (default ``jax.local_devices()``; at most ``B``
+    of them). The batch is padded to a multiple of the device count (:func:`pad_batch`) and the
+    outputs cut back to ``B``. One compiled program per device count and input shape."""
+    devs = list(jax.local_devices() if devices is None else devices)
+    programs = {}
+
+    def call(*args):
+        sizes = {int(np.shape(x)[0]) for x in jax.tree_util.tree_leaves(args)}
+        if len(sizes) != 1:
+            raise ShapeError(
+                message("arguments", "one leading batch size", sorted(sizes), "stack the batch")
+            )
+        B = sizes.pop()
+        nd = max(1, min(B, len(devs)))
+        if nd not in programs:
+            programs[nd] = jax.jit(sharded_vmap(fn, 0, device_mesh(devs[:nd])))
+        size = -(-B // nd) * nd
+        out = programs[nd](*pad_batch(args, size))
+        return out if size == B else jax.tree_util.tree_map(lambda x: x[:B], out)
+
+    return call
+
+
 @functools.partial(jax.jit, static_argnames=("controller", "dt", "substeps", "axes", "mesh"))
 def _vmapped(joint, controller, gains, reference, keys, disturbance, dt, substeps, axes, mesh):
     (tree_j, leaves_j), (tree_g, leaves_g), axis_d = axes

@@ -281,7 +281,9 @@ def make_objective(
     controller = controller_for(start)
     for j in joints:  # concrete checks before tracing (the plant sub-step, the reference)
         _check_inputs(j, controller, reference, dt, substeps, None)
-    jb = stack_joints(joints)
+    from fricjax.friction import static_exponents
+
+    jb = static_exponents(stack_joints(joints))  # one integer Stribeck exponent: products
     n_plants = len(joints)
     n_worst = max(1, math.ceil(cvar_alpha * n_plants))
     key = jax.random.PRNGKey(0) if key is None else key
@@ -331,7 +333,10 @@ def make_objective(
         _, aux = cost(x)
         return (aux[0], jnp.zeros_like(x)) + aux[1:]
 
-    return Objective(jax.jit(jax.vmap(vg)), jax.jit(jax.vmap(val)), mode, n_plants)
+    from fricjax.batch import batched
+
+    # The starts are sharded over the local devices (fricjax.batch: one runner for every batch).
+    return Objective(batched(vg), batched(val), mode, n_plants)
 
 
 # --------------------------------------------------------------------------------------------
