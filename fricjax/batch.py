@@ -1,20 +1,21 @@
-"""One batch runner for every batch of closed-loop runs: ``vmap`` inside ``shard_map``.
+"""One batch runner for every batch of closed-loop runs: ``vmap``, sharded over the devices.
 
 :func:`sharded_vmap` maps a function over the leading axis of its batched arguments, with the
-batch split over every local device (``jax.local_devices()``) by ``jax.shard_map`` and
-``jax.vmap`` over each device's slice. :func:`simulate_batch` (batches of
+batch split over every local device (``jax.local_devices()``): ``jax.vmap`` with the batched
+inputs and the outputs constrained to be split along the devices, so XLA's SPMD partitioner
+gives each device the loop over its own slice. :func:`simulate_batch` (batches of
 :func:`fricjax.simulate.simulate`), the Monte Carlo sweep (``fricjax.tune.sweep``) and the
-tuner's batch of starts (``fricjax.tune.tuner``) all run through it.
+tuner's batch of starts (``fricjax.tune.tuner``, through :func:`batched`) all run through it.
 
 Why this layout (measured in benchmarks/bench_simulate.py, docs/performance.md): with fricjax's
 XLA options (:mod:`fricjax._xla`) a closed-loop scan compiles into one kernel, which runs on one
 thread; so a batch uses every core only when it is split over several CPU devices, one per core
-(``import fricjax`` asks for them). ``shard_map`` gives each device its own program over its
-slice (``vmap`` inside: the batch is the vector axis of the loop), with no cross-device
-communication. The batch size must divide evenly over the devices: callers pad
-(:func:`pad_batch`). Results do not depend on the device count when every device's slice is a
-multiple of the vector width (``fricjax.tune.sweep`` pads so; XLA's CPU code may round a run in
-the scalar remainder loop differently from one in a vector lane, at ~1e-14 relative).
+(``import fricjax`` asks for them). Each device runs its slice with no cross-device
+communication (the batch is the vector axis of its loop). The batch size must divide evenly
+over the devices: callers pad (:func:`pad_batch`). Results do not depend on the device count
+when every device's slice is a multiple of the vector width (``fricjax.tune.sweep`` pads so;
+XLA's CPU code may round a run in the scalar remainder loop differently from one in a vector
+lane, at ~1e-14 relative).
 """
 
 from __future__ import annotations
@@ -46,26 +47,43 @@ def device_mesh(devices=None) -> Mesh:
 
 
 def sharded_vmap(fn, in_axes, mesh: Mesh):
-    """``jax.vmap(fn, in_axes)`` with the batch split over ``mesh``'s devices (``shard_map``).
+    """``jax.vmap(fn, in_axes)`` with the batch split over ``mesh``'s devices.
 
     ``in_axes``: as for ``vmap``, 0 (batched along the leading axis) or None (shared) per
     argument or per leaf (a prefix tree of the arguments). Every output is batched along its
     leading axis. The batch size must be a multiple of ``mesh.size`` (see :func:`pad_batch`).
-    Returns a function of the same arguments; wrap it in ``jax.jit`` (it traces once per shape).
-    Each device runs ``vmap(fn)`` over its contiguous slice of ``B / mesh.size`` runs.
+    Returns a function of the same arguments, to be traced inside ``jax.jit``: the batched
+    inputs and every output are constrained to be split along :data:`AXIS`
+    (``with_sharding_constraint``), the shared ones replicated, and XLA's SPMD partitioner gives
+    each device the loop over its contiguous slice of ``B / mesh.size`` runs (no communication).
+    Shared values that ``fn`` closes over are better than unbatched arguments: passed through
+    ``vmap`` with axis None, the sweep's results changed with the device count at ~4e-16
+    (closed over, they are bit-identical; tests/test_sweep.py).
     """
-    in_axes = tuple(in_axes) if isinstance(in_axes, list) else in_axes
-    specs = jax.tree_util.tree_map(
-        lambda a: PartitionSpec() if a is None else PartitionSpec(AXIS),
-        in_axes,
-        is_leaf=lambda a: a is None,
-    )
     vf = jax.vmap(fn, in_axes=in_axes)
-    if mesh.size == 1:  # nothing to split: the same per-device program, no shard_map wrapper
+    if mesh.size == 1:  # nothing to split
         return vf
-    return jax.shard_map(
-        vf, mesh=mesh, in_specs=specs, out_specs=PartitionSpec(AXIS), check_vma=False
-    )
+    split, rep = NamedSharding(mesh, PartitionSpec(AXIS)), NamedSharding(mesh, PartitionSpec())
+    in_axes = tuple(in_axes) if isinstance(in_axes, list) else in_axes
+
+    def run(*args):
+        axes = in_axes if isinstance(in_axes, tuple) else (in_axes,) * len(args)
+        args = tuple(
+            jax.tree_util.tree_map(
+                lambda ax, sub: jax.tree_util.tree_map(
+                    lambda x: jax.lax.with_sharding_constraint(x, rep if ax is None else split),
+                    sub,
+                ),
+                ax_tree,
+                arg,
+                is_leaf=lambda a: a is None,
+            )
+            for ax_tree, arg in zip(axes, args)
+        )
+        out = vf(*args)
+        return jax.tree_util.tree_map(lambda y: jax.lax.with_sharding_constraint(y, split), out)
+
+    return run
 
 
 def pad_batch(tree, size: int):
@@ -114,13 +132,12 @@ def _vmapped(joint, controller, gains, reference, keys, disturbance, dt, substep
         jax.tree_util.tree_unflatten(tree_g, leaves_g),
         0,
         axis_d,
-        None,
     )
 
-    def one(j, g, k, d, ref):
-        return _simulate(j, controller, g, ref, k, d, dt, substeps)
+    def one(j, g, k, d):
+        return _simulate(j, controller, g, reference, k, d, dt, substeps)
 
-    return sharded_vmap(one, in_axes, mesh)(joint, gains, keys, disturbance, reference)
+    return sharded_vmap(one, in_axes, mesh)(joint, gains, keys, disturbance)
 
 
 def _batch_size(tree, name):

@@ -124,8 +124,10 @@ def abs_pow(x, p):
         return safe_pow_abs(x, p)
     if k == 2:
         return x * x
-    ax = x if k % 2 == 0 else jnp.abs(x)
-    return jax.lax.integer_pow(ax, k)
+    if k % 2:  # |x|, with the general form's derivative 0 at x = 0
+        ax = jnp.abs(x)
+        x = jnp.where(ax > 0, ax, 0.0)
+    return jax.lax.integer_pow(x, k)
 
 
 def static_exponents(p):

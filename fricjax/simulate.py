@@ -198,7 +198,13 @@ def simulate(
         disturbance = jnp.zeros_like(jnp.asarray(reference.t, dtype=float))
     return _simulate(
         static_exponents(joint),  # an integer Stribeck exponent compiles to products
-        controller, gains, reference, key, disturbance, float(dt), int(substeps)
+        controller,
+        gains,
+        reference,
+        key,
+        disturbance,
+        float(dt),
+        int(substeps),
     )
 
 

@@ -751,7 +751,7 @@ def _evaluate(setup: _Setup, joint, gains, reference, values, keys, index, mesh=
         joint = setup.joint
     ctrl = fused(setup.controllers)
 
-    def one(vals, key, cidx, joint, gains, reference):
+    def one(vals, key, cidx):
         v = {n: vals[k] for k, n in enumerate(names)}
         amp = v.pop("ref_amplitude", 1.0)
         fscale = v.pop("ref_frequency", 1.0)
@@ -766,8 +766,9 @@ def _evaluate(setup: _Setup, joint, gains, reference, values, keys, index, mesh=
         return run_metrics(traj, setup.vspec.t0)
 
     mesh = device_mesh(jax.local_devices()[:1]) if mesh is None else mesh
-    run = sharded_vmap(one, (0, 0, 0, None, None, None), mesh)
-    return run(values, keys, index, joint, gains, reference)
+    # joint, gains, reference: closed over (passed through vmap as unbatched arguments, the
+    # results changed with the device count at ~4e-16; closed over they are bit-identical)
+    return sharded_vmap(one, (0, 0, 0), mesh)(values, keys, index)
 
 
 _evaluate_jit = jax.jit(_evaluate, static_argnums=(0, 7))
@@ -948,9 +949,7 @@ def run_sweep(
         from fricjax.friction import static_exponents
 
         joint_d = jax.device_put(
-            jax.tree_util.tree_map(
-                lambda x: jnp.asarray(x, dtype=float), static_exponents(joint)
-            ),
+            jax.tree_util.tree_map(lambda x: jnp.asarray(x, dtype=float), static_exponents(joint)),
             replicated,
         )
     ref_d = jax.device_put(reference, replicated)
