@@ -19,8 +19,10 @@ from __future__ import annotations
 
 import os
 
-# Two host devices so that fricjax.batch.simulate_batch can shard a batch over both cores; must
-# be set before jax is imported.
+# Two host devices (one per core of the 2-core machine, against numba's 2 threads) so that
+# fricjax.batch.simulate_batch shards a batch over both cores; set before jax starts. `import
+# fricjax` adds its other XLA option (one kernel per closed-loop scan, fricjax/_xla.py) and keeps
+# this count.
 os.environ["XLA_FLAGS"] = (
     os.environ.get("XLA_FLAGS", "") + " --xla_force_host_platform_device_count=2"
 ).strip()

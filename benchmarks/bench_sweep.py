@@ -5,11 +5,15 @@ sub-steps) in < 15 s wall, compile included, on the 2-core machine. The sweep is
 (its first call in this process, so compile included), with its compile time reported apart.
 
 Beside it, in the same run: the best numba loop of the same closed loop
-(``benchmarks/_numba_loops.py``: PD on the two-mass LuGre joint, ``numba_batch`` with the batch
-loop inside the time loop and ``prange`` over one chunk per core, and ``numba_batch_outer``) on
-the same perturbed joints and noise, after its JIT warm-up; its PD RMS is checked against the
-sweep's. Numba covers PD only, so its throughput is per PD sub-step (the sweep's fused loop runs
-all three controllers' arithmetic in every run). Ends with one line of JSON.
+(``benchmarks/_numba_loops.py``: ``numba_batch`` with the batch loop inside the time loop and
+``prange`` over one chunk per core, and ``numba_batch_outer``) on the first ``--numba-samples``
+of the very same perturbed joints and noise sequences, after its JIT warm-up; its PD RMS is
+checked against the sweep's. What each side runs per plant sub-step (printed): the sweep runs
+every sample under PD, the DOB and the proposed controller (one controller per run, or all
+three fused below ``FUSE_BELOW_RUNS`` runs); numba runs PD only (DOB and the proposed fuzzy
+observer are not ported to numba), so its throughput is per PD sub-step. The plant (10 LuGre
+sub-steps per control period) dominates both; the controller runs once per period. Ends with
+one line of JSON.
 
 Run: ``XLA_FLAGS=--xla_force_host_platform_device_count=2 python benchmarks/bench_sweep.py``
 (the flag gives XLA one CPU device per core, over which the sweep shards its samples; without it
@@ -133,6 +137,11 @@ def main(argv=None) -> int:
             f"{name}: {B} PD runs, median {med:.2f} s -> {nb[name]:.3g} sub-steps/s; "
             f"PD RMS vs sweep: max rel. diff {dev:.2e}"
         )
+    print(
+        f"per plant sub-step: the sweep ran {K} controllers ({', '.join(result.controllers)}) x "
+        f"{args.samples} samples ({'fused' if result.timing.get('fused') else 'one per run'}); "
+        f"numba ran PD on the first {B} of the same samples (same joints, same noise)"
+    )
     best = max(nb, key=nb.get)
     ratio = result.timing["substeps_per_s"] / nb[best]
     print(
@@ -158,6 +167,8 @@ def main(argv=None) -> int:
                 "ratio_vs_numba": ratio,
                 "p_proposed_beats_dob": summary["p_proposed_beats_dob"],
                 "gains": source,
+                "numba_ran": f"PD on the first {B} samples",
+                "sweep_ran": f"{K} controllers x {args.samples} samples",
                 "target_wall_s": 15.0,
             }
         )
