@@ -217,3 +217,24 @@ def test_specialized_simulation_matches_general():
         np.testing.assert_allclose(getattr(a, f), getattr(b, f), rtol=1e-12, atol=1e-12)
     c = simulate(joint, pd(), TABLE2_PD, paper_reference(duration=0.5))
     np.testing.assert_array_equal(c.q, a.q)
+
+
+def test_simulate_batch_equals_single_runs_on_every_device_count():
+    """The runner pads a batch that does not divide over the devices and cuts it back; every run
+    equals its own ``simulate`` and the result does not depend on the devices, to rounding
+    (1e-12: a run in a vector lane and one in the scalar remainder loop round differently)."""
+    from fricjax.batch import simulate_batch
+
+    joint, ref = paper_joint(), paper_reference(duration=0.2)
+    scales = np.array([0.9, 1.0, 1.15])
+    stacked = joint._replace(inertia=joint.inertia * scales)
+    keys = jax.random.split(jax.random.PRNGKey(4), 3)
+    devs = jax.local_devices()
+    a = simulate_batch(stacked, pd(), TABLE2_PD, ref, keys=keys, chunk_size=2)
+    b = simulate_batch(stacked, pd(), TABLE2_PD, ref, keys=keys, devices=devs[:1])
+    assert a.q.shape == (3, len(ref.t))
+    np.testing.assert_allclose(a.q, b.q, rtol=0, atol=1e-12)
+    for i, s in enumerate(scales):
+        one = simulate(joint._replace(inertia=joint.inertia * s), pd(), TABLE2_PD, ref, key=keys[i])
+        np.testing.assert_allclose(a.q[i], one.q, rtol=0, atol=1e-12)
+        np.testing.assert_allclose(a.tau_cmd[i], one.tau_cmd, rtol=1e-12, atol=1e-12)
