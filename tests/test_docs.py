@@ -2,10 +2,10 @@
 
 The docstring rule, precisely:
 
-* public modules: every module of ``fricjax``, ``fricjax.identify`` and ``fricjax.tune`` whose
-  name does not start with ``_``; public objects: the names in the module's ``__all__`` (if it
-  has one), else every name not starting with ``_``; only functions and classes *defined in*
-  that module count (re-exports are checked where they are defined);
+* public modules: every module of ``fricjax``, ``fricjax.identify`` and ``fricjax.tune`` and of
+  their subpackages, no part of whose name starts with ``_``; public objects: the names in the
+  module's ``__all__`` (if it has one), else every name not starting with ``_``; only functions
+  and classes *defined in* that module count (re-exports are checked where they are defined);
 * every public module, function and class has a docstring; a NamedTuple's must be written, not
   the automatic ``Name(field, ...)``;
 * a function **takes arrays or physical quantities** when one of its parameters is annotated
@@ -46,9 +46,10 @@ _ARRAY_ANNOTATIONS = ("Array", "ndarray", "ArrayLike")
 def public_modules() -> list[str]:
     names = []
     for pkg in (fricjax, fricjax.identify, fricjax.tune):
-        for m in pkgutil.iter_modules(pkg.__path__):
-            if not m.name.startswith("_"):
-                names.append(f"{pkg.__name__}.{m.name}")
+        # subpackages too (fricjax.lmi is one): their modules are where objects are defined
+        for m in pkgutil.walk_packages(pkg.__path__, prefix=f"{pkg.__name__}."):
+            if not any(part.startswith("_") for part in m.name.split(".")):
+                names.append(m.name)
     return names
 
 
