@@ -1,13 +1,18 @@
 """One closed-loop simulator for every joint and controller: a single ``lax.scan``.
 
-Per control period k (rate ``1/dt``), in this order:
+Per control period k (rate ``1/dt``), in this order (the public functions of
+:mod:`fricjax.drive`, whose docstring states every detail: the filter at step 0, the first
+observation, the delay on the command before the limit, the noise after it):
 
 1. the encoder reads the true position (quantized), the velocity is its filtered backward
-   difference (``fricjax.sensor``);
+   difference (:func:`fricjax.drive.sense`);
 2. the controller computes ``tau_cmd[k]`` from :class:`Observation`;
 3. the drive applies ``tau[k] = clip(tau_cmd[k - delay], +-limit) + noise[k] + disturbance[k]``;
 4. the plant advances ``substeps`` sub-steps with ``tau[k]`` held (zero-order hold), through the
    current-loop lag if one is set.
+
+The plant is fricjax's :class:`fricjax.plant.Joint` or any :class:`Plant` (a pure step of state,
+applied effort and time step): another simulator's model or a recorded plant.
 
 Samples of :class:`Trajectory` are taken at the start of each period (``q[k]`` is the state at
 ``t[k]``); ``tau[k]`` and ``friction[k]`` are the applied torque and the mean friction over the
@@ -24,11 +29,26 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
+from fricjax.drive import (
+    Drive,
+    DriveState,
+    applied_effort,
+    current_lag_step,
+    drive_init,
+    drive_of,
+    drive_update,
+    effort_noise,
+    first_observation,
+    lag_gain,
+    saturated,
+    sense,
+    validate_drive,
+)
 from fricjax.errors import FricjaxTypeError, ParameterError, ShapeError, message
 from fricjax.friction import friction_init
 from fricjax.plant import Joint, PlantState, plant_substep, validate_joint
 from fricjax.reference import Reference
-from fricjax.sensor import filter_coefficient, quantize, velocity_filter
+from fricjax.sensor import filter_coefficient
 
 #: A run is declared diverged when |q| or |qd| exceeds these (rad, rad/s), or turns non-finite.
 DIVERGENCE_POSITION = 1e3
@@ -85,16 +105,13 @@ class Trajectory(NamedTuple):
 
 
 class _Carry(NamedTuple):
-    plant: PlantState
-    q_meas_prev: jax.Array
-    qd_filt: jax.Array
-    tau_prev: jax.Array
-    tau_lag: jax.Array
+    plant: Any  # the plant's state (PlantState for the built-in joint)
+    drive: DriveState
     ctrl: Any
     diverged_at: jax.Array
 
 
-def _check_inputs(joint, controller, reference, dt, substeps, disturbance):
+def _check_inputs(joint, controller, reference, dt, substeps, disturbance, plant=None, drive=None):
     if not isinstance(controller, Controller):
         raise FricjaxTypeError(
             message(
@@ -164,7 +181,19 @@ def _check_inputs(joint, controller, reference, dt, substeps, disturbance):
                 "give one torque per control period",
             )
         )
-    validate_joint(joint, dt_sub=dt / substeps)
+    if plant is not None and not isinstance(plant, Plant):
+        raise FricjaxTypeError(
+            message(
+                "plant",
+                "a fricjax.simulate.Plant (init, step) pair",
+                type(plant).__name__,
+                "wrap your simulator's step as Plant(init, step), or pass plant=None",
+            )
+        )
+    if drive is not None:
+        validate_drive(drive)
+    if plant is None or isinstance(joint, Joint):
+        validate_joint(joint, dt_sub=dt / substeps)
 
 
 def simulate(
@@ -177,27 +206,54 @@ def simulate(
     substeps: int = 10,
     key: jax.Array | None = None,
     disturbance: jax.Array | None = None,
+    plant: Plant | None = None,
+    drive: Drive | None = None,
 ) -> Trajectory:
     """Simulate the closed loop over the reference's samples.
 
+    Each period runs the stage of :mod:`fricjax.drive` in its documented order: sense (encoder,
+    velocity filter), control, delay, limit, noise after the limit, then ``substeps`` plant
+    steps of ``dt / substeps`` through the current lag.
+
     Args:
-      joint: the plant (:class:`fricjax.plant.Joint`).
+      joint: the plant (:class:`fricjax.plant.Joint`), or, with ``plant``, that plant's
+        parameters (any pytree).
       controller: an ``(init, step)`` pair; ``gains`` its parameters (any pytree).
       reference: :class:`fricjax.reference.Reference` at the control rate, ``(n,)`` each.
       dt: control period [s] (static); substeps: plant sub-steps per period (static).
       key: PRNG key of the amplifier torque noise (default ``PRNGKey(0)``).
       disturbance: optional torque ``delta`` of eq. 1, ``(n,)`` [N m], added at the motor.
+      plant: another plant (:class:`Plant`: pure ``init``/``step`` of state, applied effort and
+        time step) in place of the built-in joint's mechanics; static, so keep one ``Plant``
+        object per plant (a new one compiles again).
+      drive: the drive and sensor stage (:class:`fricjax.drive.Drive`); default
+        :func:`fricjax.drive.drive_of` ``(joint)`` for a ``Joint``, else ``Drive()``.
 
     Returns a :class:`Trajectory`. Differentiable with respect to any float in ``joint`` and
     ``gains``; ``vmap`` over any of the array arguments. Bad concrete inputs raise before tracing.
     """
-    _check_inputs(joint, controller, reference, dt, substeps, disturbance)
+    _check_inputs(joint, controller, reference, dt, substeps, disturbance, plant, drive)
     if key is None:
         key = jax.random.PRNGKey(0)
     if disturbance is None:
         disturbance = jnp.zeros_like(jnp.asarray(reference.t, dtype=float))
+    if drive is None and plant is not None and not isinstance(joint, Joint):
+        drive = Drive()
+    if plant is None and drive is None:  # the call every existing caller makes
+        return _simulate(
+            joint, controller, gains, reference, key, disturbance, float(dt), int(substeps)
+        )
     return _simulate(
-        joint, controller, gains, reference, key, disturbance, float(dt), int(substeps)
+        joint,
+        controller,
+        gains,
+        reference,
+        key,
+        disturbance,
+        float(dt),
+        int(substeps),
+        plant,
+        drive,
     )
 
 
@@ -230,29 +286,72 @@ def _unpack(aux_def, stacked, rest):
     return jax.tree_util.tree_unflatten(treedef, leaves)
 
 
-@functools.partial(jax.jit, static_argnames=("controller", "dt", "substeps"))
-def _simulate(joint, controller, gains, reference, key, disturbance, dt, substeps):
+class Plant(NamedTuple):
+    """Mechanics as a pair of pure functions (like :class:`Controller`), so that another
+    simulator, a recorded plant or a surrogate can stand in for fricjax's joint.
+
+    ``init(params, q0, qd0) -> state`` (the plant at rest on the reference's start ``q0`` [rad],
+    ``qd0`` [rad/s]); ``step(params, state, tau, h) -> (state, friction)``: advance ``h`` s under
+    the applied effort ``tau`` [N m] held, and the mean friction over the step (logged only;
+    return 0.0 if unknown). ``state`` is any pytree with fields ``q`` and ``qd`` (the true motor
+    position and velocity: the encoder reads ``q``, the divergence check and the score use
+    both) and optionally ``q_link``. ``params`` is any pytree (traced: ``grad``/``vmap`` act on
+    it). :func:`joint_plant` is fricjax's own joint.
+    """
+
+    init: Callable[[Any, jax.Array, jax.Array], Any]
+    step: Callable[[Any, Any, jax.Array, float], tuple[Any, jax.Array]]
+
+
+@functools.cache
+def joint_plant() -> Plant:
+    """The built-in mechanics: params a :class:`fricjax.plant.Joint`, state a
+    :class:`fricjax.plant.PlantState`, one explicit-midpoint sub-step
+    (:func:`fricjax.plant.plant_substep`)."""
+
+    def init(joint, q0, qd0):
+        return PlantState(q0, qd0, friction_init(joint.friction), q0, qd0)
+
+    def step(joint, state, tau, h):
+        return plant_substep(joint, state, tau, h)
+
+    return Plant(init, step)
+
+
+def _finite(state):
+    """All of the plant state that must stay finite (the built-in joint: ``q``, ``qd``, ``z``)."""
+    if isinstance(state, PlantState):
+        leaves = (state.q, state.qd, state.z)
+    else:
+        leaves = [
+            x for x in jax.tree_util.tree_leaves(state) if jnp.issubdtype(x.dtype, jnp.inexact)
+        ]
+    ok = jnp.asarray(True)
+    for x in leaves:
+        ok = ok & jnp.all(jnp.isfinite(x))
+    return ok
+
+
+@functools.partial(jax.jit, static_argnames=("controller", "dt", "substeps", "plant"))
+def _simulate(
+    joint, controller, gains, reference, key, disturbance, dt, substeps, plant=None, drive=None
+):
+    """The scan of :func:`simulate` (``joint`` the plant's params; ``plant`` None: the built-in
+    joint; ``drive`` None: the joint's own, :func:`fricjax.drive.drive_of`)."""
+    plant = joint_plant() if plant is None else plant
+    drive = drive_of(joint) if drive is None else drive
     ref = jax.tree_util.tree_map(lambda x: jnp.asarray(x, dtype=float), reference)
     n = ref.t.shape[0]
     h = dt / substeps
-    noise = joint.torque_noise * jax.random.normal(key, (n,))
-    beta = filter_coefficient(joint.sensor.velocity_cutoff, dt)
-    lag_gain = jnp.where(
-        joint.current_lag > 0,
-        -jnp.expm1(-h / jnp.where(joint.current_lag > 0, joint.current_lag, 1.0)),
-        1.0,
-    )
+    noise = effort_noise(drive, key, n)
+    lag = lag_gain(drive, h)
+    beta = filter_coefficient(drive.sensor.velocity_cutoff, dt)
 
-    q0 = ref.q[0]
-    plant0 = PlantState(q0, ref.qd[0], friction_init(joint.friction), q0, ref.qd[0])
-    qm0 = quantize(q0, joint.sensor.counts_per_rev)
-    obs0 = Observation(ref.t[0], jnp.asarray(dt), qm0, ref.qd[0], q0, ref.qd[0], ref.qdd[0])
+    plant0 = plant.init(joint, ref.q[0], ref.qd[0])
+    obs0 = first_observation(ref.t[0], dt, ref.q[0], ref.qd[0], ref.qdd[0], drive)
     carry0 = _Carry(
         plant0,
-        qm0,
-        ref.qd[0],
-        jnp.zeros(()),
-        jnp.zeros(()),
+        drive_init(drive, ref.q[0], ref.qd[0]),
         controller.init(gains, obs0),
         jnp.asarray(-1),
     )
@@ -261,29 +360,26 @@ def _simulate(joint, controller, gains, reference, key, disturbance, dt, substep
     def period(c: _Carry, xs):
         k, row = xs
         t, qr, qdr, qddr, nz, dist = (row[i] for i in range(6))
-        p = c.plant
-        q_meas = quantize(p.q, joint.sensor.counts_per_rev)
-        qd_meas = jnp.where(
-            k == 0, c.qd_filt, velocity_filter(c.qd_filt, q_meas, c.q_meas_prev, beta, dt)
-        )
+        # ``first`` from the period index: the same value as the carried flag, and the same
+        # compiled arithmetic (bit for bit) as the simulator had before the stage was public.
+        p, ds = c.plant, c.drive._replace(first=k == 0)
+        # 1. sense, 2. control, 3.-5. delay, limit, noise (fricjax.drive's docstring)
+        q_meas, qd_meas = sense(drive, ds, p.q, dt, beta)
         obs = Observation(t, jnp.asarray(dt), q_meas, qd_meas, qr, qdr, qddr)
         ctrl, tau_cmd, aux = controller.step(gains, c.ctrl, obs)
-        tau_sent = jnp.where(joint.delay > 0.5, c.tau_prev, tau_cmd)
-        tau_app = jnp.clip(tau_sent, -joint.torque_limit, joint.torque_limit) + nz + dist
+        tau_app = applied_effort(drive, ds, tau_cmd, nz, dist)
 
         def substep(_, sub):
             state, tau_m, f_sum = sub
-            tau_m = tau_m + lag_gain * (tau_app - tau_m)
-            state, f = plant_substep(joint, state, tau_m, h)
+            tau_m = current_lag_step(tau_m, tau_app, lag)  # 6. current lag
+            state, f = plant.step(joint, state, tau_m, h)
             return state, tau_m, f_sum + f
 
         # A loop, not unrolled: a 10x smaller program compiles several times faster, and on
         # the CPU the run time is set by kernel launches either way (docs/performance.md).
-        new, tau_m, f_sum = jax.lax.fori_loop(0, substeps, substep, (p, c.tau_lag, jnp.zeros(())))
+        new, tau_m, f_sum = jax.lax.fori_loop(0, substeps, substep, (p, ds.tau_lag, jnp.zeros(())))
         bad = ~(
-            jnp.isfinite(new.q)
-            & jnp.isfinite(new.qd)
-            & jnp.isfinite(new.z)
+            _finite(new)
             & (jnp.abs(new.q) < DIVERGENCE_POSITION)
             & (jnp.abs(new.qd) < DIVERGENCE_VELOCITY)
         )
@@ -291,21 +387,23 @@ def _simulate(joint, controller, gains, reference, key, disturbance, dt, substep
         frozen = (c.diverged_at >= 0) | bad
         # After divergence the state is frozen so no NaN/inf leaks into the batch or gradients.
         keep = lambda old, nw: jnp.where(frozen, old, nw)  # noqa: E731
+        ds_new = drive_update(ds, q_meas, qd_meas, tau_cmd, tau_m)
+        ds_new = ds_new._replace(
+            tau_prev=keep(ds.tau_prev, ds_new.tau_prev), tau_lag=keep(ds.tau_lag, ds_new.tau_lag)
+        )
         carry = _Carry(
             jax.tree_util.tree_map(keep, p, new),
-            q_meas,
-            qd_meas,
-            keep(c.tau_prev, tau_cmd),
-            keep(c.tau_lag, tau_m),
+            ds_new,
             jax.tree_util.tree_map(keep, c.ctrl, ctrl),
             jnp.where(first, k, c.diverged_at),
         )
-        sat = jnp.where(jnp.abs(tau_cmd) > joint.torque_limit, 1.0, 0.0)
+        sat = saturated(drive, tau_cmd)
         logged, rest = _pack(aux)
+        q_link = getattr(p, "q_link", p.q)
         # One stacked row per period: one dynamic-update-slice per step instead of one per
         # field (on the CPU each is a separate kernel launch, which dominates a single run).
         row = jnp.stack(
-            [p.q, p.qd, p.q_link, q_meas, qd_meas, tau_cmd, tau_app, f_sum / substeps, sat, *logged]
+            [p.q, p.qd, q_link, q_meas, qd_meas, tau_cmd, tau_app, f_sum / substeps, sat, *logged]
         )
         return carry, (row, rest)
 
