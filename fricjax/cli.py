@@ -20,6 +20,8 @@ SUBCOMMANDS = (
     "fricjax.synthesize",
     "fricjax.tune.cli",
     "fricjax.sweep_cli",
+    "fricjax.runner",
+    "fricjax.export_c",
 )
 
 

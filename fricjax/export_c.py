@@ -1,0 +1,470 @@
+"""``fricjax export-c CONTROLLER_OR_TUNED.json --out DIR``: the controller's step as C99.
+
+Writes three dependency-free files (only ``<math.h>``; double precision, a fixed-size state
+struct, no allocation, no globals written):
+
+* ``fricjax_controller.h``: ``fricjax_observation`` (``t, dt, q, qd, q_ref, qd_ref, qdd_ref``),
+  ``fricjax_controller_state`` and the two functions ``fricjax_controller_init(state, obs0)`` and
+  ``double fricjax_controller_step(state, obs)`` (the commanded effort);
+* ``fricjax_controller.c``: the gains compiled in as exact hexadecimal constants, and the
+  controller's ``init``/``step``, written operation for operation as :mod:`fricjax.control`
+  computes them, so the C step equals the JAX step to rounding (``tests/test_export_c.py``
+  checks every controller kind over whole trajectories);
+* ``replay.c``: reads CSV rows ``t,dt,q,qd,q_ref,qd_ref,qdd_ref`` from stdin (one per period, no
+  header), initializes on the first row, writes one commanded effort per line (``%.17g``), like
+  ``fricjax replay``.
+
+Build: ``cc -std=c99 -O2 -o replay replay.c fricjax_controller.c -lm`` (``-std=c99`` keeps the
+compiler from contracting ``a*b + c`` into a fused multiply-add, which would change the last bits).
+
+Each controller kind is one function registered with :func:`c_kind` for its gains type: it
+returns a :class:`CKind` (state fields, constants, init and step bodies). A new kind adds one such
+function and nothing else.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable
+from pathlib import Path
+from typing import NamedTuple
+
+import numpy as np
+
+from fricjax.errors import FricjaxTypeError, message
+
+
+class CKind(NamedTuple):
+    """The C of one controller kind.
+
+    ``state``: member declarations of ``fricjax_controller_state`` (e.g. ``"double y[2];"``);
+    ``constants``: ``(name, value or sequence of values)`` pairs, emitted as ``static const
+    double``; ``init``: body of ``init(s, o)``; ``step``: body of ``step(s, o)`` that ends in
+    ``return <effort>;``; ``helpers``: extra static C functions; ``kind``: its name.
+    """
+
+    kind: str
+    state: tuple[str, ...]
+    constants: tuple[tuple[str, object], ...]
+    init: str
+    step: str
+    helpers: str = ""
+
+
+#: gains type -> function(gains, options) -> CKind
+_KINDS: dict[type, Callable[..., CKind]] = {}
+
+
+def c_kind(gains_type: type):
+    """Register the C emitter of a gains type: ``@c_kind(MyGains) def _(gains, **options)``
+    (options: ``dob_order``, ``reading``; ignore what you do not use)."""
+
+    def deco(fn):
+        _KINDS[gains_type] = fn
+        return fn
+
+    return deco
+
+
+def c_double(x: float) -> str:
+    """An exact C99 literal of a double (hexadecimal), ``HUGE_VAL`` for infinities."""
+    x = float(x)
+    if math.isnan(x):
+        return "NAN"
+    if math.isinf(x):
+        return "HUGE_VAL" if x > 0 else "(-HUGE_VAL)"
+    return f"{x.hex()} /* {x!r} */" if x != 0 else ("-0.0" if math.copysign(1, x) < 0 else "0.0")
+
+
+# --------------------------------------------------------------------------------------------
+# The kinds
+
+_PD_STEP = """\
+    const double e = o->q - o->q_ref;
+    return -KP * e - KD * (o->qd - o->qd_ref) + FF_INERTIA * o->qdd_ref;
+"""
+
+
+def _register_builtin():
+    from fricjax.control import DOBGains, PDGains, ProposedGains
+
+    @c_kind(PDGains)
+    def _pd(g, **_):
+        """``tau = -kp e - kd e_dot + J_n qdd_ref`` (:func:`fricjax.control.pd`)."""
+        consts = (("KP", g.kp), ("KD", g.kd), ("FF_INERTIA", g.ff_inertia))
+        return CKind("pd", (), consts, "    (void)s;\n    (void)o;\n", "    (void)s;\n" + _PD_STEP)
+
+    @c_kind(DOBGains)
+    def _dob(g, *, dob_order=2, **_):
+        """The DOB of :func:`fricjax.control.dob` with a Q-filter of ``dob_order``."""
+        n = int(dob_order)
+        wc = 2.0 * math.pi * float(g.cutoff)
+        consts = (
+            ("KP", g.kp),
+            ("KD", g.kd),
+            ("FV", g.fv),
+            ("WC", wc),
+            ("J_WC", float(g.inertia) * wc),
+            ("FF_INERTIA", g.ff_inertia),
+            ("DELAY", g.delay),
+        )
+        state = (f"double y[{n}];", "double vlp;", "double tau1;", "double tau2;")
+        init = f"""\
+    int i;
+    for (i = 0; i < {n}; ++i) s->y[i] = 0.0;
+    s->vlp = o->qd;
+    s->tau1 = 0.0;
+    s->tau2 = 0.0;
+"""
+        step = f"""\
+    int i;
+    const double b = exp(-WC * o->dt);
+    const double tau_used = DELAY > 0.5 ? s->tau2 : s->tau1;
+    const double v = o->qd;
+    const double d_hat = s->y[{n - 1}];
+    const double x1 = (tau_used - FV * v) - J_WC * (v - s->vlp);
+    const double e = o->q - o->q_ref;
+    double tau;
+    for (i = {n - 1}; i > 0; --i) s->y[i] = b * s->y[i] + (1.0 - b) * s->y[i - 1];
+    s->y[0] = b * s->y[0] + (1.0 - b) * x1;
+    s->vlp = b * s->vlp + (1.0 - b) * v;
+    tau = (-KP * e - KD * (o->qd - o->qd_ref) + FF_INERTIA * o->qdd_ref) + d_hat;
+    s->tau2 = s->tau1;
+    s->tau1 = tau;
+    return tau;
+"""
+        return CKind(f"dob(order={n})", state, consts, init, step)
+
+    @c_kind(ProposedGains)
+    def _proposed(g, *, reading="consistent", **_):
+        """The fuzzy observer of :func:`fricjax.control.proposed` (any nodes, triangular or
+        Gaussian memberships, any reading)."""
+        from fricjax.control import READINGS
+        from fricjax.fuzzy import Gaussian
+
+        rd = READINGS[reading]
+        fz = g.fuzzy
+        nodes = np.asarray(fz.nodes, float)
+        n = nodes.size
+        consts = [
+            ("K_P", g.k_p),
+            ("K_D", g.k_d),
+            ("S_Z_K_Z", rd.s_z * float(g.k_z)),
+            ("LAM", g.lam),
+            ("SIGMA0", fz.sigma0),
+            ("D0", fz.d0),
+            ("FF_INERTIA", g.ff_inertia),
+            ("S_Z", rd.s_z),
+            ("S_L", rd.s_l),
+            ("S_K", rd.s_k),
+            ("K_Z", g.k_z),
+            ("ALPHA", np.asarray(fz.alpha, float)),
+            ("L", np.asarray(g.l, float)),
+            ("KAPPA", np.asarray(g.kappa, float)),
+            ("KAPPA_PRIME", np.asarray(g.kappa_prime, float)),
+        ]
+        if n == 1:
+            mu = "    mu[0] = 1.0;\n    (void)v;\n"
+        elif isinstance(fz.membership, Gaussian):
+            gaps = np.diff(nodes)
+            spacing = np.concatenate([gaps[:1], (gaps[1:] + gaps[:-1]) / 2, gaps[-1:]])
+            consts += [("NODES", nodes), ("WIDTH", float(fz.membership.width) * spacing)]
+            mu = f"""\
+    int i;
+    double m = -HUGE_VAL, sum = 0.0;
+    for (i = 0; i < {n}; ++i) {{
+        const double r = (v - NODES[i]) / WIDTH[i];
+        mu[i] = -0.5 * (r * r);
+        if (mu[i] > m) m = mu[i];
+    }}
+    for (i = 0; i < {n}; ++i) {{
+        mu[i] = exp(mu[i] - m);
+        sum += mu[i];
+    }}
+    for (i = 0; i < {n}; ++i) mu[i] = mu[i] / sum;
+"""
+        else:
+            left = np.concatenate([nodes[:1] - 1.0, nodes[:-1]])
+            right = np.concatenate([nodes[1:], nodes[-1:] + 1.0])
+            consts += [
+                ("LEFT", left),
+                ("RIGHT", right),
+                ("RISE_DEN", nodes - left),
+                ("FALL_DEN", right - nodes),
+            ]
+            mu = f"""\
+    int i;
+    for (i = 0; i < {n}; ++i) {{
+        const double rise = i == 0 ? 1.0 : (v - LEFT[i]) / RISE_DEN[i];
+        const double fall = i == {n - 1} ? 1.0 : (RIGHT[i] - v) / FALL_DEN[i];
+        double x = rise < fall ? rise : fall;
+        if (x < 0.0) x = 0.0;
+        if (x > 1.0) x = 1.0;
+        mu[i] = x;
+    }}
+"""
+        helpers = f"""\
+/* Normalized memberships mu_i(v) of the {n} nodes (fricjax.fuzzy.memberships). */
+static void memberships(double v, double mu[{n}])
+{{
+{mu}}}
+
+/* sum_i mu_i w_i */
+static double blend(const double mu[{n}], const double w[{n}])
+{{
+    int i;
+    double acc = 0.0;
+    for (i = 0; i < {n}; ++i) acc += mu[i] * w[i];
+    return acc;
+}}
+
+/* (exp(x) - 1) / x, series near 0 (fricjax.control._signed_phi1) */
+static double signed_phi1(double x)
+{{
+    if (fabs(x) < 1e-6) return 1.0 + x / 2.0 + x * x / 6.0;
+    return expm1(x) / x;
+}}
+"""
+        step = """\
+    double mu[NODE_COUNT];
+    const double e = o->q - o->q_ref;
+    const double e_dot = o->qd - o->qd_ref;
+    const double v = o->qd;
+    const double z = s->z_hat;
+    double alpha, l, kap, kapp, pd_part, tau_star, a, b, friction_hat, f_hat, tau;
+    memberships(v, mu);
+    alpha = blend(mu, ALPHA);
+    l = blend(mu, L);
+    kap = blend(mu, KAPPA);
+    kapp = blend(mu, KAPPA_PRIME);
+    pd_part = -(K_P * e + K_D * e_dot);
+    tau_star = pd_part + S_Z_K_Z * z;
+    a = alpha + S_L * l * S_Z * K_Z;
+    b = S_K * kap * e + v + S_L * l * pd_part;
+    friction_hat = SIGMA0 * z + D0 * v;
+    f_hat = LAM * tau_star + S_K * kapp * e + friction_hat;
+    tau = LAM * tau_star + f_hat;
+    s->z_hat = z + (a * z + b) * o->dt * signed_phi1(a * o->dt);
+    return tau + FF_INERTIA * o->qdd_ref;
+"""
+        init = "    (void)o;\n    s->z_hat = 0.0;\n"
+        consts.insert(0, ("NODE_COUNT", n))
+        return CKind(
+            f"proposed(reading={reading!r}, nodes={n})",
+            ("double z_hat;",),
+            tuple(consts),
+            init,
+            step,
+            helpers,
+        )
+
+
+_register_builtin()
+
+
+# --------------------------------------------------------------------------------------------
+# The files
+
+_HEADER = """\
+/* fricjax_controller.h: {kind}, generated by `fricjax export-c` (fricjax {version}).
+ * C99, double precision, fixed-size state, no allocation. Units of the joint (rad, rad/s, N m;
+ * m, m/s, N for a prismatic axis). Per control period, in this order (docs/deploy.md):
+ * read the encoder, estimate the velocity, fill a fricjax_observation, call
+ * fricjax_controller_step and send its result to the drive (which applies its delay, limit
+ * and noise). Call fricjax_controller_init once, on the first observation.
+ * Build: cc -std=c99 -O2 -c fricjax_controller.c
+ */
+#ifndef FRICJAX_CONTROLLER_H
+#define FRICJAX_CONTROLLER_H
+
+#define FRICJAX_CONTROLLER_KIND "{kind_c}"
+
+typedef struct {{
+    double t;       /* time [s] */
+    double dt;      /* control period [s] */
+    double q;       /* measured position [rad] */
+    double qd;      /* estimated velocity [rad/s] */
+    double q_ref;   /* reference position [rad] */
+    double qd_ref;  /* reference velocity [rad/s] */
+    double qdd_ref; /* reference acceleration [rad/s^2] */
+}} fricjax_observation;
+
+typedef struct {{
+{state}
+}} fricjax_controller_state;
+
+/* Initialize the state on the first observation. */
+void fricjax_controller_init(fricjax_controller_state *s, const fricjax_observation *o);
+
+/* One control period: update the state, return the commanded effort [N m]. */
+double fricjax_controller_step(fricjax_controller_state *s, const fricjax_observation *o);
+
+#endif
+"""
+
+_SOURCE = """\
+/* fricjax_controller.c: {kind}, generated by `fricjax export-c` from {source}.
+ * The gains are compiled in (exact hexadecimal doubles); every expression follows the JAX
+ * controller of fricjax.control operation for operation.
+ */
+#include <math.h>
+
+#include "fricjax_controller.h"
+
+{constants}
+{helpers}
+void fricjax_controller_init(fricjax_controller_state *s, const fricjax_observation *o)
+{{
+{init}}}
+
+double fricjax_controller_step(fricjax_controller_state *s, const fricjax_observation *o)
+{{
+{step}}}
+"""
+
+REPLAY_C = """\
+/* replay.c: rows t,dt,q,qd,q_ref,qd_ref,qdd_ref on stdin (CSV, one per period, no header),
+ * one commanded effort per line on stdout; initializes on the first row (like fricjax replay).
+ * Build: cc -std=c99 -O2 -o replay replay.c fricjax_controller.c -lm
+ */
+#include <stdio.h>
+#include <stdlib.h>
+
+#include "fricjax_controller.h"
+
+static int parse(char *line, double x[7])
+{
+    char *p = line, *end;
+    int i;
+    for (i = 0; i < 7; ++i) {
+        x[i] = strtod(p, &end);
+        if (end == p) return 0;
+        p = end;
+        while (*p == ' ' || *p == '\\t') ++p;
+        if (i < 6) {
+            if (*p != ',') return 0;
+            ++p;
+        }
+    }
+    while (*p == ' ' || *p == '\\t' || *p == '\\r' || *p == '\\n') ++p;
+    return *p == '\\0';
+}
+
+int main(void)
+{
+    char line[1024];
+    double x[7];
+    long n = 0;
+    int started = 0;
+    fricjax_controller_state s;
+    fricjax_observation o;
+    setvbuf(stdout, NULL, _IOLBF, 0);
+    while (fgets(line, sizeof line, stdin)) {
+        ++n;
+        if (line[0] == '\\n' || line[0] == '\\r' || line[0] == '\\0') continue;
+        if (!parse(line, x)) {
+            fprintf(stderr, "replay: line %ld: expected 7 numbers t,dt,q,qd,q_ref,qd_ref,qdd_ref;"
+                            " write one row per period, no header\\n", n);
+            return 2;
+        }
+        o.t = x[0]; o.dt = x[1]; o.q = x[2]; o.qd = x[3];
+        o.q_ref = x[4]; o.qd_ref = x[5]; o.qdd_ref = x[6];
+        if (!started) {
+            fricjax_controller_init(&s, &o);
+            started = 1;
+        }
+        printf("%.17g\\n", fricjax_controller_step(&s, &o));
+    }
+    return 0;
+}
+"""
+
+
+def _constants(consts) -> str:
+    out = []
+    for name, value in consts:
+        if isinstance(value, (int, np.integer)) and not isinstance(value, bool):
+            out.append(f"#define {name} {int(value)}")
+            continue
+        a = np.asarray(value, float)
+        if a.ndim == 0:
+            out.append(f"static const double {name} = {c_double(a)};")
+        else:
+            items = ",\n    ".join(c_double(x) for x in a)
+            out.append(f"static const double {name}[{a.size}] = {{\n    {items},\n}};")
+    return "\n".join(out) + "\n"
+
+
+def controller_c(gains, *, dob_order: int = 2, reading: str = "consistent", source="gains"):
+    """``{file name: text}`` of the three C files for ``gains``."""
+    from fricjax import __version__
+    from fricjax.control import validate_gains
+
+    validate_gains(gains)
+    fn = next((f for t, f in _KINDS.items() if isinstance(gains, t)), None)
+    if fn is None:
+        raise FricjaxTypeError(
+            message(
+                "gains",
+                f"gains of a kind with a C emitter ({', '.join(t.__name__ for t in _KINDS)})",
+                type(gains).__name__,
+                "register one with fricjax.export_c.c_kind",
+            )
+        )
+    k = fn(gains, dob_order=dob_order, reading=reading)
+    state = "\n".join(f"    {d}" for d in (k.state or ("char unused; /* stateless */",)))
+    return {
+        "fricjax_controller.h": _HEADER.format(
+            kind=k.kind, kind_c=k.kind.replace('"', "'"), version=__version__, state=state
+        ),
+        "fricjax_controller.c": _SOURCE.format(
+            kind=k.kind,
+            source=str(source).replace("*/", "* /"),
+            constants=_constants(k.constants),
+            helpers=k.helpers,
+            init=k.init,
+            step=k.step,
+        ),
+        "replay.c": REPLAY_C,
+    }
+
+
+def export_c(gains, out_dir, **options) -> list[Path]:
+    """Write :func:`controller_c`'s files into ``out_dir`` (created; atomically per file);
+    returns their paths."""
+    from fricjax.io import write_atomic
+
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    paths = []
+    for name, text in controller_c(gains, **options).items():
+
+        def write(tmp, text=text):
+            Path(tmp).write_text(text)
+
+        paths.append(write_atomic(out / name, write))
+    return paths
+
+
+def register(subparsers) -> None:
+    """Add the ``export-c`` subcommand."""
+    from fricjax.runner import _common_args
+
+    p = subparsers.add_parser(
+        "export-c",
+        help="write the controller's step as dependency-free C99 (fricjax_controller.h/.c) and "
+        "a replay.c reading rows t,dt,q,qd,q_ref,qd_ref,qdd_ref from stdin",
+    )
+    _common_args(p)
+    p.add_argument("--out", default="fricjax_c", help="output directory (default fricjax_c)")
+    p.set_defaults(func=run)
+
+
+def run(args) -> int:
+    """``fricjax export-c``: write the files, print what was written."""
+    from fricjax.runner import load_gains
+
+    g = load_gains(args.file, args.controller, delay=args.delay, dt=args.dt)
+    paths = export_c(g, args.out, dob_order=args.dob_order, source=Path(args.file).name)
+    print(f"{type(g).__name__} -> " + ", ".join(str(p) for p in paths))
+    return 0

@@ -1,0 +1,173 @@
+"""`fricjax export-c`: the generated C step equals the JAX step sample by sample.
+
+The observations are a closed-loop run of the built-in joint (reversals, stiction, the drive's
+quantization and noise); every controller kind runs over them in JAX (a ``lax.scan`` of its
+``step``) and as compiled C (``replay``), and the efforts must agree within 1e-12 relative.
+"""
+
+import shutil
+import subprocess
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+from fricjax.cli import main
+from fricjax.control import (
+    TABLE2_PD,
+    controller_for,
+    dob_gains,
+    gains_to_dict,
+    table2_dob,
+    table2_proposed,
+)
+from fricjax.export_c import controller_c, export_c
+from fricjax.fuzzy import Gaussian, fuzzy_from_stribeck
+from fricjax.plant import paper_joint
+from fricjax.reference import paper_reference
+from fricjax.simulate import Observation, simulate
+
+CC = shutil.which("cc")
+pytestmark = pytest.mark.skipif(CC is None, reason="no C compiler")
+
+JOINT = paper_joint()
+ST = JOINT.friction.stribeck
+#: Every controller kind and option the exporter handles: (gains, dob_order, reading).
+KINDS = {
+    "pd": (TABLE2_PD._replace(ff_inertia=0.01), 2, "consistent"),
+    "dob1_nodelay": (dob_gains(3.6, 0.21, 0.01, 0.02, 20.0, ff_inertia=0.01), 1, "consistent"),
+    "dob2": (table2_dob(JOINT), 2, "consistent"),
+    "dob3": (table2_dob(JOINT, cutoff=35.0, ff_inertia=0.01), 3, "consistent"),
+    "proposed": (table2_proposed(JOINT), 2, "consistent"),
+    "proposed_ff_our_e": (table2_proposed(JOINT, ff_inertia=0.01), 2, "consistent_our_e"),
+    "proposed_9_nodes": (
+        table2_proposed(
+            fuzzy_from_stribeck(ST, (-0.5, -0.2, -0.05, -0.01, 0.0, 0.01, 0.05, 0.2, 0.5), 1e4),
+            l=np.linspace(-1.0, 0.5, 9),
+        ),
+        2,
+        "consistent",
+    ),
+    "proposed_gaussian_5": (
+        table2_proposed(
+            fuzzy_from_stribeck(ST, (-0.3, -0.02, 0.0, 0.02, 0.3), 1e4, Gaussian(0.6)),
+            l=np.array([-0.2, -1.0, -3.0, -1.0, 0.2]),
+        ),
+        2,
+        "consistent",
+    ),
+    "proposed_1_node": (
+        table2_proposed(fuzzy_from_stribeck(ST, (0.1,), 1e4), l=np.array([-0.5])),
+        2,
+        "consistent",
+    ),
+}
+
+
+@pytest.fixture(scope="module")
+def rows():
+    """(n, 7) observations t,dt,q,qd,q_ref,qd_ref,qdd_ref of a 1.2 s closed loop."""
+    ref = paper_reference(duration=1.2)
+    tr = simulate(JOINT, controller_for(TABLE2_PD), TABLE2_PD, ref, key=jax.random.PRNGKey(1))
+    n = len(ref.t)
+    return np.stack(
+        [
+            np.asarray(ref.t),
+            np.full(n, 1e-3),
+            np.asarray(tr.q_meas),
+            np.asarray(tr.qd_meas),
+            np.asarray(ref.q),
+            np.asarray(ref.qd),
+            np.asarray(ref.qdd),
+        ],
+        axis=1,
+    )
+
+
+def jax_efforts(gains, rows, dob_order, reading):
+    """The JAX step over the rows: ``init`` on the first row, then ``step`` on every row."""
+    c = controller_for(gains, dob_order=dob_order, reading=reading)
+    obs = Observation(*(jnp.asarray(rows[:, i]) for i in range(7)))
+    first = jax.tree_util.tree_map(lambda x: x[0], obs)
+
+    def body(s, o):
+        s, tau, _ = c.step(gains, s, o)
+        return s, tau
+
+    return np.asarray(jax.jit(lambda: jax.lax.scan(body, c.init(gains, first), obs)[1])())
+
+
+def build(tmp_path, files):
+    for name, text in files.items():
+        (tmp_path / name).write_text(text)
+    exe = tmp_path / "replay"
+    subprocess.run(
+        [CC, "-std=c99", "-O2", "-Wall", "-Wextra", "-pedantic", "-Werror", "-o", str(exe)]
+        + [str(tmp_path / "replay.c"), str(tmp_path / "fricjax_controller.c"), "-lm"],
+        check=True,
+        capture_output=True,
+        text=True,
+    )
+    return exe
+
+
+def c_efforts(exe, rows):
+    text = "\n".join(",".join(repr(float(x)) for x in r) for r in rows) + "\n"
+    out = subprocess.run([str(exe)], input=text, capture_output=True, text=True, check=True)
+    return np.array([float(x) for x in out.stdout.split()])
+
+
+@pytest.mark.parametrize("name", list(KINDS))
+def test_c_step_equals_jax_step(name, rows, tmp_path):
+    gains, order, reading = KINDS[name]
+    exe = build(tmp_path, controller_c(gains, dob_order=order, reading=reading))
+    tau_c = c_efforts(exe, rows)
+    tau_j = jax_efforts(gains, rows, order, reading)
+    assert tau_c.shape == tau_j.shape == (len(rows),)
+    assert np.all(np.isfinite(tau_j)) and np.ptp(tau_j) > 1e-3  # a real trajectory
+    # 1e-12 relative on every sample (relative to the sample, floored at 1e-6 of the peak
+    # effort for the samples where the effort crosses zero)
+    scale = np.maximum(np.abs(tau_j), 1e-6 * np.max(np.abs(tau_j)))
+    rel = np.abs(tau_c - tau_j) / scale
+    assert np.max(rel) < 1e-12, (name, float(np.max(rel)), int(np.argmax(rel)))
+
+
+def test_cli_export_c_and_c_replay_match_fricjax_replay(rows, tmp_path, capsys, monkeypatch):
+    """`fricjax export-c` on a tuned file, then the C replay and `fricjax replay` agree."""
+    import io
+    import json
+
+    gains = KINDS["proposed"][0]
+    f = tmp_path / "tuned.json"
+    f.write_text(json.dumps({"format": "fricjax.tuned/1", "controller": gains_to_dict(gains)}))
+    out = tmp_path / "c"
+    assert main(["export-c", str(f), "--out", str(out)]) == 0
+    assert "fricjax_controller.c" in capsys.readouterr().out
+    exe = build(out, {})
+    text = "\n".join(",".join(repr(float(x)) for x in r) for r in rows[:300]) + "\n"
+    monkeypatch.setattr("sys.stdin", io.StringIO(text))
+    assert main(["replay", str(f)]) == 0
+    py = np.array([float(x) for x in capsys.readouterr().out.split()])
+    c = c_efforts(exe, rows[:300])
+    np.testing.assert_allclose(c, py, rtol=1e-12, atol=1e-12 * np.max(np.abs(py)))
+
+
+def test_c_replay_rejects_a_bad_row(tmp_path):
+    exe = build(tmp_path, controller_c(TABLE2_PD))
+    r = subprocess.run([str(exe)], input="t,dt,q\n", capture_output=True, text=True)
+    assert r.returncode == 2 and "line 1" in r.stderr and "7 numbers" in r.stderr
+
+
+def test_export_writes_the_three_files(tmp_path):
+    paths = export_c(table2_dob(JOINT), tmp_path / "out", dob_order=2)
+    assert sorted(p.name for p in paths) == [
+        "fricjax_controller.c",
+        "fricjax_controller.h",
+        "replay.c",
+    ]
+    src = (tmp_path / "out" / "fricjax_controller.c").read_text()
+    assert (
+        "malloc" not in src
+        and "double y[2];" in (tmp_path / "out" / "fricjax_controller.h").read_text()
+    )
