@@ -69,6 +69,17 @@ IO: dict[str, dict[str, object]] = {
         "outputs": "in `--out`: `samples.csv`, `summary.json`, `sweep.png` (docs/sweep.md, "
         "docs/formats.md); the median and p95 RMS per controller on stdout.",
     },
+    "replay": {
+        "inputs": "`CONTROLLER_OR_TUNED.json` (a tuned, controller, tuned-gains or params file, "
+        "or a gains block); on stdin CSV rows `t,dt,q,qd,q_ref,qd_ref,qdd_ref` (one per control "
+        "period, no header; the measured position and velocity) (docs/deploy.md).",
+        "outputs": "one commanded effort [N m] per row on stdout, flushed per line.",
+    },
+    "export-c": {
+        "inputs": "`CONTROLLER_OR_TUNED.json`, as for `replay`.",
+        "outputs": "in `--out`: `fricjax_controller.h`, `fricjax_controller.c` (the controller "
+        "step in dependency-free C99) and `replay.c` (the `replay` loop in C) (docs/deploy.md).",
+    },
 }
 
 _WIDTH = 100

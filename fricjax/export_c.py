@@ -31,7 +31,7 @@ from typing import NamedTuple
 
 import numpy as np
 
-from fricjax.errors import FricjaxTypeError, message
+from fricjax.errors import FricjaxTypeError, ParameterError, message
 
 
 class CKind(NamedTuple):
@@ -401,6 +401,13 @@ def controller_c(gains, *, dob_order: int = 2, reading: str = "consistent", sour
     from fricjax.control import validate_gains
 
     validate_gains(gains)
+    from fricjax.control import READINGS, dob
+
+    if reading not in READINGS:
+        raise ParameterError(
+            message("reading", f"one of {sorted(READINGS)}", reading, "use consistent")
+        )
+    dob(dob_order)  # checks the order
     fn = next((f for t, f in _KINDS.items() if isinstance(gains, t)), None)
     if fn is None:
         raise FricjaxTypeError(
@@ -465,6 +472,8 @@ def run(args) -> int:
     from fricjax.runner import load_gains
 
     g = load_gains(args.file, args.controller, delay=args.delay, dt=args.dt)
-    paths = export_c(g, args.out, dob_order=args.dob_order, source=Path(args.file).name)
+    paths = export_c(
+        g, args.out, dob_order=args.dob_order, reading=args.reading, source=Path(args.file).name
+    )
     print(f"{type(g).__name__} -> " + ", ".join(str(p) for p in paths))
     return 0

@@ -379,6 +379,11 @@ def _common_args(p) -> None:
     )
     p.add_argument("--dob-order", type=int, default=2, help="Q-filter order of a DOB (default 2)")
     p.add_argument(
+        "--reading",
+        default="consistent",
+        help="sign reading of the proposed controller (docs/controllers.md; default consistent)",
+    )
+    p.add_argument(
         "--dt",
         type=float,
         default=1e-3,
@@ -389,7 +394,7 @@ def _common_args(p) -> None:
 def run_replay(args) -> int:
     """``fricjax replay``: one line out per row in, flushed at once (usable in a pipe)."""
     g = load_gains(args.file, args.controller, delay=args.delay, dt=args.dt)
-    r = Runner(g, dt=args.dt, dob_order=args.dob_order)
+    r = Runner(g, dt=args.dt, dob_order=args.dob_order, reading=args.reading)
     out = sys.stdout
     row = np.zeros(7)
     for n, line in enumerate(sys.stdin, start=1):
