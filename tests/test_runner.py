@@ -3,6 +3,8 @@ fricjax.drive), and simulate with a plant other than the built-in joint."""
 
 import io
 import json
+import math
+from typing import NamedTuple
 
 import jax
 import jax.numpy as jnp
@@ -26,7 +28,8 @@ from fricjax.errors import DataError, ParameterError
 from fricjax.plant import paper_joint, plant_substep
 from fricjax.reference import paper_reference
 from fricjax.runner import Runner, SimulatedDrive, load_gains, presets_from_params
-from fricjax.simulate import Plant, simulate
+from fricjax.sensor import Sensor
+from fricjax.simulate import Plant, rms_error, simulate
 
 JOINT = paper_joint()
 REF = paper_reference(duration=0.4)
@@ -188,8 +191,6 @@ def test_simulate_with_a_recorded_plant():
     n = len(REF.t)
     rec = jnp.asarray(REF.q) + 1e-3
 
-    from typing import NamedTuple
-
     class RecState(NamedTuple):
         q: jax.Array
         qd: jax.Array
@@ -225,3 +226,49 @@ def test_simulated_drive_matches_the_simulator(trajs):
         for tau_m in d.act(tau, noise[k]):
             s = step(s, tau_m)
     np.testing.assert_allclose(qs, trajs["dob"].q[:200], rtol=0, atol=1e-12)
+
+
+class _MassState(NamedTuple):
+    q: jax.Array
+    qd: jax.Array
+
+
+def _mass_step(p, s, tau, h):
+    f = p["fc"] * jnp.tanh(s.qd / 1e-2)
+    qd = s.qd + h * (tau - f) / p["m"]
+    return _MassState(s.q + h * qd, qd), f
+
+
+#: A user's plant (semi-implicit Euler mass with smooth Coulomb friction), as docs/deploy.md.
+MASS = Plant(lambda p, q0, qd0: _MassState(q0, qd0), _mass_step)
+
+
+@pytest.mark.parametrize(
+    "name",
+    [
+        "pd",
+        pytest.param("dob", marks=pytest.mark.slow),
+        pytest.param("proposed", marks=pytest.mark.slow),
+    ],
+)
+def test_external_plant_under_jit_vmap_grad(name):
+    """Every controller kind on an external plant: jit, vmap over its params, and a gradient
+    with respect to them equal to central finite differences."""
+    g = GAINS[name]
+    ref = paper_reference(duration=0.3)
+    drive = dr.Drive(effort_limit=2.0, sensor=Sensor(math.inf, math.inf))
+
+    def loss(m):
+        p = {"m": m, "fc": jnp.asarray(0.03)}
+        tr = simulate(p, controller_for(g), g, ref, plant=MASS, drive=drive, substeps=2)
+        return rms_error(tr, t0=0.1)
+
+    one = jax.jit(loss)(0.01)
+    batch = jax.vmap(loss)(jnp.array([0.01, 0.02]))
+    np.testing.assert_allclose(batch[0], one, rtol=1e-12)
+    assert float(batch[1]) != float(one)
+    grad = float(jax.grad(loss)(0.01))
+    eps = 1e-6
+    fd = (float(loss(0.01 + eps)) - float(loss(0.01 - eps))) / (2 * eps)
+    assert grad != 0.0
+    np.testing.assert_allclose(grad, fd, rtol=1e-4)
