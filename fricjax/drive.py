@@ -144,14 +144,15 @@ def lag_gain(drive: Drive, h):
 
 
 def current_lag_step(tau_m, tau, gain):
-    """Motor effort over the next sub-step: ``tau_m + gain (tau - tau_m)`` (``gain`` from
-    :func:`lag_gain`)."""
+    """Motor effort over the next sub-step [N m]: ``tau_m + gain (tau - tau_m)`` (``gain`` [-]
+    from :func:`lag_gain`; efforts in N m, or N for a prismatic axis; scalars)."""
     return tau_m + gain * (tau - tau_m)
 
 
 def drive_update(state: DriveState, q_meas, qd_meas, tau_cmd, tau_lag) -> DriveState:
-    """State after a period: this period's readings, its command and the motor effort at the
-    end of its last sub-step."""
+    """State after a period: this period's readings ``q_meas`` [rad], ``qd_meas`` [rad/s], its
+    command ``tau_cmd`` [N m] and the motor effort ``tau_lag`` [N m] at the end of its last
+    sub-step (scalars)."""
     return DriveState(q_meas, qd_meas, tau_cmd, tau_lag, jnp.zeros((), dtype=bool))
 
 

@@ -67,7 +67,8 @@ def c_kind(gains_type: type):
 
 
 def c_double(x: float) -> str:
-    """An exact C99 literal of a double (hexadecimal), ``HUGE_VAL`` for infinities."""
+    """An exact C99 literal of the scalar ``x`` (hexadecimal, in whatever unit ``x`` has),
+    ``HUGE_VAL`` for infinities."""
     x = float(x)
     if math.isnan(x):
         return "NAN"
