@@ -8,6 +8,8 @@ the built-in joint), side by side in one run, on the same 1000 observations of a
   observation, the effort read with ``float`` (the plain way);
 * ``asarray``: as ``pytree`` with every ``Observation`` field built with ``jnp.asarray`` (what
   a loop does without being told; the issue measured ~0.22 ms a period);
+* ``floor``: a jitted function with the runner's inputs and output and a trivial body (one
+  add): what any jitted call costs on this machine, the runner's lower bound;
 * ``c``: the exported C step (``fricjax export-c``, ``cc -std=c99 -O2``), timed inside C over
   ``--c-calls`` calls (``clock_gettime``), so the pipe and process costs are not counted.
 
@@ -100,6 +102,17 @@ def main(argv=None) -> int:
     kinds = {"pd": TABLE2_PD, "dob": table2_dob(joint), "proposed": table2_proposed(joint)}
     cc = shutil.which("cc")
     res = {"benchmark": "runner", "calls": len(rows), "repeats": args.repeats}
+    floor = jax.jit(lambda sv, x: sv + x[0])
+
+    def run_floor(rs):
+        sv = jnp.zeros(2)
+        for row in rs:
+            sv = floor(sv, row)
+            float(np.asarray(sv)[-1])
+
+    t_f = time_loop(run_floor, rows, args.repeats)
+    res["floor_us"] = t_f * 1e6
+    print(f"floor     jitted call with the runner's I/O, trivial body: {t_f * 1e6:.1f} us/call")
     for name, gains in kinds.items():
         r = Runner(gains)
 
@@ -129,8 +142,10 @@ def main(argv=None) -> int:
         res[f"{name}_runner_us"] = t_r * 1e6
         res[f"{name}_pytree_us"] = t_p * 1e6
         res[f"{name}_asarray_us"] = t_a * 1e6
+        res[f"{name}_runner_over_floor"] = t_r / t_f
         line = (
-            f"{name:9s} runner {t_r * 1e6:8.1f} us/call   pytree {t_p * 1e6:8.1f} us "
+            f"{name:9s} runner {t_r * 1e6:8.1f} us/call ({t_r / t_f:.2f}x floor)   "
+            f"pytree {t_p * 1e6:8.1f} us "
             f"({t_p / t_r:.2f}x)   asarray {t_a * 1e6:8.1f} us ({t_a / t_r:.2f}x)"
         )
         if cc:
