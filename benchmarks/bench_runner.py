@@ -10,6 +10,8 @@ the built-in joint), side by side in one run, on the same 1000 observations of a
   a loop does without being told; the issue measured ~0.22 ms a period);
 * ``floor``: a jitted function with the runner's inputs and output and a trivial body (one
   add): what any jitted call costs on this machine, the runner's lower bound;
+* ``crunner``: :class:`fricjax.export_c.CRunner`, the exported C step called from Python
+  through ``ctypes`` behind the runner's interface;
 * ``c``: the exported C step (``fricjax export-c``, ``cc -std=c99 -O2``), timed inside C over
   ``--c-calls`` calls (``clock_gettime``), so the pipe and process costs are not counted.
 
@@ -149,6 +151,18 @@ def main(argv=None) -> int:
             f"({t_p / t_r:.2f}x)   asarray {t_a * 1e6:8.1f} us ({t_a / t_r:.2f}x)"
         )
         if cc:
+            from fricjax.export_c import CRunner
+
+            cr = CRunner(gains)
+
+            def run_crunner(rs, cr=cr):
+                cr.reset(*rs[0, [0, 2, 3, 4, 5, 6]])
+                for row in rs:
+                    cr.step_row(row)
+
+            t_cr = time_loop(run_crunner, rows, args.repeats)
+            res[f"{name}_crunner_us"] = t_cr * 1e6
+            line += f"   CRunner {t_cr * 1e6:6.2f} us ({t_r / t_cr:.0f}x faster)"
             with tempfile.TemporaryDirectory() as tmp:
                 tmp = Path(tmp)
                 for fname, text in controller_c(gains).items():

@@ -454,6 +454,121 @@ def export_c(gains, out_dir, **options) -> list[Path]:
     return paths
 
 
+_ROW_C = """\
+/* Row interface for fricjax.export_c.CRunner (ctypes): observations as double[7]. */
+#include <stddef.h>
+
+#include "fricjax_controller.h"
+
+size_t fricjax_state_size(void) { return sizeof(fricjax_controller_state); }
+
+static void row(const double *x, fricjax_observation *o)
+{
+    o->t = x[0]; o->dt = x[1]; o->q = x[2]; o->qd = x[3];
+    o->q_ref = x[4]; o->qd_ref = x[5]; o->qdd_ref = x[6];
+}
+
+void fricjax_row_init(fricjax_controller_state *s, const double *x)
+{
+    fricjax_observation o;
+    row(x, &o);
+    fricjax_controller_init(s, &o);
+}
+
+double fricjax_row_step(fricjax_controller_state *s, const double *x)
+{
+    fricjax_observation o;
+    row(x, &o);
+    return fricjax_controller_step(s, &o);
+}
+"""
+
+
+class CRunner:
+    """The exported C step behind :class:`fricjax.runner.Runner`'s interface, for a Python
+    loop that needs microseconds: :func:`controller_c` compiled with the system C compiler
+    (``cc``, or ``cc=``) into a shared library and called through ``ctypes``.
+
+    ``step(t, q, qd, q_ref, qd_ref, qdd_ref)`` [rad, rad/s, rad/s^2] returns the commanded
+    effort [N m] as a float, equal to the JAX step to rounding (tests/test_export_c.py); the
+    first call initializes the state on its observation, as the ``Runner`` does.
+    """
+
+    def __init__(self, gains, *, dt=1e-3, dob_order=2, reading="consistent", cc=None):
+        import ctypes
+        import shutil
+        import subprocess
+        import tempfile
+
+        from fricjax.errors import DataError
+
+        cc = cc or shutil.which("cc")
+        if cc is None:
+            raise DataError(
+                message("cc", "a C compiler on PATH", None, "install one or use fricjax.Runner")
+            )
+        self.dt = float(dt)
+        files = controller_c(gains, dob_order=dob_order, reading=reading)
+        with tempfile.TemporaryDirectory(prefix="fricjax_c_") as tmp:
+            tmp = Path(tmp)
+            for name, text in {**files, "row.c": _ROW_C}.items():
+                (tmp / name).write_text(text)
+            lib = tmp / "libfricjax_controller.so"
+            r = subprocess.run(
+                [cc, "-std=c99", "-O2", "-shared", "-fPIC", "-o", str(lib)]
+                + [str(tmp / "fricjax_controller.c"), str(tmp / "row.c"), "-lm"],
+                capture_output=True,
+                text=True,
+            )
+            if r.returncode != 0:
+                raise DataError(
+                    message("cc", "a compiled controller", r.stderr.strip()[:200], "check cc")
+                )
+            self._lib = ctypes.CDLL(str(lib))  # loaded: the file may go
+        dp = ctypes.POINTER(ctypes.c_double)
+        self._lib.fricjax_state_size.restype = ctypes.c_size_t
+        self._lib.fricjax_row_step.restype = ctypes.c_double
+        self._lib.fricjax_row_step.argtypes = [ctypes.c_void_p, dp]
+        self._lib.fricjax_row_init.argtypes = [ctypes.c_void_p, dp]
+        self._state = ctypes.create_string_buffer(max(8, int(self._lib.fricjax_state_size())))
+        self._x = np.zeros(7)
+        self._xp = self._x.ctypes.data_as(dp)
+        self._step, self._init = self._lib.fricjax_row_step, self._lib.fricjax_row_init
+        self._started = False
+
+    def reset(self, t, q, qd, q_ref, qd_ref, qdd_ref, dt=None) -> None:
+        """Initialize the state on this observation (``fricjax_controller_init``)."""
+        self._x[:] = (t, self.dt if dt is None else dt, q, qd, q_ref, qd_ref, qdd_ref)
+        self._init(self._state, self._xp)
+        self._started = True
+
+    def step(self, t, q, qd, q_ref, qd_ref, qdd_ref, dt=None) -> float:
+        """Commanded effort [N m] of this period (see :meth:`fricjax.runner.Runner.step`)."""
+        x = self._x
+        x[0], x[1], x[2], x[3], x[4], x[5], x[6] = (
+            t,
+            self.dt if dt is None else dt,
+            q,
+            qd,
+            q_ref,
+            qd_ref,
+            qdd_ref,
+        )
+        if not self._started:
+            self._init(self._state, self._xp)
+            self._started = True
+        return self._step(self._state, self._xp)
+
+    def step_row(self, row) -> float:
+        """:meth:`step` on a float64 array ``(7,)`` in the order ``t, dt, q, qd, q_ref,
+        qd_ref, qdd_ref``."""
+        self._x[:] = row
+        if not self._started:
+            self._init(self._state, self._xp)
+            self._started = True
+        return self._step(self._state, self._xp)
+
+
 def register(subparsers) -> None:
     """Add the ``export-c`` subcommand."""
     from fricjax.runner import _common_args

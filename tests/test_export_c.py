@@ -171,3 +171,15 @@ def test_export_writes_the_three_files(tmp_path):
         "malloc" not in src
         and "double y[2];" in (tmp_path / "out" / "fricjax_controller.h").read_text()
     )
+
+
+@pytest.mark.parametrize("name", ["dob3", "proposed_gaussian_5"])
+def test_c_runner_equals_the_jax_step(name, rows):
+    """CRunner (the C step through ctypes) behind the Runner's interface."""
+    from fricjax.export_c import CRunner
+
+    gains, order, reading = KINDS[name]
+    r = CRunner(gains, dob_order=order, reading=reading)
+    tau = np.array([r.step(x[0], x[2], x[3], x[4], x[5], x[6], dt=x[1]) for x in rows])
+    ref = jax_efforts(gains, rows, order, reading)
+    np.testing.assert_allclose(tau, ref, rtol=1e-12, atol=1e-12 * np.max(np.abs(ref)))
