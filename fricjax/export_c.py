@@ -17,6 +17,9 @@ struct, no allocation, no globals written):
 Build: ``cc -std=c99 -O2 -o replay replay.c fricjax_controller.c -lm`` (``-std=c99`` keeps the
 compiler from contracting ``a*b + c`` into a fused multiply-add, which would change the last bits).
 
+:class:`CRunner` compiles the same files into a shared library and calls the step from Python
+through ``ctypes`` (the :class:`fricjax.runner.Runner` interface, about a microsecond a call).
+
 Each controller kind is one function registered with :func:`c_kind` for its gains type: it
 returns a :class:`CKind` (state fields, constants, init and step bodies). A new kind adds one such
 function and nothing else.
