@@ -14,17 +14,6 @@ import argparse
 import sys
 from pathlib import Path
 
-#: Exit codes of every subcommand (``fricjax.cli.main``).
-EXIT_CODES = (
-    ("0", "success"),
-    (
-        "2",
-        "bad input: a `fricjax.errors.FricjaxError` (one line on stderr, no traceback, no "
-        "partial output file) or a usage error of the arguments",
-    ),
-    ("130", "interrupted (Ctrl-C)"),
-)
-
 #: Per subcommand: what it reads, what it writes, and exit codes beyond EXIT_CODES.
 IO: dict[str, dict[str, object]] = {
     "demo": {
@@ -49,9 +38,9 @@ IO: dict[str, dict[str, object]] = {
         "the proposed controller (docs/formats.md); one status line on stdout.",
         "exit": (
             (
-                "1",
+                "3",
                 "the solver returned no verified certificate (the file is written, "
-                "with its `status`)",
+                "with its `status` and no gains)",
             ),
         ),
     },
@@ -61,7 +50,14 @@ IO: dict[str, dict[str, object]] = {
         "problem.",
         "outputs": "`--out tuned.json`: the tuned gains (readable by `fricjax sweep`), "
         "`rms_initial`, `rms_final` and `history` (one entry per accepted, LMI-certified "
-        "iterate); the checkpoint after every iteration (docs/tune.md, docs/formats.md).",
+        "iterate); the checkpoint after every iteration, removed after a successful run "
+        "unless `--checkpoint` was given (docs/tune.md, docs/formats.md).",
+        "exit": (
+            (
+                "3",
+                "a start outside the LMI-feasible set that restoration could not certify",
+            ),
+        ),
     },
     "sweep": {
         "inputs": "`CONTROLLER.json`: from `fricjax synthesize` or `fricjax tune` (optional "
@@ -132,7 +128,7 @@ def cli_markdown(parser: argparse.ArgumentParser | None = None) -> str:
 
     Raises ``KeyError`` naming a subcommand that :data:`IO` does not describe.
     """
-    from fricjax.cli import build_parser
+    from fricjax.cli import EXIT_CODES, build_parser
 
     parser = build_parser() if parser is None else parser
     subs = _subparsers(parser)
@@ -154,6 +150,14 @@ def cli_markdown(parser: argparse.ArgumentParser | None = None) -> str:
         "| --- | --- |",
         *[f"| {c} | {m} |" for c, m in EXIT_CODES],
         "",
+        "Every failure ends in one line on stderr, `fricjax COMMAND: error: ...`, naming the "
+        "field, the value and the fix; `--debug` (before or after COMMAND) adds the traceback. "
+        "Flag values, input files and `--out` are checked before any computation. `--out` may "
+        "name missing folders: they are created (like `mkdir -p`) when the result is written, "
+        "provided the nearest existing one is a writable folder; an `--out` that is an existing "
+        "folder where a file is expected (or a file where a folder is expected) is refused. "
+        "Output files get the permissions of the user's umask.",
+        "",
         "Subcommands: " + ", ".join(f"[`{n}`](#fricjax-{n})" for n in subs) + ".",
     ]
     for name, sub in subs.items():
@@ -167,7 +171,7 @@ def cli_markdown(parser: argparse.ArgumentParser | None = None) -> str:
         lines += ["", f"**Inputs.** {io['inputs']}", "", f"**Outputs.** {io['outputs']}", ""]
         extra = io.get("exit", ())
         codes = ", ".join(f"{c} ({m})" for c, m in extra)
-        lines.append("**Exit codes.** 0, 2, 130 as above" + (f"; also {codes}." if codes else "."))
+        lines.append("**Exit codes.** as above" + (f"; in particular {codes}." if codes else "."))
     return "\n".join(lines) + "\n"
 
 

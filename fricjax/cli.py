@@ -1,15 +1,32 @@
 """The ``fricjax`` command line: ``demo``, ``identify``, ``synthesize``, ``tune``, ``sweep``.
 
-Every subcommand module provides ``register(subparsers)``; errors that a user can cause are
-:class:`fricjax.errors.FricjaxError` and end in one line on stderr and exit code 2, never a
-traceback. Outputs are written atomically (``fricjax.io``).
+One mechanism for every subcommand (present and future): a module listed in
+:data:`SUBCOMMANDS` provides ``register(subparsers)`` (adding its parser, with
+``set_defaults(func=run)``) and ``run(args) -> int``; :func:`main` parses and dispatches, and is
+the only place that turns failures into exit codes and messages:
+
+* **Before any work**: flag values are checked while parsing, by the ``type=`` callables of
+  :mod:`fricjax.cliargs` (numbers finite, in range, not absurd; input files readable; ``--out``
+  writable). A usage error is one line on stderr, exit code 2.
+* **Exit codes** (:data:`EXIT_CODES`, documented in docs/cli.md): 0 success; 2 bad input (a
+  :class:`fricjax.errors.FricjaxError`, an ``OSError`` on a user's path, a usage error); 3 a
+  valid request with no answer (:class:`fricjax.errors.NoAnswerError`: no verified
+  certificate, an infeasible LMI, a target the search could not reach); 130 interrupted
+  (Ctrl-C; within :data:`INTERRUPT_GRACE` s even inside a compiled computation); 1 anything else,
+  which is a bug in fricjax.
+* **Messages**: every failure is one line ``fricjax COMMAND: error: ...`` naming the field, the
+  value and the fix; ``--debug`` (before or after the subcommand) adds the traceback.
+* Outputs are written atomically (:mod:`fricjax.io`): a failing command leaves no partial file.
 """
 
 from __future__ import annotations
 
 import argparse
+import errno
 import importlib
+import os
 import sys
+import traceback
 
 from fricjax.errors import FricjaxError
 
@@ -22,15 +39,54 @@ SUBCOMMANDS = (
     "fricjax.sweep_cli",
 )
 
+EXIT_OK = 0
+EXIT_BUG = 1
+EXIT_BAD_INPUT = 2
+EXIT_NO_ANSWER = 3
+EXIT_INTERRUPTED = 130
+
+#: Exit codes of every subcommand (docs/cli.md is generated from this table).
+EXIT_CODES = (
+    (str(EXIT_OK), "success"),
+    (
+        str(EXIT_BAD_INPUT),
+        "bad input: a usage error, an impossible flag value, an unreadable input or unwritable "
+        "`--out` (all checked before any work), or a file whose content cannot be used; one "
+        "line on stderr naming the field, the value and the fix; no partial output file",
+    ),
+    (
+        str(EXIT_NO_ANSWER),
+        "a valid request with no answer: no verified certificate, an infeasible LMI, a target "
+        "the search could not reach (one line on stderr; what was computed may be written)",
+    ),
+    (str(EXIT_INTERRUPTED), "interrupted (Ctrl-C)"),
+    (
+        str(EXIT_BUG),
+        "anything else: a bug in fricjax (one line on stderr; rerun with `--debug` for the "
+        "traceback and report it)",
+    ),
+)
+
+#: Seconds a Ctrl-C may wait for Python to regain control before the process exits anyway.
+INTERRUPT_GRACE = 2.0
+
+
+class _Parser(argparse.ArgumentParser):
+    """An ``ArgumentParser`` whose usage errors are one line (exit code 2)."""
+
+    def error(self, message):
+        self.exit(EXIT_BAD_INPUT, f"{self.prog}: error: {message}; see `{self.prog} --help`\n")
+
 
 def build_parser() -> argparse.ArgumentParser:
     """The full argument parser (also used to generate and test docs/cli.md)."""
-    parser = argparse.ArgumentParser(
+    parser = _Parser(
         prog="fricjax",
         description="Friction identification and fuzzy friction compensation for robot joints.",
     )
     parser.add_argument("--version", action="version", version=_version())
-    sub = parser.add_subparsers(dest="command", metavar="COMMAND")
+    parser.add_argument("--debug", action="store_true", help="show the traceback of a failure")
+    sub = parser.add_subparsers(dest="command", metavar="COMMAND", parser_class=_Parser)
     for name in SUBCOMMANDS:
         try:
             module = importlib.import_module(name)
@@ -39,6 +95,14 @@ def build_parser() -> argparse.ArgumentParser:
                 continue
             raise
         module.register(sub)
+    for p in sub.choices.values():  # `fricjax CMD ... --debug` works as well
+        if "--debug" not in p._option_string_actions:
+            p.add_argument(
+                "--debug",
+                action="store_true",
+                default=argparse.SUPPRESS,
+                help="show the traceback of a failure",
+            )
     return parser
 
 
@@ -48,21 +112,104 @@ def _version() -> str:
     return f"fricjax {__version__}"
 
 
-def main(argv: list[str] | None = None) -> int:
-    """Entry point of the console script; returns the exit code (0 ok, 2 bad input)."""
-    parser = build_parser()
-    args = parser.parse_args(argv)
-    if not getattr(args, "func", None):
-        parser.print_help()
-        return 2
+_OS_FIX = {
+    errno.ENOENT: "check the path",
+    errno.EISDIR: "pass a file, not a folder",
+    errno.ENOTDIR: "a part of the path is a file, not a folder; check the path",
+    errno.EACCES: "check the permissions, or pass a path you can read/write",
+    errno.EPERM: "check the permissions, or pass a path you can read/write",
+    errno.EROFS: "pass a path on a writable file system",
+    errno.ENOSPC: "free disk space or pass a path on another disk",
+    errno.EEXIST: "remove it or pass another path",
+}
+
+
+def describe(err: BaseException) -> tuple[int, str]:
+    """``(exit code, one-line message)`` for an exception that ended a command."""
+    if isinstance(err, FricjaxError):
+        text = str(err)
+        return int(getattr(err, "exit_code", EXIT_BAD_INPUT)), " ".join(text.split())
+    if isinstance(err, OSError):
+        where = err.filename if err.filename is not None else "a file"
+        fix = _OS_FIX.get(err.errno, "check the path and the disk")
+        reason = err.strerror or type(err).__name__
+        return EXIT_BAD_INPUT, f"{where}: {reason}; {fix}"
+    if isinstance(err, MemoryError):
+        return EXIT_BAD_INPUT, (
+            "out of memory; use smaller settings (fewer samples, a shorter log or trajectory)"
+        )
+    text = " ".join(str(err).split())[:300]
+    return EXIT_BUG, (
+        f"internal error ({type(err).__name__}: {text}); this is a bug in fricjax: rerun with "
+        "--debug and report the traceback"
+    )
+
+
+def _watch_interrupts():
+    """Exit with code 130 within :data:`INTERRUPT_GRACE` s of Ctrl-C, even while a compiled
+    computation keeps Python from raising ``KeyboardInterrupt`` (the C-level signal handler
+    writes to a wake-up pipe that a thread watches). Only for the console script."""
+    import signal
+    import threading
+    import time
+
     try:
+        r, w = os.pipe()
+        os.set_blocking(w, False)
+        signal.set_wakeup_fd(w, warn_on_full_buffer=False)
+    except (ValueError, OSError):  # not the main thread, or no pipes
+        return
+
+    def watch():
+        count = 0
+        while True:
+            try:
+                data = os.read(r, 64)
+            except OSError:
+                return
+            if signal.SIGINT not in data:
+                continue
+            count += 1
+            deadline = time.monotonic() + (0.0 if count > 1 else INTERRUPT_GRACE)
+            while time.monotonic() < deadline:
+                time.sleep(0.05)
+            sys.stderr.write("fricjax: interrupted\n")
+            sys.stderr.flush()
+            os._exit(EXIT_INTERRUPTED)
+
+    threading.Thread(target=watch, name="fricjax-interrupt", daemon=True).start()
+
+
+def main(argv: list[str] | None = None) -> int:
+    """Entry point of the console script; returns the exit code (:data:`EXIT_CODES`)."""
+    if argv is None:
+        argv = sys.argv[1:]
+        _watch_interrupts()
+    argv = list(argv)
+    debug = "--debug" in argv
+    command = next((a for a in argv if not a.startswith("-")), None)
+    prog = f"fricjax {command}" if command else "fricjax"
+    try:
+        parser = build_parser()
+        args = parser.parse_args(argv)
+        if not getattr(args, "func", None):
+            parser.print_help(sys.stderr)
+            return EXIT_BAD_INPUT
+        prog = f"fricjax {args.command}"
         return int(args.func(args) or 0)
-    except FricjaxError as err:
-        print(f"fricjax {args.command}: error: {err}", file=sys.stderr)
-        return 2
+    except SystemExit as err:  # argparse: --help, --version (0) or a usage error (2)
+        return err.code if isinstance(err.code, int) else EXIT_BAD_INPUT
     except KeyboardInterrupt:
-        print(f"fricjax {args.command}: interrupted", file=sys.stderr)
-        return 130
+        if debug:
+            traceback.print_exc()
+        print(f"{prog}: interrupted", file=sys.stderr)
+        return EXIT_INTERRUPTED
+    except BaseException as err:  # noqa: BLE001 - the one place that ends every command
+        code, text = describe(err)
+        if debug:
+            traceback.print_exc()
+        print(f"{prog}: error: {text}", file=sys.stderr)
+        return code
 
 
 if __name__ == "__main__":

@@ -1,18 +1,32 @@
-"""Small I/O helpers: atomic writes and JSON encoding of arrays and NamedTuples.
+"""Small I/O helpers: atomic writes, JSON encoding of arrays and NamedTuples, and the cheap
+checks of input and output paths that every command runs before it computes anything.
 
 Outputs are written to a temporary file in the target folder and renamed into place, so that an
-interrupted or failing command never leaves a half-written file.
+interrupted or failing command never leaves a half-written file. The file gets the permissions a
+plain ``open()`` would give (``0o666`` less the user's umask), not ``mkstemp``'s ``0o600``.
+Missing parent folders of an output are created (like ``mkdir -p``); the nearest existing one
+must be a writable folder, which :func:`check_output_file` / :func:`check_output_dir` verify up
+front.
 """
 
 from __future__ import annotations
 
+import contextlib
 import json
+import math
 import os
+import re
 import tempfile
 from collections.abc import Callable
 from pathlib import Path
 
 import numpy as np
+
+from fricjax.errors import DataError, message
+
+#: A number in a JSON input beyond this magnitude is refused as absurd (no fricjax quantity in SI
+#: units comes near it; it would overflow the solvers' squares).
+JSON_ABSURD = 1e30
 
 
 def to_jsonable(obj):
@@ -36,13 +50,23 @@ def to_jsonable(obj):
     return [to_jsonable(v) for v in arr]
 
 
+def _umask() -> int:
+    mask = os.umask(0)
+    os.umask(mask)
+    return mask
+
+
 def write_atomic(path: str | os.PathLike, write: Callable[[str], None]) -> Path:
-    """Call ``write(tmp_path)`` then rename ``tmp_path`` onto ``path`` (same folder, atomic)."""
+    """Call ``write(tmp_path)`` then rename ``tmp_path`` onto ``path`` (same folder, atomic).
+
+    Missing parent folders are created; the file gets mode ``0o666 & ~umask``.
+    """
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
     fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
     os.close(fd)
     try:
+        os.chmod(tmp, 0o666 & ~_umask())
         write(tmp)
         os.replace(tmp, path)
     except BaseException:
@@ -68,3 +92,186 @@ def save_figure_atomic(fig, path: str | os.PathLike, **kwargs) -> Path:
     path = Path(path)
     fmt = path.suffix.lstrip(".") or "png"
     return write_atomic(path, lambda tmp: fig.savefig(tmp, format=fmt, **kwargs))
+
+
+# ------------------------------------------------------------------ checks before any work
+
+
+def check_input_file(path: str | os.PathLike, what: str) -> Path:
+    """Raise :class:`DataError` unless ``path`` is an existing, readable regular file.
+
+    ``what`` names the argument in the message (e.g. ``"LOG"``, ``"--spec"``).
+    """
+    p = Path(path)
+    if not p.exists():
+        hint = "" if p.parent.is_dir() else f" (no folder {p.parent})"
+        raise DataError(message(what, "an existing file", str(path), f"check the path{hint}"))
+    if p.is_dir():
+        raise DataError(
+            message(what, "a file", f"{path} (a folder)", "pass a file inside it, not the folder")
+        )
+    try:
+        with open(p, "rb") as f:
+            f.read(1)
+    except OSError as err:
+        raise DataError(
+            message(what, "a readable file", f"{path} ({err.strerror})", "check its permissions")
+        ) from None
+    return p
+
+
+def _nearest_existing(p: Path) -> Path:
+    p = Path(os.path.abspath(p))
+    while not p.exists() and p != p.parent:
+        p = p.parent
+    return p
+
+
+def _check_writable_folder(folder: Path, what: str, path) -> None:
+    """The nearest existing ancestor of ``folder`` must be a folder we can create files in."""
+    anc = _nearest_existing(folder)
+    if not anc.is_dir():
+        raise DataError(
+            message(
+                what,
+                "a path inside a folder",
+                f"{path} ({anc} is a file, not a folder)",
+                "pass a path in an existing folder",
+            )
+        )
+    try:  # the honest test (os.access is wrong for root, ACLs and read-only mounts)
+        with tempfile.TemporaryFile(dir=anc):
+            pass
+    except OSError as err:
+        raise DataError(
+            message(
+                what,
+                "a path in a writable folder",
+                f"{path} ({anc}: {err.strerror})",
+                "pass a path in a folder you can write to",
+            )
+        ) from None
+
+
+def check_output_file(path: str | os.PathLike, what: str = "--out") -> Path:
+    """Raise :class:`DataError` unless a file can be written at ``path``: not an existing folder,
+    its nearest existing parent a writable folder (missing parents are created at write time)."""
+    p = Path(path)
+    if str(path) == "" or p.is_dir():
+        raise DataError(
+            message(
+                what,
+                "a file name",
+                f"{path} (a folder)" if str(path) else "''",
+                f"pass a file, e.g. {p / 'out.json'}",
+            )
+        )
+    _check_writable_folder(p.parent, what, path)
+    return p
+
+
+def check_output_dir(path: str | os.PathLike, what: str = "--out") -> Path:
+    """Raise :class:`DataError` unless ``path`` is (or can be created as) a writable folder."""
+    p = Path(path)
+    if p.exists() and not p.is_dir():
+        raise DataError(
+            message(what, "a folder", f"{path} (a file)", "pass a folder name (it is created)")
+        )
+    _check_writable_folder(p, what, path)
+    return p
+
+
+# ------------------------------------------------------------------ reading JSON inputs
+
+
+def read_json(path: str | os.PathLike, what: str):
+    """Load the JSON file ``path`` (``what`` names it in messages), refusing what fricjax never
+    writes: NaN or Infinity literals and numbers beyond :data:`JSON_ABSURD` in magnitude."""
+    check_input_file(path, what)
+    try:
+        with open(path, encoding="utf-8") as f:
+            obj = json.load(f)
+    except json.JSONDecodeError as err:
+        raise DataError(
+            message(what, "valid JSON", f"{path} ({err.msg} at line {err.lineno})", "fix the file")
+        ) from None
+    except UnicodeDecodeError:
+        raise DataError(
+            message(what, "a UTF-8 JSON text file", f"{path} (binary)", "pass the JSON file")
+        ) from None
+    bad = _bad_number(obj, "")
+    if bad is not None:
+        field, value = bad
+        raise DataError(
+            message(
+                f"{what}{field}",
+                f"a finite number of magnitude below {JSON_ABSURD:g}",
+                value,
+                "fix the file (fricjax writes non-finite values as the strings 'inf'/'-inf')",
+            )
+        )
+    return obj
+
+
+def _bad_number(obj, at: str):
+    if isinstance(obj, dict):
+        for k, v in obj.items():
+            got = _bad_number(v, f"{at}.{k}")
+            if got is not None:
+                return got
+    elif isinstance(obj, list):
+        for i, v in enumerate(obj):
+            got = _bad_number(v, f"{at}[{i}]")
+            if got is not None:
+                return got
+    elif isinstance(obj, float) and not (math.isfinite(obj) and abs(obj) <= JSON_ABSURD):
+        return at, obj
+    return None
+
+
+@contextlib.contextmanager
+def reading(what: str, data=None):
+    """Turn the builtin ``ValueError``/``TypeError``/``KeyError`` that converting the fields of
+    ``data`` (a loaded JSON object, read from ``what``) may raise into one-line
+    :class:`DataError`\\ s naming the field when it can be found (``"abc"`` where a number
+    belongs: ``what.inertia``). fricjax's own errors pass through unchanged."""
+    from fricjax.errors import FricjaxError
+
+    try:
+        yield
+    except FricjaxError:
+        raise
+    except (ValueError, TypeError, KeyError, AttributeError, IndexError) as err:
+        text = " ".join(str(err).split()) or type(err).__name__
+        field = _locate(data, err)
+        raise DataError(
+            f"{what}{field}: {text}; fix the file (the formats are in docs/formats.md)"
+        ) from err
+
+
+def _locate(data, err) -> str:
+    """The path of the leaf of ``data`` that the conversion error ``err`` names, or ''."""
+    m = re.search(r"could not convert string to float: '(.*)'", str(err))
+    if m is not None:
+        target = m.group(1)
+    elif isinstance(err, KeyError) and err.args:
+        return f" (missing field {err.args[0]!r})"
+    else:
+        return ""
+
+    def walk(obj, at):
+        if isinstance(obj, dict):
+            for k, v in obj.items():
+                got = walk(v, f"{at}.{k}")
+                if got:
+                    return got
+        elif isinstance(obj, list):
+            for i, v in enumerate(obj):
+                got = walk(v, f"{at}[{i}]")
+                if got:
+                    return got
+        elif isinstance(obj, str) and obj == target:
+            return at
+        return ""
+
+    return walk(data, "")

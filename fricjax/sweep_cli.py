@@ -8,19 +8,22 @@ CONTROLLER.json is the file written by ``fricjax synthesize`` or ``fricjax tune`
 gains are rebuilt by ``fricjax.synthesize.controller_from_json``. ``"pd"`` / ``"dob"`` entries
 (gain fields by name), when present, replace the baselines' defaults (Table II's PD; the DOB on
 Table II's PD with the joint's nominal inertia and viscous coefficient, a 20 Hz Q-filter and the
-joint's delay).
+joint's delay). The file's own controller may be of any kind the formats allow
+(``fricjax.control.gains_from_dict``): it runs under its kind's name (``proposed``, ``pd``,
+``dob``, ...), replacing that baseline.
 """
 
 from __future__ import annotations
 
-import json
 from pathlib import Path
 
-from fricjax.errors import DataError, SpecError, message
+from fricjax.errors import SpecError, message
 
 
 def register(subparsers) -> None:
     """Add the ``sweep`` subcommand to ``subparsers``."""
+    from fricjax.cliargs import input_file, number, output_dir
+
     p = subparsers.add_parser(
         "sweep",
         help="Monte Carlo robustness sweep of the controllers",
@@ -29,33 +32,36 @@ def register(subparsers) -> None:
     p.add_argument(
         "controller",
         metavar="CONTROLLER.json",
+        type=input_file,
         help="gains written by `fricjax synthesize` or `fricjax tune`",
     )
-    p.add_argument("--samples", type=int, required=True, help="number of sampled joints N")
-    p.add_argument("--out", default="sweep", help="output folder (default sweep/)")
+    p.add_argument(
+        "--samples",
+        type=number(ge=1, le=10_000_000, integer=True, example=1000),
+        required=True,
+        help="number of sampled joints N",
+    )
+    p.add_argument("--out", type=output_dir, default="sweep", help="output folder (default sweep/)")
     p.add_argument(
         "--spec",
         metavar="SPEC.json",
+        type=input_file,
         help="distributions (default: +-20%% on every plant parameter)",
     )
     p.add_argument("--seed", type=int, default=0, help="seed of the samples (default 0)")
     p.add_argument(
-        "--chunk", type=int, help="samples per compiled batch (default: ~64 runs per device)"
+        "--chunk",
+        type=number(ge=1, integer=True, example=64),
+        help="samples per compiled batch (default: ~64 runs per device)",
     )
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
     p.set_defaults(func=run)
 
 
 def _read_json(path: str, what: str):
-    try:
-        with open(path) as f:
-            return json.load(f)
-    except FileNotFoundError:
-        raise DataError(message(what, "an existing JSON file", path, "check the path")) from None
-    except json.JSONDecodeError as err:
-        raise DataError(
-            message(what, "valid JSON", f"{path} ({err.msg} at line {err.lineno})", "fix the file")
-        ) from None
+    from fricjax.io import read_json
+
+    return read_json(path, what)
 
 
 def _baseline(kind: str, d):
@@ -109,20 +115,32 @@ def controllers_from_json(d: dict, joint=None) -> dict:
     if isinstance(got, tuple) and len(got) == 2:
         out["proposed"] = got
     else:
-        out["proposed"] = (proposed(), got)
+        from fricjax.control import controller_for
+
+        kind = d.get("controller", d).get("kind", "proposed") if isinstance(d, dict) else None
+        name = kind if isinstance(kind, str) else "proposed"
+        out[name] = (proposed() if name == "proposed" else controller_for(got), got)
     return out
 
 
 def run(args) -> int:
     """Run the sweep for parsed ``args`` and write its outputs; returns 0."""
+    from fricjax.io import reading
     from fricjax.tune import sweep as sw
 
     if args.samples is None or args.samples < 1:
         raise SpecError(
             message("--samples", "an integer >= 1", args.samples, "pass e.g. --samples 1000")
         )
-    controllers = controllers_from_json(_read_json(args.controller, "CONTROLLER.json"))
-    spec = sw.spec_from_json(_read_json(args.spec, "--spec")) if args.spec else sw.default_spec()
+    d = _read_json(args.controller, "CONTROLLER.json")
+    with reading("CONTROLLER.json", d):
+        controllers = controllers_from_json(d)
+    if args.spec:
+        sd = _read_json(args.spec, "--spec")
+        with reading("--spec", sd):
+            spec = sw.spec_from_json(sd)
+    else:
+        spec = sw.default_spec()
     result = sw.run_sweep(
         controllers,
         args.samples,

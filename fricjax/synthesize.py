@@ -10,8 +10,8 @@ the certificate of :func:`fricjax.lmi.controller_json` (``K``, ``P``, ``gamma``,
 
 from __future__ import annotations
 
-import json
 import math
+import sys
 
 import numpy as np
 
@@ -54,7 +54,7 @@ def params_from_json(d: dict):
                 'add "inertia" (written by `fricjax identify`)',
             )
         )
-    inertia = float(d["inertia"])
+    inertia = _float(d["inertia"], "PARAMS.inertia")
     if not (math.isfinite(inertia) and inertia > 0):
         raise ParameterError(
             message(
@@ -84,7 +84,8 @@ def params_from_json(d: dict):
                 )
             )
         fz = fuzzy_from_stribeck(
-            StribeckParams(*[float(st[k]) for k in keys]), sigma0=float(d["sigma0"])
+            StribeckParams(*[_float(st[k], f"PARAMS.stribeck.{k}") for k in keys]),
+            sigma0=_float(d["sigma0"], "PARAMS.sigma0"),
         )
     else:
         raise DataError(
@@ -95,10 +96,32 @@ def params_from_json(d: dict):
                 "write PARAMS with `fricjax identify`",
             )
         )
-    unc = d.get("uncertainty", {})
-    ds = float(unc.get("dsigma0", DEFAULT_DSIGMA0 * float(fz.sigma0)))
-    dd = float(unc.get("dd0", DEFAULT_DD0 * float(fz.d0)))
+    unc = d.get("uncertainty") or {}
+    if not isinstance(unc, dict):
+        raise DataError(
+            message("PARAMS.uncertainty", "an object {dsigma0, dd0}", unc, "fix or remove it")
+        )
+    ds = DEFAULT_DSIGMA0 * float(fz.sigma0)
+    ds = _float(unc.get("dsigma0", ds), "PARAMS.uncertainty.dsigma0")
+    dd = _float(unc.get("dd0", DEFAULT_DD0 * float(fz.d0)), "PARAMS.uncertainty.dd0")
+    for name, x in (("dsigma0", ds), ("dd0", dd)):
+        if not (math.isfinite(x) and x >= 0):
+            raise ParameterError(
+                message(f"PARAMS.uncertainty.{name}", "a half-width >= 0", x, "fix the file")
+            )
     return fz, inertia, (ds, dd)
+
+
+def _float(x, name: str) -> float:
+    """``float(x)``, or a one-line error naming the field ``name``."""
+    if isinstance(x, bool) or not isinstance(x, (int, float, str)):
+        raise DataError(message(name, "a number", x, "fix the file written by `fricjax identify`"))
+    try:
+        return float(x)
+    except ValueError:
+        raise DataError(
+            message(name, "a number", x, "fix the file written by `fricjax identify`")
+        ) from None
 
 
 def builtin_params():
@@ -191,28 +214,31 @@ def controller_from_json(d: dict):
 
 def register(subparsers) -> None:
     """Add the ``synthesize`` subcommand to ``subparsers``."""
+    from fricjax.cliargs import input_file, number, output_file
+
     p = subparsers.add_parser("synthesize", help="H-infinity outer loop by LMIs (paper eq. 11)")
     p.add_argument(
         "params",
         nargs="?",
+        type=input_file,
         help="PARAMS.json from `fricjax identify` (default: the built-in joint)",
     )
-    p.add_argument("--out", default="controller.json", help="output file")
+    p.add_argument("--out", type=output_file, default="controller.json", help="output file")
     p.add_argument(
         "--gamma",
-        type=float,
+        type=number(gt=0, unit="rad/(N m)", example=100),
         default=None,
         help="feasibility at this level (default: minimize gamma)",
     )
     p.add_argument(
         "--max-pole",
-        type=float,
+        type=number(gt=0, unit="rad/s", example=3000),
         default=None,
         help="pole disk [rad/s] (default max(3000, 1.5 max|alpha_i|))",
     )
     p.add_argument(
         "--control-weight",
-        type=float,
+        type=number(ge=0, example=0.01),
         default=0.0,
         help="rho: add rho tau* to the performance output",
     )
@@ -225,19 +251,23 @@ def register(subparsers) -> None:
     p.set_defaults(func=run)
 
 
+def load_params_file(path: str):
+    """``(fuzzy, inertia, box)`` of :func:`params_from_json` from the PARAMS file ``path``;
+    every defect of the file is a one-line :class:`fricjax.errors.DataError`."""
+    from fricjax.io import read_json, reading
+
+    d = read_json(path, "PARAMS")
+    with reading("PARAMS", d):
+        return params_from_json(d)
+
+
 def run(args) -> int:
-    """Synthesize for parsed ``args``; returns 0 if the certificate verified, else 1."""
+    """Synthesize for parsed ``args``; returns 0 if the certificate verified, else 3 (the file
+    is written with its status and no gains)."""
     from fricjax.io import write_json_atomic
 
     if args.params:
-        try:
-            with open(args.params) as f:
-                d = json.load(f)
-        except (OSError, ValueError) as err:
-            raise DataError(
-                message("PARAMS", "a readable JSON file", args.params, f"check the path ({err})")
-            ) from err
-        fz, inertia, box = params_from_json(d)
+        fz, inertia, box = load_params_file(args.params)
     else:
         fz, inertia, box = builtin_params()
     res, V, gs = synthesize_controller(
@@ -262,4 +292,12 @@ def run(args) -> int:
     write_json_atomic(args.out, out)
     k = np.asarray(res.K).ravel().tolist()
     print(f"status {res.status}, gamma {res.gamma:.4g}, K {k} -> {args.out}")
-    return 0 if res.verified else 1
+    if not res.verified:
+        print(
+            f"fricjax synthesize: no verified certificate (status {res.status}); the file holds "
+            "the status and no gains: try a larger --gamma or --max-pole, or a smaller "
+            "uncertainty box",
+            file=sys.stderr,
+        )
+        return 3
+    return 0

@@ -13,6 +13,8 @@ import sys
 
 def register(subparsers) -> None:
     """Add the ``identify`` subcommand to an ``argparse`` subparsers object."""
+    from fricjax.cliargs import input_file, number, number_list, output_dir, output_file
+
     p = subparsers.add_parser(
         "identify",
         help="identify inertia, bias, friction (Stribeck, sigma0, fuzzy model) from a log",
@@ -20,9 +22,13 @@ def register(subparsers) -> None:
         "model (paper eq. 9) from a joint log (CSV with header or NPZ; columns t, q, tau "
         "[, qd]). Writes a params JSON (format fricjax.params/1, see docs/identify.md).",
     )
-    p.add_argument("log", help="the log file (.csv with a header row, or .npz)")
-    p.add_argument("--out", help="params JSON to write (default: print it to stdout)")
-    p.add_argument("--plots", metavar="DIR", help="folder for the diagnostic plots (PNG)")
+    p.add_argument("log", type=input_file, help="the log file (.csv with a header row, or .npz)")
+    p.add_argument(
+        "--out", type=output_file, help="params JSON to write (default: print it to stdout)"
+    )
+    p.add_argument(
+        "--plots", metavar="DIR", type=output_dir, help="folder for the diagnostic plots (PNG)"
+    )
     p.add_argument(
         "--position-unit",
         choices=["rad", "deg", "m"],
@@ -46,20 +52,39 @@ def register(subparsers) -> None:
         action="store_true",
         help="accept a radian column that looks like degrees",
     )
-    p.add_argument("--cutoff", type=float, help="low-pass cutoff in Hz (default: automatic)")
+    p.add_argument(
+        "--gaps",
+        choices=["refuse", "longest"],
+        default="refuse",
+        help="a time gap (a step over 1.75 median periods) is never filled: refuse the log, or "
+        "identify on its longest gap-free part (the segments are reported)",
+    )
+    p.add_argument(
+        "--cutoff",
+        type=number(gt=0, unit="Hz", example=20),
+        help="low-pass cutoff in Hz (default: automatic)",
+    )
     p.add_argument(
         "--resonance",
-        type=float,
+        type=number(gt=0, unit="Hz", example=40),
         help="first resonance of the joint in Hz: caps the cutoff at a quarter of it",
     )
     p.add_argument(
         "--bias",
-        type=float,
+        type=number(unit="N m or N", example=0.0),
         help="known constant bias effort (default: fitted, symmetric Coulomb level)",
     )
-    p.add_argument("--sigma0", type=float, help="fix sigma0 instead of fitting it")
+    p.add_argument(
+        "--sigma0",
+        type=number(gt=0, unit="N m/rad or N/m", example=1e4),
+        help="fix sigma0 instead of fitting it",
+    )
     p.add_argument("--segments", help="explicit constant-velocity segments t0:t1,t0:t1 (s)")
-    p.add_argument("--nodes", help="fuzzy node velocities, comma separated (default: automatic)")
+    p.add_argument(
+        "--nodes",
+        type=number_list(increasing=True, min_len=2, example="-0.1,0,0.1"),
+        help="fuzzy node velocities, comma separated, increasing (default: automatic)",
+    )
     p.add_argument(
         "--method", choices=["lm", "lbfgs"], default="lm", help="optimizer of the dynamic fit"
     )
@@ -67,25 +92,40 @@ def register(subparsers) -> None:
     p.set_defaults(func=run)
 
 
-def _floats(text, name):
-    from fricjax.errors import SpecError
+def _segments(text):
+    """``[(t0, t1), ...]`` [s] from ``"t0:t1,t0:t1"`` (each finite, ``t0 < t1``)."""
+    import math
 
-    try:
-        return [float(x) for x in text.split(",") if x.strip()]
-    except ValueError:
-        raise SpecError(
-            f"{name}: expected comma-separated numbers, got {text!r}; pass e.g. -0.1,0,0.1"
-        ) from None
+    from fricjax.errors import SpecError, message
+
+    out = []
+    for part in text.split(","):
+        try:
+            a, b = (float(x) for x in part.split(":"))
+        except ValueError:
+            a = b = math.nan
+        if not (math.isfinite(a) and math.isfinite(b) and a < b):
+            raise SpecError(
+                message(
+                    "--segments",
+                    "t0:t1 pairs in s with t0 < t1",
+                    part,
+                    "pass e.g. 1.0:3.0,4.5:6.5",
+                )
+            )
+        out.append((a, b))
+    return out
 
 
 def run(args) -> int:
     """Run the identification described by parsed ``args``; returns 0."""
-    from fricjax.errors import SpecError
+    from fricjax.errors import SpecError, message
     from fricjax.io import to_jsonable, write_json_atomic
 
     from .log import load_log
     from .pipeline import identify
 
+    segments = _segments(args.segments) if args.segments else None  # cheap checks first
     log = load_log(
         args.log,
         position_unit=args.position_unit,
@@ -93,23 +133,22 @@ def run(args) -> int:
         columns=args.columns,
         drop_bad_rows=args.drop_bad_rows,
         check_units=not args.no_unit_check,
+        gaps=args.gaps,
     )
-    if log.info["dropped_rows"] or log.info["resampled"]:
-        for note in log.info["notes"]:
-            print(f"fricjax identify: {note}", file=sys.stderr)
-    segments = None
-    if args.segments:
-        segments = []
-        for part in args.segments.split(","):
-            try:
-                a, b = (float(x) for x in part.split(":"))
-            except ValueError:
+    for note in log.info["notes"]:
+        print(f"fricjax identify: {note}", file=sys.stderr)
+    if segments is not None:
+        for a, b in segments:
+            if a < log.t[0] or b > log.t[-1]:
                 raise SpecError(
-                    f"--segments: expected t0:t1 pairs in s, got {part!r}; pass "
-                    "e.g. 1.0:3.0,4.5:6.5"
-                ) from None
-            segments.append((a, b))
-    nodes = _floats(args.nodes, "--nodes") if args.nodes else None
+                    message(
+                        "--segments",
+                        f"pairs inside the log's time range {log.t[0]:g}..{log.t[-1]:g} s",
+                        f"{a:g}:{b:g}",
+                        "pass segments within the log",
+                    )
+                )
+    nodes = args.nodes
     res = identify(
         log,
         cutoff=args.cutoff,

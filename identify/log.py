@@ -11,9 +11,17 @@ names the row (1-based data row, the header not counted) or the column and says 
 Nothing is silently dropped: with ``drop_bad_rows=True`` rows with NaN/inf, duplicated or
 backwards timestamps are removed and their count is reported in ``Log.info["dropped_rows"]``.
 
-Irregular sampling (timestamps whose spacing varies by more than ``jitter_tol`` of the median) is
-resampled onto a uniform grid at the median period by linear interpolation, and said so in
-``Log.info["resampled"]`` and ``Log.info["notes"]``.
+Values beyond :data:`ABSURD` in magnitude (``1e300``), or beyond :data:`OUTLIER` times the
+column's 99th percentile of magnitude, are bad rows like NaN/inf: refused, or dropped with
+``drop_bad_rows=True``.
+
+A time gap (a step longer than :data:`GAP_FACTOR` median periods, e.g. where the logger paused
+or where dropped rows were) is never filled with invented samples: ``gaps="refuse"`` (default)
+refuses the log naming the gap; ``gaps="longest"`` keeps the longest gap-free part and reports
+every segment in ``Log.info["segments"]`` and ``Log.info["notes"]``. Only small timestamp jitter
+(spacing within ``jitter_tol`` .. ``GAP_FACTOR`` of the median) is resampled onto a uniform grid
+at the median period by linear interpolation, said so in ``Log.info["resampled"]`` and
+``Log.info["notes"]``. ``Log.info["samples"]`` counts the real rows used, never grid points.
 """
 
 from __future__ import annotations
@@ -30,6 +38,13 @@ POSITION_UNITS = {"rad": 1.0, "deg": np.pi / 180.0, "m": 1.0}
 EFFORT_UNITS = ("Nm", "N")
 REQUIRED = ("t", "q", "tau")
 MIN_ROWS = 50
+#: A step between timestamps longer than this many median periods is a gap.
+GAP_FACTOR = 1.75
+#: No log value in SI units (s, rad, m, N m, N) comes near this magnitude.
+ABSURD = 1e12
+#: A value this many times beyond the column's 99th percentile of magnitude is a corrupt row.
+OUTLIER = 1e6
+GAP_POLICIES = ("refuse", "longest")
 
 
 class Log(NamedTuple):
@@ -192,6 +207,7 @@ def load_log(
     jitter_tol: float = 0.01,
     check_units: bool = True,
     min_rows: int = MIN_ROWS,
+    gaps: str = "refuse",
 ) -> Log:
     """Read and validate a joint log.
 
@@ -199,8 +215,11 @@ def load_log(
     dict of arrays. ``columns`` maps the fields ``t, q, tau, qd`` to the log's own column names
     (dict or ``"t=time,q=pos,tau=torque"``). ``position_unit``: ``rad`` | ``deg`` | ``m``;
     ``effort_unit``: ``Nm`` | ``N``. ``check_units``: refuse a revolute log whose position looks
-    like degrees when radians were declared. Returns a :class:`Log` in SI units on a uniform grid.
+    like degrees when radians were declared. ``gaps``: ``"refuse"`` a log with a time gap, or
+    keep its ``"longest"`` gap-free part. Returns a :class:`Log` in SI units on a uniform grid.
     """
+    if gaps not in GAP_POLICIES:
+        raise DataError(message("--gaps", "'refuse' or 'longest'", gaps, "pass --gaps refuse"))
     if position_unit not in POSITION_UNITS:
         raise DataError(
             message(
@@ -242,6 +261,8 @@ def load_log(
         name = str(path)
         if not path.exists():
             raise DataError(f"{path}: no such file; pass the path of a .csv or .npz log")
+        if path.is_dir():
+            raise DataError(f"{path}: a folder, not a log; pass the path of a .csv or .npz file")
         if path.suffix.lower() == ".npz":
             raw = _read_npz(path)
         else:
@@ -295,17 +316,18 @@ def load_log(
     notes: list[str] = []
     keep = np.ones(n_read, bool)
     bad = np.zeros(n_read, bool)
-    for v in data.values():
-        bad |= ~np.isfinite(v)
+    for k, v in data.items():
+        bad |= _corrupt(v, k)
     dropped = {"non_finite": 0, "duplicate_time": 0, "backwards_time": 0}
     if bad.any():
         if not drop_bad_rows:
             i = int(np.argmax(bad))
-            col = next(names[k] for k, v in data.items() if not np.isfinite(v[i]))
+            col = next(names[k] for k, v in data.items() if _corrupt(v, k)[i])
             raise DataError(
                 f"{name}: row {i + 1}, column {col!r} is {data_val(data, names, i, col)}"
-                f" ({int(bad.sum())} such rows); fix the log or pass --drop-bad-rows "
-                "to remove them (the count is reported)"
+                f" ({int(bad.sum())} such rows: NaN, inf, or beyond {ABSURD:g} or "
+                f"{OUTLIER:g} times the column's typical magnitude); fix the log or pass "
+                "--drop-bad-rows to remove them (the count is reported)"
             )
         dropped["non_finite"] = int(bad.sum())
         keep &= ~bad
@@ -321,13 +343,13 @@ def load_log(
                 i = int(idx[dup[0] + 1])
                 raise DataError(
                     f"{name}: row {i + 1}, column {names['t']!r}: timestamp "
-                    f"{t[i]!r} repeats row {int(idx[dup[0]]) + 1} ({len(dup)} "
+                    f"{float(t[i])!r} repeats row {int(idx[dup[0]]) + 1} ({len(dup)} "
                     "duplicates); remove the repeated rows or pass --drop-bad-rows"
                 )
             i = int(idx[back[0] + 1])
             raise DataError(
-                f"{name}: row {i + 1}, column {names['t']!r}: timestamp {t[i]!r} is "
-                f"before the previous one {t[idx[back[0]]]!r} (time must increase); "
+                f"{name}: row {i + 1}, column {names['t']!r}: timestamp {float(t[i])!r} is "
+                f"before the previous one {float(t[idx[back[0]]])!r} (time must increase); "
                 "sort the log by time or pass --drop-bad-rows"
             )
         if len(dup) or len(back):
@@ -347,6 +369,8 @@ def load_log(
             f"{dropped['backwards_time']} backwards timestamps)"
         )
     data = {k: v[keep] for k, v in data.items()}
+    rows = np.flatnonzero(keep)  # 0-based data row of each kept sample
+    data, segments = _split_gaps(data, rows, name, names["t"], gaps, min_rows, notes)
     n = len(data["t"])
     if n < min_rows:
         raise DataError(
@@ -359,8 +383,10 @@ def load_log(
     dt = float(np.median(steps))
     jitter = float(np.max(np.abs(steps - dt)) / dt)
     resampled = False
+    grid = n
     if jitter > jitter_tol:
         m = int(np.floor((t[-1] - t[0]) / dt + 1e-9)) + 1
+        grid = m
         tg = t[0] + dt * np.arange(m)
         for k in list(data):
             data[k] = np.interp(tg, t, data[k])
@@ -368,7 +394,7 @@ def load_log(
         notes.append(
             f"irregular sampling (spacing {steps.min():.6g}..{gap:.6g} s, median "
             f"{dt:.6g} s): resampled by linear interpolation onto a uniform "
-            f"{dt:.6g} s grid ({m} samples)"
+            f"{dt:.6g} s grid ({m} grid points from {n} rows)"
         )
         resampled = True
         t = tg
@@ -402,7 +428,9 @@ def load_log(
         "rows_used": int(keep.sum()),
         "dropped_rows": n_drop,
         "dropped": dropped,
-        "samples": int(len(t)),
+        "samples": int(n),
+        "grid_points": int(grid),
+        "segments": segments,
         "dt": dt,
         "rate_hz": 1.0 / dt,
         "duration": float(t[-1] - t[0]),
@@ -422,3 +450,67 @@ def data_val(data, names, i, col):
         if nm == col:
             return repr(float(data[k][i]))
     return "?"
+
+
+def _corrupt(v: np.ndarray, field: str) -> np.ndarray:
+    """Rows of column ``v`` that no sensor gives: NaN/inf, beyond :data:`ABSURD` (time: its
+    square, epoch seconds being legal) or :data:`OUTLIER` times the 99th percentile of |v|."""
+    bad = ~np.isfinite(v)
+    a = np.abs(np.where(bad, 0.0, v))
+    bad |= a > (ABSURD**1.25 if field == "t" else ABSURD)
+    if field != "t" and a.size:
+        typical = float(np.percentile(a[~bad], 99)) if np.any(~bad) else 0.0
+        if typical > 0:
+            bad |= a > OUTLIER * typical
+    return bad
+
+
+def _split_gaps(data, rows, name, tcol, gaps, min_rows, notes):
+    """Cut ``data`` at the time gaps; refuse them, or keep the longest gap-free part.
+
+    Returns ``(data, segments)``, ``segments`` a list of ``{"rows": [first, last] (1-based),
+    "t0", "t1", "samples"}`` of every gap-free part (one when there is no gap).
+    """
+    t = data["t"]
+    if len(t) < 3:
+        return data, []
+    steps = np.diff(t)
+    dt = float(np.median(steps))
+    cut = np.flatnonzero(steps > GAP_FACTOR * dt)
+    bounds = np.concatenate([[0], cut + 1, [len(t)]])
+    segs = [
+        {
+            "rows": [int(rows[a]) + 1, int(rows[b - 1]) + 1],
+            "t0": float(t[a]),
+            "t1": float(t[b - 1]),
+            "samples": int(b - a),
+        }
+        for a, b in zip(bounds[:-1], bounds[1:])
+    ]
+    if not len(cut):
+        return data, segs
+    k = int(np.argmax([s["samples"] for s in segs]))
+    i = int(cut[0])
+    first = (
+        f"{name}: column {tcol!r} jumps by {float(steps[i]):.6g} s "
+        f"({float(steps[i]) / dt:.4g} sampling periods of {dt:.6g} s) from row "
+        f"{int(rows[i]) + 1} to row {int(rows[i + 1]) + 1} ({len(cut)} such gaps, "
+        f"{len(segs)} gap-free parts)"
+    )
+    if gaps == "refuse":
+        best = segs[k]
+        raise DataError(
+            f"{first}; a gap is never filled with invented samples: log without pauses, cut "
+            f"the log at the gaps, or pass --gaps longest to use the longest part (rows "
+            f"{best['rows'][0]}..{best['rows'][1]}, {best['samples']} samples, "
+            f"{best['t0']:.6g}..{best['t1']:.6g} s)"
+        )
+    a, b = int(bounds[k]), int(bounds[k + 1])
+    notes.append(
+        f"{first}; kept the longest gap-free part, rows {segs[k]['rows'][0]}.."
+        f"{segs[k]['rows'][1]} ({segs[k]['samples']} samples, {segs[k]['t0']:.6g}.."
+        f"{segs[k]['t1']:.6g} s); the other parts are listed in source.segments"
+    )
+    for j, s in enumerate(segs):
+        s["used"] = j == k
+    return {key: v[a:b] for key, v in data.items()}, segs

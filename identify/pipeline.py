@@ -399,6 +399,8 @@ def _assemble(
                 "dropped_rows",
                 "dropped",
                 "samples",
+                "grid_points",
+                "segments",
                 "dt",
                 "rate_hz",
                 "duration",

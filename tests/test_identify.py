@@ -147,11 +147,18 @@ def test_drop_bad_rows_reports_count(tmp_path):
     rows[10][1] = "nan"
     rows[20][2] = "inf"
     rows[31][0] = rows[30][0]
-    lg = load_log(_write_csv(tmp_path / "x.csv", "t,q,tau", rows), drop_bad_rows=True)
+    path = _write_csv(tmp_path / "x.csv", "t,q,tau", rows)
+    # the dropped rows leave time gaps, which are never filled with invented samples
+    with pytest.raises(DataError, match=r"jumps by 0.002 s .* from row 10 to row 12 \(3 such gaps"):
+        load_log(path, drop_bad_rows=True)
+    lg = load_log(path, drop_bad_rows=True, gaps="longest")
     assert lg.info["dropped_rows"] == 3
     assert lg.info["dropped"] == {"non_finite": 2, "duplicate_time": 1, "backwards_time": 0}
     assert lg.info["rows_used"] == 297
-    assert lg.info["resampled"]  # the gaps the dropped rows leave are resampled, and said
+    # the longest gap-free part: data rows 33..300 (1-based), real rows only, nothing resampled
+    assert [s["samples"] for s in lg.info["segments"]] == [10, 9, 10, 268]
+    assert lg.info["samples"] == len(lg.t) == 268 and not lg.info["resampled"]
+    np.testing.assert_array_equal(lg.t, t[32:])
 
 
 # ---------------------------------------------------------------- preparation

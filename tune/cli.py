@@ -3,6 +3,10 @@
 Every accepted iterate is LMI-certified (:mod:`fricjax.tune.tuner`, docs/tune.md). The state is
 checkpointed after every iteration (``--checkpoint``, default ``OUT.ckpt.json``); ``--resume``
 continues an interrupted run to the same result and refuses a checkpoint of another problem.
+After a successful run the default checkpoint is removed; one named with ``--checkpoint`` is
+kept. With a PARAMS file the proposed controller runs the identified fuzzy model (its nodes and
+``alpha_i``, ``sigma0``, ``d0``) with Table II's observer gains carried onto those nodes, on a
+plant with the identified mechanics and LuGre friction.
 """
 
 from __future__ import annotations
@@ -12,29 +16,62 @@ import sys
 
 def register(subparsers) -> None:
     """Add the ``fricjax tune`` subcommand to the CLI's ``subparsers``."""
+    from fricjax.cliargs import input_file, number, output_file
+
     p = subparsers.add_parser(
         "tune", help="gradient-tune the observer gains l_i (every step LMI-certified)"
     )
     p.add_argument(
         "params",
         nargs="?",
+        type=input_file,
         help="PARAMS.json from `fricjax identify` (default: the built-in joint); the identified "
         "mechanics and friction run with the built-in joint's drive and sensor",
     )
-    p.add_argument("--out", default="tuned.json", help="output file (default tuned.json)")
-    p.add_argument("--plants", type=int, default=1, help="plants: nominal + N-1 at +-20%%")
-    p.add_argument("--starts", type=int, default=1, help="starts (Table II + N-1 perturbed)")
-    p.add_argument("--steps", type=int, default=40, help="iterations (default 40)")
-    p.add_argument("--lr", type=float, default=0.1, help="Adam step (default 0.1)")
+    p.add_argument(
+        "--out", type=output_file, default="tuned.json", help="output file (default tuned.json)"
+    )
+    p.add_argument(
+        "--plants",
+        type=number(ge=1, integer=True, example=4),
+        default=1,
+        help="plants: nominal + N-1 at +-20%%",
+    )
+    p.add_argument(
+        "--starts",
+        type=number(ge=1, integer=True, example=2),
+        default=1,
+        help="starts (Table II + N-1 perturbed)",
+    )
+    p.add_argument(
+        "--steps",
+        type=number(ge=0, integer=True, example=40),
+        default=40,
+        help="iterations (default 40)",
+    )
+    p.add_argument(
+        "--lr", type=number(gt=0, example=0.1), default=0.1, help="Adam step (default 0.1)"
+    )
     p.add_argument(
         "--robust", choices=("mean", "cvar"), default="mean", help="batch cost over the plants"
     )
-    p.add_argument("--gamma", type=float, default=100.0, help="LMI level [rad/(N m)]")
     p.add_argument(
-        "--dsigma0", type=float, default=0.0, help="LMI box half-width of sigma0 [N m/rad]"
+        "--gamma",
+        type=number(gt=0, unit="rad/(N m)", example=100),
+        default=100.0,
+        help="LMI level [rad/(N m)]",
     )
     p.add_argument(
-        "--dd0", type=float, default=None, help="LMI box half-width of d0 (default 0.5 d0)"
+        "--dsigma0",
+        type=number(ge=0, unit="N m/rad", example=0.0),
+        default=0.0,
+        help="LMI box half-width of sigma0 [N m/rad]",
+    )
+    p.add_argument(
+        "--dd0",
+        type=number(ge=0, unit="N m s/rad", example=0.01),
+        default=None,
+        help="LMI box half-width of d0 (default 0.5 d0)",
     )
     p.add_argument(
         "--friction",
@@ -42,27 +79,58 @@ def register(subparsers) -> None:
         default="estimate",
         help="loop model of the certificate (docs/lmi_model.md)",
     )
-    p.add_argument("--duration", type=float, default=10.0, help="trajectory length [s]")
-    p.add_argument("--checkpoint", default=None, help="checkpoint file (default OUT.ckpt.json)")
+    p.add_argument(
+        "--duration",
+        type=number(gt=0, le=3600, unit="s", example=10),
+        default=10.0,
+        help="trajectory length [s]",
+    )
+    p.add_argument(
+        "--checkpoint",
+        type=output_file,
+        default=None,
+        help="checkpoint file, kept (default OUT.ckpt.json, removed after a successful run)",
+    )
     p.add_argument("--resume", action="store_true", help="continue from the checkpoint")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
     p.set_defaults(func=run)
 
 
 def _joint(path):
+    """``(joint, fuzzy)`` from a PARAMS file: the plant (identified mechanics and LuGre friction
+    with the built-in joint's drive and sensor) and the identified fuzzy model the controller
+    runs (its nodes and ``alpha_i``; a fuzzy block without them is refused)."""
     from fricjax.identify.params import load_params, params_to_joint
 
+    from fricjax.io import read_json, reading
     from fricjax.plant import paper_joint
+    from fricjax.synthesize import params_from_json
 
+    read_json(path, "PARAMS")  # folder, binary, NaN, absurd numbers: one line each
+    d = load_params(path)
     drive = paper_joint()
-    return params_to_joint(
-        load_params(path),
-        torque_limit=drive.torque_limit,
-        torque_noise=drive.torque_noise,
-        delay=drive.delay,
-        current_lag=drive.current_lag,
-        sensor=drive.sensor,
-    )
+    with reading("PARAMS", d):
+        if not isinstance(d["fuzzy"], dict) or "alpha" not in d["fuzzy"]:
+            from fricjax.errors import DataError, message
+
+            raise DataError(
+                message(
+                    "PARAMS.fuzzy.alpha",
+                    "the identified rates alpha_i [1/s], one per node",
+                    "nothing",
+                    "re-run `fricjax identify` (tune runs the identified fuzzy model)",
+                )
+            )
+        fuzzy, _, _ = params_from_json(d)
+        joint = params_to_joint(
+            d,
+            torque_limit=drive.torque_limit,
+            torque_noise=drive.torque_noise,
+            delay=drive.delay,
+            current_lag=drive.current_lag,
+            sensor=drive.sensor,
+        )
+    return joint, fuzzy
 
 
 def run(args) -> int:
@@ -77,12 +145,21 @@ def run(args) -> int:
     from tqdm import tqdm
 
     from fricjax.control import table2_proposed
+    from fricjax.errors import NoAnswerError, SolverError
     from fricjax.io import write_json_atomic
     from fricjax.plant import paper_joint
     from fricjax.reference import paper_reference
 
-    joint = _joint(args.params) if args.params else paper_joint()
-    start = table2_proposed(joint)
+    if args.resume:
+        from fricjax.io import check_input_file
+
+        check_input_file(args.checkpoint or f"{args.out}.ckpt.json", "--checkpoint")
+    if args.params:
+        joint, fuzzy = _joint(args.params)
+        start = table2_proposed(fuzzy)
+    else:
+        joint = paper_joint()
+        start = table2_proposed(joint)
     dd0 = 0.5 * float(start.fuzzy.d0) if args.dd0 is None else args.dd0
     cert = Certificate(args.friction, float(args.dsigma0), float(dd0), float(args.gamma))
     prob = build_problem(
@@ -97,9 +174,20 @@ def run(args) -> int:
     )
     ck = args.checkpoint or f"{args.out}.ckpt.json"
     bar = tqdm(total=args.steps, desc="fricjax tune", file=sys.stderr, disable=args.no_progress)
-    res = run_problem(prob, checkpoint=ck, resume=args.resume, progress=bar)
-    bar.close()
+    try:
+        res = run_problem(prob, checkpoint=ck, resume=args.resume, progress=bar)
+    except SolverError as err:
+        if isinstance(err, NoAnswerError):
+            raise
+        raise NoAnswerError(str(err)) from err
+    finally:
+        bar.close()
     write_json_atomic(args.out, tuned_to_json(res, prob))
+    if args.checkpoint is None:
+        import os
+
+        if os.path.exists(ck):
+            os.unlink(ck)
     ok = all(h["feasible"] and h["verified"] for h in res.history)
     print(
         f"RMS {res.rms_initial:.4g} -> {res.rms_final:.4g} rad "
