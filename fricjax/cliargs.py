@@ -103,6 +103,17 @@ def _wrap(check, *args):
         raise argparse.ArgumentTypeError(text.split(": ", 1)[1] if ": " in text else text) from None
 
 
+def checked(parse):
+    """An ``argparse`` type from ``parse(text)``, a function that raises a
+    :class:`fricjax.errors.FricjaxError` for a bad value (its message then ends the parse)."""
+
+    def convert(text: str):
+        return _wrap(parse, text)
+
+    convert.__name__ = getattr(parse, "__name__", "value")
+    return convert
+
+
 def input_file(text: str) -> str:
     """An ``argparse`` type: an existing, readable regular file (returned as given)."""
     from fricjax.io import check_input_file

@@ -13,7 +13,7 @@ import sys
 
 def register(subparsers) -> None:
     """Add the ``identify`` subcommand to an ``argparse`` subparsers object."""
-    from fricjax.cliargs import input_file, number, number_list, output_dir, output_file
+    from fricjax.cliargs import checked, input_file, number, number_list, output_dir, output_file
 
     p = subparsers.add_parser(
         "identify",
@@ -79,7 +79,11 @@ def register(subparsers) -> None:
         type=number(gt=0, unit="N m/rad or N/m", example=1e4),
         help="fix sigma0 instead of fitting it",
     )
-    p.add_argument("--segments", help="explicit constant-velocity segments t0:t1,t0:t1 (s)")
+    p.add_argument(
+        "--segments",
+        type=checked(_segments),
+        help="explicit constant-velocity segments t0:t1,t0:t1 (s)",
+    )
     p.add_argument(
         "--nodes",
         type=number_list(increasing=True, min_len=2, example="-0.1,0,0.1"),
@@ -125,7 +129,7 @@ def run(args) -> int:
     from .log import load_log
     from .pipeline import identify
 
-    segments = _segments(args.segments) if args.segments else None  # cheap checks first
+    segments = args.segments
     log = load_log(
         args.log,
         position_unit=args.position_unit,
