@@ -439,30 +439,48 @@ def test_synthesize_without_certificate_exits_3(tmp_path, capsys):
 
 @pytest.mark.slow
 def test_ctrl_c_exits_130_quickly(tmp_path):
+    """Ctrl-C inside the computation (compiling or running the sweep) ends with 130 at once."""
+    import threading
+
+    ctrl = tmp_path / "c.json"
+    ctrl.write_text('{"controller": {"kind": "pd", "kp": 3.6, "kd": 0.21}}')
+    out = tmp_path / "sweep"
     proc = subprocess.Popen(
         [
             sys.executable,
             "-m",
             "fricjax",
-            "tune",
+            "sweep",
+            str(ctrl),
+            "--samples",
+            "256",
             "--out",
-            str(tmp_path / "t.json"),
-            "--steps",
-            "50",
-            "--no-progress",
+            str(out),
         ],
         stderr=subprocess.PIPE,
         text=True,
     )
-    time.sleep(15.0)  # inside imports, tracing or a compiled computation
+    err = []
+    started = threading.Event()
+
+    def read():  # the progress bar's first character: the sweep has begun
+        err.append(proc.stderr.read(1))
+        started.set()
+        err.append(proc.stderr.read())
+
+    threading.Thread(target=read, daemon=True).start()
+    assert started.wait(180), "the sweep never started"
+    time.sleep(1.0)
     t0 = time.monotonic()
     proc.send_signal(signal.SIGINT)
-    _, err = proc.communicate(timeout=60)
+    proc.wait(timeout=60)
     waited = time.monotonic() - t0
-    assert proc.returncode == 130, err
-    assert "interrupted" in err and "Traceback" not in err
-    assert waited < 10.0, waited  # the watchdog exits within its 2 s grace (+ load)
-    assert not (tmp_path / "t.json").exists()
+    time.sleep(0.2)
+    text = "".join(err)
+    assert proc.returncode == 130, text
+    assert "interrupted" in text and "Traceback" not in text
+    assert waited < 10.0, waited  # the watchdog's grace is 2 s (plus a loaded machine)
+    assert not (out / "summary.json").exists()
 
 
 # ------------------------------------------------------------ round trip through the CLI
