@@ -16,7 +16,12 @@ from fricjax.errors import DataError
 ROOT = Path(__file__).resolve().parents[1]
 PLAINJSON = ROOT / "fricjax" / "plainjson.py"
 
-control = pytest.importorskip("control")
+
+@pytest.fixture(scope="module")
+def control():
+    """python-control, for the tests that build its systems (the numpy-only tests of
+    fricjax.plainjson never skip)."""
+    return pytest.importorskip("control")
 
 
 @pytest.fixture(scope="module")
@@ -245,7 +250,7 @@ def _freq(A, B, C, D, w):
     return np.array([C @ np.linalg.solve(1j * x * np.eye(n) - A, B) + D for x in w])
 
 
-def test_vertex_systems_closed_loop(controller_file):
+def test_vertex_systems_closed_loop(controller_file, control):
     c = plainjson.load_controller(controller_file)
     systems = interop.vertex_systems(controller_file)
     assert len(systems) == 28
@@ -265,7 +270,7 @@ def test_vertex_systems_closed_loop(controller_file):
     assert systems[0].input_labels == ["w"] and systems[0].output_labels == ["zp"]
 
 
-def test_vertex_systems_open_and_from_vertices(controller_file):
+def test_vertex_systems_open_and_from_vertices(controller_file, control):
     from fricjax.lmi import make_vertices
 
     c = plainjson.load_controller(controller_file)
@@ -290,7 +295,7 @@ def test_vertex_systems_open_and_from_vertices(controller_file):
         interop.vertex_systems(V, K=np.ones(4))
 
 
-def test_loop_gains_close_to_the_vertex_poles(controller_file):
+def test_loop_gains_close_to_the_vertex_poles(controller_file, control):
     c = plainjson.load_controller(controller_file)
     L = interop.loop_gains(controller_file)
     for i in (3, 11):
@@ -301,10 +306,14 @@ def test_loop_gains_close_to_the_vertex_poles(controller_file):
             rtol=1e-7,
         )
     gm, pm, wg, wp = control.margin(L[3])
-    assert np.isfinite(pm) or np.isinf(pm)
+    # the phase margin against the frequency response at the gain crossover, computed here
+    assert np.isfinite(pm) and 0.0 < pm < 180.0 and np.isfinite(wp) and wp > 0
+    Lw = complex(L[3](1j * wp))
+    assert abs(Lw) == pytest.approx(1.0, rel=1e-6)
+    assert (180.0 + np.degrees(np.angle(Lw))) % 360.0 == pytest.approx(pm, abs=1e-6)
 
 
-def test_local_plant_transfer_function(joint_model):
+def test_local_plant_transfer_function(joint_model, control):
     g, J = joint_model
     fz = g.fuzzy
     w = np.logspace(-1, 5, 25)
@@ -318,7 +327,7 @@ def test_local_plant_transfer_function(joint_model):
 
 
 @pytest.mark.parametrize("reading", ["consistent", "b2_sign"])
-def test_precompensated_model(joint_model, reading):
+def test_precompensated_model(joint_model, reading, control):
     """Against the transfer function solved by hand from eq. 1, 9, 10, 11 in the s-domain."""
     from fricjax.control import READINGS
     from fricjax.loop_model import fuzzy_plant_matrix, state_feedback_gain

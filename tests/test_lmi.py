@@ -237,6 +237,8 @@ def test_analysis_of_a_given_gain(poly):
     ok = lmi.synthesize(v, gamma=g, max_pole=100.0, K=r.K)
     assert ok.status == "feasible" and np.array_equal(ok.K, r.K) and lmi.verify(ok, v).ok
     bad = lmi.synthesize(v, gamma=g, max_pole=100.0, K=np.zeros((1, 3)))  # open loop
+    # the open loop has a pole at the origin and no H-infinity bound: no certificate for it
+    assert bad.status != "feasible" and not bad.verified
     assert lmi.verify(lmi.synthesize(v, max_pole=None, K=r.K), v).ok
     chk = lmi.FeasibilityChecker(v, gamma=g, max_pole=100.0)
     assert chk.check(v, K=r.K).status == ok.status

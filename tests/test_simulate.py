@@ -11,7 +11,7 @@ from scipy.integrate import solve_ivp
 from fricjax.control import TABLE2_PD, PDGains, pd
 from fricjax.errors import FricjaxTypeError, ParameterError, ShapeError
 from fricjax.friction import LuGreParams, StribeckParams
-from fricjax.fuzzy import FuzzyParams
+from fricjax.fuzzy import FuzzyParams, fuzzy_from_stribeck
 from fricjax.plant import (
     Joint,
     Transmission,
@@ -253,9 +253,7 @@ def test_bad_input_is_a_clear_error(kwargs, err, field):
 def test_joint_variants_run():
     """Rigid, compliant, fuzzy-friction and static-friction joints all simulate."""
     ref = paper_reference(duration=0.5)
-    fz = pytest.importorskip("fricjax.fuzzy").fuzzy_from_stribeck(
-        paper_joint().friction.stribeck, sigma0=1e4
-    )
+    fz = fuzzy_from_stribeck(paper_joint().friction.stribeck, sigma0=1e4)
     for joint in (
         paper_joint(),
         rigid(paper_joint()),
