@@ -89,9 +89,14 @@ def test_gradient_vs_finite_differences(ref):
 def test_accepted_iterates_certified_and_cost_decreases(problem):
     res = run_problem(problem)
     assert len(res.history) >= 2
-    costs = [h["cost"] for h in res.history]
-    assert all(b < a for a, b in zip(costs, costs[1:]))  # strict decrease (one start)
     assert all(h["feasible"] and h["verified"] for h in res.history)
+    # the accept rule only admits decreasing costs, so the history's decrease proves nothing:
+    # re-evaluate the objective at the start and at the returned coordinates, from scratch
+    c_start = float(problem.objective.value(jnp.asarray(problem.x_starts[:1]))[0][0])
+    c_final = float(problem.objective.value(jnp.asarray(res.x[None]))[0][0])
+    assert c_start == pytest.approx(res.cost_initial, rel=1e-9)
+    assert c_final == pytest.approx(res.cost_final, rel=1e-9)
+    assert c_final < c_start and not np.allclose(res.x, problem.x_starts[0])
     assert res.rms_final < res.rms_initial
     # independent re-check of the final gains' certificate from scratch
     cert = problem.certifier
