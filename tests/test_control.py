@@ -212,7 +212,9 @@ def test_jit_vmap_grad(table2):
     g = jax.jacfwd(cost)(1.8)  # forward mode: one tangent, no stored residuals
     h = 1e-3
     fd = (cost(1.8 + h) - cost(1.8 - h)) / (2 * h)
-    assert np.isfinite(g) and g == pytest.approx(float(fd), rel=0.05, abs=1e-9)
+    # central differences at h = 1e-3 are O(h^2) off: measured 3.1e-8 relative (3.6e-10 at
+    # h = 1e-4), so forward mode must agree to 1e-7
+    assert np.isfinite(g) and g != 0 and g == pytest.approx(float(fd), rel=1e-7)
 
 
 def test_readings_table_complete():

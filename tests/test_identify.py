@@ -302,8 +302,9 @@ def test_emps_idim_ls_baseline_matches_published(emps):
 
     r = idim_ls(emps[0], cutoff=100.0)
     got = {"M": r.inertia, "Fv": r.fv, "Fc": r.fc, "offset": r.offset}
+    # measured: M +0.01%, Fv +0.37%, Fc -0.38%, offset +0.21% (the published figures are rounded)
     for k, v in PUBLISHED.items():
-        assert got[k] == pytest.approx(v, rel=0.03), k
+        assert got[k] == pytest.approx(v, rel=0.005), k
 
 
 @pytest.mark.slow
@@ -323,6 +324,7 @@ def test_emps_fricjax_fit_and_validation(emps):
     rows = _rows(p, find_constant_velocity(p), find_reversals(p), 10 * _velocity_noise(p))
     cv = fit_static(rows, with_stribeck=False)  # the IDIM model class, fricjax's optimizer
     got = {"M": cv.inertia, "Fv": cv.stribeck.fv, "Fc": cv.stribeck.fc_pos, "offset": cv.bias}
+    # measured: M +0.25%, Fv -2.0%, Fc +2.1%, offset +2.6% (its own segment rows, not IDIM's)
     for k, v in PUBLISHED.items():
         assert got[k] == pytest.approx(v, rel=0.03), k
     full = fit_static(rows)  # with the Stribeck term

@@ -96,7 +96,9 @@ def test_paper_joint_calibration():
     """(a) PD with Table II gains is of the paper's order; (b) friction dominates that error."""
     joint, ref = paper_joint(), paper_reference()
     rms = float(rms_error(simulate(joint, pd(), TABLE2_PD, ref)))
-    assert 0.010 < rms < 0.015, rms
+    # documented 0.01262 (docs/joint.md, README); over torque-noise seeds 0..5 it scatters
+    # 0.012621..0.012654, so a change of the joint or the loop that moves it by 2e-4 fails
+    assert rms == pytest.approx(0.01262, abs=5e-5), rms
     no_coulomb = float(rms_error(simulate(without_coulomb(joint), pd(), TABLE2_PD, ref)))
     assert no_coulomb <= rms / 3, (rms, no_coulomb)
     assert 15 < resonance_hz(joint) < 45
