@@ -39,6 +39,43 @@ def test_demo_json_fields(tmp_path, capsys):
         "memberships.png",
     ):
         assert (tmp_path / name).stat().st_size > 1000
+    _assert_headline_figures(saved)
+
+
+#: The demo's headline figures (README "What the demo measures", docs/controllers.md) [rad]:
+#: the value the demo prints (torque-noise seed 0) and the spread (max - min) of the same row
+#: re-simulated over torque-noise seeds 0..5 (the sweep: over sweep seeds 0..3), measured with
+#: fricjax at c537354 + issue 13 on CPU. A change that moves a figure by more than its noise
+#: spread fails; the scatter itself is what the noise alone does.
+HEADLINE = {
+    "rms": {  # Table II gains, then every controller tuned alike
+        "pd": (0.0126211, 3.3e-5),
+        "dob": (0.00154795, 2.9e-5),  # the demo's chosen Q-filter cut-off: 20 Hz
+        "proposed": (0.00351860, 3.4e-5),
+        "pd_tuned": (3.63363e-4, 0.7e-6),
+        "dob_tuned": (1.17600e-4, 5.1e-6),
+        "proposed_tuned": (1.27755e-4, 3.4e-6),
+    },
+    "sweep_median": {
+        "pd": (3.57174e-4, 6.8e-6),
+        "dob": (1.21693e-4, 2.9e-6),
+        "proposed": (1.85518e-4, 2.1e-5),
+    },
+}
+
+
+def _assert_headline_figures(saved):
+    for name, (value, spread) in HEADLINE["rms"].items():
+        assert saved["rms"][name] == pytest.approx(value, abs=spread), name
+    for name, (value, spread) in HEADLINE["sweep_median"].items():
+        assert saved["sweep"]["rms_median"][name] == pytest.approx(value, abs=spread), name
+    assert saved["dob_sweep"]["chosen_cutoff_hz"] == 20.0
+    # the README's sentences: proposed beats PD 3.6x with Table II's gains, not the DOB;
+    # tuned alike the DOB and the proposed controller are level (DOB/proposed 0.92)
+    r = saved["rms"]
+    assert r["pd"] / r["proposed"] == pytest.approx(3.59, abs=0.05)
+    assert r["dob"] < r["proposed"]
+    assert r["dob_tuned"] / r["proposed_tuned"] == pytest.approx(0.92, abs=0.06)
 
 
 def test_synthesize_cli_roundtrip(tmp_path):
