@@ -54,3 +54,13 @@ def test_builtin_joint_steady_state_within_2_percent(builtin):
     res, truth = builtin
     fz, st = _rel_err(res, truth)
     assert fz <= 0.02
+
+
+@pytest.mark.slow
+def test_builtin_joint_steady_state_as_far_as_reached(builtin):
+    """The figure the strict xfail above records, bounded: the 2% target is not reached, but
+    what is reached (fuzzy 3.4%, static map 3.0%) must not get worse unnoticed."""
+    res, truth = builtin
+    fz, st = _rel_err(res, truth)
+    assert fz <= 0.040, fz
+    assert st <= 0.036, st
