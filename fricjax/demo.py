@@ -395,8 +395,15 @@ def format_table(res: dict) -> str:
 
 def register(subparsers) -> None:
     """Add the ``demo`` subcommand to ``subparsers``."""
+    from fricjax.cliargs import output_dir
+
     p = subparsers.add_parser("demo", help="run the paper's experiment on the built-in joint")
-    p.add_argument("--out", default="fricjax-demo", help="output folder (default fricjax-demo/)")
+    p.add_argument(
+        "--out",
+        type=output_dir,
+        default="fricjax-demo",
+        help="output folder (default fricjax-demo/)",
+    )
     p.add_argument("--json", action="store_true", help="print results JSON instead of the table")
     p.add_argument(
         "--retune",

@@ -18,6 +18,7 @@ import numpy as np
 import pytest
 from fricjax.identify.log import load_log
 
+import fricjax.demo as demo_mod
 import fricjax.sweep_cli as sweep_cli
 import fricjax.synthesize as synthesize_mod
 from fricjax.cli import EXIT_CODES, main
@@ -159,6 +160,7 @@ BAD_FLAGS = [
     (["sweep", "CTRL", "--samples", "2", "--spec", "DIR"], r"--spec: expected a file"),
     (["sweep", "CTRL"], r"required: --samples"),
     (["identify", "LOG", "--gaps", "fill"], r"--gaps: invalid choice"),
+    (["demo", "--out", "FILE"], r"--out: expected a folder"),
     (["nonsense"], r"invalid choice: 'nonsense'"),
 ]
 
@@ -183,7 +185,7 @@ def test_bad_values_refused_before_any_work(tmp_path, monkeypatch, capsys, argv,
     def started(args):
         raise AssertionError("the work started before the arguments were checked")
 
-    for mod in (identify_cli, synthesize_mod, tune_cli, sweep_cli):
+    for mod in (identify_cli, synthesize_mod, tune_cli, sweep_cli, demo_mod):
         monkeypatch.setattr(mod, "run", started)
     if argv[0] == "tune" and "--resume" in argv:
         monkeypatch.undo()  # that check runs first thing in run(), before any build
