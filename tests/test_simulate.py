@@ -11,7 +11,7 @@ from scipy.integrate import solve_ivp
 from fricjax.control import TABLE2_PD, PDGains, pd
 from fricjax.errors import FricjaxTypeError, ParameterError, ShapeError
 from fricjax.friction import LuGreParams, StribeckParams
-from fricjax.fuzzy import FuzzyParams
+from fricjax.fuzzy import FuzzyParams, fuzzy_from_stribeck
 from fricjax.plant import (
     Joint,
     Transmission,
@@ -96,7 +96,9 @@ def test_paper_joint_calibration():
     """(a) PD with Table II gains is of the paper's order; (b) friction dominates that error."""
     joint, ref = paper_joint(), paper_reference()
     rms = float(rms_error(simulate(joint, pd(), TABLE2_PD, ref)))
-    assert 0.010 < rms < 0.015, rms
+    # documented 0.01262 (docs/joint.md, README); over torque-noise seeds 0..5 it scatters
+    # 0.012621..0.012654, so a change of the joint or the loop that moves it by 2e-4 fails
+    assert rms == pytest.approx(0.01262, abs=5e-5), rms
     no_coulomb = float(rms_error(simulate(without_coulomb(joint), pd(), TABLE2_PD, ref)))
     assert no_coulomb <= rms / 3, (rms, no_coulomb)
     assert 15 < resonance_hz(joint) < 45
@@ -253,9 +255,7 @@ def test_bad_input_is_a_clear_error(kwargs, err, field):
 def test_joint_variants_run():
     """Rigid, compliant, fuzzy-friction and static-friction joints all simulate."""
     ref = paper_reference(duration=0.5)
-    fz = pytest.importorskip("fricjax.fuzzy").fuzzy_from_stribeck(
-        paper_joint().friction.stribeck, sigma0=1e4
-    )
+    fz = fuzzy_from_stribeck(paper_joint().friction.stribeck, sigma0=1e4)
     for joint in (
         paper_joint(),
         rigid(paper_joint()),
