@@ -94,7 +94,7 @@ def test_accepted_iterates_certified_and_cost_decreases(problem):
     assert all(h["feasible"] and h["verified"] for h in res.history)
     assert res.rms_final < res.rms_initial
     # independent re-check of the final gains' certificate from scratch
-    cert = problem.certifier
+    cert = problem.certifier[0].certifier  # the default LMI certificate of the joint
     V = closed_loop_vertices(res.gains, cert.inertia, cert.cert)
     r = cert.checker.check(V)
     assert r.verified and verify(r, V).ok
@@ -124,7 +124,7 @@ def test_resume_matches_uninterrupted(problem, tmp_path):
 def test_resume_refuses_other_problem(problem, ref, tmp_path):
     ck = tmp_path / "ck.json"
     run_problem(problem, checkpoint=ck, stop_after=1)
-    other = build_problem(reference=ref, settings=TuneSettings(steps=4, lr=0.05))
+    other = build_problem(reference=ref, settings=TuneSettings(steps=4, radius=0.25))
     with pytest.raises(CheckpointError, match="another problem|this problem"):
         run_problem(other, checkpoint=ck, resume=True)
     with pytest.raises(CheckpointError, match="existing checkpoint"):

@@ -7,6 +7,7 @@ continues an interrupted run to the same result and refuses a checkpoint of anot
 
 from __future__ import annotations
 
+import math
 import sys
 
 
@@ -17,15 +18,27 @@ def register(subparsers) -> None:
     )
     p.add_argument(
         "params",
-        nargs="?",
-        help="PARAMS.json from `fricjax identify` (default: the built-in joint); the identified "
+        nargs="*",
+        help="PARAMS.json files from `fricjax identify`, one per joint, tuned together in one "
+        "vmapped run, each its own gains (default: the built-in joint); the identified "
         "mechanics and friction run with the built-in joint's drive and sensor",
     )
-    p.add_argument("--out", default="tuned.json", help="output file (default tuned.json)")
-    p.add_argument("--plants", type=int, default=1, help="plants: nominal + N-1 at +-20%%")
+    p.add_argument(
+        "--out",
+        default="tuned.json",
+        help="output file (default tuned.json); with several PARAMS one file per joint, "
+        "OUT's stem + '-' + the PARAMS file's stem",
+    )
+    p.add_argument(
+        "--plants", type=int, default=1, help="plants per joint: nominal + N-1 at +-20%%"
+    )
+    p.add_argument("--seeds", type=int, default=1, help="torque-noise seeds per plant")
     p.add_argument("--starts", type=int, default=1, help="starts (Table II + N-1 perturbed)")
     p.add_argument("--steps", type=int, default=40, help="iterations (default 40)")
-    p.add_argument("--lr", type=float, default=0.1, help="Adam step (default 0.1)")
+    p.add_argument("--radius", type=float, default=0.5, help="initial trust radius (default 0.5)")
+    p.add_argument(
+        "--candidates", type=int, default=8, help="steps measured per iteration (default 8)"
+    )
     p.add_argument(
         "--robust", choices=("mean", "cvar"), default="mean", help="batch cost over the plants"
     )
@@ -65,47 +78,64 @@ def _joint(path):
     )
 
 
+def _out_paths(out, params):
+    from pathlib import Path
+
+    if len(params) <= 1:
+        return [out]
+    o = Path(out)
+    names = [Path(p).stem for p in params]
+    if len(set(names)) < len(names):
+        names = [f"{i}-{n}" for i, n in enumerate(names)]
+    return [str(o.with_name(f"{o.stem}-{n}{o.suffix or '.json'}")) for n in names]
+
+
 def run(args) -> int:
-    """Run ``fricjax tune``: build, tune (or resume), write ``tuned.json``; the exit code."""
+    """Run ``fricjax tune``: build, tune (or resume), write ``tuned.json`` (one per joint);
+    the exit code."""
     from fricjax.tune.tuner import (
         Certificate,
         TuneSettings,
         build_problem,
-        run_problem,
+        run_batch,
         tuned_to_json,
     )
     from tqdm import tqdm
 
-    from fricjax.control import table2_proposed
     from fricjax.io import write_json_atomic
     from fricjax.plant import paper_joint
     from fricjax.reference import paper_reference
 
-    joint = _joint(args.params) if args.params else paper_joint()
-    start = table2_proposed(joint)
-    dd0 = 0.5 * float(start.fuzzy.d0) if args.dd0 is None else args.dd0
-    cert = Certificate(args.friction, float(args.dsigma0), float(dd0), float(args.gamma))
+    joints = [_joint(p) for p in args.params] if args.params else [paper_joint()]
+    cert = Certificate(
+        args.friction,
+        float(args.dsigma0),
+        float(args.dd0) if args.dd0 is not None else math.nan,
+        float(args.gamma),
+    )
     prob = build_problem(
-        joint,
-        start=start,
+        joints,
         reference=paper_reference(duration=args.duration),
         plants=args.plants,
+        seeds=args.seeds,
         starts=args.starts,
         robust=args.robust,
         certificate=cert,
-        settings=TuneSettings(steps=args.steps, lr=args.lr),
+        settings=TuneSettings(steps=args.steps, radius=args.radius, candidates=args.candidates),
     )
     ck = args.checkpoint or f"{args.out}.ckpt.json"
     bar = tqdm(total=args.steps, desc="fricjax tune", file=sys.stderr, disable=args.no_progress)
-    res = run_problem(prob, checkpoint=ck, resume=args.resume, progress=bar)
+    results = run_batch(prob, checkpoint=ck, resume=args.resume, progress=bar)
     bar.close()
-    write_json_atomic(args.out, tuned_to_json(res, prob))
-    ok = all(h["feasible"] and h["verified"] for h in res.history)
-    print(
-        f"RMS {res.rms_initial:.4g} -> {res.rms_final:.4g} rad "
-        f"({100 * (1 - res.rms_final / res.rms_initial):.1f}% lower), "
-        f"{len(res.history)} accepted iterates, {'all' if ok else 'NOT all'} LMI-certified "
-        f"at gamma {args.gamma:g}; "
-        f"{res.n_sims} simulations, {res.n_lmi} LMI checks; {res.stopped} -> {args.out}"
-    )
+    for res, out in zip(results, _out_paths(args.out, args.params)):
+        write_json_atomic(out, tuned_to_json(res, prob))
+        ok = all(h["feasible"] and h["verified"] for h in res.history)
+        print(
+            f"RMS {res.rms_initial:.4g} -> {res.rms_final:.4g} rad "
+            f"({100 * (1 - res.rms_final / res.rms_initial):.1f}% lower), "
+            f"{len(res.history)} accepted iterates, {'all' if ok else 'NOT all'} certified "
+            f"(LMI gamma {args.gamma:g}); {res.n_sims} runs + {res.n_model_runs} with "
+            f"tangents, {res.n_lmi} certificate checks, {res.seconds:.0f} s; {res.stopped} "
+            f"-> {out}"
+        )
     return 0

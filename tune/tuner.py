@@ -63,13 +63,12 @@ from typing import Any, NamedTuple
 import jax
 import jax.numpy as jnp
 import numpy as np
+from fricjax.tune.optimizer import SearchSettings, _check_grad, search  # noqa: F401
 
 from fricjax.control import DOBGains, PDGains, ProposedGains, controller_for, validate_gains
 from fricjax.errors import (
-    CheckpointError,
     FricjaxTypeError,
     ParameterError,
-    SolverError,
     SpecError,
     message,
 )
@@ -123,9 +122,8 @@ def layout(start, params: Sequence[Param]) -> Layout:
     """The coordinates of ``params`` on ``start`` (validated; raises :class:`SpecError`)."""
     names, slots, lo = [], [], 0
     seen = set()
+    params = [_as_param(start, p) for p in params]
     for p in params:
-        if not isinstance(p, Param):
-            p = Param(*p)
         if p.field not in start._fields or p.field in ("fuzzy",):
             raise SpecError(
                 message(
@@ -175,7 +173,7 @@ def layout(start, params: Sequence[Param]) -> Layout:
             slots.append((lo, lo + len(idx), idx))
             lo += len(idx)
         # Params are kept in the normalized form.
-    params = tuple(p if isinstance(p, Param) else Param(*p) for p in params)
+    params = tuple(params)
     if lo == 0:
         raise SpecError(
             message(
@@ -495,34 +493,52 @@ def restore(
 
 
 # --------------------------------------------------------------------------------------------
-# The search
+# Certificates as plain functions (the tuner's pluggable argument)
 
 
-class TuneSettings(NamedTuple):
-    """Settings of :func:`tune` (part of the problem hash except ``steps``)."""
+class LMICertificate:
+    """Today's default certificate as a function: ``certify(gains_list) -> [CertStatus]``
+    (:class:`Certifier`), with ``restore(x)`` (:func:`restore`) for an infeasible start and the
+    level ``gamma``. Any callable from a list of candidate gains to an ok mask, ``(ok,
+    margin)`` or a list of :class:`CertStatus` can replace it (docs/tune.md)."""
 
-    steps: int = 40  # optimizer iterations per start [-]
-    lr: float = 0.1  # Adam step size in the tuned coordinates [-]
-    max_backtracks: int = 4  # halvings of a rejected step [-]
-    b1: float = 0.9  # Adam first-moment decay [-]
-    b2: float = 0.999  # Adam second-moment decay [-]
+    def __init__(self, template, inertia: float, cert: Certificate, lay: Layout | None = None):
+        self.certifier = Certifier(template, inertia, cert)
+        self.template, self.lay, self.gamma = template, lay, float(cert.gamma)
+        self.describe = {"kind": "lmi", **cert._asdict()}
+
+    def __call__(self, gains_list):
+        return self.certifier.check_many(list(gains_list))
+
+    def restore(self, x):
+        return restore(self.certifier, self.template, self.lay, x)
+
+
+# --------------------------------------------------------------------------------------------
+# The search (fricjax.tune.optimizer) on a problem
+
+
+TuneSettings = SearchSettings
 
 
 class TuneResult(NamedTuple):
-    """Outcome of :func:`tune`: the best accepted gains over all starts and its figures."""
+    """Outcome of one task (joint): the best accepted gains over its starts and its figures."""
 
     gains: Any
     x: np.ndarray  # best tuned coordinates, shape (layout.size,)
-    rms_initial: float  # RMS tracking error of the start [rad]
-    rms_final: float  # RMS tracking error of the result [rad]
+    rms_initial: float  # mean RMS tracking error of the start over the plants [rad]
+    rms_final: float  # mean RMS tracking error of the result over the plants [rad]
     cost_initial: float  # objective of the start [rad]
     cost_final: float  # objective of the result [rad]
-    history: list  # one dict per accepted iterate (all starts)
-    n_sims: int  # closed-loop simulations (each with its tangents in forward mode)
-    n_lmi: int  # LMI checks
+    history: list  # one dict per accepted iterate (this task's starts)
+    n_sims: int  # forward runs of the whole search (all tasks; candidates x plants x seeds)
+    n_lmi: int  # certificate checks (all tasks)
     stopped: str  # why the search stopped
     best_start: int
     names: tuple
+    n_model_runs: int = 0  # runs with their tangents (jacfwd), all tasks
+    seconds: float = 0.0  # wall time of the search [s]
+    task: int = 0
 
 
 def problem_hash(settings: dict) -> str:
@@ -533,330 +549,81 @@ def problem_hash(settings: dict) -> str:
     return hashlib.sha256(txt.encode()).hexdigest()
 
 
-def _tree_to_lists(tree):
-    leaves, _ = jax.tree_util.tree_flatten(tree)
-    return [np.asarray(x).tolist() for x in leaves]
-
-
-def _tree_from_lists(template, lists):
-    leaves, treedef = jax.tree_util.tree_flatten(template)
-    if len(leaves) != len(lists):
-        raise CheckpointError(
-            message(
-                "checkpoint.opt_state",
-                f"{len(leaves)} leaves",
-                len(lists),
-                "start afresh without --resume",
-            )
-        )
-    return jax.tree_util.tree_unflatten(
-        treedef, [jnp.asarray(v, dtype=jnp.asarray(t).dtype) for t, v in zip(leaves, lists)]
-    )
-
-
 def tune(
-    objective: Objective,
+    objective,
     start,
     lay: Layout,
     x_starts,
     *,
-    certifier: Certifier | None = None,
+    certifier=None,
     settings: TuneSettings | None = None,
+    tasks=None,
     restore_infeasible: bool = True,
     problem_id: str = "",
     checkpoint: str | Path | None = None,
     resume: bool = False,
     progress=None,
     stop_after: int | None = None,
-) -> TuneResult:
-    """Constrained gradient search from each row of ``x_starts`` ``(S, P)`` (module docstring).
-
-    Per iteration: the Adam direction of every start; candidate ``x - lr t d`` with ``t = 1,
-    1/2, ...``; a candidate is accepted iff its certificate is feasible and verified (when a
-    ``certifier`` is given; all starts' candidates are checked together) and its cost is
-    strictly below the current one. ``checkpoint``: the state is written after every iteration
-    (atomic JSON, with ``problem_id``); ``resume`` continues from it (refused with
-    :class:`CheckpointError` if it belongs to another problem). ``stop_after``: return after
-    that many iterations of this call (to test resuming). ``progress``: a tqdm bar (updated per
-    iteration with the best RMS and gamma).
-    """
-    import optax
-
-    from fricjax.io import write_json_atomic
-
-    settings = TuneSettings() if settings is None else settings
-
+) -> list[TuneResult]:
+    """The certified search (:func:`fricjax.tune.optimizer.search`) from every row of
+    ``x_starts`` ``(R, P)``; ``start``: the gains template, or a list of them (one per task,
+    rows assigned by ``tasks (R,)``, default all task 0); ``certifier``: None, a certificate
+    function (or a :class:`Certifier`), or a list, one per task. Returns one
+    :class:`TuneResult` per task: the best of its starts."""
+    templates = list(start) if isinstance(start, list | tuple) else [start]
     X = np.array(x_starts, dtype=float, ndmin=2)
-    S, P = X.shape
-    if P != len(lay.names):
-        raise SpecError(message("x_starts", f"(S, {len(lay.names)})", X.shape, "use pack()"))
-    st = settings
-    if not (isinstance(st.steps, int) and st.steps >= 0):
-        raise ParameterError(message("steps", "an integer >= 0", st.steps, "e.g. --steps 40"))
-    opt = optax.scale_by_adam(b1=st.b1, b2=st.b2)
-    gamma = float(certifier.cert.gamma) if certifier is not None else math.nan
+    tasks = np.zeros(X.shape[0], int) if tasks is None else np.asarray(tasks, int)
 
-    def cert_many(Xc):
-        if certifier is None:
-            return [CertStatus(True, True, math.nan, "none", math.nan, math.nan, "no LMI")] * len(
-                Xc
-            )
-        return certifier.check_many([concrete_gains(start, lay, x) for x in Xc])
+    def as_fn(c):
+        if isinstance(c, Certifier):
+            return lambda gl, c=c: c.check_many(list(gl))
+        return c
 
-    ck = Path(checkpoint) if checkpoint is not None else None
-    state = None
-    if resume:
-        if ck is None or not ck.exists():
-            raise CheckpointError(
-                message(
-                    "--resume",
-                    "an existing checkpoint file",
-                    str(ck),
-                    "run without --resume first, or pass --checkpoint PATH",
-                )
-            )
-        try:
-            state = json.loads(ck.read_text())
-        except ValueError as err:
-            raise CheckpointError(
-                message("checkpoint", "a JSON checkpoint", str(ck), f"delete it ({err})")
-            ) from err
-        if state.get("problem") != problem_id:
-            raise CheckpointError(
-                message(
-                    "checkpoint",
-                    f"a checkpoint of this problem (hash {problem_id[:12]})",
-                    f"hash {str(state.get('problem'))[:12]} from {ck}",
-                    "the settings, joint, start or trajectory differ: rerun without --resume "
-                    "or with the original settings",
-                )
-            )
-
-    counters = {"sims": 0, "lmi": 0}
-
-    def evaluate(Xe):
-        counters["sims"] += Xe.shape[0] * objective.n_plants
-        out = objective.value_and_grad(jnp.asarray(Xe))
-        return [np.asarray(o) for o in out]
-
-    if state is None:
-        # --- certify the starts (all together), restore or stop ---------------------------
-        notes = []
-        certs = cert_many(X)
-        counters["lmi"] += len(certs) if certifier else 0
-        for s_i, c in enumerate(certs):
-            if c.feasible and c.verified:
-                continue
-            why = (
-                f"start {s_i} is outside the LMI-feasible set ({c.status}; max Re eig of "
-                f"the closed-loop vertices {c.max_real:.4g} 1/s)"
-            )
-            if not restore_infeasible:
-                raise SolverError(
-                    message(
-                        "start",
-                        "gains with a feasible LMI certificate",
-                        why,
-                        "pass restore=True or a certified start",
-                    )
-                )
-            n0 = certifier.n_checks
-            xr, k, cr, reason = restore(certifier, start, lay, X[s_i])
-            counters["lmi"] += certifier.n_checks - n0
-            if xr is None:
-                raise SolverError(
-                    message("start", "a certified start", why, f"restoration failed: {reason}")
-                )
-            notes.append(
-                f"{why}: moved to the nearest certified point found ({k} restoration steps, "
-                f"|dx| = {float(np.linalg.norm(xr - X[s_i])):.3g}, changes "
-                + ", ".join(
-                    f"{n} {a:.4g}->{b:.4g}"
-                    for n, a, b in zip(lay.names, X[s_i], xr)
-                    if abs(a - b) > 1e-9
-                )
-                + ")"
-            )
-            X[s_i] = xr
-            certs[s_i] = cr
-        cost, grad, rms, chat, div = evaluate(X)
-        opt_state = jax.vmap(opt.init)(jnp.asarray(X))
-        history = [
-            _entry(
-                0, s, 1.0, cost[s], rms[s], chat[s], div[s], certs[s], X[s], lay, counters["sims"]
-            )
-            for s in range(S)
-        ]
-        state = {
-            "problem": problem_id,
-            "iteration": 0,
-            "x": X.tolist(),
-            "cost": cost.tolist(),
-            "grad": grad.tolist(),
-            "rms": rms.tolist(),
-            "t": [1.0] * S,
-            "opt_state": _tree_to_lists(opt_state),
-            "history": history,
-            "rms_initial": rms.tolist(),
-            "cost_initial": cost.tolist(),
-            "notes": notes,
-            "sims": counters["sims"],
-            "lmi": counters["lmi"],
-            "stopped": "",
-            "done": [False] * S,
-        }
-        _check_grad(grad, lay, 0)
-        if ck is not None:
-            write_json_atomic(ck, state)
-    counters["sims"], counters["lmi"] = state["sims"], state["lmi"]
-    X = np.array(state["x"], float)
-    cost = np.array(state["cost"], float)
-    grad = np.array(state["grad"], float)
-    tmul = np.array(state["t"], float)
-    done = np.array(state["done"], bool)
-    opt_state = _tree_from_lists(jax.vmap(opt.init)(jnp.asarray(X)), state["opt_state"])
-    history = state["history"]
-    upd_fn = jax.jit(jax.vmap(opt.update))
-    calls = 0
-    while state["iteration"] < st.steps and not np.all(done):
-        it = state["iteration"] + 1
-        d, new_opt = upd_fn(jnp.asarray(grad), opt_state, jnp.asarray(X))
-        d = np.asarray(d)
-        accepted = np.zeros(S, bool)
-        t = tmul.copy()
-        new = dict(X=X.copy(), cost=cost.copy(), grad=grad.copy(), rms=None)
-        pending = ~done
-        for _ in range(st.max_backtracks + 1):
-            if not np.any(pending):
-                break
-            Xc = X - st.lr * t[:, None] * d
-            idx = np.flatnonzero(pending)
-            certs = cert_many(Xc[idx])
-            counters["lmi"] += len(idx) if certifier else 0
-            ok = np.array([c.feasible and c.verified for c in certs])
-            if np.any(ok):
-                Xe = X.copy()  # every start is evaluated in one vmapped call
-                Xe[idx[ok]] = Xc[idx[ok]]
-                c_e, g_e, r_e, ch_e, dv_e = evaluate(Xe)
-                for s_i, c in zip(idx[ok], [c for c, o in zip(certs, ok) if o]):
-                    if c_e[s_i] < cost[s_i] and np.isfinite(c_e[s_i]):
-                        _check_grad(g_e[s_i : s_i + 1], lay, it)
-                        accepted[s_i] = True
-                        new["X"][s_i], new["cost"][s_i], new["grad"][s_i] = (
-                            Xc[s_i],
-                            c_e[s_i],
-                            g_e[s_i],
-                        )
-                        history.append(
-                            _entry(
-                                it,
-                                s_i,
-                                t[s_i],
-                                c_e[s_i],
-                                r_e[s_i],
-                                ch_e[s_i],
-                                dv_e[s_i],
-                                c,
-                                Xc[s_i],
-                                lay,
-                                counters["sims"],
-                            )
-                        )
-            pending = pending & ~accepted
-            t[pending] *= 0.5
-        # accepted starts take the Adam state update; others keep theirs and a smaller step
-        acc = jnp.asarray(accepted)
-        opt_state = jax.tree_util.tree_map(
-            lambda a, b, acc=acc: jnp.where(acc.reshape((-1,) + (1,) * (a.ndim - 1)), a, b),
-            new_opt,
-            opt_state,
-        )
-        X, cost, grad = new["X"], new["cost"], new["grad"]
-        tmul = np.where(accepted, np.minimum(1.0, 2.0 * t), t)
-        done = done | (~accepted & (tmul < 0.5 ** (st.max_backtracks + 2)))
-        state.update(
-            iteration=it,
-            x=X.tolist(),
-            cost=cost.tolist(),
-            grad=grad.tolist(),
-            t=tmul.tolist(),
-            opt_state=_tree_to_lists(opt_state),
-            history=history,
-            sims=counters["sims"],
-            lmi=counters["lmi"],
-            done=done.tolist(),
-        )
-        if ck is not None:
-            write_json_atomic(ck, state)
-        if progress is not None:
-            best = min((h for h in history), key=lambda h: h["cost"])
-            progress.update(1)
-            progress.set_postfix(
-                rms=f"{best['rms']:.4g}", gamma=f"{gamma:.3g}", acc=int(accepted.sum())
-            )
-        calls += 1
-        if stop_after is not None and calls >= stop_after:
-            break
-    finished = state["iteration"] >= st.steps or bool(np.all(done))
-    stopped = (
-        "steps reached"
-        if state["iteration"] >= st.steps
-        else "no improving certified step (step multiplier exhausted)"
-        if finished
-        else "interrupted"
+    certs = (
+        [as_fn(c) for c in certifier] if isinstance(certifier, list | tuple) else as_fn(certifier)
     )
-    best_s = int(np.argmin(cost))
-    rms0 = np.array(state["rms_initial"])
-    final = [h for h in history if h["start"] == best_s][-1]
-    gains = concrete_gains(start, lay, X[best_s])
-    validate_gains(gains)
-    return TuneResult(
-        gains,
-        X[best_s],
-        float(rms0[best_s]),
-        float(final["rms"]),
-        float(state["cost_initial"][best_s]),
-        float(cost[best_s]),
-        history,
-        int(counters["sims"]),
-        int(counters["lmi"]),
-        stopped + ("; " + " | ".join(state["notes"]) if state["notes"] else ""),
-        best_s,
-        lay.names,
+    res = search(
+        objective,
+        templates,
+        lay,
+        X,
+        tasks,
+        certify=certs,
+        settings=settings,
+        problem_id=problem_id,
+        checkpoint=checkpoint,
+        resume=resume,
+        progress=progress,
+        stop_after=stop_after,
+        restore_infeasible=restore_infeasible,
     )
-
-
-def _check_grad(grad, lay: Layout, it: int) -> None:
-    bad = ~np.isfinite(np.asarray(grad))
-    if np.any(bad):
-        s, p = np.argwhere(bad)[0]
-        raise ParameterError(
-            message(
-                f"gradient at step {it}",
-                "finite values",
-                f"{grad[s, p]} for parameter {lay.names[p]} (start {s})",
-                "the simulation is not differentiable there: change the start or the fields",
+    out = []
+    notes = ("; " + " | ".join(res.notes)) if res.notes else ""
+    for t, g0 in enumerate(templates):
+        rows = np.flatnonzero(tasks == t)
+        best = int(rows[np.argmin(res.cost[rows])])
+        gains = concrete_gains(g0, lay, res.x[best])
+        validate_gains(gains)
+        out.append(
+            TuneResult(
+                gains,
+                res.x[best],
+                float(res.rms0[best]),
+                float(res.rms[best]),
+                float(res.cost0[best]),
+                float(res.cost[best]),
+                [h for h in res.history if h["task"] == t],
+                res.n_runs,
+                res.n_cert,
+                res.stopped + notes,
+                int(np.sum(tasks[:best] == t)),
+                lay.names,
+                res.n_model_runs,
+                res.seconds,
+                t,
             )
         )
-
-
-def _entry(it, s, t, cost, rms, ch, div, c: CertStatus, x, lay, sims=0) -> dict:
-    return {
-        "simulations": int(sims),  # cumulative simulations when this iterate was accepted
-        "iteration": int(it),
-        "start": int(s),
-        "step": float(t),
-        "cost": float(cost),
-        "rms": float(rms),
-        "chatter": float(ch),
-        "diverged_plants": int(div),
-        "gamma": None if math.isnan(c.gamma) else float(c.gamma),
-        "feasible": bool(c.feasible),
-        "verified": bool(c.verified),
-        "lmi_status": c.status,
-        "lmi_max_eig": None if math.isnan(c.lmi_max_eig) else float(c.lmi_max_eig),
-        "x": [float(v) for v in x],
-    }
+    return out
 
 
 # --------------------------------------------------------------------------------------------
@@ -864,16 +631,21 @@ def _entry(it, s, t, cost, rms, ch, div, c: CertStatus, x, lay, sims=0) -> dict:
 
 
 class Problem(NamedTuple):
-    """Everything :func:`tune` needs, built by :func:`build_problem`."""
+    """Everything :func:`tune` needs, built by :func:`build_problem`. ``start`` is task 0's
+    template, ``starts_of`` all tasks' templates, ``tasks`` the task of each row of
+    ``x_starts``, ``certifier`` one certificate function per task (or None)."""
 
     start: Any
     layout: Layout
-    x_starts: np.ndarray  # starting coordinates, shape (starts, layout.size)
-    objective: Objective
-    certifier: Certifier | None
+    x_starts: np.ndarray  # starting coordinates, shape (rows, layout.size)
+    objective: Any  # fricjax.tune.objective.BatchObjective
+    certifier: Any
     settings: TuneSettings
     problem_id: str
     description: dict
+    templates: tuple = ()
+    tasks: np.ndarray | None = None
+    joints: tuple = ()
 
 
 def perturbed_joints(joint, n_plants: int, *, width: float = 0.2, seed: int = 0):
@@ -906,109 +678,246 @@ def start_offsets(lay: Layout, x0, n_starts: int, *, seed: int = 0) -> np.ndarra
     return np.stack(X)
 
 
+def _describe_cert(c):
+    if c is None:
+        return None
+    if isinstance(c, Certificate):
+        return c._asdict()
+    d = getattr(c, "describe", None)
+    if d is not None:
+        return d
+    return f"{getattr(c, '__module__', '')}.{getattr(c, '__qualname__', repr(c))}"
+
+
 def build_problem(
     joint=None,
     *,
     start=None,
-    params: Sequence[Param] | None = None,
+    params: Sequence[Param | str] | None = None,
     reference=None,
     plants: int = 1,
     starts: int = 1,
+    seeds: int = 1,
     robust: str = "mean",
     cvar_alpha: float = 0.25,
     effort_weight: float = 0.0,
     chatter_bound: float | None = None,
-    certificate: Certificate | None | str = "default",
+    certificate: Any = "default",
     settings: TuneSettings | None = None,
     mode: str = "forward",
     t0: float = 0.5,
     seed: int = 0,
 ) -> Problem:
-    """A tuning problem: defaults are the built-in joint, Table II's gains on its fuzzy model
-    (:func:`fricjax.control.table2_proposed`), :data:`DEFAULT_PARAMS`, the paper reference,
-    the fair comparison's chatter bound and the default :class:`Certificate` (``"estimate"``
-    loop model, box ``dsigma0 = 0``, ``dd0 = 0.5 d0``, ``gamma = 100``; docs/tune.md)."""
+    """A tuning problem over one joint or several (``joint`` a list: one task each, each with
+    its own gains, plants and certificate, tuned in one vmapped run).
+
+    Defaults: the built-in joint; start Table II's gains on each joint's fuzzy model
+    (:func:`fricjax.control.table2_proposed`; ``start`` may be one gains NamedTuple of any
+    kind, a list of them per joint, or a function ``joint -> gains``); ``params``
+    :data:`DEFAULT_PARAMS` of the start's type or any list of its field names (strings: the
+    transform is ``"log"`` for fields >= 0, else ``"linear"``), so a new controller kind needs
+    no change here; the fair comparison's chatter bound (per joint); ``plants`` = the joint and
+    ``plants - 1`` draws of ``default_spec`` (+-20%); ``seeds`` noise seeds per plant.
+
+    ``certificate``: ``"default"`` (the LMI certificate :class:`LMICertificate` with the
+    :class:`Certificate` defaults ``"estimate"``, ``dsigma0 = 0``, ``dd0 = 0.5 d0``, ``gamma =
+    100`` for the proposed controller; none for other kinds), a :class:`Certificate` (the LMI
+    with those settings), None, a function ``certify(gains_list) -> ok | (ok, margin)`` used
+    for every joint, a list of such functions (one per joint), or a factory (an object with
+    ``for_joint(joint, template) -> certify``). ``mode`` must be ``"forward"`` (the model's
+    Jacobians are forward-mode).
+    """
+    from fricjax.tune.objective import make_batch_objective
+
     from fricjax.compare import default_chatter_bound
-    from fricjax.control import table2_proposed
+    from fricjax.control import gains_to_dict, table2_proposed
     from fricjax.plant import paper_joint, total_inertia
     from fricjax.reference import paper_reference
 
+    if mode != "forward":
+        raise SpecError(
+            message("mode", "'forward' (the tuner's model is forward-mode)", mode, "omit mode")
+        )
     settings = TuneSettings() if settings is None else settings
-    joint = paper_joint() if joint is None else joint
-    start = table2_proposed(joint) if start is None else start
-    validate_gains(start)
+    if isinstance(joint, list | tuple):
+        joints = list(joint)
+    else:
+        joints = [paper_joint() if joint is None else joint]
+    if not joints:
+        raise SpecError(message("joint", "at least one joint", "[]", "pass a joint"))
+    if start is None:
+        templates = [table2_proposed(j) for j in joints]
+    elif callable(start) and not hasattr(start, "_fields"):
+        templates = [start(j) for j in joints]
+    elif isinstance(start, list | tuple) and not hasattr(start, "_fields"):
+        templates = list(start)
+    else:
+        templates = [start] * len(joints)
+    if len(templates) != len(joints):
+        raise SpecError(
+            message(
+                "start", f"one gains per joint ({len(joints)})", len(templates), "pass one each"
+            )
+        )
+    for g in templates:
+        validate_gains(g)
     reference = paper_reference() if reference is None else reference
-    params = DEFAULT_PARAMS.get(type(start)) if params is None else params
+    params = DEFAULT_PARAMS.get(type(templates[0])) if params is None else params
     if params is None:
         raise FricjaxTypeError(
             message(
-                "start",
-                "PDGains, DOBGains or ProposedGains",
-                type(start).__name__,
-                "build gains with fricjax.control",
+                "params",
+                f"the gain fields to tune for {type(templates[0]).__name__}",
+                None,
+                f"pass params=[...], field names of {templates[0]._fields}",
             )
         )
-    lay = layout(start, params)
-    bound = default_chatter_bound(joint) if chatter_bound is None else float(chatter_bound)
-    joints = perturbed_joints(joint, plants, seed=seed)
-    objective = make_objective(
-        joints,
-        start,
+    params = [_as_param(templates[0], p) for p in params]
+    lay = layout(templates[0], params)
+    for i, g in enumerate(templates[1:], 1):
+        if layout(g, params).names != lay.names:
+            raise SpecError(
+                message(
+                    f"joint {i}",
+                    f"the tuned entries of joint 0 {lay.names}",
+                    layout(g, params).names,
+                    "tune joints whose gains have the same non-zero entries together",
+                )
+            )
+    bounds = [
+        default_chatter_bound(j) if chatter_bound is None else float(chatter_bound) for j in joints
+    ]
+    plant_sets = [perturbed_joints(j, plants, seed=seed) for j in joints]
+    objective = make_batch_objective(
+        templates,
+        plant_sets,
         lay,
         reference,
+        seeds=seeds,
         t0=t0,
-        chatter_bound=bound,
+        chatter_bound=bounds,
         effort_weight=effort_weight,
         robust=robust,
         cvar_alpha=cvar_alpha,
-        mode=mode,
     )
-    if certificate == "default":
+    if isinstance(certificate, str) and certificate == "default":
         certificate = (
-            Certificate(dd0=0.5 * float(start.fuzzy.d0))
-            if isinstance(start, ProposedGains)
+            Certificate(dd0=math.nan)  # dd0 = 0.5 d0 of each joint's fuzzy model
+            if isinstance(templates[0], ProposedGains)
             else None
         )
-    certifier = (
-        None if certificate is None else Certifier(start, float(total_inertia(joint)), certificate)
-    )
-    X = start_offsets(lay, pack(start, lay), starts, seed=seed)
-    from fricjax.control import gains_to_dict
-
+    if certificate is None:
+        certs, desc_c = None, None
+    elif isinstance(certificate, Certificate):
+        certs = []
+        for j, g in zip(joints, templates):
+            c = certificate
+            if isinstance(g, ProposedGains) and math.isnan(c.dd0):
+                c = c._replace(dd0=0.5 * float(g.fuzzy.d0))  # the default box, per joint
+            certs.append(LMICertificate(g, float(total_inertia(j)), c, lay))
+        desc_c = [c.describe for c in certs]
+    elif hasattr(certificate, "for_joint"):
+        certs = [certificate.for_joint(j, g) for j, g in zip(joints, templates)]
+        desc_c = [_describe_cert(c) for c in certs]
+    elif isinstance(certificate, list | tuple):
+        certs = list(certificate)
+        desc_c = [_describe_cert(c) for c in certs]
+    elif callable(certificate):
+        certs, desc_c = [certificate] * len(joints), _describe_cert(certificate)
+    else:
+        raise FricjaxTypeError(
+            message(
+                "certificate",
+                "'default', a Certificate, None, a function or a list of functions",
+                type(certificate).__name__,
+                "pass certificate=None to tune without one",
+            )
+        )
+    X0 = [start_offsets(lay, pack(g, lay), starts, seed=seed) for g in templates]
+    X = np.concatenate(X0)
+    tasks = np.repeat(np.arange(len(joints)), starts)
+    jl = lambda j: jax.tree_util.tree_map(lambda a: np.asarray(a, float).tolist(), j)  # noqa: E731
     desc = {
-        "joint": jax.tree_util.tree_map(lambda a: np.asarray(a, float).tolist(), joint),
+        "joint": jl(joints[0]) if len(joints) == 1 else [jl(j) for j in joints],
         "reference_sha": hashlib.sha256(
             np.ascontiguousarray(np.stack([np.asarray(reference.t), np.asarray(reference.q)]))
         ).hexdigest(),
-        "start": gains_to_dict(start),
+        "start": gains_to_dict(templates[0])
+        if len(joints) == 1
+        else [gains_to_dict(g) for g in templates],
         "params": [list(p) for p in lay.params],
         "x_starts": X.tolist(),
         "plants": plants,
+        "seeds": seeds,
         "robust": robust,
         "cvar_alpha": cvar_alpha,
         "effort_weight": effort_weight,
-        "chatter_bound": bound,
-        "certificate": None if certificate is None else certificate._asdict(),
+        "chatter_bound": bounds[0] if len(bounds) == 1 else bounds,
+        "certificate": desc_c,
         "settings": {k: v for k, v in settings._asdict().items() if k != "steps"},
-        "mode": mode,
+        "method": "gauss-newton trust region (fricjax.tune.optimizer)",
         "t0": t0,
         "seed": seed,
     }
-    return Problem(start, lay, X, objective, certifier, settings, problem_hash(desc), desc)
+    return Problem(
+        templates[0],
+        lay,
+        X,
+        objective,
+        certs,
+        settings,
+        problem_hash(desc),
+        desc,
+        tuple(templates),
+        tasks,
+        tuple(joints),
+    )
 
 
-def run_problem(problem: Problem, **kw) -> TuneResult:
-    """:func:`tune` on a :class:`Problem`."""
+def _as_param(start, p) -> Param:
+    """A :class:`Param` from a Param, a ``(field, transform)`` pair or a field name (``"log"``
+    if every entry of the start's field is >= 0 with one > 0, else ``"linear"``)."""
+    if isinstance(p, Param):
+        return p
+    if isinstance(p, str):
+        if p not in start._fields:
+            raise SpecError(
+                message(
+                    "params",
+                    f"a field of {type(start).__name__} {start._fields}",
+                    p,
+                    "name a gain field",
+                )
+            )
+        try:
+            v = np.asarray(getattr(start, p), float)
+        except (TypeError, ValueError):
+            raise SpecError(
+                message("params", "a float field", p, "name a gain field, e.g. 'kp'")
+            ) from None
+        return Param(p, "log" if np.all(v >= 0) and np.any(v > 0) else "linear")
+    return Param(*p)
+
+
+def run_batch(problem: Problem, **kw) -> list[TuneResult]:
+    """:func:`tune` on a :class:`Problem`: one :class:`TuneResult` per joint."""
     return tune(
         problem.objective,
-        problem.start,
+        list(problem.templates) or [problem.start],
         problem.layout,
         problem.x_starts,
         certifier=problem.certifier,
         settings=problem.settings,
+        tasks=problem.tasks,
         problem_id=problem.problem_id,
         **kw,
     )
+
+
+def run_problem(problem: Problem, **kw) -> TuneResult:
+    """:func:`run_batch` for a single-joint problem: its :class:`TuneResult` (the first joint's
+    when there are several)."""
+    return run_batch(problem, **kw)[0]
 
 
 def tuned_to_json(result: TuneResult, problem: Problem) -> dict:
@@ -1029,9 +938,12 @@ def tuned_to_json(result: TuneResult, problem: Problem) -> dict:
         "x": [float(v) for v in result.x],
         "history": result.history,
         "n_simulations": result.n_sims,
+        "n_model_simulations": result.n_model_runs,
         "n_lmi_checks": result.n_lmi,
+        "seconds": result.seconds,
         "stopped": result.stopped,
         "best_start": result.best_start,
+        "task": result.task,
         "problem": problem.problem_id,
         "settings": {k: d[k] for k in d if k not in ("joint", "start")},
     }

@@ -1,0 +1,487 @@
+"""The search: a certified, batched Gauss-Newton trust-region method over many rows at once.
+
+A *row* is one start of one task (joint); all rows advance together. Per iteration, for every
+active row with coordinates ``x``, cost ``c``, gradient ``g`` and Gauss-Newton Hessian ``H``
+(:meth:`fricjax.tune.objective.BatchObjective.model`):
+
+1. Candidates on the Levenberg-Marquardt path. ``H = V diag(lam) V^T`` (``eigh``), curvature
+   ``|lam|`` (floored at ``1e-10 max |lam|``: a saddle-free model), Newton step ``d_N = -V
+   (V^T g / |lam|)``. For the radii ``rho_k = min(expand * Delta, |d_N|) 2^-k``, ``k = 0 ..
+   candidates - 1``, the step ``d_k`` of length ``rho_k`` on the path ``d(mu) = -V (V^T g /
+   (|lam| + mu))`` (``mu >= 0`` by bisection): from the Newton step down to a short
+   steepest-descent step, ``2^(candidates-1)`` times shorter.
+2. Every candidate of every row is simulated in *one* vmapped forward call (rows x candidates x
+   plants x seeds): on the CPU a batch costs little more than one run (kernel-launch bound).
+3. Per row, the candidates whose measured cost is strictly below ``c`` are certified in
+   ascending order of cost (the certificate is the expensive part, so only until one passes);
+   the first certified one is accepted and ``Delta`` becomes its length. If none decreases the
+   cost or none is certified, ``Delta`` becomes a quarter of the shortest radius tried; a row
+   whose ``Delta`` falls below ``min_radius`` is done.
+4. One ``jacfwd`` model call at the accepted points gives their new ``g, H``.
+
+Why this and not a line search on the gradient: the objective is piecewise smooth at the scale
+of an encoder count (the quantizer's gradient is straight-through) and has a smoothed but steep
+chatter penalty, so a step predicted by any local model may fail; measuring ``candidates``
+steps of 128x range in one batched call costs about one simulation, and the accepted radius
+adapts to the scale on which the model holds. The curvature makes the steps scale-aware across
+``l_i`` (signed, ~1) and the log-gains (a Gauss-Newton model needs no learning rate).
+
+Certificate: any callable ``certify(gains_list) -> ok`` (bool per candidate), ``(ok, margin)``
+or a list of objects with ``feasible``/``verified`` (:class:`fricjax.tune.tuner.CertStatus`);
+every accepted iterate passed it. A start that fails it is moved by ``certify.restore(x)`` if
+the certificate has one (the LMI certificate does), else the run stops with
+:class:`fricjax.errors.SolverError`.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import time
+from pathlib import Path
+from typing import NamedTuple
+
+import jax.numpy as jnp
+import numpy as np
+
+from fricjax.errors import CheckpointError, ParameterError, SolverError, SpecError, message
+
+
+class SearchSettings(NamedTuple):
+    """Settings of :func:`search` (part of the problem hash except ``steps``)."""
+
+    steps: int = 40  # iterations [-]
+    radius: float = 0.5  # initial trust radius in the tuned coordinates [-]
+    candidates: int = 8  # radii tried per row and iteration [-]
+    expand: float = 4.0  # the largest radius tried is expand x the last accepted one [-]
+    min_radius: float = 1e-5  # a row stops when its radius falls below this [-]
+
+
+class CertCheck(NamedTuple):
+    """Normalized answer of a certificate for ``n`` candidates."""
+
+    ok: np.ndarray  # (n,) bool
+    margin: np.ndarray  # (n,) float (nan when the certificate gives none)
+    statuses: list  # (n,) raw entries (CertStatus or None)
+
+
+def check(certify, gains_list) -> CertCheck:
+    """``certify(gains_list)`` normalized to a :class:`CertCheck` (``certify`` None: all ok)."""
+    n = len(gains_list)
+    if certify is None:
+        return CertCheck(np.ones(n, bool), np.full(n, np.nan), [None] * n)
+    out = certify(gains_list)
+    if isinstance(out, tuple) and len(out) == 2 and not hasattr(out, "_fields"):
+        ok, margin = out
+        return CertCheck(
+            np.asarray(ok, bool).reshape(n), np.asarray(margin, float).reshape(n), [None] * n
+        )
+    if isinstance(out, list | tuple) and out and hasattr(out[0], "feasible"):
+        ok = np.array([bool(c.feasible and c.verified) for c in out])
+        margin = np.array(
+            [-float(c.lmi_max_eig) if hasattr(c, "lmi_max_eig") else np.nan for c in out]
+        )
+        return CertCheck(ok, margin, list(out))
+    ok = np.asarray(out, bool).reshape(n)
+    return CertCheck(ok, np.full(n, np.nan), [None] * n)
+
+
+def lm_steps(g, H, rho_max_factor, radius, k: int) -> tuple[np.ndarray, np.ndarray]:
+    """``k`` steps on the Levenberg-Marquardt path of one row (module docstring, point 1):
+    ``(steps (k, P), radii (k,))``."""
+    g = np.asarray(g, float)
+    H = 0.5 * (np.asarray(H, float) + np.asarray(H, float).T)
+    if not (np.all(np.isfinite(g)) and np.all(np.isfinite(H))) or not np.any(g):
+        return np.zeros((k, g.size)), np.zeros(k)
+    lam, V = np.linalg.eigh(H)
+    lam = np.abs(lam)
+    lam = np.maximum(lam, 1e-10 * max(float(lam.max()), 1e-300))
+    gt = V.T @ g
+    dN = float(np.linalg.norm(gt / lam))
+    rho0 = min(rho_max_factor * radius, dN)
+    radii = rho0 * 2.0 ** -np.arange(k)
+    steps = np.zeros((k, g.size))
+    gn = float(np.linalg.norm(g))
+    for i, rho in enumerate(radii):
+        if rho >= dN * (1 - 1e-12):
+            mu = 0.0
+        else:  # |gt / (lam + mu)| = rho, decreasing in mu; |.| <= |g| / mu
+            lo, hi = 0.0, gn / rho
+            for _ in range(100):
+                mid = 0.5 * (lo + hi)
+                if np.linalg.norm(gt / (lam + mid)) > rho:
+                    lo = mid
+                else:
+                    hi = mid
+                if hi - lo <= 1e-13 * hi:
+                    break
+            mu = hi
+        steps[i] = -V @ (gt / (lam + mu))
+    return steps, radii
+
+
+class SearchResult(NamedTuple):
+    """Per row: final ``x (R, P)``, ``cost (R,)``, ``rms (R,)``; initial ``cost0``, ``rms0``;
+    ``history`` (every accepted iterate of every row, and the starts as iteration 0);
+    counters; ``stopped`` (why); ``notes``."""
+
+    x: np.ndarray
+    cost: np.ndarray
+    rms: np.ndarray
+    cost0: np.ndarray
+    rms0: np.ndarray
+    history: list
+    n_runs: int  # forward simulation runs (candidates x plants x seeds)
+    n_model_runs: int  # runs with their P tangents (jacfwd)
+    n_cert: int  # certificate checks
+    stopped: str
+    notes: list
+    seconds: float
+
+
+def _entry(
+    it,
+    row,
+    task,
+    start,
+    rho,
+    cost,
+    rms,
+    ch,
+    div,
+    cert_ok,
+    margin,
+    status,
+    x,
+    n_runs,
+    seconds,
+    gamma,
+):
+    st = status
+    return {
+        "simulations": int(n_runs),  # cumulative forward runs when this iterate was accepted
+        "time_s": float(seconds),  # cumulative wall time of the search [s]
+        "iteration": int(it),
+        "row": int(row),
+        "task": int(task),
+        "start": int(start),
+        "step": float(rho),
+        "cost": float(cost),
+        "rms": float(rms),
+        "chatter": float(ch),  # worst chatter / bound over the runs
+        "diverged_plants": int(div),
+        "certified": bool(cert_ok),
+        "margin": None if margin is None or not math.isfinite(margin) else float(margin),
+        "gamma": gamma,
+        "feasible": bool(cert_ok) if st is None else bool(st.feasible),
+        "verified": bool(cert_ok) if st is None else bool(st.verified),
+        "lmi_status": None if st is None else st.status,
+        "x": [float(v) for v in x],
+    }
+
+
+def search(
+    objective,
+    templates,
+    lay,
+    x_starts,
+    tasks,
+    *,
+    certify=None,
+    settings: SearchSettings | None = None,
+    problem_id: str = "",
+    checkpoint: str | Path | None = None,
+    resume: bool = False,
+    progress=None,
+    stop_after: int | None = None,
+    restore_infeasible: bool = True,
+) -> SearchResult:
+    """The search of the module docstring from the rows ``x_starts (R, P)`` of tasks ``tasks
+    (R,)``. ``certify``: None, one certificate for all tasks, or a list, one per task.
+    ``checkpoint``/``resume``: the state after each iteration is written atomically as JSON
+    with ``problem_id``; resuming continues bit for bit (a checkpoint of another problem is
+    refused). ``stop_after``: return after that many iterations of this call.
+    """
+    from fricjax.tune.tuner import concrete_gains
+
+    from fricjax.io import write_json_atomic
+
+    st = SearchSettings() if settings is None else settings
+    if not (isinstance(st.steps, int) and st.steps >= 0):
+        raise ParameterError(message("steps", "an integer >= 0", st.steps, "e.g. --steps 40"))
+    if not (isinstance(st.candidates, int) and st.candidates >= 1):
+        raise ParameterError(message("candidates", "an integer >= 1", st.candidates, "e.g. 8"))
+    if not (st.radius > 0 and st.min_radius > 0 and st.expand >= 1):
+        raise ParameterError(
+            message("radius", "radius > 0, min_radius > 0, expand >= 1", tuple(st[1:]), "e.g. 0.5")
+        )
+    X = np.array(x_starts, dtype=float, ndmin=2)
+    R, P = X.shape
+    tasks = np.asarray(tasks, int).reshape(R)
+    if P != len(lay.names):
+        raise SpecError(message("x_starts", f"(R, {len(lay.names)})", X.shape, "use pack()"))
+    n_tasks = len(templates)
+    certs = list(certify) if isinstance(certify, list | tuple) else [certify] * n_tasks
+    start_idx = np.array([int(np.sum(tasks[:r] == tasks[r])) for r in range(R)])
+    gammas = [(lambda c: None if c is None else getattr(c, "gamma", None))(c) for c in certs]
+
+    def gains_of(x, t):
+        return concrete_gains(templates[t], lay, x)
+
+    ck = Path(checkpoint) if checkpoint is not None else None
+    state = None
+    if resume:
+        if ck is None or not ck.exists():
+            raise CheckpointError(
+                message(
+                    "--resume",
+                    "an existing checkpoint file",
+                    str(ck),
+                    "run without --resume first, or pass --checkpoint PATH",
+                )
+            )
+        try:
+            state = json.loads(ck.read_text())
+        except ValueError as err:
+            raise CheckpointError(
+                message("checkpoint", "a JSON checkpoint", str(ck), f"delete it ({err})")
+            ) from err
+        if state.get("problem") != problem_id:
+            raise CheckpointError(
+                message(
+                    "checkpoint",
+                    f"a checkpoint of this problem (hash {problem_id[:12]})",
+                    f"hash {str(state.get('problem'))[:12]} from {ck}",
+                    "the settings, joint, start or trajectory differ: rerun without --resume "
+                    "or with the original settings",
+                )
+            )
+    t_start = time.perf_counter()
+    tj = jnp.asarray(tasks)
+    M = objective.n_plants * objective.n_seeds
+
+    def model(Xm):
+        m = objective.model(jnp.asarray(Xm), tj)
+        return [np.asarray(a) for a in m]
+
+    if state is None:
+        notes, n_cert = [], 0
+        cc = None
+        oks, margins, stats = [], [], []
+        for r in range(R):
+            cc = check(certs[tasks[r]], [gains_of(X[r], tasks[r])])
+            n_cert += 1 if certs[tasks[r]] is not None else 0
+            if not cc.ok[0]:
+                why = f"start {start_idx[r]} of task {tasks[r]} is outside the certified set"
+                if cc.statuses[0] is not None and hasattr(cc.statuses[0], "max_real"):
+                    why += (
+                        f" ({cc.statuses[0].status}; max Re eig of the closed-loop vertices "
+                        f"{cc.statuses[0].max_real:.4g} 1/s)"
+                    )
+                rest = getattr(certs[tasks[r]], "restore", None)
+                if not restore_infeasible or rest is None:
+                    raise SolverError(
+                        message(
+                            "start",
+                            "gains that pass the certificate",
+                            why,
+                            "start from certified gains"
+                            + ("" if rest is None else " or allow restoration"),
+                        )
+                    )
+                xr, k, stat, reason = rest(X[r])
+                if xr is None:
+                    raise SolverError(
+                        message("start", "a certified start", why, f"restoration failed: {reason}")
+                    )
+                notes.append(
+                    f"{why}: moved to the nearest certified point found ({k} restoration steps, "
+                    f"|dx| = {float(np.linalg.norm(xr - X[r])):.3g}, changes "
+                    + ", ".join(
+                        f"{n} {a:.4g}->{b:.4g}"
+                        for n, a, b in zip(lay.names, X[r], xr)
+                        if abs(a - b) > 1e-9
+                    )
+                    + ")"
+                )
+                X[r] = xr
+                cc = check(certs[tasks[r]], [gains_of(X[r], tasks[r])])
+                n_cert += 1
+                if not cc.ok[0]:
+                    raise SolverError(
+                        message("start", "a certified start", why, "restored point not certified")
+                    )
+            oks.append(cc.ok[0])
+            margins.append(cc.margin[0])
+            stats.append(cc.statuses[0])
+        cost, grad, hess, rms, chat, div = model(X)
+        _check_grad(grad, lay, 0)
+        secs = time.perf_counter() - t_start
+        history = [
+            _entry(
+                0,
+                r,
+                tasks[r],
+                start_idx[r],
+                0.0,
+                cost[r],
+                rms[r],
+                chat[r],
+                div[r],
+                oks[r],
+                margins[r],
+                stats[r],
+                X[r],
+                0,
+                secs,
+                gammas[tasks[r]],
+            )
+            for r in range(R)
+        ]
+        state = {
+            "problem": problem_id,
+            "iteration": 0,
+            "x": X.tolist(),
+            "cost": cost.tolist(),
+            "grad": grad.tolist(),
+            "hess": hess.tolist(),
+            "rms": rms.tolist(),
+            "radius": [float(st.radius)] * R,
+            "done": [False] * R,
+            "history": history,
+            "cost_initial": cost.tolist(),
+            "rms_initial": rms.tolist(),
+            "notes": notes,
+            "runs": 0,
+            "model_runs": R * M,
+            "cert": n_cert,
+            "seconds": secs,
+        }
+        if ck is not None:
+            write_json_atomic(ck, state)
+    X = np.array(state["x"], float)
+    cost = np.array(state["cost"], float)
+    grad = np.array(state["grad"], float)
+    hess = np.array(state["hess"], float)
+    rms = np.array(state["rms"], float)
+    radius = np.array(state["radius"], float)
+    done = np.array(state["done"], bool)
+    history = state["history"]
+    n_runs, n_model, n_cert = state["runs"], state["model_runs"], state["cert"]
+    sec0 = float(state["seconds"])
+    t_start = time.perf_counter()
+    K = st.candidates
+    calls = 0
+    while state["iteration"] < st.steps and not np.all(done):
+        it = state["iteration"] + 1
+        C = np.repeat(X, K, axis=0)  # (R K, P); done rows evaluate x itself (fixed shape)
+        radii = np.zeros((R, K))
+        for r in np.flatnonzero(~done):
+            d, radii[r] = lm_steps(grad[r], hess[r], st.expand, radius[r], K)
+            C[r * K : (r + 1) * K] += d
+        ev = objective.evaluate(jnp.asarray(C), jnp.asarray(np.repeat(tasks, K)))
+        c_c, r_c, ch_c, dv_c = (np.asarray(a) for a in ev[:4])
+        n_runs += int(np.sum(~done)) * K * M
+        accepted = np.zeros(R, bool)
+        for r in np.flatnonzero(~done):
+            sl = slice(r * K, (r + 1) * K)
+            order = np.argsort(c_c[sl], kind="stable")
+            for i in order:
+                if not (np.isfinite(c_c[sl][i]) and c_c[sl][i] < cost[r] and radii[r, i] > 0):
+                    break
+                cc = check(certs[tasks[r]], [gains_of(C[sl][i], tasks[r])])
+                n_cert += 1 if certs[tasks[r]] is not None else 0
+                if cc.ok[0]:
+                    accepted[r] = True
+                    X[r], cost[r], rms[r] = C[sl][i], c_c[sl][i], r_c[sl][i]
+                    radius[r] = radii[r, i]
+                    history.append(
+                        _entry(
+                            it,
+                            r,
+                            tasks[r],
+                            start_idx[r],
+                            radii[r, i],
+                            c_c[sl][i],
+                            r_c[sl][i],
+                            ch_c[sl][i],
+                            dv_c[sl][i],
+                            True,
+                            cc.margin[0],
+                            cc.statuses[0],
+                            C[sl][i],
+                            n_runs,
+                            sec0 + time.perf_counter() - t_start,
+                            gammas[tasks[r]],
+                        )
+                    )
+                    break
+            if not accepted[r]:
+                radius[r] = (radii[r, -1] if radii[r, -1] > 0 else radius[r]) / 4.0
+                done[r] = radius[r] < st.min_radius
+        if np.any(accepted):
+            m = model(X)
+            n_model += R * M
+            _check_grad(m[1][accepted], lay, it)
+            for a, new in ((grad, m[1]), (hess, m[2])):
+                a[accepted] = new[accepted]
+            # the model's cost at x is the evaluated cost (same function, same inputs)
+        state.update(
+            iteration=it,
+            x=X.tolist(),
+            cost=cost.tolist(),
+            grad=grad.tolist(),
+            hess=hess.tolist(),
+            rms=rms.tolist(),
+            radius=radius.tolist(),
+            done=done.tolist(),
+            history=history,
+            runs=n_runs,
+            model_runs=n_model,
+            cert=n_cert,
+            seconds=sec0 + time.perf_counter() - t_start,
+        )
+        if ck is not None:
+            write_json_atomic(ck, state)
+        if progress is not None:
+            progress.update(1)
+            progress.set_postfix(cost=f"{float(np.min(cost)):.4g}", acc=int(accepted.sum()))
+        calls += 1
+        if stop_after is not None and calls >= stop_after:
+            break
+    finished = state["iteration"] >= st.steps or bool(np.all(done))
+    stopped = (
+        "steps reached"
+        if state["iteration"] >= st.steps
+        else "converged: no certified decrease down to the minimum trust radius"
+        if finished
+        else "interrupted"
+    )
+    return SearchResult(
+        X,
+        cost,
+        rms,
+        np.array(state["cost_initial"]),
+        np.array(state["rms_initial"]),
+        history,
+        int(n_runs),
+        int(n_model),
+        int(n_cert),
+        stopped,
+        list(state["notes"]),
+        float(state["seconds"]),
+    )
+
+
+def _check_grad(grad, lay, it: int) -> None:
+    bad = ~np.isfinite(np.asarray(grad))
+    if np.any(bad):
+        s, p = np.argwhere(bad)[0]
+        raise ParameterError(
+            message(
+                f"gradient at step {it}",
+                "finite values",
+                f"{grad[s, p]} for parameter {lay.names[p]} (start {s})",
+                "the simulation is not differentiable there: change the start or the fields",
+            )
+        )
