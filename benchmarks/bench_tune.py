@@ -1,21 +1,42 @@
-"""Gradient tuner vs Nelder-Mead on the same objective and start (issue 6).
+"""Certified gradient tuner vs Nelder-Mead and CMA-ES, same objective, same start, equal wall time.
 
-Objective: :func:`fricjax.tune.tuner.make_objective` on the built-in joint, Table II's gains as
-the start, the default tuned fields (l_i, k_p, k_d, k_z, kappa'_i: 13 coordinates), the fair
-comparison's chatter bound, on a shortened paper trajectory (``--duration``, default 4 s; scored
-over [0.5, end]) to keep the run short. Nelder-Mead (scipy) minimizes the same function of the
-same coordinates, unconstrained; the gradient tuner's steps are LMI-certified.
+Problems (built-in joint, Table II's gains as the start, the 13 default coordinates of the
+proposed controller: ``l_i, k_p, k_d, k_z, kappa'_i``; paper trajectory shortened to
+``--duration`` s, scored over [0.5, end]; the fair comparison's chatter bound on every plant):
 
-Counts: one Nelder-Mead evaluation = 1 simulation; one gradient evaluation (``jax.jacfwd``,
-all 13 tangents in one pass) = 1 simulation-with-tangents; both are printed with the wall
-time per evaluation (after warm-up, median of repeats) and the compile times apart. Also
-measured: reverse mode (``jax.grad``) per evaluation. Ends with one JSON line.
+* ``nominal``: the nominal joint;
+* ``robust``: ``--plants`` plants (the joint and draws of ``tune.sweep.default_spec``, +-20%),
+  CVaR of the worst quarter.
+
+Every method minimizes the same compiled objective (``BatchObjective.evaluate``) restricted to
+the certified set (today's LMI certificate, ``LMICertificate``): the gradient tuner accepts only
+certified iterates; Nelder-Mead (scipy, initial simplex steps log 2 as the fair comparison) and
+CMA-ES (``cma``, sigma0 0.3, default population, the population evaluated as one vmapped batch)
+see an extreme barrier: a point whose cost would beat the best certified cost so far is
+certified, and costs 1 rad if it fails (points that would not improve the best are not checked,
+which only saves the derivative-free methods time). Their figure is the best certified cost.
+
+Interleaving. The three methods run in three threads that pass one baton: only the holder runs,
+each method yields after every evaluation (Nelder-Mead), generation (CMA-ES) or iteration
+(gradient), and each method's clock counts only the time it held the baton, so load changes on
+the shared machine hit all three alike. Each method gets ``--budget-*`` seconds of its own
+clock. Compile time is spent before (warm-up of every batch shape). Forward-pass equivalents =
+clock / median forward pass of one candidate (measured before and after).
+
+Figures per problem: final best certified cost at equal wall time; the wall time each method
+takes to reach the best derivative-free final cost; ``time_ratio`` = gradient time to reach it /
+the time the best derivative-free method took to reach its own final cost. Robust: median and
+95th percentile RMS of each result on held-out plants (32 new draws, 2 new noise seeds).
+The last line is JSON.
 """
 
 from __future__ import annotations
 
 import argparse
 import json
+import math
+import os
+import threading
 import time
 
 import jax
@@ -23,182 +44,386 @@ import jax.numpy as jnp
 import numpy as np
 
 
-def timed(fn, x, repeats=3):
+class Baton:
+    """Round-robin turns between threads; per-thread clocks of the time holding the baton."""
+
+    def __init__(self, names):
+        self.names = list(names)
+        self.active = list(names)
+        self.turn = self.names[0]
+        self.cv = threading.Condition()
+        self.clock = dict.fromkeys(names, 0.0)
+        self.t_in = {}
+
+    def acquire(self, name):
+        with self.cv:
+            self.cv.wait_for(lambda: self.turn == name)
+        self.t_in[name] = time.perf_counter()
+
+    def _next(self, name):
+        i = self.active.index(name)
+        return self.active[(i + 1) % len(self.active)]
+
+    def yield_(self, name):
+        self.clock[name] += time.perf_counter() - self.t_in[name]
+        with self.cv:
+            self.turn = self._next(name)
+            self.cv.notify_all()
+        self.acquire(name)
+
+    def leave(self, name):
+        self.clock[name] += time.perf_counter() - self.t_in[name]
+        with self.cv:
+            nxt = self._next(name) if len(self.active) > 1 else None
+            self.active.remove(name)
+            self.turn = nxt
+            self.cv.notify_all()
+
+    def now(self, name):
+        return self.clock[name] + time.perf_counter() - self.t_in[name]
+
+
+class Budget(Exception):
+    pass
+
+
+def reach_time(trace, target):
+    """First clock time at which the best cost of ``trace [(t, best)]`` is <= target."""
+    for t, c in trace:
+        if c <= target * (1 + 1e-12):
+            return t
+    return None
+
+
+def run_problem_bench(name, prob, budget, popsize, seed, load):
+    import cma
+    from fricjax.tune.objective import DIVERGED_COST
+    from fricjax.tune.optimizer import check
+    from fricjax.tune.tuner import concrete_gains, run_problem
+    from scipy.optimize import minimize
+
+    obj, lay, g0 = prob.objective, prob.layout, prob.start
+    certify = prob.certifier[0]
+    x0 = prob.x_starts[0]
+    P = x0.size
+    from fricjax.tune.optimizer import subspace_groups
+
+    K = prob.settings.candidates + (len(subspace_groups(lay)) if prob.settings.subspaces else 0)
+    zero = lambda n: jnp.zeros(n, int)  # noqa: E731
+
+    def fwd(X):
+        e = obj.evaluate(jnp.asarray(np.atleast_2d(X)), zero(np.atleast_2d(X).shape[0]))
+        return np.asarray(e.cost)
+
+    # --- warm-up: every batch shape used below, then the forward time of one candidate ----
     t = time.perf_counter()
-    jax.block_until_ready(fn(x))
-    first = time.perf_counter() - t
-    ts = []
-    for _ in range(repeats):
+    for n in sorted({1, K, popsize}):
+        fwd(np.repeat(x0[None], n, 0))
+    jax.block_until_ready(obj.model(jnp.asarray(x0[None]), zero(1)))
+    compile_s = time.perf_counter() - t
+
+    def t_forward():
+        ts = []
+        for _ in range(3):
+            t = time.perf_counter()
+            fwd(x0[None])
+            ts.append(time.perf_counter() - t)
+        return float(np.median(ts))
+
+    def t_model():
+        ts = []
+        for _ in range(3):
+            t = time.perf_counter()
+            jax.block_until_ready(obj.model(jnp.asarray(x0[None]), zero(1)))
+            ts.append(time.perf_counter() - t)
+        return float(np.median(ts))
+
+    tf0, tm0 = t_forward(), t_model()
+    tK = []
+    for _ in range(3):
         t = time.perf_counter()
-        jax.block_until_ready(fn(x))
-        ts.append(time.perf_counter() - t)
-    return first, float(np.median(ts))
+        fwd(np.repeat(x0[None], K, 0))
+        tK.append(time.perf_counter() - t)
+    load.append(os.getloadavg()[0])
+    baton = Baton(["grad", "nm", "cma"])
+    out = {}
+
+    def barrier_tracker(meth):
+        best = {"c": math.inf, "x": None}
+        trace = [(0.0, math.inf)]
+        stats = {"evals": 0, "cert": 0}
+
+        def score(X, costs):
+            costs = np.array(costs, float)
+            stats["evals"] += len(costs)
+            for i in np.argsort(costs):
+                if not costs[i] < best["c"]:
+                    break
+                stats["cert"] += 1
+                ok = bool(check(certify, [concrete_gains(g0, lay, X[i])]).ok[0])
+                if ok:
+                    best["c"], best["x"] = float(costs[i]), np.array(X[i])
+                    break
+                costs[i] = DIVERGED_COST
+            # points after the improving one that would beat it are not needed: best is kept
+            trace.append((baton.now(meth), best["c"]))
+            return costs
+
+        return best, trace, stats, score
+
+    def run_nm():
+        baton.acquire("nm")
+        best, trace, stats, score = barrier_tracker("nm")
+
+        def f(x):
+            if baton.now("nm") > budget:
+                raise Budget
+            c = score(x[None], fwd(x[None]))[0]
+            baton.yield_("nm")
+            return c
+
+        xs, step = x0, math.log(2.0)
+        try:
+            while True:  # restart around the best point if the simplex collapses in budget
+                simplex = np.vstack([xs] + [xs + step * np.eye(P)[i] for i in range(P)])
+                minimize(
+                    f,
+                    xs,
+                    method="Nelder-Mead",
+                    options={
+                        "maxfev": 10**6,
+                        "initial_simplex": simplex,
+                        "xatol": 1e-6,
+                        "fatol": 1e-12,
+                    },
+                )
+                xs, step = (best["x"] if best["x"] is not None else x0), 0.25
+        except Budget:
+            pass
+        baton.leave("nm")
+        out["nm"] = dict(best=best, trace=trace, stats=stats)
+
+    def run_cma():
+        baton.acquire("cma")
+        best, trace, stats, score = barrier_tracker("cma")
+        es = cma.CMAEvolutionStrategy(
+            x0,
+            0.3,
+            {
+                "popsize": popsize,
+                "seed": seed + 1,
+                "verbose": -9,
+                "tolx": 1e-12,
+                "tolfun": 1e-14,
+                "tolstagnation": 10**6,
+            },
+        )
+        while baton.now("cma") <= budget and not es.stop():
+            X = np.array(es.ask())
+            c = score(X, fwd(X))
+            es.tell(list(X), list(c))
+            baton.yield_("cma")
+        baton.leave("cma")
+        out["cma"] = dict(best=best, trace=trace, stats=stats, stop=dict(es.stop()))
+
+    def run_grad():
+        baton.acquire("grad")
+        trace = []
+
+        class Hook:  # called by the search after every iteration: record, pass the baton
+            def update(self, n):
+                pass
+
+            def set_postfix(self, **kw):
+                trace.append((baton.now("grad"), float(kw["cost"])))
+                baton.yield_("grad")
+
+        res = run_problem(prob, progress=Hook(), stop=lambda: baton.now("grad") > budget)
+        baton.leave("grad")
+        # the start's cost is known once it is certified and evaluated (its time_s: the
+        # gradient held the baton throughout that phase)
+        trace.insert(0, (res.history[0]["time_s"], res.history[0]["cost"]))
+        out["grad"] = dict(res=res, trace=trace)
+
+    threads = [threading.Thread(target=f) for f in (run_grad, run_nm, run_cma)]
+    for th in threads:
+        th.start()
+    for th in threads:
+        th.join()
+    load.append(os.getloadavg()[0])
+    tf1 = t_forward()
+    tf = float(np.median([tf0, tf1]))
+    res = out["grad"]["res"]
+    all_cert = all(h["certified"] for h in res.history)
+    finals = {
+        "grad": float(res.cost_final),
+        "nm": out["nm"]["best"]["c"],
+        "cma": out["cma"]["best"]["c"],
+    }
+    clocks = dict(baton.clock)
+    best_df = min(("nm", "cma"), key=lambda m: finals[m])
+    target = finals[best_df]
+    t_df = reach_time(out[best_df]["trace"], target)
+    # the gradient's trace: (time, best certified cost) after each iteration
+    gtrace = out["grad"]["trace"]
+    t_g = reach_time(gtrace, target)
+    reach = {
+        "grad": t_g,
+        "nm": reach_time(out["nm"]["trace"], target),
+        "cma": reach_time(out["cma"]["trace"], target),
+    }
+    # equal-time figures: each method's best cost at the shortest of the three clocks
+    t_eq = min(clocks.values())
+
+    def at(trace, t):
+        c = [b for (s, b) in trace if s <= t]
+        return min(c) if c else math.inf
+
+    eq = {
+        "grad": at(gtrace, t_eq),
+        "nm": at(out["nm"]["trace"], t_eq),
+        "cma": at(out["cma"]["trace"], t_eq),
+    }
+    print(f"\n== {name}: {prob.objective.n_plants} plant(s), budget {budget:g} s per method ==")
+    print(
+        f"  compile {compile_s:.1f} s; forward pass {tf * 1e3:.0f} ms (before {tf0 * 1e3:.0f}, "
+        f"after {tf1 * 1e3:.0f}); jacfwd model {tm0 * 1e3:.0f} ms = {tm0 / tf0:.2f} fwd; "
+        f"batch of {K} candidates {np.median(tK) * 1e3:.0f} ms = {np.median(tK) / tf0:.2f} fwd"
+    )
+    for m in ("grad", "nm", "cma"):
+        extra = (
+            f"{res.n_sims} runs + {res.n_model_runs} with tangents, {res.n_lmi} LMI checks, "
+            f"{len(res.history) - 1} accepted iterates, all certified: {all_cert}"
+            if m == "grad"
+            else f"{out[m]['stats']['evals']} evaluations, {out[m]['stats']['cert']} LMI checks"
+        )
+        rt = reach[m]
+        print(
+            f"  {m:4s}: clock {clocks[m]:6.1f} s = {clocks[m] / tf:6.0f} fwd-equiv; final "
+            f"{finals[m]:.5g}; at {t_eq:.1f} s {eq[m]:.5g}; reaches {target:.5g} at "
+            f"{'never' if rt is None else f'{rt:.1f} s'}; {extra}"
+        )
+    ratio = None if (t_g is None or not t_df) else t_g / t_df
+    print(
+        f"  best derivative-free: {best_df} {target:.5g} reached at {t_df:.1f} s; gradient "
+        f"reaches it at {'never' if t_g is None else f'{t_g:.1f} s'}: time_ratio "
+        f"{'n/a' if ratio is None else f'{ratio:.3f}'}"
+    )
+    xs = {"grad": res.x, "nm": out["nm"]["best"]["x"], "cma": out["cma"]["best"]["x"]}
+    return {
+        "grad_final": finals["grad"],
+        "nm_final": finals["nm"],
+        "cma_final": finals["cma"],
+        "time_ratio": ratio,
+        "best_df": best_df,
+        "equal_time_s": t_eq,
+        "grad_at_equal_time": eq["grad"],
+        "nm_at_equal_time": eq["nm"],
+        "cma_at_equal_time": eq["cma"],
+        "grad_time_to_best_df_s": t_g,
+        "nm_time_to_best_df_s": reach["nm"],
+        "cma_time_to_best_df_s": reach["cma"],
+        "df_time_to_own_final_s": t_df,
+        "clock_s": clocks,
+        "forward_ms": tf * 1e3,
+        "model_over_forward": tm0 / tf0,
+        "batch_over_forward": float(np.median(tK) / tf0),
+        "fwd_equivalents": {m: clocks[m] / tf for m in clocks},
+        "grad_all_certified": all_cert,
+        "grad_runs": res.n_sims,
+        "grad_model_runs": res.n_model_runs,
+        "grad_lmi_checks": res.n_lmi,
+        "nm_evals": out["nm"]["stats"]["evals"],
+        "cma_evals": out["cma"]["stats"]["evals"],
+        "compile_s": compile_s,
+    }, xs
+
+
+def held_out(prob, xs, ref, n=32, seed=2027):
+    """Median and p95 RMS of each method's gains on ``n`` new plants x 2 new noise seeds."""
+    from fricjax.tune.objective import make_batch_objective
+    from fricjax.tune.tuner import perturbed_joints
+
+    from fricjax.compare import default_chatter_bound
+    from fricjax.plant import paper_joint
+
+    j = paper_joint()
+    plants = perturbed_joints(j, n + 1, seed=seed)[1:]
+    ob = make_batch_objective(
+        [prob.start],
+        [plants],
+        prob.layout,
+        ref,
+        seeds=2,
+        key=jax.random.PRNGKey(seed),
+        chatter_bound=default_chatter_bound(j),
+    )
+    names = [m for m in xs if xs[m] is not None]
+    X = np.stack([xs[m] for m in names])
+    e = ob.evaluate(jnp.asarray(X), jnp.zeros(len(names), int))
+    r = np.asarray(e.rms_runs)
+    out = {}
+    for i, m in enumerate(names):
+        out[m] = {
+            "median": float(np.median(r[i])),
+            "p95": float(np.quantile(r[i], 0.95)),
+            "worst_chatter_ratio": float(np.asarray(e.chatter)[i]),
+            "diverged": int(np.asarray(e.diverged)[i]),
+        }
+        print(
+            f"  held-out {m:4s}: RMS median {out[m]['median']:.4g} p95 {out[m]['p95']:.4g} rad, "
+            f"worst chatter/bound {out[m]['worst_chatter_ratio']:.3f}, diverged "
+            f"{out[m]['diverged']}"
+        )
+    return out
 
 
 def main():
     ap = argparse.ArgumentParser()
-    ap.add_argument("--duration", type=float, default=4.0)
-    ap.add_argument("--nm-budget", type=int, default=300)
-    ap.add_argument("--steps", type=int, default=40)
+    ap.add_argument("--duration", type=float, default=4.0, help="trajectory [s]")
+    ap.add_argument("--budget-nominal", type=float, default=30.0, help="s per method")
+    ap.add_argument("--budget-robust", type=float, default=60.0, help="s per method")
+    ap.add_argument("--plants", type=int, default=8)
+    ap.add_argument("--popsize", type=int, default=None, help="CMA-ES population")
+    ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument("--only", choices=("nominal", "robust"), default=None)
     args = ap.parse_args()
 
-    from fricjax.tune.tuner import TuneSettings, build_problem, make_objective, run_problem
-    from scipy.optimize import minimize
+    from fricjax.tune.tuner import TuneSettings, build_problem
 
     import fricjax  # noqa: F401  (float64)
     from fricjax.reference import paper_reference
 
     ref = paper_reference(duration=args.duration)
-    prob = build_problem(reference=ref, settings=TuneSettings(steps=args.steps))
-    x0 = prob.x_starts[:1]
-    P = x0.shape[1]
-    obj = prob.objective
-
-    c_f, t_f = timed(lambda x: obj.value(x)[0], jnp.asarray(x0))
-    c_g, t_g = timed(lambda x: obj.value_and_grad(x)[1], jnp.asarray(x0))
-    from fricjax.compare import default_chatter_bound
-    from fricjax.plant import paper_joint
-
-    rev = make_objective(
-        [paper_joint()],
-        prob.start,
-        prob.layout,
-        ref,
-        chatter_bound=default_chatter_bound(paper_joint()),
-        mode="reverse",
-    )
-    c_r, t_r = timed(lambda x: rev.value_and_grad(x)[1], jnp.asarray(x0))
-    g_f = np.asarray(obj.value_and_grad(jnp.asarray(x0))[1])
-    g_r = np.asarray(rev.value_and_grad(jnp.asarray(x0))[1])
-    print(f"objective on a {args.duration:g} s trajectory, {P} parameters")
-    print(f"  forward pass            : {t_f * 1e3:8.1f} ms (compile+first {c_f:.1f} s)")
-    print(
-        f"  jacfwd ({P} tangents)    : {t_g * 1e3:8.1f} ms = {t_g / t_f:.2f} x forward "
-        f"(compile+first {c_g:.1f} s)"
-    )
-    print(
-        f"  grad (reverse)          : {t_r * 1e3:8.1f} ms = {t_r / t_f:.2f} x forward "
-        f"(compile+first {c_r:.1f} s); max |fwd - rev| / max|g| = "
-        f"{np.max(np.abs(g_f - g_r)) / np.max(np.abs(g_f)):.2e}"
-    )
-
-    # --- Nelder-Mead on the same objective --------------------------------------------------
-    nm_hist, nm_x = [], []
-
-    def f(x):
-        c = float(obj.value(jnp.asarray(x[None]))[0][0])
-        nm_hist.append(c)
-        nm_x.append(np.array(x))
-        return c
-
-    t = time.perf_counter()
-    simplex = np.vstack([x0[0]] + [x0[0] + np.log(2.0) * np.eye(P)[i] for i in range(P)])
-    minimize(
-        f,
-        x0[0],
-        method="Nelder-Mead",
-        options={
-            "maxfev": args.nm_budget,
-            "initial_simplex": simplex,
-            "xatol": 1e-4,
-            "fatol": 1e-10,
-        },
-    )
-    t_nm = time.perf_counter() - t
-    nm_res_x = nm_x[int(np.argmin(nm_hist))]
-    best_nm = np.minimum.accumulate(nm_hist)
-    nm_final = float(best_nm[-1])
-
-    # --- gradient tuner ---------------------------------------------------------------------
-    t = time.perf_counter()
-    res = run_problem(prob)
-    t_gt = time.perf_counter() - t
-    # simulations spent until the tuner first reached Nelder-Mead's final cost: the initial
-    # evaluation plus one per evaluated candidate up to that iterate (n_sims counts them all)
-    reach = next((h for h in res.history if h["cost"] <= nm_final), None)
-    print(f"\nNelder-Mead: {len(nm_hist)} simulations, {t_nm:.1f} s, final cost {nm_final:.5g}")
-    print(
-        f"gradient tuner: {res.n_sims} simulations-with-tangents + {res.n_lmi} LMI checks, "
-        f"{t_gt:.1f} s, final cost {res.cost_final:.5g} (rms {res.rms_final:.5g}), "
-        f"stopped: {res.stopped}"
-    )
-    nm_at_grad = None
-    grad_to_reach = None
-    if reach is not None:
-        grad_to_reach = reach["simulations"]
-        print(
-            f"  reached Nelder-Mead's final cost at iteration {reach['iteration']} after "
-            f"{grad_to_reach} simulations-with-tangents = "
-            f"{grad_to_reach / len(nm_hist):.3f} of Nelder-Mead's {len(nm_hist)}"
+    P = 13
+    popsize = args.popsize or 4 + int(3 * math.log(P))
+    load = [os.getloadavg()[0]]
+    print(f"load average (1 min) at start: {load[0]:.2f}, cores: {os.cpu_count()}")
+    result = {"benchmark": "tune", "duration_s": args.duration, "popsize": popsize}
+    steps = 10**6  # the wall-time budget stops the gradient tuner
+    if args.only in (None, "nominal"):
+        prob = build_problem(reference=ref, settings=TuneSettings(steps=steps))
+        result["nominal"], _ = run_problem_bench(
+            "nominal", prob, args.budget_nominal, popsize, args.seed, load
         )
-    else:
-        k = (
-            int(np.argmax(best_nm <= res.cost_final)) + 1
-            if np.any(best_nm <= res.cost_final)
-            else None
+    if args.only in (None, "robust"):
+        prob = build_problem(
+            reference=ref,
+            plants=args.plants,
+            robust="cvar",
+            settings=TuneSettings(steps=steps),
         )
-        nm_at_grad = k
-        print(
-            f"  did NOT reach Nelder-Mead's final cost; Nelder-Mead needed {k} simulations to "
-            f"reach the gradient tuner's final cost {res.cost_final:.5g}"
+        result["robust"], xs = run_problem_bench(
+            "robust", prob, args.budget_robust, popsize, args.seed, load
         )
-    # Is Nelder-Mead's (unconstrained) optimum inside the certified set?
-    from fricjax.tune.tuner import concrete_gains
-
-    nm_cert = prob.certifier.check_many([concrete_gains(prob.start, prob.layout, nm_res_x)])[0]
-    print(
-        f"  Nelder-Mead's best point: LMI certificate {nm_cert.status} "
-        f"(feasible {nm_cert.feasible}, max Re eig of the vertices {nm_cert.max_real:.4g} 1/s)"
-    )
-    # The same gradient search without the LMI constraint (same objective and start)
-    free = build_problem(reference=ref, settings=TuneSettings(steps=args.steps), certificate=None)
-    free = free._replace(objective=obj)  # the compiled objective is the same function
-    t = time.perf_counter()
-    res_free = run_problem(free)
-    t_free = time.perf_counter() - t
-    reach_f = next((h for h in res_free.history if h["cost"] <= nm_final), None)
-    print(
-        f"gradient tuner without the LMI: {res_free.n_sims} simulations-with-tangents, "
-        f"{t_free:.1f} s, final cost {res_free.cost_final:.5g}; reached Nelder-Mead's final "
-        f"cost: {'after ' + str(reach_f['simulations']) + ' simulations' if reach_f else 'no'}"
-    )
-    k_f = (
-        int(np.argmax(best_nm <= res_free.cost_final)) + 1
-        if np.any(best_nm <= res_free.cost_final)
-        else None
-    )
-    print(f"  Nelder-Mead needed {k_f} simulations to reach that cost")
-    out = {
-        "benchmark": "tune",
-        "duration_s": args.duration,
-        "n_params": P,
-        "forward_ms": t_f * 1e3,
-        "jacfwd_ms": t_g * 1e3,
-        "grad_reverse_ms": t_r * 1e3,
-        "jacfwd_over_forward": t_g / t_f,
-        "reverse_over_forward": t_r / t_f,
-        "nm_sims": len(nm_hist),
-        "nm_seconds": t_nm,
-        "nm_final_cost": nm_final,
-        "grad_sims": res.n_sims,
-        "grad_lmi_checks": res.n_lmi,
-        "grad_seconds": t_gt,
-        "grad_final_cost": res.cost_final,
-        "grad_rms_initial": res.rms_initial,
-        "grad_rms_final": res.rms_final,
-        "grad_reached_nm": bool(res.cost_final <= nm_final),
-        "grad_sims_to_reach_nm_final": grad_to_reach,
-        "sims_ratio_to_reach": None if grad_to_reach is None else grad_to_reach / len(nm_hist),
-        "nm_sims_to_reach_grad_final": nm_at_grad,
-        "nm_best_certified": bool(nm_cert.feasible and nm_cert.verified),
-        "free_grad_sims": res_free.n_sims,
-        "free_grad_seconds": t_free,
-        "free_grad_final_cost": res_free.cost_final,
-        "free_grad_sims_to_reach_nm_final": None if reach_f is None else reach_f["simulations"],
-        "nm_sims_to_reach_free_grad_final": k_f,
-        "all_iterates_certified": all(h["feasible"] and h["verified"] for h in res.history),
-    }
-    print(json.dumps(out))
+        result["robust"]["held_out"] = held_out(prob, xs, ref)
+        h = result["robust"]["held_out"]
+        result["robust"]["held_out_median_grad_le_nm"] = bool(
+            h["grad"]["median"] <= h.get("nm", {"median": math.inf})["median"]
+        )
+    result["load_average"] = load
+    print(f"load average (1 min) during the run: {load}")
+    print(json.dumps(result))
 
 
 if __name__ == "__main__":

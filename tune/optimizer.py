@@ -54,7 +54,10 @@ class SearchSettings(NamedTuple):
     radius: float = 0.5  # initial trust radius in the tuned coordinates [-]
     candidates: int = 8  # radii tried per row and iteration [-]
     expand: float = 4.0  # the largest radius tried is expand x the last accepted one [-]
-    min_radius: float = 1e-5  # a row stops when its radius falls below this [-]
+    min_radius: float = 1e-3  # a row stops when its radius falls below this [-]
+    shrink: float = 8.0  # the radius is divided by this after an iteration without a step [-]
+    project: int = 4  # bisection steps of the projection onto the certified set (0: none) [-]
+    subspaces: bool = True  # also the model's steps without / with only each tuned field
 
 
 class CertCheck(NamedTuple):
@@ -118,6 +121,21 @@ def lm_steps(g, H, rho_max_factor, radius, k: int) -> tuple[np.ndarray, np.ndarr
             mu = hi
         steps[i] = -V @ (gt / (lam + mu))
     return steps, radii
+
+
+def subspace_groups(lay) -> list[np.ndarray]:
+    """Coordinate subsets for the subspace candidates: per tuned field, all coordinates but
+    that field's and (for fields of several entries, or when there are > 2 fields) only that
+    field's; each subset non-empty and not the whole set."""
+    P = len(lay.names)
+    out = []
+    for lo, hi, _ in lay.slots:
+        inside = np.arange(lo, hi)
+        outside = np.setdiff1d(np.arange(P), inside)
+        for S in (outside, inside):
+            if 0 < S.size < P and not any(np.array_equal(S, T) for T in out):
+                out.append(S)
+    return out
 
 
 class SearchResult(NamedTuple):
@@ -195,12 +213,14 @@ def search(
     progress=None,
     stop_after: int | None = None,
     restore_infeasible: bool = True,
+    stop=None,
 ) -> SearchResult:
     """The search of the module docstring from the rows ``x_starts (R, P)`` of tasks ``tasks
     (R,)``. ``certify``: None, one certificate for all tasks, or a list, one per task.
     ``checkpoint``/``resume``: the state after each iteration is written atomically as JSON
     with ``problem_id``; resuming continues bit for bit (a checkpoint of another problem is
-    refused). ``stop_after``: return after that many iterations of this call.
+    refused). ``stop_after``: return after that many iterations of this call; ``stop``: a
+    function called after every iteration, returning True to stop (e.g. a wall-time budget).
     """
     from fricjax.tune.tuner import concrete_gains
 
@@ -370,19 +390,26 @@ def search(
     n_runs, n_model, n_cert = state["runs"], state["model_runs"], state["cert"]
     sec0 = float(state["seconds"])
     t_start = time.perf_counter()
-    K = st.candidates
+    groups = subspace_groups(lay) if st.subspaces else []
+    K0 = st.candidates
+    K = K0 + len(groups)
     calls = 0
     while state["iteration"] < st.steps and not np.all(done):
         it = state["iteration"] + 1
         C = np.repeat(X, K, axis=0)  # (R K, P); done rows evaluate x itself (fixed shape)
         radii = np.zeros((R, K))
         for r in np.flatnonzero(~done):
-            d, radii[r] = lm_steps(grad[r], hess[r], st.expand, radius[r], K)
-            C[r * K : (r + 1) * K] += d
+            d, radii[r, :K0] = lm_steps(grad[r], hess[r], st.expand, radius[r], K0)
+            C[r * K : r * K + K0] += d
+            for k, S in enumerate(groups):  # the same model on a coordinate subspace
+                ds, rs = lm_steps(grad[r][S], hess[r][np.ix_(S, S)], 1.0, radius[r], 1)
+                C[r * K + K0 + k, S] += ds[0]
+                radii[r, K0 + k] = rs[0]
         ev = objective.evaluate(jnp.asarray(C), jnp.asarray(np.repeat(tasks, K)))
         c_c, r_c, ch_c, dv_c = (np.asarray(a) for a in ev[:4])
         n_runs += int(np.sum(~done)) * K * M
         accepted = np.zeros(R, bool)
+        blocked = {}  # row -> its best improving candidate that the certificate rejected
         for r in np.flatnonzero(~done):
             sl = slice(r * K, (r + 1) * K)
             order = np.argsort(c_c[sl], kind="stable")
@@ -391,6 +418,8 @@ def search(
                     break
                 cc = check(certs[tasks[r]], [gains_of(C[sl][i], tasks[r])])
                 n_cert += 1 if certs[tasks[r]] is not None else 0
+                if not cc.ok[0]:
+                    blocked.setdefault(r, C[sl][i])
                 if cc.ok[0]:
                     accepted[r] = True
                     X[r], cost[r], rms[r] = C[sl][i], c_c[sl][i], r_c[sl][i]
@@ -416,8 +445,63 @@ def search(
                         )
                     )
                     break
+        # Projection onto the certified set: a row whose improving candidates were all
+        # rejected by the certificate moves to the certified point of the segment from x to
+        # its best rejected candidate found by bisection (x itself is certified).
+        proj = {}
+        for r in blocked:
+            if accepted[r] or st.project <= 0:
+                continue
+            lo, hi = 0.0, 1.0
+            for _ in range(st.project):
+                mid = 0.5 * (lo + hi)
+                xm = X[r] + mid * (blocked[r] - X[r])
+                n_cert += 1
+                if check(certs[tasks[r]], [gains_of(xm, tasks[r])]).ok[0]:
+                    lo = mid
+                else:
+                    hi = mid
+            if lo > 0:
+                proj[r] = (X[r] + lo * (blocked[r] - X[r]), lo)
+        if proj:
+            Cp = np.repeat(X, K, axis=0)  # the compiled batch shape; only row starts used
+            for r, (xp, _) in proj.items():
+                Cp[r * K] = xp
+            ep = objective.evaluate(jnp.asarray(Cp), jnp.asarray(np.repeat(tasks, K)))
+            cp, rp, chp, dvp = (np.asarray(a)[::K] for a in ep[:4])
+            n_runs += len(proj) * M
+            for r, (xp, lo) in proj.items():
+                if np.isfinite(cp[r]) and cp[r] < cost[r]:
+                    cc = check(certs[tasks[r]], [gains_of(xp, tasks[r])])
+                    n_cert += 1
+                    if not cc.ok[0]:
+                        continue
+                    accepted[r] = True
+                    radius[r] = lo * float(np.linalg.norm(blocked[r] - X[r])) or radius[r]
+                    X[r], cost[r], rms[r] = xp, cp[r], rp[r]
+                    history.append(
+                        _entry(
+                            it,
+                            r,
+                            tasks[r],
+                            start_idx[r],
+                            radius[r],
+                            cp[r],
+                            rp[r],
+                            chp[r],
+                            dvp[r],
+                            bool(cc.ok[0]),
+                            cc.margin[0],
+                            cc.statuses[0],
+                            xp,
+                            n_runs,
+                            sec0 + time.perf_counter() - t_start,
+                            gammas[tasks[r]],
+                        )
+                    )
+        for r in np.flatnonzero(~done):
             if not accepted[r]:
-                radius[r] = (radii[r, -1] if radii[r, -1] > 0 else radius[r]) / 4.0
+                radius[r] = min(radius[r], radii[r, 0] or radius[r]) / st.shrink
                 done[r] = radius[r] < st.min_radius
         if np.any(accepted):
             m = model(X)
@@ -447,7 +531,7 @@ def search(
             progress.update(1)
             progress.set_postfix(cost=f"{float(np.min(cost)):.4g}", acc=int(accepted.sum()))
         calls += 1
-        if stop_after is not None and calls >= stop_after:
+        if (stop_after is not None and calls >= stop_after) or (stop is not None and stop()):
             break
     finished = state["iteration"] >= st.steps or bool(np.all(done))
     stopped = (

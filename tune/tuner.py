@@ -564,6 +564,7 @@ def tune(
     resume: bool = False,
     progress=None,
     stop_after: int | None = None,
+    stop=None,
 ) -> list[TuneResult]:
     """The certified search (:func:`fricjax.tune.optimizer.search`) from every row of
     ``x_starts`` ``(R, P)``; ``start``: the gains template, or a list of them (one per task,
@@ -596,6 +597,7 @@ def tune(
         progress=progress,
         stop_after=stop_after,
         restore_infeasible=restore_infeasible,
+        stop=stop,
     )
     out = []
     notes = ("; " + " | ".join(res.notes)) if res.notes else ""
