@@ -1,4 +1,4 @@
-"""Gradient tuning of controller gains through the closed-loop simulation, LMI-certified.
+"""Gradient tuning of controller gains through the closed-loop simulation, certified.
 
 The paper tuned the observer gains ``l_i`` by hand; :func:`tune` tunes them (and optionally
 ``kappa_i``, ``kappa'_i``, ``k_p``, ``k_d``, ``k_z`` of eq. 12, or the PD / DOB gains, so the
@@ -41,14 +41,17 @@ the position error is below ``gamma`` [rad/(N m)]. Every feasible answer is re-c
 vertices) on vertices rebuilt from the candidate's gains. docs/tune.md says which loop model
 and level make this meaningful on the built-in joint.
 
-Search (:func:`tune`): optax Adam directions, a step multiplier halved on a candidate that is
-LMI-infeasible (checked first, no simulation spent on it) or does not lower the cost (strict
-decrease), up to ``max_backtracks`` halvings; every accepted iterate is recorded with its RMS,
-cost, chatter, gamma and certificate status. A start outside the certified set is reported and
-moved to the nearest feasible point found by a restoration phase (:func:`restore`) or the run
-stops with the reason. Several starts run as one batch (``vmap``); their LMI checks run together
-(``check_many``). The state after every iteration can be checkpointed (atomic JSON) and resumed
-bit for bit.
+Search (:func:`tune`, :mod:`fricjax.tune.optimizer`): a batched Gauss-Newton trust-region
+method; per iteration every start of every joint proposes steps on its Levenberg-Marquardt
+path (and on coordinate subspaces), all measured in one vmapped forward call
+(:mod:`fricjax.tune.objective`: joints x starts x candidates x plants x noise seeds); per start
+the best measured decrease that passes the certificate is accepted (a pluggable function,
+default :class:`LMICertificate`), else the certified point of the segment to the best rejected
+one (bisection), else the radius shrinks. A start outside the certified set is moved by the
+certificate's restoration (:func:`restore` for the LMI) or the run stops with the reason. The
+state after every iteration can be checkpointed (atomic JSON) and resumed bit for bit.
+:func:`make_objective` is the first tuner's single-joint objective (forward or reverse mode),
+kept for callers and the benchmark's reverse-mode timing.
 """
 
 from __future__ import annotations
