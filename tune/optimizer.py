@@ -57,7 +57,7 @@ class SearchSettings(NamedTuple):
     min_radius: float = 1e-3  # a row stops when its radius falls below this [-]
     shrink: float = 8.0  # the radius is divided by this after an iteration without a step [-]
     project: int = 4  # bisection steps of the projection onto the certified set (0: none) [-]
-    subspaces: bool = True  # also the model's steps without / with only each tuned field
+    subspaces: bool = False  # also the model's steps without / with only each tuned field
 
 
 class CertCheck(NamedTuple):
@@ -413,13 +413,18 @@ def search(
         for r in np.flatnonzero(~done):
             sl = slice(r * K, (r + 1) * K)
             order = np.argsort(c_c[sl], kind="stable")
+            rho_fail = math.inf  # shortest rejected step on the LM path
             for i in order:
                 if not (np.isfinite(c_c[sl][i]) and c_c[sl][i] < cost[r] and radii[r, i] > 0):
                     break
+                if i < K0 and radii[r, i] >= rho_fail:
+                    continue  # a longer step on the same path as a rejected one: not checked
                 cc = check(certs[tasks[r]], [gains_of(C[sl][i], tasks[r])])
                 n_cert += 1 if certs[tasks[r]] is not None else 0
                 if not cc.ok[0]:
                     blocked.setdefault(r, C[sl][i])
+                    if i < K0:
+                        rho_fail = min(rho_fail, radii[r, i])
                 if cc.ok[0]:
                     accepted[r] = True
                     X[r], cost[r], rms[r] = C[sl][i], c_c[sl][i], r_c[sl][i]
