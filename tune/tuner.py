@@ -744,7 +744,7 @@ def build_problem(
             message("mode", "'forward' (the tuner's model is forward-mode)", mode, "omit mode")
         )
     settings = TuneSettings() if settings is None else settings
-    if isinstance(joint, list | tuple):
+    if isinstance(joint, list | tuple) and not hasattr(joint, "_fields"):  # a Joint is a tuple
         joints = list(joint)
     else:
         joints = [paper_joint() if joint is None else joint]
