@@ -57,7 +57,7 @@ class SearchSettings(NamedTuple):
     min_radius: float = 1e-3  # a row stops when its radius falls below this [-]
     shrink: float = 8.0  # the radius is divided by this after an iteration without a step [-]
     project: int = 4  # bisection steps of the projection onto the certified set (0: none) [-]
-    subspaces: bool = False  # also the model's steps without / with only each tuned field
+    subspaces: bool = True  # also the model's steps without / with only each tuned field
 
 
 class CertCheck(NamedTuple):
