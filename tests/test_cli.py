@@ -147,7 +147,7 @@ BAD_FLAGS = [
     (["tune", "--steps", "-1"], r"--steps: expected an integer >= 0, got -1"),
     (["tune", "--plants", "0"], r"--plants: "),
     (["tune", "--starts", "1.5"], r"--starts: expected an integer"),
-    (["tune", "--lr", "nan"], r"--lr: "),
+    (["tune", "--radius", "nan"], r"--radius: "),
     (["tune", "--gamma", "-1"], r"--gamma: "),
     (["tune", "--dsigma0", "-1"], r"--dsigma0: "),
     (["tune", "--duration", "0"], r"--duration: "),
