@@ -11,6 +11,7 @@ import signal
 import subprocess
 import sys
 import time
+from pathlib import Path
 
 import fricjax.identify.cli as identify_cli
 import fricjax.tune.cli as tune_cli
@@ -436,6 +437,43 @@ def test_synthesize_without_certificate_exits_3(tmp_path, capsys):
     assert "controller" in _one_line(capsys.readouterr().err)
 
 
+def _fake_tuner(monkeypatch, fail=None):
+    """``fricjax tune``'s heavy parts replaced: run_problem writes its checkpoint, as the real
+    one does after every iteration, then returns (or raises ``fail``)."""
+    from types import SimpleNamespace
+
+    def run_problem(prob, checkpoint, resume, progress):
+        Path(checkpoint).write_text("{}")
+        if fail is not None:
+            raise fail
+        h = [{"feasible": True, "verified": True}]
+        return SimpleNamespace(
+            history=h, rms_initial=2.0, rms_final=1.0, n_sims=1, n_lmi=1, stopped="steps"
+        )
+
+    monkeypatch.setattr("fricjax.tune.tuner.build_problem", lambda *a, **k: None)
+    monkeypatch.setattr("fricjax.tune.tuner.run_problem", run_problem)
+    monkeypatch.setattr("fricjax.tune.tuner.tuned_to_json", lambda res, prob: {"ok": 1})
+
+
+def test_tune_removes_its_default_checkpoint_keeps_a_named_one(tmp_path, monkeypatch, capsys):
+    _fake_tuner(monkeypatch)
+    out = tmp_path / "t.json"
+    assert main(["tune", "--out", str(out), "--no-progress"]) == 0
+    assert out.exists() and not Path(f"{out}.ckpt.json").exists()
+    ck = tmp_path / "keep.json"
+    assert main(["tune", "--out", str(out), "--checkpoint", str(ck), "--no-progress"]) == 0
+    assert ck.exists()
+
+
+def test_tune_with_no_certified_start_exits_3(tmp_path, monkeypatch, capsys):
+    _fake_tuner(monkeypatch, fail=SolverError("start: expected a certified start, got ..."))
+    out = tmp_path / "t.json"
+    assert main(["tune", "--out", str(out), "--no-progress"]) == 3
+    assert "certified start" in _one_line(capsys.readouterr().err)
+    assert not out.exists()
+
+
 # ------------------------------------------------------------ interrupt
 
 
@@ -521,10 +559,6 @@ def test_round_trip_identify_synthesize_tune_sweep(tmp_path, capsys):
         assert main(["sweep", str(f), "--samples", "2", "--out", str(out), "--no-progress"]) == 0
         s = json.loads((out / "summary.json").read_text())
         assert set(s["controllers"]) == {"pd", "dob", "proposed"}
-    # a named checkpoint is kept
-    ck = tmp_path / "keep.ckpt.json"
-    assert main([*argv, "--checkpoint", str(ck), "--no-progress"]) == 0
-    assert ck.exists()
     capsys.readouterr()
 
 
