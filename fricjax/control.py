@@ -21,7 +21,7 @@ anything is traced.
 from __future__ import annotations
 
 import functools
-from typing import NamedTuple
+from typing import Any, NamedTuple
 
 import jax
 import jax.numpy as jnp
@@ -36,11 +36,13 @@ from fricjax.simulate import Controller, Observation
 
 
 class PDGains(NamedTuple):
-    """PD gains; ``ff_inertia`` > 0 adds acceleration feed-forward ``J_n qdd_ref``."""
+    """PD gains; ``ff_inertia`` > 0 adds acceleration feed-forward ``J_n qdd_ref``,
+    ``ff_viscous`` > 0 viscous feed-forward ``f_v qd_ref``."""
 
     kp: float  # [N m/rad]
     kd: float  # [N m s/rad]
     ff_inertia: float = 0.0  # nominal inertia J_n for feed-forward [kg m^2]
+    ff_viscous: float = 0.0  # nominal viscous coefficient f_v for feed-forward [N m s/rad]
 
 
 #: Table II of the paper: K_p = 3.6 N m/rad, K_D = 0.21 N m s/rad.
@@ -53,12 +55,14 @@ class PDAux(NamedTuple):
 
 def _pd_torque(g: PDGains, obs: Observation):
     e = obs.q - obs.q_ref
-    return -g.kp * e - g.kd * (obs.qd - obs.qd_ref) + g.ff_inertia * obs.qdd_ref, e
+    ff = g.ff_inertia * obs.qdd_ref + g.ff_viscous * obs.qd_ref
+    return -g.kp * e - g.kd * (obs.qd - obs.qd_ref) + ff, e
 
 
 @functools.cache
 def pd() -> Controller:
-    """PD control ``tau = -kp e - kd e_dot + J_n qdd_ref`` (Fig. 5, m = 0). Stateless."""
+    """PD control ``tau = -kp e - kd e_dot + J_n qdd_ref + f_v qd_ref`` (Fig. 5, m = 0, with the
+    optional feed-forward of :class:`PDGains`). Stateless."""
 
     def init(gains, obs0):
         return ()
@@ -79,7 +83,9 @@ class DOBGains(NamedTuple):
 
     The observer estimates the lumped disturbance ``d = tau - J_n qdd - f_v qd`` (friction, load,
     model error) through the Q-filter ``Q(s) = (w_c / (s + w_c))^order``, ``w_c = 2 pi cutoff``,
-    and the control adds it: ``tau = PD + J_n qdd_ref + d_hat``.
+    and the control adds it: ``tau = PD + J_ff qdd_ref + f_ff qd_ref + d_hat``. With
+    ``ff_inertia = J_n`` and ``ff_viscous = f_v`` the nominal inverse model is fed forward and the
+    observer (which subtracts ``f_v qd`` from the command) only carries the model's residual.
     """
 
     kp: float  # [N m/rad]
@@ -90,6 +96,7 @@ class DOBGains(NamedTuple):
     ff_inertia: float = 0.0  # acceleration feed-forward inertia [kg m^2] (0: none)
     delay: float = 0.0  # samples between a command and its effect on the plant (0 or 1);
     # the DOB pairs the measured motion with the torque that caused it (use the joint's delay)
+    ff_viscous: float = 0.0  # viscous feed-forward coefficient [N m s/rad] (0: none)
 
 
 class DOBState(NamedTuple):
@@ -139,7 +146,7 @@ def _dob(order: int) -> Controller:
         xs = jnp.concatenate([x1[None], state.y[:-1]])
         y_new = b * state.y + (1.0 - b) * xs
         vlp_new = b * state.vlp + (1.0 - b) * v
-        tau_pd, e = _pd_torque(PDGains(gains.kp, gains.kd, gains.ff_inertia), obs)
+        tau_pd, e = _pd_torque(PDGains(gains.kp, gains.kd, gains.ff_inertia, gains.ff_viscous), obs)
         tau = tau_pd + d_hat
         return DOBState(y_new, vlp_new, tau, state.tau1), tau, DOBAux(e, d_hat)
 
@@ -419,11 +426,14 @@ def table2_proposed(
     return g
 
 
-def dob_gains(kp, kd, inertia, fv, cutoff, *, ff_inertia=0.0, delay=0.0, dt=1e-3) -> DOBGains:
+def dob_gains(
+    kp, kd, inertia, fv, cutoff, *, ff_inertia=0.0, delay=0.0, ff_viscous=0.0, dt=1e-3
+) -> DOBGains:
     """Checked :class:`DOBGains` (the cut-off must be below the Nyquist rate ``1/(2 dt)``).
 
     ``kp`` [N m/rad], ``kd`` [N m s/rad], nominal ``inertia`` J_n [kg m^2], ``fv`` [N m s/rad],
-    ``cutoff`` [Hz], ``ff_inertia`` [kg m^2], ``delay`` [samples, 0 or 1], ``dt`` [s].
+    ``cutoff`` [Hz], ``ff_inertia`` [kg m^2], ``delay`` [samples, 0 or 1], ``ff_viscous``
+    [N m s/rad], ``dt`` [s].
     """
     g = DOBGains(
         float(kp),
@@ -433,6 +443,7 @@ def dob_gains(kp, kd, inertia, fv, cutoff, *, ff_inertia=0.0, delay=0.0, dt=1e-3
         float(cutoff),
         float(ff_inertia),
         float(delay),
+        float(ff_viscous),
     )
     validate_gains(g, dt=dt)
     return g
@@ -549,10 +560,15 @@ def validate_gains(gains, *, dt: float = 1e-3) -> None:
         for f in ("k_p", "k_d", "k_z", "ff_inertia"):
             finite(f, getattr(gains, f), "pass finite gains")
         return
+    from fricjax.feedforward import FuzzyFFGains, validate_fuzzy_ff
+
+    if isinstance(gains, FuzzyFFGains):
+        validate_fuzzy_ff(gains, dt=dt)
+        return
     raise FricjaxTypeError(
         message(
             "gains",
-            "PDGains, DOBGains or ProposedGains",
+            "PDGains, DOBGains, ProposedGains or FuzzyFFGains",
             type(gains).__name__,
             "build gains with fricjax.control",
         )
@@ -585,6 +601,7 @@ __all__ = [
     "gains_from_dict",
     "fuzzy_from_dict",
     "controller_for",
+    "controller_from_dict",
 ]
 
 
@@ -592,14 +609,22 @@ __all__ = [
 # JSON form of the gains (used by tuned_gains.json, controller.json and the tuners)
 
 
-def gains_to_dict(gains) -> dict:
-    """Plain-JSON dict of any gains NamedTuple, with its ``"kind"`` (pd, dob, proposed)."""
+def gains_to_dict(gains, *, order: int | None = None) -> dict:
+    """Plain-JSON dict of any gains NamedTuple, with its ``"kind"`` (pd, dob, proposed,
+    fuzzy_ff). ``order``: the Q-filter order of a DOB / fuzzy_ff controller, written as
+    ``"order"`` when given (read back by :func:`controller_from_dict`; default 2)."""
+    from fricjax.feedforward import FuzzyFFGains, fuzzy_ff_to_dict
     from fricjax.fuzzy import Gaussian
 
     if isinstance(gains, PDGains):
         return {"kind": "pd", **{f: float(getattr(gains, f)) for f in PDGains._fields}}
     if isinstance(gains, DOBGains):
-        return {"kind": "dob", **{f: float(getattr(gains, f)) for f in DOBGains._fields}}
+        d = {"kind": "dob", **{f: float(getattr(gains, f)) for f in DOBGains._fields}}
+        if order is not None:
+            d["order"] = int(order)
+        return d
+    if isinstance(gains, FuzzyFFGains):
+        return fuzzy_ff_to_dict(gains, order)
     if isinstance(gains, ProposedGains):
         fz = gains.fuzzy
         mem = (
@@ -628,7 +653,7 @@ def gains_to_dict(gains) -> dict:
     raise FricjaxTypeError(
         message(
             "gains",
-            "PDGains, DOBGains or ProposedGains",
+            "PDGains, DOBGains, ProposedGains or FuzzyFFGains",
             type(gains).__name__,
             "build gains with fricjax.control",
         )
@@ -687,7 +712,12 @@ def gains_from_dict(d: dict, *, dt: float = 1e-3):
     kind = d["kind"]
     if kind == "pd":
         _require(d, ("kp", "kd"), "gains")
-        g = PDGains(float(d["kp"]), float(d["kd"]), float(d.get("ff_inertia", 0.0)))
+        g = PDGains(
+            float(d["kp"]),
+            float(d["kd"]),
+            float(d.get("ff_inertia", 0.0)),
+            float(d.get("ff_viscous", 0.0)),
+        )
     elif kind == "dob":
         _require(d, ("kp", "kd", "inertia", "fv", "cutoff"), "gains")
         g = DOBGains(
@@ -698,6 +728,7 @@ def gains_from_dict(d: dict, *, dt: float = 1e-3):
             float(d["cutoff"]),
             float(d.get("ff_inertia", 0.0)),
             float(d.get("delay", 0.0)),
+            float(d.get("ff_viscous", 0.0)),
         )
     elif kind == "proposed":
         _require(d, ("k_p", "k_d", "k_z", "lambda", "l", "kappa", "kappa_prime", "fuzzy"), "gains")
@@ -712,11 +743,15 @@ def gains_from_dict(d: dict, *, dt: float = 1e-3):
             fuzzy_from_dict(d["fuzzy"]),
             float(d.get("ff_inertia", 0.0)),
         )
+    elif kind == "fuzzy_ff":
+        from fricjax.feedforward import fuzzy_ff_from_dict
+
+        return fuzzy_ff_from_dict(d, dt=dt)
     else:
         raise ParameterError(
             message(
                 "gains.kind",
-                "'pd', 'dob' or 'proposed'",
+                "'pd', 'dob', 'proposed' or 'fuzzy_ff'",
                 kind,
                 "set kind to the controller the gains belong to",
             )
@@ -726,18 +761,36 @@ def gains_from_dict(d: dict, *, dt: float = 1e-3):
 
 
 def controller_for(gains, *, dob_order: int = 2, reading: str = "consistent") -> Controller:
-    """The cached controller that runs ``gains`` (pd(), dob(order) or proposed(reading))."""
+    """The cached controller that runs ``gains`` (pd(), dob(order), proposed(reading) or
+    :func:`fricjax.feedforward.fuzzy_ff` (order))."""
+    from fricjax.feedforward import FuzzyFFGains, fuzzy_ff
+
     if isinstance(gains, PDGains):
         return pd()
     if isinstance(gains, DOBGains):
         return dob(dob_order)
+    if isinstance(gains, FuzzyFFGains):
+        return fuzzy_ff(dob_order)
     if isinstance(gains, ProposedGains):
         return proposed(reading)
     raise FricjaxTypeError(
         message(
             "gains",
-            "PDGains, DOBGains or ProposedGains",
+            "PDGains, DOBGains, ProposedGains or FuzzyFFGains",
             type(gains).__name__,
             "build gains with fricjax.control",
         )
     )
+
+
+def controller_from_dict(d: dict, *, dt: float = 1e-3) -> tuple[Controller, Any]:
+    """``(controller, gains)`` from a gains dict: :func:`gains_from_dict` and the controller
+    that runs them, with the Q-filter ``"order"`` of a ``dob``/``fuzzy_ff`` block (default 2)
+    and the ``"reading"`` of a ``proposed`` block (default ``"consistent"``)."""
+    g = gains_from_dict(d, dt=dt)
+    order = d.get("order", 2)
+    if not (isinstance(order, int) and not isinstance(order, bool) and order >= 1):
+        raise ParameterError(
+            message("gains.order", "an integer >= 1", order, 'write e.g. "order": 2')
+        )
+    return controller_for(g, dob_order=order, reading=d.get("reading", "consistent")), g

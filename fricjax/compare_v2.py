@@ -1,0 +1,415 @@
+"""The fair comparison, v2: every controller tuned by one procedure, nominally and robustly, and
+scored on held-out perturbed joints.
+
+Controllers (:func:`v2_starts`): ``pd`` (PD with acceleration and viscous feed-forward), ``dob``
+(DOB with its nominal inverse model ``J_n qdd_ref + f_v qd_ref`` fed forward, Q-filter order 1
+and 2 tuned alike, the stronger on the training plants kept), ``proposed`` (the paper's
+controller, eq. 10 to 12), ``fuzzy_ff`` (the fuzzy model on the reference as feed-forward plus a
+residual DOB, :mod:`fricjax.feedforward`) and ``fuzzy_ff_adaptive`` (the same with the bounded
+online adaptation of the Coulomb scale).
+
+Procedure (the same for every controller, :func:`tune_batch`):
+
+* parameters are log-scales of named gain fields relative to a start (as in
+  :func:`fricjax.compare.scale_gains`); Nelder-Mead from each start in ``starts``, initial simplex
+  steps of ``log 2``, ``budget`` evaluations in all, split evenly over the starts;
+* one evaluation runs the gains on every training plant at once (``vmap``): the nominal joint
+  and ``n_train - 1`` joints drawn from the sweep spec at ``train_seed`` (seeds disjoint from the
+  held-out sweep's), each with its own torque-noise key. Cost: the mean RMS over the plants; if
+  the largest chatter over the plants exceeds the bound, ``mean_rms (1 + 100 (max_chatter /
+  bound - 1))``; any diverged plant costs 1 rad. The result is the best run feasible on *every*
+  training plant;
+* "nominal" tuning is the same with the nominal joint alone (``n_train = 1``);
+* every start is the controller's gains of the v1 comparison (``fricjax/data/tuned_gains.json``)
+  with its new parts at their natural values (feed-forward = the nominal model; ``theta = 1``).
+
+Scoring (:func:`score_heldout`, :func:`score_seeds`): the tuned gains on the nominal joint over
+several noise seeds (median, min, max), and on held-out joints of
+:func:`fricjax.tune.sweep.run_sweep` (seed 0 by default; the training draws use another seed)
+with :func:`fricjax.tune.sweep.summarize`: median, p95, fraction over the chatter bound,
+P(beats the strongest DOB) with its Wilson interval.
+
+This module is application level (it drives :mod:`fricjax.tune.sweep`); the core does not
+import it.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import time
+from collections.abc import Sequence
+from pathlib import Path
+from typing import Any, NamedTuple
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from fricjax.compare import chatter, default_chatter_bound, scale_gains
+from fricjax.errors import DataError, ParameterError, message
+from fricjax.simulate import Controller, rms_error, simulate
+
+#: The shipped v2 tuned gains (``fricjax demo --retune`` writes a fresh copy to its output).
+TUNED_V2_PATH = Path(__file__).parent / "data" / "tuned_v2.json"
+
+
+class V2Settings(NamedTuple):
+    """Settings of :func:`fair_comparison_v2` (recorded in the shipped data file)."""
+
+    budget: int = 150  # evaluations per controller and tuning (all starts together)
+    starts: tuple = (0.0, -math.log(2.0))  # log-offsets of the starts [-]
+    n_train: int = 8  # training plants of the robust tuning (the nominal one included)
+    train_seed: int = 1  # sweep seed of the training draws (held-out sweeps use others)
+    width: float = 0.2  # +-width of the default sweep spec [-]
+    duration: float = 10.0  # scored reference length after the warm-up [s]
+    noise_key: int = 0  # PRNG seed of the nominal plant's torque noise while tuning
+    dob_orders: tuple = (1, 2)  # Q-filter orders tried for the DOB
+    score_seeds: tuple = (0, 1, 2, 3, 4)  # noise seeds of the nominal scores
+    heldout_samples: int = 64  # held-out sweep joints
+    heldout_seed: int = 0  # held-out sweep seed
+
+
+class BatchResult(NamedTuple):
+    """Outcome of :func:`tune_batch`."""
+
+    gains: Any  # best gains feasible on every plant
+    cost: float  # its cost [rad]
+    rms: np.ndarray  # (N,) its RMS per plant [rad]
+    chatter: np.ndarray  # (N,) its chatter per plant [N m]
+    x: np.ndarray  # its log-scales [-]
+    n_evals: int  # evaluations used
+
+
+def training_plants(joint, n: int, seed: int, width: float = 0.2, noise_key: int = 0):
+    """``(values (n, P), keys (n, 2), names)``: the nominal joint (row 0, noise key
+    ``PRNGKey(noise_key)``) and ``n - 1`` draws of :func:`fricjax.tune.sweep.default_spec` at
+    ``seed`` (samples 0..n-2, their own noise keys)."""
+    from fricjax.tune import sweep as sw
+
+    vspec = sw.validate_spec(sw.default_spec(width), joint)
+    nom = np.asarray(vspec.nominals, float)[None, :]
+    keys0 = np.asarray(jax.random.PRNGKey(noise_key))[None, :]
+    if n > 1:
+        vals, keys = sw._draw_all(vspec, seed, 0, n - 1)
+        values = np.concatenate([nom, vals])
+        keys = np.concatenate([keys0, keys.astype(keys0.dtype)])
+    else:
+        values, keys = nom, keys0
+    return values, keys, vspec.names
+
+
+def make_evaluator(joint, controller: Controller, reference, values, keys, names, t0=0.5):
+    """A jitted ``f(gains) -> (rms (N,), chatter (N,), diverged (N,))`` over the plants
+    ``perturb(joint, values[i])`` with noise ``keys[i]`` (vmap)."""
+    from fricjax.tune.sweep import perturb
+
+    values = jnp.asarray(values)
+    keys = jnp.asarray(keys)
+
+    @jax.jit
+    def f(gains):
+        def one(vals, key):
+            j = perturb(joint, {n: vals[k] for k, n in enumerate(names)})
+            tr = simulate(j, controller, gains, reference, key=key)
+            return rms_error(tr, t0), chatter(tr, t0), tr.status.diverged
+
+        return jax.vmap(one)(values, keys)
+
+    return f
+
+
+def tune_batch(
+    evaluate,
+    start,
+    fields: Sequence[str],
+    *,
+    budget: int,
+    bound: float,
+    starts: Sequence[float],
+    progress=None,
+) -> BatchResult:
+    """Nelder-Mead on log-scales of ``fields`` with the batch cost (module docstring)."""
+    from scipy.optimize import minimize
+
+    fields = tuple(fields)
+    for f in fields:
+        if f not in start._fields:
+            raise ParameterError(
+                message("fields", f"fields of {type(start).__name__}", f, "name a gain field")
+            )
+    history = []
+    best = [None]
+
+    def cost(x):
+        if len(history) >= budget:
+            return 1.0
+        g = scale_gains(start, fields, x)
+        rms, ch, div = (np.asarray(a) for a in evaluate(g))
+        if div.any() or not np.all(np.isfinite(rms)):
+            c = 1.0
+        else:
+            m = float(np.mean(rms))
+            worst = float(np.max(ch))
+            c = m * (1.0 + 100.0 * (worst / bound - 1.0)) if worst > bound else m
+            if worst <= bound and (best[0] is None or c < best[0][0]):
+                best[0] = (c, np.array(x, float), rms, ch)
+        history.append(c)
+        if progress is not None:
+            progress.update(1)
+        return c
+
+    n = len(fields)
+    per = budget // len(starts)
+    for off in starts:
+        x0 = np.full(n, float(off))
+        simplex = np.vstack([x0] + [x0 + math.log(2.0) * np.eye(n)[i] for i in range(n)])
+        minimize(
+            cost,
+            x0,
+            method="Nelder-Mead",
+            options={"maxfev": per, "initial_simplex": simplex, "xatol": 1e-3, "fatol": 1e-9},
+        )
+    if best[0] is None:
+        raise ParameterError(
+            message(
+                "start",
+                f"a start from which some run meets the chatter bound {bound:g} N m on every plant",
+                "none found",
+                "start from gains that run stably, or relax the bound",
+            )
+        )
+    c, x, rms, ch = best[0]
+    return BatchResult(scale_gains(start, fields, x), c, rms, ch, x, len(history))
+
+
+def v2_starts(joint, v1=None) -> dict:
+    """``{name: (start gains, tuned fields, Q-filter order)}`` (module docstring).
+
+    ``v1``: the v1 tuned gains ``{pd, dob, proposed}`` (default: the shipped
+    ``fricjax/data/tuned_gains.json``) whose PD parts start every controller.
+    """
+    from fricjax.compare import load_tuned
+    from fricjax.feedforward import fuzzy_ff_gains
+    from fricjax.plant import total_inertia
+
+    v1 = load_tuned()[0] if v1 is None else v1
+    J = float(total_inertia(joint))
+    fr = joint.friction
+    fv = float(getattr(getattr(fr, "stribeck", fr), "fv", 0.0))
+    pd0, dob0, prop0 = v1["pd"], v1["dob"], v1["proposed"]
+    pd_start = pd0._replace(ff_inertia=J, ff_viscous=fv)
+    dob_start = dob0._replace(ff_inertia=J, ff_viscous=fv, inertia=J, fv=fv)
+    ff = fuzzy_ff_gains(joint, k_p=dob0.kp, k_d=dob0.kd, cutoff=dob0.cutoff, theta=1.0)
+    out = {
+        "pd": (pd_start, ("kp", "kd", "ff_viscous"), None),
+    }
+    for order in (1, 2, 3):
+        out[f"dob_o{order}"] = (
+            dob_start,
+            ("kp", "kd", "cutoff", "inertia", "ff_viscous"),
+            order,
+        )
+    out["proposed"] = (
+        prop0._replace(ff_inertia=J),
+        ("k_p", "k_d", "k_z", "l", "kappa_prime"),
+        None,
+    )
+    out["fuzzy_ff"] = (ff, ("k_p", "k_d", "cutoff", "theta"), 2)
+    ada = ff._replace(gamma=2000.0, theta_min=0.3, theta_max=1.5)
+    out["fuzzy_ff_adaptive"] = (ada, ("k_p", "k_d", "cutoff", "theta", "gamma"), 2)
+    return out
+
+
+def _controller(gains, order):
+    from fricjax.control import controller_for
+
+    return controller_for(gains, dob_order=order or 2)
+
+
+def fair_comparison_v2(
+    joint, settings: V2Settings | None = None, *, names=None, progress=None, log=None
+) -> dict:
+    """Tune every controller of :func:`v2_starts` nominally and robustly (module docstring).
+
+    Returns ``{"settings": ..., "chatter_bound": ..., "controllers": {name: {"order", "fields",
+    "nominal": gains, "robust": gains, "train": {...}}}}``; the DOB orders are kept under
+    ``dob_o<k>`` and the strongest (lowest robust training cost) is copied to ``"dob"``.
+    """
+    from fricjax.reference import paper_reference
+
+    settings = V2Settings() if settings is None else settings
+    ref = paper_reference(duration=settings.duration)
+    bound = default_chatter_bound(joint)
+    starts = v2_starts(joint)
+    keep = [
+        n
+        for n in starts
+        if (names is None or n in names)
+        and (not n.startswith("dob_o") or int(n[5:]) in settings.dob_orders)
+    ]
+    out = {
+        "settings": settings._asdict(),
+        "chatter_bound": bound,
+        "method": "Nelder-Mead on log-scales; cost mean RMS over plants, max-chatter penalty",
+        "controllers": {},
+    }
+    plants = {
+        "nominal": training_plants(
+            joint, 1, settings.train_seed, settings.width, settings.noise_key
+        ),
+        "robust": training_plants(
+            joint, settings.n_train, settings.train_seed, settings.width, settings.noise_key
+        ),
+    }
+    for name in keep:
+        start, fields, order = starts[name]
+        ctrl = _controller(start, order)
+        entry = {"order": order, "fields": list(fields), "train": {}}
+        for mode, (values, keys, pnames) in plants.items():
+            t = time.perf_counter()
+            ev = make_evaluator(joint, ctrl, ref, values, keys, pnames)
+            res = tune_batch(
+                ev,
+                start,
+                fields,
+                budget=settings.budget,
+                bound=bound,
+                starts=settings.starts,
+                progress=progress,
+            )
+            entry[mode] = res.gains
+            entry["train"][mode] = {
+                "cost": res.cost,
+                "rms": res.rms.tolist(),
+                "chatter": res.chatter.tolist(),
+                "x": res.x.tolist(),
+                "n_evals": res.n_evals,
+                "seconds": time.perf_counter() - t,
+            }
+            if log is not None:
+                log(f"{name} {mode}: cost {res.cost:.4g} ({time.perf_counter() - t:.0f} s)")
+        out["controllers"][name] = entry
+    return pick_dob(out)
+
+
+def pick_dob(result: dict) -> dict:
+    """Copy the strongest DOB (lowest robust training cost over the ``dob_o<k>`` entries) to
+    ``result["controllers"]["dob"]`` (with ``"from"``: its entry); returns ``result``."""
+    c = result["controllers"]
+    dobs = [n for n in c if n.startswith("dob_o")]
+    if dobs:
+        best = min(dobs, key=lambda n: c[n]["train"]["robust"]["cost"])
+        c["dob"] = {**c[best], "from": best}
+    return result
+
+
+def merge_v2(parts: Sequence[dict]) -> dict:
+    """One result from :func:`fair_comparison_v2` runs over disjoint ``names`` (same settings)."""
+    out = {**parts[0], "controllers": {}}
+    for p in parts:
+        if p["settings"] != parts[0]["settings"]:
+            raise ParameterError(
+                message("parts", "runs with the same settings", p["settings"], "rerun alike")
+            )
+        out["controllers"].update({k: v for k, v in p["controllers"].items() if k != "dob"})
+    return pick_dob(out)
+
+
+def save_v2(path, result: dict, extra: dict | None = None) -> None:
+    """Write :func:`fair_comparison_v2`'s result (gains in the ``gains_to_dict`` format)."""
+    from fricjax.control import gains_to_dict
+    from fricjax.io import write_json_atomic
+
+    ctrls = {}
+    for name, e in result["controllers"].items():
+        ctrls[name] = {
+            k: (gains_to_dict(v, order=e["order"]) if k in ("nominal", "robust") else v)
+            for k, v in e.items()
+        }
+    d = {
+        "about": "fricjax.compare_v2.fair_comparison_v2 on fricjax.plant.paper_joint(); "
+        "regenerate with `fricjax demo --retune` (written to the demo's output folder)",
+        "settings": result["settings"],
+        "chatter_bound": result["chatter_bound"],
+        "method": result["method"],
+        "controllers": ctrls,
+    }
+    if extra:
+        d.update(extra)
+    write_json_atomic(path, d)
+
+
+def load_v2(path=None) -> dict:
+    """The v2 data file: ``{"settings", "chatter_bound", "controllers": {name: {"nominal":
+    (controller, gains), "robust": (controller, gains), ...}}, ...}``."""
+    from fricjax.control import controller_from_dict
+
+    path = TUNED_V2_PATH if path is None else Path(path)
+    try:
+        d = json.loads(Path(path).read_text())
+    except (OSError, ValueError) as err:
+        raise DataError(
+            message(
+                "tuned v2 gains",
+                "a readable JSON file",
+                str(path),
+                f"run `fricjax demo --retune` ({err})",
+            )
+        ) from err
+    for e in d["controllers"].values():
+        for k in ("nominal", "robust"):
+            e[k] = controller_from_dict(e[k])
+    return d
+
+
+def score_seeds(joint, controller, gains, reference, seeds: Sequence[int]) -> dict:
+    """The nominal joint over noise ``seeds``: ``{"rms": [...], "chatter": [...], "median",
+    "min", "max", "chatter_max"}`` (RMS [rad], chatter [N m]); one vmapped run."""
+    keys = jnp.stack([jax.random.PRNGKey(int(s)) for s in seeds])
+
+    @jax.jit
+    def f(keys):
+        def one(k):
+            tr = simulate(joint, controller, gains, reference, key=k)
+            return rms_error(tr), chatter(tr)
+
+        return jax.vmap(one)(keys)
+
+    rms, ch = (np.asarray(a) for a in f(keys))
+    return {
+        "seeds": [int(s) for s in seeds],
+        "rms": rms.tolist(),
+        "chatter": ch.tolist(),
+        "median": float(np.median(rms)),
+        "min": float(np.min(rms)),
+        "max": float(np.max(rms)),
+        "chatter_max": float(np.max(ch)),
+    }
+
+
+def score_heldout(controllers: dict, n_samples: int, seed: int, *, joint=None, width=0.2):
+    """:func:`fricjax.tune.sweep.run_sweep` of ``{name: (controller, gains)}`` on ``n_samples``
+    held-out joints at ``seed``; returns ``(result, summary)``."""
+    from fricjax.tune import sweep as sw
+
+    res = sw.run_sweep(
+        controllers, n_samples, sw.default_spec(width), seed=seed, joint=joint, progress=False
+    )
+    return res, sw.summarize(res)
+
+
+__all__ = [
+    "V2Settings",
+    "BatchResult",
+    "TUNED_V2_PATH",
+    "training_plants",
+    "make_evaluator",
+    "tune_batch",
+    "v2_starts",
+    "fair_comparison_v2",
+    "save_v2",
+    "load_v2",
+    "score_seeds",
+    "score_heldout",
+]
