@@ -363,29 +363,35 @@ def load_v2(path=None) -> dict:
     return d
 
 
-def score_seeds(joint, controller, gains, reference, seeds: Sequence[int]) -> dict:
-    """The nominal joint over noise ``seeds``: ``{"rms": [...], "chatter": [...], "median",
-    "min", "max", "chatter_max"}`` (RMS [rad], chatter [N m]); one vmapped run."""
+def score_seeds(joint, controller, gains_list: Sequence, reference, seeds: Sequence[int]):
+    """Every gains of ``gains_list`` (one structure) on the nominal joint over noise ``seeds``,
+    in one vmapped run; returns one dict per gains: ``{"seeds", "rms", "chatter", "median",
+    "min", "max", "chatter_median", "chatter_max"}`` (RMS [rad], chatter [N m])."""
     keys = jnp.stack([jax.random.PRNGKey(int(s)) for s in seeds])
+    stacked = jax.tree_util.tree_map(lambda *a: jnp.stack([jnp.asarray(x) for x in a]), *gains_list)
 
     @jax.jit
-    def f(keys):
-        def one(k):
-            tr = simulate(joint, controller, gains, reference, key=k)
+    def f(gs, keys):
+        def one(g, k):
+            tr = simulate(joint, controller, g, reference, key=k)
             return rms_error(tr), chatter(tr)
 
-        return jax.vmap(one)(keys)
+        return jax.vmap(lambda g: jax.vmap(lambda k: one(g, k))(keys))(gs)
 
-    rms, ch = (np.asarray(a) for a in f(keys))
-    return {
-        "seeds": [int(s) for s in seeds],
-        "rms": rms.tolist(),
-        "chatter": ch.tolist(),
-        "median": float(np.median(rms)),
-        "min": float(np.min(rms)),
-        "max": float(np.max(rms)),
-        "chatter_max": float(np.max(ch)),
-    }
+    rms, ch = (np.asarray(a) for a in f(stacked, keys))
+    return [
+        {
+            "seeds": [int(s) for s in seeds],
+            "rms": r.tolist(),
+            "chatter": c.tolist(),
+            "median": float(np.median(r)),
+            "min": float(np.min(r)),
+            "max": float(np.max(r)),
+            "chatter_median": float(np.median(c)),
+            "chatter_max": float(np.max(c)),
+        }
+        for r, c in zip(rms, ch)
+    ]
 
 
 def score_heldout(controllers: dict, n_samples: int, seed: int, *, joint=None, width=0.2):
@@ -399,7 +405,58 @@ def score_heldout(controllers: dict, n_samples: int, seed: int, *, joint=None, w
     return res, sw.summarize(res)
 
 
+def heldout_figures(summary: dict) -> dict:
+    """The held-out part of the data file from a :func:`fricjax.tune.sweep.summarize` dict."""
+    keys = ("rms_median", "rms_p95", "chatter_median", "chatter_p95", "chatter_over_bound",
+            "diverged_fraction")  # fmt: skip
+    return {
+        "n_samples": summary["n_samples"],
+        "seed": summary["seed"],
+        "chatter_bound": summary["chatter_bound"],
+        "controllers": {
+            n: {k: c[k] for k in keys if k in c} for n, c in summary["controllers"].items()
+        },
+        "p_beats_dob": summary["p_beats_dob"],
+        "p_beats_dob_ci95": summary["p_beats_dob_ci95"],
+    }
+
+
+def retune_v2(joint, path, *, settings: V2Settings | None = None, progress=None, log=None):
+    """Tune (:func:`fair_comparison_v2`), score the robust-tuned gains on the held-out sweep
+    (:func:`score_heldout`) and write everything to ``path`` (:func:`save_v2`); returns the
+    file's dict (:func:`load_v2`)."""
+    settings = V2Settings() if settings is None else settings
+    res = fair_comparison_v2(joint, settings, progress=progress, log=log)
+    save_v2(path, res)
+    return add_heldout(path, joint=joint)
+
+
+def add_heldout(path, *, joint=None, names=None) -> dict:
+    """Score the robust-tuned gains of the data file at ``path`` on its held-out sweep
+    (settings ``heldout_samples``, ``heldout_seed``, ``width``) and add the figures to it."""
+    from fricjax.io import write_json_atomic
+
+    d = load_v2(path)
+    s = d["settings"]
+    if joint is None:
+        from fricjax.plant import paper_joint
+
+        joint = paper_joint()
+    names = [n for n in d["controllers"] if not n.startswith("dob_o")] if names is None else names
+    ctrls = {n: d["controllers"][n]["robust"] for n in names}
+    _, summary = score_heldout(
+        ctrls, s["heldout_samples"], s["heldout_seed"], joint=joint, width=s["width"]
+    )
+    raw = json.loads(Path(path).read_text())
+    raw["heldout"] = heldout_figures(summary)
+    write_json_atomic(path, raw)
+    return load_v2(path)
+
+
 __all__ = [
+    "heldout_figures",
+    "retune_v2",
+    "add_heldout",
     "V2Settings",
     "BatchResult",
     "TUNED_V2_PATH",

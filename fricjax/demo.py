@@ -7,8 +7,12 @@ append a step. Steps, in order:
 1. ``table2``: PD, DOB and the proposed controller with Table II's gains; the DOB's cut-off is
    the best of a documented sweep (:data:`DOB_SWEEP_HZ`) under the same chatter bound;
 2. ``calibration``: PD on the joint without Coulomb/Stribeck friction (friction must dominate);
-3. ``tuned``: the three controllers tuned alike (:mod:`fricjax.compare`); gains from the cached
-   preset ``fricjax/data/tuned_gains.json``, or recomputed with ``--retune`` (several minutes);
+3. ``tuned``: the fair comparison v2 (:mod:`fricjax.compare_v2`): PD and DOB with their
+   feed-forward, the paper's controller, the fuzzy feed-forward compensator and its adaptive
+   variant, each tuned nominally and robustly by one procedure; gains from the shipped
+   ``fricjax/data/tuned_v2.json`` (or recomputed into the output folder with ``--retune``, tens of
+   minutes on 2 cores), scored on the nominal joint over several noise seeds; writes
+   ``controllers.json`` (every robust-tuned controller, the format ``fricjax sweep`` reads);
 4. ``synthesized``: the proposed controller with the LMI's ``K`` (:mod:`fricjax.synthesize`);
 5. ``plots``: Fig. 6, Fig. 7, friction estimates, Stribeck vs fuzzy, memberships.
 """
@@ -57,9 +61,8 @@ class Context:
         from fricjax.control import controller_for
         from fricjax.simulate import simulate
 
-        traj = simulate(
-            kw.pop("joint", self.joint), controller_for(gains), gains, self.reference, **kw
-        )
+        ctrl = kw.pop("controller", None) or controller_for(gains)
+        traj = simulate(kw.pop("joint", self.joint), ctrl, gains, self.reference, **kw)
         s = score(traj)
         self.runs[name] = traj
         self.gains[name] = gains
@@ -124,36 +127,73 @@ def step_calibration(ctx: Context) -> None:
     del ctx.runs["pd_no_coulomb"]
 
 
+#: The tuned controllers of the fair comparison v2, in the table's order (``dob``: the strongest
+#: DOB order on the training plants).
+TUNED_V2 = ("pd", "dob", "proposed", "fuzzy_ff", "fuzzy_ff_adaptive")
+
+
 def step_tuned(ctx: Context) -> None:
-    """Demo step 3: the three controllers tuned alike (cached gains, or ``--retune``)."""
-    from fricjax.compare import TUNED_GAINS_PATH, fair_comparison, load_tuned, save_tuned
+    """Demo step 3: the fair comparison v2 (shipped gains, or ``--retune`` into ``ctx.out``).
 
+    Every controller's robust- and nominal-tuned gains run on the nominal joint over the noise
+    seeds of the settings (one vmapped run per controller); ``rms.<name>_tuned`` is the
+    robust-tuned gains' median over those seeds (``<name>_nominal_tuned`` the nominal-tuned
+    ones'), and ``results["tuned_v2"]`` holds every seed, the spread and the held-out sweep
+    figures recorded with the gains. ``controllers.json`` holds every robust-tuned controller.
+    """
+    from fricjax.compare_v2 import TUNED_V2_PATH, load_v2, retune_v2, score_seeds
+    from fricjax.control import gains_to_dict
+    from fricjax.io import write_json_atomic
+
+    path = TUNED_V2_PATH
     if ctx.retune:
-        res = fair_comparison(ctx.joint, ctx.reference, progress=ctx.progress)
-        save_tuned(TUNED_GAINS_PATH, res)
-    gains, settings = load_tuned()
-    ctx.results["tuning"] = settings
-    for name in ("pd", "dob", "proposed"):
-        ctx.run(f"{name}_tuned", gains[name])
-    # A different noise seed than the one tuned on: does the ranking hold?
-    import jax
-
-    from fricjax.compare import score
-    from fricjax.control import controller_for
-    from fricjax.simulate import simulate
-
-    ctx.results["tuned_other_seed"] = {
-        name: score(
-            simulate(
-                ctx.joint,
-                controller_for(gains[name]),
-                gains[name],
-                ctx.reference,
-                key=jax.random.PRNGKey(1),
-            )
-        ).rms
-        for name in ("pd", "dob", "proposed")
+        path = Path(ctx.out) / "tuned_v2.json"
+        retune_v2(ctx.joint, path, progress=ctx.progress)
+    d = load_v2(path)
+    seeds = tuple(d["settings"]["score_seeds"])
+    table = {}
+    ctx.v2_controllers = {}
+    for name in TUNED_V2:
+        e = d["controllers"].get(name)
+        if e is None:
+            continue
+        (c, g_rob), (_, g_nom) = e["robust"], e["nominal"]
+        sc = score_seeds(ctx.joint, c, [g_rob, g_nom], ctx.reference, seeds)
+        for i, mode in enumerate(("robust", "nominal")):
+            key = f"{name}_tuned" if mode == "robust" else f"{name}_nominal_tuned"
+            ctx.results["rms"][key] = sc[i]["median"]
+            ctx.results["chatter"][key] = sc[i]["chatter_median"]
+        ctx.gains[f"{name}_tuned"] = g_rob
+        ctx.v2_controllers[name] = (c, g_rob)
+        table[name] = {
+            "order": e.get("order"),
+            "from": e.get("from"),
+            "robust": sc[0],
+            "nominal": sc[1],
+            "heldout": d.get("heldout", {}).get("controllers", {}).get(name),
+            "p_beats_dob": d.get("heldout", {}).get("p_beats_dob", {}).get(name),
+            "p_beats_dob_ci95": d.get("heldout", {}).get("p_beats_dob_ci95", {}).get(name),
+        }
+    ctx.results["tuned_v2"] = {
+        "source": str(path),
+        "settings": d["settings"],
+        "chatter_bound": d["chatter_bound"],
+        "heldout_samples": d.get("heldout", {}).get("n_samples"),
+        "heldout_seed": d.get("heldout", {}).get("seed"),
+        "controllers": table,
     }
+    ctx.results["tuning"] = d["settings"]
+    write_json_atomic(
+        Path(ctx.out) / "controllers.json",
+        {
+            "about": "every robust-tuned controller of the demo's fair comparison v2; "
+            "run `fricjax sweep controllers.json --samples N`",
+            "controllers": {
+                n: gains_to_dict(g, order=d["controllers"][n].get("order"))
+                for n, (_, g) in ctx.v2_controllers.items()
+            },
+        },
+    )
 
 
 def step_synthesized(ctx: Context) -> None:
@@ -265,15 +305,16 @@ DEMO_SWEEP_SAMPLES = 16
 
 
 def step_sweep(ctx: Context) -> None:
-    """Demo step: a small Monte Carlo sweep (default +/-20 % spec) of the three tuned
-    controllers; writes ``sweep.png`` and the summary into ``results["sweep"]``."""
+    """Demo step: a small Monte Carlo sweep (default +/-20 % spec) of the tuned controllers
+    (v2, robust-tuned); writes ``sweep.png`` and the summary into ``results["sweep"]``."""
     from fricjax.control import controller_for
     from fricjax.io import save_figure_atomic
     from fricjax.tune.sweep import plot_sweep, run_sweep, summarize
 
-    names = [n for n in ("pd_tuned", "dob_tuned", "proposed_tuned") if n in ctx.gains]
-    controllers = {
-        n.removesuffix("_tuned"): (controller_for(ctx.gains[n]), ctx.gains[n]) for n in names
+    controllers = getattr(ctx, "v2_controllers", None) or {
+        n.removesuffix("_tuned"): (controller_for(ctx.gains[n]), ctx.gains[n])
+        for n in ("pd_tuned", "dob_tuned", "proposed_tuned")
+        if n in ctx.gains
     }
     result = run_sweep(
         controllers,
@@ -290,6 +331,10 @@ def step_sweep(ctx: Context) -> None:
         "rms_median": {k: v["rms_median"] for k, v in summary["controllers"].items()},
         "rms_p95": {k: v["rms_p95"] for k, v in summary["controllers"].items()},
         "p_proposed_beats_dob": summary.get("p_proposed_beats_dob"),
+        "p_beats_dob": summary.get("p_beats_dob"),
+        "chatter_over_bound": {
+            k: v["chatter_over_bound"] for k, v in summary["controllers"].items()
+        },
     }
     fig = plot_sweep(result)
     save_figure_atomic(fig, ctx.out / "sweep.png", dpi=110)
@@ -343,6 +388,53 @@ def run_demo(out="fricjax-demo", *, retune=False, progress=True) -> dict:
     return ctx.results
 
 
+_V2_LABELS = {
+    "pd": "PD + FF",
+    "dob": "DOB + FF",
+    "proposed": "paper's controller",
+    "fuzzy_ff": "fuzzy FF + DOB",
+    "fuzzy_ff_adaptive": "fuzzy FF + DOB, adapt.",
+}
+
+
+def _format_v2(v2) -> list[str]:
+    """The fair comparison v2 table (``results["tuned_v2"]``)."""
+    if not v2:
+        return []
+    st = v2["settings"]
+
+    def spread(d):
+        return f"{d['median']:8.2e} [{d['min']:.2e}..{d['max']:.2e}]"
+
+    n_seeds = len(st["score_seeds"])
+    lines = [
+        "",
+        f"Fair comparison v2: Nelder-Mead on log-gains, {st['budget']} evaluations from "
+        f"{len(st['starts'])} starts; robust = {st['n_train']} training plants (nominal + "
+        f"{st['n_train'] - 1} drawn at seed {st['train_seed']}), chatter bound "
+        f"{v2['chatter_bound']:g} N m on every one",
+        f"nominal joint: median [min..max] over {n_seeds} noise seeds; held-out: "
+        f"{v2.get('heldout_samples')} sweep joints +/-{100 * st['width']:g} % (seed "
+        f"{v2.get('heldout_seed')}), robust-tuned gains",
+        f"{'controller':24s}{'nominal-tuned, nominal':>32s}{'robust-tuned, nominal':>32s}"
+        f"{'held-out med':>13s}{'p95':>9s}{'>bound':>7s}  P(beats DOB) [95% CI]",
+    ]
+    for name, e in v2["controllers"].items():
+        label = _V2_LABELS.get(name, name)
+        if name == "dob" and e.get("from"):
+            label += f" (order {e.get('order')})"
+        h = e.get("heldout") or {}
+        p, ci = e.get("p_beats_dob"), e.get("p_beats_dob_ci95")
+        pb = "" if p is None else f"  {p:.2f} [{ci[0]:.2f}, {ci[1]:.2f}]"
+        held = (
+            f"{h['rms_median']:13.2e}{h['rms_p95']:9.2e}{h['chatter_over_bound']:7.0%}"
+            if h
+            else f"{'n/a':>13s}{'':9s}{'':7s}"
+        )
+        lines.append(f"{label:24s}  {spread(e['nominal']):30s}  {spread(e['robust']):30s}{held}{pb}")
+    return lines
+
+
 def format_table(res: dict) -> str:
     """Table I side by side with the paper's figures, then the fair comparison."""
     rms, ch = res["rms"], res["chatter"]
@@ -354,7 +446,7 @@ def format_table(res: dict) -> str:
         "Table I: RMS tracking error [rad] on the built-in joint, scored over [0.5, 10.5] s",
         "(chatter: RMS of the torque's sample-to-sample change [N m])",
         f"{'controller':24s}{'paper':>8s}{'Table II':>11s}{'chatter':>10s}"
-        f"{'tuned':>11s}{'chatter':>10s}",
+        f"{'tuned v2':>11s}{'chatter':>10s}   (tuned v2: robust-tuned, median over seeds)",
     ]
     for k, label in (("pd", "PD"), ("dob", "DOB"), ("proposed", "proposed (LMI based)")):
         lines.append(
@@ -382,6 +474,7 @@ def format_table(res: dict) -> str:
         f"{res['chatter_bound']:g} N m; PD without Coulomb/Stribeck "
         f"{res['calibration']['pd_no_coulomb']:.3g} rad",
     ]
+    lines += _format_v2(res.get("tuned_v2"))
     sw = res.get("sweep")
     if sw:
         med = ", ".join(f"{k} {v:.3g}" for k, v in sw["rms_median"].items())

@@ -75,9 +75,23 @@ def _baseline(kind: str, d):
 
 
 def controllers_from_json(d: dict, joint=None) -> dict:
-    """The sweep's controller set ``{"pd", "dob", "proposed"} -> (Controller, gains)``."""
-    from fricjax.control import TABLE2_PD, dob, pd, proposed, table2_dob
+    """The sweep's controller set ``{"pd", "dob", "proposed"} -> (Controller, gains)``, or, for
+    a file with a ``"controllers"`` block (``fricjax demo``'s ``controllers.json``), ``{name:
+    (Controller, gains)}`` of every gains block in it (any kind, with its ``"order"``)."""
+    from fricjax.control import TABLE2_PD, controller_for, controller_from_dict, dob, pd, table2_dob
     from fricjax.plant import paper_joint
+
+    if isinstance(d, dict) and isinstance(d.get("controllers"), dict):
+        if not d["controllers"]:
+            raise SpecError(
+                message(
+                    "CONTROLLER.json: controllers",
+                    "at least one gains block",
+                    "{}",
+                    'write e.g. {"pd": {"kind": "pd", "kp": 3.6, "kd": 0.21}}',
+                )
+            )
+        return {str(k): controller_from_dict(g) for k, g in d["controllers"].items()}
 
     joint = paper_joint() if joint is None else joint
     if not isinstance(d, dict):
@@ -91,7 +105,11 @@ def controllers_from_json(d: dict, joint=None) -> dict:
         )
     out = {"pd": (pd(), _baseline("pd", d["pd"]) if "pd" in d else TABLE2_PD)}
     if "dob" in d:
-        out["dob"] = (dob(), _baseline("dob", d["dob"]))
+        out["dob"] = (
+            controller_from_dict({"kind": "dob", **d["dob"]})
+            if isinstance(d["dob"], dict)
+            else (dob(), _baseline("dob", d["dob"]))
+        )
     else:
         out["dob"] = (dob(), table2_dob(joint))
     try:
@@ -109,7 +127,7 @@ def controllers_from_json(d: dict, joint=None) -> dict:
     if isinstance(got, tuple) and len(got) == 2:
         out["proposed"] = got
     else:
-        out["proposed"] = (proposed(), got)
+        out["proposed"] = (controller_for(got), got)
     return out
 
 
@@ -138,7 +156,12 @@ def run(args) -> int:
             f"{name:>10}: RMS median {c['rms_median']:.4g} rad, p95 {c['rms_p95']:.4g} rad, "
             f"diverged {c['diverged_fraction']:.1%}"
         )
-    if summary["p_proposed_beats_dob"] is not None:
+    for name, p in summary.get("p_beats_dob", {}).items():
+        lo, hi = summary["p_beats_dob_ci95"][name]
+        print(f"P({name} beats dob) = {p:.3f} (95% CI {lo:.3f}..{hi:.3f})")
+    if summary["p_proposed_beats_dob"] is not None and "proposed" not in summary.get(
+        "p_beats_dob", {}
+    ):
         lo, hi = summary["p_proposed_beats_dob_ci95"]
         print(
             f"P(proposed beats DOB) = {summary['p_proposed_beats_dob']:.3f} "

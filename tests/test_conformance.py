@@ -9,6 +9,7 @@ import numpy as np
 import pytest
 
 from fricjax.control import TABLE2_PD, controller_for, dob_gains, table2_proposed
+from fricjax.feedforward import fuzzy_ff_gains
 from fricjax.friction import DahlParams, LuGreParams, StribeckParams
 from fricjax.fuzzy import fuzzy_from_stribeck
 from fricjax.plant import Joint, paper_joint, rigid
@@ -28,6 +29,11 @@ CONTROLLERS = {
     "pd": TABLE2_PD,
     "dob": dob_gains(3.6, 0.21, 0.01, 0.02, 20.0, delay=1.0),
     "proposed": table2_proposed(JOINT),
+    "dob_ff": dob_gains(100.0, 0.5, 0.01, 0.02, 5.0, ff_inertia=0.01, ff_viscous=0.02, delay=1.0),
+    "fuzzy_ff": fuzzy_ff_gains(JOINT, k_p=100.0, k_d=0.5, cutoff=5.0, theta=0.85),
+    "fuzzy_ff_adaptive": fuzzy_ff_gains(
+        JOINT, k_p=100.0, k_d=0.5, cutoff=5.0, theta=0.85, gamma=2000.0, theta_max=1.5
+    ),
 }
 
 
@@ -59,7 +65,14 @@ def test_every_friction_model_under_jit_vmap_grad(model):
 @pytest.mark.parametrize("name", list(CONTROLLERS))
 def test_every_controller_under_jit_vmap_grad(name):
     gains = CONTROLLERS[name]
-    field = {"pd": "kp", "dob": "kp", "proposed": "k_z"}[name]
+    field = {
+        "pd": "kp",
+        "dob": "kp",
+        "proposed": "k_z",
+        "dob_ff": "ff_viscous",
+        "fuzzy_ff": "theta",
+        "fuzzy_ff_adaptive": "gamma",
+    }[name]
     _check_all_transforms(JOINT, gains, field)
 
 

@@ -1098,10 +1098,19 @@ def p_beats(result: SweepResult, a: str, b: str) -> tuple[float, tuple[float, fl
     return p, (max(0.0, centre - half), min(1.0, centre + half))
 
 
-def summarize(result: SweepResult) -> dict:
+def summarize(result: SweepResult, *, chatter_bound: float | None = None, joint=None) -> dict:
     """The ``summary.json`` content: per controller the quantiles of RMS (and of max error, peak
-    torque, chatter), the fractions diverged / saturated, the rank correlation of RMS with each
-    parameter; ``p_proposed_beats_dob`` (None unless both are in the set)."""
+    torque, chatter), the fractions diverged / saturated / over the chatter bound
+    (``chatter_over_bound``), the rank correlation of RMS with each parameter;
+    ``p_proposed_beats_dob`` (None unless both are in the set) and ``p_beats_dob``
+    ``{name: P}`` (with ``p_beats_dob_ci95``, the Wilson intervals) for every controller against
+    the one named ``"dob"``. ``chatter_bound`` [N m] defaults to
+    :func:`fricjax.compare.default_chatter_bound` of ``joint`` (default ``paper_joint()``)."""
+    from fricjax.compare import default_chatter_bound
+
+    if chatter_bound is None:
+        chatter_bound = default_chatter_bound(paper_joint() if joint is None else joint)
+    chatter_bound = float(chatter_bound)
     m = result.metrics
     ctrls = {}
     for k, name in enumerate(result.controllers):
@@ -1116,6 +1125,8 @@ def summarize(result: SweepResult) -> dict:
             "peak_torque_median": _quantile(m.peak_torque[:, k], 0.5),
             "peak_torque_p95": _quantile(m.peak_torque[:, k], 0.95),
             "chatter_median": _quantile(m.chatter[:, k], 0.5),
+            "chatter_p95": _quantile(m.chatter[:, k], 0.95),
+            "chatter_over_bound": float(np.mean(~(m.chatter[:, k] <= chatter_bound))),
             "diverged_fraction": float(np.mean(m.status[:, k] == DIVERGED)),
             "saturated_fraction": float(np.mean(m.status[:, k] == SATURATED)),
         }
@@ -1133,9 +1144,16 @@ def summarize(result: SweepResult) -> dict:
         "seed": result.seed,
         "spec": result.spec,
     }
+    out["chatter_bound"] = chatter_bound
     if "proposed" in result.controllers and "dob" in result.controllers:
         p, ci = p_beats(result, "proposed", "dob")
         out["p_proposed_beats_dob"], out["p_proposed_beats_dob_ci95"] = p, list(ci)
+    out["p_beats_dob"], out["p_beats_dob_ci95"] = {}, {}
+    if "dob" in result.controllers:
+        for a in result.controllers:
+            if a != "dob":
+                p, ci = p_beats(result, a, "dob")
+                out["p_beats_dob"][a], out["p_beats_dob_ci95"][a] = p, list(ci)
     wins = {}
     for a in result.controllers:
         for b in result.controllers:
@@ -1224,9 +1242,9 @@ def plot_sweep(result: SweepResult, n_params: int = 3):
     return fig
 
 
-def write_outputs(result: SweepResult, out_dir) -> dict:
+def write_outputs(result: SweepResult, out_dir, *, chatter_bound: float | None = None) -> dict:
     """Write ``samples.csv``, ``summary.json`` and ``sweep.png`` into ``out_dir`` atomically;
-    returns the summary."""
+    returns the summary (``chatter_bound`` as in :func:`summarize`)."""
     from pathlib import Path
 
     from fricjax.io import save_figure_atomic, write_atomic, write_json_atomic
@@ -1241,7 +1259,7 @@ def write_outputs(result: SweepResult, out_dir) -> dict:
             w.writerows(rows)
 
     write_atomic(out / "samples.csv", write_csv)
-    summary = summarize(result)
+    summary = summarize(result, chatter_bound=chatter_bound)
     summary["timing"] = result.timing
     write_json_atomic(out / "summary.json", summary)
     import matplotlib.pyplot as plt
