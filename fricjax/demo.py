@@ -431,7 +431,9 @@ def _format_v2(v2) -> list[str]:
             if h
             else f"{'n/a':>13s}{'':9s}{'':7s}"
         )
-        lines.append(f"{label:24s}  {spread(e['nominal']):30s}  {spread(e['robust']):30s}{held}{pb}")
+        lines.append(
+            f"{label:24s}  {spread(e['nominal']):30s}  {spread(e['robust']):30s}{held}{pb}"
+        )
     return lines
 
 
