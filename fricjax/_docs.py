@@ -29,10 +29,13 @@ EXIT_CODES = (
 IO: dict[str, dict[str, object]] = {
     "demo": {
         "inputs": "nothing: the built-in joint `fricjax.plant.paper_joint()` and the paper's "
-        "reference; the tuned gains shipped in `fricjax/data/tuned_gains.json` (recomputed "
-        "with `--retune`).",
+        "reference; the tuned gains shipped in `fricjax/data/tuned_gains.json` and "
+        "`fricjax/data/tuned_v2.json` (the fair comparison v2; `--retune` recomputes it into "
+        "`--out`, never into the package).",
         "outputs": "in `--out`: `results.json` (RMS, chatter, ratios, DOB cut-off sweep, "
-        "calibration, synthesis) and the figures `fig6_position.png`, `fig7_errors.png`, "
+        "calibration, synthesis, `tuned_v2`), `controllers.json` (every tuned controller, the "
+        "format `fricjax sweep` reads; with `--retune` also `tuned_v2.json`) and the figures "
+        "`fig6_position.png`, `fig7_errors.png`, "
         "`friction_estimate.png`, `stribeck_vs_fuzzy.png`, `memberships.png`; Table I on "
         "stdout (or the results JSON with `--json`).",
     },

@@ -204,12 +204,12 @@ def v2_starts(joint, v1=None) -> dict:
     out = {
         "pd": (pd_start, ("kp", "kd", "ff_viscous"), None),
     }
+    dob_fields = ("kp", "kd", "cutoff", "inertia", "ff_viscous")
     for order in (1, 2, 3):
-        out[f"dob_o{order}"] = (
-            dob_start,
-            ("kp", "kd", "cutoff", "inertia", "ff_viscous"),
-            order,
-        )
+        out[f"dob_o{order}"] = (dob_start, dob_fields, order)
+    # More for the baseline: order 2 also from a 5 Hz cut-off (where a prototype found the
+    # feed-forward DOB's optimum; v1's tuned cut-off is 2.2 Hz).
+    out["dob_o2_5hz"] = (dob_start._replace(cutoff=5.0), dob_fields, 2)
     out["proposed"] = (
         prop0._replace(ff_inertia=J),
         ("k_p", "k_d", "k_z", "l", "kappa_prime"),
@@ -246,7 +246,7 @@ def fair_comparison_v2(
         n
         for n in starts
         if (names is None or n in names)
-        and (not n.startswith("dob_o") or int(n[5:]) in settings.dob_orders)
+        and (not n.startswith("dob_o") or int(n[5]) in settings.dob_orders)
     ]
     out = {
         "settings": settings._asdict(),

@@ -496,7 +496,7 @@ def register(subparsers) -> None:
     p.add_argument(
         "--retune",
         action="store_true",
-        help="recompute the tuned gains (fair comparison, several minutes)",
+        help="recompute the fair comparison v2 into --out/tuned_v2.json (tens of minutes)",
     )
     p.set_defaults(func=run)
 

@@ -327,3 +327,26 @@ def test_sweep_cli_reads_a_controllers_block(ffg):
     assert list(got) == ["pd", "dob", "fuzzy_ff"]
     assert got["dob"][0] is dob(1) and got["fuzzy_ff"][0] is fuzzy_ff(2)
     assert got["pd"][1].ff_viscous == 0.02
+
+
+@pytest.mark.slow
+def test_demo_tuned_step_writes_controllers_json_that_sweep_reads(tmp_path):
+    """The demo's tuned step: one rms.<name>_tuned per controller (median over the noise
+    seeds), and a controllers.json that `fricjax sweep` reads back to the same gains."""
+    from fricjax.compare_v2 import load_v2
+    from fricjax.demo import TUNED_V2, Context, step_tuned
+    from fricjax.sweep_cli import controllers_from_json
+
+    ctx = Context(tmp_path, False, None)
+    step_tuned(ctx)
+    v2 = ctx.results["tuned_v2"]["controllers"]
+    for name in TUNED_V2:
+        r = v2[name]["robust"]
+        assert ctx.results["rms"][f"{name}_tuned"] == pytest.approx(np.median(r["rms"]))
+        assert len(r["rms"]) == len(ctx.results["tuned_v2"]["settings"]["score_seeds"]) >= 3
+    got = controllers_from_json(json.loads((tmp_path / "controllers.json").read_text()))
+    shipped = load_v2()["controllers"]
+    assert list(got) == list(TUNED_V2)
+    for name, (c, g) in got.items():
+        c0, g0 = shipped[name]["robust"]
+        assert c is c0 and gains_to_dict(g) == gains_to_dict(g0)
