@@ -65,6 +65,8 @@ class FuzzyFFGains(NamedTuple):
 
 
 class FuzzyFFState(NamedTuple):
+    """State of :func:`fuzzy_ff`: the model, the scale, the residual DOB and the commands."""
+
     z: jax.Array  # fuzzy model state [rad]
     theta: jax.Array  # current scale [-]
     y: jax.Array  # (order,) Q-filter stages [N m]
@@ -76,6 +78,8 @@ class FuzzyFFState(NamedTuple):
 
 
 class FuzzyFFAux(NamedTuple):
+    """Per-period outputs of :func:`fuzzy_ff` (logged by the simulator)."""
+
     e: float  # tracking error [rad]
     d_hat: float  # residual disturbance estimate [N m]
     f_ff: float  # feed-forward friction F_ff [N m]
@@ -255,7 +259,8 @@ def fuzzy_ff_gains(
 
 
 def validate_fuzzy_ff(g: FuzzyFFGains, *, dt: float = 1e-3) -> None:
-    """One-line errors for gains :func:`fuzzy_ff` cannot run (concrete values only)."""
+    """One-line errors for gains :func:`fuzzy_ff` cannot run (concrete values only); ``dt`` [s]
+    the control period the cut-off is checked against."""
     from fricjax.fuzzy import validate_fuzzy
 
     validate_fuzzy(g.fuzzy, "fuzzy")
@@ -326,7 +331,7 @@ def fuzzy_ff_to_dict(g: FuzzyFFGains, order: int | None = None) -> dict:
 
 
 def fuzzy_ff_from_dict(d: dict, *, dt: float = 1e-3) -> FuzzyFFGains:
-    """The inverse of :func:`fuzzy_ff_to_dict` (validated)."""
+    """The inverse of :func:`fuzzy_ff_to_dict` (validated; ``dt`` [s] the control period)."""
     from fricjax.control import _require, fuzzy_from_dict
 
     _require(d, ("k_p", "k_d", "cutoff", "inertia", "theta", "fuzzy"), "gains")
