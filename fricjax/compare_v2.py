@@ -293,6 +293,43 @@ def fair_comparison_v2(
     return pick_dob(out)
 
 
+def refine_v2(joint, result: dict, name: str, settings: V2Settings | None = None, log=None):
+    """A second round of the same procedure and budget for the entry ``name`` of ``result``,
+    each tuning (nominal, robust) starting from its own first-round gains; adds the entry
+    ``<name>_r2`` (used for the DOB baseline only: more effort for the baseline than for
+    fricjax's controllers). Returns ``result``."""
+    from fricjax.reference import paper_reference
+
+    settings = V2Settings() if settings is None else settings
+    ref = paper_reference(duration=settings.duration)
+    bound = default_chatter_bound(joint)
+    e = result["controllers"][name]
+    ctrl = _controller(e["robust"], e["order"])
+    new = {"order": e["order"], "fields": list(e["fields"]), "train": {}, "refines": name}
+    for mode, n in (("nominal", 1), ("robust", settings.n_train)):
+        values, keys, pnames = training_plants(
+            joint, n, settings.train_seed, settings.width, settings.noise_key
+        )
+        t = time.perf_counter()
+        ev = make_evaluator(joint, ctrl, ref, values, keys, pnames)
+        res = tune_batch(
+            ev, e[mode], e["fields"], budget=settings.budget, bound=bound, starts=(0.0,)
+        )
+        new[mode] = res.gains
+        new["train"][mode] = {
+            "cost": res.cost,
+            "rms": res.rms.tolist(),
+            "chatter": res.chatter.tolist(),
+            "x": res.x.tolist(),
+            "n_evals": res.n_evals,
+            "seconds": time.perf_counter() - t,
+        }
+        if log is not None:
+            log(f"{name}_r2 {mode}: cost {res.cost:.4g} ({time.perf_counter() - t:.0f} s)")
+    result["controllers"][f"{name}_r2"] = new
+    return pick_dob(result)
+
+
 def pick_dob(result: dict) -> dict:
     """Copy the strongest DOB (lowest robust training cost over the ``dob_o<k>`` entries) to
     ``result["controllers"]["dob"]`` (with ``"from"``: its entry); returns ``result``."""
@@ -465,6 +502,9 @@ __all__ = [
     "tune_batch",
     "v2_starts",
     "fair_comparison_v2",
+    "refine_v2",
+    "pick_dob",
+    "merge_v2",
     "save_v2",
     "load_v2",
     "score_seeds",
