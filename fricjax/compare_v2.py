@@ -20,6 +20,9 @@ Procedure (the same for every controller, :func:`tune_batch`):
   bound - 1))``; any diverged plant costs 1 rad. The result is the best run feasible on *every*
   training plant;
 * "nominal" tuning is the same with the nominal joint alone (``n_train = 1``);
+* the DOB baseline gets more: orders 1 and 2, order 2 also from a 5 Hz cut-off, and the best
+  of them a second round of the same budget from its first-round gains (:func:`refine_v2`,
+  ``settings.refine``); the strongest on the robust training cost is the ``dob``;
 * every start is the controller's gains of the v1 comparison (``fricjax/data/tuned_gains.json``)
   with its new parts at their natural values (feed-forward = the nominal model; ``theta = 1``).
 
@@ -68,6 +71,8 @@ class V2Settings(NamedTuple):
     score_seeds: tuple = (0, 1, 2, 3, 4)  # noise seeds of the nominal scores
     heldout_samples: int = 64  # held-out sweep joints
     heldout_seed: int = 0  # held-out sweep seed
+    refine: tuple = ("best_dob",)  # entries given a second round ("best_dob": the DOB entry
+    # with the lowest robust training cost after the first round)
 
 
 class BatchResult(NamedTuple):
@@ -330,13 +335,20 @@ def refine_v2(joint, result: dict, name: str, settings: V2Settings | None = None
     return pick_dob(result)
 
 
+def best_dob(result: dict) -> str:
+    """The ``dob_o<k>...`` entry with the lowest robust training cost."""
+    c = result["controllers"]
+    return min(
+        (n for n in c if n.startswith("dob_o")), key=lambda n: c[n]["train"]["robust"]["cost"]
+    )
+
+
 def pick_dob(result: dict) -> dict:
     """Copy the strongest DOB (lowest robust training cost over the ``dob_o<k>`` entries) to
     ``result["controllers"]["dob"]`` (with ``"from"``: its entry); returns ``result``."""
     c = result["controllers"]
-    dobs = [n for n in c if n.startswith("dob_o")]
-    if dobs:
-        best = min(dobs, key=lambda n: c[n]["train"]["robust"]["cost"])
+    if any(n.startswith("dob_o") for n in c):
+        best = best_dob(result)
         c["dob"] = {**c[best], "from": best}
     return result
 
@@ -464,6 +476,10 @@ def retune_v2(joint, path, *, settings: V2Settings | None = None, progress=None,
     file's dict (:func:`load_v2`)."""
     settings = V2Settings() if settings is None else settings
     res = fair_comparison_v2(joint, settings, progress=progress, log=log)
+    for name in settings.refine:
+        if name == "best_dob":
+            name = best_dob(res)
+        res = refine_v2(joint, res, name, settings, log=log)
     save_v2(path, res)
     return add_heldout(path, joint=joint)
 
@@ -504,6 +520,7 @@ __all__ = [
     "fair_comparison_v2",
     "refine_v2",
     "pick_dob",
+    "best_dob",
     "merge_v2",
     "save_v2",
     "load_v2",
