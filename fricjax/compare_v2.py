@@ -18,7 +18,8 @@ Procedure (the same for every controller, :func:`tune_batch`):
   held-out sweep's), each with its own torque-noise key. Cost: the mean RMS over the plants; if
   the largest chatter over the plants exceeds the bound, ``mean_rms (1 + 100 (max_chatter /
   bound - 1))``; any diverged plant costs 1 rad. The result is the best run feasible on *every*
-  training plant;
+  training plant. The training bound is ``train_bound`` times the scored bound (1: the shipped
+  run; < 1 leaves a margin for held-out joints, which the tuner never saw, at some cost in RMS);
 * "nominal" tuning is the same with the nominal joint alone (``n_train = 1``);
 * the DOB baseline gets more: orders 1 and 2, order 2 also from a 5 Hz cut-off, and the best
   of them a second round of the same budget from its first-round gains (:func:`refine_v2`,
@@ -71,6 +72,7 @@ class V2Settings(NamedTuple):
     score_seeds: tuple = (0, 1, 2, 3, 4)  # noise seeds of the nominal scores
     heldout_samples: int = 64  # held-out sweep joints
     heldout_seed: int = 0  # held-out sweep seed
+    train_bound: float = 1.0  # training chatter bound as a fraction of the scored bound [-]
     refine: tuple = ("best_dob",)  # entries given a second round ("best_dob": the DOB entry
     # with the lowest robust training cost after the first round)
 
@@ -245,7 +247,7 @@ def fair_comparison_v2(
 
     settings = V2Settings() if settings is None else settings
     ref = paper_reference(duration=settings.duration)
-    bound = default_chatter_bound(joint)
+    bound = default_chatter_bound(joint) * settings.train_bound
     starts = v2_starts(joint)
     keep = [
         n
@@ -255,7 +257,8 @@ def fair_comparison_v2(
     ]
     out = {
         "settings": settings._asdict(),
-        "chatter_bound": bound,
+        "chatter_bound": default_chatter_bound(joint),
+        "train_chatter_bound": bound,
         "method": "Nelder-Mead on log-scales; cost mean RMS over plants, max-chatter penalty",
         "controllers": {},
     }
@@ -307,7 +310,7 @@ def refine_v2(joint, result: dict, name: str, settings: V2Settings | None = None
 
     settings = V2Settings() if settings is None else settings
     ref = paper_reference(duration=settings.duration)
-    bound = default_chatter_bound(joint)
+    bound = default_chatter_bound(joint) * settings.train_bound
     e = result["controllers"][name]
     ctrl = _controller(e["robust"], e["order"])
     new = {"order": e["order"], "fields": list(e["fields"]), "train": {}, "refines": name}
@@ -381,6 +384,7 @@ def save_v2(path, result: dict, extra: dict | None = None) -> None:
         "regenerate with `fricjax demo --retune` (written to the demo's output folder)",
         "settings": result["settings"],
         "chatter_bound": result["chatter_bound"],
+        "train_chatter_bound": result.get("train_chatter_bound", result["chatter_bound"]),
         "method": result["method"],
         "controllers": ctrls,
     }
