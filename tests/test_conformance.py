@@ -49,7 +49,10 @@ def _check_all_transforms(joint, gains, scale_field):
     single = jax.jit(loss)(1.0, joint.inertia)
     assert single.dtype == jnp.float64 and np.isfinite(float(single))
     batch = jax.jit(jax.vmap(loss))(jnp.array([1.0, 1.1]), jnp.array([joint.inertia] * 2))
-    np.testing.assert_allclose(batch[0], single, rtol=1e-12)
+    # vmap may round differently from the single run: e = q - q_ref cancels positions of
+    # ~|q_ref| down to the RMS, so a few ulps of q are eps |q_ref| / RMS relative in the RMS.
+    ulps = np.finfo(float).eps * float(jnp.max(jnp.abs(REF.q))) / float(single)
+    np.testing.assert_allclose(batch[0], single, rtol=max(1e-12, 16 * ulps))
     assert float(batch[1]) != float(batch[0])
     grads = jax.jit(jax.grad(loss, argnums=(0, 1)))(1.0, joint.inertia)
     assert all(g.dtype == jnp.float64 and np.isfinite(float(g)) for g in grads)
