@@ -1,0 +1,583 @@
+"""The sampled-data model of the loop the simulator runs, per operating node (docs/lmi_model.md).
+
+:func:`fricjax.simulate.simulate` runs, per control period ``dt``: encoder reading, filtered
+backward-difference velocity, the controller's step, a one-sample delay, a zero-order-held torque
+through a current-loop lag into the two-mass joint with its friction. Linearized along a motion
+at the constant velocity ``v_i`` of node ``i`` (ripple and bias exogenous, the controller's fuzzy
+memberships frozen at the node), one period is an exact linear map
+
+    x[k+1] = A x[k] + B u[k] + Bw w[k],    y[k] = C x[k],    u[k] = K y[k],
+
+with the *natural* state (deviations from the node's motion, SI units)
+
+    x = (q, qd, [q_link, qd_link], [z], [tau_m], tau_prev, q_prev, [vf_prev], x_c, [n_enc])
+
+* ``q, qd`` motor position and velocity; ``q_link, qd_link`` the link (compliant joint only);
+* ``z`` the friction's internal state (LuGre/Dahl/fuzzy), linearized at its steady state
+  ``z_ss(v_i)``: ``z' = s qd - r z`` with ``r = a(v_i)``, ``s = v_i g'(v_i)/g(v_i)``; where
+  ``r dt >= QUASI_STATIC`` it is eliminated (``z' = 0``: the friction is the slope of its steady
+  state) -- at ``v = 0`` it is the bristle spring ``z' = qd``;
+* ``tau_m`` the torque behind the current-loop lag (``tau_m' = (tau_app - tau_m) / T``);
+* ``tau_prev`` the last command (the one-sample delay; kept without a delay too, for the
+  chatter output ``tau_cmd - tau_prev``);
+* ``q_prev``, ``vf_prev`` the encoder reading and the filtered velocity of the last period;
+* ``x_c`` the controller's own states (:data:`KINDS`);
+* ``n_enc`` the encoder's quantization noise of this period (variance ``res^2/12``), kept as a
+  state driven by the next sample's noise so that ``y`` has no direct feed-through.
+
+The mechanics (plant, friction, lag) are discretized *exactly* under the zero-order hold
+(``expm`` of the augmented continuous model over ``dt``); the sensor, the delay and the
+controller are already discrete. ``y = (e, v)``: the encoder reading and the filtered velocity,
+``v = beta vf_prev + (1 - beta)(q_meas - q_prev) / dt``. ``u`` is what the gains ``K (1, 2)``
+multiply: ``u = K y``.
+
+A controller kind is one function ``lti(gains, node, dt, joint) -> ControllerLTI`` (discrete
+``x_c+ = Ac x_c + Bcy y + Bcu u``, ``tau_cmd = Cc x_c + Dcy y + Dcu u``) plus the map between
+its gains and ``K``: :data:`KINDS`. :func:`fricjax.sampled_model.period_map` is one period of
+the simulator's own code (tests check it against :func:`fricjax.simulate.simulate` and its
+``jax.jacfwd`` against these matrices).
+"""
+
+from __future__ import annotations
+
+import itertools
+import math
+from collections.abc import Callable
+from typing import Any, NamedTuple
+
+import numpy as np
+
+from fricjax.errors import FricjaxTypeError, ParameterError, message
+
+#: The friction state is eliminated (quasi-static) where its rate ``r dt`` reaches this.
+QUASI_STATIC = 5.0
+
+
+class ControllerLTI(NamedTuple):
+    """A controller at a frozen node, discrete at ``dt``: ``x_c+ = Ac x_c + Bcy y + Bcu u``,
+    ``tau_cmd = Cc x_c + Dcy y + Dcu u``; ``y = (e, v)`` (2,), ``u`` (1,) = ``K y``.
+    Shapes ``Ac (nc, nc)``, ``Bcy (nc, 2)``, ``Bcu (nc, 1)``, ``Cc (1, nc)``, ``Dcy (1, 2)``,
+    ``Dcu (1, 1)``; ``names`` the ``nc`` state names."""
+
+    Ac: np.ndarray
+    Bcy: np.ndarray
+    Bcu: np.ndarray
+    Cc: np.ndarray
+    Dcy: np.ndarray
+    Dcu: np.ndarray
+    names: tuple
+
+
+class Kind(NamedTuple):
+    """A controller kind: its frozen-node model and its gains <-> ``K`` map."""
+
+    lti: Callable[[Any, float, float], ControllerLTI]  # (gains, node velocity, dt)
+    to_K: Callable[[Any], np.ndarray]  # gains -> K (1, 2)
+    from_K: Callable[[Any, Any], Any]  # (gains, K) -> gains
+
+
+def _lti(Ac, Bcy, Bcu, Cc, Dcy, Dcu, names):
+    nc = len(names)
+    return ControllerLTI(
+        np.asarray(Ac, float).reshape(nc, nc),
+        np.asarray(Bcy, float).reshape(nc, 2),
+        np.asarray(Bcu, float).reshape(nc, 1),
+        np.asarray(Cc, float).reshape(1, nc),
+        np.asarray(Dcy, float).reshape(1, 2),
+        np.asarray(Dcu, float).reshape(1, 1),
+        tuple(names),
+    )
+
+
+# --- PD: tau = u = -kp e - kd v -------------------------------------------------------------
+
+
+def pd_lti(gains, node, dt):
+    """:func:`fricjax.control.pd`: no state, ``tau_cmd = u``."""
+    e = np.zeros((0,))
+    return _lti(e, e, e, e, np.zeros(2), np.ones(1), ())
+
+
+def _pd_K(g):
+    return np.array([[-float(g.kp), -float(g.kd)]])
+
+
+def _pd_from_K(g, K):
+    K = np.asarray(K, float).ravel()
+    return g._replace(kp=float(-K[0]), kd=float(-K[1]))
+
+
+# --- DOB: tau = u + d_hat ------------------------------------------------------------------
+
+
+def dob_lti(gains, node, dt, order: int = 2):
+    """:func:`fricjax.control.dob` of ``order``: states ``(y_1..y_m, vlp, tau1, tau2)``.
+
+    ``x1 = tau_used - f_v v - J_n w_c (v - vlp)``, ``y+ = b y + (1-b)(x1, y_1..y_{m-1})``,
+    ``vlp+ = b vlp + (1-b) v``, ``tau = u + y_m``, ``tau1+ = tau``, ``tau2+ = tau1``;
+    ``tau_used = tau2`` with a delay, else ``tau1``; ``b = exp(-2 pi cutoff dt)``.
+    """
+    m = int(order)
+    wc = 2 * math.pi * float(gains.cutoff)
+    b = math.exp(-wc * dt)
+    Jn, fv = float(gains.inertia), float(gains.fv)
+    nc = m + 3
+    iv, i1, i2 = m, m + 1, m + 2
+    it = i2 if float(gains.delay) > 0.5 else i1
+    Ac = np.zeros((nc, nc))
+    Bcy = np.zeros((nc, 2))
+    Bcu = np.zeros((nc, 1))
+    Cc = np.zeros((1, nc))
+    # stage 1: y1+ = b y1 + (1-b) x1
+    Ac[0, 0] = b
+    Ac[0, it] += (1 - b) * 1.0
+    Ac[0, iv] += (1 - b) * Jn * wc
+    Bcy[0, 1] = (1 - b) * (-fv - Jn * wc)
+    for s in range(1, m):
+        Ac[s, s] = b
+        Ac[s, s - 1] = 1 - b
+    Ac[iv, iv] = b
+    Bcy[iv, 1] = 1 - b
+    # tau = u + y_m
+    Cc[0, m - 1] = 1.0
+    Ac[i1, m - 1] = 1.0
+    Bcu[i1, 0] = 1.0
+    Ac[i2, i1] = 1.0
+    names = tuple(f"y{s + 1}" for s in range(m)) + ("vlp", "tau1", "tau2")
+    return _lti(Ac, Bcy, Bcu, Cc, np.zeros(2), np.ones(1), names)
+
+
+# --- the proposed controller (eq. 10 to 12) at node i ----------------------------------------
+
+
+def _node_index(nodes, node):
+    nodes = np.asarray(nodes, float)
+    i = int(np.argmin(np.abs(nodes - node)))
+    if abs(nodes[i] - node) > 1e-12 * max(1.0, abs(node)):
+        raise ParameterError(
+            message("node", f"one of the fuzzy nodes {nodes.tolist()}", node, "pass a node")
+        )
+    return i
+
+
+def proposed_lti(gains, node, dt, reading="consistent"):
+    """:func:`fricjax.control.proposed` with memberships frozen at ``node``: state ``z_hat``.
+
+    ``z_hat+ = exp(a dt) z_hat + dt phi1(a dt) (s_k kappa_i e + v + s_l l_i u)``,
+    ``a = alpha_i + s_l l_i s_z k_z``; ``tau = 2 lam u + (2 lam s_z k_z + sigma0) z_hat
+    + s_k kappa'_i e + d0 v`` (``u = tau*``'s PD part ``-(k_p e + k_d e_dot)``).
+    """
+    from fricjax.control import READINGS
+
+    rd = READINGS[reading]
+    fz = gains.fuzzy
+    i = _node_index(fz.nodes, node)
+    alpha = float(np.asarray(fz.alpha)[i])
+    l = float(np.asarray(gains.l)[i])
+    kap = float(np.asarray(gains.kappa)[i])
+    kapp = float(np.asarray(gains.kappa_prime)[i])
+    lam, kz = float(gains.lam), float(gains.k_z)
+    a = alpha + rd.s_l * l * rd.s_z * kz
+    x = a * dt
+    phi = 1.0 + x / 2 + x * x / 6 if abs(x) < 1e-6 else math.expm1(x) / x
+    Ac = [[math.exp(x)]]
+    Bcy = [[dt * phi * rd.s_k * kap, dt * phi]]
+    Bcu = [[dt * phi * rd.s_l * l]]
+    Cc = [[2 * lam * rd.s_z * kz + float(fz.sigma0)]]
+    Dcy = [[rd.s_k * kapp, float(fz.d0)]]
+    return _lti(Ac, Bcy, Bcu, Cc, Dcy, [[2 * lam]], ("z_hat",))
+
+
+def _prop_K(g):
+    return np.array([[-float(g.k_p), -float(g.k_d)]])
+
+
+def _prop_from_K(g, K):
+    K = np.asarray(K, float).ravel()
+    return g._replace(k_p=float(-K[0]), k_d=float(-K[1]))
+
+
+#: Every linear feedback of fricjax: name -> :class:`Kind`. A new controller kind is one entry.
+KINDS: dict[str, Kind] = {
+    "pd": Kind(pd_lti, _pd_K, _pd_from_K),
+    "dob": Kind(dob_lti, _pd_K, _pd_from_K),
+    "proposed": Kind(proposed_lti, _prop_K, _prop_from_K),
+}
+
+
+def kind_of(gains) -> str:
+    """The :data:`KINDS` name of a gains NamedTuple (by type name, so new kinds plug in)."""
+    from fricjax.control import DOBGains, PDGains, ProposedGains
+
+    for name, cls in (("pd", PDGains), ("dob", DOBGains), ("proposed", ProposedGains)):
+        if isinstance(gains, cls):
+            return name
+    raise FricjaxTypeError(
+        message("gains", "gains of a kind in KINDS", type(gains).__name__, "see sampled_model")
+    )
+
+
+# --- the plant at a node -------------------------------------------------------------------
+
+
+class FrictionLinear(NamedTuple):
+    """Friction linearized at ``(v_i, z_ss)``: ``z' = s qd - r z``, ``F = Fz z + Fv qd``
+    (``dynamic`` False: no state, ``F = Fv qd``)."""
+
+    dynamic: bool
+    r: float  # [1/s]
+    s: float  # [-]
+    Fz: float  # [N m/rad]
+    Fv: float  # [N m s/rad]
+
+
+def _level(st, v):
+    """``(g(v), g'(v))`` of a Stribeck map (numpy)."""
+    pos = v >= 0
+    fc = st.fc_pos if pos else st.fc_neg
+    fs = st.fs_pos if pos else st.fs_neg
+    x = abs(v / st.vs)
+    ex = math.exp(-(x**st.delta)) if x > 0 else 1.0
+    g = fc + (fs - fc) * ex
+    dg = (
+        -(fs - fc) * ex * st.delta * x ** (st.delta - 1) * math.copysign(1.0, v) / st.vs
+        if x > 0
+        else 0.0
+    )
+    return float(g), float(dg)
+
+
+def friction_linear(fr, v: float, dt: float, quasi_static: bool = True) -> FrictionLinear:
+    """Linearize a friction model of :mod:`fricjax.friction` at the steady motion ``v``
+    [rad/s]: ``r = a(v)``, ``s = d/dv (v - a(v) z)`` at ``z_ss = v / a(v)`` (0 at ``v = 0``)."""
+    from fricjax.friction import DahlParams, LuGreParams, StribeckParams
+    from fricjax.fuzzy import FuzzyParams
+
+    v = float(v)
+    if isinstance(fr, StribeckParams):
+        g, dg = _level(fr, v)
+        slope = (dg * math.copysign(1.0, v) if v != 0 else 0.0) + float(fr.fv)
+        return FrictionLinear(False, 0.0, 0.0, 0.0, slope)
+    if isinstance(fr, LuGreParams):
+        g, dg = _level(fr.stribeck, v)
+        s0, s1, s2 = float(fr.sigma0), float(fr.sigma1), float(fr.stribeck.fv)
+        r = s0 * abs(v) / g
+        s = v * dg / g
+        Fz, Fv = s0 - s1 * r, s1 * s + s2
+    elif isinstance(fr, DahlParams):
+        r, s = float(fr.sigma0) * abs(v) / float(fr.fc), 0.0
+        Fz, Fv = float(fr.sigma0), 0.0
+    elif isinstance(fr, FuzzyParams):
+        import jax
+        import jax.numpy as jnp
+
+        from fricjax.friction import _rate
+
+        r = float(_rate(fr, jnp.asarray(v)))
+        z0 = v / r if r > 0 else 0.0
+        s = float(jax.grad(lambda x: x - _rate(fr, x) * z0)(jnp.asarray(v)))
+        Fz, Fv = float(fr.sigma0), float(fr.d0)
+    else:
+        raise FricjaxTypeError(
+            message("friction", "a fricjax.friction model", type(fr).__name__, "see friction.py")
+        )
+    if quasi_static and r * dt >= QUASI_STATIC:
+        return FrictionLinear(False, r, s, 0.0, Fz * s / r + Fv)
+    return FrictionLinear(True, r, s, Fz, Fv)
+
+
+def _plant_continuous(joint, fl: FrictionLinear):
+    """Continuous ``(Ap, Bp, names)`` of the mechanics + friction (+ lag state ``tau_m``);
+    input: the applied torque."""
+    J = float(joint.inertia)
+    tr = joint.transmission
+    names = ["q", "qd"]
+    if tr is not None:
+        names += ["q_link", "qd_link"]
+    if fl.dynamic:
+        names += ["z"]
+    lag = float(joint.current_lag)
+    if lag > 0:
+        names += ["tau_m"]
+    n = len(names)
+    ix = {nm: k for k, nm in enumerate(names)}
+    A = np.zeros((n, n))
+    B = np.zeros((n, 1))
+    iq, iv = ix["q"], ix["qd"]
+    A[iq, iv] = 1.0
+    A[iv, iv] -= fl.Fv / J
+    if fl.dynamic:
+        A[iv, ix["z"]] -= fl.Fz / J
+        A[ix["z"], iv] = fl.s
+        A[ix["z"], ix["z"]] = -fl.r
+    if tr is not None:
+        k, c, Jl = float(tr.stiffness), float(tr.damping), float(tr.link_inertia)
+        il, ild = ix["q_link"], ix["qd_link"]
+        A[iv, iq] -= k / J
+        A[iv, il] += k / J
+        A[iv, iv] -= c / J
+        A[iv, ild] += c / J
+        A[il, ild] = 1.0
+        A[ild, iq] = k / Jl
+        A[ild, il] = -k / Jl
+        A[ild, iv] = c / Jl
+        A[ild, ild] = -c / Jl
+    if lag > 0:
+        it = ix["tau_m"]
+        A[iv, it] = 1.0 / J
+        A[it, it] = -1.0 / lag
+        B[it, 0] = 1.0 / lag
+    else:
+        B[iv, 0] = 1.0 / J
+    return A, B, names
+
+
+def zoh(A, B, dt):
+    """Exact zero-order-hold discretization ``(Phi, Gamma)`` of ``x' = A x + B u`` over ``dt``
+    (one ``expm`` of the augmented matrix; scipy)."""
+    from scipy.linalg import expm
+
+    n, m = B.shape
+    M = np.zeros((n + m, n + m))
+    M[:n, :n] = A * dt
+    M[:n, n:] = B * dt
+    E = expm(M)
+    return E[:n, :n], E[:n, n:]
+
+
+class SampledModel(NamedTuple):
+    """One vertex: ``x+ = A x + B u + Bw w``, ``y = C x``, chatter ``d = Cd x + Dd u``
+    (``tau_cmd - tau_prev``), error ``e = Ce x`` (true motor position deviation).
+
+    ``w = (torque noise, encoder noise, torque disturbance)`` each of unit variance (scaled by
+    the joint's noise RMS; the disturbance is a unit white torque at the motor).
+    """
+
+    A: np.ndarray  # (n, n)
+    B: np.ndarray  # (n, 1)
+    Bw: np.ndarray  # (n, 3)
+    C: np.ndarray  # (2, n)
+    Cd: np.ndarray  # (1, n)
+    Dd: np.ndarray  # (1, 1)
+    Ce: np.ndarray  # (1, n)
+    names: tuple
+    dt: float
+    node: float
+
+    def closed(self, K):
+        """``A + B K C`` for ``K (1, 2)``."""
+        return self.A + self.B @ np.asarray(K, float).reshape(1, 2) @ self.C
+
+
+def sampled_model(
+    joint,
+    lti: ControllerLTI,
+    node: float,
+    dt: float,
+    *,
+    quasi_static: bool = True,
+    encoder_noise: bool = True,
+) -> SampledModel:
+    """The sampled loop of ``joint`` with the controller ``lti`` at node velocity ``node``
+    [rad/s], period ``dt`` [s]: module docstring. ``quasi_static`` eliminates a fast friction
+    state; ``encoder_noise`` adds the noise state ``n_enc``."""
+    from fricjax.sensor import filter_coefficient
+
+    fl = friction_linear(joint.friction, node, dt, quasi_static)
+    Ac_, Bc_, pnames = _plant_continuous(joint, fl)
+    Phi, Gam = zoh(Ac_, Bc_, dt)
+    npl = len(pnames)
+    beta = float(filter_coefficient(float(joint.sensor.velocity_cutoff), dt))
+    names = list(pnames) + ["tau_prev", "q_prev"]
+    if beta > 0:
+        names.append("vf_prev")
+    nc = len(lti.names)
+    names += [f"c:{s}" for s in lti.names]
+    if encoder_noise:
+        names.append("n_enc")
+    n = len(names)
+    ix = {nm: k for k, nm in enumerate(names)}
+    c0 = ix[f"c:{lti.names[0]}"] if nc else n
+    # measured outputs y = (q_meas, v) as rows over x
+    C = np.zeros((2, n))
+    C[0, ix["q"]] = 1.0
+    if encoder_noise:
+        C[0, ix["n_enc"]] = 1.0
+    C[1] = (1 - beta) / dt * (C[0] - np.eye(n)[ix["q_prev"]])
+    if beta > 0:
+        C[1, ix["vf_prev"]] = beta
+    # tau_cmd = Cc xc + Dcy y + Dcu u  -> rows over x, and the coefficient of u
+    Ctau = lti.Dcy @ C
+    Ctau[:, c0 : c0 + nc] += lti.Cc
+    Dtau = lti.Dcu
+    # applied torque
+    delay = float(joint.delay) > 0.5
+    if delay:
+        Capp, Dapp = np.eye(n)[[ix["tau_prev"]]], np.zeros((1, 1))
+    else:
+        Capp, Dapp = Ctau, Dtau
+    A = np.zeros((n, n))
+    B = np.zeros((n, 1))
+    A[:npl, :npl] = Phi
+    A[:npl] += Gam @ Capp
+    B[:npl] = Gam @ Dapp
+    A[ix["tau_prev"]] = Ctau[0]
+    B[ix["tau_prev"]] = Dtau[0]
+    A[ix["q_prev"]] = C[0]
+    if beta > 0:
+        A[ix["vf_prev"]] = C[1]
+    if nc:
+        A[c0 : c0 + nc] = lti.Bcy @ C
+        A[c0 : c0 + nc, c0 : c0 + nc] += lti.Ac
+        B[c0 : c0 + nc] = lti.Bcu
+    # noises: torque noise (RMS torque_noise) into the plant, encoder noise into n_enc
+    res = 2 * math.pi / float(joint.sensor.counts_per_rev)
+    Bw = np.zeros((n, 3))
+    Bw[:npl, 0] = Gam[:, 0] * float(joint.torque_noise)
+    if encoder_noise:
+        Bw[ix["n_enc"], 1] = res / math.sqrt(12.0) if math.isfinite(res) else 0.0
+    Bw[:npl, 2] = Gam[:, 0]
+    Cd = Ctau - np.eye(n)[[ix["tau_prev"]]]
+    Ce = np.eye(n)[[ix["q"]]]
+    return SampledModel(A, B, Bw, C, Cd, Dtau.copy(), Ce, tuple(names), float(dt), float(node))
+
+
+# --- mismatch box over the sweep's parameters -----------------------------------------------
+
+#: The sweep parameters (tune/sweep.py names) that enter the sampled model.
+BOX_PARAMETERS = (
+    "inertia",
+    "link_inertia",
+    "stiffness",
+    "gear_damping",
+    "coulomb",
+    "static",
+    "viscous",
+    "stribeck_velocity",
+    "sigma0",
+    "sigma1",
+)
+
+
+def scale_joint(joint, factors: dict):
+    """``joint`` with each named parameter (:data:`BOX_PARAMETERS`) multiplied by its factor
+    (two-sided levels on both sides, as the sweep's ``perturb`` does for a relative draw)."""
+    from fricjax.friction import LuGreParams, StribeckParams
+
+    unknown = sorted(set(factors) - set(BOX_PARAMETERS))
+    if unknown:
+        raise ParameterError(
+            message("box", f"names from {list(BOX_PARAMETERS)}", unknown, "remove the others")
+        )
+    f = {k: float(v) for k, v in factors.items()}
+    j = joint._replace(inertia=float(joint.inertia) * f.get("inertia", 1.0))
+    tr = j.transmission
+    if tr is not None:
+        j = j._replace(
+            transmission=tr._replace(
+                link_inertia=float(tr.link_inertia) * f.get("link_inertia", 1.0),
+                stiffness=float(tr.stiffness) * f.get("stiffness", 1.0),
+                damping=float(tr.damping) * f.get("gear_damping", 1.0),
+            )
+        )
+    fr = j.friction
+    st = fr.stribeck if isinstance(fr, LuGreParams) else fr
+    if isinstance(st, StribeckParams):
+        c, s = f.get("coulomb", 1.0), f.get("static", 1.0)
+        st = st._replace(
+            fc_pos=float(st.fc_pos) * c,
+            fc_neg=float(st.fc_neg) * c,
+            fs_pos=float(st.fs_pos) * s,
+            fs_neg=float(st.fs_neg) * s,
+            vs=float(st.vs) * f.get("stribeck_velocity", 1.0),
+            fv=float(st.fv) * f.get("viscous", 1.0),
+        )
+        if isinstance(fr, LuGreParams):
+            fr = fr._replace(
+                stribeck=st,
+                sigma0=float(fr.sigma0) * f.get("sigma0", 1.0),
+                sigma1=float(fr.sigma1) * f.get("sigma1", 1.0),
+            )
+        else:
+            fr = st
+        j = j._replace(friction=fr)
+    return j
+
+
+def box_corners(box: dict) -> list[dict]:
+    """Every corner of ``box`` (name -> relative half-width): a list of factor dicts, the
+    nominal (all 1) first."""
+    names = sorted(box)
+    out = [dict.fromkeys(names, 1.0)]
+    for signs in itertools.product((-1.0, 1.0), repeat=len(names)):
+        out.append({nm: 1.0 + sg * float(box[nm]) for nm, sg in zip(names, signs)})
+    return out
+
+
+def default_box(width: float = 0.2) -> dict:
+    """The sweep's default spec (``tune.sweep.default_spec``) restricted to the parameters of
+    the sampled model: every :data:`BOX_PARAMETERS` entry at ``+-width``."""
+    return dict.fromkeys(BOX_PARAMETERS, float(width))
+
+
+def node_weights(nodes, reference=None, t0: float = 0.5, membership=None) -> np.ndarray:
+    """The time share of each node: the mean membership ``mu_i(qd_ref(t))`` over the
+    reference's scored window (default :func:`fricjax.reference.paper_reference`)."""
+    import jax.numpy as jnp
+
+    from fricjax.fuzzy import Triangular, memberships
+    from fricjax.reference import paper_reference
+
+    ref = paper_reference() if reference is None else reference
+    t = np.asarray(ref.t)
+    mu = np.asarray(
+        memberships(
+            jnp.asarray(nodes, float), jnp.asarray(ref.qd)[t >= t0], membership or Triangular()
+        )
+    )
+    return mu.mean(axis=0)
+
+
+# --- one period of the simulator's own code (for the tests and jacfwd) ----------------------
+
+
+def period_map(joint, controller, gains, *, dt: float = 1e-3, substeps: int = 10):
+    """``step(carry, row) -> (carry, tau_cmd)``: one control period exactly as
+    :func:`fricjax.simulate.simulate` runs it (same primitives, same order; no divergence
+    bookkeeping). ``carry = (PlantState, q_meas_prev, qd_filt, tau_prev, tau_lag, ctrl)``,
+    ``row = (t, q_ref, qd_ref, qdd_ref, noise, disturbance)``."""
+    import jax
+    import jax.numpy as jnp
+
+    from fricjax.plant import plant_substep
+    from fricjax.sensor import filter_coefficient, quantize, velocity_filter
+    from fricjax.simulate import Observation
+
+    h = dt / substeps
+    beta = filter_coefficient(joint.sensor.velocity_cutoff, dt)
+    lag_gain = jnp.where(
+        joint.current_lag > 0,
+        -jnp.expm1(-h / jnp.where(joint.current_lag > 0, joint.current_lag, 1.0)),
+        1.0,
+    )
+
+    def step(c, row):
+        p, qmp, qdf, tprev, tlag, ctrl = c
+        t, qr, qdr, qddr, nz, dist = row
+        q_meas = quantize(p.q, joint.sensor.counts_per_rev)
+        qd_meas = velocity_filter(qdf, q_meas, qmp, beta, dt)
+        obs = Observation(t, jnp.asarray(dt), q_meas, qd_meas, qr, qdr, qddr)
+        ctrl, tau_cmd, _ = controller.step(gains, ctrl, obs)
+        tau_sent = jnp.where(joint.delay > 0.5, tprev, tau_cmd)
+        tau_app = jnp.clip(tau_sent, -joint.torque_limit, joint.torque_limit) + nz + dist
+
+        def substep(_, sub):
+            state, tau_m = sub
+            tau_m = tau_m + lag_gain * (tau_app - tau_m)
+            state, _f = plant_substep(joint, state, tau_m, h)
+            return state, tau_m
+
+        new, tau_m = jax.lax.fori_loop(0, substeps, substep, (p, tlag))
+        return (new, q_meas, qd_meas, tau_cmd, tau_m, ctrl), tau_cmd
+
+    return step
