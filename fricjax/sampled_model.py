@@ -229,6 +229,7 @@ class FrictionLinear(NamedTuple):
     s: float  # [-]
     Fz: float  # [N m/rad]
     Fv: float  # [N m s/rad]
+    Fq: float = 0.0  # [N m/rad]: the anchored bristle spring (z = q - anchor) at v = 0
 
 
 def _level(st, v):
@@ -262,10 +263,10 @@ def friction_linear(fr, v: float, dt: float, quasi_static: bool = True) -> Frict
         g, dg = _level(fr.stribeck, v)
         s0, s1, s2 = float(fr.sigma0), float(fr.sigma1), float(fr.stribeck.fv)
         r = s0 * abs(v) / g
-        s = v * dg / g
+        s = v * dg / g if v != 0 else 1.0  # at v = 0 (z_ss = 0) the bristle is z' = v
         Fz, Fv = s0 - s1 * r, s1 * s + s2
     elif isinstance(fr, DahlParams):
-        r, s = float(fr.sigma0) * abs(v) / float(fr.fc), 0.0
+        r, s = float(fr.sigma0) * abs(v) / float(fr.fc), 0.0 if v != 0 else 1.0
         Fz, Fv = float(fr.sigma0), 0.0
     elif isinstance(fr, FuzzyParams):
         import jax
@@ -283,6 +284,10 @@ def friction_linear(fr, v: float, dt: float, quasi_static: bool = True) -> Frict
         )
     if quasi_static and r * dt >= QUASI_STATIC:
         return FrictionLinear(False, r, s, 0.0, Fz * s / r + Fv)
+    if quasi_static and r == 0 and s == 1:
+        # z' = qd: z - q is a constant (where the bristles anchored), an exogenous offset of
+        # the torque; what is left is the spring sigma0 q (a marginal mode at 1 removed)
+        return FrictionLinear(False, 0.0, 1.0, 0.0, Fv, Fz)
     return FrictionLinear(True, r, s, Fz, Fv)
 
 
@@ -306,6 +311,7 @@ def _plant_continuous(joint, fl: FrictionLinear):
     iq, iv = ix["q"], ix["qd"]
     A[iq, iv] = 1.0
     A[iv, iv] -= fl.Fv / J
+    A[iv, iq] -= fl.Fq / J
     if fl.dynamic:
         A[iv, ix["z"]] -= fl.Fz / J
         A[ix["z"], iv] = fl.s
@@ -332,17 +338,36 @@ def _plant_continuous(joint, fl: FrictionLinear):
     return A, B, names
 
 
+def plant_continuous(joint, node: float, dt: float, quasi_static: bool = True):
+    """``(Ap, Bp, names)``: the continuous mechanics, friction and lag at ``node``."""
+    return _plant_continuous(joint, friction_linear(joint.friction, node, dt, quasi_static))
+
+
+def plant_discrete(joints, node: float, dt: float, quasi_static: bool = True):
+    """``[(Phi, Gamma, names)]`` of each joint at ``node``: one batched ``expm`` per shape."""
+    cont = [plant_continuous(j, node, dt, quasi_static) for j in joints]
+    out = [None] * len(cont)
+    groups: dict = {}
+    for k, (_, _, nm) in enumerate(cont):
+        groups.setdefault(tuple(nm), []).append(k)
+    for nm, ks in groups.items():
+        Phi, Gam = zoh(np.stack([cont[k][0] for k in ks]), np.stack([cont[k][1] for k in ks]), dt)
+        for k, P, G in zip(ks, Phi, Gam):
+            out[k] = (P, G, list(nm))
+    return out
+
+
 def zoh(A, B, dt):
     """Exact zero-order-hold discretization ``(Phi, Gamma)`` of ``x' = A x + B u`` over ``dt``
-    (one ``expm`` of the augmented matrix; scipy)."""
+    (one ``expm`` of the augmented matrix; scipy). Stacked ``A (..., n, n)`` work too."""
     from scipy.linalg import expm
 
-    n, m = B.shape
-    M = np.zeros((n + m, n + m))
-    M[:n, :n] = A * dt
-    M[:n, n:] = B * dt
+    n, m = B.shape[-2:]
+    M = np.zeros(A.shape[:-2] + (n + m, n + m))
+    M[..., :n, :n] = A * dt
+    M[..., :n, n:] = B * dt
     E = expm(M)
-    return E[:n, :n], E[:n, n:]
+    return E[..., :n, :n], E[..., :n, n:]
 
 
 class SampledModel(NamedTuple):
@@ -377,17 +402,17 @@ def sampled_model(
     *,
     quasi_static: bool = True,
     encoder_noise: bool = True,
+    plant=None,
 ) -> SampledModel:
     """The sampled loop of ``joint`` with the controller ``lti`` at node velocity ``node``
     [rad/s], period ``dt`` [s]: module docstring. ``quasi_static`` eliminates a fast friction
-    state; ``encoder_noise`` adds the noise state ``n_enc``."""
-    from fricjax.sensor import filter_coefficient
-
-    fl = friction_linear(joint.friction, node, dt, quasi_static)
-    Ac_, Bc_, pnames = _plant_continuous(joint, fl)
-    Phi, Gam = zoh(Ac_, Bc_, dt)
+    state; ``encoder_noise`` adds the noise state ``n_enc``; ``plant`` an already discretized
+    ``(Phi, Gamma, names)`` of :func:`plant_discrete` (to batch the ``expm``)."""
+    if plant is None:
+        plant = plant_discrete([joint], node, dt, quasi_static)[0]
+    Phi, Gam, pnames = plant
     npl = len(pnames)
-    beta = float(filter_coefficient(float(joint.sensor.velocity_cutoff), dt))
+    beta = math.exp(-2.0 * math.pi * float(joint.sensor.velocity_cutoff) * dt)
     names = list(pnames) + ["tau_prev", "q_prev"]
     if beta > 0:
         names.append("vf_prev")

@@ -1,0 +1,803 @@
+"""Sampled-data synthesis and certificates on the polytope of the loop the simulator runs.
+
+Vertices: every operating node (the fuzzy nodes) times every corner of a mismatch box over the
+sweep's parameters (:func:`fricjax.sampled_model.default_box`: +-20 %), each the exact sampled
+model of :mod:`fricjax.sampled_model` (``x+ = A x + B u + Bw w``, ``y = C x``, ``u = K y``).
+Vertices whose matrices coincide (a parameter that does not enter at that node) are merged.
+
+Synthesis (after de Oliveira, Geromel and Bernussou's extended discrete-time LMIs): in
+coordinates where ``y`` are the first two states (error coordinates for the near-identical
+positions ``q, q_prev, q_link``, then a diagonal balancing of the scales), a common slack
+``G = [[G11, 0], [G21, G22]]`` and ``Yh = [Y1, 0]`` give ``K = Y1 G11^-1`` and, per vertex
+``v`` with its own ``P_v``,
+
+* stability with decay ``rho``:  ``[[rho^2 P_v, A_v G + B_v Yh], [*, G + G' - P_v]] > 0``
+  (implies ``A_cl P_v A_cl' < rho^2 P_v``);
+* on the nominal node models, two H2 bounds (gramians ``P_v >= A_cl P_v A_cl' + Bn Bn'`` of the
+  noises, ``Q_v`` of a unit torque disturbance, via ``[[P - Bn Bn', A G + B Yh], [*, G + G' - P]]
+  > 0``), ``[[Wd, Cd G + Dd Yh], [*, G + G' - P]] > 0`` for the chatter ``tau_cmd - tau_prev``
+  and ``[[We, Ce G], [*, G + G' - Q]] > 0`` for the error;
+* the effort constraint ``sum_i w_i Wd_i <= bound^2`` (``w_i`` the reference's time at node
+  ``i``): the predicted chatter; the objective ``sum_i w_i We_i``: the error's H2 norm, which
+  ``K`` moves.
+
+The corners enter by cutting planes: the LMIs hold on an active set (the nominal nodes, then the
+vertices of largest spectral radius), and ``K`` is accepted only when every vertex of the box has
+spectral radius below 1. Nonlinear parameters (``k_z``, the DOB cut-off) are searched in an outer
+loop (:func:`synthesize_best`).
+
+:func:`certify_sampled` is the fast per-candidate check (cached open-loop vertices, one batched
+eigenvalue call). It certifies: every *frozen* node model at every corner of the box is stable
+(spectral radius < 1). It does not certify: switching between nodes (the memberships' motion),
+the quantization's nonlinearity (modelled as white noise), saturation, or parameter values
+between the corners (the box's interior is not convex in these matrices).
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Any, NamedTuple
+
+import numpy as np
+
+from fricjax.errors import ParameterError, message
+from fricjax.sampled_model import (
+    KINDS,
+    SampledModel,
+    box_corners,
+    default_box,
+    node_weights,
+    plant_continuous,
+    plant_discrete,
+    sampled_model,
+    scale_joint,
+)
+
+#: Default decay bound of the LMIs' stability condition (spectral radius).
+RHO_MAX = 0.9995
+
+
+class VertexSet(NamedTuple):
+    """Stacked vertices in one state space: ``A (m, n, n)``, ``B (m, n, 1)``, ``Bw (m, n, 3)``,
+    ``C (m, 2, n)``, ``Cd (m, 1, n)``, ``Dd (m, 1, 1)``, ``Ce (m, 1, n)``; ``node (m,)``,
+    ``corner`` (m dicts), ``nominal (m,)`` bool, ``names``."""
+
+    A: np.ndarray
+    B: np.ndarray
+    Bw: np.ndarray
+    C: np.ndarray
+    Cd: np.ndarray
+    Dd: np.ndarray
+    Ce: np.ndarray
+    node: np.ndarray
+    corner: list
+    nominal: np.ndarray
+    names: tuple
+    dt: float
+
+
+def _embed(m: SampledModel, names):
+    ix = [names.index(nm) for nm in m.names]
+    n = len(names)
+
+    def sq(M):
+        out = np.zeros((n, n))
+        out[np.ix_(ix, ix)] = M
+        return out
+
+    def rows(M):
+        out = np.zeros((n, M.shape[1]))
+        out[ix] = M
+        return out
+
+    def cols(M):
+        out = np.zeros((M.shape[0], n))
+        out[:, ix] = M
+        return out
+
+    return sq(m.A), rows(m.B), rows(m.Bw), cols(m.C), cols(m.Cd), m.Dd, cols(m.Ce)
+
+
+def controller_lti(kind: str, gains, node, dt, dob_order: int = 2):
+    """The :class:`fricjax.sampled_model.ControllerLTI` of ``gains`` at ``node``."""
+    if kind not in KINDS:
+        raise ParameterError(message("kind", f"one of {sorted(KINDS)}", kind, "pass e.g. 'pd'"))
+    if kind == "dob":
+        return KINDS[kind].lti(gains, node, dt, dob_order)
+    return KINDS[kind].lti(gains, node, dt)
+
+
+def default_nodes(joint, gains=None):
+    """The operating nodes: the gains' fuzzy nodes, else the paper's seven."""
+    from fricjax.fuzzy import PAPER_NODES
+
+    fz = getattr(gains, "fuzzy", None)
+    return tuple(float(x) for x in (PAPER_NODES if fz is None else np.asarray(fz.nodes)))
+
+
+#: Discretized plants by (joint, node, dt): the outer loop rebuilds only the controller part.
+_PLANTS: dict = {}
+
+
+def subset(vs: VertexSet, mask) -> VertexSet:
+    """The vertices where ``mask`` holds."""
+    idx = np.flatnonzero(mask)
+    return vs._replace(
+        **{
+            f: getattr(vs, f)[idx]
+            for f in ("A", "B", "Bw", "C", "Cd", "Dd", "Ce", "node", "nominal")
+        },
+        corner=[vs.corner[i] for i in idx],
+    )
+
+
+def build_vertices(
+    kind: str, gains, joint, box=None, *, dt=1e-3, nodes=None, dedupe: bool = True
+) -> VertexSet:
+    """Every node times every corner of ``box`` (name -> relative half-width; default
+    :func:`fricjax.sampled_model.default_box`), duplicates merged; the nominal corners first."""
+    box = default_box() if box is None else dict(box)
+    for k, w in box.items():
+        if not (isinstance(w, (int, float)) and 0 <= w < 1):
+            raise ParameterError(
+                message(f"box.{k}", "a relative half-width in [0, 1)", w, "pass e.g. 0.2")
+            )
+    nodes = default_nodes(joint, gains) if nodes is None else tuple(float(v) for v in nodes)
+    corners = box_corners(box)
+    joints = [scale_joint(joint, c) for c in corners]
+    jkeys = [repr(jc) for jc in joints]
+    if len(_PLANTS) > 200_000:
+        _PLANTS.clear()
+    models, meta = [], []
+    for v in nodes:
+        lti = controller_lti(kind, gains, v, dt)
+        keep, seen = [], set()
+        for ci, jc in enumerate(joints):
+            Ap, Bp, nm = plant_continuous(jc, v, dt)
+            if dedupe:
+                key = (tuple(nm), np.round(Ap / (np.abs(Ap).max() + 1e-300), 11).tobytes())
+                if key in seen:
+                    continue
+                seen.add(key)
+            keep.append(ci)
+        todo = [ci for ci in keep if (jkeys[ci], v, dt) not in _PLANTS]
+        for ci, pl in zip(todo, plant_discrete([joints[ci] for ci in todo], v, dt)):
+            _PLANTS[(jkeys[ci], v, dt)] = pl
+        plants = [_PLANTS[(jkeys[ci], v, dt)] for ci in keep]
+        for ci, pl in zip(keep, plants):
+            models.append(sampled_model(joints[ci], lti, v, dt, plant=pl))
+            meta.append((v, corners[ci], ci == 0))
+    names = []
+    for m in models:  # union of the state names, in first-seen order
+        for nm in m.names:
+            if nm not in names:
+                names.append(nm)
+    order = [nm for nm in models[0].names] + [nm for nm in names if nm not in models[0].names]
+    # keep "z" with the plant states
+    if "z" in order and "z" not in models[0].names:
+        order.remove("z")
+        order.insert(order.index("qd_link") + 1 if "qd_link" in order else 2, "z")
+    mats = [_embed(m, order) for m in models]
+    st = [np.stack([x[k] for x in mats]) for k in range(7)]
+    return VertexSet(
+        *st,
+        np.array([m[0] for m in meta]),
+        [m[1] for m in meta],
+        np.array([m[2] for m in meta]),
+        tuple(order),
+        float(dt),
+    )
+
+
+def closed_loops(vs: VertexSet, K) -> np.ndarray:
+    """``A + B K C`` of every vertex, ``(m, n, n)`` (``K`` (1, 2) or (batch, 1, 2) -> with a
+    leading batch axis)."""
+    K = np.asarray(K, float)
+    if K.ndim == 3:
+        return vs.A[None] + np.einsum("vni,bij,vjm->bvnm", vs.B, K, vs.C)
+    return vs.A + vs.B @ K.reshape(1, 2) @ vs.C
+
+
+def spectral_radii(vs: VertexSet, K) -> np.ndarray:
+    """Spectral radius of every closed-loop vertex (``(m,)``, or ``(batch, m)``)."""
+    return np.max(np.abs(np.linalg.eigvals(closed_loops(vs, K))), axis=-1)
+
+
+# --- coordinates ---------------------------------------------------------------------------
+
+
+def _coordinates(vs: VertexSet):
+    """``T (n, n)``: new = T x, the first two rows the outputs ``y`` (the same for every
+    vertex), the others error coordinates ``q - q_prev``, ``q - q_link``, ``qd - qd_link``."""
+    names = list(vs.names)
+    n = len(names)
+    C = vs.C[0]
+    if not np.allclose(vs.C, C):
+        raise ParameterError(
+            message("box", "the same sensor at every vertex", "varying C", "do not box sensors")
+        )
+    E = np.eye(n)
+    ix = {nm: k for k, nm in enumerate(names)}
+    piv1 = ix["q"]  # y1 = q + n_enc: keep n_enc (not q, its near-copy)
+    piv2 = ix["vf_prev"] if "vf_prev" in ix else ix["q_prev"]
+    rows = [C[0], C[1]]
+    for nm in names:
+        k = ix[nm]
+        if k in (piv1, piv2):
+            continue
+        if nm == "q_prev":
+            rows.append(E[ix["q"]] - E[k])
+        elif nm == "q_link":
+            rows.append(E[ix["q"]] - E[k])
+        elif nm == "qd_link":
+            rows.append(E[ix["qd"]] - E[k])
+        else:
+            rows.append(E[k])
+    T = np.array(rows)
+    if np.linalg.cond(T) > 1e12:
+        raise ParameterError(
+            message("model", "invertible output coordinates", "singular", "report this joint")
+        )
+    return T
+
+
+def _scales(At, idx):
+    """Diagonal scales that balance the nominal vertices' matrices (LAPACK's balancing, as
+    ``scipy.linalg.matrix_balance``, of ``sum_v |A_v|``)."""
+    from scipy.linalg import matrix_balance
+
+    M = np.sum(np.abs(At[idx]), axis=0)
+    M = M + 1e-12 * np.abs(M).max() * np.eye(M.shape[0])
+    _, (s, _) = matrix_balance(M, permute=False, separate=True)
+    return np.asarray(s, float)
+
+
+class Transformed(NamedTuple):
+    A: np.ndarray
+    B: np.ndarray
+    Bw: np.ndarray
+    Cd: np.ndarray
+    Ce: np.ndarray
+    Dd: np.ndarray
+    T: np.ndarray  # x_hat = S^-1 T x
+    s: np.ndarray  # scales
+    cw: np.ndarray  # noise channel scales (3,)
+
+
+def transform(vs: VertexSet) -> Transformed:
+    """The vertices in output/error coordinates, balanced: ``x_hat = S^-1 T x``."""
+    T = _coordinates(vs)
+    Ti = np.linalg.inv(T)
+    A1 = T @ vs.A @ Ti
+    Bw1 = T @ vs.Bw
+    s = _scales(A1, np.flatnonzero(vs.nominal))
+    Si = 1.0 / s
+    A2 = Si[:, None] * A1 * s[None, :]
+    B2 = Si[:, None] * (T @ vs.B)
+    Bw2 = Si[:, None] * Bw1
+    # each noise channel normalized to O(1) (the H2 bounds scale with it; undone in _solve)
+    cw = np.max(np.abs(Bw2[vs.nominal]), axis=(0, 1))
+    cw = np.where(cw > 0, cw, 1.0)
+    cw[:2] = cw[:2].max()  # the two noises share one gramian: one scale
+    Bw2 = Bw2 / cw
+    Cd2 = (vs.Cd @ Ti) * s[None, :]
+    Ce2 = (vs.Ce @ Ti) * s[None, :]
+    return Transformed(A2, B2, Bw2, Cd2, Ce2, vs.Dd, T, s, cw)
+
+
+# --- synthesis -----------------------------------------------------------------------------
+
+
+class SampledResult(NamedTuple):
+    """Outcome of :func:`synthesize_sampled`.
+
+    ``K (1, 2)`` on ``y = (e, v)`` (NaN if none), ``gains`` the controller's gains with it,
+    ``status`` ("optimal", "infeasible", "solver_error", "not_certified"), ``binding`` the
+    constraint that binds or fails, ``rho`` the spectral radius of every vertex, ``P`` one
+    Lyapunov certificate per active vertex (natural coordinates) and ``active`` their indices,
+    ``predicted_chatter`` [N m] and ``predicted_error`` (H2 of a unit torque disturbance to the
+    error [rad per N m]), ``vertices`` the :class:`VertexSet`.
+    """
+
+    K: np.ndarray
+    gains: Any
+    status: str
+    binding: str
+    rho: np.ndarray
+    P: list
+    active: list
+    predicted_chatter: float
+    predicted_error: float
+    vertices: VertexSet
+    info: dict
+
+
+def _solve(tv: Transformed, vs: VertexSet, active, w, bound, rho, solver, eps=1e-7):
+    import cvxpy as cp
+
+    n = tv.A.shape[1]
+    G11 = cp.Variable((2, 2))
+    G21 = cp.Variable((n - 2, 2))
+    G22 = cp.Variable((n - 2, n - 2))
+    G = cp.bmat([[G11, np.zeros((2, n - 2))], [G21, G22]])
+    Y1 = cp.Variable((1, 2))
+    Yh = cp.hstack([Y1, np.zeros((1, n - 2))])
+    cons, Ps, tags = [], {}, []
+    I2 = np.eye(2 * n)
+    chat_terms, err_terms = [], []
+    wmap = {float(x): float(wi) for x, wi in zip(sorted(set(vs.node.tolist())), w)}
+    Bn = tv.Bw[:, :, :2]
+    Bd = tv.Bw[:, :, 2:]
+
+    def sym(M):
+        return 0.5 * (M + M.T)
+
+    for v in active:
+        P = cp.Variable((n, n), symmetric=True)
+        Ps[v] = P
+        AG = tv.A[v] @ G + tv.B[v] @ Yh
+        if vs.nominal[v]:
+            M = cp.bmat([[P - Bn[v] @ Bn[v].T, AG], [AG.T, G + G.T - P]])
+            cons.append(sym(M) >> eps * I2)
+            tags.append(("chatter gramian", v))
+            Q = cp.Variable((n, n), symmetric=True)
+            M2 = cp.bmat([[Q - Bd[v] @ Bd[v].T, AG], [AG.T, G + G.T - Q]])
+            cons.append(sym(M2) >> eps * I2)
+            tags.append(("error gramian", v))
+            Wd = cp.Variable((1, 1))
+            We = cp.Variable((1, 1))
+            Zd = tv.Cd[v] @ G + tv.Dd[v] @ Yh
+            cons.append(sym(cp.bmat([[Wd, Zd], [Zd.T, G + G.T - P]])) >> 0)
+            tags.append(("chatter output", v))
+            Ze = tv.Ce[v] @ G
+            cons.append(sym(cp.bmat([[We, Ze], [Ze.T, G + G.T - Q]])) >> 0)
+            tags.append(("error output", v))
+            wi = wmap[float(vs.node[v])]
+            chat_terms.append(wi * Wd[0, 0])
+            err_terms.append(wi * We[0, 0])
+        M = cp.bmat([[rho**2 * P, AG], [AG.T, G + G.T - P]])
+        cons.append(sym(M) >> eps * I2)
+        tags.append(("stability", v))
+    chat = cp.sum(cp.hstack(chat_terms))
+    err = cp.sum(cp.hstack(err_terms))
+    csc = bound**2 / tv.cw[0] ** 2
+    cons.append(chat <= csc)
+    tags.append(("chatter bound", -1))
+    # bounded slack keeps the problem compact (G is determined up to scale only through P)
+    cons.append(cp.norm(G11, "fro") <= 1e6)
+    tags.append(("slack bound", -1))
+    prob = cp.Problem(cp.Minimize(err), cons)
+    try:
+        prob.solve(solver=solver)
+    except cp.error.SolverError as e:
+        return None, "solver_error", str(e).splitlines()[0][:200], None
+    if prob.status not in ("optimal", "optimal_inaccurate"):
+        # which constraint binds: drop the chatter bound and see whether it becomes feasible
+        return None, prob.status, "unknown", None
+    K = Y1.value @ np.linalg.inv(G11.value)
+    Pn = {v: Ps[v].value for v in active}
+    return (
+        K,
+        prob.status,
+        "",
+        (
+            Pn,
+            float(chat.value) * tv.cw[0] ** 2,
+            float(err.value) * tv.cw[2] ** 2,
+        ),
+    )
+
+
+def _binding(tv, vs, active, w, bound, rho, solver):
+    """The constraint that makes an infeasible request so: re-solve without each in turn."""
+    K, st, _, _ = _solve(tv, vs, active, w, 1e3, rho, solver)
+    if K is not None:
+        return "chatter bound (the effort constraint)"
+    nom = [v for v in active if vs.nominal[v]]
+    K, st, _, _ = _solve(tv, vs, nom, w, 1e3, rho, solver)
+    if K is not None:
+        return "stability of the box corners"
+    for v in nom:
+        K, st, _, _ = _solve(tv, vs, [v], w, 1e3, rho, solver)
+        if K is None:
+            return f"stability of node v = {float(vs.node[v]):g} rad/s (nominal)"
+    return "stability of the nominal nodes together (no common K)"
+
+
+def synthesize_sampled(
+    kind: str,
+    gains,
+    joint,
+    box=None,
+    *,
+    dt: float = 1e-3,
+    chatter_bound: float | None = None,
+    nodes=None,
+    weights=None,
+    rho: float = RHO_MAX,
+    rounds: int = 8,
+    add_per_round: int = 6,
+    solver: str = "CLARABEL",
+    vertices: VertexSet | None = None,
+) -> SampledResult:
+    """``K`` minimizing the error's H2 norm under the chatter bound, stable on every vertex.
+
+    ``gains`` fixes everything but ``K`` (e.g. ``k_z``, the DOB cut-off and nominal model);
+    ``chatter_bound`` [N m] defaults to :func:`fricjax.compare.default_chatter_bound`;
+    ``weights`` (one per node) to :func:`fricjax.sampled_model.node_weights`.
+    """
+    from fricjax.compare import default_chatter_bound
+
+    vs = (
+        build_vertices(kind, gains, joint, box, dt=dt, nodes=nodes)
+        if vertices is None
+        else vertices
+    )
+    bound = default_chatter_bound(joint) if chatter_bound is None else float(chatter_bound)
+    unodes = sorted(set(vs.node.tolist()))
+    if weights is None:
+        w = node_weights(
+            unodes, membership=getattr(getattr(gains, "fuzzy", None), "membership", None)
+        )
+    else:
+        w = np.asarray(weights, float)
+    tv = transform(vs)
+    scale_y = tv.s[:2]
+    active = list(np.flatnonzero(vs.nominal))
+    info = {"rounds": 0, "n_vertices": int(len(vs.node)), "n_states": len(vs.names)}
+    last = None
+    for r in range(rounds):
+        Kh, st, err, extra = _solve(tv, vs, active, w, bound, rho, solver)
+        info["rounds"] = r + 1
+        if Kh is None:
+            binding = (
+                err if st == "solver_error" else _binding(tv, vs, active, w, bound, rho, solver)
+            )
+            nanK = np.full((1, 2), np.nan)
+            return SampledResult(
+                nanK,
+                None,
+                "solver_error" if st == "solver_error" else "infeasible",
+                binding,
+                np.full(len(vs.node), np.nan),
+                [],
+                active,
+                math.nan,
+                math.nan,
+                vs,
+                info,
+            )
+        K = Kh / scale_y[None, :]  # u = Kh y_hat = Kh y / s_y
+        rhos = spectral_radii(vs, K)
+        last = (K, extra, rhos)
+        bad = [int(i) for i in np.argsort(-rhos) if rhos[i] >= rho and i not in active]
+        if not bad:
+            break
+        active += bad[:add_per_round]
+    K, (Pn, chat, err), rhos = last
+    ok = bool(np.all(rhos < 1.0))
+    # certificates in natural coordinates: x_hat = S^-1 T x, so P_x = T^-1 S P S T^-T
+    Ti = np.linalg.inv(tv.T)
+    Ps = [Ti @ (tv.s[:, None] * Pn[v] * tv.s[None, :]) @ Ti.T for v in active]
+    g = KINDS[kind].from_K(gains, K)
+    return SampledResult(
+        K,
+        g,
+        "optimal" if ok else "not_certified",
+        "" if ok else f"spectral radius {rhos.max():.6f} at vertex {int(np.argmax(rhos))}",
+        rhos,
+        Ps,
+        [int(a) for a in active],
+        math.sqrt(max(chat, 0.0)),
+        math.sqrt(max(err, 0.0)),
+        vs,
+        info,
+    )
+
+
+def outer_grid(kind: str, gains) -> list:
+    """The outer loop's candidates: ``k_z`` (proposed) or the cut-off (DOB) over a log grid
+    around the template's value; PD has none."""
+    if kind == "proposed":
+        return [gains._replace(k_z=float(gains.k_z) * f) for f in (0.25, 0.5, 1.0, 2.0, 4.0)]
+    if kind == "dob":
+        return [gains._replace(cutoff=c) for c in (5.0, 10.0, 20.0, 40.0, 80.0)]
+    return [gains]
+
+
+def synthesize_best(kind: str, gains, joint, box=None, *, candidates=None, method="search", **kw):
+    """:func:`synthesize_search` (or ``method="lmi"``: :func:`synthesize_sampled`) for every
+    outer candidate (:func:`outer_grid`: ``k_z`` or the DOB cut-off); returns ``(best, all)``:
+    the certified result of least predicted error (or the first failure)."""
+    cands = outer_grid(kind, gains) if candidates is None else candidates
+    fn = synthesize_search if method == "search" else synthesize_sampled
+    results = [fn(kind, g, joint, box, **kw) for g in cands]
+    ok = [r for r in results if r.status == "optimal"]
+
+    def rank(r):  # cover the most nodes first, then the least predicted error
+        return (len(r.info.get("unstabilizable_nodes", {})), r.predicted_error)
+
+    best = min(ok, key=rank) if ok else results[0]
+    return best, results
+
+
+# --- exact search over K (the default synthesis) ------------------------------------------
+
+
+def _hat_closed(tv: Transformed, K, idx=None):
+    """Closed loops in the balanced coordinates: ``A_hat + B_hat (K s_y) [I 0]``;
+    ``K (b, 1, 2)`` -> ``(b, m, n, n)``."""
+    A = tv.A if idx is None else tv.A[idx]
+    B = tv.B if idx is None else tv.B[idx]
+    Ks = np.asarray(K, float).reshape(-1, 1, 2) * tv.s[None, None, :2]
+    n = A.shape[-1]
+    KC = np.zeros((Ks.shape[0], 1, n))
+    KC[:, :, :2] = Ks
+    return A[None] + np.einsum("vni,bim->bvnm", B, KC)
+
+
+def h2_figures(tv: Transformed, vs: VertexSet, K, w, idx):
+    """``(chatter, error)`` predicted at ``K (1, 2)`` over the vertices ``idx``, weighted by
+    ``w`` per node: ``chatter = sqrt(sum_i w_i ||noise -> tau_cmd - tau_prev||_2^2)`` [N m],
+    ``error = sqrt(sum_i w_i ||unit torque -> e||_2^2)``; ``inf`` if a vertex is unstable."""
+    from scipy.linalg import solve_discrete_lyapunov
+
+    Acl = _hat_closed(tv, K, idx)[0]
+    if np.max(np.abs(np.linalg.eigvals(Acl))) >= RHO_MAX:
+        return math.inf, math.inf
+    wmap = {float(x): float(wi) for x, wi in zip(sorted(set(vs.node.tolist())), w)}
+    Ks = np.asarray(K, float).reshape(1, 2) * tv.s[:2]
+    ch = er = 0.0
+    for A, v in zip(Acl, idx):
+        Bn = tv.Bw[v][:, :2] * tv.cw[0]
+        Bd = tv.Bw[v][:, 2:] * tv.cw[2]
+        X = solve_discrete_lyapunov(A, Bn @ Bn.T, method="direct")
+        Xd = solve_discrete_lyapunov(A, Bd @ Bd.T, method="direct")
+        Cz = tv.Cd[v].copy()
+        Cz[:, :2] += tv.Dd[v] @ Ks
+        wi = wmap[float(vs.node[v])]
+        ch += wi * float((Cz @ X @ Cz.T)[0, 0])
+        er += wi * float((tv.Ce[v] @ Xd @ tv.Ce[v].T)[0, 0])
+    return math.sqrt(max(ch, 0.0)), math.sqrt(max(er, 0.0))
+
+
+def _search(tv, vs, w, bound, grid):
+    """Best ``(kp, kd)`` on a log grid: least error, chatter <= bound, stable at every vertex.
+    Returns ``(K, chatter, error, binding)``."""
+    nom = np.flatnonzero(vs.nominal)
+    kp, kd = np.meshgrid(grid[0], grid[1], indexing="ij")
+    Ks = np.stack([-kp.ravel(), -kd.ravel()], axis=1)[:, None, :]
+    rho_nom = np.max(np.abs(np.linalg.eigvals(_hat_closed(tv, Ks, nom))), axis=(-1, -2))
+    stable = np.flatnonzero(rho_nom < 1.0)
+    if stable.size == 0:
+        return None, math.nan, math.nan, "stability of the nominal nodes (no K on the grid)"
+    figs = [(i, *h2_figures(tv, vs, Ks[i], w, nom)) for i in stable]
+    figs = [f for f in figs if math.isfinite(f[2]) and f[2] > 0]
+    if not figs:
+        return None, math.nan, math.nan, f"stability with decay {RHO_MAX} of the nominal nodes"
+    feas = sorted([f for f in figs if f[1] <= bound], key=lambda f: f[2])
+    if not feas:
+        best = min(f[1] for f in figs)
+        return None, best, math.nan, f"chatter bound (least predicted chatter {best:.3g} N m)"
+    for i, ch, er in feas[:200]:
+        rho = np.max(np.abs(np.linalg.eigvals(_hat_closed(tv, Ks[i])[0])), axis=-1)
+        if np.all(rho < 1.0):
+            return Ks[i], ch, er, ""
+    return None, feas[0][1], feas[0][2], "stability of the box corners"
+
+
+def synthesize_search(
+    kind: str,
+    gains,
+    joint,
+    box=None,
+    *,
+    dt: float = 1e-3,
+    chatter_bound: float | None = None,
+    nodes=None,
+    weights=None,
+    vertices: VertexSet | None = None,
+    kp_range=(1.0, 1e5),
+    kd_range=(1e-2, 1e3),
+    points: int = 25,
+    refine: int = 3,
+    exclude: bool = True,
+) -> SampledResult:
+    """The default synthesis: ``K = (-kp, -kd)`` minimizing the predicted error (H2 of a unit
+    torque disturbance, weighted over the nominal nodes) under the predicted chatter bound,
+    with every vertex of the box stable -- by exact evaluation (discrete Lyapunov equations and
+    eigenvalues) on a log grid of ``points^2`` gains, refined ``refine`` times around the best.
+    A node whose frozen model no gain of the range stabilizes is dropped from the request and
+    listed in ``info["unstabilizable_nodes"]`` (``exclude=True``), or makes it infeasible.
+    No LMI conservatism: the certificate is the spectral radius of every vertex and one
+    Lyapunov matrix per vertex (:func:`sampled_json`)."""
+    from scipy.linalg import solve_discrete_lyapunov
+
+    from fricjax.compare import default_chatter_bound
+
+    vs = (
+        build_vertices(kind, gains, joint, box, dt=dt, nodes=nodes)
+        if vertices is None
+        else vertices
+    )
+    bound = default_chatter_bound(joint) if chatter_bound is None else float(chatter_bound)
+    unodes = sorted(set(vs.node.tolist()))
+    mem = getattr(getattr(gains, "fuzzy", None), "membership", None)
+    w = node_weights(unodes, membership=mem) if weights is None else np.asarray(weights, float)
+    tv = transform(vs)
+    info = {"n_vertices": int(len(vs.node)), "n_states": len(vs.names), "chatter_bound": bound}
+    # nodes whose frozen model no K of the grid stabilizes are excluded (``exclude=True``) or
+    # make the request infeasible
+    g0 = [
+        np.logspace(math.log10(kp_range[0]), math.log10(kp_range[1]), points),
+        np.logspace(math.log10(kd_range[0]), math.log10(kd_range[1]), points),
+    ]
+    kp, kd = np.meshgrid(*g0, indexing="ij")
+    Kg = np.stack([-kp.ravel(), -kd.ravel()], axis=1)[:, None, :]
+    nom = np.flatnonzero(vs.nominal)
+    rmin = np.max(np.abs(np.linalg.eigvals(_hat_closed(tv, Kg, nom))), axis=-1).min(axis=0)
+    bad = {float(vs.node[v]): float(r) for v, r in zip(nom, rmin) if r >= 1.0}
+    info["unstabilizable_nodes"] = bad
+    if bad and not exclude:
+        worst = max(bad, key=bad.get)
+        return SampledResult(
+            np.full((1, 2), np.nan),
+            None,
+            "infeasible",
+            f"stability of node v = {worst:g} rad/s: no K (kp, kd) in the search range makes "
+            f"its frozen model stable (least spectral radius {bad[worst]:.5f})",
+            np.full(len(vs.node), np.nan),
+            [],
+            [],
+            math.nan,
+            math.nan,
+            vs,
+            info,
+        )
+    if bad:
+        vs = subset(vs, ~np.isin(vs.node, list(bad)))
+        unodes = sorted(set(vs.node.tolist()))
+        w = (
+            node_weights(unodes, membership=mem)
+            if weights is None
+            else np.asarray(
+                [wi for x, wi in zip(sorted(set(unodes) | set(bad)), weights) if x not in bad]
+            )
+        )
+        tv = transform(vs)
+    lo = np.log10([kp_range[0], kd_range[0]])
+    hi = np.log10([kp_range[1], kd_range[1]])
+    K = None
+    for r in range(refine + 1):
+        grid = [np.logspace(lo[d], hi[d], points) for d in range(2)]
+        Kr, ch, er, binding = _search(tv, vs, w, bound, grid)
+        if Kr is None:
+            if K is None:
+                nanK = np.full((1, 2), np.nan)
+                return SampledResult(
+                    nanK,
+                    None,
+                    "infeasible",
+                    binding,
+                    np.full(len(vs.node), np.nan),
+                    [],
+                    [],
+                    ch,
+                    er,
+                    vs,
+                    info,
+                )
+            break
+        K, chat, err = Kr, ch, er
+        c = np.log10(-K.ravel())
+        step = (hi - lo) / (points - 1)
+        lo, hi = c - 2 * step, c + 2 * step
+        info["refinements"] = r
+    Acl = _hat_closed(tv, K)[0]
+    rhos = np.max(np.abs(np.linalg.eigvals(Acl)), axis=-1)
+    Ps = [solve_discrete_lyapunov(A, np.eye(A.shape[0])) for A in Acl]
+    g = KINDS[kind].from_K(gains, K)
+    res = SampledResult(
+        K.reshape(1, 2),
+        g,
+        "optimal",
+        "",
+        rhos,
+        Ps,
+        list(range(len(vs.node))),
+        chat,
+        err,
+        vs,
+        info,
+    )
+    return res._replace(info={**info, "coordinates": {"T": tv.T, "s": tv.s}})
+
+
+# --- fast certificate check ----------------------------------------------------------------
+
+
+class CertResult(NamedTuple):
+    """``ok``: every vertex stable; ``margin = 1 - max spectral radius`` (> 0 iff ok);
+    ``rho``: the spectral radius per vertex. Batched: leading axis per candidate."""
+
+    ok: Any
+    margin: Any
+    rho: Any
+
+
+_CACHE: dict = {}
+
+
+def _cache_key(kind, gains, joint, box, dt):
+    from fricjax.control import gains_to_dict
+
+    d = gains_to_dict(gains)
+    for f in ("kp", "kd", "k_p", "k_d"):
+        d.pop(f, None)
+    return (kind, repr(d), repr(joint), repr(sorted((box or default_box()).items())), dt)
+
+
+def certify_sampled(kind: str, gains, joint, box=None, *, dt: float = 1e-3) -> CertResult:
+    """Certify candidate gains over the sampled polytope (frozen nodes x box corners).
+
+    ``kind`` a :data:`fricjax.sampled_model.KINDS` name ("pd", "dob", "proposed"); ``gains``
+    one gains NamedTuple, or a list of them that differ only in the gains ``K`` multiplies
+    (``kp, kd`` / ``k_p, k_d``): one eigenvalue call for the whole batch. ``joint`` the nominal
+    joint, ``box`` name -> relative half-width (default ``default_box()``: +-20 % on every
+    parameter of the sampled model), ``dt`` [s]. The open-loop vertices are cached per
+    (kind, every other gain, joint, box, dt), so a warm call costs one batched ``eigvals``.
+
+    Certifies: each frozen node model at each box corner has spectral radius < 1. Does not
+    certify: switching between nodes, quantization (as a nonlinearity), saturation, points of
+    the box between its corners.
+    """
+    batch = isinstance(gains, (list, tuple)) and not hasattr(gains, "_fields")
+    gl = list(gains) if batch else [gains]
+    key = _cache_key(kind, gl[0], joint, box, dt)
+    vs = _CACHE.get(key)
+    if vs is None:
+        vs = build_vertices(kind, gl[0], joint, box, dt=dt)
+        if len(_CACHE) > 32:
+            _CACHE.clear()
+        _CACHE[key] = vs
+    Ks = np.stack([KINDS[kind].to_K(g) for g in gl])
+    rho = spectral_radii(vs, Ks)
+    m = 1.0 - rho.max(axis=-1)
+    if batch:
+        return CertResult(m > 0, m, rho)
+    return CertResult(bool(m[0] > 0), float(m[0]), rho[0])
+
+
+# --- JSON ----------------------------------------------------------------------------------
+
+
+def sampled_json(res: SampledResult, *, kind: str) -> dict:
+    """The ``"sampled"`` block of controller.json (numpy-checkable, docs/formats.md)."""
+    vs = res.vertices
+    K = np.asarray(res.K, float)
+    ok = np.all(np.isfinite(K))
+    Acl = closed_loops(vs, K) if ok else None
+    verts = []
+    for i in range(len(vs.node)):
+        d = {"node": float(vs.node[i]), "corner": {k: float(v) for k, v in vs.corner[i].items()}}
+        if ok:
+            d["A_cl"] = Acl[i].tolist()
+        verts.append(d)
+    return {
+        "kind": kind,
+        "dt": vs.dt,
+        "state": list(vs.names),
+        "K": K.tolist(),
+        "y": ["e", "v"],
+        "status": res.status,
+        "binding": res.binding,
+        "rho_max": float(np.nanmax(res.rho)) if ok else None,
+        "vertices": verts,
+        "P": {
+            "per_vertex": [{"vertex": int(a), "P": P.tolist()} for a, P in zip(res.active, res.P)]
+        },
+        "lmi": "P - A_cl P A_cl^T > 0 and P > 0 at each listed vertex",
+        "predicted_chatter": res.predicted_chatter,
+        "predicted_error_h2": res.predicted_error,
+        "info": res.info,
+    }
