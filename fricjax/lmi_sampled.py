@@ -586,6 +586,22 @@ def _search(tv, vs, w, bound, grid):
     return None, feas[0][1], feas[0][2], "stability of the box corners"
 
 
+def unstabilizable_nodes(vs, tv=None, kp_range=(1.0, 1e5), kd_range=(1e-2, 1e3), points=25):
+    """``{node: least spectral radius}`` of the nominal node models that no ``K = (-kp, -kd)``
+    of the log grid stabilizes (on the built-in joint: +-0.01 rad/s, where the Stribeck slope
+    with the bristle damping makes the frozen motion locally unstable)."""
+    tv = transform(vs) if tv is None else tv
+    g0 = [
+        np.logspace(math.log10(kp_range[0]), math.log10(kp_range[1]), points),
+        np.logspace(math.log10(kd_range[0]), math.log10(kd_range[1]), points),
+    ]
+    kp, kd = np.meshgrid(*g0, indexing="ij")
+    Kg = np.stack([-kp.ravel(), -kd.ravel()], axis=1)[:, None, :]
+    nom = np.flatnonzero(vs.nominal)
+    rmin = np.max(np.abs(np.linalg.eigvals(_hat_closed(tv, Kg, nom))), axis=-1).min(axis=0)
+    return {float(vs.node[v]): float(r) for v, r in zip(nom, rmin) if r >= 1.0}
+
+
 def synthesize_search(
     kind: str,
     gains,
@@ -628,15 +644,7 @@ def synthesize_search(
     info = {"n_vertices": int(len(vs.node)), "n_states": len(vs.names), "chatter_bound": bound}
     # nodes whose frozen model no K of the grid stabilizes are excluded (``exclude=True``) or
     # make the request infeasible
-    g0 = [
-        np.logspace(math.log10(kp_range[0]), math.log10(kp_range[1]), points),
-        np.logspace(math.log10(kd_range[0]), math.log10(kd_range[1]), points),
-    ]
-    kp, kd = np.meshgrid(*g0, indexing="ij")
-    Kg = np.stack([-kp.ravel(), -kd.ravel()], axis=1)[:, None, :]
-    nom = np.flatnonzero(vs.nominal)
-    rmin = np.max(np.abs(np.linalg.eigvals(_hat_closed(tv, Kg, nom))), axis=-1).min(axis=0)
-    bad = {float(vs.node[v]): float(r) for v, r in zip(nom, rmin) if r >= 1.0}
+    bad = unstabilizable_nodes(vs, tv, kp_range, kd_range, points)
     info["unstabilizable_nodes"] = bad
     if bad and not exclude:
         worst = max(bad, key=bad.get)
@@ -718,11 +726,13 @@ def synthesize_search(
 
 class CertResult(NamedTuple):
     """``ok``: every vertex stable; ``margin = 1 - max spectral radius`` (> 0 iff ok);
-    ``rho``: the spectral radius per vertex. Batched: leading axis per candidate."""
+    ``rho``: the spectral radius per vertex. Batched: leading axis per candidate.
+    ``excluded_nodes``: the nodes left out (no gain stabilizes their frozen model)."""
 
     ok: Any
     margin: Any
     rho: Any
+    excluded_nodes: dict
 
 
 _CACHE: dict = {}
@@ -737,7 +747,9 @@ def _cache_key(kind, gains, joint, box, dt):
     return (kind, repr(d), repr(joint), repr(sorted((box or default_box()).items())), dt)
 
 
-def certify_sampled(kind: str, gains, joint, box=None, *, dt: float = 1e-3) -> CertResult:
+def certify_sampled(
+    kind: str, gains, joint, box=None, *, dt: float = 1e-3, exclude: bool = True
+) -> CertResult:
     """Certify candidate gains over the sampled polytope (frozen nodes x box corners).
 
     ``kind`` a :data:`fricjax.sampled_model.KINDS` name ("pd", "dob", "proposed"); ``gains``
@@ -749,55 +761,81 @@ def certify_sampled(kind: str, gains, joint, box=None, *, dt: float = 1e-3) -> C
 
     Certifies: each frozen node model at each box corner has spectral radius < 1. Does not
     certify: switching between nodes, quantization (as a nonlinearity), saturation, points of
-    the box between its corners.
+    the box between its corners. With ``exclude`` (default), the nodes whose frozen model no
+    ``(kp, kd)`` stabilizes (:func:`unstabilizable_nodes`; the synthesis drops the same) are
+    left out and named in ``excluded_nodes``.
     """
     batch = isinstance(gains, (list, tuple)) and not hasattr(gains, "_fields")
     gl = list(gains) if batch else [gains]
     key = _cache_key(kind, gl[0], joint, box, dt)
-    vs = _CACHE.get(key)
-    if vs is None:
+    hit = _CACHE.get((key, exclude))
+    if hit is None:
         vs = build_vertices(kind, gl[0], joint, box, dt=dt)
+        bad = unstabilizable_nodes(vs) if exclude else {}
+        if bad:
+            vs = subset(vs, ~np.isin(vs.node, list(bad)))
         if len(_CACHE) > 32:
             _CACHE.clear()
-        _CACHE[key] = vs
+        hit = _CACHE[(key, exclude)] = (vs, bad)
+    vs, bad = hit
     Ks = np.stack([KINDS[kind].to_K(g) for g in gl])
     rho = spectral_radii(vs, Ks)
     m = 1.0 - rho.max(axis=-1)
     if batch:
-        return CertResult(m > 0, m, rho)
-    return CertResult(bool(m[0] > 0), float(m[0]), rho[0])
+        return CertResult(m > 0, m, rho, bad)
+    return CertResult(bool(m[0] > 0), float(m[0]), rho[0], bad)
 
 
 # --- JSON ----------------------------------------------------------------------------------
 
 
+def _r(x, digits=13):
+    """Nested lists of ``x`` rounded to ``digits`` significant digits (smaller JSON)."""
+    a = np.asarray(x, float)
+    return np.vectorize(lambda v: float(f"{v:.{digits}g}"))(a).tolist() if a.size else a.tolist()
+
+
 def sampled_json(res: SampledResult, *, kind: str) -> dict:
-    """The ``"sampled"`` block of controller.json (numpy-checkable, docs/formats.md)."""
+    """The ``"sampled"`` block of controller.json (numpy-checkable, docs/formats.md).
+
+    ``vertices[k].A_cl`` is the closed loop of vertex ``k`` in the balanced coordinates
+    ``x_hat = diag(s)^-1 T x`` of ``coordinates`` (``T``, ``s``; ``state`` names ``x``), and
+    ``P.per_vertex[k]`` its Lyapunov certificate there: ``P > 0`` and
+    ``P - A_cl P A_cl^T > 0`` (which proves spectral radius < 1 by itself).
+    """
     vs = res.vertices
     K = np.asarray(res.K, float)
-    ok = np.all(np.isfinite(K))
-    Acl = closed_loops(vs, K) if ok else None
-    verts = []
-    for i in range(len(vs.node)):
-        d = {"node": float(vs.node[i]), "corner": {k: float(v) for k, v in vs.corner[i].items()}}
-        if ok:
-            d["A_cl"] = Acl[i].tolist()
-        verts.append(d)
+    ok = bool(np.all(np.isfinite(K))) and res.status == "optimal"
+    coords = res.info.get("coordinates")
+    verts, Ps = [], []
+    if ok:
+        tv = transform(vs)
+        Acl = _hat_closed(tv, K)[0]
+        for k in range(len(vs.node)):
+            verts.append(
+                {
+                    "node": float(vs.node[k]),
+                    "corner": {a: float(b) for a, b in vs.corner[k].items()},
+                    "A_cl": _r(Acl[k]),
+                }
+            )
+        Ps = [_r(P) for P in res.P]
+        coords = {"T": _r(tv.T), "s": _r(tv.s)}
+    info = {k: v for k, v in res.info.items() if k != "coordinates"}
     return {
         "kind": kind,
         "dt": vs.dt,
         "state": list(vs.names),
-        "K": K.tolist(),
         "y": ["e", "v"],
+        "K": K.tolist(),
         "status": res.status,
         "binding": res.binding,
-        "rho_max": float(np.nanmax(res.rho)) if ok else None,
+        "rho_max": float(np.max(res.rho)) if ok else None,
+        "coordinates": None if not ok else {k: v for k, v in coords.items()},
         "vertices": verts,
-        "P": {
-            "per_vertex": [{"vertex": int(a), "P": P.tolist()} for a, P in zip(res.active, res.P)]
-        },
-        "lmi": "P - A_cl P A_cl^T > 0 and P > 0 at each listed vertex",
+        "P": {"per_vertex": Ps},
+        "lmi": "per vertex k: P_k > 0 and P_k - A_cl,k P_k A_cl,k^T > 0",
         "predicted_chatter": res.predicted_chatter,
         "predicted_error_h2": res.predicted_error,
-        "info": res.info,
+        "info": info,
     }

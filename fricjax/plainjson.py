@@ -320,3 +320,72 @@ def verify_controller(src) -> dict:
         reasons.append(f"||K||_2 = {gnorm:.6g} above gain_bound {gain_bound:.6g}")
     report["ok"] = not reasons
     return report
+
+
+def verify_sampled(src) -> dict:
+    """Re-check the ``"sampled"`` certificate of a ``controller.json`` with numpy only.
+
+    ``src``: a path, the file's dict, or its ``"sampled"`` block. For every vertex ``k``:
+    the spectral radius of ``A_cl,k`` (``numpy.linalg.eigvals``) below 1, and, at its
+    certificate ``P_k``, ``eigvalsh(P_k) > 0`` and ``eigvalsh(P_k - A_cl,k P_k A_cl,k^T) > 0``
+    beyond rounding (``100 n eps ||.||_2``); the second proves the first without eigenvalues.
+
+    Returns ``{"ok": bool, "reasons": [str], "rho": (m,), "lmi_min_eig": (m,),
+    "p_min_eig": (m,), "n_vertices": m, "predicted_chatter": float}``.
+    """
+    d = src if isinstance(src, dict) else _read(src, "controller")
+    d = d.get("sampled", d)
+    _require(d, ("vertices", "P", "dt"), "sampled", "write the file with fricjax synthesize")
+    reasons = []
+    verts = d["vertices"]
+    Ps = d["P"].get("per_vertex", []) if isinstance(d["P"], dict) else d["P"]
+    if not verts or any("A_cl" not in v for v in verts):
+        return {
+            "ok": False,
+            "reasons": [f"no certificate (status {d.get('status')}: {d.get('binding')})"],
+            "rho": np.zeros(0),
+            "lmi_min_eig": np.zeros(0),
+            "p_min_eig": np.zeros(0),
+            "n_vertices": 0,
+            "predicted_chatter": _num(d.get("predicted_chatter")),
+        }
+    A = np.stack([array(v["A_cl"]) for v in verts])
+    m, n = A.shape[0], A.shape[1]
+    rho = np.max(np.abs(np.linalg.eigvals(A)), axis=1)
+    lmi = np.full(m, np.nan)
+    pmin = np.full(m, np.nan)
+    common = not isinstance(Ps, list)
+    if not common and len(Ps) != m:
+        reasons.append(f"{len(Ps)} certificates for {m} vertices")
+    else:
+        for k in range(m):
+            P = array(Ps if common else Ps[k])
+            P = 0.5 * (P + P.T)
+            L = P - A[k] @ P @ A[k].T
+            L = 0.5 * (L + L.T)
+            pe = np.linalg.eigvalsh(P)[0]
+            le = np.linalg.eigvalsh(L)[0]
+            pmin[k] = pe - 100 * n * _EPS * np.linalg.norm(P, 2)
+            lmi[k] = (
+                le - 100 * n * _EPS * np.linalg.norm(L, 2) * max(1.0, np.linalg.norm(A[k], 2)) ** 2
+            )
+        if np.any(~(pmin > 0)):
+            reasons.append(
+                f"P not positive definite at vertices {np.flatnonzero(~(pmin > 0)).tolist()[:10]}"
+            )
+        if np.any(~(lmi > 0)):
+            reasons.append(
+                "P - A P A^T not positive definite at vertices "
+                f"{np.flatnonzero(~(lmi > 0)).tolist()[:10]}"
+            )
+    if np.any(rho >= 1):
+        reasons.append(f"spectral radius >= 1 at vertices {np.flatnonzero(rho >= 1).tolist()[:10]}")
+    return {
+        "ok": not reasons,
+        "reasons": reasons,
+        "rho": rho,
+        "lmi_min_eig": lmi,
+        "p_min_eig": pmin,
+        "n_vertices": m,
+        "predicted_chatter": _num(d.get("predicted_chatter")),
+    }

@@ -189,6 +189,107 @@ def controller_from_json(d: dict):
     return gains_from_dict(d)
 
 
+def sampled_template(kind: str, joint):
+    """The gains that fix everything but ``K`` for ``kind`` on ``joint``: Table II's observer
+    (proposed), Table II's DOB (nominal model of the joint), or Table II's PD; each with the
+    acceleration feed-forward of the joint's total inertia (as the fair comparison)."""
+    from fricjax.control import TABLE2_PD, table2_dob, table2_proposed
+    from fricjax.plant import total_inertia
+
+    J = float(total_inertia(joint))
+    if kind == "proposed":
+        return table2_proposed(joint, ff_inertia=J)
+    if kind == "dob":
+        return table2_dob(joint, ff_inertia=J)
+    if kind == "pd":
+        return TABLE2_PD._replace(ff_inertia=J)
+    raise ParameterError(message("kind", "'proposed', 'dob' or 'pd'", kind, "pass --kind proposed"))
+
+
+def synthesize_sampled_controller(
+    joint=None,
+    *,
+    kind: str = "proposed",
+    box=None,
+    chatter_bound: float | None = None,
+    calibrate: int = 3,
+    reference=None,
+    template=None,
+    dt: float = 1e-3,
+):
+    """The sampled-data synthesis (:mod:`fricjax.lmi_sampled`) on ``joint`` (default
+    :func:`fricjax.plant.paper_joint`): the outer loop over ``k_z`` / the DOB cut-off, then
+    ``calibrate`` rounds that simulate the nominal joint on ``reference`` (default the paper's)
+    and re-synthesize with the synthesis bound moved (secant in log) until the simulated chatter
+    is within 3 % of the bound (the prediction holds the noise part only; the reference adds a
+    little). The result is the round of least simulated RMS whose chatter is at or under the
+    bound. Returns ``(result, gains, report)``; ``report`` has every round's figures."""
+    from fricjax.compare import default_chatter_bound, score
+    from fricjax.control import controller_for
+    from fricjax.lmi_sampled import synthesize_best, synthesize_search
+    from fricjax.plant import paper_joint
+    from fricjax.reference import paper_reference
+    from fricjax.simulate import simulate
+
+    joint = paper_joint() if joint is None else joint
+    ref = paper_reference() if reference is None else reference
+    g0 = sampled_template(kind, joint) if template is None else template
+    bound = default_chatter_bound(joint) if chatter_bound is None else float(chatter_bound)
+    best, _ = synthesize_best(kind, g0, joint, box, chatter_bound=bound, dt=dt)
+    rounds = []
+    target = bound
+    tried = []  # (synthesis bound, simulated chatter, rms, result)
+    for _ in range(calibrate + 1):
+        if best.gains is None:
+            break
+        sc = score(simulate(joint, controller_for(best.gains), best.gains, ref, dt=dt))
+        rounds.append(
+            {
+                "synthesis_bound": target,
+                "rms": sc.rms,
+                "chatter": sc.chatter,
+                "saturated": sc.saturated,
+                "diverged": sc.diverged,
+                "predicted_chatter": best.predicted_chatter,
+            }
+        )
+        tried.append((target, sc.chatter, sc.rms if not sc.diverged else math.inf, best))
+        if abs(sc.chatter / bound - 1) < 0.03 or len(rounds) > calibrate:
+            break
+        # secant in log(bound) through the last two rounds (first: proportional)
+        if len(tried) >= 2 and tried[-1][1] != tried[-2][1]:
+            (t1, c1, _, _), (t2, c2, _, _) = tried[-2], tried[-1]
+            slope = (math.log(c2) - math.log(c1)) / (math.log(t2) - math.log(t1))
+            slope = slope if slope > 0.1 else 1.0
+            target = t2 * math.exp((math.log(bound) - math.log(c2)) / slope)
+        else:
+            target = target * bound / sc.chatter
+        nxt = synthesize_search(kind, best.gains, joint, box, chatter_bound=target, dt=dt)
+        if nxt.gains is None:
+            break
+        best = nxt
+    ok = [t for t in tried if t[1] <= bound * (1 + 1e-9)]
+    if ok:
+        best = min(ok, key=lambda t: t[2])[3]
+    report = {"chatter_bound": bound, "rounds": rounds}
+    return best, best.gains, report
+
+
+def sampled_to_json(result, gains, report, *, kind: str, joint_name: str, box) -> dict:
+    """``controller.json`` of the sampled synthesis: ``controller`` (gains), ``model``,
+    ``sampled`` (:func:`fricjax.lmi_sampled.sampled_json`), ``simulated`` (the rounds)."""
+    from fricjax.control import gains_to_dict
+    from fricjax.lmi_sampled import sampled_json
+
+    return {
+        "model": {"kind": "sampled", "controller": kind, "joint": joint_name, "box": box},
+        "status": result.status,
+        "controller": None if gains is None else gains_to_dict(gains),
+        "sampled": sampled_json(result, kind=kind),
+        "simulated": report,
+    }
+
+
 def register(subparsers) -> None:
     """Add the ``synthesize`` subcommand to ``subparsers``."""
     p = subparsers.add_parser("synthesize", help="H-infinity outer loop by LMIs (paper eq. 11)")
@@ -222,13 +323,76 @@ def register(subparsers) -> None:
         default="exogenous",
         help="linear friction model (docs/lmi_model.md)",
     )
+    p.add_argument(
+        "--model",
+        choices=("sampled", "continuous"),
+        default="sampled",
+        help="sampled: the 1 kHz loop the simulator runs (docs/lmi.md); continuous: the "
+        "paper's frozen continuous models (its K chatters and saturates on the built-in joint)",
+    )
+    p.add_argument(
+        "--kind",
+        choices=("proposed", "dob", "pd"),
+        default="proposed",
+        help="controller whose (kp, kd) the sampled synthesis designs",
+    )
+    p.add_argument(
+        "--box-width",
+        type=float,
+        default=0.2,
+        help="relative half-width of the mismatch box of the sampled synthesis (0: nominal)",
+    )
+    p.add_argument(
+        "--chatter-bound",
+        type=float,
+        default=None,
+        help="chatter bound [N m] (default 0.2%% of the torque limit)",
+    )
     p.set_defaults(func=run)
+
+
+def _run_sampled(args) -> int:
+    """``fricjax synthesize --model sampled``: the built-in joint (a PARAMS file has no
+    two-mass/drive model, so it is refused with a pointer to --model continuous)."""
+    from fricjax.io import write_json_atomic
+    from fricjax.sampled_model import default_box
+
+    if args.params:
+        raise ParameterError(
+            message(
+                "PARAMS",
+                "no file with --model sampled (it needs the whole joint: drive, sensor, "
+                "transmission)",
+                args.params,
+                "use --model continuous for identified parameters",
+            )
+        )
+    if not (0 <= args.box_width < 1):
+        raise ParameterError(
+            message("--box-width", "a relative half-width in [0, 1)", args.box_width, "pass 0.2")
+        )
+    box = default_box(args.box_width) if args.box_width > 0 else {}
+    res, gs, report = synthesize_sampled_controller(
+        kind=args.kind, box=box, chatter_bound=args.chatter_bound
+    )
+    out = sampled_to_json(res, gs, report, kind=args.kind, joint_name="paper_joint", box=box)
+    write_json_atomic(args.out, out)
+    k = np.asarray(res.K).ravel().tolist()
+    last = report["rounds"][-1] if report["rounds"] else {}
+    print(
+        f"status {res.status} {res.binding}, K {k}, predicted chatter "
+        f"{res.predicted_chatter:.3g}, simulated rms {last.get('rms', float('nan')):.3g} "
+        f"chatter {last.get('chatter', float('nan')):.3g} -> {args.out}"
+    )
+    return 0 if res.status == "optimal" else 1
 
 
 def run(args) -> int:
     """Synthesize for parsed ``args``; returns 0 if the certificate verified, else 1."""
     from fricjax.io import write_json_atomic
 
+    if getattr(args, "model", "continuous") == "sampled":
+        return _run_sampled(args)
     if args.params:
         try:
             with open(args.params) as f:
