@@ -157,29 +157,37 @@ def step_tuned(ctx: Context) -> None:
 
 
 def step_synthesized(ctx: Context) -> None:
-    """Demo step 4: the proposed controller with the LMI's ``K``."""
+    """Demo step 4: the proposed controller with the sampled-data synthesis's ``K``
+    (:func:`fricjax.synthesize.synthesize_sampled_controller`, the +-20 % box)."""
     import numpy as np
 
     from fricjax.control import table2_proposed
     from fricjax.loop_model import state_feedback_gain
-    from fricjax.synthesize import builtin_params, synthesize_controller
+    from fricjax.sampled_model import default_box
+    from fricjax.synthesize import synthesize_sampled_controller
 
-    fz, inertia, box = builtin_params()
-    res, _, gs = synthesize_controller(fz, inertia, box)
+    box = default_box()
+    res, gs, report = synthesize_sampled_controller(
+        ctx.joint, kind="proposed", box=box, reference=ctx.reference
+    )
     ctx.results["synthesis"] = {
+        "model": "sampled",
         "status": res.status,
-        "gamma": float(res.gamma),
+        "binding": res.binding,
         "K": np.asarray(res.K).ravel().tolist(),
+        "k_z": None if gs is None else float(gs.k_z),
         "K_table2": state_feedback_gain(table2_proposed(ctx.joint)).ravel().tolist(),
-        "dsigma0": box[0],
-        "dd0": box[1],
-        "friction_model": "exogenous",
+        "box": box,
+        "rho_max": float(np.nanmax(res.rho)) if gs is not None else None,
+        "predicted_chatter": res.predicted_chatter,
+        "excluded_nodes": res.info.get("unstabilizable_nodes"),
+        "rounds": report["rounds"],
     }
     if gs is not None:
         ctx.run("proposed_synthesized", gs)
     else:
         ctx.results["rms"]["proposed_synthesized"] = None
-        ctx.results["notes"]["proposed_synthesized"] = f"synthesis {res.status}"
+        ctx.results["notes"]["proposed_synthesized"] = f"synthesis {res.status}: {res.binding}"
 
 
 def step_plots(ctx: Context) -> None:

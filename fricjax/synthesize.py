@@ -326,9 +326,10 @@ def register(subparsers) -> None:
     p.add_argument(
         "--model",
         choices=("sampled", "continuous"),
-        default="sampled",
-        help="sampled: the 1 kHz loop the simulator runs (docs/lmi.md); continuous: the "
-        "paper's frozen continuous models (its K chatters and saturates on the built-in joint)",
+        default=None,
+        help="sampled (default for the built-in joint): the 1 kHz loop the simulator runs "
+        "(docs/lmi.md); continuous (default with PARAMS, which has no drive model): the paper's "
+        "frozen continuous models (its K chatters and saturates on the built-in joint)",
     )
     p.add_argument(
         "--kind",
@@ -391,7 +392,8 @@ def run(args) -> int:
     """Synthesize for parsed ``args``; returns 0 if the certificate verified, else 1."""
     from fricjax.io import write_json_atomic
 
-    if getattr(args, "model", "continuous") == "sampled":
+    model = getattr(args, "model", None) or ("continuous" if args.params else "sampled")
+    if model == "sampled":
         return _run_sampled(args)
     if args.params:
         try:

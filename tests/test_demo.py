@@ -46,7 +46,7 @@ def test_synthesize_cli_roundtrip(tmp_path):
     from fricjax.synthesize import controller_from_json
 
     out = tmp_path / "controller.json"
-    assert main(["synthesize", "--out", str(out)]) == 0
+    assert main(["synthesize", "--model", "continuous", "--out", str(out)]) == 0
     d = json.loads(out.read_text())
     for k in ("K", "P", "gamma", "status", "vertices", "controller"):
         assert k in d

@@ -82,7 +82,7 @@ def test_period_map_is_the_simulators_period():
         )
         step = period_map(j, ctrl, g, dt=DT)
 
-        def body(c, row):
+        def body(c, row, step=step):
             c2, tau = step(c, row)
             return c2, (c[0].q, tau)
 
@@ -247,3 +247,22 @@ def test_sampled_certificate_checks_with_numpy_alone(synthesized, tmp_path):
     assert ok_a == "True" and ok_b == "False"
     assert int(m) == len(r.vertices.node)
     assert float(rmax) == pytest.approx(float(r.rho.max()), rel=1e-9)
+
+
+@pytest.mark.slow
+def test_synthesize_cli_sampled_writes_a_numpy_checkable_certificate(tmp_path):
+    from fricjax.cli import main
+    from fricjax.plainjson import verify_sampled
+    from fricjax.synthesize import controller_from_json
+
+    out = tmp_path / "controller.json"
+    rc = main(["synthesize", "--kind", "pd", "--box-width", "0", "--out", str(out)])
+    d = json.loads(out.read_text())
+    assert rc == 0 and d["status"] == "optimal"
+    assert {"dt", "vertices", "P", "predicted_chatter"} <= set(d["sampled"])
+    assert "A_cl" in d["sampled"]["vertices"][0]
+    assert verify_sampled(d)["ok"]
+    g = controller_from_json(d)
+    assert g.kp == pytest.approx(-d["sampled"]["K"][0][0])
+    last = d["simulated"]["rounds"][-1]
+    assert not last["diverged"] and last["saturated"] == 0.0
