@@ -121,7 +121,8 @@ _CTRL_NAMES = {
 @pytest.mark.parametrize("kind", ["pd", "dob", "proposed"])
 def test_matrices_equal_jacfwd_of_the_simulated_period(kind):
     """A + B K C (exact ZOH) against jacfwd of simulate's period at every node: equal up to the
-    simulator's own integration error, which falls with the sub-step (second order)."""
+    simulator's own integration error, which falls with the sub-step (where the bristle rate
+    r h < 1, second order)."""
     j = paper_joint(ripple_amplitude=0.0)  # the ripple is an exogenous disturbance
     ctrl, g, at_node = _cases(j)[kind]
     nodes = np.asarray(table2_proposed(j).fuzzy.nodes)
@@ -134,9 +135,9 @@ def test_matrices_equal_jacfwd_of_the_simulated_period(kind):
         idx = [m.names.index(nm) for nm in _CARRY_NAMES + _CTRL_NAMES[kind]]
         M = Acl[np.ix_(idx, idx)]
         scale = np.abs(M).max()
-        errs = [np.abs(_jacobian(j, ctrl, at_node(i), v, ss) - M).max() / scale for ss in (10, 40)]
+        errs = [np.abs(_jacobian(j, ctrl, at_node(i), v, ss) - M).max() / scale for ss in (10, 160)]
         assert errs[0] < 2e-4, (kind, v, errs)
-        assert errs[1] < min(2e-5, errs[0] / 2), (kind, v, errs)
+        assert errs[1] < min(5e-6, errs[0] / 10), (kind, v, errs)
 
 
 def test_quasi_static_and_anchored_reductions_keep_the_spectrum():
