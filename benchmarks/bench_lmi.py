@@ -5,6 +5,10 @@ docs/lmi.md), gamma = 1e3, pole disk 6e4 rad/s. Cold = ``lmi.synthesize`` (build
 verify); re-solve = ``FeasibilityChecker.check`` (direct conic data + clarabel, verify) and the
 cvxpy-Parameter backend, and the barrier backend (phase-I log-det barrier from the last
 certificate, clarabel fallback when undecided). Median over repeats after one warm-up.
+Sampled certificate (``fricjax.lmi_sampled.certify_sampled``, the tuner's per-candidate check):
+one candidate over every vertex of the default +-20 % box (the synthesized proposed controller
+on the built-in joint), cold (vertices built) and warm (cached vertices, one batched eigenvalue
+call), and a batch of 16 candidates per call.
 Last line: one JSON object.
 """
 
@@ -41,7 +45,35 @@ def median_ms(fn, repeats):
     return 1e3 * float(np.median(ts))
 
 
+def sampled():
+    """Timings of certify_sampled [ms]: cold, warm single, warm per candidate in a batch of 16."""
+    import jax
+
+    jax.config.update("jax_enable_x64", True)
+    from fricjax.control import table2_proposed
+    from fricjax.lmi_sampled import _CACHE, certify_sampled
+    from fricjax.plant import paper_joint
+
+    j = paper_joint()
+    g = table2_proposed(j)._replace(k_z=6299.6, k_p=79.6, k_d=0.495)
+    _CACHE.clear()
+    t = time.perf_counter()
+    c = certify_sampled("proposed", g, j)
+    cold = (time.perf_counter() - t) * 1e3
+    warm = median_ms(lambda k: certify_sampled("proposed", g._replace(k_p=70.0 + k), j), 10)
+    cands = [g._replace(k_p=60.0 + 2 * k) for k in range(16)]
+    batch = median_ms(lambda k: certify_sampled("proposed", cands, j), 5) / 16
+    return {
+        "vertices": int(c.rho.shape[0]),
+        "ok": bool(c.ok),
+        "cold_ms": cold,
+        "warm_ms": warm,
+        "batch16_per_candidate_ms": batch,
+    }
+
+
 def main():
+    sm = sampled()
     settings = dict(gamma=1e3, max_pole=6e4)
     batch = [vertices(s) for s in np.linspace(0.8, 1.2, 16)]
     cold = median_ms(lambda k: lmi.synthesize(batch[k % 16], **settings), 5)
@@ -67,6 +99,11 @@ def main():
     )
     print(f"statuses over the batch : {sorted(answers)}")
     print(
+        f"sampled certify ({sm['vertices']} vertices): cold {sm['cold_ms']:8.1f} ms, warm "
+        f"{sm['warm_ms']:6.1f} ms, batch of 16 {sm['batch16_per_candidate_ms']:6.1f} ms per "
+        f"candidate; warm vs continuous re-solve {resolve / sm['warm_ms']:5.2f}x faster"
+    )
+    print(
         json.dumps(
             {
                 "benchmark": "lmi",
@@ -77,6 +114,10 @@ def main():
                 "resolve_barrier_ms": round(resolve_barrier, 2),
                 "barrier_decided": n_fast,
                 "speedup": round(cold / resolve, 2),
+                "sampled_vertices": sm["vertices"],
+                "sampled_cold_ms": round(sm["cold_ms"], 1),
+                "sampled_warm_ms": round(sm["warm_ms"], 2),
+                "sampled_batch16_per_candidate_ms": round(sm["batch16_per_candidate_ms"], 2),
             }
         )
     )

@@ -747,6 +747,21 @@ def _cache_key(kind, gains, joint, box, dt):
     return (kind, repr(d), repr(joint), repr(sorted((box or default_box()).items())), dt)
 
 
+def _eig_groups(vs: VertexSet):
+    """Vertices grouped by the states whose rows are zero in ``A`` and ``B`` (eigenvalue 0,
+    decoupled: ``det(lambda I - A) = lambda det(lambda I - A_rest)``), with those states
+    removed: fewer flops per eigenvalue call."""
+    zero = np.all(vs.A == 0, axis=2) & np.all(vs.B == 0, axis=2)  # (m, n)
+    groups = []
+    for pattern in np.unique(zero, axis=0):
+        idx = np.flatnonzero(np.all(zero == pattern, axis=1))
+        keep = np.flatnonzero(~pattern)
+        sub = subset(vs, np.isin(np.arange(len(vs.node)), idx))
+        sub = sub._replace(A=sub.A[:, keep][:, :, keep], B=sub.B[:, keep], C=sub.C[:, :, keep])
+        groups.append((idx, keep, sub))
+    return groups
+
+
 def certify_sampled(
     kind: str, gains, joint, box=None, *, dt: float = 1e-3, exclude: bool = True
 ) -> CertResult:
@@ -776,10 +791,12 @@ def certify_sampled(
             vs = subset(vs, ~np.isin(vs.node, list(bad)))
         if len(_CACHE) > 32:
             _CACHE.clear()
-        hit = _CACHE[(key, exclude)] = (vs, bad)
-    vs, bad = hit
+        hit = _CACHE[(key, exclude)] = (vs, bad, _eig_groups(vs))
+    vs, bad, groups = hit
     Ks = np.stack([KINDS[kind].to_K(g) for g in gl])
-    rho = spectral_radii(vs, Ks)
+    rho = np.empty((len(gl), len(vs.node)))
+    for idx, _keep, sub in groups:
+        rho[:, idx] = spectral_radii(sub, Ks)
     m = 1.0 - rho.max(axis=-1)
     if batch:
         return CertResult(m > 0, m, rho, bad)
