@@ -703,7 +703,11 @@ def synthesize_search(
         info["refinements"] = r
     Acl = _hat_closed(tv, K)[0]
     rhos = np.max(np.abs(np.linalg.eigvals(Acl)), axis=-1)
-    Ps = [solve_discrete_lyapunov(A, np.eye(A.shape[0])) for A in Acl]
+    # the certificate's coordinates: the closed loop balanced again (the feedback K adds
+    # entries the open-loop balancing did not see), so that P - A P A^T is well conditioned
+    d = _scales(Acl, np.flatnonzero(vs.nominal))
+    Acl = Acl / d[None, :, None] * d[None, None, :]
+    Ps = [solve_discrete_lyapunov(A, np.eye(A.shape[0]), method="direct") for A in Acl]
     g = KINDS[kind].from_K(gains, K)
     res = SampledResult(
         K.reshape(1, 2),
@@ -718,7 +722,7 @@ def synthesize_search(
         vs,
         info,
     )
-    return res._replace(info={**info, "coordinates": {"T": tv.T, "s": tv.s}})
+    return res._replace(info={**info, "coordinates": {"T": tv.T, "s": tv.s * d}, "A_cl_hat": Acl})
 
 
 # --- fast certificate check ----------------------------------------------------------------
@@ -806,8 +810,8 @@ def certify_sampled(
 # --- JSON ----------------------------------------------------------------------------------
 
 
-def _r(x, digits=13):
-    """Nested lists of ``x`` rounded to ``digits`` significant digits (smaller JSON)."""
+def _r(x, digits=17):
+    """Nested lists of ``x`` at ``digits`` significant digits (17: exact round trip)."""
     a = np.asarray(x, float)
     return np.vectorize(lambda v: float(f"{v:.{digits}g}"))(a).tolist() if a.size else a.tolist()
 
@@ -826,8 +830,7 @@ def sampled_json(res: SampledResult, *, kind: str) -> dict:
     coords = res.info.get("coordinates")
     verts, Ps = [], []
     if ok:
-        tv = transform(vs)
-        Acl = _hat_closed(tv, K)[0]
+        Acl = res.info["A_cl_hat"]
         for k in range(len(vs.node)):
             verts.append(
                 {
@@ -837,8 +840,8 @@ def sampled_json(res: SampledResult, *, kind: str) -> dict:
                 }
             )
         Ps = [_r(P) for P in res.P]
-        coords = {"T": _r(tv.T), "s": _r(tv.s)}
-    info = {k: v for k, v in res.info.items() if k != "coordinates"}
+        coords = {"T": _r(coords["T"]), "s": _r(coords["s"])}
+    info = {k: v for k, v in res.info.items() if k not in ("coordinates", "A_cl_hat")}
     return {
         "kind": kind,
         "dt": vs.dt,

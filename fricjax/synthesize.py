@@ -268,10 +268,11 @@ def synthesize_sampled_controller(
         if nxt.gains is None:
             break
         best = nxt
-    ok = [t for t in tried if t[1] <= bound * (1 + 1e-9)]
-    if ok:
-        best = min(ok, key=lambda t: t[2])[3]
-    report = {"chatter_bound": bound, "rounds": rounds}
+    ok = [k for k, t in enumerate(tried) if t[1] <= bound * (1 + 1e-9)]
+    chosen = min(ok, key=lambda k: tried[k][2]) if ok else len(tried) - 1
+    if tried:
+        best = tried[chosen][3]
+    report = {"chatter_bound": bound, "rounds": rounds, "chosen": chosen if tried else None}
     return best, best.gains, report
 
 
@@ -379,7 +380,7 @@ def _run_sampled(args) -> int:
     out = sampled_to_json(res, gs, report, kind=args.kind, joint_name="paper_joint", box=box)
     write_json_atomic(args.out, out)
     k = np.asarray(res.K).ravel().tolist()
-    last = report["rounds"][-1] if report["rounds"] else {}
+    last = report["rounds"][report["chosen"]] if report["rounds"] else {}
     print(
         f"status {res.status} {res.binding}, K {k}, predicted chatter "
         f"{res.predicted_chatter:.3g}, simulated rms {last.get('rms', float('nan')):.3g} "

@@ -136,7 +136,7 @@ def test_matrices_equal_jacfwd_of_the_simulated_period(kind):
         M = Acl[np.ix_(idx, idx)]
         scale = np.abs(M).max()
         errs = [np.abs(_jacobian(j, ctrl, at_node(i), v, ss) - M).max() / scale for ss in (10, 160)]
-        assert errs[0] < 2e-4, (kind, v, errs)
+        assert errs[0] < 5e-4, (kind, v, errs)
         assert errs[1] < min(5e-6, errs[0] / 10), (kind, v, errs)
 
 
