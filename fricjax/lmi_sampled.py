@@ -99,7 +99,8 @@ def _embed(m: SampledModel, names):
 
 
 def controller_lti(kind: str, gains, node, dt, dob_order: int = 2):
-    """The :class:`fricjax.sampled_model.ControllerLTI` of ``gains`` at ``node``."""
+    """The :class:`fricjax.sampled_model.ControllerLTI` of ``gains`` at ``node`` [rad/s],
+    discrete at ``dt`` [s]."""
     if kind not in KINDS:
         raise ParameterError(message("kind", f"one of {sorted(KINDS)}", kind, "pass e.g. 'pd'"))
     if kind == "dob":
@@ -120,7 +121,7 @@ _PLANTS: dict = {}
 
 
 def subset(vs: VertexSet, mask) -> VertexSet:
-    """The vertices where ``mask`` holds."""
+    """The vertices of ``vs`` where ``mask`` ``(m,)`` holds."""
     idx = np.flatnonzero(mask)
     return vs._replace(
         **{
@@ -134,8 +135,9 @@ def subset(vs: VertexSet, mask) -> VertexSet:
 def build_vertices(
     kind: str, gains, joint, box=None, *, dt=1e-3, nodes=None, dedupe: bool = True
 ) -> VertexSet:
-    """Every node times every corner of ``box`` (name -> relative half-width; default
-    :func:`fricjax.sampled_model.default_box`), duplicates merged; the nominal corners first."""
+    """Every node times every corner of ``box`` (name -> relative half-width [-]; default
+    :func:`fricjax.sampled_model.default_box`), duplicates merged; the nominal corners first.
+    ``dt`` [s], ``nodes`` ``(n,)`` [rad/s] (default the gains' fuzzy nodes)."""
     box = default_box() if box is None else dict(box)
     for k, w in box.items():
         if not (isinstance(w, (int, float)) and 0 <= w < 1):
@@ -253,6 +255,10 @@ def _scales(At, idx):
 
 
 class Transformed(NamedTuple):
+    """The vertices in balanced output/error coordinates ``x_hat = S^-1 T x``: ``A (m, n, n)``,
+    ``B (m, n, 1)``, ``Bw (m, n, 3)`` (channels divided by ``cw``), ``Cd``, ``Ce (m, 1, n)``,
+    ``Dd (m, 1, 1)``, ``T (n, n)``, ``s (n,)``, ``cw (3,)``."""
+
     A: np.ndarray
     B: np.ndarray
     Bw: np.ndarray
@@ -265,7 +271,8 @@ class Transformed(NamedTuple):
 
 
 def transform(vs: VertexSet) -> Transformed:
-    """The vertices in output/error coordinates, balanced: ``x_hat = S^-1 T x``."""
+    """The vertices ``vs`` (``A (m, n, n)``...) in output/error coordinates, balanced:
+    ``x_hat = S^-1 T x``."""
     T = _coordinates(vs)
     Ti = np.linalg.inv(T)
     A1 = T @ vs.A @ Ti
@@ -626,7 +633,8 @@ def synthesize_search(
     A node whose frozen model no gain of the range stabilizes is dropped from the request and
     listed in ``info["unstabilizable_nodes"]`` (``exclude=True``), or makes it infeasible.
     No LMI conservatism: the certificate is the spectral radius of every vertex and one
-    Lyapunov matrix per vertex (:func:`sampled_json`)."""
+    Lyapunov matrix per vertex (:func:`sampled_json`). ``dt`` [s], ``nodes`` ``(n,)`` [rad/s],
+    ``chatter_bound`` [N m], ``kp_range`` [N m/rad], ``kd_range`` [N m s/rad]."""
     from scipy.linalg import solve_discrete_lyapunov
 
     from fricjax.compare import default_chatter_bound

@@ -93,7 +93,8 @@ def _lti(Ac, Bcy, Bcu, Cc, Dcy, Dcu, names):
 
 
 def pd_lti(gains, node, dt):
-    """:func:`fricjax.control.pd`: no state, ``tau_cmd = u``."""
+    """:func:`fricjax.control.pd`: no state, ``tau_cmd = u`` (``node`` [rad/s], ``dt`` [s]
+    unused)."""
     e = np.zeros((0,))
     return _lti(e, e, e, e, np.zeros(2), np.ones(1), ())
 
@@ -164,7 +165,8 @@ def proposed_lti(gains, node, dt, reading="consistent"):
     """:func:`fricjax.control.proposed` with memberships frozen at ``node``: state ``z_hat``.
 
     ``z_hat+ = exp(a dt) z_hat + dt phi1(a dt) (s_k kappa_i e + v + s_l l_i u)``,
-    ``a = alpha_i + s_l l_i s_z k_z``; ``tau = 2 lam u + (2 lam s_z k_z + sigma0) z_hat
+    ``a = alpha_i + s_l l_i s_z k_z``, ``dt`` [s], ``node`` [rad/s];
+    ``tau = 2 lam u + (2 lam s_z k_z + sigma0) z_hat
     + s_k kappa'_i e + d0 v`` (``u = tau*``'s PD part ``-(k_p e + k_d e_dot)``).
     """
     from fricjax.control import READINGS
@@ -546,8 +548,9 @@ def default_box(width: float = 0.2) -> dict:
 
 
 def node_weights(nodes, reference=None, t0: float = 0.5, membership=None) -> np.ndarray:
-    """The time share of each node: the mean membership ``mu_i(qd_ref(t))`` over the
-    reference's scored window (default :func:`fricjax.reference.paper_reference`)."""
+    """The time share of each node ``(n,)`` [-]: the mean membership ``mu_i(qd_ref(t))`` over
+    the reference's scored window from ``t0`` [s] (default
+    :func:`fricjax.reference.paper_reference`); ``nodes`` ``(n,)`` [rad/s]."""
     import jax.numpy as jnp
 
     from fricjax.fuzzy import Triangular, memberships
