@@ -32,6 +32,7 @@ from .prepare import (
     prepare,
     segment_stats,
 )
+from .inertia import InertiaFit, fit_inertia
 from .static import Rows, StaticFit, fit_static
 
 
@@ -50,10 +51,14 @@ class Identification(NamedTuple):
     friction_measured: np.ndarray  # (n,) tau - J qdd - bias (filtered)
     friction_model: np.ndarray  # (n,) eq. 9 driven by the log's velocity
     params: dict
+    inertia_fit: InertiaFit | None = None
 
 
 def _rows(prep: Prepared, segments, reversals, v_min):
     mask = np.abs(prep.qd) > v_min
+    edge = int(np.ceil(1.5 / (prep.cutoff * prep.dt)))  # filtfilt edge transients
+    mask[:edge] = False
+    mask[len(mask) - edge :] = False
     for s in segments:
         mask[s.start : s.stop] = False
     for r in reversals:
@@ -89,6 +94,7 @@ def identify(
     steady_constraint: str = "hard",
     node_tol: float = 0.005,
     maxiter: int = 40,
+    inertia: str | float = "cv",
     progress: bool = False,
     **load_kwargs,
 ) -> Identification:
@@ -107,7 +113,11 @@ def identify(
     the node levels (the Stribeck data then enter with ``steady_weight``). ``node_tol``: with
     the default nodes, nodes are added until the fuzzy steady state interpolates the static
     map within this relative error (:func:`refine_nodes`).
-    ``progress``: tqdm bar on stderr.
+    ``inertia``: ``"cv"`` (default) takes ``J`` from :func:`fit_inertia` (robust inverse
+    dynamics over the whole log, cutoff and model chosen by cross-validation, never worse on
+    its held-out criterion than the IDIM-LS it also computes) and holds it in the static fit;
+    ``"joint"`` fits ``J`` together with the static map on the rows below (the 0.1 behaviour);
+    a number holds a known ``J``. ``progress``: tqdm bar on stderr.
     """
     if not isinstance(log, Log):
         log = load_log(log, **load_kwargs)
@@ -142,7 +152,26 @@ def identify(
     v_noise = _velocity_noise(prep)
     v_min = 10 * v_noise
     rows = _rows(prep, segs, revs, v_min)
-    static = fit_static(rows, bias=bias, progress=bar)
+    ifit = None
+    if isinstance(inertia, str) and inertia not in ("cv", "joint"):
+        from fricjax.errors import ParameterError, message
+
+        raise ParameterError(
+            message("inertia", "'cv', 'joint' or a number", inertia, "pass one of them")
+        )
+    if inertia == "cv":
+        ifit = fit_inertia(log)
+        J_fixed = ifit.inertia
+    elif inertia == "joint":
+        J_fixed = None
+    else:
+        J_fixed = float(inertia)
+    if J_fixed is None:
+        static = fit_static(rows, bias=bias, robust=True, progress=bar)
+    else:
+        held = Rows(np.zeros_like(rows.qdd), rows.v, rows.tau - J_fixed * rows.qdd, rows.w)
+        st0 = fit_static(held, bias=bias, robust=True, progress=bar)
+        static = st0._replace(inertia=float(J_fixed), rows=rows)
     J, b, st = static.inertia, static.bias, static.stribeck
     sdata = segment_stats(prep, segs, J, b)
     # raw effort: the filter would smear the presliding transients the dynamic model must fit
@@ -167,7 +196,8 @@ def identify(
         )
 
     def _static_mag(vv):
-        return np.abs(np.asarray(stribeck(st, np.asarray(vv, float))))
+        vv = np.asarray(vv, float)
+        return np.abs(np.sign(vv) * _np_level(st, vv) + st.fv * vv)
 
     if nodes is None:
         nodes = auto_nodes(v_lo, v_hi, nodes_per_decade)
@@ -229,9 +259,32 @@ def identify(
         method,
         uncertainty_box(s0, curve, n_eff_rev, float(dyn.fuzzy.d0), dyn.d0_halfwidth),
     )
+    params["inertia_fit"] = _inertia_report(ifit, J_fixed)
     return Identification(
-        log, prep, segs, revs, static, sdata, s0, curve, dyn, f_meas, f_model, params
+        log, prep, segs, revs, static, sdata, s0, curve, dyn, f_meas, f_model, params, ifit
     )
+
+
+def _inertia_report(ifit, J_fixed):
+    if ifit is None:
+        how = "fitted with the static map" if J_fixed is None else "given"
+        return {"method": how, "warnings": []}
+    return {
+        "method": "cross-validated robust inverse dynamics (Huber IRLS, bias-compensated "
+        "for acceleration noise), the candidate with the lowest held-out error",
+        "cutoff_hz": ifit.cutoff,
+        "model": ifit.model,
+        "validation": {
+            "criterion": "held-out torque RMS, largest 1% trimmed, contiguous time blocks",
+            "cutoff_hz": ifit.validation_cutoff,
+            "rmse": ifit.validation_rmse,
+            "idim_ls_rmse": ifit.idim["validation_rmse"],
+        },
+        "idim_ls": ifit.idim,
+        "identifiability": ifit.identifiability,
+        "candidates": ifit.candidates,
+        "warnings": ifit.warnings,
+    }
 
 
 def _z0(dyn, f_meas, prep):
@@ -282,17 +335,28 @@ def uncertainty_box(sigma0, sigma0_curve, n_eff_sigma0, d0, d0_halfwidth):
     return out
 
 
+def _np_level(st, v):
+    """``g(v)`` of the static map (numpy: no jit compile per node count)."""
+    v = np.asarray(v, float)
+    pos = v >= 0
+    fc = np.where(pos, st.fc_pos, st.fc_neg)
+    fs = np.where(pos, st.fs_pos, st.fs_neg)
+    return fc + (fs - fc) * np.exp(-(np.abs(v / st.vs) ** st.delta))
+
+
 def _steady_on_map(st):
-    """``(nodes, v) -> |F_ss(v)|`` of eq. 9 with the levels on the static map ``st``."""
-    from fricjax.friction import stribeck_level
-    from fricjax.fuzzy import FuzzyParams, fuzzy_steady_state
+    """``(nodes, v) -> |F_ss(v)|`` of eq. 9 with the levels on the static map ``st`` (numpy:
+    triangular memberships are linear interpolation of ``alpha`` over sorted nodes, flat
+    outside)."""
 
     def f(nodes, v):
         nodes = np.asarray(nodes, float)
-        lev = np.where(nodes != 0, np.asarray(stribeck_level(st, nodes)), 1.0)
+        v = np.asarray(v, float)
+        lev = np.where(nodes != 0, _np_level(st, nodes), 1.0)
         alpha = np.where(nodes != 0, -np.abs(nodes) / lev, 0.0)  # sigma0 = 1 cancels
-        p = FuzzyParams(nodes, alpha, 1.0, st.fv)
-        return np.abs(np.asarray(fuzzy_steady_state(p, np.asarray(v, float))))
+        a = np.interp(v, nodes, alpha)
+        ss = np.where(a < 0, -v / np.where(a < 0, a, -1.0), 0.0) + st.fv * v
+        return np.abs(ss)
 
     return f
 

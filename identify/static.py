@@ -156,6 +156,7 @@ def fit_static(
     bias: float | None = None,
     with_stribeck: bool = True,
     maxiter: int = 300,
+    robust: bool = False,
     progress=None,
 ) -> StaticFit:
     """Fit ``J``, ``bias`` and the Stribeck map to regression ``rows`` (weighted least squares).
@@ -165,8 +166,10 @@ def fit_static(
     on all parameters through an unconstrained map (``J, fc, fs, vs, delta`` = start x exp(u),
     ``fv`` by softplus, ``bias`` affine). ``bias``: ``None`` to fit it (symmetric Coulomb), or a
     known value (Coulomb per side). ``with_stribeck=False`` fits Coulomb + viscous only
-    (``fs = fc``; the IDIM-LS model class, solved by the same optimizer). ``progress``: a tqdm
-    bar to advance, or None.
+    (``fs = fc``; the IDIM-LS model class, solved by the same optimizer). ``robust``: Huber
+    loss (``k = 1.345`` robust-scale units, the scale from the MAD of the start's residual)
+    instead of squares, both in the grid (iteratively reweighted) and in L-BFGS, so torque
+    spikes do not pull the fit. ``progress``: a tqdm bar to advance, or None.
     """
     fit_bias = bias is None
     bias_value = 0.0 if bias is None else float(bias)
@@ -192,6 +195,33 @@ def fit_static(
             if best is None or c < best[0]:
                 best = (c, th, vs, delta)
     _, th, vs0, d0 = best
+    hub = np.ones_like(sw)
+    scale = 1.0
+    if robust:
+        from .inertia import _huber_weights
+
+        X = _linear_design(rows, vs0, d0, fit_bias, with_stribeck)
+        for _ in range(20):
+            r0 = X @ th - y
+            hub_new = _huber_weights(r0)
+            s2 = np.sqrt(rows.w * hub_new)
+            th, *_ = np.linalg.lstsq(X * s2[:, None], y * s2, rcond=None)
+            if np.max(np.abs(hub_new - hub)) < 1e-3:
+                hub = hub_new
+                break
+            hub = hub_new
+        r0 = X @ th - y
+        scale = float(1.4826 * np.median(np.abs(r0 - np.median(r0)))) + 1e-300
+        swh = np.sqrt(rows.w * hub)
+        best = None
+        for vs in grid_vs:  # the grid again, with the robust weights
+            for delta in grid_d:
+                X = _linear_design(rows, vs, delta, fit_bias, with_stribeck)
+                th_g, *_ = np.linalg.lstsq(X * swh[:, None], y * swh, rcond=None)
+                c = float(np.sum((rows.w * hub) * (X @ th_g - y) ** 2))
+                if best is None or c < best[0]:
+                    best = (c, th_g, vs, delta)
+        _, th, vs0, d0 = best
     J0, b0, p0 = _unpack_linear(th, vs0, d0, fit_bias, bias_value)
     # unconstrained map around the start
     scale_f = max(abs(p0.fc_pos), abs(p0.fc_neg), abs(p0.fs_pos), abs(p0.fs_neg), 1e-12)
@@ -224,9 +254,15 @@ def fit_static(
         b = b0 + b_scale * u[len(names) + 1] if fit_bias else bias_value
         return J, b, StribeckParams(fcp, fcn, fsp, fsn, vs, delta, fv)
 
+    kh = 1.345 * scale
+
     def loss(u):
         J, b, p = unpack(u)
         r = model_effort(J, b, p, jr.qdd, jr.v) - yj
+        if robust:  # Huber: quadratic within kh, linear beyond
+            a = jnp.abs(r)
+            rho = jnp.where(a <= kh, r * r, 2 * kh * a - kh * kh)
+            return jnp.sum(jr.w * rho) / wsum
         return jnp.sum(jr.w * r * r) / wsum
 
     u0 = jnp.concatenate([jnp.zeros(len(names)), jnp.asarray([fv_u0, 0.0])])

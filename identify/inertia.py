@@ -1,0 +1,389 @@
+"""Inertia, bias and sliding friction from the whole log: robust inverse dynamics with the
+cutoff and the model chosen by cross-validation (issue 17).
+
+Model, per filtered sample (4th-order Butterworth ``filtfilt`` at ``c`` Hz of ``q`` and ``tau``,
+central differences)::
+
+    tau = J qdd + fv v + fc sign(v) + bias  [+ ds_pos e(v) pos(v) - ds_neg e(v) neg(v)],
+    e(v) = exp(-(|v|/vs)^delta)        (the "stribeck" candidates; (vs, delta) on a grid)
+
+Rows: every sample moving faster than 10x the velocity noise at that cutoff, except those
+within half a filter period (``0.5/c`` s) of a velocity sign change (where ``sign`` of the
+filtered velocity is not the filtered ``sign``) and the first and last ``1.5/c`` s (filter
+edges: a torque spike at the first sample, a step of the reference velocity, is smeared
+differently through ``q`` and ``tau`` there), decimated to ``5 c`` samples per second.
+
+* Robust: iteratively reweighted least squares with Huber weights (``k = 1.345`` MAD units):
+  torque spikes get a small weight instead of pulling ``J``.
+* Errors in variables: the acceleration of a quantized, noisy position is noisy, and least
+  squares shrinks ``J`` by ``1 / (1 + noise variance / signal variance)``. The position noise
+  ``sigma_q`` (white, from the band above ``fs/5``) through the filter and the two differences
+  gives the noise variance of ``qdd`` and ``v`` at every cutoff (:func:`noise_gains`); the normal
+  equations are corrected for it (bias-compensated least squares) and cutoffs where the
+  correction exceeds ``max_attenuation`` are not used.
+* Choice: every candidate (cutoff x model class, plus the plain IDIM-LS of :func:`idim_ls` at
+  the validation cutoff) is fitted on ``k - 1`` of ``k`` contiguous time blocks and predicts
+  the torque of the held-out block, all at one validation cutoff (the highest admissible one:
+  the richest acceleration content with negligible regressor noise); the criterion is the
+  held-out RMS error with the largest 1% of residuals trimmed. The candidate with the lowest
+  criterion is refitted on all rows. Every candidate's figures are reported.
+* Identifiability: the standard error of ``J`` (robust sandwich-free estimate
+  ``s^2 (X'WX)^-1`` with the effective sample count of the correlated residual), its 95%
+  half-width, the condition number of the column-normalized regressor, and a warning when the
+  half-width exceeds ``warn_rel`` of ``J`` (the log does not excite the inertia).
+"""
+
+from __future__ import annotations
+
+from typing import NamedTuple
+
+import numpy as np
+
+from fricjax.errors import DataError
+
+from .log import Log
+from .prepare import butter_filtfilt
+
+HUBER_K = 1.345
+
+
+class InertiaFit(NamedTuple):
+    """Result of :func:`fit_inertia` (SI units of the log)."""
+
+    inertia: float  # J [kg m^2]
+    bias: float  # [N m]
+    fc: float  # symmetric Coulomb level [N m]
+    fv: float  # viscous [N m s/rad]
+    cutoff: float  # [Hz] of the chosen candidate
+    model: str  # "coulomb-viscous" | "stribeck" | "idim-ls"
+    validation_rmse: float  # held-out criterion of the chosen candidate [N m]
+    validation_cutoff: float  # [Hz]
+    idim: dict  # the IDIM-LS baseline: inertia, fv, fc, offset, cutoff, validation_rmse
+    candidates: list  # per candidate: cutoff, model, inertia, validation_rmse, attenuation
+    identifiability: dict  # inertia_std, inertia_halfwidth, relative, condition, rows, n_eff
+    warnings: list
+
+
+def position_noise(q, dt: float) -> float:
+    """Std [rad] of the white position noise (quantization, encoder noise): the power of ``q``
+    above ``fs/5`` (where no motion is), scaled to the whole band."""
+    fs = 1.0 / dt
+    hf = butter_filtfilt(q, dt, fs / 5)
+    r = np.asarray(q, float) - hf
+    return float(np.std(r) / np.sqrt(1 - 0.4)) + 1e-300
+
+
+def noise_gains(dt: float, cutoff: float, n: int = 4096):
+    """Noise gains ``(g_v, g_a)`` of filtered velocity and acceleration: a white position noise
+    of std ``s`` gives ``v`` noise of std ``g_v s`` and ``qdd`` noise ``g_a s`` through
+    ``filtfilt`` + central differences (from the chain's impulse response)."""
+    d = np.zeros(n)
+    d[n // 2] = 1.0
+    h = butter_filtfilt(d, dt, cutoff)
+    hv = np.gradient(h, dt)
+    ha = np.gradient(hv, dt)
+    return float(np.sqrt(np.sum(hv**2))), float(np.sqrt(np.sum(ha**2)))
+
+
+class _Rows(NamedTuple):
+    idx: np.ndarray
+    qdd: np.ndarray
+    v: np.ndarray
+    tau: np.ndarray
+    var_v: float
+    var_a: float
+    cutoff: float
+
+
+def _signals(log: Log, cutoff: float, sigma_q: float):
+    dt = log.dt
+    qf = butter_filtfilt(log.q, dt, cutoff)
+    qd = np.gradient(qf, dt)
+    qdd = np.gradient(qd, dt)
+    tf = butter_filtfilt(log.tau, dt, cutoff)
+    gv, ga = noise_gains(dt, cutoff)
+    return qd, qdd, tf, (gv * sigma_q) ** 2, (ga * sigma_q) ** 2
+
+
+def _rows(log: Log, cutoff: float, sigma_q: float) -> _Rows:
+    dt = log.dt
+    n = len(log.q)
+    qd, qdd, tf, var_v, var_a = _signals(log, cutoff, sigma_q)
+    v_min = 10 * np.sqrt(var_v)
+    m = np.abs(qd) > v_min
+    sg = np.sign(qd)
+    h = int(np.ceil(0.5 / (cutoff * dt)))
+    ch = np.flatnonzero(sg[1:] != sg[:-1])
+    if len(ch):
+        near = np.zeros(n + 1, int)
+        np.add.at(near, np.clip(ch - h, 0, n), 1)
+        np.add.at(near, np.clip(ch + h + 1, 0, n), -1)
+        m &= np.cumsum(near)[:n] == 0
+    edge = int(np.ceil(1.5 / (cutoff * dt)))
+    m[:edge] = False
+    m[n - edge :] = False
+    k = max(1, int(np.floor(1.0 / dt / (5 * cutoff))))
+    idx = np.flatnonzero(m)[::k]
+    return _Rows(idx, qdd[idx], qd[idx], tf[idx], var_v, var_a, cutoff)
+
+
+def _design(r: _Rows, model: str, shape=None):
+    v = r.v
+    cols = [r.qdd, v, np.sign(v), np.ones_like(v)]
+    if model == "stribeck":
+        vs, delta = shape
+        e = np.exp(-((np.abs(v) / vs) ** delta))
+        cols += [(v > 0) * e, -1.0 * (v < 0) * e]
+    return np.stack(cols, axis=1)
+
+
+def _huber_weights(res, k=HUBER_K):
+    s = 1.4826 * np.median(np.abs(res - np.median(res))) + 1e-300
+    a = np.abs(res) / (k * s)
+    return np.where(a <= 1.0, 1.0, 1.0 / np.maximum(a, 1e-300))
+
+
+def _solve(X, y, w, noise_diag):
+    """Weighted least squares with the normal equations corrected for regressor noise
+    (``noise_diag``: per-column noise variance); falls back to plain WLS if the corrected
+    matrix is not positive definite."""
+    Xw = X * w[:, None]
+    A = X.T @ Xw
+    b = Xw.T @ y
+    Ac = A - np.sum(w) * np.diag(noise_diag)
+    try:
+        np.linalg.cholesky(Ac)
+        return np.linalg.solve(Ac, b)
+    except np.linalg.LinAlgError:
+        return np.linalg.lstsq(X * np.sqrt(w)[:, None], y * np.sqrt(w), rcond=None)[0]
+
+
+def _fit(X, y, noise_diag, robust=True, iters=30):
+    w = np.ones(len(y))
+    th = _solve(X, y, w, noise_diag)
+    if robust:
+        for _ in range(iters):
+            wn = _huber_weights(y - X @ th)
+            th = _solve(X, y, wn, noise_diag)
+            if np.max(np.abs(wn - w)) < 1e-3:
+                w = wn
+                break
+            w = wn
+    return th, w
+
+
+def _noise_diag(r: _Rows, ncol):
+    d = np.zeros(ncol)
+    d[0], d[1] = r.var_a, r.var_v
+    return d
+
+
+def _best_shape(r: _Rows):
+    av = np.abs(r.v)
+    lo, hi = np.percentile(av, 1), np.percentile(av, 99)
+    best = None
+    for vs in np.geomspace(max(lo / 3, 1e-9), hi, 15):
+        for delta in (0.5, 1.0, 2.0):
+            X = _design(r, "stribeck", (vs, delta))
+            th, *_ = np.linalg.lstsq(X, r.tau, rcond=None)
+            c = float(np.sum((X @ th - r.tau) ** 2))
+            if best is None or c < best[0]:
+                best = (c, (vs, delta))
+    return best[1]
+
+
+def _trimmed_rms(res, trim=0.01):
+    a = np.sort(np.abs(res))
+    keep = a[: max(1, int(np.ceil(len(a) * (1 - trim))))]
+    return float(np.sqrt(np.mean(keep**2)))
+
+
+def fit_inertia(
+    log: Log,
+    *,
+    cutoffs=None,
+    folds: int = 5,
+    max_attenuation: float = 0.02,
+    warn_rel: float = 0.1,
+) -> InertiaFit:
+    """Inertia, bias, Coulomb and viscous friction of ``log`` by cross-validated robust inverse
+    dynamics (see the module docstring). ``cutoffs`` [Hz]: candidate filter cutoffs (default 8
+    log-spaced from 2 Hz to ``fs/5``); ``folds``: contiguous validation blocks;
+    ``max_attenuation``: the largest errors-in-variables correction of ``J`` (noise variance /
+    signal variance of ``qdd``) a candidate cutoff may need; ``warn_rel``: relative 95%
+    half-width of ``J`` above which a warning says the log does not excite the inertia."""
+    from .dynamic import effective_samples
+    from .static import idim_ls
+
+    dt = log.dt
+    fs = 1.0 / dt
+    if cutoffs is None:
+        cutoffs = np.geomspace(2.0, fs / 5, 8)
+    sigma_q = position_noise(log.q, dt)
+    rows = {}
+    atten = {}
+    for c in cutoffs:
+        r = _rows(log, float(c), sigma_q)
+        if len(r.idx) < 20 or np.sum(r.v > 0) < 3 or np.sum(r.v < 0) < 3:
+            continue
+        var_sig = float(np.var(r.qdd)) - r.var_a
+        atten[float(c)] = r.var_a / max(var_sig, 1e-300) if var_sig > 0 else np.inf
+        rows[float(c)] = r
+    if not rows:
+        raise DataError(
+            "log: too little motion in both directions to fit the inertia (need samples "
+            "moving at positive and negative velocity); log motion in both directions"
+        )
+    ok = [c for c in rows if atten[c] <= max_attenuation]
+    warnings = []
+    if not ok:
+        ok = [min(rows, key=lambda c: atten[c])]
+        warnings.append(
+            f"inertia: the acceleration is noisy at every cutoff (noise/signal variance "
+            f"{atten[ok[0]]:.2g} at {ok[0]:.3g} Hz); J may be low. Log a faster encoder or "
+            "more acceleration"
+        )
+    c_val = max(ok)
+    rv = rows[c_val]
+    t_val = log.t[rv.idx]
+    edges = np.linspace(log.t[0], log.t[-1] + 1e-12, folds + 1)
+
+    def block(t):
+        return np.clip(np.searchsorted(edges, t, side="right") - 1, 0, folds - 1)
+
+    b_val = block(t_val)
+    shapes = {c: _best_shape(rows[c]) for c in ok}
+
+    def cv(c, model):
+        r = rows[c]
+        X = _design(r, model, shapes.get(c))
+        b_tr = block(log.t[r.idx])
+        Xv = _design(rv, model, shapes.get(c))
+        res = []
+        for f in range(folds):
+            tr, va = b_tr != f, b_val == f
+            if np.sum(tr) < X.shape[1] + 5 or not np.any(va):
+                continue
+            th, _ = _fit(X[tr], r.tau[tr], _noise_diag(r, X.shape[1]))
+            res.append(rv.tau[va] - Xv[va] @ th)
+        return _trimmed_rms(np.concatenate(res)) if res else np.inf
+
+    cands = []
+    for c in ok:
+        for model in ("coulomb-viscous", "stribeck"):
+            cands.append(
+                {
+                    "cutoff": c,
+                    "model": model,
+                    "validation_rmse": cv(c, model),
+                    "attenuation": float(atten[c]),
+                }
+            )
+    # the IDIM-LS baseline (plain OLS on every decimated sample, no row selection) at the
+    # validation cutoff, scored on the same held-out blocks
+    idim = idim_ls(log, cutoff=c_val)
+    res = []
+    Xv = _design(rv, "coulomb-viscous")
+    for f in range(folds):
+        lg = _block_log(log, edges, f)
+        va = b_val == f
+        if lg is None or not np.any(va):
+            continue
+        r_f = idim_ls(lg, cutoff=c_val)
+        th = np.array([r_f.inertia, r_f.fv, r_f.fc, r_f.offset])
+        res.append(rv.tau[va] - Xv[va] @ th)
+    idim_val = _trimmed_rms(np.concatenate(res)) if res else np.inf
+    idim_d = {
+        "inertia": idim.inertia,
+        "fv": idim.fv,
+        "fc": idim.fc,
+        "offset": idim.offset,
+        "cutoff": float(c_val),
+        "validation_rmse": idim_val,
+    }
+    cands.append(
+        {
+            "cutoff": float(c_val),
+            "model": "idim-ls",
+            "validation_rmse": idim_val,
+            "attenuation": float(atten[c_val]),
+        }
+    )
+    best = min(cands, key=lambda d: d["validation_rmse"])
+    for d in cands:  # every candidate's full-data estimate, for the report
+        if d["model"] == "idim-ls":
+            d["inertia"] = idim.inertia
+            continue
+        r = rows[d["cutoff"]]
+        X = _design(r, d["model"], shapes.get(d["cutoff"]))
+        th, _ = _fit(X, r.tau, _noise_diag(r, X.shape[1]))
+        d["inertia"] = float(th[0])
+    if best["model"] == "idim-ls":
+        J, fv, fc, b = idim.inertia, idim.fv, idim.fc, idim.offset
+        r = rv
+        X = _design(r, "coulomb-viscous")
+        th = np.array([J, fv, fc, b])
+        w = np.ones(len(r.tau))
+    else:
+        r = rows[best["cutoff"]]
+        X = _design(r, best["model"], shapes.get(best["cutoff"]))
+        th, w = _fit(X, r.tau, _noise_diag(r, X.shape[1]))
+        J, fv, fc, b = (float(x) for x in th[:4])
+    ident = _identifiability(X, r.tau - X @ th, w, J, effective_samples)
+    if ident["relative"] > warn_rel or not np.isfinite(ident["relative"]):
+        warnings.append(
+            f"inertia: the log hardly excites J (95% half-width {ident['relative']:.0%} of "
+            f"J = {J:.4g}); add accelerations (a velocity step, fast ramps, a chirp)"
+        )
+    return InertiaFit(
+        float(J),
+        float(b),
+        float(fc),
+        float(fv),
+        float(best["cutoff"]),
+        best["model"],
+        float(best["validation_rmse"]),
+        float(c_val),
+        idim_d,
+        cands,
+        ident,
+        warnings,
+    )
+
+
+def _block_log(log: Log, edges, f):
+    """The log without time block ``f`` (the two remaining pieces joined in time is wrong for
+    a filter, so the longer piece is kept and the other dropped when ``f`` is interior)."""
+    t = log.t
+    i0, i1 = np.searchsorted(t, [edges[f], edges[f + 1]])
+    pieces = [(0, i0), (i1, len(t))]
+    a, b = max(pieces, key=lambda p: p[1] - p[0])
+    if b - a < 50:
+        return None
+    return log._replace(t=t[a:b], q=log.q[a:b], tau=log.tau[a:b], qd=None)
+
+
+def _identifiability(X, res, w, J, effective_samples):
+    """Standard error of ``J`` (column 0), its 95% half-width and the condition number of the
+    column-normalized weighted regressor."""
+    sw = np.sqrt(w)
+    Xw = X * sw[:, None]
+    norms = np.linalg.norm(Xw, axis=0)
+    norms[norms == 0] = 1.0
+    cond = float(np.linalg.cond(Xw / norms))
+    n = len(res)
+    n_eff = effective_samples(res * sw)
+    s2 = float(np.sum(w * res**2) / max(np.sum(w) - X.shape[1], 1.0))
+    try:
+        cov = s2 * np.linalg.inv(Xw.T @ Xw) * (n / max(n_eff, 1.0))
+        std = float(np.sqrt(max(cov[0, 0], 0.0)))
+    except np.linalg.LinAlgError:
+        std = float("inf")
+    return {
+        "inertia_std": std,
+        "inertia_halfwidth": 1.96 * std,
+        "relative": 1.96 * std / abs(J) if J != 0 else float("inf"),
+        "condition": cond,
+        "rows": int(n),
+        "n_eff": float(n_eff),
+    }
