@@ -42,6 +42,12 @@ IO: dict[str, dict[str, object]] = {
         "outputs": "a params JSON (`fricjax.params/1`, docs/formats.md) in `--out`, or on "
         "stdout; diagnostic PNG plots in `--plots DIR`.",
     },
+    "experiment": {
+        "inputs": "nothing: the options give the joint's speeds and travel.",
+        "outputs": "`--out`: the reference (CSV or NPZ) with columns `t, q_ref, qd_ref, "
+        "qdd_ref` and `q, tau` empty, to fill with the measured position and commanded "
+        "effort and pass to `fricjax identify` (docs/identify.md); one summary line on stdout.",
+    },
     "synthesize": {
         "inputs": "`params` (optional): a params JSON from `fricjax identify`; without it the "
         "built-in joint.",

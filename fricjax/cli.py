@@ -17,6 +17,7 @@ from fricjax.errors import FricjaxError
 SUBCOMMANDS = (
     "fricjax.demo",
     "fricjax.identify.cli",
+    "fricjax.identify.experiment",
     "fricjax.synthesize",
     "fricjax.tune.cli",
     "fricjax.sweep_cli",

@@ -20,6 +20,7 @@ from .dynamic import (
     refine_nodes,
     simulate_fuzzy,
 )
+from .inertia import InertiaFit, fit_inertia
 from .log import Log, load_log
 from .params import FORMAT
 from .prepare import (
@@ -32,7 +33,6 @@ from .prepare import (
     prepare,
     segment_stats,
 )
-from .inertia import InertiaFit, fit_inertia
 from .static import Rows, StaticFit, fit_static
 
 
@@ -95,6 +95,7 @@ def identify(
     node_tol: float = 0.005,
     maxiter: int = 40,
     inertia: str | float = "cv",
+    steady_source: str = "map",
     progress: bool = False,
     **load_kwargs,
 ) -> Identification:
@@ -117,7 +118,12 @@ def identify(
     dynamics over the whole log, cutoff and model chosen by cross-validation, never worse on
     its held-out criterion than the IDIM-LS it also computes) and holds it in the static fit;
     ``"joint"`` fits ``J`` together with the static map on the rows below (the 0.1 behaviour);
-    a number holds a known ``J``. ``progress``: tqdm bar on stderr.
+    a number holds a known ``J``. ``steady_source``: ``"map"`` (default) anchors the fuzzy
+    model's steady state on the static Stribeck map; ``"segments"`` puts the nodes at the
+    constant-velocity segments' speeds and anchors the steady state on their mean friction
+    (a data-driven curve, for friction the Stribeck family does not fit, e.g. a joint that
+    creeps below its friction level); with ``nodes`` given it is ignored.
+    ``progress``: tqdm bar on stderr.
     """
     if not isinstance(log, Log):
         log = load_log(log, **load_kwargs)
@@ -186,7 +192,7 @@ def identify(
         v_lo = min(v_lo, float(np.min(np.abs(sdata.velocity))))
     v_hi = float(np.percentile(speeds, 99.9))
     v_lo = min(v_lo, v_hi / 10)
-    from fricjax.friction import stribeck, stribeck_level
+    from fricjax.friction import stribeck_level
 
     if steady_constraint not in ("hard", "weighted"):
         from fricjax.errors import ParameterError, message
@@ -199,6 +205,27 @@ def identify(
         vv = np.asarray(vv, float)
         return np.abs(np.sign(vv) * _np_level(st, vv) + st.fv * vv)
 
+    if steady_source not in ("map", "segments"):
+        from fricjax.errors import ParameterError, message
+
+        raise ParameterError(
+            message("steady_source", "'map' or 'segments'", steady_source, "pass one")
+        )
+    seg_anchor = None
+    if nodes is None and steady_source == "segments" and len(sdata.velocity) >= 2:
+        sv = np.round(np.asarray(sdata.velocity), 12)
+        uniq = {}
+        for vk, fk, nk in zip(sv, sdata.friction, sdata.n):
+            key = float(np.sign(vk) * float(f"{abs(vk):.2g}"))  # one node per hold speed
+            a = uniq.setdefault(key, [0.0, 0.0, 0.0])
+            a[0] += vk * nk
+            a[1] += fk * nk
+            a[2] += nk
+        pts = sorted((a[0] / a[2], a[1] / a[2]) for a in uniq.values())
+        nodes = np.array([p[0] for p in pts if p[0] < 0] + [0.0] + [p[0] for p in pts if p[0] > 0])
+        fr = {p[0]: p[1] for p in pts}
+        # magnitude of the steady friction at each node (1 at the zero node, unused)
+        seg_anchor = np.array([abs(fr[x]) if x != 0 else 1.0 for x in nodes])
     if nodes is None:
         nodes = auto_nodes(v_lo, v_hi, nodes_per_decade)
         if node_tol:
@@ -206,6 +233,9 @@ def identify(
     nodes = np.asarray(nodes, float)
 
     levels0 = np.asarray(stribeck_level(st, nodes))
+    if seg_anchor is not None:  # eq. 8 start on the segments' friction
+        lv = np.maximum(seg_anchor - st.fv * np.abs(nodes), 1e-3 * seg_anchor)
+        levels0 = np.where(nodes != 0, lv, 1.0)
     windows = [(r.start, r.stop) for r in revs]
     if sigma0 is None:
         if not windows:
@@ -223,6 +253,8 @@ def identify(
     if len(sdata.velocity):
         steady = (sdata.velocity, sdata.friction, sdata.n * steady_weight)
     anchor = _static_mag(nodes) if steady_constraint == "hard" else None
+    if seg_anchor is not None:
+        anchor = seg_anchor
     dyn = fit_fuzzy(
         nodes,
         levels0,

@@ -169,35 +169,39 @@ def mujoco_log(
     return log, truth
 
 
-def mujoco_steady_curve(m, *, bias=0.0, speeds=None):
+def mujoco_steady_curve(m, *, bias=0.0, speeds=None, hold=0.15):
     """The steady-state friction ``F(v)`` of MuJoCo model ``m``'s hinge, measured: a stiff
-    velocity servo holds each speed for 0.3 s; ``(v, F)`` are the mean velocity and mean servo
-    torque (minus ``bias``) over its last 0.1 s. Returns ``(v, F)`` sorted by ``v``."""
+    velocity servo (with the previous speed's torque as feed-forward, so it does not stick)
+    holds each speed for ``hold`` s; ``(v, F)`` are the mean velocity and mean servo torque
+    (minus ``bias``) over its last third. Returns ``(v, F)`` sorted by ``v``."""
     import mujoco
 
     if speeds is None:
-        speeds = np.geomspace(0.001, 0.6, 40)
+        speeds = np.geomspace(0.001, 0.6, 30)
     d = mujoco.MjData(m)
     dt = m.opt.timestep
     J = float(m.body_inertia[1][2] + m.dof_armature[0])
     kv = 0.2 * J / dt  # explicit velocity servo, time constant 5 steps
     out_v, out_f = [], []
-    n = int(round(0.3 / dt))
-    tail = int(round(0.1 / dt))
-    for s in np.concatenate([speeds, -speeds]):
-        mujoco.mj_resetData(m, d)
-        d.qvel[0] = s
-        vs, fs = [], []
-        for k in range(n):
-            f = kv * (s - d.qvel[0])
-            d.qfrc_applied[0] = f
-            mujoco.mj_step(m, d)
-            if k >= n - tail:
-                vs.append(d.qvel[0])
-                fs.append(f)
-        # at steady state the servo torque is the friction (+ the bias it works against)
-        out_v.append(np.mean(vs))
-        out_f.append(np.mean(fs) - bias)
+    n = int(round(hold / dt))
+    tail = n // 3
+    for sign in (1.0, -1.0):
+        ff = 0.0
+        for s in sign * np.sort(speeds):
+            mujoco.mj_resetData(m, d)
+            d.qvel[0] = s
+            vs, fs = [], []
+            for k in range(n):
+                f = ff + kv * (s - d.qvel[0])
+                d.qfrc_applied[0] = f
+                mujoco.mj_step(m, d)
+                if k >= n - tail:
+                    vs.append(d.qvel[0])
+                    fs.append(f)
+            # at steady state the servo torque is the friction (+ the bias it works against)
+            out_v.append(np.mean(vs))
+            out_f.append(np.mean(fs) - bias)
+            ff = np.mean(fs)
     o = np.argsort(out_v)
     return np.asarray(out_v)[o], np.asarray(out_f)[o]
 

@@ -1,0 +1,163 @@
+"""fricjax identify on logs of simulators that are not fricjax's own (issue 17).
+
+The oracles (tests/oracles.py): MuJoCo hinge joints (armature, damping, friction loss, stiff and
+MuJoCo's default soft friction loss) under a 1 kHz PD servo, and a scipy Radau LuGre joint with
+asymmetric levels; issue 17's excitation (the paper's trajectory started by a step of the
+reference velocity, holds 0.002..0.5 rad/s both ways, small reversals); a matrix over servo
+bandwidth (5..50 Hz), encoder resolution (2^14..2^20 counts/rev) and torque noise.
+
+Targets: J within 2%; the steady-state curve plus bias within 2% (1% where the model family
+fits: Coulomb + viscous friction loss, LuGre), over the hold speeds the encoder resolves (a hold
+of 1 s must cover 20 counts: 0.002 rad/s at 2^17 counts/rev, 0.0077 at 2^14).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import oracles  # tests/oracles.py (pytest puts tests/ on sys.path)
+import pytest
+
+import fricjax  # noqa: F401  (float64)
+
+# name: (generator, kwargs, curve tolerance)
+LOGS = {
+    "mj-stiff-30Hz-2^17": ("mujoco", dict(friction="stiff", bandwidth=30, counts=2**17), 0.01),
+    "mj-soft-30Hz-2^17": ("mujoco", dict(friction="soft", bandwidth=30, counts=2**17), None),
+    "mj-stiff-5Hz-2^20": (
+        "mujoco",
+        dict(friction="stiff", bandwidth=5, counts=2**20, noise=0.001, seed=1),
+        0.01,
+    ),
+    "mj-stiff-50Hz-2^14": (
+        "mujoco",
+        dict(friction="stiff", bandwidth=50, counts=2**14, noise=0.01, seed=2),
+        0.01,
+    ),
+    "mj-soft-10Hz-2^20": (
+        "mujoco",
+        dict(friction="soft", bandwidth=10, counts=2**20, noise=0.003, seed=3),
+        None,
+    ),
+    "lugre-30Hz-2^17": ("lugre", dict(bandwidth=30, counts=2**17), 0.01),
+    "lugre-50Hz-2^14": ("lugre", dict(bandwidth=50, counts=2**14, noise=0.01, seed=4), 0.02),
+}
+FAST = [k for k, v in LOGS.items() if v[0] == "mujoco"]
+SLOW = [k for k, v in LOGS.items() if v[0] == "lugre"]
+
+
+@pytest.fixture(scope="module")
+def logs():
+    cache = {}
+
+    def get(name):
+        if name not in cache:
+            kind, kw, _ = LOGS[name]
+            gen = oracles.mujoco_log if kind == "mujoco" else oracles.lugre_log
+            cache[name] = gen(**kw)
+        return cache[name]
+
+    return get
+
+
+@pytest.fixture(scope="module")
+def identified(logs):
+    cache = {}
+
+    def get(name, **kw):
+        key = (name, tuple(sorted(kw.items())))
+        if key not in cache:
+            from fricjax.identify import identify
+
+            log, truth = logs(name)
+            cache[key] = identify(log, **kw)
+        return cache[key]
+
+    return get
+
+
+def _check_inertia(log, truth):
+    from fricjax.identify import load_log
+    from fricjax.identify.inertia import fit_inertia
+
+    fit = fit_inertia(load_log(log))
+    assert fit.inertia == pytest.approx(truth["inertia"], rel=0.02)
+    # never worse than the IDIM-LS it computes, on its own held-out criterion
+    assert fit.validation_rmse <= fit.idim["validation_rmse"]
+    ident = fit.identifiability
+    assert ident["relative"] < 0.05 and ident["condition"] < 100 and not fit.warnings
+    # the true J lies within a few standard errors (the model error is not in them)
+    assert abs(fit.inertia - truth["inertia"]) <= max(4 * ident["inertia_std"], 0.01 * fit.inertia)
+    return fit
+
+
+@pytest.mark.parametrize("name", FAST)
+def test_inertia_within_2_percent_mujoco(logs, name):
+    _check_inertia(*logs(name))
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("name", SLOW)
+def test_inertia_within_2_percent_lugre(logs, name):
+    _check_inertia(*logs(name))
+
+
+def _v_low(name):
+    counts = LOGS[name][1]["counts"]
+    return max(0.002, 20 * 2 * np.pi / counts / 1.0)
+
+
+def _curve_error(params, truth, v_lo, v_hi=0.5):
+    from fricjax.identify import params_to_fuzzy
+
+    from fricjax.fuzzy import fuzzy_steady_state
+
+    v, F = truth["curve"]
+    m = (np.abs(v) >= v_lo) & (np.abs(v) <= v_hi)
+    v, F = v[m], F[m]
+    fz = np.asarray(fuzzy_steady_state(params_to_fuzzy(params), v)) + params["bias"]
+    return float(np.max(np.abs(fz / (F + truth["bias"]) - 1)))
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("name", [k for k, v in LOGS.items() if v[2] is not None])
+def test_identify_inertia_and_steady_state(logs, identified, name):
+    log, truth = logs(name)
+    res = identified(name)
+    p = res.params
+    assert p["inertia"] == pytest.approx(truth["inertia"], rel=0.02)
+    assert _curve_error(p, truth, _v_low(name)) <= LOGS[name][2]
+    iv = p["inertia_fit"]["validation"]
+    assert iv["rmse"] <= iv["idim_ls_rmse"]
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("name", [k for k, v in LOGS.items() if v[2] is None])
+def test_soft_friction_loss(logs, identified, name):
+    """MuJoCo's default soft friction loss creeps below ~0.005 rad/s (the force falls to 0
+    with the speed: no model of the Stribeck family has that). J and the curve above the creep
+    (|v| >= 0.01 rad/s) meet the 2% target; below it, the error of the default fit and of a
+    fuzzy model with a node at every hold speed (``steady_source="segments"``) are reported in
+    docs/identify.md, and the latter must be the better one at the hold speeds."""
+    log, truth = logs(name)
+    p = identified(name).params
+    assert p["inertia"] == pytest.approx(truth["inertia"], rel=0.02)
+    assert _curve_error(p, truth, 0.01) <= 0.02
+    seg = identified(name, steady_source="segments").params
+    v, F = truth["curve"]
+    holds = np.array([0.002, 0.005, 0.012, 0.03, 0.08, 0.2, 0.5])
+    holds = np.concatenate([-holds, holds])
+    Ft = np.interp(holds, v, F) + truth["bias"]
+    from fricjax.identify import params_to_fuzzy
+
+    from fricjax.fuzzy import fuzzy_steady_state
+
+    def err(pp):
+        fz = np.asarray(fuzzy_steady_state(params_to_fuzzy(pp), holds)) + pp["bias"]
+        return np.abs(fz / Ft - 1)
+
+    e_map, e_seg = err(p), err(seg)
+    print(
+        f"{name}: at the holds, map-anchored max {e_map.max():.3f}, "
+        f"segment nodes max {e_seg.max():.3f}"
+    )
+    assert e_seg.max() < e_map.max()
