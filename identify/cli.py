@@ -63,6 +63,19 @@ def register(subparsers) -> None:
     p.add_argument(
         "--method", choices=["lm", "lbfgs"], default="lm", help="optimizer of the dynamic fit"
     )
+    p.add_argument(
+        "--inertia",
+        default="cv",
+        help="cv (default: cross-validated robust inverse dynamics over the whole log), "
+        "joint (fitted with the static map), or a known value",
+    )
+    p.add_argument(
+        "--steady-source",
+        choices=["map", "segments"],
+        default="map",
+        help="anchor the fuzzy steady state on the static map (default) or put a node at "
+        "every hold speed, anchored on its mean friction",
+    )
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
     p.set_defaults(func=run)
 
@@ -110,6 +123,9 @@ def run(args) -> int:
                 ) from None
             segments.append((a, b))
     nodes = _floats(args.nodes, "--nodes") if args.nodes else None
+    inertia = args.inertia
+    if inertia not in ("cv", "joint"):
+        inertia = _floats(inertia, "--inertia")[0] if inertia.strip() else "cv"
     res = identify(
         log,
         cutoff=args.cutoff,
@@ -119,8 +135,12 @@ def run(args) -> int:
         nodes=nodes,
         sigma0=args.sigma0,
         method=args.method,
+        inertia=inertia,
+        steady_source=args.steady_source,
         progress=not args.no_progress,
     )
+    for w in res.params.get("inertia_fit", {}).get("warnings", []):
+        print(f"fricjax identify: warning: {w}", file=sys.stderr)
     if args.plots:
         from .plots import save_plots
 

@@ -205,20 +205,27 @@ def fit_inertia(
     folds: int = 5,
     max_attenuation: float = 0.02,
     warn_rel: float = 0.1,
+    max_cutoff: float | None = None,
 ) -> InertiaFit:
     """Inertia, bias, Coulomb and viscous friction of ``log`` by cross-validated robust inverse
     dynamics (see the module docstring). ``cutoffs`` [Hz]: candidate filter cutoffs (default 8
     log-spaced from 2 Hz to ``fs/5``); ``folds``: contiguous validation blocks;
     ``max_attenuation``: the largest errors-in-variables correction of ``J`` (noise variance /
     signal variance of ``qdd``) a candidate cutoff may need; ``warn_rel``: relative 95%
-    half-width of ``J`` above which a warning says the log does not excite the inertia."""
+    half-width of ``J`` above which a warning says the log does not excite the inertia;
+    ``max_cutoff`` [Hz]: the highest cutoff (identify passes a quarter of the joint's first
+    resonance when it is known: above it the rigid model ``J qdd`` does not hold, a motor-side
+    encoder sees the motor inertia alone)."""
     from .dynamic import effective_samples
     from .static import idim_ls
 
     dt = log.dt
     fs = 1.0 / dt
     if cutoffs is None:
-        cutoffs = np.geomspace(2.0, fs / 5, 8)
+        top = fs / 5 if max_cutoff is None else min(fs / 5, float(max_cutoff))
+        cutoffs = np.geomspace(min(2.0, top / 2), top, 8)
+    elif max_cutoff is not None:
+        cutoffs = [c for c in cutoffs if c <= max_cutoff] or [float(max_cutoff)]
     sigma_q = position_noise(log.q, dt)
     rows = {}
     atten = {}
@@ -330,6 +337,14 @@ def fit_inertia(
         th, w = _fit(X, r.tau, _noise_diag(r, X.shape[1]))
         J, fv, fc, b = (float(x) for x in th[:4])
     ident = _identifiability(X, r.tau - X @ th, w, J, effective_samples)
+    same = sorted((d["cutoff"], d["inertia"]) for d in cands if d["model"] == best["model"])
+    lower = [jj for cc, jj in same if cc < best["cutoff"]]
+    if lower and abs(lower[-1] / J - 1) > 0.1:
+        warnings.append(
+            f"inertia: J changes with the filter cutoff ({lower[-1]:.4g} one cutoff below "
+            f"{best['cutoff']:.3g} Hz, {J:.4g} at it): a compliant joint or a delay? Pass "
+            "--resonance (the joint's first resonance) or a lower --cutoff"
+        )
     if ident["relative"] > warn_rel or not np.isfinite(ident["relative"]):
         warnings.append(
             f"inertia: the log hardly excites J (95% half-width {ident['relative']:.0%} of "

@@ -166,17 +166,18 @@ def identify(
             message("inertia", "'cv', 'joint' or a number", inertia, "pass one of them")
         )
     if inertia == "cv":
-        ifit = fit_inertia(log)
+        ifit = fit_inertia(log, max_cutoff=resonance / 4.0 if resonance else cutoff)
         J_fixed = ifit.inertia
     elif inertia == "joint":
         J_fixed = None
     else:
         J_fixed = float(inertia)
+    spread, hunting = _hunting(log, prep, segs, len(rows.v) - len(segs))
     if J_fixed is None:
-        static = fit_static(rows, bias=bias, robust=True, progress=bar)
+        static = fit_static(rows, bias=bias, robust=True, spread=spread, progress=bar)
     else:
         held = Rows(np.zeros_like(rows.qdd), rows.v, rows.tau - J_fixed * rows.qdd, rows.w)
-        st0 = fit_static(held, bias=bias, robust=True, progress=bar)
+        st0 = fit_static(held, bias=bias, robust=True, spread=spread, progress=bar)
         static = st0._replace(inertia=float(J_fixed), rows=rows)
     J, b, st = static.inertia, static.bias, static.stribeck
     sdata = segment_stats(prep, segs, J, b)
@@ -292,6 +293,8 @@ def identify(
         uncertainty_box(s0, curve, n_eff_rev, float(dyn.fuzzy.d0), dyn.d0_halfwidth),
     )
     params["inertia_fit"] = _inertia_report(ifit, J_fixed)
+    for sq, fl in zip(params["quality"]["segments"], hunting):
+        sq["hunting"] = bool(fl)
     return Identification(
         log, prep, segs, revs, static, sdata, s0, curve, dyn, f_meas, f_model, params, ifit
     )
@@ -317,6 +320,35 @@ def _inertia_report(ifit, J_fixed):
         "candidates": ifit.candidates,
         "warnings": ifit.warnings,
     }
+
+
+def _hunting(log, prep, segs, first_row, rel: float = 0.1):
+    """Segments whose loop hunts (stick-slip): the velocity at ``c_h = min(fs/5, max(50 Hz,
+    4 x cutoff))`` fluctuates by more than ``rel`` of the mean (its std, less the encoder
+    noise's share). For those, the static fit compares the segment's mean friction with the
+    mean of the map over the segment's velocity samples (:func:`fit_static` ``spread``), not
+    with the map at the mean velocity. Returns ``(spread or None, flags (k,) bool)``."""
+    from .inertia import noise_gains, position_noise
+    from .prepare import butter_filtfilt
+
+    if not segs:
+        return None, np.zeros(0, bool)
+    fs = 1.0 / prep.dt
+    ch = min(fs / 5, max(50.0, 4 * prep.cutoff))
+    vh = np.gradient(butter_filtfilt(log.q, prep.dt, ch), prep.dt)
+    sig_v = noise_gains(prep.dt, ch)[0] * position_noise(log.q, prep.dt)
+    ri, sv, flags = [], [], []
+    for j, sg in enumerate(segs):
+        x = vh[sg.start : sg.stop]
+        excess = max(float(np.var(x)) - sig_v**2, 0.0)
+        hunt = bool(np.sqrt(excess) > rel * abs(sg.velocity))
+        flags.append(hunt)
+        if hunt:
+            ri.append(np.full(len(x), first_row + j))
+            sv.append(x)
+    if not ri:
+        return None, np.asarray(flags)
+    return (np.concatenate(ri).astype(int), np.concatenate(sv)), np.asarray(flags)
 
 
 def _z0(dyn, f_meas, prep):

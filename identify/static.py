@@ -157,6 +157,7 @@ def fit_static(
     with_stribeck: bool = True,
     maxiter: int = 300,
     robust: bool = False,
+    spread=None,
     progress=None,
 ) -> StaticFit:
     """Fit ``J``, ``bias`` and the Stribeck map to regression ``rows`` (weighted least squares).
@@ -169,7 +170,11 @@ def fit_static(
     (``fs = fc``; the IDIM-LS model class, solved by the same optimizer). ``robust``: Huber
     loss (``k = 1.345`` robust-scale units, the scale from the MAD of the start's residual)
     instead of squares, both in the grid (iteratively reweighted) and in L-BFGS, so torque
-    spikes do not pull the fit. ``progress``: a tqdm bar to advance, or None.
+    spikes do not pull the fit. ``spread``: optional ``(row_index (m,), v (m,))``: for each
+    row listed, the model's friction is the mean of ``F`` over its velocity samples ``v``
+    instead of ``F(rows.v)`` (a constant-velocity segment whose loop hunts: the mean friction
+    of a fluctuating velocity is not the friction at the mean velocity).
+    ``progress``: a tqdm bar to advance, or None.
     """
     fit_bias = bias is None
     bias_value = 0.0 if bias is None else float(bias)
@@ -186,9 +191,24 @@ def fit_static(
     lo, hi = np.percentile(av, 1), np.percentile(av, 99)
     grid_vs = np.geomspace(max(lo / 3, 1e-12), hi, 25) if with_stribeck else [hi]
     grid_d = (0.5, 1.0, 1.5, 2.0, 3.0) if with_stribeck else (2.0,)
+
+    def design(vs, delta):
+        X = _linear_design(rows, vs, delta, fit_bias, with_stribeck)
+        if spread is None:
+            return X
+        ri, sv = spread
+        z = np.zeros_like(sv)
+        Xs = _linear_design(Rows(z, sv, z, z + 1), vs, delta, fit_bias, with_stribeck)
+        sums = np.zeros_like(X)
+        np.add.at(sums, ri, Xs)
+        cnt = np.bincount(ri, minlength=len(X))
+        m = cnt > 0
+        X[m, 1:] = sums[m, 1:] / cnt[m, None]
+        return X
+
     for vs in grid_vs:
         for delta in grid_d:
-            X = _linear_design(rows, vs, delta, fit_bias, with_stribeck)
+            X = design(vs, delta)
             th, *_ = np.linalg.lstsq(X * sw[:, None], y * sw, rcond=None)
             r = (X @ th - y) * sw
             c = float(r @ r)
@@ -200,7 +220,7 @@ def fit_static(
     if robust:
         from .inertia import _huber_weights
 
-        X = _linear_design(rows, vs0, d0, fit_bias, with_stribeck)
+        X = design(vs0, d0)
         for _ in range(20):
             r0 = X @ th - y
             hub_new = _huber_weights(r0)
@@ -216,7 +236,7 @@ def fit_static(
         best = None
         for vs in grid_vs:  # the grid again, with the robust weights
             for delta in grid_d:
-                X = _linear_design(rows, vs, delta, fit_bias, with_stribeck)
+                X = design(vs, delta)
                 th_g, *_ = np.linalg.lstsq(X * swh[:, None], y * swh, rcond=None)
                 c = float(np.sum((rows.w * hub) * (X @ th_g - y) ** 2))
                 if best is None or c < best[0]:
@@ -255,10 +275,25 @@ def fit_static(
         return J, b, StribeckParams(fcp, fcn, fsp, fsn, vs, delta, fv)
 
     kh = 1.345 * scale
+    n_rows = len(rows.v)
+    if spread is not None:
+        ri_j, sv_j = jnp.asarray(spread[0]), jnp.asarray(spread[1])
+        cnt = np.bincount(spread[0], minlength=n_rows)
+        has = jnp.asarray(cnt > 0)
+        cnt_j = jnp.asarray(np.maximum(cnt, 1))
+
+    def effort(J, b, p, qdd, v):
+        from fricjax.friction import stribeck
+
+        F = stribeck(p, v)
+        if spread is not None:
+            Fs = jax.ops.segment_sum(stribeck(p, sv_j), ri_j, num_segments=n_rows)
+            F = jnp.where(has, Fs / cnt_j, F)
+        return J * qdd + F + b
 
     def loss(u):
         J, b, p = unpack(u)
-        r = model_effort(J, b, p, jr.qdd, jr.v) - yj
+        r = effort(J, b, p, jr.qdd, jr.v) - yj
         if robust:  # Huber: quadratic within kh, linear beyond
             a = jnp.abs(r)
             rho = jnp.where(a <= kh, r * r, 2 * kh * a - kh * kh)
@@ -273,7 +308,7 @@ def fit_static(
     J, b, p = unpack(u)
     J, b = float(J), float(b)
     p = StribeckParams(*(float(x) for x in p))
-    pred = np.asarray(model_effort(J, b, p, rows.qdd, rows.v))
+    pred = np.asarray(effort(J, b, p, jnp.asarray(rows.qdd), jnp.asarray(rows.v)))
     r = pred - rows.tau
     rmse = float(np.sqrt(np.sum(rows.w * r**2) / wsum))
     ym = np.sum(rows.w * rows.tau) / wsum

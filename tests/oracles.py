@@ -143,14 +143,19 @@ def mujoco_log(
     fv=0.1,
     bias=0.08,
     seed=0,
+    reference=None,
     **ref_kw,
 ):
-    """A MuJoCo hinge-joint log under a 1 kHz PD servo: ``(log dict, truth dict)``."""
+    """A MuJoCo hinge-joint log under a 1 kHz PD servo: ``(log dict, truth dict)``.
+    ``reference``: ``(t, q_ref, qd_ref)`` to play (default :func:`issue_reference`)."""
     import mujoco
 
     m = _mujoco_model(fc, fv, friction)
     d = mujoco.MjData(m)
-    t, qr, qdr, _ = issue_reference(**ref_kw)
+    if reference is None:
+        t, qr, qdr, _ = issue_reference(**ref_kw)
+    else:
+        t, qr, qdr = (np.asarray(x, float) for x in reference[:3])
     kp, kd = pd_gains(bandwidth)
     n_sub = int(round(1e-3 / m.opt.timestep))
     rng = np.random.default_rng(seed)

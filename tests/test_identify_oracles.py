@@ -161,3 +161,43 @@ def test_soft_friction_loss(logs, identified, name):
         f"segment nodes max {e_seg.max():.3f}"
     )
     assert e_seg.max() < e_map.max()
+
+
+# ---------------------------------------------------------------- fricjax experiment
+
+
+def test_experiment_cli_writes_reference_with_columns_to_fill(tmp_path, capsys):
+    from fricjax.cli import main
+
+    out = tmp_path / "ref.csv"
+    rc = main(["experiment", "--out", str(out), "--travel", "0.5", "--hold", "1"])
+    assert rc == 0 and "holds at 9 speeds" in capsys.readouterr().out
+    head = out.read_text().splitlines()
+    assert head[0] == "t,q_ref,qd_ref,qdd_ref,q,tau" and head[1].endswith(",,")
+    a = np.loadtxt(out, delimiter=",", skiprows=1, usecols=(0, 1, 2, 3))
+    t, q, qd, qdd = a.T
+    assert np.max(np.abs(q - q[0])) <= 0.5 + 1e-9
+    assert np.max(np.abs(qd)) == pytest.approx(0.5, rel=1e-3)
+    # the columns are consistent: qd = dq/dt, qdd = dqd/dt (finite differences)
+    np.testing.assert_allclose(np.gradient(q, t)[5:-5], qd[5:-5], atol=2e-3)
+    np.testing.assert_allclose(np.gradient(qd, t)[5:-5], qdd[5:-5], atol=0.5)
+    from fricjax.errors import FricjaxError  # noqa: F401
+
+    assert main(["experiment", "--out", str(out), "--v-min", "1", "--v-max", "0.5"]) == 2
+
+
+@pytest.mark.slow
+def test_experiment_reference_identifies_a_mujoco_joint():
+    """The reference `fricjax experiment` writes, played on a MuJoCo joint (the log filled),
+    gives J and the curve within the targets."""
+    from fricjax.identify import identify
+    from fricjax.identify.experiment import identification_experiment
+
+    exp = identification_experiment(hold=1.0, speeds=7, travel=1.0)
+    log, truth = oracles.mujoco_log(
+        friction="stiff", bandwidth=20, counts=2**17, reference=(exp.t, exp.q, exp.qd)
+    )
+    p = identify(log).params
+    assert p["inertia"] == pytest.approx(truth["inertia"], rel=0.02)
+    assert _curve_error(p, truth, 0.002) <= 0.01
+    assert p["inertia_fit"]["identifiability"]["relative"] < 0.02
