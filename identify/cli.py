@@ -139,7 +139,7 @@ def run(args) -> int:
         steady_source=args.steady_source,
         progress=not args.no_progress,
     )
-    for w in res.params.get("inertia_fit", {}).get("warnings", []):
+    for w in res.params.get("warnings", []):
         print(f"fricjax identify: warning: {w}", file=sys.stderr)
     if args.plots:
         from .plots import save_plots

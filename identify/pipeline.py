@@ -172,12 +172,12 @@ def identify(
         J_fixed = None
     else:
         J_fixed = float(inertia)
-    spread, hunting = _hunting(log, prep, segs, len(rows.v) - len(segs))
+    _, hunting = _hunting(log, prep, segs, len(rows.v) - len(segs))
     if J_fixed is None:
-        static = fit_static(rows, bias=bias, robust=True, spread=spread, progress=bar)
+        static = fit_static(rows, bias=bias, robust=True, progress=bar)
     else:
         held = Rows(np.zeros_like(rows.qdd), rows.v, rows.tau - J_fixed * rows.qdd, rows.w)
-        st0 = fit_static(held, bias=bias, robust=True, spread=spread, progress=bar)
+        st0 = fit_static(held, bias=bias, robust=True, progress=bar)
         static = st0._replace(inertia=float(J_fixed), rows=rows)
     J, b, st = static.inertia, static.bias, static.stribeck
     sdata = segment_stats(prep, segs, J, b)
@@ -295,6 +295,14 @@ def identify(
     params["inertia_fit"] = _inertia_report(ifit, J_fixed)
     for sq, fl in zip(params["quality"]["segments"], hunting):
         sq["hunting"] = bool(fl)
+    params["warnings"] = list(params["inertia_fit"]["warnings"])
+    if np.any(hunting):
+        hv = sorted({round(abs(float(s.velocity)), 4) for s, h in zip(segs, hunting) if h})
+        params["warnings"].append(
+            f"segments: the loop hunts at |v| = {hv} (velocity std > 10% of the mean): the "
+            "mean friction there is below the friction at the mean speed; stiffen the "
+            "position loop or hold longer"
+        )
     return Identification(
         log, prep, segs, revs, static, sdata, s0, curve, dyn, f_meas, f_model, params, ifit
     )
@@ -325,9 +333,11 @@ def _inertia_report(ifit, J_fixed):
 def _hunting(log, prep, segs, first_row, rel: float = 0.1):
     """Segments whose loop hunts (stick-slip): the velocity at ``c_h = min(fs/5, max(50 Hz,
     4 x cutoff))`` fluctuates by more than ``rel`` of the mean (its std, less the encoder
-    noise's share). For those, the static fit compares the segment's mean friction with the
-    mean of the map over the segment's velocity samples (:func:`fit_static` ``spread``), not
-    with the map at the mean velocity. Returns ``(spread or None, flags (k,) bool)``."""
+    noise's share): their mean friction is not the friction at the mean velocity (flagged in
+    ``quality.segments[].hunting`` and warned about). Returns ``(spread, flags (k,) bool)``:
+    ``spread`` the ``(row_index, v)`` samples for :func:`fit_static` (which can fit the mean
+    of the map over them; not the default: on the built-in joint the result depended on the
+    velocity filter's bandwidth, from -2% at 50 Hz to +3% at 200 Hz)."""
     from .inertia import noise_gains, position_noise
     from .prepare import butter_filtfilt
 

@@ -23,15 +23,29 @@ def identification_reference(
     reversal_amplitude=None,
     reversal_frequency=1.0,
     reversal_cycles=3,
+    pulses=None,
+    pulse_ramp=0.1,
 ):
-    """Reference: holds at ``+s, -s`` for each speed in ``speeds`` (rad/s), then optional small
-    reversals of ``reversal_amplitude`` rad. Returns a :class:`fricjax.reference.Reference`."""
+    """Reference: optional velocity pulses ``+-pulses`` rad/s with ``pulse_ramp`` s ramps (the
+    inertia excitation of :mod:`fricjax.identify.experiment`), holds at ``+s, -s`` for each
+    speed in ``speeds`` (rad/s), then optional small reversals of ``reversal_amplitude`` rad.
+    Returns a :class:`fricjax.reference.Reference`."""
     from fricjax.reference import Reference, constant_velocity, reversals
 
     vel = []
     for s in speeds:
         vel += [float(s), -float(s)]
     ref = constant_velocity(vel, hold=hold, ramp=ramp, dt=dt)
+    if pulses:
+        from .experiment import _velocity_profile
+
+        vp = float(pulses)
+        levels = [vp, 0.0, -vp, 0.0, -vp, 0.0, vp]
+        pq, pqd, pqdd = _velocity_profile(levels, [0.3, 0.0] * 3 + [0.3], pulse_ramp, dt)
+        q = np.concatenate([pq, pq[-1] + np.asarray(ref.q)[1:]])
+        qd = np.concatenate([pqd, np.asarray(ref.qd)[1:]])
+        qdd = np.concatenate([pqdd, np.asarray(ref.qdd)[1:]])
+        ref = Reference(dt * np.arange(len(q)), q, qd, qdd)
     if reversal_amplitude:
         rv = reversals(reversal_amplitude, reversal_frequency, cycles=reversal_cycles, dt=dt)
         q = np.concatenate([ref.q, ref.q[-1] + rv.q[1:]])
@@ -78,9 +92,13 @@ def identification_experiment(
     dt=1e-3,
     bandwidth=8.0,
     reversal_amplitude=2e-4,
+    pulses=0.5,
     seed=0,
 ):
     """Simulate an identification experiment on ``joint`` (default :func:`paper_joint`).
+
+    ``pulses`` [rad/s]: speed of the velocity pulses that excite the inertia at the start
+    (None: holds and reversals only, which hardly excite ``J``).
 
     Returns ``(log, truth)``: ``log`` a dict ``{"t", "q", "tau"}`` of ``(n,)`` arrays (encoder
     position [rad], commanded torque [N m]); ``truth`` a dict with the joint, its total inertia,
@@ -99,7 +117,7 @@ def identification_experiment(
     w = 2 * np.pi * bandwidth  # PID on the total inertia: poles near -w (triple)
     gains = PIDGains(3 * J * w * w, 3 * J * w, J * w**3)
     ref = identification_reference(
-        speeds, hold=hold, ramp=ramp, dt=dt, reversal_amplitude=reversal_amplitude
+        speeds, hold=hold, ramp=ramp, dt=dt, reversal_amplitude=reversal_amplitude, pulses=pulses
     )
     traj = simulate(joint, pid(), gains, ref, dt=dt, key=jax.random.PRNGKey(seed))
     log = {"t": np.asarray(traj.t), "q": np.asarray(traj.q_meas), "tau": np.asarray(traj.tau_cmd)}
