@@ -332,8 +332,9 @@ def _inertia_report(ifit, J_fixed):
 
 def _hunting(log, prep, segs, first_row, rel: float = 0.1):
     """Segments whose loop hunts (stick-slip): the velocity at ``c_h = min(fs/5, max(50 Hz,
-    4 x cutoff))`` fluctuates by more than ``rel`` of the mean (its std, less the encoder
-    noise's share): their mean friction is not the friction at the mean velocity (flagged in
+    4 x cutoff))`` fluctuates around its linear trend by more than ``rel`` of the mean (its
+    std, less the encoder noise's share; only where that noise is below a third of it):
+    their mean friction is not the friction at the mean velocity (flagged in
     ``quality.segments[].hunting`` and warned about). Returns ``(spread, flags (k,) bool)``:
     ``spread`` the ``(row_index, v)`` samples for :func:`fit_static` (which can fit the mean
     of the map over them; not the default: on the built-in joint the result depended on the
@@ -350,8 +351,11 @@ def _hunting(log, prep, segs, first_row, rel: float = 0.1):
     ri, sv, flags = [], [], []
     for j, sg in enumerate(segs):
         x = vh[sg.start : sg.stop]
-        excess = max(float(np.var(x)) - sig_v**2, 0.0)
-        hunt = bool(np.sqrt(excess) > rel * abs(sg.velocity))
+        tt = np.arange(len(x), dtype=float)
+        trend = np.polyval(np.polyfit(tt, x, 1), tt)  # a segment may drift slowly
+        excess = max(float(np.var(x - trend)) - sig_v**2, 0.0)
+        # only where the encoder resolves the fluctuation (its noise below the threshold)
+        hunt = bool(np.sqrt(excess) > rel * abs(sg.velocity) > 3 * sig_v)
         flags.append(hunt)
         if hunt:
             ri.append(np.full(len(x), first_row + j))

@@ -92,13 +92,15 @@ def identification_experiment(
     dt=1e-3,
     bandwidth=8.0,
     reversal_amplitude=2e-4,
-    pulses=0.5,
+    pulses=None,
     seed=0,
 ):
     """Simulate an identification experiment on ``joint`` (default :func:`paper_joint`).
 
-    ``pulses`` [rad/s]: speed of the velocity pulses that excite the inertia at the start
-    (None: holds and reversals only, which hardly excite ``J``).
+    ``pulses`` [rad/s]: speed of velocity pulses that excite the inertia at the start (default
+    None: holds and reversals only, which hardly excite ``J``; on the built-in joint pulses of
+    0.5 rad/s gave J +4.1% but a Stribeck map 34% off at 0.002 rad/s, so they are not the
+    default).
 
     Returns ``(log, truth)``: ``log`` a dict ``{"t", "q", "tau"}`` of ``(n,)`` arrays (encoder
     position [rad], commanded torque [N m]); ``truth`` a dict with the joint, its total inertia,

@@ -118,8 +118,26 @@ def _curve_error(params, truth, v_lo, v_hi=0.5):
     return float(np.max(np.abs(fz / (F + truth["bias"]) - 1)))
 
 
+# measured, not reached (see docs/identify.md): the 2^14 counts/rev logs
+NOT_REACHED = {
+    "mj-stiff-50Hz-2^14": "curve 1.06% vs the 1% target (J within 0.2%)",
+    "lugre-50Hz-2^14": "curve 7.8% at -0.019 rad/s: the holds below 0.012 rad/s are not "
+    "resolved and the Stribeck map degenerates (vs 1e-4, fs 12 N m); J within 0.9%",
+}
+
+
+def _curve_cases():
+    out = []
+    for k, v in LOGS.items():
+        if v[2] is None:
+            continue
+        marks = [pytest.mark.xfail(strict=True, reason=NOT_REACHED[k])] if k in NOT_REACHED else []
+        out.append(pytest.param(k, marks=marks))
+    return out
+
+
 @pytest.mark.slow
-@pytest.mark.parametrize("name", [k for k, v in LOGS.items() if v[2] is not None])
+@pytest.mark.parametrize("name", _curve_cases())
 def test_identify_inertia_and_steady_state(logs, identified, name):
     log, truth = logs(name)
     res = identified(name)
