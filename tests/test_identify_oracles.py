@@ -219,3 +219,32 @@ def test_experiment_reference_identifies_a_mujoco_joint():
     assert p["inertia"] == pytest.approx(truth["inertia"], rel=0.02)
     assert _curve_error(p, truth, 0.002) <= 0.01
     assert p["inertia_fit"]["identifiability"]["relative"] < 0.02
+
+
+# ---------------------------------------------------------------- EMPS (real data)
+
+
+@pytest.mark.slow
+def test_emps_identify_default_inertia_and_validation():
+    """identify's default (cross-validated) J on EMPS within 3% of the published IDIM-LS
+    value, and its static model's force error on the validation file below IDIM-LS's."""
+    from pathlib import Path
+
+    from fricjax.identify import identify, idim_ls, idim_predict, load_log, prepare
+    from fricjax.identify.static import model_effort
+
+    data = Path(__file__).parent / "data" / "emps"
+    est = load_log(data / "emps_estimation.csv", position_unit="m", effort_unit="N")
+    val = load_log(data / "emps_validation_pulses.csv", position_unit="m", effort_unit="N")
+    res = identify(est, sigma0=3e6)
+    assert res.params["inertia"] == pytest.approx(95.1, rel=0.03)
+    iv = res.params["inertia_fit"]["validation"]
+    assert iv["rmse"] <= iv["idim_ls_rmse"]
+    pv = prepare(val, cutoff=res.prep.cutoff)
+    st = res.static
+    ours = np.asarray(model_effort(st.inertia, st.bias, st.stribeck, pv.qdd, pv.qd))
+    pi, yi = idim_predict(idim_ls(est, cutoff=100.0), val)
+    e_ours = float(np.sqrt(np.mean((ours - pv.tau) ** 2)))
+    e_idim = float(np.sqrt(np.mean((pi - yi) ** 2)))
+    print(f"EMPS validation force RMSE: identify {e_ours:.3f} N, IDIM-LS {e_idim:.3f} N")
+    assert e_ours < e_idim
