@@ -124,18 +124,19 @@ def identification_experiment(
         from fricjax.reference import paper_reference
 
         ref = paper_reference(dt)
-        A = min(1.0, travel / 1.05)
-        q, qd, qdd = (A * np.asarray(x) for x in (ref.q, ref.qd, ref.qdd))
-        q = q - q[0]
+        q1 = np.asarray(ref.q) - float(ref.q[0])
+        A = min(1.0, 0.95 * travel / float(np.max(np.abs(q1))))
+        q, qd, qdd = A * q1, A * np.asarray(ref.qd), A * np.asarray(ref.qdd)
         add(q, qd, qdd, 1)
     # 3. holds at +s, -s (each hold within the travel)
     sp = np.geomspace(v_min, v_max, speeds)
     lv, du = [], []
+    room = travel - abs(parts_q[-1][-1])  # the holds go +s first, from where the paper ended
+    ramp = max(accel_time, 0.2)
     for s in sp:
-        th = min(hold, 0.9 * travel / s)
+        th = max(min(hold, 0.9 * room / s - 2 * ramp), 0.05)  # the ramps move too
         lv += [s, -s]
         du += [th, th]
-    ramp = max(accel_time, 0.2)
     q, qd, qdd = _velocity_profile(lv, du, ramp, dt)
     add(q, qd, qdd, 2)
     # 4. small reversals with a one-period fade in and out
