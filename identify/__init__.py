@@ -1,6 +1,7 @@
 """fricjax.identify: friction identification from logged joint data (issue 5).
 
-Pipeline: :func:`load_log` -> :func:`prepare` -> :func:`identify` (static inverse-dynamics fit,
+Pipeline: :func:`load_log` -> :func:`prepare` -> :func:`identify` (:func:`fit_inertia`: J by
+cross-validated robust inverse dynamics; static inverse-dynamics fit,
 sigma0 from the reversals, the fuzzy model of eq. 9 fitted through its own ``lax.scan``,
 uncertainty box) -> params JSON (:func:`load_params`, :func:`params_to_joint`). See
 ``docs/identify.md``.
@@ -16,6 +17,8 @@ from .dynamic import (
     refine_nodes,
     simulate_fuzzy,
 )
+from .experiment import Experiment, identification_experiment, write_reference
+from .inertia import InertiaFit, fit_inertia
 from .log import Log, load_log
 from .params import (
     FORMAT,
@@ -43,6 +46,8 @@ from .static import IdimResult, Rows, StaticFit, fit_static, idim_ls, idim_predi
 __all__ = [
     "FORMAT",
     "DynamicFit",
+    "Experiment",
+    "InertiaFit",
     "IdimResult",
     "Identification",
     "Log",
@@ -58,6 +63,9 @@ __all__ = [
     "find_constant_velocity",
     "find_reversals",
     "fit_fuzzy",
+    "fit_inertia",
+    "identification_experiment",
+    "write_reference",
     "effective_samples",
     "fit_sigma0",
     "profile_halfwidth",

@@ -52,8 +52,8 @@ class InertiaFit(NamedTuple):
 
     inertia: float  # J [kg m^2]
     bias: float  # [N m]
-    fc: float  # symmetric Coulomb level [N m]
-    fv: float  # viscous [N m s/rad]
+    fc: float  # symmetric Coulomb level [N m] (of the chosen model: with "stribeck" the
+    fv: float  # viscous [N m s/rad]            level above the Stribeck term)
     cutoff: float  # [Hz] of the chosen candidate
     model: str  # "coulomb-viscous" | "stribeck" | "idim-ls"
     validation_rmse: float  # held-out criterion of the chosen candidate [N m]
