@@ -34,6 +34,7 @@ from fricjax.errors import FricjaxError
 SUBCOMMANDS = (
     "fricjax.demo",
     "fricjax.identify.cli",
+    "fricjax.identify.experiment",
     "fricjax.synthesize",
     "fricjax.tune.cli",
     "fricjax.sweep_cli",

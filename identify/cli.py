@@ -11,6 +11,16 @@ import json
 import sys
 
 
+def _inertia_arg(text: str):
+    """``--inertia``: ``cv``, ``joint`` or a known inertia (a positive number)."""
+    from fricjax.cliargs import number
+
+    t = text.strip()
+    if t in ("cv", "joint"):
+        return t
+    return number(gt=0, unit="kg m^2 or kg", example="cv")(t)
+
+
 def register(subparsers) -> None:
     """Add the ``identify`` subcommand to an ``argparse`` subparsers object."""
     from fricjax.cliargs import checked, input_file, number, number_list, output_dir, output_file
@@ -92,6 +102,20 @@ def register(subparsers) -> None:
     p.add_argument(
         "--method", choices=["lm", "lbfgs"], default="lm", help="optimizer of the dynamic fit"
     )
+    p.add_argument(
+        "--inertia",
+        type=_inertia_arg,
+        default="cv",
+        help="cv (default: cross-validated robust inverse dynamics over the whole log), "
+        "joint (fitted with the static map), or a known value",
+    )
+    p.add_argument(
+        "--steady-source",
+        choices=["map", "segments"],
+        default="map",
+        help="anchor the fuzzy steady state on the static map (default) or put a node at "
+        "every hold speed, anchored on its mean friction",
+    )
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
     p.set_defaults(func=run)
 
@@ -162,8 +186,12 @@ def run(args) -> int:
         nodes=nodes,
         sigma0=args.sigma0,
         method=args.method,
+        inertia=args.inertia,
+        steady_source=args.steady_source,
         progress=not args.no_progress,
     )
+    for w in res.params.get("warnings", []):
+        print(f"fricjax identify: warning: {w}", file=sys.stderr)
     if args.plots:
         from .plots import save_plots
 

@@ -20,6 +20,7 @@ from .dynamic import (
     refine_nodes,
     simulate_fuzzy,
 )
+from .inertia import InertiaFit, fit_inertia
 from .log import Log, load_log
 from .params import FORMAT
 from .prepare import (
@@ -50,10 +51,14 @@ class Identification(NamedTuple):
     friction_measured: np.ndarray  # (n,) tau - J qdd - bias (filtered)
     friction_model: np.ndarray  # (n,) eq. 9 driven by the log's velocity
     params: dict
+    inertia_fit: InertiaFit | None = None
 
 
 def _rows(prep: Prepared, segments, reversals, v_min):
     mask = np.abs(prep.qd) > v_min
+    edge = int(np.ceil(1.5 / (prep.cutoff * prep.dt)))  # filtfilt edge transients
+    mask[:edge] = False
+    mask[len(mask) - edge :] = False
     for s in segments:
         mask[s.start : s.stop] = False
     for r in reversals:
@@ -89,6 +94,8 @@ def identify(
     steady_constraint: str = "hard",
     node_tol: float = 0.005,
     maxiter: int = 40,
+    inertia: str | float = "cv",
+    steady_source: str = "map",
     progress: bool = False,
     **load_kwargs,
 ) -> Identification:
@@ -107,6 +114,15 @@ def identify(
     the node levels (the Stribeck data then enter with ``steady_weight``). ``node_tol``: with
     the default nodes, nodes are added until the fuzzy steady state interpolates the static
     map within this relative error (:func:`refine_nodes`).
+    ``inertia``: ``"cv"`` (default) takes ``J`` from :func:`fit_inertia` (robust inverse
+    dynamics over the whole log, cutoff and model chosen by cross-validation, never worse on
+    its held-out criterion than the IDIM-LS it also computes) and holds it in the static fit;
+    ``"joint"`` fits ``J`` together with the static map on the rows below (the 0.1 behaviour);
+    a number holds a known ``J``. ``steady_source``: ``"map"`` (default) anchors the fuzzy
+    model's steady state on the static Stribeck map; ``"segments"`` puts the nodes at the
+    constant-velocity segments' speeds and anchors the steady state on their mean friction
+    (a data-driven curve, for friction the Stribeck family does not fit, e.g. a joint that
+    creeps below its friction level); with ``nodes`` given it is ignored.
     ``progress``: tqdm bar on stderr.
     """
     if not isinstance(log, Log):
@@ -142,7 +158,27 @@ def identify(
     v_noise = _velocity_noise(prep)
     v_min = 10 * v_noise
     rows = _rows(prep, segs, revs, v_min)
-    static = fit_static(rows, bias=bias, progress=bar)
+    ifit = None
+    if isinstance(inertia, str) and inertia not in ("cv", "joint"):
+        from fricjax.errors import ParameterError, message
+
+        raise ParameterError(
+            message("inertia", "'cv', 'joint' or a number", inertia, "pass one of them")
+        )
+    if inertia == "cv":
+        ifit = fit_inertia(log, max_cutoff=resonance / 4.0 if resonance else cutoff)
+        J_fixed = ifit.inertia
+    elif inertia == "joint":
+        J_fixed = None
+    else:
+        J_fixed = float(inertia)
+    _, hunting = _hunting(log, prep, segs, len(rows.v) - len(segs))
+    if J_fixed is None:
+        static = fit_static(rows, bias=bias, robust=True, progress=bar)
+    else:
+        held = Rows(np.zeros_like(rows.qdd), rows.v, rows.tau - J_fixed * rows.qdd, rows.w)
+        st0 = fit_static(held, bias=bias, robust=True, progress=bar)
+        static = st0._replace(inertia=float(J_fixed), rows=rows)
     J, b, st = static.inertia, static.bias, static.stribeck
     sdata = segment_stats(prep, segs, J, b)
     # raw effort: the filter would smear the presliding transients the dynamic model must fit
@@ -157,7 +193,7 @@ def identify(
         v_lo = min(v_lo, float(np.min(np.abs(sdata.velocity))))
     v_hi = float(np.percentile(speeds, 99.9))
     v_lo = min(v_lo, v_hi / 10)
-    from fricjax.friction import stribeck, stribeck_level
+    from fricjax.friction import stribeck_level
 
     if steady_constraint not in ("hard", "weighted"):
         from fricjax.errors import ParameterError, message
@@ -167,8 +203,30 @@ def identify(
         )
 
     def _static_mag(vv):
-        return np.abs(np.asarray(stribeck(st, np.asarray(vv, float))))
+        vv = np.asarray(vv, float)
+        return np.abs(np.sign(vv) * _np_level(st, vv) + st.fv * vv)
 
+    if steady_source not in ("map", "segments"):
+        from fricjax.errors import ParameterError, message
+
+        raise ParameterError(
+            message("steady_source", "'map' or 'segments'", steady_source, "pass one")
+        )
+    seg_anchor = None
+    if nodes is None and steady_source == "segments" and len(sdata.velocity) >= 2:
+        sv = np.round(np.asarray(sdata.velocity), 12)
+        uniq = {}
+        for vk, fk, nk in zip(sv, sdata.friction, sdata.n):
+            key = float(np.sign(vk) * float(f"{abs(vk):.2g}"))  # one node per hold speed
+            a = uniq.setdefault(key, [0.0, 0.0, 0.0])
+            a[0] += vk * nk
+            a[1] += fk * nk
+            a[2] += nk
+        pts = sorted((a[0] / a[2], a[1] / a[2]) for a in uniq.values())
+        nodes = np.array([p[0] for p in pts if p[0] < 0] + [0.0] + [p[0] for p in pts if p[0] > 0])
+        fr = {p[0]: p[1] for p in pts}
+        # magnitude of the steady friction at each node (1 at the zero node, unused)
+        seg_anchor = np.array([abs(fr[x]) if x != 0 else 1.0 for x in nodes])
     if nodes is None:
         nodes = auto_nodes(v_lo, v_hi, nodes_per_decade)
         if node_tol:
@@ -176,6 +234,9 @@ def identify(
     nodes = np.asarray(nodes, float)
 
     levels0 = np.asarray(stribeck_level(st, nodes))
+    if seg_anchor is not None:  # eq. 8 start on the segments' friction
+        lv = np.maximum(seg_anchor - st.fv * np.abs(nodes), 1e-3 * seg_anchor)
+        levels0 = np.where(nodes != 0, lv, 1.0)
     windows = [(r.start, r.stop) for r in revs]
     if sigma0 is None:
         if not windows:
@@ -193,6 +254,8 @@ def identify(
     if len(sdata.velocity):
         steady = (sdata.velocity, sdata.friction, sdata.n * steady_weight)
     anchor = _static_mag(nodes) if steady_constraint == "hard" else None
+    if seg_anchor is not None:
+        anchor = seg_anchor
     dyn = fit_fuzzy(
         nodes,
         levels0,
@@ -229,9 +292,77 @@ def identify(
         method,
         uncertainty_box(s0, curve, n_eff_rev, float(dyn.fuzzy.d0), dyn.d0_halfwidth),
     )
+    params["inertia_fit"] = _inertia_report(ifit, J_fixed)
+    for sq, fl in zip(params["quality"]["segments"], hunting):
+        sq["hunting"] = bool(fl)
+    params["warnings"] = list(params["inertia_fit"]["warnings"])
+    if np.any(hunting):
+        hv = sorted({round(abs(float(s.velocity)), 4) for s, h in zip(segs, hunting) if h})
+        params["warnings"].append(
+            f"segments: the loop hunts at |v| = {hv} (velocity std > 10% of the mean): the "
+            "mean friction there is below the friction at the mean speed; stiffen the "
+            "position loop or hold longer"
+        )
     return Identification(
-        log, prep, segs, revs, static, sdata, s0, curve, dyn, f_meas, f_model, params
+        log, prep, segs, revs, static, sdata, s0, curve, dyn, f_meas, f_model, params, ifit
     )
+
+
+def _inertia_report(ifit, J_fixed):
+    if ifit is None:
+        how = "fitted with the static map" if J_fixed is None else "given"
+        return {"method": how, "warnings": []}
+    return {
+        "method": "cross-validated robust inverse dynamics (Huber IRLS, bias-compensated "
+        "for acceleration noise), the candidate with the lowest held-out error",
+        "cutoff_hz": ifit.cutoff,
+        "model": ifit.model,
+        "validation": {
+            "criterion": "held-out torque RMS, largest 1% trimmed, contiguous time blocks",
+            "cutoff_hz": ifit.validation_cutoff,
+            "rmse": ifit.validation_rmse,
+            "idim_ls_rmse": ifit.idim["validation_rmse"],
+        },
+        "idim_ls": ifit.idim,
+        "identifiability": ifit.identifiability,
+        "candidates": ifit.candidates,
+        "warnings": ifit.warnings,
+    }
+
+
+def _hunting(log, prep, segs, first_row, rel: float = 0.1):
+    """Segments whose loop hunts (stick-slip): the velocity at ``c_h = min(fs/5, max(50 Hz,
+    4 x cutoff))`` fluctuates around its linear trend by more than ``rel`` of the mean (its
+    std, less the encoder noise's share; only where that noise is below a third of it):
+    their mean friction is not the friction at the mean velocity (flagged in
+    ``quality.segments[].hunting`` and warned about). Returns ``(spread, flags (k,) bool)``:
+    ``spread`` the ``(row_index, v)`` samples for :func:`fit_static` (which can fit the mean
+    of the map over them; not the default: on the built-in joint the result depended on the
+    velocity filter's bandwidth, from -2% at 50 Hz to +3% at 200 Hz)."""
+    from .inertia import noise_gains, position_noise
+    from .prepare import butter_filtfilt
+
+    if not segs:
+        return None, np.zeros(0, bool)
+    fs = 1.0 / prep.dt
+    ch = min(fs / 5, max(50.0, 4 * prep.cutoff))
+    vh = np.gradient(butter_filtfilt(log.q, prep.dt, ch), prep.dt)
+    sig_v = noise_gains(prep.dt, ch)[0] * position_noise(log.q, prep.dt)
+    ri, sv, flags = [], [], []
+    for j, sg in enumerate(segs):
+        x = vh[sg.start : sg.stop]
+        tt = np.arange(len(x), dtype=float)
+        trend = np.polyval(np.polyfit(tt, x, 1), tt)  # a segment may drift slowly
+        excess = max(float(np.var(x - trend)) - sig_v**2, 0.0)
+        # only where the encoder resolves the fluctuation (its noise below the threshold)
+        hunt = bool(np.sqrt(excess) > rel * abs(sg.velocity) > 3 * sig_v)
+        flags.append(hunt)
+        if hunt:
+            ri.append(np.full(len(x), first_row + j))
+            sv.append(x)
+    if not ri:
+        return None, np.asarray(flags)
+    return (np.concatenate(ri).astype(int), np.concatenate(sv)), np.asarray(flags)
 
 
 def _z0(dyn, f_meas, prep):
@@ -282,17 +413,28 @@ def uncertainty_box(sigma0, sigma0_curve, n_eff_sigma0, d0, d0_halfwidth):
     return out
 
 
+def _np_level(st, v):
+    """``g(v)`` of the static map (numpy: no jit compile per node count)."""
+    v = np.asarray(v, float)
+    pos = v >= 0
+    fc = np.where(pos, st.fc_pos, st.fc_neg)
+    fs = np.where(pos, st.fs_pos, st.fs_neg)
+    return fc + (fs - fc) * np.exp(-(np.abs(v / st.vs) ** st.delta))
+
+
 def _steady_on_map(st):
-    """``(nodes, v) -> |F_ss(v)|`` of eq. 9 with the levels on the static map ``st``."""
-    from fricjax.friction import stribeck_level
-    from fricjax.fuzzy import FuzzyParams, fuzzy_steady_state
+    """``(nodes, v) -> |F_ss(v)|`` of eq. 9 with the levels on the static map ``st`` (numpy:
+    triangular memberships are linear interpolation of ``alpha`` over sorted nodes, flat
+    outside)."""
 
     def f(nodes, v):
         nodes = np.asarray(nodes, float)
-        lev = np.where(nodes != 0, np.asarray(stribeck_level(st, nodes)), 1.0)
+        v = np.asarray(v, float)
+        lev = np.where(nodes != 0, _np_level(st, nodes), 1.0)
         alpha = np.where(nodes != 0, -np.abs(nodes) / lev, 0.0)  # sigma0 = 1 cancels
-        p = FuzzyParams(nodes, alpha, 1.0, st.fv)
-        return np.abs(np.asarray(fuzzy_steady_state(p, np.asarray(v, float))))
+        a = np.interp(v, nodes, alpha)
+        ss = np.where(a < 0, -v / np.where(a < 0, a, -1.0), 0.0) + st.fv * v
+        return np.abs(ss)
 
     return f
 

@@ -156,6 +156,8 @@ def fit_static(
     bias: float | None = None,
     with_stribeck: bool = True,
     maxiter: int = 300,
+    robust: bool = False,
+    spread=None,
     progress=None,
 ) -> StaticFit:
     """Fit ``J``, ``bias`` and the Stribeck map to regression ``rows`` (weighted least squares).
@@ -165,8 +167,14 @@ def fit_static(
     on all parameters through an unconstrained map (``J, fc, fs, vs, delta`` = start x exp(u),
     ``fv`` by softplus, ``bias`` affine). ``bias``: ``None`` to fit it (symmetric Coulomb), or a
     known value (Coulomb per side). ``with_stribeck=False`` fits Coulomb + viscous only
-    (``fs = fc``; the IDIM-LS model class, solved by the same optimizer). ``progress``: a tqdm
-    bar to advance, or None.
+    (``fs = fc``; the IDIM-LS model class, solved by the same optimizer). ``robust``: Huber
+    loss (``k = 1.345`` robust-scale units, the scale from the MAD of the start's residual)
+    instead of squares, both in the grid (iteratively reweighted) and in L-BFGS, so torque
+    spikes do not pull the fit. ``spread``: optional ``(row_index (m,), v (m,))``: for each
+    row listed, the model's friction is the mean of ``F`` over its velocity samples ``v``
+    instead of ``F(rows.v)`` (a constant-velocity segment whose loop hunts: the mean friction
+    of a fluctuating velocity is not the friction at the mean velocity).
+    ``progress``: a tqdm bar to advance, or None.
     """
     fit_bias = bias is None
     bias_value = 0.0 if bias is None else float(bias)
@@ -183,15 +191,57 @@ def fit_static(
     lo, hi = np.percentile(av, 1), np.percentile(av, 99)
     grid_vs = np.geomspace(max(lo / 3, 1e-12), hi, 25) if with_stribeck else [hi]
     grid_d = (0.5, 1.0, 1.5, 2.0, 3.0) if with_stribeck else (2.0,)
+
+    def design(vs, delta):
+        X = _linear_design(rows, vs, delta, fit_bias, with_stribeck)
+        if spread is None:
+            return X
+        ri, sv = spread
+        z = np.zeros_like(sv)
+        Xs = _linear_design(Rows(z, sv, z, z + 1), vs, delta, fit_bias, with_stribeck)
+        sums = np.zeros_like(X)
+        np.add.at(sums, ri, Xs)
+        cnt = np.bincount(ri, minlength=len(X))
+        m = cnt > 0
+        X[m, 1:] = sums[m, 1:] / cnt[m, None]
+        return X
+
     for vs in grid_vs:
         for delta in grid_d:
-            X = _linear_design(rows, vs, delta, fit_bias, with_stribeck)
+            X = design(vs, delta)
             th, *_ = np.linalg.lstsq(X * sw[:, None], y * sw, rcond=None)
             r = (X @ th - y) * sw
             c = float(r @ r)
             if best is None or c < best[0]:
                 best = (c, th, vs, delta)
     _, th, vs0, d0 = best
+    hub = np.ones_like(sw)
+    scale = 1.0
+    if robust:
+        from .inertia import _huber_weights
+
+        X = design(vs0, d0)
+        for _ in range(20):
+            r0 = X @ th - y
+            hub_new = _huber_weights(r0)
+            s2 = np.sqrt(rows.w * hub_new)
+            th, *_ = np.linalg.lstsq(X * s2[:, None], y * s2, rcond=None)
+            if np.max(np.abs(hub_new - hub)) < 1e-3:
+                hub = hub_new
+                break
+            hub = hub_new
+        r0 = X @ th - y
+        scale = float(1.4826 * np.median(np.abs(r0 - np.median(r0)))) + 1e-300
+        swh = np.sqrt(rows.w * hub)
+        best = None
+        for vs in grid_vs:  # the grid again, with the robust weights
+            for delta in grid_d:
+                X = design(vs, delta)
+                th_g, *_ = np.linalg.lstsq(X * swh[:, None], y * swh, rcond=None)
+                c = float(np.sum((rows.w * hub) * (X @ th_g - y) ** 2))
+                if best is None or c < best[0]:
+                    best = (c, th_g, vs, delta)
+        _, th, vs0, d0 = best
     J0, b0, p0 = _unpack_linear(th, vs0, d0, fit_bias, bias_value)
     # unconstrained map around the start
     scale_f = max(abs(p0.fc_pos), abs(p0.fc_neg), abs(p0.fs_pos), abs(p0.fs_neg), 1e-12)
@@ -224,9 +274,30 @@ def fit_static(
         b = b0 + b_scale * u[len(names) + 1] if fit_bias else bias_value
         return J, b, StribeckParams(fcp, fcn, fsp, fsn, vs, delta, fv)
 
+    kh = 1.345 * scale
+    n_rows = len(rows.v)
+    if spread is not None:
+        ri_j, sv_j = jnp.asarray(spread[0]), jnp.asarray(spread[1])
+        cnt = np.bincount(spread[0], minlength=n_rows)
+        has = jnp.asarray(cnt > 0)
+        cnt_j = jnp.asarray(np.maximum(cnt, 1))
+
+    def effort(J, b, p, qdd, v):
+        from fricjax.friction import stribeck
+
+        F = stribeck(p, v)
+        if spread is not None:
+            Fs = jax.ops.segment_sum(stribeck(p, sv_j), ri_j, num_segments=n_rows)
+            F = jnp.where(has, Fs / cnt_j, F)
+        return J * qdd + F + b
+
     def loss(u):
         J, b, p = unpack(u)
-        r = model_effort(J, b, p, jr.qdd, jr.v) - yj
+        r = effort(J, b, p, jr.qdd, jr.v) - yj
+        if robust:  # Huber: quadratic within kh, linear beyond
+            a = jnp.abs(r)
+            rho = jnp.where(a <= kh, r * r, 2 * kh * a - kh * kh)
+            return jnp.sum(jr.w * rho) / wsum
         return jnp.sum(jr.w * r * r) / wsum
 
     u0 = jnp.concatenate([jnp.zeros(len(names)), jnp.asarray([fv_u0, 0.0])])
@@ -237,7 +308,7 @@ def fit_static(
     J, b, p = unpack(u)
     J, b = float(J), float(b)
     p = StribeckParams(*(float(x) for x in p))
-    pred = np.asarray(model_effort(J, b, p, rows.qdd, rows.v))
+    pred = np.asarray(effort(J, b, p, jnp.asarray(rows.qdd), jnp.asarray(rows.v)))
     r = pred - rows.tau
     rmse = float(np.sqrt(np.sum(rows.w * r**2) / wsum))
     ym = np.sum(rows.w * rows.tau) / wsum
