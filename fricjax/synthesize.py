@@ -405,10 +405,20 @@ def _run_sampled(args) -> int:
                 "use --model continuous for identified parameters",
             )
         )
-    if not (0 <= args.box_width < 1):
-        raise ParameterError(
-            message("--box-width", "a relative half-width in [0, 1)", args.box_width, "pass 0.2")
-        )
+    for flag, value, off in (
+        ("--gamma", args.gamma, None),
+        ("--max-pole", args.max_pole, None),
+        ("--control-weight", args.control_weight, 0.0),
+    ):
+        if value != off:
+            raise ParameterError(
+                message(
+                    flag,
+                    "no value with --model sampled (it belongs to the continuous synthesis)",
+                    value,
+                    "add --model continuous, or drop the flag",
+                )
+            )
     box = default_box(args.box_width) if args.box_width > 0 else {}
     res, gs, report = synthesize_sampled_controller(
         kind=args.kind, box=box, chatter_bound=args.chatter_bound

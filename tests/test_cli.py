@@ -427,7 +427,7 @@ def test_a_spike_far_beyond_the_column_is_a_bad_row():
 
 def test_synthesize_without_certificate_exits_3(tmp_path, capsys):
     out = tmp_path / "c.json"
-    assert main(["synthesize", "--gamma", "1e-9", "--out", str(out)]) == 3
+    assert main(["synthesize", "--model", "continuous", "--gamma", "1e-9", "--out", str(out)]) == 3
     captured = capsys.readouterr()
     assert "no verified certificate" in _one_line(captured.err)
     d = json.loads(out.read_text())
@@ -435,6 +435,15 @@ def test_synthesize_without_certificate_exits_3(tmp_path, capsys):
     # ... and sweep refuses that file in one line (exit 2: the file has no gains)
     assert main(["sweep", str(out), "--samples", "1", "--out", str(tmp_path / "s")]) == 2
     assert "controller" in _one_line(capsys.readouterr().err)
+
+
+def test_synthesize_sampled_refuses_continuous_flags(tmp_path, capsys):
+    """--gamma / --max-pole / --control-weight belong to --model continuous: refused, not
+    silently ignored, before any work."""
+    out = tmp_path / "c.json"
+    assert main(["synthesize", "--gamma", "10", "--out", str(out)]) == 2
+    assert "--gamma" in _one_line(capsys.readouterr().err)
+    assert not out.exists()
 
 
 def _fake_tuner(monkeypatch, fail=None):
