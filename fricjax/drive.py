@@ -46,6 +46,18 @@ import jax.numpy as jnp
 from fricjax.sensor import Sensor, filter_coefficient, quantize, velocity_filter
 
 
+class Observation(NamedTuple):
+    """What a controller sees at one control period (scalars)."""
+
+    t: jax.Array  # time [s]
+    dt: jax.Array  # control period [s]
+    q: jax.Array  # measured (quantized) position [rad]
+    qd: jax.Array  # estimated (filtered) velocity [rad/s]
+    q_ref: jax.Array  # reference position [rad]
+    qd_ref: jax.Array  # reference velocity [rad/s]
+    qdd_ref: jax.Array  # reference acceleration [rad/s^2]
+
+
 class Drive(NamedTuple):
     """What sits between a controller and the mechanics: amplifier, computation and encoder.
 
@@ -91,9 +103,7 @@ def drive_init(drive: Drive, q0, qd0) -> DriveState:
 def first_observation(t0, dt, q_ref0, qd_ref0, qdd_ref0, drive: Drive):
     """The observation a controller is initialized on (``controller.init(gains, obs0)``): the
     reference at ``t0`` with the quantized reference position as the measurement and the
-    reference velocity as the velocity estimate. Returns a :class:`fricjax.simulate.Observation`."""
-    from fricjax.simulate import Observation
-
+    reference velocity as the velocity estimate. Returns an :class:`Observation`."""
     qm = quantize(q_ref0, drive.sensor.counts_per_rev)
     return Observation(t0, jnp.asarray(dt), qm, qd_ref0, q_ref0, qd_ref0, qdd_ref0)
 

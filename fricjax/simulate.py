@@ -32,6 +32,7 @@ import numpy as np
 from fricjax.drive import (
     Drive,
     DriveState,
+    Observation,
     applied_effort,
     current_lag_step,
     drive_init,
@@ -53,18 +54,6 @@ from fricjax.sensor import filter_coefficient
 #: A run is declared diverged when |q| or |qd| exceeds these (rad, rad/s), or turns non-finite.
 DIVERGENCE_POSITION = 1e3
 DIVERGENCE_VELOCITY = 1e4
-
-
-class Observation(NamedTuple):
-    """What a controller sees at one control period (scalars)."""
-
-    t: jax.Array  # time [s]
-    dt: jax.Array  # control period [s]
-    q: jax.Array  # measured (quantized) position [rad]
-    qd: jax.Array  # estimated (filtered) velocity [rad/s]
-    q_ref: jax.Array  # reference position [rad]
-    qd_ref: jax.Array  # reference velocity [rad/s]
-    qdd_ref: jax.Array  # reference acceleration [rad/s^2]
 
 
 class Controller(NamedTuple):

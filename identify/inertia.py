@@ -42,9 +42,7 @@ import numpy as np
 from fricjax.errors import DataError
 
 from .log import Log
-from .prepare import butter_filtfilt
-
-HUBER_K = 1.345
+from .prepare import butter_filtfilt, huber_weights
 
 
 class InertiaFit(NamedTuple):
@@ -137,12 +135,6 @@ def _design(r: _Rows, model: str, shape=None):
     return np.stack(cols, axis=1)
 
 
-def _huber_weights(res, k=HUBER_K):
-    s = 1.4826 * np.median(np.abs(res - np.median(res))) + 1e-300
-    a = np.abs(res) / (k * s)
-    return np.where(a <= 1.0, 1.0, 1.0 / np.maximum(a, 1e-300))
-
-
 def _solve(X, y, w, noise_diag):
     """Weighted least squares with the normal equations corrected for regressor noise
     (``noise_diag``: per-column noise variance); falls back to plain WLS if the corrected
@@ -163,7 +155,7 @@ def _fit(X, y, noise_diag, robust=True, iters=30):
     th = _solve(X, y, w, noise_diag)
     if robust:
         for _ in range(iters):
-            wn = _huber_weights(y - X @ th)
+            wn = huber_weights(y - X @ th)
             th = _solve(X, y, wn, noise_diag)
             if np.max(np.abs(wn - w)) < 1e-3:
                 w = wn

@@ -272,3 +272,16 @@ def find_reversals(prep: Prepared, *, v_min: float | None = None, max_window: fl
 def _velocity_noise(prep: Prepared) -> float:
     """Std of the velocity noise [rad/s]: position noise through the filter's differentiator."""
     return float(prep.noise_q * 2 * np.pi * prep.cutoff / np.sqrt(3.0)) + 1e-300
+
+
+#: Huber threshold in robust standard deviations (95 % efficiency at Gaussian noise).
+HUBER_K = 1.345
+
+
+def huber_weights(res, k=HUBER_K):
+    """IRLS weights of Huber's loss for residuals ``res`` ``(n,)``: 1 within ``k`` robust
+    standard deviations (1.4826 MAD; k = 1.345: 95 % efficiency at Gaussian noise), ``k s / |r|``
+    beyond, so a torque spike pulls a fit linearly rather than quadratically."""
+    s = 1.4826 * np.median(np.abs(res - np.median(res))) + 1e-300
+    a = np.abs(res) / (k * s)
+    return np.where(a <= 1.0, 1.0, 1.0 / np.maximum(a, 1e-300))

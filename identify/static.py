@@ -25,7 +25,7 @@ from fricjax.errors import DataError
 from fricjax.friction import StribeckParams
 
 from .log import Log
-from .prepare import butter_filtfilt
+from .prepare import butter_filtfilt, huber_weights
 
 
 class IdimResult(NamedTuple):
@@ -218,12 +218,10 @@ def fit_static(
     hub = np.ones_like(sw)
     scale = 1.0
     if robust:
-        from .inertia import _huber_weights
-
         X = design(vs0, d0)
         for _ in range(20):
             r0 = X @ th - y
-            hub_new = _huber_weights(r0)
+            hub_new = huber_weights(r0)
             s2 = np.sqrt(rows.w * hub_new)
             th, *_ = np.linalg.lstsq(X * s2[:, None], y * s2, rcond=None)
             if np.max(np.abs(hub_new - hub)) < 1e-3:

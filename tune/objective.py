@@ -159,7 +159,7 @@ def make_batch_objective(
     every task and plant: common random numbers); ``chatter_bound`` [N m] one per task or one
     for all; ``dt`` [s] the control period.
     """
-    from fricjax.tune.tuner import unpack
+    from fricjax.tune.coordinates import unpack
 
     from fricjax.control import controller_for
     from fricjax.simulate import _check_inputs, _simulate

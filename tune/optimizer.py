@@ -222,7 +222,7 @@ def search(
     refused). ``stop_after``: return after that many iterations of this call; ``stop``: a
     function called after every iteration, returning True to stop (e.g. a wall-time budget).
     """
-    from fricjax.tune.tuner import concrete_gains
+    from fricjax.tune.coordinates import concrete_gains
 
     from fricjax.io import write_json_atomic
 

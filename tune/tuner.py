@@ -66,9 +66,19 @@ from typing import Any, NamedTuple
 import jax
 import jax.numpy as jnp
 import numpy as np
+from fricjax.tune.coordinates import (  # noqa: F401 (public names of fricjax.tune.tuner)
+    DEFAULT_PARAMS,
+    Layout,
+    Param,
+    _as_param,
+    concrete_gains,
+    layout,
+    pack,
+    unpack,
+)
 from fricjax.tune.optimizer import SearchSettings, _check_grad, search  # noqa: F401
 
-from fricjax.control import DOBGains, PDGains, ProposedGains, controller_for, validate_gains
+from fricjax.control import ProposedGains, controller_for, validate_gains
 from fricjax.errors import (
     FricjaxTypeError,
     ParameterError,
@@ -85,143 +95,6 @@ DIVERGED_COST = 1.0
 #: Shipped result of `fricjax tune` on the built-in joint (the demo's cached row).
 GRADIENT_TUNED_PATH = Path(__file__).resolve().parent.parent / "fricjax" / "data"
 GRADIENT_TUNED_PATH = GRADIENT_TUNED_PATH / "gradient_tuned.json"
-
-# --------------------------------------------------------------------------------------------
-# Parameters
-
-
-class Param(NamedTuple):
-    """One tuned gain field: ``transform`` is ``"linear"`` (``field = x``) or ``"log"``
-    (``field = start * exp(x)``, elementwise)."""
-
-    field: str
-    transform: str
-
-
-#: Fields tuned by default, per gains type.
-DEFAULT_PARAMS = {
-    ProposedGains: (
-        Param("l", "linear"),
-        Param("k_p", "log"),
-        Param("k_d", "log"),
-        Param("k_z", "log"),
-        Param("kappa_prime", "log"),
-    ),
-    PDGains: (Param("kp", "log"), Param("kd", "log")),
-    DOBGains: (Param("kp", "log"), Param("kd", "log"), Param("cutoff", "log")),
-}
-
-
-class Layout(NamedTuple):
-    """Where each coordinate of ``x`` goes: ``names`` (e.g. ``"l[3]"``), and per parameter
-    field the slice of ``x`` and the entry indices it fills."""
-
-    names: tuple[str, ...]
-    params: tuple[Param, ...]
-    slots: tuple[tuple[int, int, tuple[int, ...] | None], ...]  # (lo, hi, entries or None)
-
-
-def layout(start, params: Sequence[Param]) -> Layout:
-    """The coordinates of ``params`` on ``start`` (validated; raises :class:`SpecError`)."""
-    names, slots, lo = [], [], 0
-    seen = set()
-    params = [_as_param(start, p) for p in params]
-    for p in params:
-        if p.field not in start._fields or p.field in ("fuzzy",):
-            raise SpecError(
-                message(
-                    "params",
-                    f"a float field of {type(start).__name__} {start._fields}",
-                    p.field,
-                    "name a gain field, e.g. Param('l', 'linear')",
-                )
-            )
-        if p.transform not in ("linear", "log"):
-            raise SpecError(
-                message(f"params.{p.field}", "'linear' or 'log'", p.transform, "pick one")
-            )
-        if p.field in seen:
-            raise SpecError(message("params", "each field once", p.field, "remove the repeat"))
-        seen.add(p.field)
-        val = np.asarray(getattr(start, p.field), float)
-        if val.ndim == 0:
-            if p.transform == "log" and not val > 0:
-                raise SpecError(
-                    message(
-                        f"params.{p.field}",
-                        "a positive start for a 'log' field",
-                        float(val),
-                        "use 'linear' or start from a positive gain",
-                    )
-                )
-            names.append(p.field)
-            slots.append((lo, lo + 1, None))
-            lo += 1
-        else:
-            if p.transform == "log" and np.any(val < 0):
-                raise SpecError(
-                    message(
-                        f"params.{p.field}",
-                        "entries >= 0 for a 'log' field",
-                        val.tolist(),
-                        "use 'linear' for signed gains",
-                    )
-                )
-            idx = (
-                tuple(int(i) for i in np.flatnonzero(val != 0))
-                if p.transform == "log"
-                else (tuple(range(val.size)))
-            )
-            names += [f"{p.field}[{i}]" for i in idx]
-            slots.append((lo, lo + len(idx), idx))
-            lo += len(idx)
-        # Params are kept in the normalized form.
-    params = tuple(params)
-    if lo == 0:
-        raise SpecError(
-            message(
-                "params", "at least one tunable entry", "none", "tune e.g. Param('l', 'linear')"
-            )
-        )
-    return Layout(tuple(names), params, tuple(slots))
-
-
-def pack(start, lay: Layout) -> np.ndarray:
-    """``x`` of ``start`` itself (``log`` coordinates 0, ``linear`` the gains), ``(P,)``."""
-    x = np.zeros(len(lay.names))
-    for p, (lo, hi, idx) in zip(lay.params, lay.slots):
-        if p.transform == "linear":
-            val = np.asarray(getattr(start, p.field), float)
-            x[lo:hi] = val if idx is None else val.reshape(-1)[list(idx)]
-    return x
-
-
-def unpack(start, lay: Layout, x):
-    """The gains of coordinates ``x`` ``(P,)`` (traceable)."""
-    upd = {}
-    for p, (lo, hi, idx) in zip(lay.params, lay.slots):
-        base = jnp.asarray(getattr(start, p.field), float)
-        xs = x[lo:hi]
-        if idx is None:
-            upd[p.field] = xs[0] if p.transform == "linear" else base * jnp.exp(xs[0])
-        else:
-            new = xs if p.transform == "linear" else base[jnp.asarray(idx)] * jnp.exp(xs)
-            upd[p.field] = base.at[jnp.asarray(idx)].set(new)
-    return start._replace(**upd)
-
-
-def concrete_gains(start, lay: Layout, x):
-    """:func:`unpack` with concrete floats (for JSON, the LMI and the controller).
-
-    ``x``: the tuned coordinates, shape ``(layout.size,)``; returns the gains NamedTuple.
-    """
-    g = unpack(start, lay, jnp.asarray(x, float))
-    out = {}
-    for p in lay.params:
-        v = np.asarray(getattr(g, p.field), float)
-        out[p.field] = float(v) if v.ndim == 0 else jnp.asarray(v)
-    return start._replace(**out)
-
 
 # --------------------------------------------------------------------------------------------
 # Objective
@@ -882,31 +755,6 @@ def build_problem(
         tasks,
         tuple(joints),
     )
-
-
-def _as_param(start, p) -> Param:
-    """A :class:`Param` from a Param, a ``(field, transform)`` pair or a field name (``"log"``
-    if every entry of the start's field is >= 0 with one > 0, else ``"linear"``)."""
-    if isinstance(p, Param):
-        return p
-    if isinstance(p, str):
-        if p not in start._fields:
-            raise SpecError(
-                message(
-                    "params",
-                    f"a field of {type(start).__name__} {start._fields}",
-                    p,
-                    "name a gain field",
-                )
-            )
-        try:
-            v = np.asarray(getattr(start, p), float)
-        except (TypeError, ValueError):
-            raise SpecError(
-                message("params", "a float field", p, "name a gain field, e.g. 'kp'")
-            ) from None
-        return Param(p, "log" if np.all(v >= 0) and np.any(v > 0) else "linear")
-    return Param(*p)
 
 
 def run_batch(problem: Problem, **kw) -> list[TuneResult]:
