@@ -198,36 +198,53 @@ def step_tuned(ctx: Context) -> None:
 
 def step_synthesized(ctx: Context) -> None:
     """Demo step 4: the proposed controller with the sampled-data synthesis's ``K``
-    (:func:`fricjax.synthesize.synthesize_sampled_controller`, the +-20 % box)."""
-    import numpy as np
+    (:func:`fricjax.synthesize.synthesize_sampled_controller`, the +-20 % box).
 
-    from fricjax.control import table2_proposed
+    The synthesis takes minutes, so the demo re-simulates the shipped result
+    (``fricjax/data/synthesized.json``: ``fricjax synthesize`` on the built-in joint, without the
+    per-vertex matrices); ``--retune`` recomputes it and writes ``controller.json`` (with the
+    whole certificate) into the output folder."""
+    from importlib import resources
+
+    from fricjax.control import gains_from_dict, table2_proposed
     from fricjax.loop_model import state_feedback_gain
-    from fricjax.sampled_model import default_box
-    from fricjax.synthesize import synthesize_sampled_controller
 
-    box = default_box()
-    res, gs, report = synthesize_sampled_controller(
-        ctx.joint, kind="proposed", box=box, reference=ctx.reference
-    )
+    if ctx.retune:
+        from fricjax.io import write_json_atomic
+        from fricjax.sampled_model import default_box
+        from fricjax.synthesize import sampled_to_json, synthesize_sampled_controller
+
+        box = default_box()
+        res, gs, report = synthesize_sampled_controller(
+            ctx.joint, kind="proposed", box=box, reference=ctx.reference
+        )
+        d = sampled_to_json(res, gs, report, kind="proposed", joint_name="paper_joint", box=box)
+        write_json_atomic(Path(ctx.out) / "controller.json", d)
+        source = str(Path(ctx.out) / "controller.json")
+    else:
+        d = json.loads((resources.files("fricjax") / "data" / "synthesized.json").read_text())
+        source = "fricjax/data/synthesized.json (shipped; --retune recomputes)"
+    s = d["sampled"]
+    gs = None if d["controller"] is None else gains_from_dict(d["controller"])
     ctx.results["synthesis"] = {
         "model": "sampled",
-        "status": res.status,
-        "binding": res.binding,
-        "K": np.asarray(res.K).ravel().tolist(),
+        "source": source,
+        "status": s["status"],
+        "binding": s["binding"],
+        "K": s["K"],
         "k_z": None if gs is None else float(gs.k_z),
         "K_table2": state_feedback_gain(table2_proposed(ctx.joint)).ravel().tolist(),
-        "box": box,
-        "rho_max": float(np.nanmax(res.rho)) if gs is not None else None,
-        "predicted_chatter": res.predicted_chatter,
-        "excluded_nodes": res.info.get("unstabilizable_nodes"),
-        "rounds": report["rounds"],
+        "box": d["model"]["box"],
+        "rho_max": s["rho_max"],
+        "predicted_chatter": s["predicted_chatter"],
+        "excluded_nodes": s["info"].get("unstabilizable_nodes"),
+        "rounds": d["simulated"]["rounds"],
     }
     if gs is not None:
         ctx.run("proposed_synthesized", gs)
     else:
         ctx.results["rms"]["proposed_synthesized"] = None
-        ctx.results["notes"]["proposed_synthesized"] = f"synthesis {res.status}: {res.binding}"
+        ctx.results["notes"]["proposed_synthesized"] = f"synthesis {s['status']}: {s['binding']}"
 
 
 def step_plots(ctx: Context) -> None:

@@ -447,21 +447,29 @@ def test_synthesize_sampled_refuses_continuous_flags(tmp_path, capsys):
 
 
 def _fake_tuner(monkeypatch, fail=None):
-    """``fricjax tune``'s heavy parts replaced: run_problem writes its checkpoint, as the real
-    one does after every iteration, then returns (or raises ``fail``)."""
+    """``fricjax tune``'s heavy parts replaced: run_batch writes its checkpoint, as the real
+    one does after every iteration, then returns one result per joint (or raises ``fail``)."""
     from types import SimpleNamespace
 
-    def run_problem(prob, checkpoint, resume, progress):
+    def run_batch(prob, checkpoint, resume, progress):
         Path(checkpoint).write_text("{}")
         if fail is not None:
             raise fail
         h = [{"feasible": True, "verified": True}]
-        return SimpleNamespace(
-            history=h, rms_initial=2.0, rms_final=1.0, n_sims=1, n_lmi=1, stopped="steps"
+        res = SimpleNamespace(
+            history=h,
+            rms_initial=2.0,
+            rms_final=1.0,
+            n_sims=1,
+            n_model_runs=0,
+            n_lmi=1,
+            seconds=0.0,
+            stopped="steps",
         )
+        return [res]
 
     monkeypatch.setattr("fricjax.tune.tuner.build_problem", lambda *a, **k: None)
-    monkeypatch.setattr("fricjax.tune.tuner.run_problem", run_problem)
+    monkeypatch.setattr("fricjax.tune.tuner.run_batch", run_batch)
     monkeypatch.setattr("fricjax.tune.tuner.tuned_to_json", lambda res, prob: {"ok": 1})
 
 

@@ -268,3 +268,29 @@ def test_synthesize_cli_sampled_writes_a_numpy_checkable_certificate(tmp_path):
     assert g.kp == pytest.approx(-d["sampled"]["K"][0][0])
     last = d["simulated"]["rounds"][-1]
     assert not last["diverged"] and last["saturated"] == 0.0
+
+
+@pytest.mark.slow
+def test_shipped_synthesized_controller_is_what_the_code_measures():
+    """The demo's cached row (fricjax/data/synthesized.json): its gains pass the sampled
+    certificate over the +-20 % box (recomputed here, not read from the file), and simulated on
+    the built-in joint they give the RMS and chatter the file recorded for the chosen round."""
+    from importlib import resources
+
+    from fricjax.compare import score
+    from fricjax.control import controller_for, gains_from_dict
+    from fricjax.sampled_model import default_box
+
+    d = json.loads((resources.files("fricjax") / "data" / "synthesized.json").read_text())
+    g = gains_from_dict(d["controller"])
+    joint = paper_joint()
+    cert = certify_sampled("proposed", g, joint, default_box())
+    assert cert.ok and cert.margin > 0
+    assert sorted(map(float, cert.excluded_nodes)) == sorted(
+        map(float, d["sampled"]["info"]["unstabilizable_nodes"])
+    )
+    sc = score(simulate(joint, controller_for(g), g, paper_reference()))
+    chosen = d["simulated"]["rounds"][d["simulated"]["chosen"]]
+    np.testing.assert_allclose(sc.rms, chosen["rms"], rtol=1e-9)
+    np.testing.assert_allclose(sc.chatter, chosen["chatter"], rtol=1e-9)
+    assert sc.chatter <= d["simulated"]["chatter_bound"] and sc.saturated == 0.0

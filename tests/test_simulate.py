@@ -141,7 +141,9 @@ def test_hard_pd_still_leaves_friction_error_at_reversals():
 def test_vmap_divergence_is_data_and_isolated():
     # no torque limit, so that positive feedback (kp < 0) really diverges
     joint, ref = rigid(paper_joint(torque_limit=math.inf)), paper_reference(duration=1.0)
-    gains = PDGains(jnp.array([3.6, -50.0, 3.6]), jnp.array([0.21, 0.21, 0.5]), jnp.zeros(3))
+    gains = PDGains(
+        jnp.array([3.6, -50.0, 3.6]), jnp.array([0.21, 0.21, 0.5]), jnp.zeros(3), jnp.zeros(3)
+    )
     batch = jax.vmap(lambda g: simulate(joint, pd(), g, ref))(gains)
     assert list(np.asarray(batch.status.diverged)) == [False, True, False]
     assert int(batch.status.diverged_at[1]) > 0
