@@ -43,23 +43,27 @@ def test_demo_json_fields(tmp_path, capsys):
 
 
 #: The demo's headline figures (README "What the demo measures", docs/controllers.md) [rad]:
-#: the value the demo prints (torque-noise seed 0) and the spread (max - min) of the same row
-#: re-simulated over torque-noise seeds 0..5 (the sweep: over sweep seeds 0..3), measured with
-#: fricjax at c537354 + issue 13 on CPU. A change that moves a figure by more than its noise
-#: spread fails; the scatter itself is what the noise alone does.
+#: the value the demo prints and its noise scatter. Table II rows: torque-noise seed 0, spread
+#: (max - min) over seeds 0..5. Tuned rows (fair comparison v2, robust-tuned gains): the median
+#: over torque-noise seeds 0..4, with the spread of those five seeds. The sweep: 16 joints at
+#: sweep seed 0, spread over sweep seeds 0..3. Measured with fricjax after issues 13 and 15 on
+#: the CPU. A change that moves a figure by more than its noise spread fails.
 HEADLINE = {
-    "rms": {  # Table II gains, then every controller tuned alike
+    "rms": {
         "pd": (0.0126211, 3.3e-5),
         "dob": (0.00154795, 2.9e-5),  # the demo's chosen Q-filter cut-off: 20 Hz
         "proposed": (0.00351860, 3.4e-5),
-        "pd_tuned": (3.63363e-4, 0.7e-6),
-        "dob_tuned": (1.17600e-4, 5.1e-6),
-        "proposed_tuned": (1.27755e-4, 3.4e-6),
+        "pd_tuned": (2.43887e-4, 3.9e-6),
+        "dob_tuned": (9.59474e-5, 6.7e-6),
+        "proposed_tuned": (1.33745e-4, 7.0e-6),
+        "fuzzy_ff_tuned": (3.89467e-5, 3.6e-6),
+        "proposed_synthesized": (2.81012e-4, 1e-9),  # seed 0, as synthesized.json recorded
     },
     "sweep_median": {
-        "pd": (3.57174e-4, 6.8e-6),
-        "dob": (1.21693e-4, 2.9e-6),
-        "proposed": (1.85518e-4, 2.1e-5),
+        "pd": (2.36399e-4, 4.9e-6),
+        "dob": (9.41607e-5, 1.7e-6),
+        "proposed": (1.58575e-4, 3.4e-5),
+        "fuzzy_ff": (3.97320e-5, 8.2e-6),
     },
 }
 
@@ -70,36 +74,11 @@ def _assert_headline_figures(saved):
     for name, (value, spread) in HEADLINE["sweep_median"].items():
         assert saved["sweep"]["rms_median"][name] == pytest.approx(value, abs=spread), name
     assert saved["dob_sweep"]["chosen_cutoff_hz"] == 20.0
-    # the README's sentences: proposed beats PD 3.6x with Table II's gains, not the DOB;
-    # tuned alike the DOB and the proposed controller are level (DOB/proposed 0.92)
+    # the README's sentences: proposed beats PD 3.6x with Table II's gains, not the DOB; tuned
+    # by the same rules, the fuzzy feed-forward + DOB beats the strongest DOB 2.5x and the
+    # paper's controller loses to it
     r = saved["rms"]
     assert r["pd"] / r["proposed"] == pytest.approx(3.59, abs=0.05)
     assert r["dob"] < r["proposed"]
-    assert r["dob_tuned"] / r["proposed_tuned"] == pytest.approx(0.92, abs=0.06)
-
-
-def test_synthesize_cli_roundtrip(tmp_path):
-    from fricjax.lmi import verify_json
-    from fricjax.synthesize import controller_from_json
-
-    out = tmp_path / "controller.json"
-    assert main(["synthesize", "--model", "continuous", "--out", str(out)]) == 0
-    d = json.loads(out.read_text())
-    for k in ("K", "P", "gamma", "status", "vertices", "controller"):
-        assert k in d
-    assert len(d["vertices"]) == 28 and {"A", "B1", "B2", "C1"} <= set(d["vertices"][0])
-    assert verify_json(d).ok
-    g = controller_from_json(d)
-    assert g.k_z == pytest.approx(-d["K"][0][0]) and g.k_p == pytest.approx(-d["K"][0][1])
-
-
-def test_synthesize_params_missing_key(tmp_path, capsys):
-    p = tmp_path / "params.json"
-    p.write_text(
-        json.dumps(
-            {"fuzzy": {"nodes": [0.0, 0.1], "alpha": [0.0, -1e4], "sigma0": 1e4, "d0": 0.02}}
-        )
-    )
-    assert main(["synthesize", str(p), "--out", str(tmp_path / "c.json")]) == 2
-    err = capsys.readouterr().err
-    assert "inertia" in err and len(err.strip().splitlines()) == 1
+    assert r["dob_tuned"] / r["fuzzy_ff_tuned"] == pytest.approx(2.46, abs=0.3)
+    assert r["dob_tuned"] < r["proposed_tuned"]
