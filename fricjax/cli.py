@@ -182,12 +182,32 @@ def _watch_interrupts():
     threading.Thread(target=watch, name="fricjax-interrupt", daemon=True).start()
 
 
+def _join_negative_lists(argv: list[str]) -> list[str]:
+    """``--nodes -0.12,0,0.12`` -> ``--nodes=-0.12,0,0.12``: argparse reads a value starting
+    with ``-`` that is not a plain number as an option; a comma-separated list of numbers
+    after a ``--flag`` is its value."""
+    import re
+
+    pat = re.compile(r"^-[0-9.][0-9.eE+-]*(,[-+0-9.eE]*)+$")
+    out: list[str] = []
+    i = 0
+    while i < len(argv):
+        a = argv[i]
+        if a.startswith("--") and "=" not in a and i + 1 < len(argv) and pat.match(argv[i + 1]):
+            out.append(f"{a}={argv[i + 1]}")
+            i += 2
+            continue
+        out.append(a)
+        i += 1
+    return out
+
+
 def main(argv: list[str] | None = None) -> int:
     """Entry point of the console script; returns the exit code (:data:`EXIT_CODES`)."""
     if argv is None:
         argv = sys.argv[1:]
         _watch_interrupts()
-    argv = list(argv)
+    argv = _join_negative_lists(list(argv))
     debug = "--debug" in argv
     command = next((a for a in argv if not a.startswith("-")), None)
     prog = f"fricjax {command}" if command else "fricjax"

@@ -226,9 +226,9 @@ def register(subparsers) -> None:
     p.add_argument("--out", type=output_file, default="controller.json", help="output file")
     p.add_argument(
         "--gamma",
-        type=number(gt=0, unit="rad/(N m)", example=100),
+        type=number(gt=0, unit="rad/(N m) or m/N", example=100),
         default=None,
-        help="feasibility at this level (default: minimize gamma)",
+        help="feasibility at this level [rad/(N m) or m/N] (default: minimize gamma)",
     )
     p.add_argument(
         "--max-pole",
@@ -248,6 +248,22 @@ def register(subparsers) -> None:
         default="exogenous",
         help="linear friction model (docs/lmi_model.md)",
     )
+    p.add_argument(
+        "--dsigma0",
+        type=number(ge=0, unit="N m/rad or N/m", example=0.0),
+        default=None,
+        help="LMI box half-width of sigma0 [N m/rad or N/m] (default: the params file's "
+        "identified uncertainty, else 10%% of sigma0)",
+    )
+    p.add_argument(
+        "--dd0",
+        type=number(ge=0, unit="N m s/rad or N s/m", example=0.01),
+        default=None,
+        help="LMI box half-width of d0 [N m s/rad or N s/m] (default: identified, else 0.5 d0)",
+    )
+    from fricjax.drive_cli import add_drive_args
+
+    add_drive_args(p, reference=False)
     p.set_defaults(func=run)
 
 
@@ -270,6 +286,20 @@ def run(args) -> int:
         fz, inertia, box = load_params_file(args.params)
     else:
         fz, inertia, box = builtin_params()
+    box = (
+        box[0] if args.dsigma0 is None else float(args.dsigma0),
+        box[1] if args.dd0 is None else float(args.dd0),
+    )
+    from fricjax.drive_cli import kind_of, resolve_drive, short_reason
+    from fricjax.drivespec import units
+
+    pd_ = None
+    if args.params:
+        from fricjax.io import read_json
+
+        pd_ = read_json(args.params, "PARAMS")
+    spec, _ = resolve_drive(args, pd_)
+    u = units(kind_of(pd_, spec))
     res, V, gs = synthesize_controller(
         fz,
         inertia,
@@ -291,12 +321,16 @@ def run(args) -> int:
     )
     write_json_atomic(args.out, out)
     k = np.asarray(res.K).ravel().tolist()
-    print(f"status {res.status}, gamma {res.gamma:.4g}, K {k} -> {args.out}")
+    print(
+        f"status {res.status}, gamma {res.gamma:.4g} {u['gamma']}, K {k} -> {args.out} "
+        f"(box dsigma0 {box[0]:.4g} {u['stiffness']}, dd0 {box[1]:.4g} {u['damping']})"
+    )
     if not res.verified:
+        why = short_reason(getattr(res, "info", ""), int(np.shape(V.A)[0]))[:400]
         print(
-            f"fricjax synthesize: no verified certificate (status {res.status}); the file holds "
-            "the status and no gains: try a larger --gamma or --max-pole, or a smaller "
-            "uncertainty box",
+            f"fricjax synthesize: no verified certificate (status {res.status}): {why}; the "
+            "file holds the status and no gains: try a larger --gamma or --max-pole, or a "
+            "smaller uncertainty box (--dsigma0, --dd0)",
             file=sys.stderr,
         )
         return 3

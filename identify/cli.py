@@ -164,6 +164,7 @@ def run(args) -> int:
         method=args.method,
         progress=not args.no_progress,
     )
+    _add_drive_and_reference(res.params, log, args.log, args.position_unit == "deg")
     if args.plots:
         from .plots import save_plots
 
@@ -172,4 +173,38 @@ def run(args) -> int:
         write_json_atomic(args.out, res.params)
     else:
         print(json.dumps(to_jsonable(res.params), indent=2))
+    from .report import summary_lines, warning_lines
+
+    for line in summary_lines(res.params):
+        print(f"fricjax identify: {line}", file=sys.stderr)
+    for line in res.params["drive"].get("assumed", []):
+        print(f"fricjax identify: drive: {line}", file=sys.stderr)
+    for line in warning_lines(res.params):
+        print(f"fricjax identify: warning: {line}", file=sys.stderr)
     return 0
+
+
+def _add_drive_and_reference(params: dict, log, path, deg: bool = False) -> None:
+    """Put what the log shows of its drive (``"drive"``, :func:`fricjax.drivespec.drive_from_log`)
+    and its ``q_ref`` column, if any (``"reference"``: ``{"dt", "q"}`` on the log's grid), into
+    ``params``."""
+    import numpy as np
+
+    from fricjax.drivespec import drive_from_log, drive_to_json
+
+    spec, notes = drive_from_log(log.t, log.q, log.tau, log.kind)
+    params["drive"] = drive_to_json(spec, notes)
+    try:
+        import pandas as pd
+
+        df = pd.read_csv(path) if str(path).lower().endswith(".csv") else None
+    except Exception:  # noqa: BLE001 - the log was read already; no q_ref then
+        df = None
+    if df is not None and "q_ref" in df.columns and "t" in df.columns:
+        t = df["t"].to_numpy(float)
+        qr = df["q_ref"].to_numpy(float)
+        ok = np.isfinite(t) & np.isfinite(qr)
+        if ok.sum() > 10:
+            scale = np.pi / 180 if deg else 1.0
+            q = np.interp(log.t, t[ok], qr[ok] * scale)
+            params["reference"] = {"dt": float(spec.dt), "q": q.tolist(), "source": "q_ref"}

@@ -26,7 +26,7 @@ def register(subparsers) -> None:
         nargs="?",
         type=input_file,
         help="PARAMS.json from `fricjax identify` (default: the built-in joint); the identified "
-        "mechanics and friction run with the built-in joint's drive and sensor",
+        "mechanics and friction run with the drive identify read from the log (or --drive)",
     )
     p.add_argument(
         "--out", type=output_file, default="tuned.json", help="output file (default tuned.json)"
@@ -59,19 +59,19 @@ def register(subparsers) -> None:
         "--gamma",
         type=number(gt=0, unit="rad/(N m)", example=100),
         default=100.0,
-        help="LMI level [rad/(N m)]",
+        help="LMI level [rad/(N m) or m/N]",
     )
     p.add_argument(
         "--dsigma0",
-        type=number(ge=0, unit="N m/rad", example=0.0),
+        type=number(ge=0, unit="N m/rad or N/m", example=0.0),
         default=0.0,
-        help="LMI box half-width of sigma0 [N m/rad]",
+        help="LMI box half-width of sigma0 [N m/rad, or N/m for a prismatic joint]",
     )
     p.add_argument(
         "--dd0",
-        type=number(ge=0, unit="N m s/rad", example=0.01),
+        type=number(ge=0, unit="N m s/rad or N s/m", example=0.01),
         default=None,
-        help="LMI box half-width of d0 (default 0.5 d0)",
+        help="LMI box half-width of d0 [N m s/rad or N s/m] (default 0.5 d0)",
     )
     p.add_argument(
         "--friction",
@@ -93,10 +93,13 @@ def register(subparsers) -> None:
     )
     p.add_argument("--resume", action="store_true", help="continue from the checkpoint")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
+    from fricjax.drive_cli import add_drive_args
+
+    add_drive_args(p)
     p.set_defaults(func=run)
 
 
-def _joint(path):
+def _joint(path, args=None):
     """``(joint, fuzzy)`` from a PARAMS file: the plant (identified mechanics and LuGre friction
     with the built-in joint's drive and sensor) and the identified fuzzy model the controller
     runs (its nodes and ``alpha_i``; a fuzzy block without them is refused)."""
@@ -109,6 +112,13 @@ def _joint(path):
     read_json(path, "PARAMS")  # folder, binary, NaN, absurd numbers: one line each
     d = load_params(path)
     drive = paper_joint()
+    if args is not None:
+        from fricjax.drive_cli import resolve_drive
+
+        spec, _ = resolve_drive(args, d)
+        from fricjax.drivespec import apply_drive
+
+        drive = apply_drive(drive, spec)
     with reading("PARAMS", d):
         if not isinstance(d["fuzzy"], dict) or "alpha" not in d["fuzzy"]:
             from fricjax.errors import DataError, message
@@ -154,24 +164,43 @@ def run(args) -> int:
         from fricjax.io import check_input_file
 
         check_input_file(args.checkpoint or f"{args.out}.ckpt.json", "--checkpoint")
+    from fricjax.drive_cli import resolve_drive, resolve_reference
+
+    pdict = None
     if args.params:
-        joint, fuzzy = _joint(args.params)
+        joint, fuzzy = _joint(args.params, args)
         start = table2_proposed(fuzzy)
+        from fricjax.io import read_json
+
+        pdict = read_json(args.params, "PARAMS")
     else:
         joint = paper_joint()
         start = table2_proposed(joint)
+        if args.drive:
+            from fricjax.drivespec import apply_drive
+
+            joint = apply_drive(joint, resolve_drive(args, None)[0])
+    spec, _ = resolve_drive(args, pdict)
+    _check_rate(spec)
+    reference, ref_src = resolve_reference(args, pdict, spec.dt, args.duration)
+    if reference is None:
+        reference = paper_reference(duration=args.duration)
+    from fricjax.drivespec import units
+
+    u = units(spec.kind)
     dd0 = 0.5 * float(start.fuzzy.d0) if args.dd0 is None else args.dd0
     cert = Certificate(args.friction, float(args.dsigma0), float(dd0), float(args.gamma))
     prob = build_problem(
         joint,
         start=start,
-        reference=paper_reference(duration=args.duration),
+        reference=reference,
         plants=args.plants,
         starts=args.starts,
         robust=args.robust,
         certificate=cert,
         settings=TuneSettings(steps=args.steps, lr=args.lr),
     )
+    _check_start(prob, u)
     ck = args.checkpoint or f"{args.out}.ckpt.json"
     bar = tqdm(total=args.steps, desc="fricjax tune", file=sys.stderr, disable=args.no_progress)
     try:
@@ -190,10 +219,45 @@ def run(args) -> int:
             os.unlink(ck)
     ok = all(h["feasible"] and h["verified"] for h in res.history)
     print(
-        f"RMS {res.rms_initial:.4g} -> {res.rms_final:.4g} rad "
+        f"RMS {res.rms_initial:.4g} -> {res.rms_final:.4g} {u['q']} "
         f"({100 * (1 - res.rms_final / res.rms_initial):.1f}% lower), "
         f"{len(res.history)} accepted iterates, {'all' if ok else 'NOT all'} LMI-certified "
-        f"at gamma {args.gamma:g}; "
+        f"at gamma {args.gamma:g} {u['gamma']}; reference: {ref_src}; "
         f"{res.n_sims} simulations, {res.n_lmi} LMI checks; {res.stopped} -> {args.out}"
     )
     return 0
+
+
+def _check_rate(spec) -> None:
+    """The tuner simulates at 1 kHz: refuse another control rate in one line."""
+    from fricjax.errors import ParameterError, message
+
+    if abs(spec.dt - 1e-3) > 1e-9:
+        raise ParameterError(
+            message(
+                "drive.dt",
+                "a 1 kHz control rate (0.001 s) for fricjax tune",
+                spec.dt,
+                "state dt 0.001 in --drive (other rates: not yet in the tuner)",
+            )
+        )
+
+
+def _check_start(prob, u) -> None:
+    """Certify the start before the first iteration (one LMI check): an uncertified start ends
+    the run at once, naming the constraint that fails, instead of a search that cannot accept."""
+    if prob.certifier is None:
+        return
+    from fricjax.errors import NoAnswerError
+
+    st = prob.certifier.check_many([prob.start])[0]
+    if st.feasible and st.verified:
+        return
+    from fricjax.drive_cli import short_reason
+
+    raise NoAnswerError(
+        f"the start gains are not LMI-certified (status {st.status}, largest closed-loop real "
+        f"part {st.max_real:.4g} 1/s): {short_reason(st.info)[:400]}; every iterate must be "
+        f"certified: try a larger --gamma [{u['gamma']}], a smaller --dsigma0/--dd0, or "
+        "fewer fuzzy nodes (`fricjax identify --nodes`)"
+    )

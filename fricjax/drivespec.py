@@ -1,0 +1,315 @@
+"""A drive stated once: the drive stage (:class:`fricjax.drive.Drive`) plus what a simulation of
+the user's axis needs besides it (control rate, joint kind, rigid or compliant), its JSON form
+``drive.json`` (``"format": "fricjax.drive/1"``, docs/formats.md), the unit names of a joint kind,
+and what a log shows of its drive (:func:`drive_from_log`).
+
+Every field defaults to today's behaviour of a :class:`fricjax.plant.Joint` (no limit, no noise,
+no delay, no lag, a 2^20 counts/rev encoder, a 200 Hz velocity filter) at a 1 kHz control rate on
+a rigid revolute joint. Units follow ``kind``: rad, rad/s, N m for ``"revolute"``; m, m/s, N for
+``"prismatic"``. The encoder is stated by its position quantum ``encoder_step`` [rad or m]
+(``counts_per_rev = 2 pi / encoder_step``; 0: a perfect encoder).
+"""
+
+from __future__ import annotations
+
+import math
+from typing import NamedTuple
+
+import numpy as np
+
+from fricjax.errors import DataError, ParameterError, message
+
+FORMAT = "fricjax.drive/1"
+KINDS = ("revolute", "prismatic")
+
+
+class DriveSpec(NamedTuple):
+    """The user's drive (units follow ``kind``)."""
+
+    kind: str = "revolute"  # "revolute" (rad, N m) or "prismatic" (m, N)
+    effort_limit: float = math.inf  # |tau| <= effort_limit [N m or N]; inf: none
+    dt: float = 1e-3  # control period [s]
+    delay: float = 0.0  # computation delay, 0 or 1 [samples]
+    encoder_step: float = 2 * math.pi / 2.0**20  # position quantum [rad or m]; 0: perfect
+    velocity_cutoff: float = 200.0  # first-order velocity filter cut-off [Hz]; inf: none
+    effort_noise: float = 0.0  # amplifier noise RMS per period [N m or N]
+    current_lag: float = 0.0  # current-loop time constant [s]
+    compliant: bool = False  # the joint has a gear spring (link inertia, stiffness)
+
+
+def units(kind: str) -> dict:
+    """Unit names of a joint kind: ``q``, ``qd``, ``qdd``, ``effort``, ``stiffness`` (sigma0),
+    ``damping`` (d0, viscous), ``inertia``, ``gamma`` (position per effort)."""
+    if kind == "prismatic":
+        return {
+            "q": "m",
+            "qd": "m/s",
+            "qdd": "m/s^2",
+            "effort": "N",
+            "stiffness": "N/m",
+            "damping": "N s/m",
+            "inertia": "kg",
+            "gamma": "m/N",
+        }
+    return {
+        "q": "rad",
+        "qd": "rad/s",
+        "qdd": "rad/s^2",
+        "effort": "N m",
+        "stiffness": "N m/rad",
+        "damping": "N m s/rad",
+        "inertia": "kg m^2",
+        "gamma": "rad/(N m)",
+    }
+
+
+def counts_per_rev(spec: DriveSpec) -> float:
+    """The :class:`fricjax.sensor.Sensor` count for ``encoder_step`` (inf for a perfect one)."""
+    return math.inf if spec.encoder_step <= 0 else 2 * math.pi / spec.encoder_step
+
+
+def to_drive(spec: DriveSpec):
+    """The :class:`fricjax.drive.Drive` stage of ``spec``."""
+    from fricjax.drive import Drive
+    from fricjax.sensor import Sensor
+
+    return Drive(
+        spec.effort_limit,
+        spec.effort_noise,
+        spec.delay,
+        spec.current_lag,
+        Sensor(counts_per_rev(spec), spec.velocity_cutoff),
+    )
+
+
+def apply_drive(joint, spec: DriveSpec):
+    """``joint`` with the drive of ``spec`` (limit, noise, delay, lag, sensor); a compliant
+    transmission is dropped when ``spec`` says the drive is rigid."""
+    d = to_drive(spec)
+    j = joint._replace(
+        torque_limit=d.effort_limit,
+        torque_noise=d.effort_noise,
+        delay=d.delay,
+        current_lag=d.current_lag,
+        sensor=d.sensor,
+    )
+    return j if spec.compliant else j._replace(transmission=None)
+
+
+def drive_to_json(spec: DriveSpec, notes=None) -> dict:
+    """``drive.json`` content (inf written as the string ``"inf"``)."""
+    d = {"format": FORMAT}
+    for k, v in spec._asdict().items():
+        d[k] = "inf" if isinstance(v, float) and math.isinf(v) else v
+    d["units"] = units(spec.kind)
+    if notes:
+        d["assumed"] = list(notes)
+    return d
+
+
+def _num(d, key, where, default):
+    v = d.get(key, default)
+    if isinstance(v, str) and v.strip().lower() in ("inf", "infinity"):
+        return math.inf
+    if isinstance(v, bool) or not isinstance(v, (int, float)):
+        raise DataError(message(f"{where}.{key}", "a number", v, f'write e.g. "{key}": {default}'))
+    return float(v)
+
+
+def drive_from_json(d, where: str = "drive") -> DriveSpec:
+    """A checked :class:`DriveSpec` from its JSON dict; missing fields take the defaults;
+    a bad field is a one-line error naming it."""
+    if not isinstance(d, dict):
+        raise DataError(message(where, "a JSON object", type(d).__name__, "see docs/formats.md"))
+    if "format" in d and d["format"] != FORMAT:
+        raise DataError(message(f"{where}.format", repr(FORMAT), d["format"], "fix the tag"))
+    base = DriveSpec()
+    known = set(DriveSpec._fields) | {"format", "units", "assumed"}
+    extra = sorted(set(d) - known)
+    if extra:
+        raise DataError(
+            message(where, f"fields among {sorted(DriveSpec._fields)}", extra, "remove them")
+        )
+    kind = d.get("kind", base.kind)
+    if kind not in KINDS:
+        raise DataError(message(f"{where}.kind", "revolute or prismatic", kind, "fix it"))
+    vals = {k: _num(d, k, where, getattr(base, k)) for k in DriveSpec._fields[1:-1]}
+    comp = d.get("compliant", False)
+    if not isinstance(comp, bool):
+        raise DataError(message(f"{where}.compliant", "true or false", comp, "fix it"))
+    spec = DriveSpec(kind=kind, compliant=comp, **vals)
+    validate(spec, where)
+    return spec
+
+
+def validate(spec: DriveSpec, where: str = "drive") -> None:
+    """One-line :class:`fricjax.errors.ParameterError` for a field no drive has."""
+    checks = (
+        ("effort_limit", spec.effort_limit > 0, "a limit > 0 (inf: none)"),
+        ("dt", 0 < spec.dt <= 1.0 and math.isfinite(spec.dt), "a period in (0, 1] s"),
+        ("delay", spec.delay in (0.0, 1.0), "0 or 1 sample"),
+        ("encoder_step", spec.encoder_step >= 0, "a quantum >= 0 (0: perfect)"),
+        ("velocity_cutoff", spec.velocity_cutoff > 0, "a cut-off > 0 Hz (inf: none)"),
+        ("effort_noise", 0 <= spec.effort_noise < math.inf, "an RMS >= 0"),
+        ("current_lag", 0 <= spec.current_lag < math.inf, "a time constant >= 0 s"),
+    )
+    for name, ok, expected in checks:
+        if not ok:
+            raise ParameterError(
+                message(f"{where}.{name}", expected, getattr(spec, name), "fix drive.json")
+            )
+
+
+def load_drive(path) -> DriveSpec:
+    """Read ``drive.json`` (or a params file's ``"drive"`` block) from ``path``."""
+    from fricjax.io import read_json, reading
+
+    d = read_json(path, "--drive")
+    with reading("--drive", d):
+        if isinstance(d, dict) and "drive" in d and isinstance(d["drive"], dict):
+            d = d["drive"]
+        return drive_from_json(d, "--drive")
+
+
+def drive_from_log(t, q, tau, kind: str = "revolute", *, margin: float = 1.5):
+    """``(DriveSpec, notes)``: what the log shows of its drive, and what was assumed.
+
+    * ``dt``: the median step of the time stamps [s];
+    * ``encoder_step``: the position quantum, the smallest step between distinct positions if
+      (95 % of) the steps are integer multiples of it; else 0 (a perfect encoder, noted);
+    * ``effort_limit``: ``margin`` times the largest ``|tau|`` seen (noted: the drive's real
+      limit may be larger);
+    * ``delay`` 1 sample (a digital drive), velocity filter 200 Hz, no noise, no lag, rigid:
+      assumed, each noted.
+    """
+    t, q, tau = (np.asarray(x, float) for x in (t, q, tau))
+    notes = []
+    dt = float(f"{float(np.median(np.diff(t))):.4g}")  # 1 kHz logs: 0.001, not 0.00099999
+    step = 0.0
+    dq = np.abs(np.diff(np.unique(q)))
+    dq = dq[dq > 1e-12 * max(1.0, float(np.max(np.abs(q))))]
+    if dq.size:
+        s = float(np.percentile(dq, 1))
+        ratio = np.abs(np.diff(q)) / s
+        on = np.abs(ratio - np.round(ratio)) < 0.1
+        if np.mean(on) > 0.95:
+            step = s
+        else:
+            notes.append("no position quantum seen: assumed a perfect encoder (encoder_step 0)")
+    peak = float(np.max(np.abs(tau)))
+    u = units(kind)
+    spec = DriveSpec(
+        kind=kind,
+        effort_limit=margin * peak,
+        dt=dt,
+        delay=1.0,
+        encoder_step=step,
+        velocity_cutoff=200.0,
+    )
+    notes.append(
+        f"effort_limit {spec.effort_limit:.4g} {u['effort']} = {margin:g} x the largest |tau| "
+        f"seen ({peak:.4g} {u['effort']}); state the drive's own limit with --drive"
+    )
+    notes.append(
+        "assumed: a one-sample delay, a 200 Hz velocity filter, no effort noise, no current "
+        "lag, a rigid joint (none is visible in a log); override with --drive DRIVE.json"
+    )
+    return spec, notes
+
+
+def reference_from_samples(t, q, dt: float, *, duration=None, smooth_hz: float = 20.0):
+    """A :class:`fricjax.reference.Reference` on the grid ``dt`` from sampled positions ``q(t)``
+    (interpolated; velocity and acceleration by differences of the position low-passed at
+    ``smooth_hz`` forward and backward, so that a stepwise logged reference gives bounded
+    derivatives); cut to ``duration`` s if given. Starts at ``t = 0``."""
+    from scipy.signal import butter, filtfilt
+
+    from fricjax.reference import Reference
+
+    t = np.asarray(t, float) - float(t[0])
+    q = np.asarray(q, float)
+    T = t[-1] if duration is None else min(float(duration), t[-1])
+    n = int(math.floor(T / dt + 1e-9)) + 1
+    tt = np.arange(n) * dt
+    qq = np.interp(tt, t, q)
+    if n > 30 and smooth_hz < 0.5 / dt:
+        b, a = butter(2, smooth_hz * 2 * dt)
+        qq = filtfilt(b, a, qq, padlen=min(3 * max(len(a), len(b)), n - 1))
+    qd = np.gradient(qq, dt)
+    qdd = np.gradient(qd, dt)
+    return Reference(tt, qq, qd, qdd)
+
+
+def read_reference_csv(path, dt: float, *, duration=None):
+    """The reference of a CSV with columns ``t, q_ref[, qd_ref, qdd_ref]`` (header row) on the
+    grid ``dt``; missing derivatives are computed as in :func:`reference_from_samples`."""
+    import pandas as pd
+
+    from fricjax.reference import Reference
+
+    try:
+        df = pd.read_csv(path)
+    except Exception as err:  # noqa: BLE001 - any parse failure is one line
+        raise DataError(
+            message("--reference", "a CSV with a header row", str(err)[:80], "fix it")
+        ) from None
+    for c in ("t", "q_ref"):
+        if c not in df.columns:
+            raise DataError(
+                message(
+                    "--reference",
+                    "columns t, q_ref[, qd_ref, qdd_ref]",
+                    list(df.columns),
+                    f"add a column {c!r}",
+                )
+            )
+    t = df["t"].to_numpy(float)
+    q = df["q_ref"].to_numpy(float)
+    if not (np.all(np.isfinite(t)) and np.all(np.isfinite(q)) and np.all(np.diff(t) > 0)):
+        raise DataError(
+            message(
+                "--reference",
+                "finite values with increasing t",
+                "NaN or unsorted t",
+                "fix the file",
+            )
+        )
+    if "qd_ref" not in df.columns:
+        return reference_from_samples(t, q, dt, duration=duration)
+    t0 = t - t[0]
+    T = t0[-1] if duration is None else min(float(duration), t0[-1])
+    tt = np.arange(int(math.floor(T / dt + 1e-9)) + 1) * dt
+    qd = np.interp(tt, t0, df["qd_ref"].to_numpy(float))
+    qdd = (
+        np.interp(tt, t0, df["qdd_ref"].to_numpy(float))
+        if "qdd_ref" in df.columns
+        else np.gradient(qd, dt)
+    )
+    return Reference(tt, np.interp(tt, t0, q), qd, qdd)
+
+
+def reference_from_params(params: dict, dt: float, *, duration=None):
+    """The reference stored by ``fricjax identify`` in a params dict (``"reference"``:
+    ``{"dt", "q"}``), or None if there is none."""
+    r = params.get("reference") if isinstance(params, dict) else None
+    if not isinstance(r, dict) or "q" not in r:
+        return None
+    q = np.asarray(r["q"], float)
+    t = np.arange(len(q)) * float(r.get("dt", dt))
+    return reference_from_samples(t, q, dt, duration=duration)
+
+
+__all__ = [
+    "DriveSpec",
+    "FORMAT",
+    "units",
+    "to_drive",
+    "apply_drive",
+    "drive_to_json",
+    "drive_from_json",
+    "load_drive",
+    "drive_from_log",
+    "reference_from_samples",
+    "read_reference_csv",
+    "reference_from_params",
+]
