@@ -323,8 +323,9 @@ def _ratios(rms: dict) -> dict:
     }
 
 
-def run_demo(out="fricjax-demo", *, retune=False, progress=True) -> dict:
-    """Run every step of :data:`STEPS`; write ``results.json`` and the plots to ``out``."""
+def run_demo(out="fricjax-demo", *, retune=False, progress=True, drive=None) -> dict:
+    """Run every step of :data:`STEPS`; write ``results.json`` and the plots to ``out``.
+    ``drive``: a :class:`fricjax.drivespec.DriveSpec` replacing the built-in joint's drive."""
     from tqdm import tqdm
 
     from fricjax.io import write_json_atomic
@@ -333,6 +334,11 @@ def run_demo(out="fricjax-demo", *, retune=False, progress=True) -> dict:
     t0 = time.perf_counter()
     bar = tqdm(STEPS, desc="fricjax demo", file=sys.stderr, disable=not progress)
     ctx = Context(out, retune, None)
+    if drive is not None:
+        from fricjax.drivespec import apply_drive
+
+        ctx.joint = apply_drive(ctx.joint, drive)
+        ctx.results["drive"] = drive._asdict()
     for _name, desc, step in bar:
         bar.set_postfix_str(desc)
         step(ctx)
@@ -410,6 +416,9 @@ def register(subparsers) -> None:
         action="store_true",
         help="recompute the tuned gains (fair comparison, several minutes)",
     )
+    from fricjax.drive_cli import add_drive_args
+
+    add_drive_args(p, reference=False)
     p.set_defaults(func=run)
 
 
@@ -417,7 +426,22 @@ def run(args) -> int:
     """Run the demo for parsed ``args``; print Table I; returns 0."""
     from fricjax.io import to_jsonable
 
-    res = run_demo(args.out, retune=args.retune)
+    drive = None
+    if args.drive:
+        from fricjax.drivespec import load_drive
+        from fricjax.errors import ParameterError, message
+
+        drive = load_drive(args.drive)
+        if drive.kind != "revolute" or abs(drive.dt - 1e-3) > 1e-9:
+            raise ParameterError(
+                message(
+                    "--drive",
+                    "a revolute drive at 1 kHz (the demo's joint and reference)",
+                    f"{drive.kind} at dt {drive.dt:g} s",
+                    "use `fricjax sweep PARAMS.json --drive` for your own axis",
+                )
+            )
+    res = run_demo(args.out, retune=args.retune, drive=drive)
     if args.json:
         json.dump(to_jsonable(res), sys.stdout)
         print()

@@ -33,7 +33,22 @@ def register(subparsers) -> None:
         "controller",
         metavar="CONTROLLER.json",
         type=input_file,
-        help="gains written by `fricjax synthesize` or `fricjax tune`",
+        help="gains written by `fricjax synthesize` or `fricjax tune` (their joint and drive "
+        "come with them), or a PARAMS.json from `fricjax identify` (Table II's gains scaled "
+        "to its inertia, uncertified)",
+    )
+    p.add_argument(
+        "--params",
+        metavar="PARAMS.json",
+        type=input_file,
+        help="the identified joint to sweep (default: the one in CONTROLLER.json, else the "
+        "built-in joint); perturbs only what was identified",
+    )
+    p.add_argument(
+        "--duration",
+        type=number(gt=0, le=3600, unit="s", example=10),
+        default=10.0,
+        help="trajectory length [s] (default 10)",
     )
     p.add_argument(
         "--samples",
@@ -55,6 +70,9 @@ def register(subparsers) -> None:
         help="samples per compiled batch (default: ~64 runs per device)",
     )
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
+    from fricjax.drive_cli import add_drive_args
+
+    add_drive_args(p)
     p.set_defaults(func=run)
 
 
@@ -133,9 +151,17 @@ def run(args) -> int:
             message("--samples", "an integer >= 1", args.samples, "pass e.g. --samples 1000")
         )
     d = _read_json(args.controller, "CONTROLLER.json")
-    with reading("CONTROLLER.json", d):
-        controllers = controllers_from_json(d)
-    if args.spec:
+    plant = _plant(args, d)
+    extra = {}
+    unit = {"q": "rad"}
+    if plant is not None:
+        controllers, spec, extra, unit = _user_joint(args, d, plant)
+    else:
+        with reading("CONTROLLER.json", d):
+            controllers = controllers_from_json(d)
+    if plant is not None:
+        pass
+    elif args.spec:
         sd = _read_json(args.spec, "--spec")
         with reading("--spec", sd):
             spec = sw.spec_from_json(sd)
@@ -148,13 +174,15 @@ def run(args) -> int:
         seed=args.seed,
         chunk=args.chunk,
         progress=not args.no_progress,
+        **extra,
     )
     summary = sw.write_outputs(result, args.out)
     out = Path(args.out)
     for name, c in summary["controllers"].items():
         print(
-            f"{name:>10}: RMS median {c['rms_median']:.4g} rad, p95 {c['rms_p95']:.4g} rad, "
-            f"diverged {c['diverged_fraction']:.1%}"
+            f"{name:>10}: RMS median {c['rms_median']:.4g} {unit['q']}, p95 {c['rms_p95']:.4g} "
+            f"{unit['q']}, diverged {c['diverged_fraction']:.1%}, saturated "
+            f"{c['saturated_fraction']:.1%}"
         )
     if summary["p_proposed_beats_dob"] is not None:
         lo, hi = summary["p_proposed_beats_dob_ci95"]
@@ -164,3 +192,61 @@ def run(args) -> int:
         )
     print(f"wrote {out / 'samples.csv'}, {out / 'summary.json'}, {out / 'sweep.png'}")
     return 0
+
+
+def _plant(args, d):
+    """The params dict of the joint to sweep: ``--params``, CONTROLLER.json itself if it is a
+    params file, its ``"plant"`` block, or None (the built-in joint)."""
+    if args.params:
+        from fricjax.identify.params import load_params
+
+        _read_json(args.params, "--params")
+        return load_params(args.params)
+    if isinstance(d, dict) and d.get("format") == "fricjax.params/1":
+        return d
+    if isinstance(d, dict) and isinstance(d.get("plant"), dict):
+        return d["plant"]
+    return None
+
+
+def _user_joint(args, d, plant):
+    """``(controllers, spec, run_sweep kwargs, units)`` for the identified joint ``plant``."""
+    from fricjax.control import proposed
+    from fricjax.drive_cli import resolve_drive, resolve_reference
+    from fricjax.drivespec import units
+    from fricjax.io import reading
+    from fricjax.synthesize import params_from_json
+    from fricjax.tune import sweep as sw
+    from fricjax.user_joint import (
+        identified_spec,
+        joint_from_params,
+        scaled_baselines,
+        scaled_proposed,
+    )
+
+    with reading("PARAMS", plant):
+        dspec, _ = resolve_drive(args, plant)
+        joint = joint_from_params(plant, dspec)
+        base, r = scaled_baselines(joint)
+        if d is plant:  # a params file: Table II's gains scaled to its inertia
+            fuzzy = params_from_json(plant)[0]
+            controllers = {**base, "proposed": (proposed(), scaled_proposed(fuzzy, r))}
+        else:
+            with reading("CONTROLLER.json", d):
+                controllers = controllers_from_json(d, joint)
+            for k in ("pd", "dob"):
+                if k not in d:
+                    controllers[k] = base[k]
+    if args.spec:
+        sd = _read_json(args.spec, "--spec")
+        with reading("--spec", sd):
+            spec = sw.spec_from_json(sd)
+    else:
+        spec = identified_spec(plant)
+    ref, _ = resolve_reference(args, plant, dspec.dt, args.duration)
+    extra = {"joint": joint, "dt": dspec.dt}
+    if ref is not None:
+        extra["reference"] = ref
+    else:
+        extra["duration"] = args.duration
+    return controllers, spec, extra, units(dspec.kind)

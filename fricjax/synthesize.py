@@ -319,6 +319,10 @@ def run(args) -> int:
         dd0=box[1],
         control_weight=args.control_weight,
     )
+    if pd_ is not None:
+        from fricjax.user_joint import plant_block
+
+        out["plant"] = plant_block(pd_, spec)
     write_json_atomic(args.out, out)
     k = np.asarray(res.K).ravel().tolist()
     print(

@@ -92,6 +92,13 @@ def register(subparsers) -> None:
     p.add_argument(
         "--method", choices=["lm", "lbfgs"], default="lm", help="optimizer of the dynamic fit"
     )
+    p.add_argument(
+        "--model",
+        choices=["stribeck", "coulomb-viscous"],
+        default="stribeck",
+        help="static map: Stribeck (default) or plain Coulomb + viscous fitted on the steady "
+        "segments (the fuzzy levels follow it)",
+    )
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
     p.set_defaults(func=run)
 
@@ -164,6 +171,10 @@ def run(args) -> int:
         method=args.method,
         progress=not args.no_progress,
     )
+    if args.model == "coulomb-viscous":
+        from .coulomb_viscous import apply_coulomb_viscous
+
+        apply_coulomb_viscous(res.params)
     _add_drive_and_reference(res.params, log, args.log, args.position_unit == "deg")
     if args.plots:
         from .plots import save_plots

@@ -211,7 +211,12 @@ def run(args) -> int:
         raise NoAnswerError(str(err)) from err
     finally:
         bar.close()
-    write_json_atomic(args.out, tuned_to_json(res, prob))
+    out = tuned_to_json(res, prob)
+    if pdict is not None:
+        from fricjax.user_joint import plant_block
+
+        out["plant"] = plant_block(pdict, spec)
+    write_json_atomic(args.out, out)
     if args.checkpoint is None:
         import os
 

@@ -1,0 +1,84 @@
+"""The user's joint for ``sweep`` (and the files ``tune``/``synthesize`` write): the identified
+mechanics and friction, the drive, the reference, a spec that perturbs only what was identified,
+and baselines scaled to the joint (application layer; reads params dicts, never identify/).
+
+* :func:`plant_block`: the compact copy of a params file (``"plant"`` in controller.json /
+  tuned.json) with the drive used, so ``sweep`` needs no other file.
+* :func:`identified_spec`: inertia, Coulomb and static levels, viscous, Stribeck velocity
+  +-``width``; ``sigma0`` uniform over its identified interval (``uncertainty.sigma0_interval``)
+  if there is one, else +-``width``. Never a link inertia, gear stiffness or damping of a rigid
+  drive, nor a ripple or ``sigma1`` the joint does not have.
+* :func:`scaled_baselines`: Table II's PD (and the DOB on it) with ``k_p``, ``k_d`` scaled by
+  ``J / J_builtin``: the same closed-loop bandwidth on the user's inertia.
+"""
+
+from __future__ import annotations
+
+PLANT_KEYS = (
+    "format",
+    "kind",
+    "units",
+    "inertia",
+    "bias",
+    "stribeck",
+    "sigma0",
+    "fuzzy",
+    "uncertainty",
+    "drive",
+    "reference",
+)
+
+
+def plant_block(params: dict, spec) -> dict:
+    """The params keys a sweep needs, with ``"drive"`` the drive actually used (``spec``)."""
+    from fricjax.drivespec import drive_to_json
+
+    out = {k: params[k] for k in PLANT_KEYS if k in params}
+    out["drive"] = drive_to_json(spec)
+    return out
+
+
+def joint_from_params(params: dict, spec):
+    """The rigid (LuGre) joint of a params dict with the drive ``spec``."""
+    from fricjax.drivespec import apply_drive
+    from fricjax.identify.params import params_to_joint
+
+    return apply_drive(params_to_joint(params), spec)
+
+
+def identified_spec(params: dict, width: float = 0.2):
+    """A :class:`fricjax.tune.sweep.Spec` over what was identified (module docstring)."""
+    from fricjax.tune.sweep import Spec, relative, uniform
+
+    p = {
+        n: relative(width) for n in ("inertia", "coulomb", "static", "viscous", "stribeck_velocity")
+    }
+    iv = (params.get("uncertainty") or {}).get("sigma0_interval")
+    if isinstance(iv, (list, tuple)) and len(iv) == 2 and 0 < iv[0] < iv[1]:
+        p["sigma0"] = uniform(float(iv[0]), float(iv[1]))
+    else:
+        p["sigma0"] = relative(width)
+    return Spec(p)
+
+
+def scaled_baselines(joint):
+    """``{"pd": (pd(), gains), "dob": (dob(), gains)}`` scaled to ``joint``'s inertia."""
+    from fricjax.control import TABLE2_DOB_CUTOFF, TABLE2_PD, dob, dob_gains, pd
+    from fricjax.plant import paper_joint, total_inertia
+
+    r = float(total_inertia(joint)) / float(total_inertia(paper_joint()))
+    g = TABLE2_PD._replace(kp=TABLE2_PD.kp * r, kd=TABLE2_PD.kd * r)
+    fr = joint.friction
+    fv = float(getattr(getattr(fr, "stribeck", fr), "fv", 0.0))
+    dg = dob_gains(
+        g.kp, g.kd, float(total_inertia(joint)), fv, TABLE2_DOB_CUTOFF, delay=float(joint.delay)
+    )
+    return {"pd": (pd(), g), "dob": (dob(), dg)}, r
+
+
+def scaled_proposed(fuzzy, r: float):
+    """Table II's proposed gains on ``fuzzy`` with ``k_p``, ``k_d`` scaled by ``r`` (uncertified
+    unless a certificate says otherwise)."""
+    from fricjax.control import table2_proposed
+
+    return table2_proposed(fuzzy, k_p=1.8 * r, k_d=0.14 * r)
