@@ -26,7 +26,7 @@ def fit_coulomb_viscous(velocity, friction):
                 "log constant-speed moves both ways",
             )
         )
-    A = np.column_stack([pos * 1.0, -neg * 1.0, v])
+    A = np.column_stack([pos.astype(float), -neg.astype(float), v])
     (fcp, fcn, fv), *_ = np.linalg.lstsq(A, f, rcond=None)
     return float(fcp), float(fcn), float(fv)
 

@@ -1,0 +1,203 @@
+"""Issue 18: the user's drive end to end on EMPS (a real 95 kg linear axis, 1 kHz): the drive
+stated once (drive.json), what identify reads from the log, the reference, the sweep of the
+identified joint, and the whole chain from the CLI."""
+
+import json
+import math
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+import pytest
+
+from fricjax.cli import _join_negative_lists, main
+from fricjax.drivespec import (
+    DriveSpec,
+    apply_drive,
+    drive_from_json,
+    drive_from_log,
+    drive_to_json,
+    read_reference_csv,
+    units,
+)
+from fricjax.errors import DataError, ParameterError
+
+EMPS = Path(__file__).parent / "data" / "emps" / "emps_estimation.csv"
+
+
+def test_drive_json_round_trip_and_defaults():
+    s = DriveSpec(kind="prismatic", effort_limit=200.0, dt=1e-3, encoder_step=5e-8)
+    d = json.loads(json.dumps(drive_to_json(s)))
+    assert drive_from_json(d) == s
+    assert d["units"]["effort"] == "N" and units("revolute")["gamma"] == "rad/(N m)"
+    # defaults: today's Joint (no limit, 2^20 counts/rev, 200 Hz filter)
+    from fricjax.plant import Joint
+
+    j = apply_drive(Joint(1.0, None), DriveSpec())
+    assert math.isinf(j.torque_limit) and j.delay == 0
+    assert j.sensor.counts_per_rev == pytest.approx(2.0**20)
+    assert drive_to_json(DriveSpec())["effort_limit"] == "inf"
+
+
+def test_drive_json_errors_name_the_field():
+    with pytest.raises(ParameterError, match="drive.delay"):
+        drive_from_json({"delay": 2})
+    with pytest.raises(DataError, match="drive.kind"):
+        drive_from_json({"kind": "linear"})
+    with pytest.raises(DataError, match="torque_limt"):
+        drive_from_json({"torque_limt": 1})
+
+
+def test_drive_from_emps_log():
+    df = pd.read_csv(EMPS)
+    s, notes = drive_from_log(df.t, df.q, df.tau, "prismatic")
+    assert s.dt == pytest.approx(1e-3)
+    peak = float(np.max(np.abs(df.tau)))
+    assert s.effort_limit == pytest.approx(1.5 * peak)
+    # every logged position step is a multiple of the quantum found
+    r = np.abs(np.diff(df.q.to_numpy())) / s.encoder_step
+    assert s.encoder_step > 0 and np.mean(np.abs(r - np.round(r)) < 0.1) > 0.95
+    assert any("assumed" in n for n in notes)
+
+
+def test_no_quantum_means_perfect_encoder():
+    t = np.arange(1000) * 1e-3
+    q = np.sin(t) + 1e-3 * np.random.default_rng(0).standard_normal(1000)
+    s, notes = drive_from_log(t, q, np.cos(t), "revolute")
+    assert s.encoder_step == 0 and any("perfect encoder" in n for n in notes)
+
+
+def test_negative_node_list_parses():
+    assert _join_negative_lists(["identify", "x.csv", "--nodes", "-0.12,0,0.12"]) == [
+        "identify",
+        "x.csv",
+        "--nodes=-0.12,0,0.12",
+    ]
+    assert _join_negative_lists(["--sigma0", "-1"]) == ["--sigma0", "-1"]  # not a list
+
+
+def test_reference_csv(tmp_path):
+    t = np.arange(0, 2.0, 0.002)
+    p = tmp_path / "ref.csv"
+    pd.DataFrame({"t": t, "q_ref": 0.1 * np.sin(2 * np.pi * 0.5 * t)}).to_csv(p, index=False)
+    r = read_reference_csv(p, 1e-3)
+    assert r.t[1] == pytest.approx(1e-3) and len(r.t) == 1999
+    # derivatives against the analytic ones away from the ends
+    mid = slice(200, -200)
+    w = 2 * np.pi * 0.5
+    np.testing.assert_allclose(r.qd[mid], 0.1 * w * np.cos(w * r.t[mid]), atol=2e-3)
+    pd.DataFrame({"t": t, "pos": t}).to_csv(p, index=False)
+    with pytest.raises(DataError, match="q_ref"):
+        read_reference_csv(p, 1e-3)
+
+
+def test_coulomb_viscous_fit_recovers_levels():
+    from fricjax.identify.coulomb_viscous import fit_coulomb_viscous
+
+    v = np.array([0.05, 0.1, 0.2, -0.05, -0.1, -0.2])
+    f = np.where(v > 0, 10 + 200 * v, -(8 + 200 * -v))
+    assert fit_coulomb_viscous(v, f) == pytest.approx((10.0, 8.0, 200.0))
+
+
+def test_report_warns_on_implausible_fit():
+    from fricjax.identify.report import warning_lines
+
+    p = {
+        "kind": "prismatic",
+        "stribeck": {"fc_pos": 10, "fc_neg": 10, "fs_pos": 5, "fs_neg": 0.0, "vs": 0.01},
+        "fuzzy": {"nodes": [-0.1, -0.001, 0, 0.001, 0.1]},
+        "quality": {"segments": [{"velocity": 0.08}, {"velocity": -0.12}]},
+    }
+    w = " ".join(warning_lines(p))
+    assert "fs_pos 5 < Coulomb level fc_pos 10 N" in w
+    assert "fs_neg is 0 N" in w
+    assert "below the slowest steady segment" in w and "Stribeck velocity" in w
+
+
+def test_identified_spec_perturbs_only_what_the_joint_has():
+    from fricjax.user_joint import identified_spec
+
+    s = identified_spec({"uncertainty": {"sigma0_interval": [1.0e6, 5.0e6]}})
+    assert "link_inertia" not in s.parameters and "stiffness" not in s.parameters
+    assert s.parameters["sigma0"].kind == "uniform"
+
+
+@pytest.mark.slow
+def test_emps_chain_from_the_cli(tmp_path, capsys):
+    """identify -> synthesize -> tune (1 step) -> sweep, on EMPS with the drive read from the
+    log (force limit 1.5x the log's range, 1 kHz, its encoder step)."""
+    params = tmp_path / "params.json"
+    assert (
+        main(
+            [
+                "identify",
+                str(EMPS),
+                "--position-unit",
+                "m",
+                "--effort-unit",
+                "N",
+                "--out",
+                str(params),
+                "--no-progress",
+            ]
+        )
+        == 0
+    )
+    err = capsys.readouterr().err
+    assert "inertia 9" in err and "kg" in err and "warning:" in err
+    d = json.loads(params.read_text())
+    assert d["drive"]["kind"] == "prismatic" and d["drive"]["dt"] == pytest.approx(1e-3)
+    assert len(d["reference"]["q"]) == 24841
+    # synthesize: a certificate, or exit 3 naming the constraint that fails
+    ctrl = tmp_path / "controller.json"
+    rc = main(["synthesize", str(params), "--out", str(ctrl), "--dsigma0", "0"])
+    out = capsys.readouterr()
+    assert rc in (0, 3)
+    assert "m/N" in out.out
+    if rc == 3:
+        assert "vertices" in out.err or "infeasible" in out.err
+    assert json.loads(ctrl.read_text())["plant"]["drive"]["kind"] == "prismatic"
+    # tune: the start is checked before the first iteration
+    rc = main(
+        [
+            "tune",
+            str(params),
+            "--out",
+            str(tmp_path / "tuned.json"),
+            "--steps",
+            "1",
+            "--duration",
+            "1",
+            "--no-progress",
+        ]
+    )
+    out = capsys.readouterr()
+    assert rc in (0, 3)
+    if rc == 3:
+        assert "not LMI-certified" in out.err and "vertices" in out.err
+    # sweep the identified joint: its drive, its reference, what was identified
+    sw = tmp_path / "sw"
+    rc = main(
+        [
+            "sweep",
+            str(params),
+            "--samples",
+            "2",
+            "--duration",
+            "1",
+            "--out",
+            str(sw),
+            "--no-progress",
+        ]
+    )
+    out = capsys.readouterr().out
+    assert rc == 0
+    assert "saturated" in out and " m," in out
+    s = json.loads((sw / "summary.json").read_text())
+    assert set(s["controllers"]) == {"pd", "dob", "proposed"}
+    assert "link_inertia" not in s["spec"]["parameters"]
+    for c in s["controllers"].values():
+        assert 0.0 <= c["saturated_fraction"] <= 1.0
+    # the scaled PD tracks the log's reference on the 95 kg axis within the force limit
+    assert s["controllers"]["pd"]["saturated_fraction"] == 0.0
+    assert s["controllers"]["pd"]["rms_median"] < 0.01
