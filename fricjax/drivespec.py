@@ -218,7 +218,8 @@ def drive_from_log(t, q, tau, kind: str = "revolute", *, margin: float = 1.5):
 
 
 def reference_from_samples(t, q, dt: float, *, duration=None, smooth_hz: float = 20.0):
-    """A :class:`fricjax.reference.Reference` on the grid ``dt`` from sampled positions ``q(t)``
+    """A :class:`fricjax.reference.Reference` on the grid ``dt`` [s] from sampled positions
+    ``q(t)`` (``t`` (n,) [s], ``q`` (n,) [rad or m])
     (interpolated; velocity and acceleration by differences of the position low-passed at
     ``smooth_hz`` forward and backward, so that a stepwise logged reference gives bounded
     derivatives); cut to ``duration`` s if given. Starts at ``t = 0``."""
@@ -241,8 +242,8 @@ def reference_from_samples(t, q, dt: float, *, duration=None, smooth_hz: float =
 
 
 def read_reference_csv(path, dt: float, *, duration=None):
-    """The reference of a CSV with columns ``t, q_ref[, qd_ref, qdd_ref]`` (header row) on the
-    grid ``dt``; missing derivatives are computed as in :func:`reference_from_samples`."""
+    """The reference of a CSV with columns ``t`` [s], ``q_ref`` [rad or m][, ``qd_ref``,
+    ``qdd_ref``] (header row) on the grid ``dt`` [s]; missing derivatives are computed as in :func:`reference_from_samples`."""
     import pandas as pd
 
     from fricjax.reference import Reference
@@ -290,7 +291,8 @@ def read_reference_csv(path, dt: float, *, duration=None):
 
 def reference_from_params(params: dict, dt: float, *, duration=None):
     """The reference stored by ``fricjax identify`` in a params dict (``"reference"``:
-    ``{"dt", "q"}``), or None if there is none."""
+    ``{"dt" [s], "q" (n,) [rad or m]}``) on the grid ``dt`` [s], cut to ``duration`` [s]; None
+    if there is none."""
     r = params.get("reference") if isinstance(params, dict) else None
     if not isinstance(r, dict) or "q" not in r:
         return None
