@@ -147,6 +147,11 @@ def describe(err: BaseException) -> tuple[int, str]:
     )
 
 
+#: Set by the interrupt watcher when Ctrl-C arrives: a library that catches SIGINT itself (a
+#: conic solver returning "interrupted") must not turn it into another exit code.
+_INTERRUPTED = __import__("threading").Event()
+
+
 def _watch_interrupts():
     """Exit with code 130 within :data:`INTERRUPT_GRACE` s of Ctrl-C, even while a compiled
     computation keeps Python from raising ``KeyboardInterrupt`` (the C-level signal handler
@@ -155,12 +160,14 @@ def _watch_interrupts():
     import threading
     import time
 
+    global _WATCHING
     try:
         r, w = os.pipe()
         os.set_blocking(w, False)
         signal.set_wakeup_fd(w, warn_on_full_buffer=False)
     except (ValueError, OSError):  # not the main thread, or no pipes
         return
+    _WATCHING = True
 
     def watch():
         count = 0
@@ -172,6 +179,7 @@ def _watch_interrupts():
             if signal.SIGINT not in data:
                 continue
             count += 1
+            _INTERRUPTED.set()
             deadline = time.monotonic() + (0.0 if count > 1 else INTERRUPT_GRACE)
             while time.monotonic() < deadline:
                 time.sleep(0.05)
@@ -180,6 +188,14 @@ def _watch_interrupts():
             os._exit(EXIT_INTERRUPTED)
 
     threading.Thread(target=watch, name="fricjax-interrupt", daemon=True).start()
+
+
+def _interrupted() -> bool:
+    """Whether Ctrl-C arrived (the watcher thread gets a few ms to see the wake-up byte)."""
+    return _INTERRUPTED.wait(0.05) if _WATCHING else False
+
+
+_WATCHING = False
 
 
 def _join_negative_lists(argv: list[str]) -> list[str]:
@@ -218,7 +234,11 @@ def main(argv: list[str] | None = None) -> int:
             parser.print_help(sys.stderr)
             return EXIT_BAD_INPUT
         prog = f"fricjax {args.command}"
-        return int(args.func(args) or 0)
+        code = int(args.func(args) or 0)
+        if _interrupted():
+            print(f"{prog}: interrupted", file=sys.stderr)
+            return EXIT_INTERRUPTED
+        return code
     except SystemExit as err:  # argparse: --help, --version (0) or a usage error (2)
         return err.code if isinstance(err.code, int) else EXIT_BAD_INPUT
     except KeyboardInterrupt:
@@ -227,6 +247,9 @@ def main(argv: list[str] | None = None) -> int:
         print(f"{prog}: interrupted", file=sys.stderr)
         return EXIT_INTERRUPTED
     except BaseException as err:  # noqa: BLE001 - the one place that ends every command
+        if _interrupted():
+            print(f"{prog}: interrupted", file=sys.stderr)
+            return EXIT_INTERRUPTED
         code, text = describe(err)
         if debug:
             traceback.print_exc()
