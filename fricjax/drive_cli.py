@@ -81,6 +81,12 @@ def resolve_reference(args, params: dict | None, dt: float, duration=None):
         r = reference_from_params(params, dt, duration=duration)
         if r is not None:
             return r, "the log's q_ref"
+        if isinstance(params.get("motion"), dict):
+            from fricjax.drivespec import scaled_paper_reference
+
+            r = scaled_paper_reference(params["motion"], dt, duration=duration)
+            if r is not None:
+                return r, "the paper reference scaled to the log's travel and speed"
     return None, "the paper reference"
 
 

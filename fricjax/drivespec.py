@@ -243,7 +243,8 @@ def reference_from_samples(t, q, dt: float, *, duration=None, smooth_hz: float =
 
 def read_reference_csv(path, dt: float, *, duration=None):
     """The reference of a CSV with columns ``t`` [s], ``q_ref`` [rad or m][, ``qd_ref``,
-    ``qdd_ref``] (header row) on the grid ``dt`` [s]; missing derivatives are computed as in :func:`reference_from_samples`."""
+    ``qdd_ref``] (header row) on the grid ``dt`` [s]; missing derivatives are computed as in
+    :func:`reference_from_samples`."""
     import pandas as pd
 
     from fricjax.reference import Reference
@@ -301,7 +302,37 @@ def reference_from_params(params: dict, dt: float, *, duration=None):
     return reference_from_samples(t, q, dt, duration=duration)
 
 
+def scaled_paper_reference(motion: dict, dt: float, *, duration=None):
+    """The paper reference scaled to the travel and speed a log covers: amplitude half the
+    travel ``(q_max - q_min) / 2`` [rad or m] about its middle, frequency ``f = speed / (2 pi
+    A)`` [Hz] so that its peak speed is the log's ``speed`` (99th percentile of ``|qd|``)
+    [rad/s or m/s]; ``duration`` [s] default 10. ``motion``: ``{"q_min", "q_max", "speed"}``."""
+    from fricjax.reference import Reference, paper_reference
+
+    A = 0.5 * (float(motion["q_max"]) - float(motion["q_min"]))
+    mid = 0.5 * (float(motion["q_max"]) + float(motion["q_min"]))
+    v = float(motion["speed"])
+    if not (A > 0 and v > 0):
+        return None
+    f = v / (2 * math.pi * A)
+    r = paper_reference(dt, f=f, duration=10.0 if duration is None else float(duration))
+    return Reference(r.t, mid + A * r.q, A * r.qd, A * r.qdd)
+
+
+def motion_of(q, dt: float) -> dict:
+    """``{"q_min", "q_max", "speed"}`` of logged positions ``q`` (n,) [rad or m] sampled at
+    ``dt`` [s] (``speed``: the 99th percentile of ``|dq/dt|``)."""
+    q = np.asarray(q, float)
+    return {
+        "q_min": float(np.min(q)),
+        "q_max": float(np.max(q)),
+        "speed": float(np.percentile(np.abs(np.gradient(q, dt)), 99)),
+    }
+
+
 __all__ = [
+    "scaled_paper_reference",
+    "motion_of",
     "DriveSpec",
     "FORMAT",
     "units",

@@ -205,6 +205,9 @@ def _add_drive_and_reference(params: dict, log, path, deg: bool = False) -> None
 
     spec, notes = drive_from_log(log.t, log.q, log.tau, log.kind)
     params["drive"] = drive_to_json(spec, notes)
+    from fricjax.drivespec import motion_of
+
+    params["motion"] = motion_of(log.q, log.dt)
     try:
         import pandas as pd
 

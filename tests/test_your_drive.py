@@ -201,3 +201,11 @@ def test_emps_chain_from_the_cli(tmp_path, capsys):
     # the scaled PD tracks the log's reference on the 95 kg axis within the force limit
     assert s["controllers"]["pd"]["saturated_fraction"] == 0.0
     assert s["controllers"]["pd"]["rms_median"] < 0.01
+
+
+def test_scaled_paper_reference_covers_the_log_motion():
+    from fricjax.drivespec import scaled_paper_reference
+
+    r = scaled_paper_reference({"q_min": 0.0, "q_max": 0.2, "speed": 0.12}, 1e-3, duration=10)
+    assert np.max(r.q) <= 0.2 + 1e-9 and np.min(r.q) >= -1e-9
+    assert np.max(np.abs(r.qd)) == pytest.approx(0.12, rel=0.05)
