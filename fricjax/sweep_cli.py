@@ -178,11 +178,13 @@ def run(args) -> int:
     )
     summary = sw.write_outputs(result, args.out)
     out = Path(args.out)
+    _add_saturated_periods(result, summary, out / "summary.json")
     for name, c in summary["controllers"].items():
         print(
             f"{name:>10}: RMS median {c['rms_median']:.4g} {unit['q']}, p95 {c['rms_p95']:.4g} "
             f"{unit['q']}, diverged {c['diverged_fraction']:.1%}, saturated "
-            f"{c['saturated_fraction']:.1%}"
+            f"{c['saturated_fraction']:.1%} of runs ({c['saturated_periods_median']:.2%} of "
+            f"periods, median; p95 {c['saturated_periods_p95']:.2%})"
         )
     if summary["p_proposed_beats_dob"] is not None:
         lo, hi = summary["p_proposed_beats_dob_ci95"]
@@ -250,3 +252,19 @@ def _user_joint(args, d, plant):
     else:
         extra["duration"] = args.duration
     return controllers, spec, extra, units(dspec.kind)
+
+
+def _add_saturated_periods(result, summary: dict, path) -> None:
+    """Add per controller the median and 95th percentile over the runs of the fraction of
+    periods with ``|tau_cmd|`` above the limit (``saturated_fraction`` counts runs with any) to
+    ``summary`` and rewrite ``summary.json``."""
+    import numpy as np
+
+    from fricjax.io import write_json_atomic
+
+    sat = np.asarray(result.metrics.saturated_fraction, float)
+    for k, name in enumerate(result.controllers):
+        col = sat[:, k]
+        summary["controllers"][name]["saturated_periods_median"] = float(np.median(col))
+        summary["controllers"][name]["saturated_periods_p95"] = float(np.percentile(col, 95))
+    write_json_atomic(path, summary)

@@ -77,8 +77,21 @@ def scaled_baselines(joint):
 
 
 def scaled_proposed(fuzzy, r: float):
-    """Table II's proposed gains on ``fuzzy`` with ``k_p``, ``k_d`` scaled by ``r`` (uncertified
-    unless a certificate says otherwise)."""
+    """Table II's proposed gains carried onto ``fuzzy`` on a joint ``r`` times the built-in
+    inertia: ``k_p``, ``k_d`` times ``r`` (the same bandwidth), ``k_z`` and ``kappa'_i`` times
+    ``s = sigma0 / sigma0_builtin`` and ``l_i`` divided by ``s`` (the same observer dynamics in
+    the friction state ``z``, whose force is ``sigma0 z``). On the built-in joint ``r = s = 1``:
+    Table II. Uncertified unless a certificate says otherwise."""
     from fricjax.control import table2_proposed
+    from fricjax.plant import paper_joint
 
-    return table2_proposed(fuzzy, k_p=1.8 * r, k_d=0.14 * r)
+    s = float(fuzzy.sigma0) / float(paper_joint().friction.sigma0)
+    g = table2_proposed(fuzzy, k_p=1.8 * r, k_d=0.14 * r)
+    return g._replace(k_z=g.k_z * s, l=g.l / s, kappa_prime=g.kappa_prime * s)
+
+
+def inertia_ratio(inertia: float) -> float:
+    """``inertia / J_builtin`` (total inertias)."""
+    from fricjax.plant import paper_joint, total_inertia
+
+    return float(inertia) / float(total_inertia(paper_joint()))

@@ -169,7 +169,10 @@ def run(args) -> int:
     pdict = None
     if args.params:
         joint, fuzzy = _joint(args.params, args)
-        start = table2_proposed(fuzzy)
+        from fricjax.plant import total_inertia
+        from fricjax.user_joint import inertia_ratio, scaled_proposed
+
+        start = scaled_proposed(fuzzy, inertia_ratio(total_inertia(joint)))
         from fricjax.io import read_json
 
         pdict = read_json(args.params, "PARAMS")
