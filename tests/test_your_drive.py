@@ -184,7 +184,7 @@ def test_emps_chain_from_the_cli(tmp_path, capsys):
             "--samples",
             "2",
             "--duration",
-            "1",
+            "3",
             "--out",
             str(sw),
             "--no-progress",
@@ -198,9 +198,13 @@ def test_emps_chain_from_the_cli(tmp_path, capsys):
     assert "link_inertia" not in s["spec"]["parameters"]
     for c in s["controllers"].values():
         assert 0.0 <= c["saturated_fraction"] <= 1.0
-    # the scaled PD tracks the log's reference on the 95 kg axis within the force limit
+    # the scaled PD tracks the log's reference on the 95 kg axis within the force limit, and
+    # the proposed controller carried over by the inertia and sigma0 ratios stays bounded,
+    # saturating in under 5 % of the periods
     assert s["controllers"]["pd"]["saturated_fraction"] == 0.0
     assert s["controllers"]["pd"]["rms_median"] < 0.01
+    assert s["controllers"]["proposed"]["rms_median"] < 0.01
+    assert s["controllers"]["proposed"]["saturated_periods_p95"] < 0.05
 
 
 def test_scaled_paper_reference_covers_the_log_motion():
