@@ -91,7 +91,7 @@ def scaled_proposed(fuzzy, r: float):
 
 
 def inertia_ratio(inertia: float) -> float:
-    """``inertia / J_builtin`` (total inertias)."""
+    """``inertia / J_builtin`` [-] for a total ``inertia`` [kg m^2, or kg for a prismatic axis]."""
     from fricjax.plant import paper_joint, total_inertia
 
     return float(inertia) / float(total_inertia(paper_joint()))
