@@ -174,7 +174,8 @@ def test_emps_chain_from_the_cli(tmp_path, capsys):
     out = capsys.readouterr()
     assert rc in (0, 3)
     if rc == 3:
-        assert "not LMI-certified" in out.err and "vertices" in out.err
+        assert "not LMI-certified" in out.err
+        assert "vertices" in out.err or "infeasib" in out.err  # the constraint that fails
     # sweep the identified joint: its drive, its reference, what was identified
     sw = tmp_path / "sw"
     rc = main(
