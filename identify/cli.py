@@ -116,6 +116,13 @@ def register(subparsers) -> None:
         help="anchor the fuzzy steady state on the static map (default) or put a node at "
         "every hold speed, anchored on its mean friction",
     )
+    p.add_argument(
+        "--model",
+        choices=["stribeck", "coulomb-viscous"],
+        default="stribeck",
+        help="static map: Stribeck (default) or plain Coulomb + viscous fitted on the steady "
+        "segments (the fuzzy levels follow it)",
+    )
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
     p.set_defaults(func=run)
 
@@ -190,8 +197,11 @@ def run(args) -> int:
         steady_source=args.steady_source,
         progress=not args.no_progress,
     )
-    for w in res.params.get("warnings", []):
-        print(f"fricjax identify: warning: {w}", file=sys.stderr)
+    if args.model == "coulomb-viscous":
+        from .coulomb_viscous import apply_coulomb_viscous
+
+        apply_coulomb_viscous(res.params)
+    _add_drive_and_reference(res.params, log, args.log, args.position_unit == "deg")
     if args.plots:
         from .plots import save_plots
 
@@ -200,4 +210,41 @@ def run(args) -> int:
         write_json_atomic(args.out, res.params)
     else:
         print(json.dumps(to_jsonable(res.params), indent=2))
+    from .report import summary_lines, warning_lines
+
+    for line in summary_lines(res.params):
+        print(f"fricjax identify: {line}", file=sys.stderr)
+    for line in res.params["drive"].get("assumed", []):
+        print(f"fricjax identify: drive: {line}", file=sys.stderr)
+    for line in [*res.params.get("warnings", []), *warning_lines(res.params)]:
+        print(f"fricjax identify: warning: {line}", file=sys.stderr)
     return 0
+
+
+def _add_drive_and_reference(params: dict, log, path, deg: bool = False) -> None:
+    """Put what the log shows of its drive (``"drive"``, :func:`fricjax.drivespec.drive_from_log`)
+    and its ``q_ref`` column, if any (``"reference"``: ``{"dt", "q"}`` on the log's grid), into
+    ``params``."""
+    import numpy as np
+
+    from fricjax.drivespec import drive_from_log, drive_to_json
+
+    spec, notes = drive_from_log(log.t, log.q, log.tau, log.kind)
+    params["drive"] = drive_to_json(spec, notes)
+    from fricjax.drivespec import motion_of
+
+    params["motion"] = motion_of(log.q, log.dt)
+    try:
+        import pandas as pd
+
+        df = pd.read_csv(path) if str(path).lower().endswith(".csv") else None
+    except Exception:  # noqa: BLE001 - the log was read already; no q_ref then
+        df = None
+    if df is not None and "q_ref" in df.columns and "t" in df.columns:
+        t = df["t"].to_numpy(float)
+        qr = df["q_ref"].to_numpy(float)
+        ok = np.isfinite(t) & np.isfinite(qr)
+        if ok.sum() > 10:
+            scale = np.pi / 180 if deg else 1.0
+            q = np.interp(log.t, t[ok], qr[ok] * scale)
+            params["reference"] = {"dt": float(spec.dt), "q": q.tolist(), "source": "q_ref"}

@@ -28,7 +28,7 @@ def register(subparsers) -> None:
         type=input_file,
         help="PARAMS.json files from `fricjax identify`, one per joint, tuned together in one "
         "vmapped run, each its own gains (default: the built-in joint); the identified "
-        "mechanics and friction run with the built-in joint's drive and sensor",
+        "mechanics and friction run with the drive identify read from each log (or --drive)",
     )
     p.add_argument(
         "--out",
@@ -80,19 +80,19 @@ def register(subparsers) -> None:
         "--gamma",
         type=number(gt=0, unit="rad/(N m)", example=100),
         default=100.0,
-        help="LMI level [rad/(N m)]",
+        help="LMI level [rad/(N m) or m/N]",
     )
     p.add_argument(
         "--dsigma0",
-        type=number(ge=0, unit="N m/rad", example=0.0),
+        type=number(ge=0, unit="N m/rad or N/m", example=0.0),
         default=0.0,
-        help="LMI box half-width of sigma0 [N m/rad]",
+        help="LMI box half-width of sigma0 [N m/rad, or N/m for a prismatic joint]",
     )
     p.add_argument(
         "--dd0",
-        type=number(ge=0, unit="N m s/rad", example=0.01),
+        type=number(ge=0, unit="N m s/rad or N s/m", example=0.01),
         default=None,
-        help="LMI box half-width of d0 (default 0.5 d0)",
+        help="LMI box half-width of d0 [N m s/rad or N s/m] (default 0.5 d0)",
     )
     p.add_argument(
         "--friction",
@@ -114,10 +114,13 @@ def register(subparsers) -> None:
     )
     p.add_argument("--resume", action="store_true", help="continue from the checkpoint")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
+    from fricjax.drive_cli import add_drive_args
+
+    add_drive_args(p)
     p.set_defaults(func=run)
 
 
-def _joint(path):
+def _joint(path, args=None):
     """``(joint, fuzzy)`` from a PARAMS file: the plant (identified mechanics and LuGre friction
     with the built-in joint's drive and sensor) and the identified fuzzy model the controller
     runs (its nodes and ``alpha_i``; a fuzzy block without them is refused)."""
@@ -130,6 +133,13 @@ def _joint(path):
     read_json(path, "PARAMS")  # folder, binary, NaN, absurd numbers: one line each
     d = load_params(path)
     drive = paper_joint()
+    if args is not None:
+        from fricjax.drive_cli import resolve_drive
+
+        spec, _ = resolve_drive(args, d)
+        from fricjax.drivespec import apply_drive
+
+        drive = apply_drive(drive, spec)
     with reading("PARAMS", d):
         if not isinstance(d["fuzzy"], dict) or "alpha" not in d["fuzzy"]:
             from fricjax.errors import DataError, message
@@ -178,7 +188,6 @@ def run(args) -> int:
     )
     from tqdm import tqdm
 
-    from fricjax.control import table2_proposed
     from fricjax.errors import NoAnswerError, SolverError
     from fricjax.io import write_json_atomic
     from fricjax.plant import paper_joint
@@ -188,13 +197,40 @@ def run(args) -> int:
         from fricjax.io import check_input_file
 
         check_input_file(args.checkpoint or f"{args.out}.ckpt.json", "--checkpoint")
+    from fricjax.drive_cli import resolve_drive, resolve_reference
+
+    pdict = None
     if args.params:
-        joints, fuzzies = zip(*(_joint(p) for p in args.params))
+        joints, fuzzies = zip(*(_joint(p, args) for p in args.params))
         joints = list(joints)
-        start = [table2_proposed(f) for f in fuzzies]  # the identified fuzzy models
+        from fricjax.plant import total_inertia
+        from fricjax.user_joint import inertia_ratio, scaled_proposed
+
+        # the identified fuzzy models, Table II's gains carried onto each joint's scale
+        start = [
+            scaled_proposed(f, inertia_ratio(total_inertia(j))) for j, f in zip(joints, fuzzies)
+        ]
+        from fricjax.io import read_json
+
+        pdicts = [read_json(p, "PARAMS") for p in args.params]
+        pdict = pdicts[0]
     else:
         joints = [paper_joint()]
         start = None
+        pdicts = [None]
+        if args.drive:
+            from fricjax.drivespec import apply_drive
+
+            joints = [apply_drive(joints[0], resolve_drive(args, None)[0])]
+    spec, _ = resolve_drive(args, pdict)
+    _check_rate(spec)
+    # one reference for the batch: the first joint's (its log's q_ref, or --reference)
+    reference, ref_src = resolve_reference(args, pdict, spec.dt, args.duration)
+    if reference is None:
+        reference = paper_reference(duration=args.duration)
+    from fricjax.drivespec import units
+
+    u = units(spec.kind)
     cert = Certificate(
         args.friction,
         float(args.dsigma0),
@@ -204,7 +240,7 @@ def run(args) -> int:
     prob = build_problem(
         joints,
         start=start,
-        reference=paper_reference(duration=args.duration),
+        reference=reference,
         plants=args.plants,
         seeds=args.seeds,
         starts=args.starts,
@@ -212,6 +248,7 @@ def run(args) -> int:
         certificate=cert,
         settings=TuneSettings(steps=args.steps, radius=args.radius, candidates=args.candidates),
     )
+    _check_start(prob, u)
     ck = args.checkpoint or f"{args.out}.ckpt.json"
     bar = tqdm(total=args.steps, desc="fricjax tune", file=sys.stderr, disable=args.no_progress)
     try:
@@ -222,16 +259,21 @@ def run(args) -> int:
         raise NoAnswerError(str(err)) from err
     finally:
         bar.close()
-    for res, out in zip(results, _out_paths(args.out, args.params)):
-        write_json_atomic(out, tuned_to_json(res, prob))
+    for res, out_path, pd_ in zip(results, _out_paths(args.out, args.params), pdicts):
+        out = tuned_to_json(res, prob)
+        if pd_ is not None:
+            from fricjax.user_joint import plant_block
+
+            out["plant"] = plant_block(pd_, resolve_drive(args, pd_)[0])
+        write_json_atomic(out_path, out)
         ok = all(h["feasible"] and h["verified"] for h in res.history)
         print(
-            f"RMS {res.rms_initial:.4g} -> {res.rms_final:.4g} rad "
+            f"RMS {res.rms_initial:.4g} -> {res.rms_final:.4g} {u['q']} "
             f"({100 * (1 - res.rms_final / res.rms_initial):.1f}% lower), "
             f"{len(res.history)} accepted iterates, {'all' if ok else 'NOT all'} certified "
-            f"(LMI gamma {args.gamma:g}); {res.n_sims} runs + {res.n_model_runs} with "
-            f"tangents, {res.n_lmi} certificate checks, {res.seconds:.0f} s; {res.stopped} "
-            f"-> {out}"
+            f"(LMI gamma {args.gamma:g} {u['gamma']}); reference: {ref_src}; "
+            f"{res.n_sims} runs + {res.n_model_runs} with tangents, {res.n_lmi} certificate "
+            f"checks, {res.seconds:.0f} s; {res.stopped} -> {out_path}"
         )
     if args.checkpoint is None:
         import os
@@ -239,3 +281,44 @@ def run(args) -> int:
         if os.path.exists(ck):
             os.unlink(ck)
     return 0
+
+
+def _check_rate(spec) -> None:
+    """The tuner simulates at 1 kHz: refuse another control rate in one line."""
+    from fricjax.errors import ParameterError, message
+
+    if abs(spec.dt - 1e-3) > 1e-9:
+        raise ParameterError(
+            message(
+                "drive.dt",
+                "a 1 kHz control rate (0.001 s) for fricjax tune",
+                spec.dt,
+                "state dt 0.001 in --drive (other rates: not yet in the tuner)",
+            )
+        )
+
+
+def _check_start(prob, u) -> None:
+    """Certify each joint's start before the first iteration (one check each): an uncertified
+    start ends the run at once, naming the constraint that fails, instead of a search that
+    cannot accept."""
+    if prob.certifier is None:
+        return
+    from fricjax.errors import NoAnswerError
+
+    certs = prob.certifier if isinstance(prob.certifier, list | tuple) else [prob.certifier]
+    templates = prob.templates or (prob.start,)
+    for i, (cert, start) in enumerate(zip(certs, templates)):
+        if cert is None or not hasattr(cert, "certifier"):  # only the LMI check says why
+            continue
+        st = cert.certifier.check_many([start])[0]
+        if st.feasible and st.verified:
+            continue
+        from fricjax.drive_cli import short_reason
+
+        raise NoAnswerError(
+            f"joint {i}: the start gains are not LMI-certified (status {st.status}, largest "
+            f"closed-loop real part {st.max_real:.4g} 1/s): {short_reason(st.info)[:400]}; "
+            f"every iterate must be certified: try a larger --gamma [{u['gamma']}], a smaller "
+            "--dsigma0/--dd0, or fewer fuzzy nodes (`fricjax identify --nodes`)"
+        )
