@@ -468,7 +468,9 @@ def _fake_tuner(monkeypatch, fail=None):
         )
         return [res]
 
-    monkeypatch.setattr("fricjax.tune.tuner.build_problem", lambda *a, **k: None)
+    monkeypatch.setattr(
+        "fricjax.tune.tuner.build_problem", lambda *a, **k: SimpleNamespace(certifier=None)
+    )
     monkeypatch.setattr("fricjax.tune.tuner.run_batch", run_batch)
     monkeypatch.setattr("fricjax.tune.tuner.tuned_to_json", lambda res, prob: {"ok": 1})
 
