@@ -50,7 +50,7 @@ def sampled():
     import jax
 
     jax.config.update("jax_enable_x64", True)
-    from fricjax.control import table2_proposed
+    from fricjax.controllers import table2_proposed
     from fricjax.lmi_sampled import _CACHE, certify_sampled
     from fricjax.plant import paper_joint
 

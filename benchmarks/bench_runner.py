@@ -36,7 +36,8 @@ import jax.numpy as jnp
 import numpy as np
 
 import fricjax  # noqa: F401  (float64)
-from fricjax.control import TABLE2_PD, controller_for, table2_dob, table2_proposed
+from fricjax.controllers import TABLE2_PD, controller_for, table2_proposed
+from fricjax.controllers.presets import table2_dob
 from fricjax.export_c import controller_c
 from fricjax.plant import paper_joint
 from fricjax.reference import paper_reference

@@ -39,7 +39,7 @@ import numpy as np  # noqa: E402
 
 import fricjax  # noqa: E402, F401  (float64)
 from fricjax.batch import simulate_batch  # noqa: E402
-from fricjax.control import TABLE2_PD, PDGains, pd  # noqa: E402
+from fricjax.controllers import TABLE2_PD, PDGains, pd  # noqa: E402
 from fricjax.plant import paper_joint  # noqa: E402
 from fricjax.reference import paper_reference  # noqa: E402
 from fricjax.simulate import rms_error, simulate  # noqa: E402

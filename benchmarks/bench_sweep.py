@@ -45,13 +45,13 @@ def main(argv=None) -> int:
 
     import jax
     import numpy as np
-    from fricjax.tune import sweep as sw
 
     import fricjax  # noqa: F401  (float64)
-    from fricjax.control import TABLE2_PD
+    from fricjax import sweep as sw
+    from fricjax.app.sweep_cli import controllers_from_json
+    from fricjax.controllers import TABLE2_PD
     from fricjax.plant import paper_joint
     from fricjax.reference import paper_reference
-    from fricjax.sweep_cli import controllers_from_json
 
     joint = paper_joint()
     if args.controller:
@@ -59,7 +59,8 @@ def main(argv=None) -> int:
             controllers = controllers_from_json(json.load(f), joint)
         source = args.controller
     else:
-        from fricjax.control import dob, pd, proposed, table2_dob, table2_proposed
+        from fricjax.controllers import dob, pd, proposed, table2_proposed
+        from fricjax.controllers.presets import table2_dob
 
         controllers = {
             "pd": (pd(), TABLE2_PD),

@@ -344,7 +344,7 @@ def held_out(prob, xs, ref, n=32, seed=2027):
     from fricjax.tune.objective import make_batch_objective
     from fricjax.tune.tuner import perturbed_joints
 
-    from fricjax.compare import default_chatter_bound
+    from fricjax.metrics import default_chatter_bound
     from fricjax.plant import paper_joint
 
     j = paper_joint()

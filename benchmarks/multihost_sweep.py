@@ -1,4 +1,4 @@
-"""Multi-host recipe for ``fricjax.tune.sweep.run_sweep`` (docs/sweep.md), runnable on one machine.
+"""Multi-host recipe for ``fricjax.sweep.run_sweep`` (docs/sweep.md), runnable on one machine.
 
 Start one process per host (here: per local process) with the same arguments except
 ``--process-id``::
@@ -41,10 +41,10 @@ def main(argv=None) -> int:
         process_id=args.process_id,
     )
     import numpy as np
-    from fricjax.tune.sweep import run_sweep
 
-    from fricjax.control import TABLE2_PD, pd
+    from fricjax.controllers import TABLE2_PD, pd
     from fricjax.io import write_atomic
+    from fricjax.sweep import run_sweep
 
     result = run_sweep(
         {"pd": (pd(), TABLE2_PD)},

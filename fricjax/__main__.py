@@ -1,5 +1,5 @@
 import sys
 
-from fricjax.cli import main
+from fricjax.app.cli import main
 
 sys.exit(main())

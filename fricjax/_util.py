@@ -36,8 +36,3 @@ def phi2(x):
     xs = jnp.where(small, 1.0, x)
     series = 0.5 - x / 6.0 + x**2 / 24.0 - x**3 / 120.0 + x**4 / 720.0
     return jnp.where(small, series, (xs + jnp.expm1(-xs)) / (xs * xs))
-
-
-def smooth_sign(v, eps):
-    """``tanh(v / eps)``: a sign whose gradient exists at 0 (used only where said so)."""
-    return jnp.tanh(v / eps)

@@ -4,7 +4,7 @@
 batch split over every local device (``jax.local_devices()``): ``jax.vmap`` with the batched
 inputs and the outputs constrained to be split along the devices, so XLA's SPMD partitioner
 gives each device the loop over its own slice. :func:`simulate_batch` (batches of
-:func:`fricjax.simulate.simulate`), the Monte Carlo sweep (``fricjax.tune.sweep``) and the
+:func:`fricjax.simulate.simulate`), the Monte Carlo sweep (``fricjax.sweep``) and the
 tuner's batch of starts (``fricjax.tune.tuner``, through :func:`batched`) all run through it.
 
 Why this layout (measured in benchmarks/bench_simulate.py, docs/performance.md): with fricjax's
@@ -13,7 +13,7 @@ thread; so a batch uses every core only when it is split over several CPU device
 (``import fricjax`` asks for them). Each device runs its slice with no cross-device
 communication (the batch is the vector axis of its loop). The batch size must divide evenly
 over the devices: callers pad (:func:`pad_batch`). Results do not depend on the device count
-when every device's slice is a multiple of the vector width (``fricjax.tune.sweep`` pads so;
+when every device's slice is a multiple of the vector width (``fricjax.sweep`` pads so;
 XLA's CPU code may round a run in the scalar remainder loop differently from one in a vector
 lane, at ~1e-14 relative).
 """

@@ -12,7 +12,7 @@ from __future__ import annotations
 class FricjaxError(Exception):
     """Base of every fricjax error.
 
-    ``exit_code`` is the exit status the command line (:func:`fricjax.cli.main`) returns for
+    ``exit_code`` is the exit status the command line (:func:`fricjax.app.cli.main`) returns for
     it: 2, bad input, unless a subclass says otherwise.
     """
 
@@ -123,18 +123,6 @@ def require_positive(name: str, value, fix: str = "pass a positive value") -> No
         return
     if not (np.all(np.isfinite(arr)) and np.all(arr > 0)):
         raise ParameterError(message(name, "a positive finite value", _short(value), fix))
-
-
-def require_nonnegative(name: str, value, fix: str = "pass a value >= 0") -> None:
-    """Raise :class:`ParameterError` unless every element of ``value`` is >= 0 (inf allowed)."""
-    import numpy as np
-
-    try:
-        arr = np.asarray(value, dtype=float)
-    except Exception:
-        return
-    if np.any(np.isnan(arr)) or np.any(arr < 0):
-        raise ParameterError(message(name, "a value >= 0", _short(value), fix))
 
 
 def _short(value):

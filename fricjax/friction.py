@@ -1,7 +1,8 @@
 """Ground-truth friction models: static Stribeck map, Dahl and LuGre (paper eq. 2).
 
-Every model is a NamedTuple of parameters; the functions dispatch on its type at trace time, so a
-joint's friction model is chosen by the parameters it carries:
+Every model is a NamedTuple of parameters; the functions dispatch on its type at trace time through
+one registry (:data:`MODELS`, :func:`register_model`: this module's models here, the fuzzy model in
+:mod:`fricjax.fuzzy`), so a joint's friction model is chosen by the parameters it carries:
 
 * ``friction_init(p)`` -> internal state ``z`` (rad; 0 for static models),
 * ``friction_step(p, z, v, dt)`` -> ``(z_new, F_avg)``: the state advanced over ``dt`` seconds with
@@ -15,6 +16,7 @@ beyond). Sign convention: ``F > 0`` for ``v > 0`` (the joint is ``J qdd = tau - 
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from typing import NamedTuple
 
 import jax
@@ -22,7 +24,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from fricjax._util import concrete, phi1, phi2, safe_pow_abs
-from fricjax.errors import ParameterError, message
+from fricjax.errors import FricjaxTypeError, ParameterError, message
 
 
 class StribeckParams(NamedTuple):
@@ -162,17 +164,56 @@ def exp_step(z, v, a, dt):
     return z + r * dt * phi1(x), z + r * dt * phi2(x)
 
 
+# ------------------------------------------------------------------------------------------
+# The model registry: the one place that says which functions a parameter type uses.
+
+
+class Model(NamedTuple):
+    """The functions of one friction model, registered for its parameter type.
+
+    * ``rate(p, v)``: ``a(v) >= 0`` [1/s] of the single-state ``z' = v - a(v) z``, or ``None``
+      for a static map (no state; the force is then ``steady``);
+    * ``force(p, z, z_new, z_avg, v, dt)``: the mean friction over a step [N m] from the state's
+      start, end and mean [rad] and the mean velocity [rad/s];
+    * ``steady(p, v)``: the friction at constant velocity [N m] (shape of ``v``);
+    * ``validate(p, name)``: raise for non-physical concrete parameters (before tracing).
+    """
+
+    rate: Callable | None
+    force: Callable | None
+    steady: Callable
+    validate: Callable
+
+
+#: parameter type -> :class:`Model`; the models of this module register below, the fuzzy model
+#: in :mod:`fricjax.fuzzy` (so this module imports nothing of it).
+MODELS: dict = {}
+
+
+def register_model(param_type: type, model: Model) -> None:
+    """Make ``param_type`` (a NamedTuple of parameters) a friction model of every function here."""
+    MODELS[param_type] = model
+
+
+def model_of(p, name: str = "friction") -> Model:
+    """The registered :class:`Model` of parameters ``p`` (by type, base classes too)."""
+    for t in type(p).__mro__:
+        if t in MODELS:
+            return MODELS[t]
+    raise FricjaxTypeError(
+        message(
+            name,
+            " or ".join(t.__name__ for t in MODELS) or "a registered friction model",
+            type(p).__name__,
+            "build one of the fricjax.friction / fricjax.fuzzy models "
+            "(or register_model(type, Model(...)))",
+        )
+    )
+
+
 def _rate(p, v):
     """``a(v) >= 0`` of the single-state models [1/s]."""
-    if isinstance(p, LuGreParams):
-        return p.sigma0 * jnp.abs(v) / stribeck_level(p.stribeck, v)
-    if isinstance(p, DahlParams):
-        return p.sigma0 * jnp.abs(v) / p.fc
-    from fricjax.fuzzy import FuzzyParams, fuzzy_alpha
-
-    if isinstance(p, FuzzyParams):
-        return -fuzzy_alpha(p, v)
-    raise TypeError(f"friction: unknown model {type(p).__name__}")
+    return model_of(p).rate(p, v)
 
 
 def friction_init(p):
@@ -187,10 +228,11 @@ def friction_step(p, z, v, dt):
     Returns ``(z_new, F_avg)``, ``F_avg`` the friction averaged over the step [N m]. For the
     static map ``z`` is carried unchanged and ``F_avg = stribeck(p, v)``.
     """
-    if isinstance(p, StribeckParams):
-        return z, stribeck(p, v)
-    z_new, z_avg = exp_step(z, v, _rate(p, v), dt)
-    return z_new, _force(p, z, z_new, z_avg, v, dt)
+    m = model_of(p)
+    if m.rate is None:
+        return z, m.steady(p, v)
+    z_new, z_avg = exp_step(z, v, m.rate(p, v), dt)
+    return z_new, m.force(p, z, z_new, z_avg, v, dt)
 
 
 def friction_step_ramp(p, z, v0, v1, dt):
@@ -201,8 +243,9 @@ def friction_step_ramp(p, z, v0, v1, dt):
     and reloaded as the true path does; otherwise one step at the mean velocity. This keeps the
     simulator second-order accurate through reversals. Returns ``(z_new, F_avg)``.
     """
-    if isinstance(p, StribeckParams):
-        return z, stribeck(p, 0.5 * (v0 + v1))
+    m = model_of(p)
+    if m.rate is None:
+        return z, m.steady(p, 0.5 * (v0 + v1))
     cross = v0 * v1 < 0
     denom = jnp.where(cross, v0 - v1, 1.0)
     theta = jnp.where(cross, v0 / denom, 1.0)  # fraction of the step before the reversal
@@ -210,118 +253,125 @@ def friction_step_ramp(p, z, v0, v1, dt):
     u1 = jnp.where(cross, 0.5 * v0, vm)
     u2 = jnp.where(cross, 0.5 * v1, 0.0)
     d1, d2 = theta * dt, (1.0 - theta) * dt
-    z1, za1 = exp_step(z, u1, _rate(p, u1), d1)
-    z2, za2 = exp_step(z1, u2, _rate(p, u2), d2)
+    z1, za1 = exp_step(z, u1, m.rate(p, u1), d1)
+    z2, za2 = exp_step(z1, u2, m.rate(p, u2), d2)
     z_avg = theta * za1 + (1.0 - theta) * za2
     v_avg = theta * u1 + (1.0 - theta) * u2
-    return z2, _force(p, z, z2, z_avg, v_avg, dt)
+    return z2, m.force(p, z, z2, z_avg, v_avg, dt)
 
 
 def _force(p, z, z_new, z_avg, v, dt):
     """Mean friction over a step from the state's start, end and mean, and the mean velocity."""
-    if isinstance(p, LuGreParams):
-        return p.sigma0 * z_avg + p.sigma1 * (z_new - z) / dt + p.stribeck.fv * v
-    if isinstance(p, DahlParams):
-        return p.sigma0 * z_avg
-    return p.sigma0 * z_avg + p.d0 * v  # fuzzy model, eq. 9
+    return model_of(p).force(p, z, z_new, z_avg, v, dt)
 
 
 def steady_state(p, v):
     """Friction at constant velocity ``v`` [N m] (shape of ``v``)."""
-    if isinstance(p, StribeckParams):
-        return stribeck(p, v)
-    if isinstance(p, LuGreParams):
-        return stribeck(p.stribeck, v)
-    if isinstance(p, DahlParams):
-        return jnp.sign(v) * p.fc
-    from fricjax.fuzzy import FuzzyParams, fuzzy_steady_state
-
-    if isinstance(p, FuzzyParams):
-        return fuzzy_steady_state(p, v)
-    raise TypeError(f"steady_state: unknown model {type(p).__name__}")
+    return model_of(p, "steady_state").steady(p, v)
 
 
 def validate_friction(p, name: str = "friction") -> None:
     """Raise :class:`ParameterError` for non-physical concrete parameters (before tracing)."""
+    model_of(p, name).validate(p, name)
+
+
+def _check(name, field, x, ok, expected, fix):
     import numpy as np
 
-    def check(field, x, ok, expected, fix):
-        a = concrete(x)
-        if a is not None and not np.all(ok(a)):
-            raise ParameterError(message(f"{name}.{field}", expected, a.tolist(), fix))
+    a = concrete(x)
+    if a is not None and not np.all(ok(a)):
+        raise ParameterError(message(f"{name}.{field}", expected, a.tolist(), fix))
 
-    if isinstance(p, LuGreParams):
-        check(
-            "sigma0",
-            p.sigma0,
-            lambda a: a > 0,
-            "a positive stiffness in N m/rad",
-            "pass the presliding stiffness (typ. 1e3..1e6)",
-        )
-        check(
-            "sigma1",
-            p.sigma1,
+
+def _validate_lugre(p: LuGreParams, name: str) -> None:
+    _check(
+        name,
+        "sigma0",
+        p.sigma0,
+        lambda a: a > 0,
+        "a positive stiffness in N m/rad",
+        "pass the presliding stiffness (typ. 1e3..1e6)",
+    )
+    _check(
+        name,
+        "sigma1",
+        p.sigma1,
+        lambda a: a >= 0,
+        "a damping >= 0 in N m s/rad",
+        "pass 0 or a positive bristle damping",
+    )
+    validate_friction(p.stribeck, f"{name}.stribeck")
+
+
+def _validate_stribeck(p: StribeckParams, name: str) -> None:
+    import numpy as np
+
+    for f in ("fc_pos", "fc_neg"):
+        _check(
+            name,
+            f,
+            getattr(p, f),
             lambda a: a >= 0,
-            "a damping >= 0 in N m s/rad",
-            "pass 0 or a positive bristle damping",
+            "a level >= 0 in N m",
+            "pass Coulomb levels as magnitudes",
         )
-        validate_friction(p.stribeck, f"{name}.stribeck")
-    elif isinstance(p, StribeckParams):
-        for f in ("fc_pos", "fc_neg"):
-            check(
-                f,
-                getattr(p, f),
-                lambda a: a >= 0,
-                "a level >= 0 in N m",
-                "pass Coulomb levels as magnitudes",
-            )
-        for f in ("fs_pos", "fs_neg"):
-            check(
-                f,
-                getattr(p, f),
-                lambda a: a >= 0,
-                "a level >= 0 in N m",
-                "pass static levels as magnitudes",
-            )
-        check(
-            "vs", p.vs, lambda a: a > 0, "a positive Stribeck velocity in rad/s", "pass e.g. 0.01"
+    for f in ("fs_pos", "fs_neg"):
+        _check(
+            name,
+            f,
+            getattr(p, f),
+            lambda a: a >= 0,
+            "a level >= 0 in N m",
+            "pass static levels as magnitudes",
         )
-        check("delta", p.delta, lambda a: a > 0, "a positive shape exponent", "pass e.g. 2")
-        check("fv", p.fv, lambda a: a >= 0, "a viscous coefficient >= 0", "pass 0 or more")
-        if isinstance(p, StribeckParams):
-            for s in ("pos", "neg"):
-                fc, fs = concrete(getattr(p, f"fc_{s}")), concrete(getattr(p, f"fs_{s}"))
-                if fc is not None and fs is not None and np.any(fc + fs <= 0):
-                    raise ParameterError(
-                        message(
-                            f"{name}.fc_{s}",
-                            "fc + fs > 0",
-                            (fc.tolist(), fs.tolist()),
-                            "a LuGre/Dahl model needs a positive level",
-                        )
-                    )
-    elif isinstance(p, DahlParams):
-        check(
-            "sigma0",
-            p.sigma0,
-            lambda a: a > 0,
-            "a positive stiffness in N m/rad",
-            "pass the presliding stiffness",
-        )
-        check("fc", p.fc, lambda a: a > 0, "a positive Coulomb level in N m", "pass e.g. 0.05")
-    else:
-        from fricjax.fuzzy import FuzzyParams, validate_fuzzy
-
-        if isinstance(p, FuzzyParams):
-            validate_fuzzy(p, name)
-        else:
-            from fricjax.errors import FricjaxTypeError
-
-            raise FricjaxTypeError(
+    _check(
+        name, "vs", p.vs, lambda a: a > 0, "a positive Stribeck velocity in rad/s", "pass e.g. 0.01"
+    )
+    _check(name, "delta", p.delta, lambda a: a > 0, "a positive shape exponent", "pass e.g. 2")
+    _check(name, "fv", p.fv, lambda a: a >= 0, "a viscous coefficient >= 0", "pass 0 or more")
+    for s in ("pos", "neg"):
+        fc, fs = concrete(getattr(p, f"fc_{s}")), concrete(getattr(p, f"fs_{s}"))
+        if fc is not None and fs is not None and np.any(fc + fs <= 0):
+            raise ParameterError(
                 message(
-                    name,
-                    "StribeckParams, DahlParams, LuGreParams or FuzzyParams",
-                    type(p).__name__,
-                    "build one of the fricjax.friction models",
+                    f"{name}.fc_{s}",
+                    "fc + fs > 0",
+                    (fc.tolist(), fs.tolist()),
+                    "a LuGre/Dahl model needs a positive level",
                 )
             )
+
+
+def _validate_dahl(p: DahlParams, name: str) -> None:
+    _check(
+        name,
+        "sigma0",
+        p.sigma0,
+        lambda a: a > 0,
+        "a positive stiffness in N m/rad",
+        "pass the presliding stiffness",
+    )
+    _check(name, "fc", p.fc, lambda a: a > 0, "a positive Coulomb level in N m", "pass e.g. 0.05")
+
+
+register_model(StribeckParams, Model(None, None, stribeck, _validate_stribeck))
+register_model(
+    DahlParams,
+    Model(
+        rate=lambda p, v: p.sigma0 * jnp.abs(v) / p.fc,
+        force=lambda p, z, z_new, z_avg, v, dt: p.sigma0 * z_avg,
+        steady=lambda p, v: jnp.sign(v) * p.fc,
+        validate=_validate_dahl,
+    ),
+)
+register_model(
+    LuGreParams,
+    Model(
+        rate=lambda p, v: p.sigma0 * jnp.abs(v) / stribeck_level(p.stribeck, v),
+        force=lambda p, z, z_new, z_avg, v, dt: (
+            p.sigma0 * z_avg + p.sigma1 * (z_new - z) / dt + p.stribeck.fv * v
+        ),
+        steady=lambda p, v: stribeck(p.stribeck, v),
+        validate=_validate_lugre,
+    ),
+)

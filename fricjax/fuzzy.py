@@ -21,7 +21,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from fricjax.errors import ParameterError, ShapeError, message
-from fricjax.friction import StribeckParams, stribeck_level
+from fricjax.friction import Model, StribeckParams, register_model, stribeck_level
 
 #: The paper's seven local models, rad/s (DESIGN.md point 6: Table II's 9-value row is a typo).
 PAPER_NODES = (-0.5, -0.1, -0.01, 0.0, 0.01, 0.1, 0.5)
@@ -177,3 +177,16 @@ def validate_fuzzy(p: FuzzyParams, name: str = "fuzzy") -> None:
                 "pass the presliding stiffness",
             )
         )
+
+
+# the fuzzy model (eq. 9) as a friction model of fricjax.friction: z' = v + alpha(v) z,
+# F = sigma0 z + d0 v
+register_model(
+    FuzzyParams,
+    Model(
+        rate=lambda p, v: -fuzzy_alpha(p, v),
+        force=lambda p, z, z_new, z_avg, v, dt: p.sigma0 * z_avg + p.d0 * v,
+        steady=fuzzy_steady_state,
+        validate=validate_fuzzy,
+    ),
+)

@@ -224,7 +224,7 @@ def precompensated_local_model(
 
     At node ``i`` (memberships frozen), with the observer of eq. 10 and the torque
     ``tau = 2 lambda tau* + s_k kappa'_i e + sigma0 z_hat + d0 e_dot`` of eq. 11 (``gains`` a
-    :class:`fricjax.control.ProposedGains`; its ``k_p, k_d, k_z`` are *not* used: the outer
+    :class:`fricjax.controllers.ProposedGains`; its ``k_p, k_d, k_z`` are *not* used: the outer
     loop is open), the plant friction being the local model with ``sigma0 + dsigma0`` [N m/rad],
     ``d0 + dd0`` [N m s/rad]. Regulation form (``q_ref = 0``, ``e = q``). ``control.StateSpace``
     from ``tau*`` [N m] to ``e`` [rad], state ``(z, z_hat, e, e_dot)``. Closed by the outer

@@ -430,10 +430,10 @@ def synthesize_sampled(
     """``K`` minimizing the error's H2 norm under the chatter bound, stable on every vertex.
 
     ``gains`` fixes everything but ``K`` (e.g. ``k_z``, the DOB cut-off and nominal model);
-    ``chatter_bound`` [N m] defaults to :func:`fricjax.compare.default_chatter_bound`;
+    ``chatter_bound`` [N m] defaults to :func:`fricjax.metrics.default_chatter_bound`;
     ``weights`` (one per node) to :func:`fricjax.sampled_model.node_weights`.
     """
-    from fricjax.compare import default_chatter_bound
+    from fricjax.metrics import default_chatter_bound
 
     vs = (
         build_vertices(kind, gains, joint, box, dt=dt, nodes=nodes)
@@ -637,7 +637,7 @@ def synthesize_search(
     ``chatter_bound`` [N m], ``kp_range`` [N m/rad], ``kd_range`` [N m s/rad]."""
     from scipy.linalg import solve_discrete_lyapunov
 
-    from fricjax.compare import default_chatter_bound
+    from fricjax.metrics import default_chatter_bound
 
     vs = (
         build_vertices(kind, gains, joint, box, dt=dt, nodes=nodes)
@@ -751,7 +751,7 @@ _CACHE: dict = {}
 
 
 def _cache_key(kind, gains, joint, box, dt):
-    from fricjax.control import gains_to_dict
+    from fricjax.controllers.serialize import gains_to_dict
 
     d = gains_to_dict(gains)
     for f in ("kp", "kd", "k_p", "k_d"):

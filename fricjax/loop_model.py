@@ -1,9 +1,9 @@
-"""The linear model of the precompensated loop that :func:`fricjax.control.proposed` runs.
+"""The linear model of the precompensated loop that :func:`fricjax.controllers.proposed` runs.
 
 Derivation (docs/lmi_model.md). Regulation form (``q_ref = 0``, so ``e = q``, ``v = e_dot``), a
 rigid joint of inertia ``J`` without drive limits, exact sensing, continuous time, and the
 memberships frozen at node ``i`` (the local model "if v is v_i"). With ``u = tau*`` and the
-:class:`fricjax.control.Reading` signs ``(s_z, s_l, s_k)``, the controller code computes
+:class:`fricjax.controllers.Reading` signs ``(s_z, s_l, s_k)``, the controller code computes
 
     z_hat' = alpha_i z_hat + s_k kappa_i e + e_dot + s_l l_i u                 (eq. 10)
     tau    = lambda u + F_hat = 2 lambda u + s_k kappa'_i e + sigma0 z_hat + d0 e_dot  (eq. 11)
@@ -29,7 +29,8 @@ torque disturbance of eq. 1 (``observer_disturbance=True`` adds the paper's obse
 The vertices are every node times every corner of the box ``|dsigma0| <= ds, |dd0| <= dd``.
 
 :func:`loop_rhs` evaluates the right-hand side with the controller's own code
-(:func:`fricjax.control.observer_terms`), so ``jax.jacfwd(loop_rhs)`` *is* the model of the code;
+(:func:`fricjax.controllers.observer_terms`), so ``jax.jacfwd(loop_rhs)`` *is* the model of the
+code;
 tests check it equals ``A_i + B2_i K`` at every vertex.
 
 :func:`fuzzy_plant_matrix` is the 4-state model with the friction's own state (the plant's
@@ -45,7 +46,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from fricjax.control import READINGS, ProposedGains, Reading, observer_terms
+from fricjax.controllers.fuzzy_observer import READINGS, ProposedGains, Reading, observer_terms
 from fricjax.errors import ParameterError, message
 
 
@@ -95,7 +96,7 @@ def loop_rhs(
     """Right-hand side ``(z_hat', e', e_dot')`` of the loop (module docstring), shape ``(3,)``.
 
     ``x = (z_hat, e, e_dot)``; memberships frozen at ``node_velocity``; the controller part is
-    :func:`fricjax.control.observer_terms`, the code the simulated controller runs.
+    :func:`fricjax.controllers.observer_terms`, the code the simulated controller runs.
     """
     rd = _reading(reading)
     z_hat, e, e_dot = x[0], x[1], x[2]

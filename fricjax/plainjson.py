@@ -138,7 +138,7 @@ def load_params(src) -> dict:
 
 
 def load_gains(d: dict) -> dict:
-    """A gains dict (``fricjax.control.gains_to_dict`` form, ``"kind"`` pd / dob / proposed)
+    """A gains dict (``fricjax.controllers.gains_to_dict`` form, ``"kind"`` pd / dob / proposed)
     with its numeric lists as arrays: ``l`` [rad/(N m s)], ``kappa`` [1/s], ``kappa_prime``
     [N m/rad] ``(n,)``, ``fuzzy.nodes`` [rad/s] and ``fuzzy.alpha`` [1/s] ``(n,)``."""
     if not isinstance(d, dict) or "kind" not in d:

@@ -73,14 +73,9 @@ def presets_from_params(params: dict, *, delay: float = 1.0, dt: float = 1e-3) -
     identified inertia; PD: Table II's gains; DOB: Table II's PD with the nominal model (inertia,
     Stribeck ``fv``) from ``params`` and Table II's cut-off, ``delay`` [samples] the delay of the
     loop it runs in; proposed: Table II's gains on the params' fuzzy model
-    (:func:`fricjax.control.table2_proposed`, as ``fricjax synthesize`` starts from)."""
-    from fricjax.control import (
-        TABLE2_DOB_CUTOFF,
-        TABLE2_PD,
-        dob_gains,
-        fuzzy_from_dict,
-        table2_proposed,
-    )
+    (:func:`fricjax.controllers.table2_proposed`, as ``fricjax synthesize`` starts from)."""
+    from fricjax.controllers.fuzzy_observer import fuzzy_from_dict
+    from fricjax.controllers.presets import TABLE2_DOB_CUTOFF, TABLE2_PD, dob_gains, table2_proposed
 
     for k in ("inertia", "fuzzy"):
         if k not in params:
@@ -115,7 +110,8 @@ def load_gains(path_or_dict, controller: str | None = None, *, delay=None, dt: f
     ``delay`` (set it to the delay of the loop the controller runs in); ``dt`` [s]: the control
     period the DOB cut-off is checked against.
     """
-    from fricjax.control import DOBGains, gains_from_dict
+    from fricjax.controllers.dob_control import DOBGains
+    from fricjax.controllers.serialize import gains_from_dict
 
     d, where = _read(path_or_dict)
     if controller is not None and controller not in NAMES:
@@ -185,7 +181,7 @@ class Runner:
     """A controller with its state, for a loop outside JAX (numpy/Python floats in and out).
 
     ``Runner(gains, controller=None, dt=1e-3)``: ``controller`` defaults to
-    :func:`fricjax.control.controller_for` ``(gains, dob_order=, reading=)``. Per period call
+    :func:`fricjax.controllers.controller_for` ``(gains, dob_order=, reading=)``. Per period call
     :meth:`step` with the measured position [rad] and velocity [rad/s] and the reference; it
     returns the commanded effort [N m] (before the drive's delay, limit and noise:
     :mod:`fricjax.drive`). The first call initializes the state on its own observation, as
@@ -195,7 +191,8 @@ class Runner:
     def __init__(
         self, gains, controller=None, *, dt: float = 1e-3, dob_order=2, reading="consistent"
     ):
-        from fricjax.control import controller_for, validate_gains
+        from fricjax.controllers.serialize import controller_for
+        from fricjax.controllers.validation import validate_gains
         from fricjax.simulate import Controller, Observation
 
         if not (isinstance(dt, (int, float)) and math.isfinite(dt) and dt > 0):
@@ -211,7 +208,7 @@ class Runner:
                     "controller",
                     "a fricjax Controller",
                     type(controller).__name__,
-                    "use fricjax.control",
+                    "use fricjax.controllers",
                 )
             )
         self.gains, self.controller, self.dt = gains, controller, float(dt)

@@ -93,7 +93,7 @@ def _lti(Ac, Bcy, Bcu, Cc, Dcy, Dcu, names):
 
 
 def pd_lti(gains, node, dt):
-    """:func:`fricjax.control.pd`: no state, ``tau_cmd = u`` (``node`` [rad/s], ``dt`` [s]
+    """:func:`fricjax.controllers.pd`: no state, ``tau_cmd = u`` (``node`` [rad/s], ``dt`` [s]
     unused)."""
     e = np.zeros((0,))
     return _lti(e, e, e, e, np.zeros(2), np.ones(1), ())
@@ -112,7 +112,7 @@ def _pd_from_K(g, K):
 
 
 def dob_lti(gains, node, dt, order: int = 2):
-    """:func:`fricjax.control.dob` of ``order``: states ``(y_1..y_m, vlp, tau1, tau2)``.
+    """:func:`fricjax.controllers.dob` of ``order``: states ``(y_1..y_m, vlp, tau1, tau2)``.
 
     ``x1 = tau_used - f_v v - J_n w_c (v - vlp)``, ``y+ = b y + (1-b)(x1, y_1..y_{m-1})``,
     ``vlp+ = b vlp + (1-b) v``, ``tau = u + y_m``, ``tau1+ = tau``, ``tau2+ = tau1``;
@@ -162,14 +162,14 @@ def _node_index(nodes, node):
 
 
 def proposed_lti(gains, node, dt, reading="consistent"):
-    """:func:`fricjax.control.proposed` with memberships frozen at ``node``: state ``z_hat``.
+    """:func:`fricjax.controllers.proposed` with memberships frozen at ``node``: state ``z_hat``.
 
     ``z_hat+ = exp(a dt) z_hat + dt phi1(a dt) (s_k kappa_i e + v + s_l l_i u)``,
     ``a = alpha_i + s_l l_i s_z k_z``, ``dt`` [s], ``node`` [rad/s];
     ``tau = 2 lam u + (2 lam s_z k_z + sigma0) z_hat
     + s_k kappa'_i e + d0 v`` (``u = tau*``'s PD part ``-(k_p e + k_d e_dot)``).
     """
-    from fricjax.control import READINGS
+    from fricjax.controllers.fuzzy_observer import READINGS
 
     rd = READINGS[reading]
     fz = gains.fuzzy
@@ -209,7 +209,9 @@ KINDS: dict[str, Kind] = {
 
 def kind_of(gains) -> str:
     """The :data:`KINDS` name of a gains NamedTuple (by type name, so new kinds plug in)."""
-    from fricjax.control import DOBGains, PDGains, ProposedGains
+    from fricjax.controllers.dob_control import DOBGains
+    from fricjax.controllers.fuzzy_observer import ProposedGains
+    from fricjax.controllers.pd_control import PDGains
 
     for name, cls in (("pd", PDGains), ("dob", DOBGains), ("proposed", ProposedGains)):
         if isinstance(gains, cls):
@@ -471,7 +473,7 @@ def sampled_model(
 
 # --- mismatch box over the sweep's parameters -----------------------------------------------
 
-#: The sweep parameters (tune/sweep.py names) that enter the sampled model.
+#: The sweep parameters (fricjax/sweep/ names) that enter the sampled model.
 BOX_PARAMETERS = (
     "inertia",
     "link_inertia",

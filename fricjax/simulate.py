@@ -107,7 +107,7 @@ def _check_inputs(joint, controller, reference, dt, substeps, disturbance, plant
                 "controller",
                 "a fricjax.simulate.Controller",
                 type(controller).__name__,
-                "use fricjax.control.pd() or another (init, step) pair",
+                "use fricjax.controllers.pd() or another (init, step) pair",
             )
         )
     if not isinstance(reference, Reference):

@@ -19,7 +19,11 @@ from fricjax.errors import DataError, ParameterError, message
 
 #: Default mismatch box relative to the model: |dsigma0| <= 10% sigma0, |dd0| <= 50% d0.
 DEFAULT_DSIGMA0 = 0.1
+
+
 DEFAULT_DD0 = 0.5
+
+
 #: The outer loop's pole disk [rad/s] (half the Nyquist rate of a 1 kHz loop); the observer's
 #: own stiff poles (|alpha_i| up to sigma0 |v_i| / F_i) are integrated exactly and may exceed it.
 MAX_POLE = 3000.0
@@ -32,7 +36,7 @@ def params_from_json(d: dict):
     {fc_pos, fc_neg, fs_pos, fs_neg, vs, delta, fv} with ``sigma0``; optional ``uncertainty``
     {dsigma0, dd0} (absolute half-widths).
     """
-    from fricjax.control import fuzzy_from_dict
+    from fricjax.controllers.fuzzy_observer import fuzzy_from_dict
     from fricjax.friction import StribeckParams
     from fricjax.fuzzy import fuzzy_from_stribeck
 
@@ -126,7 +130,7 @@ def _float(x, name: str) -> float:
 
 def builtin_params():
     """``(fuzzy, inertia, box)`` of :func:`fricjax.plant.paper_joint` (total inertia)."""
-    from fricjax.control import table2_proposed
+    from fricjax.controllers.presets import table2_proposed
     from fricjax.plant import paper_joint, total_inertia
 
     j = paper_joint()
@@ -156,7 +160,7 @@ def synthesize_controller(
     ``max_pole`` defaults to ``max(MAX_POLE, 1.5 max|alpha_i|)``: the disk must hold the
     observer's own stiff poles, which no bounded gain moves.
     """
-    from fricjax.control import table2_proposed
+    from fricjax.controllers.presets import table2_proposed
     from fricjax.lmi import synthesize
     from fricjax.loop_model import gains_from_state_feedback, loop_vertices
 
@@ -179,7 +183,7 @@ def synthesize_controller(
 
 def controller_to_json(result, vertices, gains, **settings) -> dict:
     """``controller.json``: :func:`fricjax.lmi.controller_json` plus ``"controller"``."""
-    from fricjax.control import gains_to_dict
+    from fricjax.controllers.serialize import gains_to_dict
     from fricjax.lmi import controller_json
 
     d = controller_json(result, vertices)
@@ -196,7 +200,7 @@ def controller_to_json(result, vertices, gains, **settings) -> dict:
 def controller_from_json(d: dict):
     """The proposed controller's gains from a ``controller.json`` dict (or its
     ``"controller"`` block); raises :class:`fricjax.errors.DataError` if there is none."""
-    from fricjax.control import gains_from_dict
+    from fricjax.controllers.serialize import gains_from_dict
 
     if isinstance(d, dict) and "controller" in d:
         d = d["controller"]
@@ -216,7 +220,7 @@ def sampled_template(kind: str, joint):
     """The gains that fix everything but ``K`` for ``kind`` on ``joint``: Table II's observer
     (proposed), Table II's DOB (nominal model of the joint), or Table II's PD; each with the
     acceleration feed-forward of the joint's total inertia (as the fair comparison)."""
-    from fricjax.control import TABLE2_PD, table2_dob, table2_proposed
+    from fricjax.controllers.presets import TABLE2_PD, table2_dob, table2_proposed
     from fricjax.plant import total_inertia
 
     J = float(total_inertia(joint))
@@ -247,9 +251,9 @@ def synthesize_sampled_controller(
     is within 3 % of the bound (the prediction holds the noise part only; the reference adds a
     little). The result is the round of least simulated RMS whose chatter is at or under the
     bound. Returns ``(result, gains, report)``; ``report`` has every round's figures."""
-    from fricjax.compare import default_chatter_bound, score
-    from fricjax.control import controller_for
+    from fricjax.controllers.serialize import controller_for
     from fricjax.lmi_sampled import synthesize_best, synthesize_search
+    from fricjax.metrics import default_chatter_bound, score
     from fricjax.plant import paper_joint
     from fricjax.reference import paper_reference
     from fricjax.simulate import simulate
@@ -302,7 +306,7 @@ def synthesize_sampled_controller(
 def sampled_to_json(result, gains, report, *, kind: str, joint_name: str, box) -> dict:
     """``controller.json`` of the sampled synthesis: ``controller`` (gains), ``model``,
     ``sampled`` (:func:`fricjax.lmi_sampled.sampled_json`), ``simulated`` (the rounds)."""
-    from fricjax.control import gains_to_dict
+    from fricjax.controllers.serialize import gains_to_dict
     from fricjax.lmi_sampled import sampled_json
 
     return {
@@ -312,87 +316,6 @@ def sampled_to_json(result, gains, report, *, kind: str, joint_name: str, box) -
         "sampled": sampled_json(result, kind=kind),
         "simulated": report,
     }
-
-
-def register(subparsers) -> None:
-    """Add the ``synthesize`` subcommand to ``subparsers``."""
-    from fricjax.cliargs import input_file, number, output_file
-
-    p = subparsers.add_parser("synthesize", help="H-infinity outer loop by LMIs (paper eq. 11)")
-    p.add_argument(
-        "params",
-        nargs="?",
-        type=input_file,
-        help="PARAMS.json from `fricjax identify` (default: the built-in joint)",
-    )
-    p.add_argument("--out", type=output_file, default="controller.json", help="output file")
-    p.add_argument(
-        "--gamma",
-        type=number(gt=0, unit="rad/(N m) or m/N", example=100),
-        default=None,
-        help="feasibility at this level [rad/(N m) or m/N] (default: minimize gamma)",
-    )
-    p.add_argument(
-        "--max-pole",
-        type=number(gt=0, unit="rad/s", example=3000),
-        default=None,
-        help="pole disk [rad/s] (default max(3000, 1.5 max|alpha_i|))",
-    )
-    p.add_argument(
-        "--control-weight",
-        type=number(ge=0, example=0.01),
-        default=0.0,
-        help="rho: add rho tau* to the performance output",
-    )
-    p.add_argument(
-        "--friction",
-        choices=("exogenous", "estimate"),
-        default="exogenous",
-        help="linear friction model (docs/lmi_model.md)",
-    )
-    p.add_argument(
-        "--model",
-        choices=("sampled", "continuous"),
-        default=None,
-        help="sampled (default for the built-in joint): the 1 kHz loop the simulator runs "
-        "(docs/lmi.md); continuous (default with PARAMS, which has no drive model): the paper's "
-        "frozen continuous models (its K chatters and saturates on the built-in joint)",
-    )
-    p.add_argument(
-        "--kind",
-        choices=("proposed", "dob", "pd"),
-        default="proposed",
-        help="controller whose (kp, kd) the sampled synthesis designs",
-    )
-    p.add_argument(
-        "--box-width",
-        type=number(ge=0, lt=1, example=0.2),
-        default=0.2,
-        help="relative half-width of the mismatch box of the sampled synthesis (0: nominal)",
-    )
-    p.add_argument(
-        "--chatter-bound",
-        type=number(gt=0, unit="N m", example=0.002),
-        default=None,
-        help="chatter bound [N m] (default 0.2%% of the torque limit)",
-    )
-    p.add_argument(
-        "--dsigma0",
-        type=number(ge=0, unit="N m/rad or N/m", example=0.0),
-        default=None,
-        help="LMI box half-width of sigma0 [N m/rad or N/m] (default: the params file's "
-        "identified uncertainty, else 10%% of sigma0)",
-    )
-    p.add_argument(
-        "--dd0",
-        type=number(ge=0, unit="N m s/rad or N s/m", example=0.01),
-        default=None,
-        help="LMI box half-width of d0 [N m s/rad or N s/m] (default: identified, else 0.5 d0)",
-    )
-    from fricjax.drive_cli import add_drive_args
-
-    add_drive_args(p, reference=False)
-    p.set_defaults(func=run)
 
 
 def load_params_file(path: str):
@@ -453,73 +376,6 @@ def _run_sampled(args) -> int:
             f"fricjax synthesize: no certified controller ({res.status}: {res.binding}); the "
             "file holds the status and no gains: try a smaller --box-width or a larger "
             "--chatter-bound",
-            file=sys.stderr,
-        )
-        return 3
-    return 0
-
-
-def run(args) -> int:
-    """Synthesize for parsed ``args``; returns 0 if the certificate verified, else 3 (the file
-    is written with its status and no gains)."""
-    from fricjax.io import write_json_atomic
-
-    model = getattr(args, "model", None) or ("continuous" if args.params else "sampled")
-    if model == "sampled":
-        return _run_sampled(args)
-    if args.params:
-        fz, inertia, box = load_params_file(args.params)
-    else:
-        fz, inertia, box = builtin_params()
-    box = (
-        box[0] if args.dsigma0 is None else float(args.dsigma0),
-        box[1] if args.dd0 is None else float(args.dd0),
-    )
-    from fricjax.drive_cli import kind_of, resolve_drive, short_reason
-    from fricjax.drivespec import units
-
-    pd_ = None
-    if args.params:
-        from fricjax.io import read_json
-
-        pd_ = read_json(args.params, "PARAMS")
-    spec, _ = resolve_drive(args, pd_)
-    u = units(kind_of(pd_, spec))
-    res, V, gs = synthesize_controller(
-        fz,
-        inertia,
-        box,
-        gamma=args.gamma,
-        max_pole=args.max_pole,
-        control_weight=args.control_weight,
-        friction=args.friction,
-    )
-    out = controller_to_json(
-        res,
-        V,
-        gs,
-        friction=args.friction,
-        inertia=inertia,
-        dsigma0=box[0],
-        dd0=box[1],
-        control_weight=args.control_weight,
-    )
-    if pd_ is not None:
-        from fricjax.user_joint import plant_block
-
-        out["plant"] = plant_block(pd_, spec)
-    write_json_atomic(args.out, out)
-    k = np.asarray(res.K).ravel().tolist()
-    print(
-        f"status {res.status}, gamma {res.gamma:.4g} {u['gamma']}, K {k} -> {args.out} "
-        f"(box dsigma0 {box[0]:.4g} {u['stiffness']}, dd0 {box[1]:.4g} {u['damping']})"
-    )
-    if not res.verified:
-        why = short_reason(getattr(res, "info", ""), int(np.shape(V.A)[0]))[:400]
-        print(
-            f"fricjax synthesize: no verified certificate (status {res.status}): {why}; the "
-            "file holds the status and no gains: try a larger --gamma or --max-pole, or a "
-            "smaller uncertainty box (--dsigma0, --dd0)",
             file=sys.stderr,
         )
         return 3

@@ -36,7 +36,6 @@ from fricjax.errors import DataError, message
 
 POSITION_UNITS = {"rad": 1.0, "deg": np.pi / 180.0, "m": 1.0}
 EFFORT_UNITS = ("Nm", "N")
-REQUIRED = ("t", "q", "tau")
 MIN_ROWS = 50
 #: A step between timestamps longer than this many median periods is a gap.
 GAP_FACTOR = 1.75

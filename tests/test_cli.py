@@ -1,7 +1,7 @@
 """Every command as a user meets it: one line and a documented exit code for every failure,
 checks before any work, nothing invented, nothing lost, and files that every command accepts.
 
-The mechanism under test is :func:`fricjax.cli.main` (the one handler of every subcommand) with
+The mechanism under test is :func:`fricjax.app.cli.main` (the one handler of every subcommand) with
 the parse-time checks of :mod:`fricjax.cliargs` and the I/O helpers of :mod:`fricjax.io`.
 """
 
@@ -13,16 +13,16 @@ import sys
 import time
 from pathlib import Path
 
-import fricjax.identify.cli as identify_cli
-import fricjax.tune.cli as tune_cli
 import numpy as np
 import pytest
 from fricjax.identify.log import load_log
 
-import fricjax.demo as demo_mod
-import fricjax.sweep_cli as sweep_cli
-import fricjax.synthesize as synthesize_mod
-from fricjax.cli import EXIT_CODES, main
+import fricjax.app.demo as demo_mod
+import fricjax.app.identify_cli as identify_cli
+import fricjax.app.sweep_cli as sweep_cli
+import fricjax.app.synthesize_cli as synthesize_mod
+import fricjax.app.tune_cli as tune_cli
+from fricjax.app.cli import EXIT_CODES, main
 from fricjax.errors import (
     DataError,
     NoAnswerError,
@@ -100,7 +100,7 @@ def test_every_failure_is_one_line_with_its_exit_code(monkeypatch, capsys, exc, 
 
 
 def test_exit_codes_are_documented():
-    from fricjax._docs import DOC_PATH
+    from fricjax.app._docs import DOC_PATH
 
     text = DOC_PATH.read_text()
     codes = [c for c, _ in EXIT_CODES]
@@ -340,14 +340,8 @@ def test_json_nan_literal_and_binary_refused(tmp_path, capsys):
 
 
 def test_sweep_accepts_every_controller_kind():
-    from fricjax.control import (
-        DOBGains,
-        PDGains,
-        ProposedGains,
-        gains_to_dict,
-        table2_dob,
-        table2_proposed,
-    )
+    from fricjax.controllers import DOBGains, PDGains, ProposedGains, gains_to_dict, table2_proposed
+    from fricjax.controllers.presets import table2_dob
 
     for g in (PDGains(3.0, 0.2), table2_dob(), table2_proposed()):
         d = {"controller": gains_to_dict(g)}

@@ -17,7 +17,7 @@ import pytest
 
 from fricjax import _xla
 from fricjax._util import safe_pow_abs
-from fricjax.control import TABLE2_PD, pd
+from fricjax.controllers import TABLE2_PD, pd
 from fricjax.friction import StaticExponent, abs_pow, static_exponents, stribeck
 from fricjax.plant import paper_joint
 from fricjax.reference import paper_reference
@@ -100,7 +100,7 @@ def _python(code: str, env: dict) -> subprocess.CompletedProcess:
 
 PROBE = textwrap.dedent("""
     import jax, jax.numpy as jnp
-    from fricjax.control import TABLE2_PD, pd
+    from fricjax.controllers import TABLE2_PD, pd
     from fricjax.plant import paper_joint
     from fricjax.reference import paper_reference
     from fricjax.simulate import _simulate

@@ -8,8 +8,8 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 
-from fricjax.control import TABLE2_PD, controller_for, dob_gains, table2_proposed
-from fricjax.feedforward import fuzzy_ff_gains
+from fricjax.controllers import TABLE2_PD, controller_for, dob_gains, table2_proposed
+from fricjax.controllers.feedforward import fuzzy_ff_gains
 from fricjax.friction import DahlParams, LuGreParams, StribeckParams
 from fricjax.fuzzy import fuzzy_from_stribeck
 from fricjax.plant import Joint, paper_joint, rigid

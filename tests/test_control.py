@@ -7,7 +7,7 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 
-from fricjax.control import (
+from fricjax.controllers import (
     READINGS,
     TABLE2_L,
     TABLE2_PD,
@@ -158,7 +158,7 @@ def test_readings_stability(joint, table2, ref):
 def test_readings_simulated(joint, table2, ref):
     """In the simulated loop the literal reading's observer runs away (|z_hat| ~ 1e2 rad, the
     torque saturates in bursts) while the consistent one stays at the friction level."""
-    from fricjax.compare import chatter
+    from fricjax.metrics import chatter
 
     tl = simulate(joint, proposed("literal"), table2, ref)
     tc = simulate(joint, proposed("consistent"), table2, ref)
@@ -226,7 +226,7 @@ def test_table2_l_carried_to_other_nodes():
     import jax.numpy as jnp
     import numpy as np
 
-    from fricjax.control import TABLE2_L, table2_proposed
+    from fricjax.controllers import TABLE2_L, table2_proposed
     from fricjax.fuzzy import PAPER_NODES, fuzzy_from_stribeck, memberships
     from fricjax.plant import paper_joint
 

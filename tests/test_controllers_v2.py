@@ -11,7 +11,7 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 
-from fricjax.control import (
+from fricjax.controllers import (
     TABLE2_PD,
     DOBGains,
     PDGains,
@@ -22,16 +22,16 @@ from fricjax.control import (
     gains_from_dict,
     gains_to_dict,
     pd,
-    table2_dob,
 )
-from fricjax.errors import ParameterError
-from fricjax.feedforward import (
+from fricjax.controllers.feedforward import (
     FuzzyFFGains,
     coulomb_level,
     fuzzy_ff,
     fuzzy_ff_gains,
     model_step,
 )
+from fricjax.controllers.presets import table2_dob
+from fricjax.errors import ParameterError
 from fricjax.fuzzy import fuzzy_alpha
 from fricjax.plant import paper_joint, total_inertia
 from fricjax.reference import paper_reference
@@ -140,7 +140,7 @@ def test_feed_forward_subtracted_inside_the_observer(ffg):
 def test_adaptation_moves_theta_towards_the_joint_and_stays_bounded(ffg):
     """On a joint with 30 % more (less) Coulomb/static friction than the model, the adapted
     theta rises (falls) from 1; it stays inside [theta_min, theta_max]; gamma = 0 keeps it."""
-    from fricjax.tune.sweep import nominal_value, perturb
+    from fricjax.sweep import nominal_value, perturb
 
     ref = paper_reference(duration=3.0)
     g = ffg._replace(theta=1.0, gamma=5000.0, theta_min=0.5, theta_max=1.6)
@@ -242,7 +242,7 @@ def test_fuzzy_ff_grad_through_theta_matches_finite_difference(ffg):
 def test_tune_batch_budget_bound_on_every_plant():
     """A toy evaluator: rms = |x - 1| per plant, chatter grows with the gain; the bound must
     hold on the worst plant. The best feasible gain sits on the bound of the worst plant."""
-    from fricjax.compare_v2 import tune_batch
+    from fricjax.app.compare_v2 import tune_batch
 
     calls = []
     scales = np.array([1.0, 1.5])  # plant 2 chatters 1.5x more
@@ -259,9 +259,8 @@ def test_tune_batch_budget_bound_on_every_plant():
 
 
 def test_training_plants_nominal_first_and_disjoint_from_heldout():
-    from fricjax.tune import sweep as sw
-
-    from fricjax.compare_v2 import training_plants
+    from fricjax import sweep as sw
+    from fricjax.app.compare_v2 import training_plants
 
     vals, keys, names = training_plants(JOINT, 4, seed=1)
     nom = [sw.nominal_value(JOINT, n) for n in names]
@@ -272,7 +271,7 @@ def test_training_plants_nominal_first_and_disjoint_from_heldout():
 
 
 def test_shipped_v2_gains_load_and_cover_every_controller():
-    from fricjax.compare_v2 import load_v2
+    from fricjax.app.compare_v2 import load_v2
 
     d = load_v2()
     for name in ("pd", "dob", "proposed", "fuzzy_ff", "fuzzy_ff_adaptive"):
@@ -288,7 +287,7 @@ def test_shipped_v2_gains_load_and_cover_every_controller():
 
 
 def test_summary_p_beats_dob_and_chatter_over_bound():
-    from fricjax.tune import sweep as sw
+    from fricjax import sweep as sw
 
     rng = np.random.default_rng(0)
     n = 20
@@ -312,7 +311,7 @@ def test_summary_p_beats_dob_and_chatter_over_bound():
 
 
 def test_sweep_cli_reads_a_controllers_block(ffg):
-    from fricjax.sweep_cli import controllers_from_json
+    from fricjax.app.sweep_cli import controllers_from_json
 
     d = {
         "controllers": {
@@ -333,9 +332,9 @@ def test_sweep_cli_reads_a_controllers_block(ffg):
 def test_demo_tuned_step_writes_controllers_json_that_sweep_reads(tmp_path):
     """The demo's tuned step: one rms.<name>_tuned per controller (median over the noise
     seeds), and a controllers.json that `fricjax sweep` reads back to the same gains."""
-    from fricjax.compare_v2 import load_v2
-    from fricjax.demo import TUNED_V2, Context, step_tuned
-    from fricjax.sweep_cli import controllers_from_json
+    from fricjax.app.compare_v2 import load_v2
+    from fricjax.app.demo import TUNED_V2, Context, step_tuned
+    from fricjax.app.sweep_cli import controllers_from_json
 
     ctx = Context(tmp_path, False, None)
     step_tuned(ctx)

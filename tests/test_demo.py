@@ -5,7 +5,7 @@ import math
 
 import pytest
 
-from fricjax.cli import main
+from fricjax.app.cli import main
 
 
 @pytest.mark.slow

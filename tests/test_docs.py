@@ -23,6 +23,7 @@ import importlib
 import inspect
 import pkgutil
 import re
+from pathlib import Path
 
 import fricjax.identify
 import fricjax.tune
@@ -135,7 +136,7 @@ def test_public_modules_found():
         "fricjax.friction",
         "fricjax.lmi",
         "fricjax.identify.pipeline",
-        "fricjax.tune.sweep",
+        "fricjax.sweep",
         "fricjax.interop",
         "fricjax.plainjson",
     ):
@@ -147,16 +148,18 @@ def test_public_modules_found():
 
 
 def test_cli_reference_matches_the_parser():
-    from fricjax._docs import DOC_PATH, cli_markdown
+    from fricjax.app._docs import cli_markdown
+
+    DOC_PATH = Path(__file__).resolve().parents[1] / "docs" / "cli.md"
 
     generated = cli_markdown()
     committed = DOC_PATH.read_text()
-    assert committed == generated, "docs/cli.md is stale: run `python -m fricjax._docs`"
+    assert committed == generated, "docs/cli.md is stale: run `python -m fricjax.app._docs`"
 
 
 def test_cli_reference_covers_every_subcommand_and_option():
-    from fricjax._docs import _subparsers, cli_markdown
-    from fricjax.cli import build_parser
+    from fricjax.app._docs import _subparsers, cli_markdown
+    from fricjax.app.cli import build_parser
 
     parser = build_parser()
     text = cli_markdown(parser)
@@ -175,10 +178,10 @@ def test_cli_reference_covers_every_subcommand_and_option():
 def test_cli_reference_refuses_an_undocumented_subcommand():
     import argparse
 
-    from fricjax._docs import cli_markdown
+    from fricjax.app._docs import cli_markdown
 
     parser = argparse.ArgumentParser(prog="fricjax", description="x")
     sub = parser.add_subparsers()
-    sub.add_parser("brand-new", help="not in fricjax._docs.IO")
+    sub.add_parser("brand-new", help="not in fricjax.app._docs.IO")
     with pytest.raises(KeyError, match="brand-new"):
         cli_markdown(parser)

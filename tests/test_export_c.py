@@ -13,15 +13,9 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 
-from fricjax.cli import main
-from fricjax.control import (
-    TABLE2_PD,
-    controller_for,
-    dob_gains,
-    gains_to_dict,
-    table2_dob,
-    table2_proposed,
-)
+from fricjax.app.cli import main
+from fricjax.controllers import TABLE2_PD, controller_for, dob_gains, gains_to_dict, table2_proposed
+from fricjax.controllers.presets import table2_dob
 from fricjax.export_c import controller_c, export_c
 from fricjax.fuzzy import Gaussian, fuzzy_from_stribeck
 from fricjax.plant import paper_joint

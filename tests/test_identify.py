@@ -341,7 +341,7 @@ def test_emps_fricjax_fit_and_validation(emps):
 
 
 def test_cli_bad_input_exit_2_no_output(tmp_path, capsys):
-    from fricjax.cli import main
+    from fricjax.app.cli import main
 
     t, q, tau = _sine_log(200)
     rows = [list(r) for r in zip(t, q, tau)]

@@ -185,7 +185,7 @@ def test_soft_friction_loss(logs, identified, name):
 
 
 def test_experiment_cli_writes_reference_with_columns_to_fill(tmp_path, capsys):
-    from fricjax.cli import main
+    from fricjax.app.cli import main
 
     out = tmp_path / "ref.csv"
     rc = main(["experiment", "--out", str(out), "--travel", "0.5", "--hold", "1"])

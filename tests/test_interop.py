@@ -26,7 +26,7 @@ def control():
 
 @pytest.fixture(scope="module")
 def joint_model():
-    from fricjax.control import table2_proposed
+    from fricjax.controllers import table2_proposed
     from fricjax.plant import paper_joint, total_inertia
 
     j = paper_joint()
@@ -329,7 +329,7 @@ def test_local_plant_transfer_function(joint_model, control):
 @pytest.mark.parametrize("reading", ["consistent", "b2_sign"])
 def test_precompensated_model(joint_model, reading, control):
     """Against the transfer function solved by hand from eq. 1, 9, 10, 11 in the s-domain."""
-    from fricjax.control import READINGS
+    from fricjax.controllers import READINGS
     from fricjax.loop_model import fuzzy_plant_matrix, state_feedback_gain
 
     g, J = joint_model

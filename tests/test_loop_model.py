@@ -3,7 +3,7 @@
 import numpy as np
 import pytest
 
-from fricjax.control import table2_proposed
+from fricjax.controllers import table2_proposed
 from fricjax.loop_model import (
     closed_loop_jacobian,
     gains_from_state_feedback,

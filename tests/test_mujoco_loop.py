@@ -17,8 +17,9 @@ import jax
 import numpy as np
 import pytest
 
-from fricjax.compare import TUNED_GAINS_PATH, load_tuned
-from fricjax.control import TABLE2_PD, controller_for, table2_dob, table2_proposed
+from fricjax.app.compare import TUNED_GAINS_PATH, load_tuned
+from fricjax.controllers import TABLE2_PD, controller_for, table2_proposed
+from fricjax.controllers.presets import table2_dob
 from fricjax.drive import drive_of
 from fricjax.friction import DahlParams, StribeckParams
 from fricjax.plant import paper_joint

@@ -12,18 +12,18 @@ import numpy as np
 import pytest
 
 from fricjax import drive as dr
-from fricjax.cli import main
-from fricjax.compare import TUNED_GAINS_PATH
-from fricjax.control import (
+from fricjax.app.cli import main
+from fricjax.app.compare import TUNED_GAINS_PATH
+from fricjax.controllers import (
     TABLE2_PD,
     DOBGains,
     PDGains,
     ProposedGains,
     controller_for,
     gains_to_dict,
-    table2_dob,
     table2_proposed,
 )
+from fricjax.controllers.presets import table2_dob
 from fricjax.errors import DataError, ParameterError
 from fricjax.plant import paper_joint, plant_substep
 from fricjax.reference import paper_reference

@@ -12,7 +12,8 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 
-from fricjax.control import TABLE2_PD, dob, pd, proposed, table2_dob, table2_proposed
+from fricjax.controllers import TABLE2_PD, dob, pd, proposed, table2_proposed
+from fricjax.controllers.presets import table2_dob
 from fricjax.friction import steady_state
 from fricjax.lmi_sampled import (
     build_vertices,
@@ -207,7 +208,7 @@ def test_synthesized_is_certified_and_stable_on_sampled_joints(synthesized):
     assert r.status == "optimal", r.binding
     assert np.all(r.rho < 1)
     assert certify_sampled("proposed", r.gains, j, box).ok
-    from fricjax.control import controller_for
+    from fricjax.controllers import controller_for
 
     ref = paper_reference(duration=2.5)
     rng = np.random.default_rng(1)
@@ -253,7 +254,7 @@ def test_sampled_certificate_checks_with_numpy_alone(synthesized, tmp_path):
 
 @pytest.mark.slow
 def test_synthesize_cli_sampled_writes_a_numpy_checkable_certificate(tmp_path):
-    from fricjax.cli import main
+    from fricjax.app.cli import main
     from fricjax.plainjson import verify_sampled
     from fricjax.synthesize import controller_from_json
 
@@ -277,8 +278,8 @@ def test_shipped_synthesized_controller_is_what_the_code_measures():
     the built-in joint they give the RMS and chatter the file recorded for the chosen round."""
     from importlib import resources
 
-    from fricjax.compare import score
-    from fricjax.control import controller_for, gains_from_dict
+    from fricjax.controllers import controller_for, gains_from_dict
+    from fricjax.metrics import score
     from fricjax.sampled_model import default_box
 
     d = json.loads((resources.files("fricjax") / "data" / "synthesized.json").read_text())

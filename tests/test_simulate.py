@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 from scipy.integrate import solve_ivp
 
-from fricjax.control import TABLE2_PD, PDGains, pd
+from fricjax.controllers import TABLE2_PD, PDGains, pd
 from fricjax.errors import FricjaxTypeError, ParameterError, ShapeError
 from fricjax.friction import LuGreParams, StribeckParams
 from fricjax.fuzzy import FuzzyParams, fuzzy_from_stribeck

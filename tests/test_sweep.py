@@ -1,4 +1,4 @@
-"""Monte Carlo sweeps (fricjax.tune.sweep): specs, sampling, evaluation, sharding, outputs."""
+"""Monte Carlo sweeps (fricjax.sweep): specs, sampling, evaluation, sharding, outputs."""
 
 from __future__ import annotations
 
@@ -15,10 +15,10 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
-from fricjax.tune import sweep as sw
 from scipy import stats
 
-from fricjax.control import TABLE2_PD, PDGains, dob, dob_gains, pd, proposed, table2_proposed
+from fricjax import sweep as sw
+from fricjax.controllers import TABLE2_PD, PDGains, dob, dob_gains, pd, proposed, table2_proposed
 from fricjax.errors import SpecError
 from fricjax.plant import paper_joint, total_inertia
 from fricjax.reference import paper_reference
@@ -266,7 +266,7 @@ def test_spearman_and_wilson():
 
 
 def test_cli_bad_input_exits_2(tmp_path, capsys):
-    from fricjax.cli import main
+    from fricjax.app.cli import main
 
     ctrl = tmp_path / "c.json"
     ctrl.write_text("{}")
@@ -301,7 +301,7 @@ def test_sharded_over_four_devices_equals_one_device():
         f"""
         import jax, numpy as np
         import fricjax
-        from fricjax.control import pd, TABLE2_PD, dob, dob_gains
+        from fricjax.controllers import pd, TABLE2_PD, dob, dob_gains
         from fricjax.tune import sweep as sw
         assert len(jax.devices()) == 4, jax.devices()
         ctrls = {{"pd": (pd(), TABLE2_PD), "dob": (dob(), dob_gains(3.6, 0.21, 0.01, 0.02, 20.0,

@@ -23,7 +23,7 @@ from fricjax.tune.tuner import (
     unpack,
 )
 
-from fricjax.control import table2_proposed
+from fricjax.controllers import table2_proposed
 from fricjax.errors import CheckpointError, ParameterError, SpecError
 from fricjax.lmi import verify
 from fricjax.plant import paper_joint
@@ -166,7 +166,7 @@ def test_nan_gradient_stops_with_parameter_name(problem):
 
 
 def test_cli_bad_checkpoint(tmp_path, capsys):
-    from fricjax.cli import main
+    from fricjax.app.cli import main
 
     ck = tmp_path / "x.json"
     ck.write_text(json.dumps({"problem": "0" * 64}))

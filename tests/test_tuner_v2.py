@@ -18,7 +18,7 @@ from fricjax.tune.tuner import (
     run_batch,
 )
 
-from fricjax.control import PDGains, table2_proposed
+from fricjax.controllers import PDGains, table2_proposed
 from fricjax.errors import SolverError
 from fricjax.plant import paper_joint
 from fricjax.reference import paper_reference
@@ -97,7 +97,7 @@ def test_batch_joints_each_own_gains_certified(pd_batch):
     # independent re-simulation of task 1's result: plant 0 (the joint itself), noise seed 0
     import jax
 
-    from fricjax.control import pd
+    from fricjax.controllers import pd
 
     g = res[1].gains
     key0 = jax.random.fold_in(jax.random.PRNGKey(0), 0)
@@ -151,7 +151,7 @@ def test_model_gradient_and_hessian_vs_finite_differences():
 
 @pytest.mark.slow  # two identified joints of the proposed controller, one vmapped run
 def test_cli_tunes_several_joints(tmp_path, capsys):
-    from fricjax.cli import main
+    from fricjax.app.cli import main
 
     base = {
         "format": "fricjax.params/1",

@@ -10,7 +10,7 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from fricjax.cli import _join_negative_lists, main
+from fricjax.app.cli import _join_negative_lists, main
 from fricjax.drivespec import (
     DriveSpec,
     apply_drive,
@@ -115,7 +115,7 @@ def test_report_warns_on_implausible_fit():
 
 
 def test_identified_spec_perturbs_only_what_the_joint_has():
-    from fricjax.user_joint import identified_spec
+    from fricjax.app.user_joint import identified_spec
 
     s = identified_spec({"uncertainty": {"sigma0_interval": [1.0e6, 5.0e6]}})
     assert "link_inertia" not in s.parameters and "stiffness" not in s.parameters

@@ -11,7 +11,9 @@ from typing import NamedTuple
 import jax.numpy as jnp
 import numpy as np
 
-from fricjax.control import DOBGains, PDGains, ProposedGains
+from fricjax.controllers.dob_control import DOBGains
+from fricjax.controllers.fuzzy_observer import ProposedGains
+from fricjax.controllers.pd_control import PDGains
 from fricjax.errors import SpecError, message
 
 

@@ -2,7 +2,7 @@
 vmapped, jitted call, with a Gauss-Newton model of the cost from forward-mode residual Jacobians.
 
 Tasks. A *task* ``j`` is one joint to tune: a gains template ``g_j`` (any gains NamedTuple that
-:func:`fricjax.control.controller_for` runs) and ``N`` plants (the joint and ``N - 1``
+:func:`fricjax.controllers.controller_for` runs) and ``N`` plants (the joint and ``N - 1``
 perturbed copies), each simulated under ``K`` torque-noise seeds (``M = N K`` runs per
 candidate). All tasks share the :class:`fricjax.tune.tuner.Layout` (the same fields and entry
 pattern) so their coordinates ``x`` have one length ``P``; templates and plants are stacked
@@ -11,7 +11,7 @@ along a leading task axis and a row of a batch names its task by an integer inde
 Cost of one run ``m`` on the window ``t >= t0`` (``n`` samples):
 
 * residuals ``r_e = (q - q_ref) / sqrt(n)`` [rad] (so ``rms = |r_e|``), ``r_c = diff(tau_cmd)
-  / sqrt(n - 1)`` [N m] (``chatter = |r_c|``, :func:`fricjax.compare.chatter`) and ``r_u =
+  / sqrt(n - 1)`` [N m] (``chatter = |r_c|``, :func:`fricjax.metrics.chatter`) and ``r_u =
   tau_cmd / sqrt(n)`` [N m] (``effort = |r_u|``);
 * ``c_m = rms (1 + w s softplus((chatter / bound - 1) / s)) + effort_weight effort`` with ``w =
   100``, ``s = 0.02`` (the fair comparison's chatter penalty with its kink smoothed; the bound
@@ -45,11 +45,11 @@ import numpy as np
 
 from fricjax.errors import ParameterError, SpecError, message
 
-#: Chatter penalty slope above the bound (the fair comparison's, fricjax.compare.tune).
+#: Chatter penalty slope above the bound (the fair comparison's, fricjax.tune.nelder_mead.tune).
 CHATTER_WEIGHT = 100.0
 #: Width (in chatter / bound) over which the chatter penalty's kink is smoothed.
 CHATTER_SMOOTH = 0.02
-#: Cost of a diverged run [rad] (as fricjax.compare.tune).
+#: Cost of a diverged run [rad] (as fricjax.tune.nelder_mead.tune).
 DIVERGED_COST = 1.0
 
 
@@ -161,7 +161,7 @@ def make_batch_objective(
     """
     from fricjax.tune.coordinates import unpack
 
-    from fricjax.control import controller_for
+    from fricjax.controllers.serialize import controller_for
     from fricjax.simulate import _check_inputs, _simulate
 
     if robust not in ("mean", "cvar"):

@@ -17,12 +17,12 @@ Objective (:func:`make_objective`), per plant ``p`` of the batch, on the traject
     c_p = rms_p (1 + w s softplus((chatter_p / bound - 1) / s)) + effort_weight rms(tau_cmd)_p
 
 with ``w = 100`` and ``s = 0.02``: the fair comparison's ``rms (1 + w max(0, chatter/bound - 1))``
-(fricjax.compare.tune) with its kink smoothed over 2% of the bound (below 0.9 bound the
+(fricjax.tune.nelder_mead.tune) with its kink smoothed over 2% of the bound (below 0.9 bound the
 difference is < 1.4%; the gradient then sees the bound before a step crosses it), and
 ``c_p = 1 rad`` if the run diverged.
 
-``chatter`` and ``bound`` are :func:`fricjax.compare.chatter` and
-:func:`fricjax.compare.default_chatter_bound`: the same cost the fair comparison's Nelder-Mead
+``chatter`` and ``bound`` are :func:`fricjax.metrics.chatter` and
+:func:`fricjax.metrics.default_chatter_bound`: the same cost the fair comparison's Nelder-Mead
 minimizes, so a gradient-tuned controller is comparable to the fair-comparison ones. The batch
 cost is the mean over plants (``robust="mean"``) or the CVaR: the mean of the worst
 ``ceil(alpha N)`` plants (``robust="cvar"``). Gradients by forward mode (``jax.jacfwd``: all
@@ -78,7 +78,9 @@ from fricjax.tune.coordinates import (  # noqa: F401 (public names of fricjax.tu
 )
 from fricjax.tune.optimizer import SearchSettings, _check_grad, search  # noqa: F401
 
-from fricjax.control import ProposedGains, controller_for, validate_gains
+from fricjax.controllers.fuzzy_observer import ProposedGains
+from fricjax.controllers.serialize import controller_for
+from fricjax.controllers.validation import validate_gains
 from fricjax.errors import (
     FricjaxTypeError,
     ParameterError,
@@ -86,15 +88,17 @@ from fricjax.errors import (
     message,
 )
 
-#: Chatter penalty slope above the bound (the fair comparison's, fricjax.compare.tune).
+#: Chatter penalty slope above the bound (the fair comparison's, fricjax.tune.nelder_mead.tune).
 CHATTER_WEIGHT = 100.0
 #: Width (in chatter / bound) over which the chatter penalty's kink is smoothed.
 CHATTER_SMOOTH = 0.02
-#: Cost of a diverged run [rad] (as fricjax.compare.tune).
+#: Cost of a diverged run [rad] (as fricjax.tune.nelder_mead.tune).
 DIVERGED_COST = 1.0
 #: Shipped result of `fricjax tune` on the built-in joint (the demo's cached row).
-GRADIENT_TUNED_PATH = Path(__file__).resolve().parent.parent / "fricjax" / "data"
-GRADIENT_TUNED_PATH = GRADIENT_TUNED_PATH / "gradient_tuned.json"
+#: The shipped `fricjax tune` result (package data, read through importlib.resources).
+GRADIENT_TUNED_PATH = (
+    __import__("importlib.resources").resources.files("fricjax") / "data" / "gradient_tuned.json"
+)
 
 # --------------------------------------------------------------------------------------------
 # Objective
@@ -143,7 +147,7 @@ def make_objective(
     ``"reverse"`` by ``jax.grad`` (stores the scan's residuals: memory ~ steps). ``dt`` is the
     control period [s]; the objective maps coordinates of shape ``(starts, P)`` to costs [rad].
     """
-    from fricjax.compare import chatter
+    from fricjax.metrics import chatter
     from fricjax.simulate import _check_inputs, _simulate, rms_error
 
     if mode not in ("forward", "reverse"):
@@ -533,8 +537,9 @@ class Problem(NamedTuple):
 
 def perturbed_joints(joint, n_plants: int, *, width: float = 0.2, seed: int = 0):
     """The nominal joint and ``n_plants - 1`` joints drawn from
-    :func:`fricjax.tune.sweep.default_spec` (every plant parameter uniform within +-width)."""
-    from fricjax.tune.sweep import default_spec, draw_samples, perturb, validate_spec
+    :func:`fricjax.sweep.default_spec` (every plant parameter uniform within +-width)."""
+    from fricjax.sweep.sampling import draw_samples, perturb, validate_spec
+    from fricjax.sweep.specs import default_spec
 
     if not (isinstance(n_plants, int) and n_plants >= 1):
         raise ParameterError(message("plants", "an integer >= 1", n_plants, "e.g. --plants 4"))
@@ -595,7 +600,7 @@ def build_problem(
     its own gains, plants and certificate, tuned in one vmapped run).
 
     Defaults: the built-in joint; start Table II's gains on each joint's fuzzy model
-    (:func:`fricjax.control.table2_proposed`; ``start`` may be one gains NamedTuple of any
+    (:func:`fricjax.controllers.table2_proposed`; ``start`` may be one gains NamedTuple of any
     kind, a list of them per joint, or a function ``joint -> gains``); ``params``
     :data:`DEFAULT_PARAMS` of the start's type or any list of its field names (strings: the
     transform is ``"log"`` for fields >= 0, else ``"linear"``), so a new controller kind needs
@@ -612,8 +617,9 @@ def build_problem(
     """
     from fricjax.tune.objective import make_batch_objective
 
-    from fricjax.compare import default_chatter_bound
-    from fricjax.control import gains_to_dict, table2_proposed
+    from fricjax.controllers.presets import table2_proposed
+    from fricjax.controllers.serialize import gains_to_dict
+    from fricjax.metrics import default_chatter_bound
     from fricjax.plant import paper_joint, total_inertia
     from fricjax.reference import paper_reference
 
@@ -779,10 +785,10 @@ def run_problem(problem: Problem, **kw) -> TuneResult:
 
 
 def tuned_to_json(result: TuneResult, problem: Problem) -> dict:
-    """``tuned.json``: ``controller`` (the :func:`fricjax.control.gains_to_dict` form that
+    """``tuned.json``: ``controller`` (the :func:`fricjax.controllers.gains_to_dict` form that
     :func:`fricjax.synthesize.controller_from_json` reads), ``rms_initial``, ``rms_final``,
     ``history`` (one entry per accepted iterate) and the settings."""
-    from fricjax.control import gains_to_dict
+    from fricjax.controllers.serialize import gains_to_dict
 
     d = problem.description
     return {
@@ -851,8 +857,9 @@ def demo_step(ctx) -> None:
         prob = build_problem(ctx.joint, reference=ctx.reference)
         res = run_problem(prob, progress=getattr(ctx, "progress", None))
         d = tuned_to_json(res, prob)
-        write_json_atomic(GRADIENT_TUNED_PATH, d)
-    d = json.loads(GRADIENT_TUNED_PATH.read_text())
+        write_json_atomic(Path(ctx.out) / "gradient_tuned.json", d)
+    else:
+        d = json.loads(GRADIENT_TUNED_PATH.read_text())
     gains = controller_from_json(d)
     _, s = ctx.run("proposed_gradient_tuned", gains)
     ctx.results["gradient_tuning"] = {

@@ -9,7 +9,7 @@ gains are rebuilt by ``fricjax.synthesize.controller_from_json``. ``"pd"`` / ``"
 (gain fields by name), when present, replace the baselines' defaults (Table II's PD; the DOB on
 Table II's PD with the joint's nominal inertia and viscous coefficient, a 20 Hz Q-filter and the
 joint's delay). The file's own controller may be of any kind the formats allow
-(``fricjax.control.gains_from_dict``): it runs under its kind's name (``proposed``, ``pd``,
+(``fricjax.controllers.gains_from_dict``): it runs under its kind's name (``proposed``, ``pd``,
 ``dob``, ...), replacing that baseline.
 """
 
@@ -70,7 +70,7 @@ def register(subparsers) -> None:
         help="samples per compiled batch (default: ~64 runs per device)",
     )
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
-    from fricjax.drive_cli import add_drive_args
+    from fricjax.app.drive_cli import add_drive_args
 
     add_drive_args(p)
     p.set_defaults(func=run)
@@ -83,8 +83,8 @@ def _read_json(path: str, what: str):
 
 
 def _baseline(kind: str, d):
-    """PD / DOB gains from a CONTROLLER.json entry (``fricjax.control.gains_from_dict``)."""
-    from fricjax.control import gains_from_dict
+    """PD / DOB gains from a CONTROLLER.json entry (``fricjax.controllers.gains_from_dict``)."""
+    from fricjax.controllers.serialize import gains_from_dict
 
     if not isinstance(d, dict):
         raise SpecError(
@@ -102,7 +102,10 @@ def controllers_from_json(d: dict, joint=None) -> dict:
     """The sweep's controller set ``{"pd", "dob", "proposed"} -> (Controller, gains)``, or, for
     a file with a ``"controllers"`` block (``fricjax demo``'s ``controllers.json``), ``{name:
     (Controller, gains)}`` of every gains block in it (any kind, with its ``"order"``)."""
-    from fricjax.control import TABLE2_PD, controller_for, controller_from_dict, dob, pd, table2_dob
+    from fricjax.controllers.dob_control import dob
+    from fricjax.controllers.pd_control import pd
+    from fricjax.controllers.presets import TABLE2_PD, table2_dob
+    from fricjax.controllers.serialize import controller_for, controller_from_dict
     from fricjax.plant import paper_joint
 
     if isinstance(d, dict) and isinstance(d.get("controllers"), dict):
@@ -136,31 +139,19 @@ def controllers_from_json(d: dict, joint=None) -> dict:
         )
     else:
         out["dob"] = (dob(), table2_dob(joint))
-    try:
-        from fricjax.synthesize import controller_from_json
-    except ImportError:
-        raise SpecError(
-            message(
-                "CONTROLLER.json",
-                "fricjax.synthesize.controller_from_json to read the proposed controller",
-                "no fricjax.synthesize",
-                "install a fricjax with `fricjax synthesize`",
-            )
-        ) from None
+    from fricjax.synthesize import controller_from_json
+
     got = controller_from_json(d)
-    if isinstance(got, tuple) and len(got) == 2:
-        out["proposed"] = got
-    else:
-        kind = d.get("controller", d).get("kind", "proposed") if isinstance(d, dict) else None
-        name = kind if isinstance(kind, str) else "proposed"
-        out[name] = (controller_for(got), got)
+    kind = d.get("controller", d).get("kind", "proposed") if isinstance(d, dict) else None
+    name = kind if isinstance(kind, str) else "proposed"
+    out[name] = (controller_for(got), got)
     return out
 
 
 def run(args) -> int:
     """Run the sweep for parsed ``args`` and write its outputs; returns 0."""
+    from fricjax import sweep as sw
     from fricjax.io import reading
-    from fricjax.tune import sweep as sw
 
     if args.samples is None or args.samples < 1:
         raise SpecError(
@@ -234,18 +225,18 @@ def _plant(args, d):
 
 def _user_joint(args, d, plant):
     """``(controllers, spec, run_sweep kwargs, units)`` for the identified joint ``plant``."""
-    from fricjax.control import proposed
-    from fricjax.drive_cli import resolve_drive, resolve_reference
-    from fricjax.drivespec import units
-    from fricjax.io import reading
-    from fricjax.synthesize import params_from_json
-    from fricjax.tune import sweep as sw
-    from fricjax.user_joint import (
+    from fricjax import sweep as sw
+    from fricjax.app.drive_cli import resolve_drive, resolve_reference
+    from fricjax.app.user_joint import (
         identified_spec,
         joint_from_params,
         scaled_baselines,
         scaled_proposed,
     )
+    from fricjax.controllers.fuzzy_observer import proposed
+    from fricjax.drivespec import units
+    from fricjax.io import reading
+    from fricjax.synthesize import params_from_json
 
     with reading("PARAMS", plant):
         dspec, _ = resolve_drive(args, plant)

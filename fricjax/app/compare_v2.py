@@ -5,13 +5,15 @@ Controllers (:func:`v2_starts`): ``pd`` (PD with acceleration and viscous feed-f
 (DOB with its nominal inverse model ``J_n qdd_ref + f_v qd_ref`` fed forward, Q-filter order 1
 and 2 tuned alike, the stronger on the training plants kept), ``proposed`` (the paper's
 controller, eq. 10 to 12), ``fuzzy_ff`` (the fuzzy model on the reference as feed-forward plus a
-residual DOB, :mod:`fricjax.feedforward`) and ``fuzzy_ff_adaptive`` (the same with the bounded
+residual DOB, :mod:`fricjax.controllers.feedforward`) and ``fuzzy_ff_adaptive`` (the same with the
+bounded
 online adaptation of the Coulomb scale).
 
 Procedure (the same for every controller, :func:`tune_batch`):
 
 * parameters are log-scales of named gain fields relative to a start (as in
-  :func:`fricjax.compare.scale_gains`); Nelder-Mead from each start in ``starts``, initial simplex
+  :func:`fricjax.tune.nelder_mead.scale_gains`); Nelder-Mead from each start in ``starts``, initial
+  simplex
   steps of ``log 2``, ``budget`` evaluations in all, split evenly over the starts;
 * one evaluation runs the gains on every training plant at once (``vmap``): the nominal joint
   and ``n_train - 1`` joints drawn from the sweep spec at ``train_seed`` (seeds disjoint from the
@@ -29,16 +31,17 @@ Procedure (the same for every controller, :func:`tune_batch`):
 
 Scoring (:func:`score_heldout`, :func:`score_seeds`): the tuned gains on the nominal joint over
 several noise seeds (median, min, max), and on held-out joints of
-:func:`fricjax.tune.sweep.run_sweep` (seed 0 by default; the training draws use another seed)
-with :func:`fricjax.tune.sweep.summarize`: median, p95, fraction over the chatter bound,
+:func:`fricjax.sweep.run_sweep` (seed 0 by default; the training draws use another seed)
+with :func:`fricjax.sweep.summarize`: median, p95, fraction over the chatter bound,
 P(beats the strongest DOB) with its Wilson interval.
 
-This module is application level (it drives :mod:`fricjax.tune.sweep`); the core does not
+This module is application level (it drives :mod:`fricjax.sweep`); the core does not
 import it.
 """
 
 from __future__ import annotations
 
+import importlib.resources
 import json
 import math
 import time
@@ -50,12 +53,13 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from fricjax.compare import chatter, default_chatter_bound, scale_gains
 from fricjax.errors import DataError, ParameterError, message
+from fricjax.metrics import chatter, default_chatter_bound
 from fricjax.simulate import Controller, rms_error, simulate
+from fricjax.tune.nelder_mead import scale_gains
 
 #: The shipped v2 tuned gains (``fricjax demo --retune`` writes a fresh copy to its output).
-TUNED_V2_PATH = Path(__file__).parent / "data" / "tuned_v2.json"
+TUNED_V2_PATH = importlib.resources.files("fricjax") / "data" / "tuned_v2.json"
 
 
 class V2Settings(NamedTuple):
@@ -90,9 +94,9 @@ class BatchResult(NamedTuple):
 
 def training_plants(joint, n: int, seed: int, width: float = 0.2, noise_key: int = 0):
     """``(values (n, P), keys (n, 2), names)``: the nominal joint (row 0, noise key
-    ``PRNGKey(noise_key)``) and ``n - 1`` draws of :func:`fricjax.tune.sweep.default_spec` at
+    ``PRNGKey(noise_key)``) and ``n - 1`` draws of :func:`fricjax.sweep.default_spec` at
     ``seed`` (samples 0..n-2, their own noise keys)."""
-    from fricjax.tune import sweep as sw
+    from fricjax import sweep as sw
 
     vspec = sw.validate_spec(sw.default_spec(width), joint)
     nom = np.asarray(vspec.nominals, float)[None, :]
@@ -109,7 +113,7 @@ def training_plants(joint, n: int, seed: int, width: float = 0.2, noise_key: int
 def make_evaluator(joint, controller: Controller, reference, values, keys, names, t0=0.5):
     """A jitted ``f(gains) -> (rms (N,), chatter (N,), diverged (N,))`` over the plants
     ``perturb(joint, values[i])`` with noise ``keys[i]`` (vmap)."""
-    from fricjax.tune.sweep import perturb
+    from fricjax.sweep.sampling import perturb
 
     values = jnp.asarray(values)
     keys = jnp.asarray(keys)
@@ -196,8 +200,8 @@ def v2_starts(joint, v1=None) -> dict:
     ``v1``: the v1 tuned gains ``{pd, dob, proposed}`` (default: the shipped
     ``fricjax/data/tuned_gains.json``) whose PD parts start every controller.
     """
-    from fricjax.compare import load_tuned
-    from fricjax.feedforward import fuzzy_ff_gains
+    from fricjax.app.compare import load_tuned
+    from fricjax.controllers.feedforward import fuzzy_ff_gains
     from fricjax.plant import total_inertia
 
     v1 = load_tuned()[0] if v1 is None else v1
@@ -229,7 +233,7 @@ def v2_starts(joint, v1=None) -> dict:
 
 
 def _controller(gains, order):
-    from fricjax.control import controller_for
+    from fricjax.controllers.serialize import controller_for
 
     return controller_for(gains, dob_order=order or 2)
 
@@ -370,7 +374,7 @@ def merge_v2(parts: Sequence[dict]) -> dict:
 
 def save_v2(path, result: dict, extra: dict | None = None) -> None:
     """Write :func:`fair_comparison_v2`'s result (gains in the ``gains_to_dict`` format)."""
-    from fricjax.control import gains_to_dict
+    from fricjax.controllers.serialize import gains_to_dict
     from fricjax.io import write_json_atomic
 
     ctrls = {}
@@ -380,7 +384,7 @@ def save_v2(path, result: dict, extra: dict | None = None) -> None:
             for k, v in e.items()
         }
     d = {
-        "about": "fricjax.compare_v2.fair_comparison_v2 on fricjax.plant.paper_joint(); "
+        "about": "fricjax.app.compare_v2.fair_comparison_v2 on fricjax.plant.paper_joint(); "
         "regenerate with `fricjax demo --retune` (written to the demo's output folder)",
         "settings": result["settings"],
         "chatter_bound": result["chatter_bound"],
@@ -396,7 +400,7 @@ def save_v2(path, result: dict, extra: dict | None = None) -> None:
 def load_v2(path=None) -> dict:
     """The v2 data file: ``{"settings", "chatter_bound", "controllers": {name: {"nominal":
     (controller, gains), "robust": (controller, gains), ...}}, ...}``."""
-    from fricjax.control import controller_from_dict
+    from fricjax.controllers.serialize import controller_from_dict
 
     path = TUNED_V2_PATH if path is None else Path(path)
     try:
@@ -448,9 +452,9 @@ def score_seeds(joint, controller, gains_list: Sequence, reference, seeds: Seque
 
 
 def score_heldout(controllers: dict, n_samples: int, seed: int, *, joint=None, width=0.2):
-    """:func:`fricjax.tune.sweep.run_sweep` of ``{name: (controller, gains)}`` on ``n_samples``
+    """:func:`fricjax.sweep.run_sweep` of ``{name: (controller, gains)}`` on ``n_samples``
     held-out joints at ``seed``; returns ``(result, summary)``."""
-    from fricjax.tune import sweep as sw
+    from fricjax import sweep as sw
 
     res = sw.run_sweep(
         controllers, n_samples, sw.default_spec(width), seed=seed, joint=joint, progress=False
@@ -459,7 +463,7 @@ def score_heldout(controllers: dict, n_samples: int, seed: int, *, joint=None, w
 
 
 def heldout_figures(summary: dict) -> dict:
-    """The held-out part of the data file from a :func:`fricjax.tune.sweep.summarize` dict."""
+    """The held-out part of the data file from a :func:`fricjax.sweep.summarize` dict."""
     keys = ("rms_median", "rms_p95", "chatter_median", "chatter_p95", "chatter_over_bound",
             "diverged_fraction")  # fmt: skip
     return {

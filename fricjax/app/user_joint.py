@@ -47,8 +47,8 @@ def joint_from_params(params: dict, spec):
 
 
 def identified_spec(params: dict, width: float = 0.2):
-    """A :class:`fricjax.tune.sweep.Spec` over what was identified (module docstring)."""
-    from fricjax.tune.sweep import Spec, relative, uniform
+    """A :class:`fricjax.sweep.Spec` over what was identified (module docstring)."""
+    from fricjax.sweep.specs import Spec, relative, uniform
 
     p = {
         n: relative(width) for n in ("inertia", "coulomb", "static", "viscous", "stribeck_velocity")
@@ -63,7 +63,9 @@ def identified_spec(params: dict, width: float = 0.2):
 
 def scaled_baselines(joint):
     """``{"pd": (pd(), gains), "dob": (dob(), gains)}`` scaled to ``joint``'s inertia."""
-    from fricjax.control import TABLE2_DOB_CUTOFF, TABLE2_PD, dob, dob_gains, pd
+    from fricjax.controllers.dob_control import dob
+    from fricjax.controllers.pd_control import pd
+    from fricjax.controllers.presets import TABLE2_DOB_CUTOFF, TABLE2_PD, dob_gains
     from fricjax.plant import paper_joint, total_inertia
 
     r = float(total_inertia(joint)) / float(total_inertia(paper_joint()))
@@ -82,7 +84,7 @@ def scaled_proposed(fuzzy, r: float):
     ``s = sigma0 / sigma0_builtin`` and ``l_i`` divided by ``s`` (the same observer dynamics in
     the friction state ``z``, whose force is ``sigma0 z``). On the built-in joint ``r = s = 1``:
     Table II. Uncertified unless a certificate says otherwise."""
-    from fricjax.control import table2_proposed
+    from fricjax.controllers.presets import table2_proposed
     from fricjax.plant import paper_joint
 
     s = float(fuzzy.sigma0) / float(paper_joint().friction.sigma0)

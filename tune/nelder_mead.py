@@ -1,23 +1,5 @@
-"""The fair comparison: every controller tuned by one procedure, one budget, one chatter bound.
-
-Procedure (:func:`tune`, the same for PD, DOB and the proposed controller):
-
-* the tuned parameters are log-scales ``x_f`` of named gain fields relative to a start
-  (``field = start_field * exp(x_f)``; an array field such as ``l`` is scaled as a whole, which
-  keeps its shape over the nodes);
-* Nelder-Mead (scipy) from each start in ``starts`` (the same list of log-offsets for every
-  controller, default the start itself and the start with every gain x3), initial simplex
-  steps of ``log(2)``, the budget split evenly across the starts;
-* cost = RMS tracking error over ``[t0, t_end]``; a run whose torque chatter exceeds the bound
-  costs ``rms * (1 + 100 (chatter / bound - 1))``, a diverged run costs 1 rad: the search may
-  pass through infeasible points but the result is the best *feasible* run seen;
-* everything else is fixed and identical for all controllers: the joint (with its torque limit,
-  noise, delay, quantization), the reference, the noise key and the acceleration
-  feed-forward inertia.
-
-Chatter (:func:`chatter`) is the RMS of the first difference of the commanded torque over the
-scored window [N m per sample]: it grows with the high-frequency gain of the controller
-(velocity noise, quantization, resonance).
+"""Derivative-free tuning (Nelder-Mead) of any controller's gains under the same score, starts and
+budget (``tune``).
 """
 
 from __future__ import annotations
@@ -31,37 +13,8 @@ import jax.numpy as jnp
 import numpy as np
 
 from fricjax.errors import ParameterError, SpecError, message
-from fricjax.simulate import Controller, Trajectory, rms_error, simulate
-
-#: Default chatter bound relative to the joint's torque limit (0.2% of rated torque per
-#: sample, about 4x the chatter of PD with Table II gains on the built-in joint).
-CHATTER_FRACTION = 0.002
-
-
-def chatter(traj: Trajectory, t0: float = 0.5):
-    """RMS of ``tau_cmd[k] - tau_cmd[k-1]`` over ``t >= t0`` [N m] (leading batch axes kept)."""
-    d = jnp.diff(traj.tau_cmd, axis=-1)
-    mask = traj.t[..., 1:] >= t0 - 1e-9
-    return jnp.sqrt(jnp.sum(jnp.where(mask, d * d, 0.0), axis=-1) / jnp.sum(mask, axis=-1))
-
-
-class Score(NamedTuple):
-    """Figures of one run."""
-
-    rms: float  # RMS tracking error [rad]
-    chatter: float  # RMS torque first difference [N m]
-    diverged: bool
-    saturated: float  # fraction of periods with the command above the torque limit
-
-
-def score(traj: Trajectory, t0: float = 0.5) -> Score:
-    """The :class:`Score` of a trajectory (concrete floats)."""
-    return Score(
-        float(rms_error(traj, t0)),
-        float(chatter(traj, t0)),
-        bool(traj.status.diverged),
-        float(traj.status.saturated_fraction),
-    )
+from fricjax.metrics import Score, default_chatter_bound, score
+from fricjax.simulate import Controller, simulate
 
 
 def scale_gains(base, fields: Sequence[str], x):
@@ -193,16 +146,6 @@ def tune(
     return TuneResult(scale_gains(start, fields, x), s, x, len(history), history)
 
 
-def default_chatter_bound(joint) -> float:
-    """``CHATTER_FRACTION * torque_limit`` [N m] (1e-3 N m if the joint has no limit)."""
-    lim = float(joint.torque_limit)
-    return CHATTER_FRACTION * lim if math.isfinite(lim) else 1e-3
-
-
-#: Where the demo's cached tuned gains live (shipped as package data).
-TUNED_GAINS_PATH = __import__("pathlib").Path(__file__).parent / "data" / "tuned_gains.json"
-
-
 def fair_starts(joint, *, dob_cutoff: float | None = None):
     """The start of each controller and the fields tuned (the same procedure for all three).
 
@@ -210,7 +153,12 @@ def fair_starts(joint, *, dob_cutoff: float | None = None):
     the joint's inertia, viscous coefficient and delay as its nominal model, the proposed
     controller Table II's gains on the fuzzy model of the joint's Stribeck curve.
     """
-    from fricjax.control import TABLE2_DOB_CUTOFF, TABLE2_PD, table2_dob, table2_proposed
+    from fricjax.controllers.presets import (
+        TABLE2_DOB_CUTOFF,
+        TABLE2_PD,
+        table2_dob,
+        table2_proposed,
+    )
     from fricjax.plant import total_inertia
 
     J = float(total_inertia(joint))
@@ -223,86 +171,3 @@ def fair_starts(joint, *, dob_cutoff: float | None = None):
             ("k_p", "k_d", "k_z", "l", "kappa_prime"),
         ),
     }
-
-
-def fair_comparison(
-    joint,
-    reference,
-    *,
-    budget: int = 120,
-    chatter_bound: float | None = None,
-    key=None,
-    progress=None,
-) -> dict:
-    """Tune PD, DOB and the proposed controller alike (:func:`tune`, :func:`fair_starts`).
-
-    Returns ``{"gains": {name: gains}, "score": {name: Score}, "settings": {...}}``.
-    """
-    from fricjax.control import controller_for
-
-    bound = default_chatter_bound(joint) if chatter_bound is None else float(chatter_bound)
-    out = {
-        "gains": {},
-        "score": {},
-        "settings": {
-            "budget": budget,
-            "chatter_bound": bound,
-            "method": "Nelder-Mead on log-scales",
-            "starts": [0.0, math.log(3.0)],
-        },
-    }
-    for name, (start, fields) in fair_starts(joint).items():
-        res = tune(
-            joint,
-            controller_for(start),
-            start,
-            fields,
-            reference,
-            budget=budget,
-            chatter_bound=bound,
-            key=key,
-            progress=progress,
-        )
-        out["gains"][name] = res.gains
-        out["score"][name] = res.score
-    return out
-
-
-def save_tuned(path, result: dict) -> None:
-    """Write :func:`fair_comparison`'s gains and settings as JSON (atomically)."""
-    from fricjax.control import gains_to_dict
-    from fricjax.io import write_json_atomic
-
-    write_json_atomic(
-        path,
-        {
-            "about": "gains tuned by fricjax.compare.fair_comparison on paper_joint() "
-            "and paper_reference(); regenerate with `fricjax demo --retune`",
-            "settings": result["settings"],
-            "gains": {k: gains_to_dict(g) for k, g in result["gains"].items()},
-            "score": {k: s._asdict() for k, s in result["score"].items()},
-        },
-    )
-
-
-def load_tuned(path=None) -> dict:
-    """``{name: gains}`` from a :func:`save_tuned` file (default: the shipped preset)."""
-    import json
-
-    from fricjax.control import gains_from_dict
-    from fricjax.errors import DataError
-
-    path = TUNED_GAINS_PATH if path is None else path
-    try:
-        with open(path) as f:
-            d = json.load(f)
-    except (OSError, ValueError) as err:
-        raise DataError(
-            message(
-                "tuned gains",
-                "a readable JSON file",
-                str(path),
-                f"run `fricjax demo --retune` ({err})",
-            )
-        ) from err
-    return {k: gains_from_dict(g) for k, g in d["gains"].items()}, d.get("settings", {})

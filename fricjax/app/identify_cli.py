@@ -1,6 +1,7 @@
 """``fricjax identify LOG --out params.json [--plots DIR] ...``: the identification subcommand.
 
-``register(subparsers)`` adds it to the lead's parser (``fricjax/cli.py``); ``run(args)`` returns
+``register(subparsers)`` adds it to the lead's parser (``fricjax/app/cli.py``); ``run(args)``
+returns
 the exit code. Bad input raises :class:`fricjax.errors.FricjaxError` (one line, exit code 2 from
 the main entry point); outputs are written atomically, so a failure leaves no partial file.
 """
@@ -155,10 +156,9 @@ def _segments(text):
 def run(args) -> int:
     """Run the identification described by parsed ``args``; returns 0."""
     from fricjax.errors import SpecError, message
+    from fricjax.identify.log import load_log
+    from fricjax.identify.pipeline import identify
     from fricjax.io import to_jsonable, write_json_atomic
-
-    from .log import load_log
-    from .pipeline import identify
 
     segments = args.segments
     log = load_log(
@@ -198,19 +198,19 @@ def run(args) -> int:
         progress=not args.no_progress,
     )
     if args.model == "coulomb-viscous":
-        from .coulomb_viscous import apply_coulomb_viscous
+        from fricjax.identify.coulomb_viscous import apply_coulomb_viscous
 
         apply_coulomb_viscous(res.params)
     _add_drive_and_reference(res.params, log, args.log, args.position_unit == "deg")
     if args.plots:
-        from .plots import save_plots
+        from fricjax.identify.plots import save_plots
 
         save_plots(res, args.plots)
     if args.out:
         write_json_atomic(args.out, res.params)
     else:
         print(json.dumps(to_jsonable(res.params), indent=2))
-    from .report import summary_lines, warning_lines
+    from fricjax.identify.report import summary_lines, warning_lines
 
     for line in summary_lines(res.params):
         print(f"fricjax identify: {line}", file=sys.stderr)

@@ -7,7 +7,7 @@ append a step. Steps, in order:
 1. ``table2``: PD, DOB and the proposed controller with Table II's gains; the DOB's cut-off is
    the best of a documented sweep (:data:`DOB_SWEEP_HZ`) under the same chatter bound;
 2. ``calibration``: PD on the joint without Coulomb/Stribeck friction (friction must dominate);
-3. ``tuned``: the fair comparison v2 (:mod:`fricjax.compare_v2`): PD and DOB with their
+3. ``tuned``: the fair comparison v2 (:mod:`fricjax.app.compare_v2`): PD and DOB with their
    feed-forward, the paper's controller, the fuzzy feed-forward compensator and its adaptive
    variant, each tuned nominally and robustly by one procedure; gains from the shipped
    ``fricjax/data/tuned_v2.json`` (or recomputed into the output folder with ``--retune``, tens of
@@ -57,8 +57,8 @@ class Context:
 
     def run(self, name, gains, **kw):
         """Simulate ``gains`` on the joint, record RMS and chatter under ``name``."""
-        from fricjax.compare import score
-        from fricjax.control import controller_for
+        from fricjax.controllers.serialize import controller_for
+        from fricjax.metrics import score
         from fricjax.simulate import simulate
 
         ctrl = kw.pop("controller", None) or controller_for(gains)
@@ -75,8 +75,10 @@ class Context:
 
 def step_table2(ctx: Context) -> None:
     """Demo step 1: PD, the DOB cut-off sweep and the proposed controller with Table II's gains."""
-    from fricjax.compare import default_chatter_bound, score
-    from fricjax.control import TABLE2_PD, dob, proposed, table2_dob, table2_proposed
+    from fricjax.controllers.dob_control import dob
+    from fricjax.controllers.fuzzy_observer import proposed
+    from fricjax.controllers.presets import TABLE2_PD, table2_dob, table2_proposed
+    from fricjax.metrics import default_chatter_bound, score
     from fricjax.simulate import simulate
 
     j = ctx.joint
@@ -116,7 +118,7 @@ def step_table2(ctx: Context) -> None:
 
 def step_calibration(ctx: Context) -> None:
     """Demo step 2: PD on the joint without Coulomb/Stribeck friction (friction must dominate)."""
-    from fricjax.control import TABLE2_PD
+    from fricjax.controllers.presets import TABLE2_PD
     from fricjax.plant import without_coulomb
 
     _, s = ctx.run("pd_no_coulomb", TABLE2_PD, joint=without_coulomb(ctx.joint))
@@ -141,8 +143,8 @@ def step_tuned(ctx: Context) -> None:
     ones'), and ``results["tuned_v2"]`` holds every seed, the spread and the held-out sweep
     figures recorded with the gains. ``controllers.json`` holds every robust-tuned controller.
     """
-    from fricjax.compare_v2 import TUNED_V2_PATH, load_v2, retune_v2, score_seeds
-    from fricjax.control import gains_to_dict
+    from fricjax.app.compare_v2 import TUNED_V2_PATH, load_v2, retune_v2, score_seeds
+    from fricjax.controllers.serialize import gains_to_dict
     from fricjax.io import write_json_atomic
 
     path = TUNED_V2_PATH
@@ -206,7 +208,8 @@ def step_synthesized(ctx: Context) -> None:
     whole certificate) into the output folder."""
     from importlib import resources
 
-    from fricjax.control import gains_from_dict, table2_proposed
+    from fricjax.controllers.presets import table2_proposed
+    from fricjax.controllers.serialize import gains_from_dict
     from fricjax.loop_model import state_feedback_gain
 
     if ctx.retune:
@@ -332,9 +335,11 @@ DEMO_SWEEP_SAMPLES = 16
 def step_sweep(ctx: Context) -> None:
     """Demo step: a small Monte Carlo sweep (default +/-20 % spec) of the tuned controllers
     (v2, robust-tuned); writes ``sweep.png`` and the summary into ``results["sweep"]``."""
-    from fricjax.control import controller_for
+    from fricjax.controllers.serialize import controller_for
     from fricjax.io import save_figure_atomic
-    from fricjax.tune.sweep import plot_sweep, run_sweep, summarize
+    from fricjax.sweep.plots import plot_sweep
+    from fricjax.sweep.runner import run_sweep
+    from fricjax.sweep.statistics import summarize
 
     controllers = getattr(ctx, "v2_controllers", None) or {
         n.removesuffix("_tuned"): (controller_for(ctx.gains[n]), ctx.gains[n])
@@ -536,7 +541,7 @@ def register(subparsers) -> None:
         action="store_true",
         help="recompute the fair comparison v2 into --out/tuned_v2.json (tens of minutes)",
     )
-    from fricjax.drive_cli import add_drive_args
+    from fricjax.app.drive_cli import add_drive_args
 
     add_drive_args(p, reference=False)
     p.set_defaults(func=run)

@@ -32,12 +32,12 @@ from fricjax.errors import FricjaxError
 
 #: Modules that register a subcommand, in the order ``--help`` lists them.
 SUBCOMMANDS = (
-    "fricjax.demo",
-    "fricjax.identify.cli",
+    "fricjax.app.demo",
+    "fricjax.app.identify_cli",
     "fricjax.identify.experiment",
-    "fricjax.synthesize",
-    "fricjax.tune.cli",
-    "fricjax.sweep_cli",
+    "fricjax.app.synthesize_cli",
+    "fricjax.app.tune_cli",
+    "fricjax.app.sweep_cli",
     "fricjax.runner",
     "fricjax.export_c",
 )
@@ -91,12 +91,7 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument("--debug", action="store_true", help="show the traceback of a failure")
     sub = parser.add_subparsers(dest="command", metavar="COMMAND", parser_class=_Parser)
     for name in SUBCOMMANDS:
-        try:
-            module = importlib.import_module(name)
-        except ModuleNotFoundError as err:  # a subcommand whose module is not there yet
-            if err.name and name.startswith(err.name):
-                continue
-            raise
+        module = importlib.import_module(name)
         module.register(sub)
     for p in sub.choices.values():  # `fricjax CMD ... --debug` works as well
         if "--debug" not in p._option_string_actions:

@@ -114,7 +114,7 @@ def register(subparsers) -> None:
     )
     p.add_argument("--resume", action="store_true", help="continue from the checkpoint")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
-    from fricjax.drive_cli import add_drive_args
+    from fricjax.app.drive_cli import add_drive_args
 
     add_drive_args(p)
     p.set_defaults(func=run)
@@ -125,7 +125,6 @@ def _joint(path, args=None):
     with the built-in joint's drive and sensor) and the identified fuzzy model the controller
     runs (its nodes and ``alpha_i``; a fuzzy block without them is refused)."""
     from fricjax.identify.params import load_params, params_to_joint
-
     from fricjax.io import read_json, reading
     from fricjax.plant import paper_joint
     from fricjax.synthesize import params_from_json
@@ -134,7 +133,7 @@ def _joint(path, args=None):
     d = load_params(path)
     drive = paper_joint()
     if args is not None:
-        from fricjax.drive_cli import resolve_drive
+        from fricjax.app.drive_cli import resolve_drive
 
         spec, _ = resolve_drive(args, d)
         from fricjax.drivespec import apply_drive
@@ -179,6 +178,12 @@ def _out_paths(out, params):
 def run(args) -> int:
     """Run ``fricjax tune``: build, tune (or resume), write ``tuned.json`` (one per joint);
     the exit code."""
+    from tqdm import tqdm
+
+    from fricjax.errors import NoAnswerError, SolverError
+    from fricjax.io import write_json_atomic
+    from fricjax.plant import paper_joint
+    from fricjax.reference import paper_reference
     from fricjax.tune.tuner import (
         Certificate,
         TuneSettings,
@@ -186,25 +191,19 @@ def run(args) -> int:
         run_batch,
         tuned_to_json,
     )
-    from tqdm import tqdm
-
-    from fricjax.errors import NoAnswerError, SolverError
-    from fricjax.io import write_json_atomic
-    from fricjax.plant import paper_joint
-    from fricjax.reference import paper_reference
 
     if args.resume:
         from fricjax.io import check_input_file
 
         check_input_file(args.checkpoint or f"{args.out}.ckpt.json", "--checkpoint")
-    from fricjax.drive_cli import resolve_drive, resolve_reference
+    from fricjax.app.drive_cli import resolve_drive, resolve_reference
 
     pdict = None
     if args.params:
         joints, fuzzies = zip(*(_joint(p, args) for p in args.params))
         joints = list(joints)
+        from fricjax.app.user_joint import inertia_ratio, scaled_proposed
         from fricjax.plant import total_inertia
-        from fricjax.user_joint import inertia_ratio, scaled_proposed
 
         # the identified fuzzy models, Table II's gains carried onto each joint's scale
         start = [
@@ -262,7 +261,7 @@ def run(args) -> int:
     for res, out_path, pd_ in zip(results, _out_paths(args.out, args.params), pdicts):
         out = tuned_to_json(res, prob)
         if pd_ is not None:
-            from fricjax.user_joint import plant_block
+            from fricjax.app.user_joint import plant_block
 
             out["plant"] = plant_block(pd_, resolve_drive(args, pd_)[0])
         write_json_atomic(out_path, out)
@@ -314,7 +313,7 @@ def _check_start(prob, u) -> None:
         st = cert.certifier.check_many([start])[0]
         if st.feasible and st.verified:
             continue
-        from fricjax.drive_cli import short_reason
+        from fricjax.app.drive_cli import short_reason
 
         raise NoAnswerError(
             f"joint {i}: the start gains are not LMI-certified (status {st.status}, largest "

@@ -18,7 +18,7 @@ friction ``F_ff`` is subtracted from the delayed command it was part of, so
 estimates ``F - F_ff`` (the model's error, load, bias) and the fast part of the friction at a
 reversal comes from the model, not from the low-pass observer. The viscous term is in ``F_ff``
 (``d0 v_ff``), so the observer's nominal model has none. The stages are discretized as in
-:func:`fricjax.control.dob` (exact for a held input).
+:func:`fricjax.controllers.dob` (exact for a held input).
 
 Optional online adaptation of the scale (``gamma > 0``), a gradient (MIT-rule) law on the
 Coulomb/Stribeck part, bounded by clipping::
@@ -40,7 +40,8 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from fricjax.control import PDGains, _pd_torque, _signed_phi1
+from fricjax.controllers.fuzzy_observer import _signed_phi1
+from fricjax.controllers.pd_control import PDGains, _pd_torque
 from fricjax.errors import FricjaxTypeError, ParameterError, message
 from fricjax.fuzzy import PAPER_NODES, FuzzyParams, Triangular, fuzzy_from_stribeck, memberships
 from fricjax.simulate import Controller
@@ -332,7 +333,7 @@ def fuzzy_ff_to_dict(g: FuzzyFFGains, order: int | None = None) -> dict:
 
 def fuzzy_ff_from_dict(d: dict, *, dt: float = 1e-3) -> FuzzyFFGains:
     """The inverse of :func:`fuzzy_ff_to_dict` (validated; ``dt`` [s] the control period)."""
-    from fricjax.control import _require, fuzzy_from_dict
+    from fricjax.controllers.fuzzy_observer import _require, fuzzy_from_dict
 
     _require(d, ("k_p", "k_d", "cutoff", "inertia", "theta", "fuzzy"), "gains")
     fz = fuzzy_from_dict(d["fuzzy"])

@@ -1,0 +1,165 @@
+"""``fricjax synthesize [PARAMS.json] --out controller.json``: the command over
+:mod:`fricjax.synthesize`.
+"""
+
+from __future__ import annotations
+
+import sys
+
+import numpy as np
+
+from fricjax.synthesize import (
+    _run_sampled,
+    builtin_params,
+    controller_to_json,
+    load_params_file,
+    synthesize_controller,
+)
+
+
+def register(subparsers) -> None:
+    """Add the ``synthesize`` subcommand to ``subparsers``."""
+    from fricjax.cliargs import input_file, number, output_file
+
+    p = subparsers.add_parser("synthesize", help="H-infinity outer loop by LMIs (paper eq. 11)")
+    p.add_argument(
+        "params",
+        nargs="?",
+        type=input_file,
+        help="PARAMS.json from `fricjax identify` (default: the built-in joint)",
+    )
+    p.add_argument("--out", type=output_file, default="controller.json", help="output file")
+    p.add_argument(
+        "--gamma",
+        type=number(gt=0, unit="rad/(N m) or m/N", example=100),
+        default=None,
+        help="feasibility at this level [rad/(N m) or m/N] (default: minimize gamma)",
+    )
+    p.add_argument(
+        "--max-pole",
+        type=number(gt=0, unit="rad/s", example=3000),
+        default=None,
+        help="pole disk [rad/s] (default max(3000, 1.5 max|alpha_i|))",
+    )
+    p.add_argument(
+        "--control-weight",
+        type=number(ge=0, example=0.01),
+        default=0.0,
+        help="rho: add rho tau* to the performance output",
+    )
+    p.add_argument(
+        "--friction",
+        choices=("exogenous", "estimate"),
+        default="exogenous",
+        help="linear friction model (docs/lmi_model.md)",
+    )
+    p.add_argument(
+        "--model",
+        choices=("sampled", "continuous"),
+        default=None,
+        help="sampled (default for the built-in joint): the 1 kHz loop the simulator runs "
+        "(docs/lmi.md); continuous (default with PARAMS, which has no drive model): the paper's "
+        "frozen continuous models (its K chatters and saturates on the built-in joint)",
+    )
+    p.add_argument(
+        "--kind",
+        choices=("proposed", "dob", "pd"),
+        default="proposed",
+        help="controller whose (kp, kd) the sampled synthesis designs",
+    )
+    p.add_argument(
+        "--box-width",
+        type=number(ge=0, lt=1, example=0.2),
+        default=0.2,
+        help="relative half-width of the mismatch box of the sampled synthesis (0: nominal)",
+    )
+    p.add_argument(
+        "--chatter-bound",
+        type=number(gt=0, unit="N m", example=0.002),
+        default=None,
+        help="chatter bound [N m] (default 0.2%% of the torque limit)",
+    )
+    p.add_argument(
+        "--dsigma0",
+        type=number(ge=0, unit="N m/rad or N/m", example=0.0),
+        default=None,
+        help="LMI box half-width of sigma0 [N m/rad or N/m] (default: the params file's "
+        "identified uncertainty, else 10%% of sigma0)",
+    )
+    p.add_argument(
+        "--dd0",
+        type=number(ge=0, unit="N m s/rad or N s/m", example=0.01),
+        default=None,
+        help="LMI box half-width of d0 [N m s/rad or N s/m] (default: identified, else 0.5 d0)",
+    )
+    from fricjax.app.drive_cli import add_drive_args
+
+    add_drive_args(p, reference=False)
+    p.set_defaults(func=run)
+
+
+def run(args) -> int:
+    """Synthesize for parsed ``args``; returns 0 if the certificate verified, else 3 (the file
+    is written with its status and no gains)."""
+    from fricjax.io import write_json_atomic
+
+    model = getattr(args, "model", None) or ("continuous" if args.params else "sampled")
+    if model == "sampled":
+        return _run_sampled(args)
+    if args.params:
+        fz, inertia, box = load_params_file(args.params)
+    else:
+        fz, inertia, box = builtin_params()
+    box = (
+        box[0] if args.dsigma0 is None else float(args.dsigma0),
+        box[1] if args.dd0 is None else float(args.dd0),
+    )
+    from fricjax.app.drive_cli import kind_of, resolve_drive, short_reason
+    from fricjax.drivespec import units
+
+    pd_ = None
+    if args.params:
+        from fricjax.io import read_json
+
+        pd_ = read_json(args.params, "PARAMS")
+    spec, _ = resolve_drive(args, pd_)
+    u = units(kind_of(pd_, spec))
+    res, V, gs = synthesize_controller(
+        fz,
+        inertia,
+        box,
+        gamma=args.gamma,
+        max_pole=args.max_pole,
+        control_weight=args.control_weight,
+        friction=args.friction,
+    )
+    out = controller_to_json(
+        res,
+        V,
+        gs,
+        friction=args.friction,
+        inertia=inertia,
+        dsigma0=box[0],
+        dd0=box[1],
+        control_weight=args.control_weight,
+    )
+    if pd_ is not None:
+        from fricjax.app.user_joint import plant_block
+
+        out["plant"] = plant_block(pd_, spec)
+    write_json_atomic(args.out, out)
+    k = np.asarray(res.K).ravel().tolist()
+    print(
+        f"status {res.status}, gamma {res.gamma:.4g} {u['gamma']}, K {k} -> {args.out} "
+        f"(box dsigma0 {box[0]:.4g} {u['stiffness']}, dd0 {box[1]:.4g} {u['damping']})"
+    )
+    if not res.verified:
+        why = short_reason(getattr(res, "info", ""), int(np.shape(V.A)[0]))[:400]
+        print(
+            f"fricjax synthesize: no verified certificate (status {res.status}): {why}; the "
+            "file holds the status and no gains: try a larger --gamma or --max-pole, or a "
+            "smaller uncertainty box (--dsigma0, --dd0)",
+            file=sys.stderr,
+        )
+        return 3
+    return 0

@@ -1,0 +1,102 @@
+"""The disturbance-observer (DOB) controller: ``dob()``, its gains and the cutoff limit of its
+observer.
+"""
+
+from __future__ import annotations
+
+import functools
+from typing import NamedTuple
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from fricjax.controllers.pd_control import PDGains, _pd_torque
+from fricjax.errors import ParameterError, message
+from fricjax.simulate import Controller
+
+__all__ = ["DOBGains", "dob", "dob_cutoff_limit"]
+
+
+# --------------------------------------------------------------------------------------------
+# DOB (Fig. 5, m = 1)
+
+
+class DOBGains(NamedTuple):
+    """PD plus disturbance observer on the nominal model ``J_n s^2 + f_v s``.
+
+    The observer estimates the lumped disturbance ``d = tau - J_n qdd - f_v qd`` (friction, load,
+    model error) through the Q-filter ``Q(s) = (w_c / (s + w_c))^order``, ``w_c = 2 pi cutoff``,
+    and the control adds it: ``tau = PD + J_ff qdd_ref + f_ff qd_ref + d_hat``. With
+    ``ff_inertia = J_n`` and ``ff_viscous = f_v`` the nominal inverse model is fed forward and the
+    observer (which subtracts ``f_v qd`` from the command) only carries the model's residual.
+    """
+
+    kp: float  # [N m/rad]
+    kd: float  # [N m s/rad]
+    inertia: float  # nominal inertia J_n [kg m^2]
+    fv: float  # nominal viscous coefficient f_v [N m s/rad]
+    cutoff: float  # Q-filter cut-off [Hz]; below the Nyquist rate 1/(2 dt)
+    ff_inertia: float = 0.0  # acceleration feed-forward inertia [kg m^2] (0: none)
+    delay: float = 0.0  # samples between a command and its effect on the plant (0 or 1);
+    # the DOB pairs the measured motion with the torque that caused it (use the joint's delay)
+    ff_viscous: float = 0.0  # viscous feed-forward coefficient [N m s/rad] (0: none)
+
+
+class DOBState(NamedTuple):
+    y: jax.Array  # (order,) outputs of the cascaded first-order stages
+    vlp: jax.Array  # first-order low-pass of qd, for the Q(s) s qd term [rad/s]
+    tau1: jax.Array  # last command [N m]
+    tau2: jax.Array  # command before it [N m]
+
+
+class DOBAux(NamedTuple):
+    e: float  # tracking error [rad]
+    d_hat: float  # estimated lumped disturbance (friction) [N m]
+
+
+def dob(order: int = 2) -> Controller:
+    """Disturbance-observer control (Fig. 5, m = 1) with a Q-filter of ``order`` (static, >= 1).
+
+    Discretization (exact for a zero-order-held input): every first-order stage
+    ``y' = w_c (x - y)`` is ``y_{k+1} = b y_k + (1 - b) x_k``, ``b = exp(-w_c dt)``. The
+    improper part ``Q(s) J_n s^2 q`` uses the measured velocity: the first stage computes
+    ``w_c/(s+w_c) (tau - f_v qd) - J_n w_c (qd - LPF(qd))`` (since ``s w_c/(s+w_c) =
+    w_c (1 - w_c/(s+w_c))``), the other ``order - 1`` stages are plain low-passes. The torque
+    paired with the motion is the command ``delay`` samples before the last one.
+    """
+    if not (isinstance(order, (int, np.integer)) and order >= 1):
+        raise ParameterError(
+            message("order", "an integer >= 1", order, "pass the Q-filter order, e.g. dob(order=2)")
+        )
+    return _dob(int(order))  # one cache key per order, however it is passed
+
+
+@functools.cache
+def _dob(order: int) -> Controller:
+
+    def init(gains, obs0):
+        z = jnp.zeros(())
+        return DOBState(jnp.zeros((order,)), jnp.asarray(obs0.qd, dtype=float), z, z)
+
+    def step(gains, state, obs):
+        wc = 2.0 * jnp.pi * gains.cutoff
+        b = jnp.exp(-wc * obs.dt)
+        tau_used = jnp.where(gains.delay > 0.5, state.tau2, state.tau1)
+        v = obs.qd
+        # Stage 1 output at k (uses its state), then the stages advance with the inputs at k.
+        d_hat = state.y[-1]
+        x1 = (tau_used - gains.fv * v) - gains.inertia * wc * (v - state.vlp)
+        xs = jnp.concatenate([x1[None], state.y[:-1]])
+        y_new = b * state.y + (1.0 - b) * xs
+        vlp_new = b * state.vlp + (1.0 - b) * v
+        tau_pd, e = _pd_torque(PDGains(gains.kp, gains.kd, gains.ff_inertia, gains.ff_viscous), obs)
+        tau = tau_pd + d_hat
+        return DOBState(y_new, vlp_new, tau, state.tau1), tau, DOBAux(e, d_hat)
+
+    return Controller(init, step)
+
+
+def dob_cutoff_limit(dt: float) -> float:
+    """The Nyquist rate ``1/(2 dt)`` [Hz] that a Q-filter cut-off must stay below."""
+    return 0.5 / dt

@@ -1,0 +1,49 @@
+"""The PD controller: ``pd()`` and its gains."""
+
+from __future__ import annotations
+
+import functools
+from typing import NamedTuple
+
+from fricjax.simulate import Controller, Observation
+
+__all__ = ["PDGains", "pd"]
+
+
+# --------------------------------------------------------------------------------------------
+# PD (Fig. 5, m = 0)
+
+
+class PDGains(NamedTuple):
+    """PD gains; ``ff_inertia`` > 0 adds acceleration feed-forward ``J_n qdd_ref``,
+    ``ff_viscous`` > 0 viscous feed-forward ``f_v qd_ref``."""
+
+    kp: float  # [N m/rad]
+    kd: float  # [N m s/rad]
+    ff_inertia: float = 0.0  # nominal inertia J_n for feed-forward [kg m^2]
+    ff_viscous: float = 0.0  # nominal viscous coefficient f_v for feed-forward [N m s/rad]
+
+
+class PDAux(NamedTuple):
+    e: float  # tracking error [rad]
+
+
+def _pd_torque(g: PDGains, obs: Observation):
+    e = obs.q - obs.q_ref
+    ff = g.ff_inertia * obs.qdd_ref + g.ff_viscous * obs.qd_ref
+    return -g.kp * e - g.kd * (obs.qd - obs.qd_ref) + ff, e
+
+
+@functools.cache
+def pd() -> Controller:
+    """PD control ``tau = -kp e - kd e_dot + J_n qdd_ref + f_v qd_ref`` (Fig. 5, m = 0, with the
+    optional feed-forward of :class:`PDGains`). Stateless."""
+
+    def init(gains, obs0):
+        return ()
+
+    def step(gains, state, obs):
+        tau, e = _pd_torque(gains, obs)
+        return state, tau, PDAux(e)
+
+    return Controller(init, step)
