@@ -111,7 +111,7 @@ def test_hard_pd_still_leaves_friction_error_at_reversals():
     joint, ref = paper_joint(), paper_reference(duration=4.0)
     j = total_inertia(joint)
     bw = jnp.array([3.0, 6.0, 9.0, 12.0, 15.0])  # loop bandwidth [Hz], damping 0.7
-    gains = PDGains(j * (2 * jnp.pi * bw) ** 2, 2 * 0.7 * j * 2 * jnp.pi * bw, 0.0 * bw)
+    gains = PDGains(j * (2 * jnp.pi * bw) ** 2, 2 * 0.7 * j * 2 * jnp.pi * bw, 0.0 * bw, 0.0 * bw)
     run = jax.jit(jax.vmap(lambda jt, g: simulate(jt, pd(), g, ref), in_axes=(None, 0)))
     batch = run(joint, gains)
     rms = np.asarray(rms_error(batch))

@@ -205,9 +205,10 @@ def test_results_do_not_depend_on_n_or_chunking(small):
 
 @pytest.mark.slow
 def test_results_do_not_depend_on_chunk_size(small):
-    # chunk 8 vs 16 (24 vs 48 runs per call): samples sit at other batch positions
-    wide = sw.run_sweep(_controllers(), 10, seed=3, duration=DURATION, chunk=16, progress=False)
-    assert wide.timing["chunk"] == 16 and small.timing["chunk"] == 8
+    # other chunk sizes (the runner rounds a chunk up to full vector lanes on every device):
+    # samples sit at other batch positions
+    wide = sw.run_sweep(_controllers(), 40, seed=3, duration=DURATION, chunk=32, progress=False)
+    assert wide.timing["chunk"] == 32 and small.timing["chunk"] < 32
     for f in sw.RunMetrics._fields:
         assert np.array_equal(getattr(wide.metrics, f)[:6], getattr(small.metrics, f)), f
 
