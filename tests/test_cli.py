@@ -2,7 +2,7 @@
 checks before any work, nothing invented, nothing lost, and files that every command accepts.
 
 The mechanism under test is :func:`fricjax.app.cli.main` (the one handler of every subcommand) with
-the parse-time checks of :mod:`fricjax.cliargs` and the I/O helpers of :mod:`fricjax.io`.
+the parse-time checks of :mod:`fricjax.app.cliargs` and the I/O helpers of :mod:`fricjax.io`.
 """
 
 import json

@@ -6,7 +6,7 @@ One mechanism for every subcommand (present and future): a module listed in
 the only place that turns failures into exit codes and messages:
 
 * **Before any work**: flag values are checked while parsing, by the ``type=`` callables of
-  :mod:`fricjax.cliargs` (numbers finite, in range, not absurd; input files readable; ``--out``
+  :mod:`fricjax.app.cliargs` (numbers finite, in range, not absurd; input files readable; ``--out``
   writable). A usage error is one line on stderr, exit code 2.
 * **Exit codes** (:data:`EXIT_CODES`, documented in docs/cli.md): 0 success; 2 bad input (a
   :class:`fricjax.errors.FricjaxError`, an ``OSError`` on a user's path, a usage error); 3 a

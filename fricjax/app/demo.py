@@ -526,7 +526,7 @@ def format_table(res: dict) -> str:
 
 def register(subparsers) -> None:
     """Add the ``demo`` subcommand to ``subparsers``."""
-    from fricjax.cliargs import output_dir
+    from fricjax.app.cliargs import output_dir
 
     p = subparsers.add_parser("demo", help="run the paper's experiment on the built-in joint")
     p.add_argument(

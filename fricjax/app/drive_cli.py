@@ -14,7 +14,7 @@ import math
 
 def add_drive_args(p, *, reference: bool = True) -> None:
     """Add ``--drive`` (and ``--reference``) to the parser ``p``."""
-    from fricjax.cliargs import input_file
+    from fricjax.app.cliargs import input_file
 
     p.add_argument(
         "--drive",

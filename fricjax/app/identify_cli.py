@@ -14,7 +14,7 @@ import sys
 
 def _inertia_arg(text: str):
     """``--inertia``: ``cv``, ``joint`` or a known inertia (a positive number)."""
-    from fricjax.cliargs import number
+    from fricjax.app.cliargs import number
 
     t = text.strip()
     if t in ("cv", "joint"):
@@ -24,7 +24,14 @@ def _inertia_arg(text: str):
 
 def register(subparsers) -> None:
     """Add the ``identify`` subcommand to an ``argparse`` subparsers object."""
-    from fricjax.cliargs import checked, input_file, number, number_list, output_dir, output_file
+    from fricjax.app.cliargs import (
+        checked,
+        input_file,
+        number,
+        number_list,
+        output_dir,
+        output_file,
+    )
 
     p = subparsers.add_parser(
         "identify",

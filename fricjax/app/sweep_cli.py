@@ -22,7 +22,7 @@ from fricjax.errors import SpecError, message
 
 def register(subparsers) -> None:
     """Add the ``sweep`` subcommand to ``subparsers``."""
-    from fricjax.cliargs import input_file, number, output_dir
+    from fricjax.app.cliargs import input_file, number, output_dir
 
     p = subparsers.add_parser(
         "sweep",

@@ -19,7 +19,7 @@ from fricjax.synthesize import (
 
 def register(subparsers) -> None:
     """Add the ``synthesize`` subcommand to ``subparsers``."""
-    from fricjax.cliargs import input_file, number, output_file
+    from fricjax.app.cliargs import input_file, number, output_file
 
     p = subparsers.add_parser("synthesize", help="H-infinity outer loop by LMIs (paper eq. 11)")
     p.add_argument(

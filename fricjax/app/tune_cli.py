@@ -17,7 +17,7 @@ import sys
 
 def register(subparsers) -> None:
     """Add the ``fricjax tune`` subcommand to the CLI's ``subparsers``."""
-    from fricjax.cliargs import input_file, number, output_file
+    from fricjax.app.cliargs import input_file, number, output_file
 
     p = subparsers.add_parser(
         "tune", help="gradient-tune the observer gains l_i (every step LMI-certified)"
