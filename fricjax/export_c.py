@@ -85,7 +85,7 @@ def c_double(x: float) -> str:
 
 _PD_STEP = """\
     const double e = o->q - o->q_ref;
-    return -KP * e - KD * (o->qd - o->qd_ref) + FF_INERTIA * o->qdd_ref;
+    return -KP * e - KD * (o->qd - o->qd_ref) + (FF_INERTIA * o->qdd_ref + FF_VISCOUS * o->qd_ref);
 """
 
 
@@ -96,8 +96,13 @@ def _register_builtin():
 
     @c_kind(PDGains)
     def _pd(g, **_):
-        """``tau = -kp e - kd e_dot + J_n qdd_ref`` (:func:`fricjax.controllers.pd`)."""
-        consts = (("KP", g.kp), ("KD", g.kd), ("FF_INERTIA", g.ff_inertia))
+        """``tau = -kp e - kd e_dot + J_n qdd_ref + f_v qd_ref`` (:func:`controllers.pd`)."""
+        consts = (
+            ("KP", g.kp),
+            ("KD", g.kd),
+            ("FF_INERTIA", g.ff_inertia),
+            ("FF_VISCOUS", g.ff_viscous),
+        )
         return CKind("pd", (), consts, "    (void)s;\n    (void)o;\n", "    (void)s;\n" + _PD_STEP)
 
     @c_kind(DOBGains)
@@ -112,6 +117,7 @@ def _register_builtin():
             ("WC", wc),
             ("J_WC", float(g.inertia) * wc),
             ("FF_INERTIA", g.ff_inertia),
+            ("FF_VISCOUS", g.ff_viscous),
             ("DELAY", g.delay),
         )
         state = (f"double y[{n}];", "double vlp;", "double tau1;", "double tau2;")
@@ -134,7 +140,8 @@ def _register_builtin():
     for (i = {n - 1}; i > 0; --i) s->y[i] = b * s->y[i] + (1.0 - b) * s->y[i - 1];
     s->y[0] = b * s->y[0] + (1.0 - b) * x1;
     s->vlp = b * s->vlp + (1.0 - b) * v;
-    tau = (-KP * e - KD * (o->qd - o->qd_ref) + FF_INERTIA * o->qdd_ref) + d_hat;
+    tau = (-KP * e - KD * (o->qd - o->qd_ref) + (FF_INERTIA * o->qdd_ref + FF_VISCOUS * o->qd_ref))
+        + d_hat;
     s->tau2 = s->tau1;
     s->tau1 = tau;
     return tau;

@@ -30,6 +30,12 @@ ST = JOINT.friction.stribeck
 #: Every controller kind and option the exporter handles: (gains, dob_order, reading).
 KINDS = {
     "pd": (TABLE2_PD._replace(ff_inertia=0.01), 2, "consistent"),
+    "pd_ff_viscous": (TABLE2_PD._replace(ff_inertia=0.01, ff_viscous=0.05), 2, "consistent"),
+    "dob2_ff_viscous": (
+        dob_gains(100.0, 0.5, 0.01, 0.02, 5.0, ff_inertia=0.01, ff_viscous=0.02, delay=1.0),
+        2,
+        "consistent",
+    ),
     "dob1_nodelay": (dob_gains(3.6, 0.21, 0.01, 0.02, 20.0, ff_inertia=0.01), 1, "consistent"),
     "dob2": (table2_dob(JOINT), 2, "consistent"),
     "dob3": (table2_dob(JOINT, cutoff=35.0, ff_inertia=0.01), 3, "consistent"),
