@@ -549,7 +549,10 @@ def test_round_trip_identify_synthesize_tune_sweep(tmp_path, capsys):
     logf = tmp_path / "log.csv"
     pd.DataFrame(log).to_csv(logf, index=False)
     params = tmp_path / "run" / "params.json"  # a missing folder is created
-    assert main(["identify", str(logf), "--out", str(params), "--no-progress"]) == 0
+    # the built-in joint is compliant: its first resonance (20 Hz) keeps the inertia fit below
+    # it, as identify's warning asks (above it the fit sees the motor side alone)
+    argv = ["identify", str(logf), "--out", str(params), "--no-progress", "--resonance", "20"]
+    assert main(argv) == 0
     p = json.loads(params.read_text())
     assert p["source"]["samples"] == len(log["t"])
     assert (params.stat().st_mode & 0o777) == 0o666 & ~_umask()

@@ -163,6 +163,17 @@ def _joint(path, args=None):
     return joint, fuzzy
 
 
+def _start_for(fuzzy, ratio):
+    """Table II's gains on the identified fuzzy model, carried to the joint's scale
+    (:func:`fricjax.app.user_joint.scaled_proposed`) only when its inertia is far from the
+    built-in joint's: near it (within 2x) Table II's own gains are the start the certificate and
+    its restoration are known to handle, on a far one they saturate."""
+    from fricjax.app.user_joint import scaled_proposed
+    from fricjax.controllers import table2_proposed
+
+    return table2_proposed(fuzzy) if 0.5 <= ratio <= 2.0 else scaled_proposed(fuzzy, ratio)
+
+
 def _out_paths(out, params):
     from pathlib import Path
 
@@ -202,13 +213,11 @@ def run(args) -> int:
     if args.params:
         joints, fuzzies = zip(*(_joint(p, args) for p in args.params))
         joints = list(joints)
-        from fricjax.app.user_joint import inertia_ratio, scaled_proposed
+        from fricjax.app.user_joint import inertia_ratio
         from fricjax.plant import total_inertia
 
         # the identified fuzzy models, Table II's gains carried onto each joint's scale
-        start = [
-            scaled_proposed(f, inertia_ratio(total_inertia(j))) for j, f in zip(joints, fuzzies)
-        ]
+        start = [_start_for(f, inertia_ratio(total_inertia(j))) for j, f in zip(joints, fuzzies)]
         from fricjax.io import read_json
 
         pdicts = [read_json(p, "PARAMS") for p in args.params]
@@ -297,10 +306,17 @@ def _check_rate(spec) -> None:
         )
 
 
+#: A start with a closed-loop vertex pole right of this [1/s] is refused before the search: the
+#: restoration that moves a start into the certified set (one LMI check per step) hardly ever
+#: reaches it from there, and on a large polytope each check takes tens of seconds.
+RESTORABLE_MAX_REAL = 1.0
+
+
 def _check_start(prob, u) -> None:
-    """Certify each joint's start before the first iteration (one check each): an uncertified
-    start ends the run at once, naming the constraint that fails, instead of a search that
-    cannot accept."""
+    """Certify each joint's start before the first iteration (one check each). A start just
+    outside the certified set is left to the search's restoration; one far outside (a vertex pole
+    right of :data:`RESTORABLE_MAX_REAL`) ends the run at once, naming the constraint that fails,
+    instead of a restoration that cannot succeed."""
     if prob.certifier is None:
         return
     from fricjax.errors import NoAnswerError
@@ -311,7 +327,7 @@ def _check_start(prob, u) -> None:
         if cert is None or not hasattr(cert, "certifier"):  # only the LMI check says why
             continue
         st = cert.certifier.check_many([start])[0]
-        if st.feasible and st.verified:
+        if (st.feasible and st.verified) or st.max_real <= RESTORABLE_MAX_REAL:
             continue
         from fricjax.app.drive_cli import short_reason
 
