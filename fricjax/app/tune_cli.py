@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import math
 import sys
+import time
 
 
 def register(subparsers) -> None:
@@ -308,8 +309,13 @@ def _check_rate(spec) -> None:
 
 #: A start with a closed-loop vertex pole right of this [1/s] is refused before the search: the
 #: restoration that moves a start into the certified set (one LMI check per step) hardly ever
-#: reaches it from there, and on a large polytope each check takes tens of seconds.
+#: reaches it from there.
 RESTORABLE_MAX_REAL = 1.0
+#: Restoration steps at most (:func:`fricjax.tune.tuner.restore`) and the wall time [s] they may
+#: cost, estimated from the start's own check: on a large polytope one check takes tens of
+#: seconds, so a restoration would run for hours; such a start is refused at once.
+RESTORE_STEPS = 300
+RESTORE_BUDGET_S = 120.0
 
 
 def _check_start(prob, u) -> None:
@@ -326,9 +332,13 @@ def _check_start(prob, u) -> None:
     for i, (cert, start) in enumerate(zip(certs, templates)):
         if cert is None or not hasattr(cert, "certifier"):  # only the LMI check says why
             continue
+        t0 = time.perf_counter()
         st = cert.certifier.check_many([start])[0]
-        if (st.feasible and st.verified) or st.max_real <= RESTORABLE_MAX_REAL:
+        one_check = time.perf_counter() - t0
+        if st.feasible and st.verified:
             continue
+        if st.max_real <= RESTORABLE_MAX_REAL and one_check * RESTORE_STEPS <= RESTORE_BUDGET_S:
+            continue  # the search's restoration moves it into the certified set
         from fricjax.app.drive_cli import short_reason
 
         raise NoAnswerError(
