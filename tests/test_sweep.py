@@ -303,7 +303,7 @@ def test_sharded_over_four_devices_equals_one_device():
         import jax, numpy as np
         import fricjax
         from fricjax.controllers import pd, TABLE2_PD, dob, dob_gains
-        from fricjax.tune import sweep as sw
+        import fricjax.sweep as sw
         assert len(jax.devices()) == 4, jax.devices()
         ctrls = {{"pd": (pd(), TABLE2_PD), "dob": (dob(), dob_gains(3.6, 0.21, 0.01, 0.02, 20.0,
                                                                   delay=1.0))}}
