@@ -63,12 +63,20 @@ def sampled():
     warm = median_ms(lambda k: certify_sampled("proposed", g._replace(k_p=70.0 + k), j), 10)
     cands = [g._replace(k_p=60.0 + 2 * k) for k in range(16)]
     batch = median_ms(lambda k: certify_sampled("proposed", cands, j), 5) / 16
+    # the tuner's case: a candidate with new observer gains l_i (its controller rows rebuilt on
+    # the cached plant part), the left-out nodes fixed once (SampledCertificate)
+    ex = c.excluded_nodes
+    new_l = median_ms(
+        lambda k: certify_sampled("proposed", g._replace(l=g.l * (1.1 + 0.01 * k)), j, exclude=ex),
+        10,
+    )
     return {
         "vertices": int(c.rho.shape[0]),
         "ok": bool(c.ok),
         "cold_ms": cold,
         "warm_ms": warm,
         "batch16_per_candidate_ms": batch,
+        "new_l_ms": new_l,
     }
 
 
@@ -101,7 +109,8 @@ def main():
     print(
         f"sampled certify ({sm['vertices']} vertices): cold {sm['cold_ms']:8.1f} ms, warm "
         f"{sm['warm_ms']:6.1f} ms, batch of 16 {sm['batch16_per_candidate_ms']:6.1f} ms per "
-        f"candidate; warm vs continuous re-solve {resolve / sm['warm_ms']:5.2f}x faster"
+        f"candidate, new l_i (the tuner's candidate) {sm['new_l_ms']:6.1f} ms; warm vs "
+        f"continuous re-solve {resolve / sm['warm_ms']:5.2f}x faster"
     )
     print(
         json.dumps(
@@ -118,6 +127,7 @@ def main():
                 "sampled_cold_ms": round(sm["cold_ms"], 1),
                 "sampled_warm_ms": round(sm["warm_ms"], 2),
                 "sampled_batch16_per_candidate_ms": round(sm["batch16_per_candidate_ms"], 2),
+                "sampled_new_l_ms": round(sm["new_l_ms"], 2),
             }
         )
     )

@@ -9,9 +9,13 @@ proposed controller: ``l_i, k_p, k_d, k_z, kappa'_i``; paper trajectory shortene
   CVaR of the worst quarter.
 
 Every method minimizes the same compiled objective (``BatchObjective.evaluate``) restricted to
-the certified set (today's LMI certificate, ``LMICertificate``): the gradient tuner accepts only
+the certified set (the tuner's default, the sampled-loop check ``SampledCertificate`` over the
++-20 % box; the start, Table II's gains, is outside it and is restored once, by re-synthesizing
+its (k_p, k_d), before any method runs, so all three start from the same certified point): the
+gradient tuner accepts only
 certified iterates; Nelder-Mead (scipy, initial simplex steps log 2 as the fair comparison) and
-CMA-ES (``cma``, sigma0 0.3, default population, the population evaluated as one vmapped batch)
+CMA-ES (``cma``, sigma0 0.3, 0.1 and 0.03: each its own run with the whole budget, the best
+of them is the baseline; default population, the population evaluated as one vmapped batch)
 see an extreme barrier: a point whose cost would beat the best certified cost so far is
 certified, and costs 1 rad if it fails (points that would not improve the best are not checked,
 which only saves the derivative-free methods time). Their figure is the best certified cost.
@@ -95,7 +99,7 @@ def reach_time(trace, target):
     return None
 
 
-def run_problem_bench(name, prob, budget, popsize, seed, load):
+def run_problem_bench(name, prob, budget, popsize, seed, load, sigmas=(0.3, 0.1, 0.03)):
     import cma
     from fricjax.tune.objective import DIVERGED_COST
     from fricjax.tune.optimizer import check
@@ -145,7 +149,8 @@ def run_problem_bench(name, prob, budget, popsize, seed, load):
         fwd(np.repeat(x0[None], K, 0))
         tK.append(time.perf_counter() - t)
     load.append(os.getloadavg()[0])
-    baton = Baton(["grad", "nm", "cma"])
+    cma_names = [f"cma{sg:g}" for sg in sigmas]
+    baton = Baton(["grad", "nm", *cma_names])
     out = {}
 
     def barrier_tracker(meth):
@@ -203,12 +208,12 @@ def run_problem_bench(name, prob, budget, popsize, seed, load):
         baton.leave("nm")
         out["nm"] = dict(best=best, trace=trace, stats=stats)
 
-    def run_cma():
-        baton.acquire("cma")
-        best, trace, stats, score = barrier_tracker("cma")
+    def run_cma(name, sigma):
+        baton.acquire(name)
+        best, trace, stats, score = barrier_tracker(name)
         es = cma.CMAEvolutionStrategy(
             x0,
-            0.3,
+            sigma,
             {
                 "popsize": popsize,
                 "seed": seed + 1,
@@ -218,13 +223,13 @@ def run_problem_bench(name, prob, budget, popsize, seed, load):
                 "tolstagnation": 10**6,
             },
         )
-        while baton.now("cma") <= budget and not es.stop():
+        while baton.now(name) <= budget and not es.stop():
             X = np.array(es.ask())
             c = score(X, fwd(X))
             es.tell(list(X), list(c))
-            baton.yield_("cma")
-        baton.leave("cma")
-        out["cma"] = dict(best=best, trace=trace, stats=stats, stop=dict(es.stop()))
+            baton.yield_(name)
+        baton.leave(name)
+        out[name] = dict(best=best, trace=trace, stats=stats, stop=dict(es.stop()))
 
     def run_grad():
         baton.acquire("grad")
@@ -245,7 +250,9 @@ def run_problem_bench(name, prob, budget, popsize, seed, load):
         trace.insert(0, (res.history[0]["time_s"], res.history[0]["cost"]))
         out["grad"] = dict(res=res, trace=trace)
 
-    threads = [threading.Thread(target=f) for f in (run_grad, run_nm, run_cma)]
+    threads = [threading.Thread(target=f) for f in (run_grad, run_nm)] + [
+        threading.Thread(target=run_cma, args=(nm_, sg)) for nm_, sg in zip(cma_names, sigmas)
+    ]
     for th in threads:
         th.start()
     for th in threads:
@@ -255,6 +262,12 @@ def run_problem_bench(name, prob, budget, popsize, seed, load):
     tf = float(np.median([tf0, tf1]))
     res = out["grad"]["res"]
     all_cert = all(h["certified"] for h in res.history)
+    # CMA-ES: the best of its step sizes is the baseline (each ran the whole budget)
+    cma_by_sigma = {sg: out[nm_]["best"]["c"] for nm_, sg in zip(cma_names, sigmas)}
+    best_cma = cma_names[int(np.argmin(list(cma_by_sigma.values())))]
+    out["cma"] = out[best_cma]
+    clock_all = dict(baton.clock)
+    baton.clock = {"grad": clock_all["grad"], "nm": clock_all["nm"], "cma": clock_all[best_cma]}
     finals = {
         "grad": float(res.cost_final),
         "nm": out["nm"]["best"]["c"],
@@ -314,6 +327,8 @@ def run_problem_bench(name, prob, budget, popsize, seed, load):
         "grad_final": finals["grad"],
         "nm_final": finals["nm"],
         "cma_final": finals["cma"],
+        "cma_final_by_sigma": cma_by_sigma,
+        "cma_sigma": float(best_cma[3:]),
         "time_ratio": ratio,
         "best_df": best_df,
         "equal_time_s": t_eq,
@@ -324,7 +339,7 @@ def run_problem_bench(name, prob, budget, popsize, seed, load):
         "nm_time_to_best_df_s": reach["nm"],
         "cma_time_to_best_df_s": reach["cma"],
         "df_time_to_own_final_s": t_df,
-        "clock_s": clocks,
+        "clock_s": clock_all,
         "forward_ms": tf * 1e3,
         "model_over_forward": tm0 / tf0,
         "batch_over_forward": float(np.median(tK) / tf0),
@@ -378,6 +393,22 @@ def held_out(prob, xs, ref, n=32, seed=2027):
     return out
 
 
+def certified_start(prob):
+    """``prob`` with its start moved into the certified set (once, for every method)."""
+    from fricjax.tune.optimizer import check
+    from fricjax.tune.tuner import concrete_gains
+
+    cert, x0 = prob.certifier[0], prob.x_starts[0]
+    if check(cert, [concrete_gains(prob.start, prob.layout, x0)]).ok[0]:
+        return prob
+    t = time.perf_counter()
+    xr, _, _, reason = cert.restore(x0)
+    if xr is None:
+        raise SystemExit(f"the start cannot be certified: {reason}")
+    print(f"start restored into the certified set in {time.perf_counter() - t:.1f} s")
+    return prob._replace(x_starts=np.asarray(xr)[None])
+
+
 def main():
     ap = argparse.ArgumentParser()
     ap.add_argument("--duration", type=float, default=4.0, help="trajectory [s]")
@@ -387,7 +418,11 @@ def main():
     ap.add_argument("--popsize", type=int, default=None, help="CMA-ES population")
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--only", choices=("nominal", "robust"), default=None)
+    ap.add_argument(
+        "--cma-sigma", default="0.3,0.1,0.03", help="CMA-ES step sizes, each a run; the best counts"
+    )
     args = ap.parse_args()
+    sigmas = tuple(float(v) for v in args.cma_sigma.split(","))
 
     from fricjax.tune.tuner import TuneSettings, build_problem
 
@@ -402,19 +437,21 @@ def main():
     result = {"benchmark": "tune", "duration_s": args.duration, "popsize": popsize}
     steps = 10**6  # the wall-time budget stops the gradient tuner
     if args.only in (None, "nominal"):
-        prob = build_problem(reference=ref, settings=TuneSettings(steps=steps))
+        prob = certified_start(build_problem(reference=ref, settings=TuneSettings(steps=steps)))
         result["nominal"], _ = run_problem_bench(
-            "nominal", prob, args.budget_nominal, popsize, args.seed, load
+            "nominal", prob, args.budget_nominal, popsize, args.seed, load, sigmas
         )
     if args.only in (None, "robust"):
-        prob = build_problem(
-            reference=ref,
-            plants=args.plants,
-            robust="cvar",
-            settings=TuneSettings(steps=steps),
+        prob = certified_start(
+            build_problem(
+                reference=ref,
+                plants=args.plants,
+                robust="cvar",
+                settings=TuneSettings(steps=steps),
+            )
         )
         result["robust"], xs = run_problem_bench(
-            "robust", prob, args.budget_robust, popsize, args.seed, load
+            "robust", prob, args.budget_robust, popsize, args.seed, load, sigmas
         )
         result["robust"]["held_out"] = held_out(prob, xs, ref)
         h = result["robust"]["held_out"]

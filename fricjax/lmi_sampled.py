@@ -77,25 +77,28 @@ class VertexSet(NamedTuple):
 
 
 def _embed(m: SampledModel, names):
-    ix = [names.index(nm) for nm in m.names]
+    """``m``'s matrices (a single model or a stack, leading axis) in the state space ``names``."""
+    ix = np.array([names.index(nm) for nm in m.names])
     n = len(names)
+    lead = m.A.shape[:-2]
 
     def sq(M):
-        out = np.zeros((n, n))
-        out[np.ix_(ix, ix)] = M
+        out = np.zeros(lead + (n, n))
+        out[..., ix[:, None], ix[None, :]] = M
         return out
 
     def rows(M):
-        out = np.zeros((n, M.shape[1]))
-        out[ix] = M
-        return out
+        out = np.zeros(M.shape[:-2] + (n, M.shape[-1]))
+        out[..., ix, :] = M
+        return np.broadcast_to(out, lead + out.shape[-2:])
 
     def cols(M):
-        out = np.zeros((M.shape[0], n))
-        out[:, ix] = M
-        return out
+        out = np.zeros(M.shape[:-1] + (n,))
+        out[..., ix] = M
+        return np.broadcast_to(out, lead + out.shape[-2:])
 
-    return sq(m.A), rows(m.B), rows(m.Bw), cols(m.C), cols(m.Cd), m.Dd, cols(m.Ce)
+    Dd = np.broadcast_to(m.Dd, lead + m.Dd.shape[-2:])
+    return sq(m.A), rows(m.B), rows(m.Bw), cols(m.C), cols(m.Cd), Dd, cols(m.Ce)
 
 
 def controller_lti(kind: str, gains, node, dt, dob_order: int = 2):
@@ -116,8 +119,50 @@ def default_nodes(joint, gains=None):
     return tuple(float(x) for x in (PAPER_NODES if fz is None else np.asarray(fz.nodes)))
 
 
-#: Discretized plants by (joint, node, dt): the outer loop rebuilds only the controller part.
+#: The box's discretized plants by (joint, box, nodes, dt, dedupe): the open-loop part of the
+#: vertices does not depend on the controller, so a new candidate rebuilds only its own rows.
 _PLANTS: dict = {}
+
+
+def _plant_set(joint, box: dict, nodes, dt: float, dedupe: bool):
+    """Per node: ``[(corner indices, Phi (m, p, p), Gamma (m, p, 1), names)]`` grouped by the
+    plant's state names (the quasi-static friction may differ between corners), the corners
+    whose continuous plant duplicates an earlier one's dropped; and the corners."""
+    key = (repr(joint), repr(sorted(box.items())), nodes, float(dt), dedupe)
+    hit = _PLANTS.get(key)
+    if hit is not None:
+        return hit
+    corners = box_corners(box)
+    joints = [scale_joint(joint, c) for c in corners]
+    per_node = []
+    for v in nodes:
+        keep, seen = [], set()
+        for ci, jc in enumerate(joints):
+            Ap, _, nm = plant_continuous(jc, v, dt)
+            if dedupe:
+                k = (tuple(nm), np.round(Ap / (np.abs(Ap).max() + 1e-300), 11).tobytes())
+                if k in seen:
+                    continue
+                seen.add(k)
+            keep.append(ci)
+        groups: dict = {}
+        for ci, pl in zip(keep, plant_discrete([joints[ci] for ci in keep], v, dt)):
+            groups.setdefault(tuple(pl[2]), []).append((ci, pl))
+        per_node.append(
+            [
+                (
+                    np.array([ci for ci, _ in g]),
+                    np.stack([pl[0] for _, pl in g]),
+                    np.stack([pl[1] for _, pl in g]),
+                    list(nm),
+                )
+                for nm, g in groups.items()
+            ]
+        )
+    if len(_PLANTS) > 64:
+        _PLANTS.clear()
+    hit = _PLANTS[key] = (per_node, corners)
+    return hit
 
 
 def subset(vs: VertexSet, mask) -> VertexSet:
@@ -145,30 +190,13 @@ def build_vertices(
                 message(f"box.{k}", "a relative half-width in [0, 1)", w, "pass e.g. 0.2")
             )
     nodes = default_nodes(joint, gains) if nodes is None else tuple(float(v) for v in nodes)
-    corners = box_corners(box)
-    joints = [scale_joint(joint, c) for c in corners]
-    jkeys = [repr(jc) for jc in joints]
-    if len(_PLANTS) > 200_000:
-        _PLANTS.clear()
-    models, meta = [], []
-    for v in nodes:
+    per_node, corners = _plant_set(joint, box, nodes, dt, dedupe)
+    models, meta = [], []  # one stacked model per (node, group of state names)
+    for k, (v, groups) in enumerate(zip(nodes, per_node)):
         lti = controller_lti(kind, gains, v, dt)
-        keep, seen = [], set()
-        for ci, jc in enumerate(joints):
-            Ap, Bp, nm = plant_continuous(jc, v, dt)
-            if dedupe:
-                key = (tuple(nm), np.round(Ap / (np.abs(Ap).max() + 1e-300), 11).tobytes())
-                if key in seen:
-                    continue
-                seen.add(key)
-            keep.append(ci)
-        todo = [ci for ci in keep if (jkeys[ci], v, dt) not in _PLANTS]
-        for ci, pl in zip(todo, plant_discrete([joints[ci] for ci in todo], v, dt)):
-            _PLANTS[(jkeys[ci], v, dt)] = pl
-        plants = [_PLANTS[(jkeys[ci], v, dt)] for ci in keep]
-        for ci, pl in zip(keep, plants):
-            models.append(sampled_model(joints[ci], lti, v, dt, plant=pl))
-            meta.append((v, corners[ci], ci == 0))
+        for cis, Phi, Gam, nm in groups:
+            models.append(sampled_model(joint, lti, v, dt, plant=(Phi, Gam, nm)))
+            meta.append((k, cis))
     names = []
     for m in models:  # union of the state names, in first-seen order
         for nm in m.names:
@@ -180,12 +208,17 @@ def build_vertices(
         order.remove("z")
         order.insert(order.index("qd_link") + 1 if "qd_link" in order else 2, "z")
     mats = [_embed(m, order) for m in models]
-    st = [np.stack([x[k] for x in mats]) for k in range(7)]
+    # vertices per node in corner order (the nominal corner, index 0, first)
+    ci = np.concatenate([c for _, c in meta])
+    at = np.concatenate([np.full(len(c), k) for k, c in meta])
+    perm = np.lexsort((ci, at))
+    node = np.asarray(nodes, float)[at]
+    st = [np.concatenate([x[k] for x in mats])[perm] for k in range(7)]
     return VertexSet(
         *st,
-        np.array([m[0] for m in meta]),
-        [m[1] for m in meta],
-        np.array([m[2] for m in meta]),
+        node[perm],
+        [corners[i] for i in ci[perm]],
+        ci[perm] == 0,
         tuple(order),
         float(dt),
     )
@@ -543,29 +576,43 @@ def _hat_closed(tv: Transformed, K, idx=None):
     return A[None] + np.einsum("vni,bim->bvnm", B, KC)
 
 
-def h2_figures(tv: Transformed, vs: VertexSet, K, w, idx):
-    """``(chatter, error)`` predicted at ``K (1, 2)`` over the vertices ``idx``, weighted by
-    ``w`` per node: ``chatter = sqrt(sum_i w_i ||noise -> tau_cmd - tau_prev||_2^2)`` [N m],
-    ``error = sqrt(sum_i w_i ||unit torque -> e||_2^2)``; ``inf`` if a vertex is unstable."""
-    from scipy.linalg import solve_discrete_lyapunov
-
-    Acl = _hat_closed(tv, K, idx)[0]
-    if np.max(np.abs(np.linalg.eigvals(Acl))) >= RHO_MAX:
-        return math.inf, math.inf
+def h2_figures(tv: Transformed, vs: VertexSet, Ks, w, idx, chunk: int = 2**22):
+    """``(chatter (k,), error (k,))`` predicted at each ``Ks (k, 1, 2)`` over the vertices
+    ``idx``, weighted by ``w`` per node: ``chatter = sqrt(sum_i w_i ||noise -> tau_cmd -
+    tau_prev||_2^2)`` [N m], ``error = sqrt(sum_i w_i ||unit torque -> e||_2^2)``; ``inf``
+    where a vertex has spectral radius >= :data:`RHO_MAX`. The gramians
+    ``X = A X A' + B B'`` of every (K, vertex) are one batched solve of
+    ``(I - A (x) A) vec X = vec(B B')`` (both right-hand sides at once), in chunks of about
+    ``chunk`` matrix entries."""
+    Ks = np.asarray(Ks, float).reshape(-1, 1, 2)
+    idx = np.asarray(idx)
+    Acl = _hat_closed(tv, Ks, idx)  # (k, m, n, n)
+    k, m, n = Acl.shape[:3]
+    ch, er = np.full(k, math.inf), np.full(k, math.inf)
+    ok = np.max(np.abs(np.linalg.eigvals(Acl)), axis=(-1, -2)) < RHO_MAX
     wmap = {float(x): float(wi) for x, wi in zip(sorted(set(vs.node.tolist())), w)}
-    Ks = np.asarray(K, float).reshape(1, 2) * tv.s[:2]
-    ch = er = 0.0
-    for A, v in zip(Acl, idx):
-        Bn = tv.Bw[v][:, :2] * tv.cw[0]
-        Bd = tv.Bw[v][:, 2:] * tv.cw[2]
-        X = solve_discrete_lyapunov(A, Bn @ Bn.T, method="direct")
-        Xd = solve_discrete_lyapunov(A, Bd @ Bd.T, method="direct")
-        Cz = tv.Cd[v].copy()
-        Cz[:, :2] += tv.Dd[v] @ Ks
-        wi = wmap[float(vs.node[v])]
-        ch += wi * float((Cz @ X @ Cz.T)[0, 0])
-        er += wi * float((tv.Ce[v] @ Xd @ tv.Ce[v].T)[0, 0])
-    return math.sqrt(max(ch, 0.0)), math.sqrt(max(er, 0.0))
+    wv = np.array([wmap[float(vs.node[v])] for v in idx])
+    Bn = tv.Bw[idx][:, :, :2] * tv.cw[0]
+    Bd = tv.Bw[idx][:, :, 2:] * tv.cw[2]
+    Q = np.stack([Bn @ np.swapaxes(Bn, 1, 2), Bd @ np.swapaxes(Bd, 1, 2)], -1)  # (m, n, n, 2)
+    rhs = Q.reshape(m, n * n, 2)
+    Cz = np.broadcast_to(tv.Cd[idx], (k, m, 1, n)).copy()  # chatter rows: Cd + Dd K on y
+    Cz[..., :2] += tv.Dd[idx][None] @ (Ks * tv.s[:2])[:, None]
+    Ce = tv.Ce[idx]
+    eye = np.eye(n * n)
+    good = np.flatnonzero(ok)
+    step = max(1, chunk // (m * n**4))
+    for lo in range(0, good.size, step):
+        sel = good[lo : lo + step]
+        A = Acl[sel]
+        lhs = eye - np.einsum("bvij,bvkl->bvikjl", A, A).reshape(len(sel), m, n * n, n * n)
+        X = np.linalg.solve(lhs, np.broadcast_to(rhs, (len(sel),) + rhs.shape))
+        X = X.reshape(len(sel), m, n, n, 2)
+        c = np.einsum("bvi,bvij,bvj->bv", Cz[sel][:, :, 0], X[..., 0], Cz[sel][:, :, 0])
+        e = np.einsum("vi,bvij,vj->bv", Ce[:, 0], X[..., 1], Ce[:, 0])
+        ch[sel] = np.sqrt(np.maximum(c @ wv, 0.0))
+        er[sel] = np.sqrt(np.maximum(e @ wv, 0.0))
+    return ch, er
 
 
 def _search(tv, vs, w, bound, grid):
@@ -578,25 +625,75 @@ def _search(tv, vs, w, bound, grid):
     stable = np.flatnonzero(rho_nom < 1.0)
     if stable.size == 0:
         return None, math.nan, math.nan, "stability of the nominal nodes (no K on the grid)"
-    figs = [(i, *h2_figures(tv, vs, Ks[i], w, nom)) for i in stable]
-    figs = [f for f in figs if math.isfinite(f[2]) and f[2] > 0]
+    chs, ers = h2_figures(tv, vs, Ks[stable], w, nom)
+    figs = [(i, c, e) for i, c, e in zip(stable, chs, ers) if math.isfinite(e) and e > 0]
     if not figs:
         return None, math.nan, math.nan, f"stability with decay {RHO_MAX} of the nominal nodes"
     feas = sorted([f for f in figs if f[1] <= bound], key=lambda f: f[2])
     if not feas:
         best = min(f[1] for f in figs)
         return None, best, math.nan, f"chatter bound (least predicted chatter {best:.3g} N m)"
-    for i, ch, er in feas[:200]:
-        rho = np.max(np.abs(np.linalg.eigvals(_hat_closed(tv, Ks[i])[0])), axis=-1)
-        if np.all(rho < 1.0):
+    # the box corners of the candidates in ascending error, in doubling batches (one batched
+    # eigenvalue call each) until one is stable at every vertex
+    lo, size = 0, 1
+    while lo < min(len(feas), 200):
+        part = feas[lo : min(lo + size, 200)]
+        Kb = np.stack([Ks[i] for i, _, _ in part])
+        rho = np.max(np.abs(np.linalg.eigvals(_hat_closed(tv, Kb))), axis=-1)  # (b, m)
+        ok = np.flatnonzero(np.all(rho < 1.0, axis=1))
+        if ok.size:
+            i, ch, er = part[ok[0]]
             return Ks[i], ch, er, ""
+        lo, size = lo + len(part), min(2 * size, 32)
     return None, feas[0][1], feas[0][2], "stability of the box corners"
+
+
+def most_stable_gain(kind: str, gains, joint, box=None, *, dt=1e-3, nodes=None, points=25):
+    """``(K (1, 2) or None, margin)``: of the log grid of :func:`gain_ranges`, the ``K = (-kp,
+    -kd)`` stable at every vertex of the box whose nominal nodes are the most stable (the
+    candidates in descending nominal margin, the box corners checked in doubling batches);
+    ``margin = 1 - max spectral radius`` over the box. A certified point to start a search from
+    when no ``K`` meets a synthesis's chatter bound."""
+    vs = build_vertices(kind, gains, joint, box, dt=dt, nodes=nodes)
+    tv = transform(vs)
+    (kp0, kp1), (kd0, kd1) = gain_ranges(joint)
+    kp, kd = np.meshgrid(
+        np.logspace(math.log10(kp0), math.log10(kp1), points),
+        np.logspace(math.log10(kd0), math.log10(kd1), points),
+        indexing="ij",
+    )
+    Ks = np.stack([-kp.ravel(), -kd.ravel()], axis=1)[:, None, :]
+    nom = np.flatnonzero(vs.nominal)
+    rho_nom = np.max(np.abs(np.linalg.eigvals(_hat_closed(tv, Ks, nom))), axis=(-1, -2))
+    order = [i for i in np.argsort(rho_nom, kind="stable") if rho_nom[i] < 1.0]
+    lo, size = 0, 1
+    while lo < len(order):
+        part = order[lo : lo + size]
+        rho = np.max(np.abs(np.linalg.eigvals(_hat_closed(tv, Ks[part]))), axis=(-1, -2))
+        ok = np.flatnonzero(rho < 1.0)
+        if ok.size:
+            best = ok[np.argmin(rho[ok])]
+            return Ks[part[best]].reshape(1, 2), float(1.0 - rho[best])
+        lo, size = lo + len(part), min(2 * size, 32)
+    return None, math.nan
+
+
+def gain_ranges(joint):
+    """The search ranges ``(kp_range, kd_range)`` of the feedback gains on ``joint``: the
+    closed-loop bandwidths ``kp / J`` in ``[1e2, 1e7]`` 1/s^2 and ``kd / J`` in ``[1, 1e5]``
+    1/s for its total inertia ``J`` (on the built-in joint, J = 0.01 kg m^2: kp in [1, 1e5]
+    N m/rad, kd in [0.01, 1e3] N m s/rad), so that a 95 kg axis is searched as widely."""
+    from fricjax.plant import total_inertia
+
+    J = float(total_inertia(joint))
+    return (1e2 * J, 1e7 * J), (J, 1e5 * J)
 
 
 def unstabilizable_nodes(vs, tv=None, kp_range=(1.0, 1e5), kd_range=(1e-2, 1e3), points=25):
     """``{node: least spectral radius}`` of the nominal node models that no ``K = (-kp, -kd)``
     of the log grid stabilizes (on the built-in joint: +-0.01 rad/s, where the Stribeck slope
-    with the bristle damping makes the frozen motion locally unstable)."""
+    with the bristle damping makes the frozen motion locally unstable); the ranges as
+    :func:`gain_ranges` of the joint."""
     tv = transform(vs) if tv is None else tv
     g0 = [
         np.logspace(math.log10(kp_range[0]), math.log10(kp_range[1]), points),
@@ -620,8 +717,8 @@ def synthesize_search(
     nodes=None,
     weights=None,
     vertices: VertexSet | None = None,
-    kp_range=(1.0, 1e5),
-    kd_range=(1e-2, 1e3),
+    kp_range=None,
+    kd_range=None,
     points: int = 25,
     refine: int = 3,
     exclude: bool = True,
@@ -634,7 +731,8 @@ def synthesize_search(
     listed in ``info["unstabilizable_nodes"]`` (``exclude=True``), or makes it infeasible.
     No LMI conservatism: the certificate is the spectral radius of every vertex and one
     Lyapunov matrix per vertex (:func:`sampled_json`). ``dt`` [s], ``nodes`` ``(n,)`` [rad/s],
-    ``chatter_bound`` [N m], ``kp_range`` [N m/rad], ``kd_range`` [N m s/rad]."""
+    ``chatter_bound`` [N m], ``kp_range`` [N m/rad], ``kd_range`` [N m s/rad] (default
+    :func:`gain_ranges` of the joint)."""
     from scipy.linalg import solve_discrete_lyapunov
 
     from fricjax.metrics import default_chatter_bound
@@ -645,6 +743,9 @@ def synthesize_search(
         else vertices
     )
     bound = default_chatter_bound(joint) if chatter_bound is None else float(chatter_bound)
+    kp_def, kd_def = gain_ranges(joint)
+    kp_range = kp_def if kp_range is None else kp_range
+    kd_range = kd_def if kd_range is None else kd_range
     unodes = sorted(set(vs.node.tolist()))
     mem = getattr(getattr(gains, "fuzzy", None), "membership", None)
     w = node_weights(unodes, membership=mem) if weights is None else np.asarray(weights, float)
@@ -775,7 +876,7 @@ def _eig_groups(vs: VertexSet):
 
 
 def certify_sampled(
-    kind: str, gains, joint, box=None, *, dt: float = 1e-3, exclude: bool = True
+    kind: str, gains, joint, box=None, *, dt: float = 1e-3, exclude=True
 ) -> CertResult:
     """Certify candidate gains over the sampled polytope (frozen nodes x box corners).
 
@@ -790,20 +891,29 @@ def certify_sampled(
     certify: switching between nodes, quantization (as a nonlinearity), saturation, points of
     the box between its corners. With ``exclude`` (default), the nodes whose frozen model no
     ``(kp, kd)`` stabilizes (:func:`unstabilizable_nodes`; the synthesis drops the same) are
-    left out and named in ``excluded_nodes``.
+    left out and named in ``excluded_nodes``; ``exclude`` a collection of node values leaves
+    out those (the tuner fixes the set once, from its start, so that one certificate covers
+    every candidate and a check costs no search); False none.
     """
     batch = isinstance(gains, (list, tuple)) and not hasattr(gains, "_fields")
     gl = list(gains) if batch else [gains]
-    key = _cache_key(kind, gl[0], joint, box, dt)
-    hit = _CACHE.get((key, exclude))
+    fixed = not isinstance(exclude, bool)
+    ex = tuple(sorted(float(v) for v in exclude)) if fixed else exclude
+    key = (_cache_key(kind, gl[0], joint, box, dt), ex)
+    hit = _CACHE.get(key)
     if hit is None:
-        vs = build_vertices(kind, gl[0], joint, box, dt=dt)
-        bad = unstabilizable_nodes(vs) if exclude else {}
+        if fixed:  # the left-out nodes are not built at all
+            nodes = [v for v in default_nodes(joint, gl[0]) if v not in ex]
+            vs = build_vertices(kind, gl[0], joint, box, dt=dt, nodes=nodes)
+            bad = {v: math.nan for v in ex}
+        else:
+            vs = build_vertices(kind, gl[0], joint, box, dt=dt)
+            bad = unstabilizable_nodes(vs, None, *gain_ranges(joint)) if exclude else {}
         if bad:
             vs = subset(vs, ~np.isin(vs.node, list(bad)))
         if len(_CACHE) > 32:
             _CACHE.clear()
-        hit = _CACHE[(key, exclude)] = (vs, bad, _eig_groups(vs))
+        hit = _CACHE[key] = (vs, bad, _eig_groups(vs))
     vs, bad, groups = hit
     Ks = np.stack([KINDS[kind].to_K(g) for g in gl])
     rho = np.empty((len(gl), len(vs.node)))

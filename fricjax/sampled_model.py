@@ -411,7 +411,10 @@ def sampled_model(
     """The sampled loop of ``joint`` with the controller ``lti`` at node velocity ``node``
     [rad/s], period ``dt`` [s]: module docstring. ``quasi_static`` eliminates a fast friction
     state; ``encoder_noise`` adds the noise state ``n_enc``; ``plant`` an already discretized
-    ``(Phi, Gamma, names)`` of :func:`plant_discrete` (to batch the ``expm``)."""
+    ``(Phi, Gamma, names)`` of :func:`plant_discrete` (to batch the ``expm``), or a stack of
+    them ``(Phi (m, p, p), Gamma (m, p, 1), names)`` of joints that differ only in their
+    mechanics and friction (a box's corners): then ``A``, ``B``, ``Bw`` get the leading axis
+    ``m`` (the sensor, delay and noise rows are shared)."""
     if plant is None:
         plant = plant_discrete([joint], node, dt, quasi_static)[0]
     Phi, Gam, pnames = plant
@@ -445,27 +448,28 @@ def sampled_model(
         Capp, Dapp = np.eye(n)[[ix["tau_prev"]]], np.zeros((1, 1))
     else:
         Capp, Dapp = Ctau, Dtau
-    A = np.zeros((n, n))
-    B = np.zeros((n, 1))
-    A[:npl, :npl] = Phi
-    A[:npl] += Gam @ Capp
-    B[:npl] = Gam @ Dapp
-    A[ix["tau_prev"]] = Ctau[0]
-    B[ix["tau_prev"]] = Dtau[0]
-    A[ix["q_prev"]] = C[0]
+    lead = Phi.shape[:-2]  # () or (m,): a stack of plants
+    A = np.zeros(lead + (n, n))
+    B = np.zeros(lead + (n, 1))
+    A[..., :npl, :npl] = Phi
+    A[..., :npl, :] += Gam @ Capp
+    B[..., :npl, :] = Gam @ Dapp
+    A[..., ix["tau_prev"], :] = Ctau[0]
+    B[..., ix["tau_prev"], :] = Dtau[0]
+    A[..., ix["q_prev"], :] = C[0]
     if beta > 0:
-        A[ix["vf_prev"]] = C[1]
+        A[..., ix["vf_prev"], :] = C[1]
     if nc:
-        A[c0 : c0 + nc] = lti.Bcy @ C
-        A[c0 : c0 + nc, c0 : c0 + nc] += lti.Ac
-        B[c0 : c0 + nc] = lti.Bcu
+        A[..., c0 : c0 + nc, :] = lti.Bcy @ C
+        A[..., c0 : c0 + nc, c0 : c0 + nc] += lti.Ac
+        B[..., c0 : c0 + nc, :] = lti.Bcu
     # noises: torque noise (RMS torque_noise) into the plant, encoder noise into n_enc
     res = 2 * math.pi / float(joint.sensor.counts_per_rev)
-    Bw = np.zeros((n, 3))
-    Bw[:npl, 0] = Gam[:, 0] * float(joint.torque_noise)
+    Bw = np.zeros(lead + (n, 3))
+    Bw[..., :npl, 0] = Gam[..., 0] * float(joint.torque_noise)
     if encoder_noise:
-        Bw[ix["n_enc"], 1] = res / math.sqrt(12.0) if math.isfinite(res) else 0.0
-    Bw[:npl, 2] = Gam[:, 0]
+        Bw[..., ix["n_enc"], 1] = res / math.sqrt(12.0) if math.isfinite(res) else 0.0
+    Bw[..., :npl, 2] = Gam[..., 0]
     Cd = Ctau - np.eye(n)[[ix["tau_prev"]]]
     Ce = np.eye(n)[[ix["q"]]]
     return SampledModel(A, B, Bw, C, Cd, Dtau.copy(), Ce, tuple(names), float(dt), float(node))

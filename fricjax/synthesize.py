@@ -11,7 +11,6 @@ the certificate of :func:`fricjax.lmi.controller_json` (``K``, ``P``, ``gamma``,
 from __future__ import annotations
 
 import math
-import sys
 
 import numpy as np
 
@@ -261,7 +260,7 @@ def synthesize_sampled_controller(
     joint = paper_joint() if joint is None else joint
     ref = paper_reference() if reference is None else reference
     g0 = sampled_template(kind, joint) if template is None else template
-    bound = default_chatter_bound(joint) if chatter_bound is None else float(chatter_bound)
+    bound = default_chatter_bound(joint, ref) if chatter_bound is None else float(chatter_bound)
     best, _ = synthesize_best(kind, g0, joint, box, chatter_bound=bound, dt=dt)
     rounds = []
     target = bound
@@ -283,6 +282,8 @@ def synthesize_sampled_controller(
         tried.append((target, sc.chatter, sc.rms if not sc.diverged else math.inf, best))
         if abs(sc.chatter / bound - 1) < 0.03 or len(rounds) > calibrate:
             break
+        if sc.chatter <= bound and best.predicted_chatter < 0.97 * target:
+            break  # the chatter constraint does not bind: another bound gives the same K
         # secant in log(bound) through the last two rounds (first: proportional)
         if len(tried) >= 2 and tried[-1][1] != tried[-2][1]:
             (t1, c1, _, _), (t2, c2, _, _) = tried[-2], tried[-1]
@@ -326,57 +327,3 @@ def load_params_file(path: str):
     d = read_json(path, "PARAMS")
     with reading("PARAMS", d):
         return params_from_json(d)
-
-
-def _run_sampled(args) -> int:
-    """``fricjax synthesize --model sampled``: the built-in joint (a PARAMS file has no
-    two-mass/drive model, so it is refused with a pointer to --model continuous)."""
-    from fricjax.io import write_json_atomic
-    from fricjax.sampled_model import default_box
-
-    if args.params:
-        raise ParameterError(
-            message(
-                "PARAMS",
-                "no file with --model sampled (it needs the whole joint: drive, sensor, "
-                "transmission)",
-                args.params,
-                "use --model continuous for identified parameters",
-            )
-        )
-    for flag, value, off in (
-        ("--gamma", args.gamma, None),
-        ("--max-pole", args.max_pole, None),
-        ("--control-weight", args.control_weight, 0.0),
-    ):
-        if value != off:
-            raise ParameterError(
-                message(
-                    flag,
-                    "no value with --model sampled (it belongs to the continuous synthesis)",
-                    value,
-                    "add --model continuous, or drop the flag",
-                )
-            )
-    box = default_box(args.box_width) if args.box_width > 0 else {}
-    res, gs, report = synthesize_sampled_controller(
-        kind=args.kind, box=box, chatter_bound=args.chatter_bound
-    )
-    out = sampled_to_json(res, gs, report, kind=args.kind, joint_name="paper_joint", box=box)
-    write_json_atomic(args.out, out)
-    k = np.asarray(res.K).ravel().tolist()
-    last = report["rounds"][report["chosen"]] if report["rounds"] else {}
-    print(
-        f"status {res.status} {res.binding}, K {k}, predicted chatter "
-        f"{res.predicted_chatter:.3g}, simulated rms {last.get('rms', float('nan')):.3g} "
-        f"chatter {last.get('chatter', float('nan')):.3g} -> {args.out}"
-    )
-    if res.status != "optimal":
-        print(
-            f"fricjax synthesize: no certified controller ({res.status}: {res.binding}); the "
-            "file holds the status and no gains: try a smaller --box-width or a larger "
-            "--chatter-bound",
-            file=sys.stderr,
-        )
-        return 3
-    return 0

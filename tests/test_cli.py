@@ -357,9 +357,11 @@ def test_sweep_accepts_every_controller_kind():
 
 
 def test_tune_reads_the_identified_fuzzy_model(tmp_path):
+    from fricjax.app.user_joint import load_joint
+
     """The controller runs the file's nodes and alpha_i, not a model rebuilt from the map."""
     p = _params(tmp_path, lambda d: None)
-    joint, fuzzy = tune_cli._joint(str(p))
+    joint, fuzzy = load_joint(str(p))
     np.testing.assert_array_equal(np.asarray(fuzzy.nodes), [-0.1, 0.0, 0.1])
     np.testing.assert_array_equal(np.asarray(fuzzy.alpha), [-2e4, 0.0, -2e4])
     assert float(fuzzy.d0) == 0.01 and float(joint.inertia) == 0.01
@@ -558,7 +560,12 @@ def test_round_trip_identify_synthesize_tune_sweep(tmp_path, capsys):
     assert (params.stat().st_mode & 0o777) == 0o666 & ~_umask()
 
     ctrl = tmp_path / "controller.json"
-    assert main(["synthesize", str(params), "--out", str(ctrl)]) == 0
+    # the drive identify guessed from the log (limit 1.5 x the largest |tau| seen, 0.146 N m)
+    # makes the default chatter bound (0.2 % of it) infeasible: synthesize says so (exit 3);
+    # with the built-in joint's bound (its 1 N m limit) it certifies
+    assert main(["synthesize", str(params), "--out", str(ctrl)]) == 3
+    assert "chatter bound" in capsys.readouterr().err
+    assert main(["synthesize", str(params), "--out", str(ctrl), "--chatter-bound", "2e-3"]) == 0
     c = json.loads(ctrl.read_text())
     np.testing.assert_allclose(c["controller"]["fuzzy"]["alpha"], p["fuzzy"]["alpha"])
 

@@ -38,7 +38,7 @@ def ref():
 
 @pytest.fixture(scope="module")
 def problem(ref):
-    return build_problem(reference=ref, settings=TuneSettings(steps=4))
+    return build_problem(reference=ref, settings=TuneSettings(steps=4), certificate="continuous")
 
 
 def test_layout_roundtrip():
@@ -99,7 +99,7 @@ def test_accepted_iterates_certified_and_cost_decreases(problem):
     assert c_final < c_start and not np.allclose(res.x, problem.x_starts[0])
     assert res.rms_final < res.rms_initial
     # independent re-check of the final gains' certificate from scratch
-    cert = problem.certifier[0].certifier  # the default LMI certificate of the joint
+    cert = problem.certifier[0].certifier  # the continuous LMI certificate of the joint
     V = closed_loop_vertices(res.gains, cert.inertia, cert.cert)
     r = cert.checker.check(V)
     assert r.verified and verify(r, V).ok
@@ -113,6 +113,37 @@ def test_accepted_iterates_certified_and_cost_decreases(problem):
     np.testing.assert_allclose(np.asarray(g.l), np.asarray(res.gains.l), rtol=1e-15)
     assert d["rms_final"] == res.rms_final and len(d["history"]) == len(res.history)
     assert {"rms", "gamma", "feasible"} <= set(d["history"][0])
+
+
+def test_default_certificate_is_the_sampled_loop(problem, ref):
+    """The default certificate is the sampled-loop check over the +-20 % box; an uncertified
+    start (Table II: its frozen v = 0 loop is unstable at 1 kHz) is restored by re-synthesizing
+    (k_p, k_d), and every accepted iterate's vertices, rebuilt from scratch, have spectral
+    radius < 1."""
+    from fricjax.lmi_sampled import _CACHE, _PLANTS, build_vertices, spectral_radii
+    from fricjax.sampled_model import KINDS, default_box
+    from fricjax.tune.tuner import SampledCertificate
+
+    prob = build_problem(reference=ref, settings=TuneSettings(steps=2))
+    cert = prob.certifier[0]
+    assert isinstance(cert, SampledCertificate) and prob.description["certificate"][0]["box"] == (
+        default_box()
+    )
+    assert sorted(cert.excluded) == [-0.01, 0.01]  # named once, from the start
+    assert not cert([prob.start])[0].feasible
+    # the search itself on the compiled objective of `problem` (same joint, reference, layout)
+    res = run_problem(problem._replace(certifier=[cert]))
+    assert "outside the certified set" in res.stopped and "k_p" in res.stopped
+    assert len(res.history) >= 2 and all(h["certified"] for h in res.history)
+    assert res.rms_final < res.rms_initial
+    _CACHE.clear(), _PLANTS.clear()
+    nodes = [v for v in cert.nodes]
+    for h in res.history:
+        g = concrete_gains(problem.start, problem.layout, np.asarray(h["x"]))
+        vs = build_vertices("proposed", g, paper_joint(), default_box(), nodes=nodes)
+        rho = spectral_radii(vs, KINDS["proposed"].to_K(g))
+        assert rho.shape == (517,) and np.max(rho) < 1.0
+        assert h["margin"] == pytest.approx(1.0 - np.max(rho), rel=1e-9)
 
 
 def test_resume_matches_uninterrupted(problem, tmp_path):

@@ -183,9 +183,10 @@ def test_cli_tunes_several_joints(tmp_path, capsys):
         p.write_text(json.dumps({**base, "inertia": J}))
         paths.append(str(p))
     out = tmp_path / "tuned.json"
-    rc = main(
-        ["tune", *paths, "--out", str(out), "--duration", "1.0", "--steps", "1", "--no-progress"]
-    )
+    # the continuous LMI: on this three-node model no (k_p, k_d) stabilizes every frozen
+    # sampled node at once (the sampled certificate refuses it, naming that constraint)
+    argv = ["tune", *paths, "--out", str(out), "--duration", "1.0", "--steps", "1"]
+    rc = main([*argv, "--no-progress", "--certificate", "continuous"])
     assert rc == 0, capsys.readouterr().err
     for n in ("a", "b"):
         d = json.loads((tmp_path / f"tuned-{n}.json").read_text())

@@ -123,6 +123,19 @@ def pack(start, lay: Layout) -> np.ndarray:
     return x
 
 
+def coordinates_of(gains, start, lay: Layout) -> np.ndarray:
+    """The inverse of :func:`unpack`: ``x`` ``(P,)`` with ``unpack(start, lay, x) == gains``
+    (``log`` coordinates ``log(gains / start)``)."""
+    x = np.zeros(len(lay.names))
+    for p, (lo, hi, idx) in zip(lay.params, lay.slots):
+        sel = slice(None) if idx is None else list(idx)
+        val = np.asarray(getattr(gains, p.field), float).reshape(-1)[sel]
+        if p.transform == "log":
+            val = np.log(val / np.asarray(getattr(start, p.field), float).reshape(-1)[sel])
+        x[lo:hi] = val
+    return x
+
+
 def unpack(start, lay: Layout, x):
     """The gains of coordinates ``x`` ``(P,)`` (traceable)."""
     upd = {}

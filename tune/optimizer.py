@@ -57,6 +57,7 @@ class SearchSettings(NamedTuple):
     min_radius: float = 1e-3  # a row stops when its radius falls below this [-]
     shrink: float = 8.0  # the radius is divided by this after an iteration without a step [-]
     project: int = 4  # bisection steps of the projection onto the certified set (0: none) [-]
+    tangent: bool = True  # blocked rows also try their steps along the certified boundary
     subspaces: bool = True  # also the model's steps without / with only each tuned field
 
 
@@ -66,6 +67,14 @@ class CertCheck(NamedTuple):
     ok: np.ndarray  # (n,) bool
     margin: np.ndarray  # (n,) float (nan when the certificate gives none)
     statuses: list  # (n,) raw entries (CertStatus or None)
+
+
+def _margin(c) -> float:
+    """A status's margin: its own ``margin`` if it has one, else ``-lmi_max_eig``."""
+    m = getattr(c, "margin", math.nan)
+    if math.isfinite(m):
+        return float(m)
+    return -float(c.lmi_max_eig) if hasattr(c, "lmi_max_eig") else math.nan
 
 
 def check(certify, gains_list) -> CertCheck:
@@ -81,12 +90,28 @@ def check(certify, gains_list) -> CertCheck:
         )
     if isinstance(out, list | tuple) and out and hasattr(out[0], "feasible"):
         ok = np.array([bool(c.feasible and c.verified) for c in out])
-        margin = np.array(
-            [-float(c.lmi_max_eig) if hasattr(c, "lmi_max_eig") else np.nan for c in out]
-        )
+        margin = np.array([_margin(c) for c in out])
         return CertCheck(ok, margin, list(out))
     ok = np.asarray(out, bool).reshape(n)
     return CertCheck(ok, np.full(n, np.nan), [None] * n)
+
+
+#: The margin a sliding step aims for when the iterate is closer to the certified set's
+#: boundary (the sampled certificate's 1 - spectral radius: 1e-3 is a pole at -1 /s at 1 kHz).
+SLIDE_MARGIN = 1e-3
+
+
+def _margin_gradient(certify, gains_of, x, h: float = 1e-4):
+    """``(d margin / dx (P,), margin, certificate calls)`` of the certificate's margin at ``x``
+    by forward differences of step ``h``; the gradient None if it gives no finite margin."""
+    if certify is None:
+        return None, math.nan, 0
+    X = np.concatenate([x[None], x[None] + h * np.eye(x.size)])
+    m = check(certify, [gains_of(xi) for xi in X]).margin
+    if not np.all(np.isfinite(m)):
+        return None, math.nan, len(X)
+    g = (m[1:] - m[0]) / h
+    return (g if np.any(g) else None), float(m[0]), len(X)
 
 
 def lm_steps(g, H, rho_max_factor, radius, k: int) -> tuple[np.ndarray, np.ndarray]:
@@ -410,6 +435,31 @@ def search(
         n_runs += int(np.sum(~done)) * K * M
         accepted = np.zeros(R, bool)
         blocked = {}  # row -> its best improving candidate that the certificate rejected
+
+        def accept(r, x, figs, cc, runs, it=it, accepted=accepted):
+            """Row ``r`` moves to the certified ``x`` with ``figs = (cost, rms, chatter,
+            diverged)``; the history records it (``radius[r]`` is the caller's)."""
+            accepted[r] = True
+            X[r], cost[r], rms[r] = x, figs[0], figs[1]
+            secs = sec0 + time.perf_counter() - t_start
+            history.append(
+                _entry(
+                    it,
+                    r,
+                    tasks[r],
+                    start_idx[r],
+                    radius[r],
+                    *figs,
+                    True,
+                    cc.margin[0],
+                    cc.statuses[0],
+                    x,
+                    runs,
+                    secs,
+                    gammas[tasks[r]],
+                )
+            )
+
         for r in np.flatnonzero(~done):
             sl = slice(r * K, (r + 1) * K)
             order = np.argsort(c_c[sl], kind="stable")
@@ -426,30 +476,44 @@ def search(
                     if i < K0:
                         rho_fail = min(rho_fail, radii[r, i])
                 if cc.ok[0]:
-                    accepted[r] = True
-                    X[r], cost[r], rms[r] = C[sl][i], c_c[sl][i], r_c[sl][i]
                     radius[r] = radii[r, i]
-                    history.append(
-                        _entry(
-                            it,
-                            r,
-                            tasks[r],
-                            start_idx[r],
-                            radii[r, i],
-                            c_c[sl][i],
-                            r_c[sl][i],
-                            ch_c[sl][i],
-                            dv_c[sl][i],
-                            True,
-                            cc.margin[0],
-                            cc.statuses[0],
-                            C[sl][i],
-                            n_runs,
-                            sec0 + time.perf_counter() - t_start,
-                            gammas[tasks[r]],
-                        )
-                    )
+                    figs = (c_c[sl][i], r_c[sl][i], ch_c[sl][i], dv_c[sl][i])
+                    accept(r, C[sl][i], figs, cc, n_runs)
                     break
+        # Sliding along the certified set's boundary: a row whose improving candidates were all
+        # rejected tries its LM steps with the component that lowers the certificate's margin
+        # removed (the margin's gradient by forward differences: one certificate call per
+        # coordinate), all measured in one batched call and certified as above.
+        rows = [r for r in blocked if st.tangent and not accepted[r]]
+        slide = {}
+        for r in rows:
+            gm, m0, k = _margin_gradient(
+                certs[tasks[r]], lambda x, t=tasks[r]: gains_of(x, t), X[r]
+            )
+            n_cert += k
+            if gm is not None:  # linearized margin at x + d at least max(m0, SLIDE_MARGIN)
+                d = C[r * K : r * K + K0] - X[r]
+                short = np.maximum(max(m0, SLIDE_MARGIN) - m0 - d @ gm, 0.0)
+                slide[r] = X[r] + d + short[:, None] * gm / (gm @ gm)
+        if slide:
+            Ct = np.repeat(X, K, axis=0)
+            for r, xs in slide.items():
+                Ct[r * K : r * K + K0] = xs
+            et = objective.evaluate(jnp.asarray(Ct), jnp.asarray(np.repeat(tasks, K)))
+            ct, rt, cht, dvt = (np.asarray(a) for a in et[:4])
+            n_runs += len(slide) * K0 * M
+            for r in slide:
+                sl = slice(r * K, r * K + K0)
+                for i in np.argsort(ct[sl], kind="stable"):
+                    if not (np.isfinite(ct[sl][i]) and ct[sl][i] < cost[r]):
+                        break
+                    cc = check(certs[tasks[r]], [gains_of(Ct[sl][i], tasks[r])])
+                    n_cert += 1
+                    if cc.ok[0]:
+                        radius[r] = float(np.linalg.norm(Ct[sl][i] - X[r])) or radius[r]
+                        figs = (ct[sl][i], rt[sl][i], cht[sl][i], dvt[sl][i])
+                        accept(r, Ct[sl][i], figs, cc, n_runs)
+                        break
         # Projection onto the certified set: a row whose improving candidates were all
         # rejected by the certificate moves to the certified point of the segment from x to
         # its best rejected candidate found by bisection (x itself is certified).
@@ -481,29 +545,8 @@ def search(
                     n_cert += 1
                     if not cc.ok[0]:
                         continue
-                    accepted[r] = True
                     radius[r] = lo * float(np.linalg.norm(blocked[r] - X[r])) or radius[r]
-                    X[r], cost[r], rms[r] = xp, cp[r], rp[r]
-                    history.append(
-                        _entry(
-                            it,
-                            r,
-                            tasks[r],
-                            start_idx[r],
-                            radius[r],
-                            cp[r],
-                            rp[r],
-                            chp[r],
-                            dvp[r],
-                            bool(cc.ok[0]),
-                            cc.margin[0],
-                            cc.statuses[0],
-                            xp,
-                            n_runs,
-                            sec0 + time.perf_counter() - t_start,
-                            gammas[tasks[r]],
-                        )
-                    )
+                    accept(r, xp, (cp[r], rp[r], chp[r], dvp[r]), cc, n_runs)
         for r in np.flatnonzero(~done):
             if not accepted[r]:
                 radius[r] = min(radius[r], radii[r, 0] or radius[r]) / st.shrink

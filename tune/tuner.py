@@ -66,6 +66,15 @@ from typing import Any, NamedTuple
 import jax
 import jax.numpy as jnp
 import numpy as np
+from fricjax.tune.certificate import (  # noqa: F401 (public names of fricjax.tune.tuner)
+    Certificate,
+    Certifier,
+    CertStatus,
+    LMICertificate,
+    SampledCertificate,
+    closed_loop_vertices,
+    restore,
+)
 from fricjax.tune.coordinates import (  # noqa: F401 (public names of fricjax.tune.tuner)
     DEFAULT_PARAMS,
     Layout,
@@ -215,188 +224,6 @@ def make_objective(
 
     # The starts are sharded over the local devices (fricjax.batch: one runner for every batch).
     return Objective(batched(vg), batched(val), mode, n_plants)
-
-
-# --------------------------------------------------------------------------------------------
-# LMI certificate
-
-
-class Certificate(NamedTuple):
-    """Settings of the LMI certificate (module docstring): the loop model (``friction`` of
-    :func:`fricjax.loop_model.loop_vertices`), the mismatch box [N m/rad, N m s/rad], the
-    prescribed level ``gamma`` [rad/(N m)], the pole disk [rad/s] (None: none) and the
-    controller reading."""
-
-    friction: str = "estimate"
-    dsigma0: float = 0.0
-    dd0: float = 0.0
-    gamma: float = 100.0
-    max_pole: float | None = None
-    reading: str = "consistent"
-
-
-class CertStatus(NamedTuple):
-    """One candidate's certificate: ``feasible`` (checker found a verified ``P``),
-    ``verified`` (independent :func:`fricjax.lmi.verify` on vertices rebuilt from the gains),
-    the level, the checker's status, the largest LMI eigenvalue and the largest real part of
-    the closed-loop vertex eigenvalues [1/s], and a reason."""
-
-    feasible: bool
-    verified: bool
-    gamma: float
-    status: str
-    lmi_max_eig: float
-    max_real: float
-    info: str
-
-
-def closed_loop_vertices(gains: ProposedGains, inertia: float, cert: Certificate):
-    """Analysis vertices of the candidate: ``A = A_i + B2_i K``, ``B2 = 0``, ``C1 + D2 K``.
-
-    ``inertia``: the nominal joint inertia [kg m^2]; returns :class:`fricjax.lmi.Vertices` with
-    ``A`` of shape ``(m, 3, 3)`` (m = nodes x box corners).
-    """
-    from fricjax.lmi import make_vertices
-    from fricjax.loop_model import loop_vertices, state_feedback_gain
-
-    V = loop_vertices(
-        gains, inertia, cert.dsigma0, cert.dd0, reading=cert.reading, friction=cert.friction
-    )
-    K = state_feedback_gain(gains, cert.reading)
-    return make_vertices(V.A + V.B2 @ K, V.B1, np.zeros_like(V.B2), V.C1 + V.D2 @ K, None, V.D1)
-
-
-class Certifier:
-    """LMI certificates of candidate gains, checked in batches (:meth:`check_many`)."""
-
-    def __init__(self, template: ProposedGains, inertia: float, cert: Certificate):
-        from fricjax.lmi import FeasibilityChecker
-
-        if not isinstance(template, ProposedGains):
-            raise FricjaxTypeError(
-                message(
-                    "gains",
-                    "ProposedGains (the LMI certifies the proposed controller's loop)",
-                    type(template).__name__,
-                    "tune PD/DOB without a certificate (certificate=None)",
-                )
-            )
-        if not (math.isfinite(cert.gamma) and cert.gamma > 0):
-            raise ParameterError(message("gamma", "a level > 0", cert.gamma, "e.g. 100"))
-        self.cert, self.inertia = cert, float(inertia)
-        self.checker = FeasibilityChecker(
-            closed_loop_vertices(template, inertia, cert),
-            gamma=cert.gamma,
-            max_pole=cert.max_pole,
-        )
-        self.n_checks = 0
-
-    def check_many(self, gains_list) -> list[CertStatus]:
-        """The certificate of each gain set (one LMI solve each, run together)."""
-        from fricjax.lmi import verify
-
-        Vs = [closed_loop_vertices(g, self.inertia, self.cert) for g in gains_list]
-        self.n_checks += len(Vs)
-        results = self.checker.check_many(Vs)
-        out = []
-        for g, V, r in zip(gains_list, Vs, results):
-            max_real = float(np.max(np.linalg.eigvals(V.A).real))
-            feasible = bool(r.verified and r.status in ("feasible", "optimal"))
-            ok, lmax, info = False, math.nan, r.info or r.status
-            if feasible:
-                # independent re-check on vertices rebuilt from the concrete gains
-                rep = verify(r, closed_loop_vertices(g, self.inertia, self.cert), margin=0.0)
-                ok, lmax = bool(rep.ok), float(np.max(rep.lmi_max_eig))
-                info = "; ".join(rep.reasons) or "verified"
-            out.append(
-                CertStatus(feasible, ok, float(self.cert.gamma), r.status, lmax, max_real, info)
-            )
-        return out
-
-
-def restore(
-    certifier: Certifier,
-    start,
-    lay: Layout,
-    x0,
-    *,
-    steps: int = 300,
-    lr: float = 0.02,
-):
-    """Move ``x0`` (infeasible) to a nearby certified point, or return None with the reason.
-
-    Gradient descent (Adam) on ``phi(x) = sum_vertices softplus(s (max Re eig(A_cl) + m)) / s``
-    from ``x0``, the margin ``m`` doubling while the vertices are all stable but the LMI (one
-    common P) is still infeasible; the LMI is checked at every iterate and the first certified
-    one is returned: the nearest feasible point *found along this path* (not a projection).
-    Returns ``(x, n_steps, cert, reason)``.
-    """
-    import optax
-
-    cert = certifier.cert
-    inertia = certifier.inertia
-    nodes = np.asarray(start.fuzzy.nodes)
-
-    def acl(x):
-        from fricjax.loop_model import loop_rhs
-
-        g = unpack(start, lay, x)
-        mats = []
-        for v_i in nodes:
-            for ds in (-cert.dsigma0, cert.dsigma0):
-                for dd in (-cert.dd0, cert.dd0):
-                    f = lambda s, v_i=v_i, ds=ds, dd=dd: loop_rhs(  # noqa: E731
-                        s, g, inertia, v_i, ds, dd, cert.reading, friction=cert.friction
-                    )
-                    mats.append(jax.jacfwd(f)(jnp.zeros(3)))
-        return jnp.stack(mats)
-
-    def phi(x, m):
-        ev = jnp.linalg.eigvals(acl(x)).real.max(axis=1)
-        s = 0.1
-        return jnp.sum(jax.nn.softplus(s * (ev + m)) / s)
-
-    grad = jax.jit(jax.grad(phi))
-    max_real = jax.jit(lambda x: jnp.max(jnp.linalg.eigvals(acl(x)).real))
-    x = jnp.asarray(x0, float)
-    opt = optax.adam(lr)
-    st = opt.init(x)
-    m = 1.0
-    for k in range(steps):
-        c = certifier.check_many([concrete_gains(start, lay, x)])[0]
-        if c.feasible and c.verified:
-            return np.asarray(x), k, c, "certified"
-        ev = float(max_real(x))
-        if ev < -m:
-            m *= 2.0  # all vertices stable with margin m but no common P: ask for more
-        g = grad(x, m)
-        if not bool(jnp.all(jnp.isfinite(g))):
-            return None, k, c, "restoration gradient is not finite"
-        u, st = opt.update(g, st)
-        x = x + u
-    return None, steps, c, f"no certified point within {steps} restoration steps"
-
-
-# --------------------------------------------------------------------------------------------
-# Certificates as plain functions (the tuner's pluggable argument)
-
-
-class LMICertificate:
-    """Today's default certificate as a function: ``certify(gains_list) -> [CertStatus]``
-    (:class:`Certifier`), with ``restore(x)`` (:func:`restore`) for an infeasible start and the
-    level ``gamma``. Any callable from a list of candidate gains to an ok mask, ``(ok,
-    margin)`` or a list of :class:`CertStatus` can replace it (docs/tune.md)."""
-
-    def __init__(self, template, inertia: float, cert: Certificate, lay: Layout | None = None):
-        self.certifier = Certifier(template, inertia, cert)
-        self.template, self.lay, self.gamma = template, lay, float(cert.gamma)
-        self.describe = {"kind": "lmi", **cert._asdict()}
-
-    def __call__(self, gains_list):
-        return self.certifier.check_many(list(gains_list))
-
-    def restore(self, x):
-        return restore(self.certifier, self.template, self.lay, x)
 
 
 # --------------------------------------------------------------------------------------------
@@ -591,6 +418,7 @@ def build_problem(
     effort_weight: float = 0.0,
     chatter_bound: float | None = None,
     certificate: Any = "default",
+    box: dict | None = None,
     settings: TuneSettings | None = None,
     mode: str = "forward",
     t0: float = 0.5,
@@ -607,13 +435,15 @@ def build_problem(
     no change here; the fair comparison's chatter bound (per joint); ``plants`` = the joint and
     ``plants - 1`` draws of ``default_spec`` (+-20%); ``seeds`` noise seeds per plant.
 
-    ``certificate``: ``"default"`` (the LMI certificate :class:`LMICertificate` with the
-    :class:`Certificate` defaults ``"estimate"``, ``dsigma0 = 0``, ``dd0 = 0.5 d0``, ``gamma =
-    100`` for the proposed controller; none for other kinds), a :class:`Certificate` (the LMI
-    with those settings), None, a function ``certify(gains_list) -> ok | (ok, margin)`` used
-    for every joint, a list of such functions (one per joint), or a factory (an object with
-    ``for_joint(joint, template) -> certify``). ``mode`` must be ``"forward"`` (the model's
-    Jacobians are forward-mode).
+    ``certificate``: ``"default"`` or ``"sampled"`` (:class:`SampledCertificate`, every
+    controller kind: the sampled loop at every node x every corner of ``box``, name ->
+    relative half-width, default :func:`fricjax.sampled_model.default_box`, +-20 %),
+    ``"continuous"`` (the paper's LMI, :class:`LMICertificate`, with the :class:`Certificate`
+    defaults ``"estimate"``, ``dsigma0 = 0``, ``dd0 = 0.5 d0``, ``gamma = 100``; proposed
+    controller only), a :class:`Certificate` (the LMI with those settings), None, a function
+    ``certify(gains_list) -> ok | (ok, margin)`` used for every joint, a list of such functions
+    (one per joint), or a factory (an object with ``for_joint(joint, template) -> certify``).
+    ``mode`` must be ``"forward"`` (the model's Jacobians are forward-mode).
     """
     from fricjax.tune.objective import make_batch_objective
 
@@ -674,7 +504,8 @@ def build_problem(
                 )
             )
     bounds = [
-        default_chatter_bound(j) if chatter_bound is None else float(chatter_bound) for j in joints
+        default_chatter_bound(j, reference, t0) if chatter_bound is None else float(chatter_bound)
+        for j in joints
     ]
     plant_sets = [perturbed_joints(j, plants, seed=seed) for j in joints]
     objective = make_batch_objective(
@@ -689,13 +520,25 @@ def build_problem(
         robust=robust,
         cvar_alpha=cvar_alpha,
     )
-    if isinstance(certificate, str) and certificate == "default":
-        certificate = (
-            Certificate(dd0=math.nan)  # dd0 = 0.5 d0 of each joint's fuzzy model
-            if isinstance(templates[0], ProposedGains)
-            else None
-        )
-    if certificate is None:
+    if isinstance(certificate, str):
+        if certificate not in ("default", "sampled", "continuous"):
+            raise SpecError(
+                message(
+                    "certificate",
+                    "'sampled', 'continuous', None or a function",
+                    certificate,
+                    "pass certificate='sampled'",
+                )
+            )
+        if certificate == "continuous":
+            certificate = Certificate(dd0=math.nan)  # dd0 = 0.5 d0 of each joint's fuzzy model
+    if isinstance(certificate, str):  # the sampled-loop check, one per joint
+        certs = [
+            SampledCertificate(g, j, box, lay=lay, chatter_bound=b)
+            for j, g, b in zip(joints, templates, bounds)
+        ]
+        desc_c = [c.describe for c in certs]
+    elif certificate is None:
         certs, desc_c = None, None
     elif isinstance(certificate, Certificate):
         certs = []

@@ -183,7 +183,12 @@ def run(args) -> int:
         progress=not args.no_progress,
         **extra,
     )
-    summary = sw.write_outputs(result, args.out)
+    bound = None
+    if "joint" in extra:  # the user's joint: its limit, and the feed-forward on its reference
+        from fricjax.metrics import default_chatter_bound
+
+        bound = default_chatter_bound(extra["joint"], extra.get("reference"))
+    summary = sw.write_outputs(result, args.out, chatter_bound=bound)
     out = Path(args.out)
     _add_saturated_periods(result, summary, out / "summary.json")
     for name, c in summary["controllers"].items():

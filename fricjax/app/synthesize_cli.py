@@ -8,8 +8,8 @@ import sys
 
 import numpy as np
 
+from fricjax.errors import ParameterError, message
 from fricjax.synthesize import (
-    _run_sampled,
     builtin_params,
     controller_to_json,
     load_params_file,
@@ -57,9 +57,9 @@ def register(subparsers) -> None:
         "--model",
         choices=("sampled", "continuous"),
         default=None,
-        help="sampled (default for the built-in joint): the 1 kHz loop the simulator runs "
-        "(docs/lmi.md); continuous (default with PARAMS, which has no drive model): the paper's "
-        "frozen continuous models (its K chatters and saturates on the built-in joint)",
+        help="sampled (default): the loop the simulator runs at the drive's rate, with its "
+        "delay, filter, lag and resonance (docs/lmi.md); continuous: the paper's frozen "
+        "continuous models (its K chatters and saturates on the built-in joint)",
     )
     p.add_argument(
         "--kind",
@@ -77,7 +77,7 @@ def register(subparsers) -> None:
         "--chatter-bound",
         type=number(gt=0, unit="N m", example=0.002),
         default=None,
-        help="chatter bound [N m] (default 0.2%% of the torque limit)",
+        help="chatter bound [N m or N] (default 0.2%% of the effort limit)",
     )
     p.add_argument(
         "--dsigma0",
@@ -94,7 +94,7 @@ def register(subparsers) -> None:
     )
     from fricjax.app.drive_cli import add_drive_args
 
-    add_drive_args(p, reference=False)
+    add_drive_args(p)
     p.set_defaults(func=run)
 
 
@@ -103,8 +103,7 @@ def run(args) -> int:
     is written with its status and no gains)."""
     from fricjax.io import write_json_atomic
 
-    model = getattr(args, "model", None) or ("continuous" if args.params else "sampled")
-    if model == "sampled":
+    if (getattr(args, "model", None) or "sampled") == "sampled":
         return _run_sampled(args)
     if args.params:
         fz, inertia, box = load_params_file(args.params)
@@ -159,6 +158,82 @@ def run(args) -> int:
             f"fricjax synthesize: no verified certificate (status {res.status}): {why}; the "
             "file holds the status and no gains: try a larger --gamma or --max-pole, or a "
             "smaller uncertainty box (--dsigma0, --dd0)",
+            file=sys.stderr,
+        )
+        return 3
+    return 0
+
+
+def _run_sampled(args) -> int:
+    """``fricjax synthesize --model sampled``: the built-in joint, or the identified joint of
+    PARAMS with its drive (``--drive``) and reference (the log's ``q_ref``, ``--reference``)."""
+    from fricjax.app.drive_cli import kind_of, resolve_drive, resolve_reference
+    from fricjax.drivespec import apply_drive, units
+    from fricjax.io import read_json, write_json_atomic
+    from fricjax.plant import paper_joint
+    from fricjax.sampled_model import default_box
+    from fricjax.synthesize import sampled_to_json, synthesize_sampled_controller
+
+    for flag, value, off in (
+        ("--gamma", args.gamma, None),
+        ("--max-pole", args.max_pole, None),
+        ("--control-weight", args.control_weight, 0.0),
+        ("--dsigma0", args.dsigma0, None),
+        ("--dd0", args.dd0, None),
+    ):
+        if value != off:
+            raise ParameterError(
+                message(
+                    flag,
+                    "no value with --model sampled (it belongs to the continuous synthesis)",
+                    value,
+                    "add --model continuous, or drop the flag (--box-width sizes the sampled box)",
+                )
+            )
+    box = default_box(args.box_width) if args.box_width > 0 else {}
+    pd_ = read_json(args.params, "PARAMS") if args.params else None
+    spec, _ = resolve_drive(args, pd_)
+    u = units(kind_of(pd_, spec))
+    template, name = None, "paper_joint"
+    if args.params:
+        from fricjax.app.user_joint import design_template, load_joint
+
+        joint, fuzzy = load_joint(args.params, args)
+        template, name = design_template(args.kind, joint, fuzzy), str(args.params)
+    else:
+        joint = apply_drive(paper_joint(), spec) if args.drive else paper_joint()
+    reference, ref_src = resolve_reference(args, pd_, spec.dt)
+    res, gs, report = synthesize_sampled_controller(
+        joint,
+        kind=args.kind,
+        box=box,
+        chatter_bound=args.chatter_bound,
+        reference=reference,
+        template=template,
+        dt=spec.dt,
+    )
+    out = sampled_to_json(res, gs, report, kind=args.kind, joint_name=name, box=box)
+    if pd_ is not None:
+        from fricjax.app.user_joint import plant_block
+
+        out["plant"] = plant_block(pd_, spec)
+    write_json_atomic(args.out, out)
+    k = np.asarray(res.K).ravel().tolist()
+    last = report["rounds"][report["chosen"]] if report["rounds"] else {}
+    excl = sorted(res.info.get("unstabilizable_nodes", {}))
+    print(
+        f"status {res.status} {res.binding}, K {k}, predicted chatter "
+        f"{res.predicted_chatter:.3g} {u['effort']}, simulated rms "
+        f"{last.get('rms', float('nan')):.3g} {u['q']} chatter "
+        f"{last.get('chatter', float('nan')):.3g} {u['effort']} on {ref_src}"
+        + (f"; nodes left out (no gain stabilizes them): {excl}" if excl else "")
+        + f" -> {args.out}"
+    )
+    if res.status != "optimal":
+        print(
+            f"fricjax synthesize: no certified controller ({res.status}: {res.binding}); the "
+            "file holds the status and no gains: try a smaller --box-width or a larger "
+            "--chatter-bound",
             file=sys.stderr,
         )
         return 3

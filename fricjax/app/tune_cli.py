@@ -78,28 +78,52 @@ def register(subparsers) -> None:
         "--robust", choices=("mean", "cvar"), default="mean", help="batch cost over the plants"
     )
     p.add_argument(
+        "--kind",
+        choices=("proposed", "pd", "dob"),
+        default="proposed",
+        help="controller to tune (default proposed: l_i, k_p, k_d, k_z, kappa'_i; pd: kp, kd; "
+        "dob: kp, kd, cutoff), each from Table II's gains on the joint (PD and DOB with the "
+        "acceleration feed-forward of its inertia, as the fair comparison)",
+    )
+    p.add_argument(
+        "--certificate",
+        choices=("sampled", "continuous", "none"),
+        default="sampled",
+        help="the check every accepted iterate passes: sampled (default; the 1 kHz loop the "
+        "simulator runs, every node x every corner of a +-BOX_WIDTH box, docs/tune.md), "
+        "continuous (the paper's LMI: --gamma, --dsigma0, --dd0, --friction; proposed only) or "
+        "none",
+    )
+    p.add_argument(
+        "--box-width",
+        type=number(ge=0, lt=1, example=0.2),
+        default=0.2,
+        help="relative half-width of the sampled certificate's mismatch box (default 0.2)",
+    )
+    p.add_argument(
         "--gamma",
         type=number(gt=0, unit="rad/(N m)", example=100),
-        default=100.0,
-        help="LMI level [rad/(N m) or m/N]",
+        default=None,
+        help="continuous LMI level [rad/(N m) or m/N] (default 100)",
     )
     p.add_argument(
         "--dsigma0",
         type=number(ge=0, unit="N m/rad or N/m", example=0.0),
-        default=0.0,
-        help="LMI box half-width of sigma0 [N m/rad, or N/m for a prismatic joint]",
+        default=None,
+        help="continuous LMI box half-width of sigma0 [N m/rad, or N/m for a prismatic joint] "
+        "(default 0)",
     )
     p.add_argument(
         "--dd0",
         type=number(ge=0, unit="N m s/rad or N s/m", example=0.01),
         default=None,
-        help="LMI box half-width of d0 [N m s/rad or N s/m] (default 0.5 d0)",
+        help="continuous LMI box half-width of d0 [N m s/rad or N s/m] (default 0.5 d0)",
     )
     p.add_argument(
         "--friction",
         choices=("estimate", "exogenous"),
-        default="estimate",
-        help="loop model of the certificate (docs/lmi_model.md)",
+        default=None,
+        help="loop model of the continuous certificate (default estimate; docs/lmi_model.md)",
     )
     p.add_argument(
         "--duration",
@@ -119,60 +143,6 @@ def register(subparsers) -> None:
 
     add_drive_args(p)
     p.set_defaults(func=run)
-
-
-def _joint(path, args=None):
-    """``(joint, fuzzy)`` from a PARAMS file: the plant (identified mechanics and LuGre friction
-    with the built-in joint's drive and sensor) and the identified fuzzy model the controller
-    runs (its nodes and ``alpha_i``; a fuzzy block without them is refused)."""
-    from fricjax.identify.params import load_params, params_to_joint
-    from fricjax.io import read_json, reading
-    from fricjax.plant import paper_joint
-    from fricjax.synthesize import params_from_json
-
-    read_json(path, "PARAMS")  # folder, binary, NaN, absurd numbers: one line each
-    d = load_params(path)
-    drive = paper_joint()
-    if args is not None:
-        from fricjax.app.drive_cli import resolve_drive
-
-        spec, _ = resolve_drive(args, d)
-        from fricjax.drivespec import apply_drive
-
-        drive = apply_drive(drive, spec)
-    with reading("PARAMS", d):
-        if not isinstance(d["fuzzy"], dict) or "alpha" not in d["fuzzy"]:
-            from fricjax.errors import DataError, message
-
-            raise DataError(
-                message(
-                    "PARAMS.fuzzy.alpha",
-                    "the identified rates alpha_i [1/s], one per node",
-                    "nothing",
-                    "re-run `fricjax identify` (tune runs the identified fuzzy model)",
-                )
-            )
-        fuzzy, _, _ = params_from_json(d)
-        joint = params_to_joint(
-            d,
-            torque_limit=drive.torque_limit,
-            torque_noise=drive.torque_noise,
-            delay=drive.delay,
-            current_lag=drive.current_lag,
-            sensor=drive.sensor,
-        )
-    return joint, fuzzy
-
-
-def _start_for(fuzzy, ratio):
-    """Table II's gains on the identified fuzzy model, carried to the joint's scale
-    (:func:`fricjax.app.user_joint.scaled_proposed`) only when its inertia is far from the
-    built-in joint's: near it (within 2x) Table II's own gains are the start the certificate and
-    its restoration are known to handle, on a far one they saturate."""
-    from fricjax.app.user_joint import scaled_proposed
-    from fricjax.controllers import table2_proposed
-
-    return table2_proposed(fuzzy) if 0.5 <= ratio <= 2.0 else scaled_proposed(fuzzy, ratio)
 
 
 def _out_paths(out, params):
@@ -197,7 +167,6 @@ def run(args) -> int:
     from fricjax.plant import paper_joint
     from fricjax.reference import paper_reference
     from fricjax.tune.tuner import (
-        Certificate,
         TuneSettings,
         build_problem,
         run_batch,
@@ -212,13 +181,13 @@ def run(args) -> int:
 
     pdict = None
     if args.params:
-        joints, fuzzies = zip(*(_joint(p, args) for p in args.params))
-        joints = list(joints)
-        from fricjax.app.user_joint import inertia_ratio
-        from fricjax.plant import total_inertia
+        from fricjax.app.user_joint import design_template, load_joint
 
-        # the identified fuzzy models, Table II's gains carried onto each joint's scale
-        start = [_start_for(f, inertia_ratio(total_inertia(j))) for j, f in zip(joints, fuzzies)]
+        joints, fuzzies = zip(*(load_joint(p, args) for p in args.params))
+        joints = list(joints)
+        # each joint's identified fuzzy model, the gains carried onto its scale, with the
+        # acceleration feed-forward of its inertia (the same structure for every kind)
+        start = [design_template(args.kind, j, f) for j, f in zip(joints, fuzzies)]
         from fricjax.io import read_json
 
         pdicts = [read_json(p, "PARAMS") for p in args.params]
@@ -226,6 +195,10 @@ def run(args) -> int:
     else:
         joints = [paper_joint()]
         start = None
+        if args.kind != "proposed":  # Table II's PD / DOB with the feed-forward of J
+            from fricjax.synthesize import sampled_template
+
+            start = sampled_template(args.kind, joints[0])
         pdicts = [None]
         if args.drive:
             from fricjax.drivespec import apply_drive
@@ -240,12 +213,8 @@ def run(args) -> int:
     from fricjax.drivespec import units
 
     u = units(spec.kind)
-    cert = Certificate(
-        args.friction,
-        float(args.dsigma0),
-        float(args.dd0) if args.dd0 is not None else math.nan,
-        float(args.gamma),
-    )
+    cert, box = _certificate(args)
+    box_pct = 100 * args.box_width
     prob = build_problem(
         joints,
         start=start,
@@ -255,6 +224,7 @@ def run(args) -> int:
         starts=args.starts,
         robust=args.robust,
         certificate=cert,
+        box=box,
         settings=TuneSettings(steps=args.steps, radius=args.radius, candidates=args.candidates),
     )
     _check_start(prob, u)
@@ -276,11 +246,15 @@ def run(args) -> int:
             out["plant"] = plant_block(pd_, resolve_drive(args, pd_)[0])
         write_json_atomic(out_path, out)
         ok = all(h["feasible"] and h["verified"] for h in res.history)
+        if args.certificate == "continuous":
+            what = f"LMI gamma {cert.gamma:g} {u['gamma']}"
+        else:
+            what = "no certificate" if cert is None else f"sampled loop, +-{box_pct:g}% box"
         print(
             f"RMS {res.rms_initial:.4g} -> {res.rms_final:.4g} {u['q']} "
             f"({100 * (1 - res.rms_final / res.rms_initial):.1f}% lower), "
             f"{len(res.history)} accepted iterates, {'all' if ok else 'NOT all'} certified "
-            f"(LMI gamma {args.gamma:g} {u['gamma']}); reference: {ref_src}; "
+            f"({what}); reference: {ref_src}; "
             f"{res.n_sims} runs + {res.n_model_runs} with tangents, {res.n_lmi} certificate "
             f"checks, {res.seconds:.0f} s; {res.stopped} -> {out_path}"
         )
@@ -290,6 +264,39 @@ def run(args) -> int:
         if os.path.exists(ck):
             os.unlink(ck)
     return 0
+
+
+def _certificate(args):
+    """``(certificate, box)`` for :func:`fricjax.tune.tuner.build_problem` from the flags; a
+    continuous-LMI flag without ``--certificate continuous`` is refused in one line."""
+    from fricjax.errors import ParameterError, message
+    from fricjax.sampled_model import default_box
+    from fricjax.tune.tuner import Certificate
+
+    lmi = {"--gamma": args.gamma, "--dsigma0": args.dsigma0, "--dd0": args.dd0}
+    lmi["--friction"] = args.friction
+    if args.certificate != "continuous":
+        for flag, value in lmi.items():
+            if value is not None:
+                raise ParameterError(
+                    message(
+                        flag,
+                        f"no value with --certificate {args.certificate} (it belongs to the "
+                        "continuous LMI)",
+                        value,
+                        "add --certificate continuous, or drop the flag",
+                    )
+                )
+        if args.certificate == "none":
+            return None, None
+        return "sampled", default_box(args.box_width) if args.box_width > 0 else {}
+    cert = Certificate(
+        args.friction or "estimate",
+        float(args.dsigma0 or 0.0),
+        float(args.dd0) if args.dd0 is not None else math.nan,
+        float(100.0 if args.gamma is None else args.gamma),
+    )
+    return cert, None
 
 
 def _check_rate(spec) -> None:

@@ -1,6 +1,9 @@
 """The user's joint for ``sweep`` (and the files ``tune``/``synthesize`` write): the identified
 mechanics and friction, the drive, the reference, a spec that perturbs only what was identified,
-and baselines scaled to the joint (application layer; reads params dicts, never identify/).
+and the starts and baselines scaled to the joint (application layer).
+
+* :func:`load_joint`: ``(joint, fuzzy)`` of a PARAMS file with its drive (or ``--drive``);
+  :func:`proposed_start`, :func:`scaled_baselines`: the gains a search starts from on it.
 
 * :func:`plant_block`: the compact copy of a params file (``"plant"`` in controller.json /
   tuned.json) with the drive used, so ``sweep`` needs no other file.
@@ -97,3 +100,70 @@ def inertia_ratio(inertia: float) -> float:
     from fricjax.plant import paper_joint, total_inertia
 
     return float(inertia) / float(total_inertia(paper_joint()))
+
+
+def load_joint(path, args=None):
+    """``(joint, fuzzy)`` from a PARAMS file: the plant (identified mechanics and LuGre friction
+    with the built-in joint's drive and sensor) and the identified fuzzy model the controller
+    runs (its nodes and ``alpha_i``; a fuzzy block without them is refused)."""
+    from fricjax.identify.params import load_params, params_to_joint
+    from fricjax.io import read_json, reading
+    from fricjax.plant import paper_joint
+    from fricjax.synthesize import params_from_json
+
+    read_json(path, "PARAMS")  # folder, binary, NaN, absurd numbers: one line each
+    d = load_params(path)
+    drive = paper_joint()
+    if args is not None:
+        from fricjax.app.drive_cli import resolve_drive
+
+        spec, _ = resolve_drive(args, d)
+        from fricjax.drivespec import apply_drive
+
+        drive = apply_drive(drive, spec)
+    with reading("PARAMS", d):
+        if not isinstance(d["fuzzy"], dict) or "alpha" not in d["fuzzy"]:
+            from fricjax.errors import DataError, message
+
+            raise DataError(
+                message(
+                    "PARAMS.fuzzy.alpha",
+                    "the identified rates alpha_i [1/s], one per node",
+                    "nothing",
+                    "re-run `fricjax identify` (tune runs the identified fuzzy model)",
+                )
+            )
+        fuzzy, _, _ = params_from_json(d)
+        joint = params_to_joint(
+            d,
+            torque_limit=drive.torque_limit,
+            torque_noise=drive.torque_noise,
+            delay=drive.delay,
+            current_lag=drive.current_lag,
+            sensor=drive.sensor,
+        )
+    return joint, fuzzy
+
+
+def proposed_start(fuzzy, ratio):
+    """Table II's gains on the identified fuzzy model, carried to the joint's scale
+    (:func:`fricjax.app.user_joint.scaled_proposed`) only when its inertia is far from the
+    built-in joint's: near it (within 2x) Table II's own gains are the start the certificate and
+    its restoration are known to handle, on a far one they saturate."""
+    from fricjax.controllers import table2_proposed
+
+    return table2_proposed(fuzzy) if 0.5 <= ratio <= 2.0 else scaled_proposed(fuzzy, ratio)
+
+
+def design_template(kind: str, joint, fuzzy=None):
+    """The gains the sampled synthesis holds (all but ``K``) for ``kind`` on a user's ``joint``:
+    :func:`proposed_start` on its identified ``fuzzy`` model, or :func:`scaled_baselines`,
+    each with the acceleration feed-forward of the joint's total inertia (as the built-in
+    joint's :func:`fricjax.synthesize.sampled_template`)."""
+    from fricjax.plant import total_inertia
+
+    J = float(total_inertia(joint))
+    if kind == "proposed":
+        return proposed_start(fuzzy, inertia_ratio(J))._replace(ff_inertia=J)
+    base, _ = scaled_baselines(joint)
+    return base[kind][1]._replace(ff_inertia=J)

@@ -1,0 +1,323 @@
+"""The tuner's per-candidate certificates: functions ``certify(gains_list) -> [CertStatus]``
+with ``restore(x)`` for a start outside the certified set (:mod:`fricjax.tune.optimizer`).
+
+* :class:`SampledCertificate` (the default, every controller kind): the sampled-loop check of
+  :func:`fricjax.lmi_sampled.certify_sampled`. Every frozen node model of the loop the simulator
+  runs (1 kHz zero-order hold, delay, velocity filter, current lag, resonance, the controller's
+  own discrete states) at every corner of the mismatch box (default +-20 % on every mechanical
+  and friction parameter) has spectral radius below 1. The nodes whose frozen model no
+  ``(k_p, k_d)`` stabilizes are left out once, from the start's gains, and named; a check of one
+  candidate rebuilds only the controller's rows of the cached open-loop vertices (one batched
+  ``eigvals``, ~15 ms on the built-in joint's 517 vertices). It does not certify switching
+  between nodes, quantization, saturation or the box's interior (docs/tune.md).
+* :class:`LMICertificate` (``--certificate continuous``): the paper's continuous frozen loop
+  models with one common ``P`` of the bounded-real LMI at level ``gamma``
+  (:class:`Certificate`, :class:`Certifier`, :func:`restore`).
+"""
+
+from __future__ import annotations
+
+import math
+from typing import NamedTuple
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+from fricjax.tune.coordinates import Layout, concrete_gains, coordinates_of, unpack
+
+from fricjax.controllers.fuzzy_observer import ProposedGains
+from fricjax.errors import FricjaxTypeError, ParameterError, message
+
+
+class Certificate(NamedTuple):
+    """Settings of the LMI certificate (module docstring): the loop model (``friction`` of
+    :func:`fricjax.loop_model.loop_vertices`), the mismatch box [N m/rad, N m s/rad], the
+    prescribed level ``gamma`` [rad/(N m)], the pole disk [rad/s] (None: none) and the
+    controller reading."""
+
+    friction: str = "estimate"
+    dsigma0: float = 0.0
+    dd0: float = 0.0
+    gamma: float = 100.0
+    max_pole: float | None = None
+    reading: str = "consistent"
+
+
+class CertStatus(NamedTuple):
+    """One candidate's certificate: ``feasible`` (checker found a verified ``P``),
+    ``verified`` (independent :func:`fricjax.lmi.verify` on vertices rebuilt from the gains),
+    the level, the checker's status, the largest LMI eigenvalue and the largest real part of
+    the closed-loop vertex eigenvalues [1/s], and a reason."""
+
+    feasible: bool
+    verified: bool
+    gamma: float
+    status: str
+    lmi_max_eig: float
+    max_real: float
+    info: str
+    margin: float = math.nan  # > 0 iff certified, when the certificate has a scalar margin
+
+
+def closed_loop_vertices(gains: ProposedGains, inertia: float, cert: Certificate):
+    """Analysis vertices of the candidate: ``A = A_i + B2_i K``, ``B2 = 0``, ``C1 + D2 K``.
+
+    ``inertia``: the nominal joint inertia [kg m^2]; returns :class:`fricjax.lmi.Vertices` with
+    ``A`` of shape ``(m, 3, 3)`` (m = nodes x box corners).
+    """
+    from fricjax.lmi import make_vertices
+    from fricjax.loop_model import loop_vertices, state_feedback_gain
+
+    V = loop_vertices(
+        gains, inertia, cert.dsigma0, cert.dd0, reading=cert.reading, friction=cert.friction
+    )
+    K = state_feedback_gain(gains, cert.reading)
+    return make_vertices(V.A + V.B2 @ K, V.B1, np.zeros_like(V.B2), V.C1 + V.D2 @ K, None, V.D1)
+
+
+class Certifier:
+    """LMI certificates of candidate gains, checked in batches (:meth:`check_many`)."""
+
+    def __init__(self, template: ProposedGains, inertia: float, cert: Certificate):
+        from fricjax.lmi import FeasibilityChecker
+
+        if not isinstance(template, ProposedGains):
+            raise FricjaxTypeError(
+                message(
+                    "gains",
+                    "ProposedGains (the LMI certifies the proposed controller's loop)",
+                    type(template).__name__,
+                    "tune PD/DOB without a certificate (certificate=None)",
+                )
+            )
+        if not (math.isfinite(cert.gamma) and cert.gamma > 0):
+            raise ParameterError(message("gamma", "a level > 0", cert.gamma, "e.g. 100"))
+        self.cert, self.inertia = cert, float(inertia)
+        self.checker = FeasibilityChecker(
+            closed_loop_vertices(template, inertia, cert),
+            gamma=cert.gamma,
+            max_pole=cert.max_pole,
+        )
+        self.n_checks = 0
+
+    def check_many(self, gains_list) -> list[CertStatus]:
+        """The certificate of each gain set (one LMI solve each, run together)."""
+        from fricjax.lmi import verify
+
+        Vs = [closed_loop_vertices(g, self.inertia, self.cert) for g in gains_list]
+        self.n_checks += len(Vs)
+        results = self.checker.check_many(Vs)
+        out = []
+        for g, V, r in zip(gains_list, Vs, results):
+            max_real = float(np.max(np.linalg.eigvals(V.A).real))
+            feasible = bool(r.verified and r.status in ("feasible", "optimal"))
+            ok, lmax, info = False, math.nan, r.info or r.status
+            if feasible:
+                # independent re-check on vertices rebuilt from the concrete gains
+                rep = verify(r, closed_loop_vertices(g, self.inertia, self.cert), margin=0.0)
+                ok, lmax = bool(rep.ok), float(np.max(rep.lmi_max_eig))
+                info = "; ".join(rep.reasons) or "verified"
+            out.append(
+                CertStatus(feasible, ok, float(self.cert.gamma), r.status, lmax, max_real, info)
+            )
+        return out
+
+
+def restore(
+    certifier: Certifier,
+    start,
+    lay: Layout,
+    x0,
+    *,
+    steps: int = 300,
+    lr: float = 0.02,
+):
+    """Move ``x0`` (infeasible) to a nearby certified point, or return None with the reason.
+
+    Gradient descent (Adam) on ``phi(x) = sum_vertices softplus(s (max Re eig(A_cl) + m)) / s``
+    from ``x0``, the margin ``m`` doubling while the vertices are all stable but the LMI (one
+    common P) is still infeasible; the LMI is checked at every iterate and the first certified
+    one is returned: the nearest feasible point *found along this path* (not a projection).
+    Returns ``(x, n_steps, cert, reason)``.
+    """
+    import optax
+
+    cert = certifier.cert
+    inertia = certifier.inertia
+    nodes = np.asarray(start.fuzzy.nodes)
+
+    def acl(x):
+        from fricjax.loop_model import loop_rhs
+
+        g = unpack(start, lay, x)
+        mats = []
+        for v_i in nodes:
+            for ds in (-cert.dsigma0, cert.dsigma0):
+                for dd in (-cert.dd0, cert.dd0):
+                    f = lambda s, v_i=v_i, ds=ds, dd=dd: loop_rhs(  # noqa: E731
+                        s, g, inertia, v_i, ds, dd, cert.reading, friction=cert.friction
+                    )
+                    mats.append(jax.jacfwd(f)(jnp.zeros(3)))
+        return jnp.stack(mats)
+
+    def phi(x, m):
+        ev = jnp.linalg.eigvals(acl(x)).real.max(axis=1)
+        s = 0.1
+        return jnp.sum(jax.nn.softplus(s * (ev + m)) / s)
+
+    grad = jax.jit(jax.grad(phi))
+    max_real = jax.jit(lambda x: jnp.max(jnp.linalg.eigvals(acl(x)).real))
+    x = jnp.asarray(x0, float)
+    opt = optax.adam(lr)
+    st = opt.init(x)
+    m = 1.0
+    for k in range(steps):
+        c = certifier.check_many([concrete_gains(start, lay, x)])[0]
+        if c.feasible and c.verified:
+            return np.asarray(x), k, c, "certified"
+        ev = float(max_real(x))
+        if ev < -m:
+            m *= 2.0  # all vertices stable with margin m but no common P: ask for more
+        g = grad(x, m)
+        if not bool(jnp.all(jnp.isfinite(g))):
+            return None, k, c, "restoration gradient is not finite"
+        u, st = opt.update(g, st)
+        x = x + u
+    return None, steps, c, f"no certified point within {steps} restoration steps"
+
+
+class LMICertificate:
+    """Today's default certificate as a function: ``certify(gains_list) -> [CertStatus]``
+    (:class:`Certifier`), with ``restore(x)`` (:func:`restore`) for an infeasible start and the
+    level ``gamma``. Any callable from a list of candidate gains to an ok mask, ``(ok,
+    margin)`` or a list of :class:`CertStatus` can replace it (docs/tune.md)."""
+
+    def __init__(self, template, inertia: float, cert: Certificate, lay: Layout | None = None):
+        self.certifier = Certifier(template, inertia, cert)
+        self.template, self.lay, self.gamma = template, lay, float(cert.gamma)
+        self.describe = {"kind": "lmi", **cert._asdict()}
+
+    def __call__(self, gains_list):
+        return self.certifier.check_many(list(gains_list))
+
+    def restore(self, x):
+        return restore(self.certifier, self.template, self.lay, x)
+
+
+class SampledCertificate:
+    """The sampled-loop certificate as a tuner function (module docstring):
+    ``certify(gains_list) -> [CertStatus]`` with ``margin = 1 - max spectral radius`` and
+    ``max_real = ln(max spectral radius) / dt`` [1/s] (the continuous-time equivalent);
+    ``restore(x)`` moves a start outside the certified set by re-synthesizing its feedback gains
+    (:func:`fricjax.lmi_sampled.synthesize_search` with every other gain held).
+
+    ``template`` the start's gains (any kind of :data:`fricjax.sampled_model.KINDS`), ``joint``
+    the nominal joint, ``box`` name -> relative half-width (default +-20 % on every parameter of
+    the sampled model the joint has), ``dt`` [s], ``lay`` the tuned coordinates (for
+    ``restore``), ``chatter_bound`` [N m] the restoration's synthesis bound.
+    """
+
+    def __init__(self, template, joint, box=None, *, dt=1e-3, lay=None, chatter_bound=None):
+        from fricjax.lmi_sampled import certify_sampled, default_nodes
+        from fricjax.sampled_model import default_box, kind_of
+
+        self.kind = kind_of(template)
+        self.template, self.joint, self.lay, self.dt = template, joint, lay, float(dt)
+        self.box = default_box() if box is None else dict(box)
+        self.chatter_bound = chatter_bound
+        first = certify_sampled(self.kind, template, joint, self.box, dt=dt)
+        self.excluded = dict(first.excluded_nodes)
+        self.nodes = [v for v in default_nodes(joint, template) if v not in self.excluded]
+        if not self.nodes:
+            raise ParameterError(
+                message(
+                    "certificate",
+                    "a node whose frozen sampled loop some (k_p, k_d) stabilizes",
+                    f"none of {len(self.excluded)} nodes",
+                    "tune without a certificate (--certificate none) or on another joint",
+                )
+            )
+        self.describe = {
+            "kind": "sampled",
+            "controller": self.kind,
+            "dt": self.dt,
+            "box": self.box,
+            "excluded_nodes": sorted(self.excluded),
+        }
+
+    def __call__(self, gains_list) -> list:
+        from fricjax.lmi_sampled import _cache_key, certify_sampled
+
+        gl = list(gains_list)
+        out = [None] * len(gl)
+        groups: dict = {}  # candidates that differ only in K: one eigenvalue call
+        for i, g in enumerate(gl):
+            groups.setdefault(repr(_cache_key(self.kind, g, None, None, 0)), []).append(i)
+        for idx in groups.values():
+            r = certify_sampled(
+                self.kind,
+                [gl[i] for i in idx],
+                self.joint,
+                self.box,
+                dt=self.dt,
+                exclude=self.excluded,
+            )
+            for i, ok, m, rho in zip(idx, r.ok, r.margin, r.rho):
+                rmax = float(np.max(rho))
+                out[i] = CertStatus(
+                    bool(ok),
+                    bool(ok),
+                    math.nan,
+                    "stable" if ok else "unstable",
+                    math.nan,
+                    math.log(rmax) / self.dt if rmax > 0 else -math.inf,
+                    f"spectral radius {rmax:.6f} at {len(rho)} vertices"
+                    + ("" if ok else f", > 1 at {int(np.sum(rho >= 1))}"),
+                    float(m),
+                )
+        return out
+
+    def restore(self, x):
+        """``(x, steps, status, reason)``: ``x`` with its feedback gains re-synthesized on the
+        certificate's vertices, or ``(None, ...)`` with the reason. The synthesis
+        (:func:`fricjax.lmi_sampled.synthesize_best`) holds every other gain but ``k_z`` / the
+        DOB cut-off when those are tuned (its outer grid); if no ``K`` meets the chatter bound
+        (the objective's penalty, not the certificate), the most stable certified ``K``
+        (:func:`fricjax.lmi_sampled.most_stable_gain`) is the start instead."""
+        from fricjax.lmi_sampled import most_stable_gain, outer_grid, synthesize_best
+        from fricjax.sampled_model import KINDS
+
+        g = concrete_gains(self.template, self.lay, x)
+        names = {"pd": ("kp", "kd"), "dob": ("kp", "kd"), "proposed": ("k_p", "k_d")}[self.kind]
+        tuned = {p.field for p in self.lay.params}
+        if not set(names) <= tuned:
+            st = self([g])[0]
+            return None, 0, st, f"the feedback gains {names} are not tuned, so none can move"
+        outer = {"proposed": "k_z", "dob": "cutoff"}.get(self.kind)
+        cands = outer_grid(self.kind, g) if outer in tuned else [g]
+        kw = dict(dt=self.dt, nodes=self.nodes)
+        best, _ = synthesize_best(
+            self.kind,
+            g,
+            self.joint,
+            self.box,
+            candidates=cands,
+            chatter_bound=self.chatter_bound,
+            exclude=False,
+            **kw,
+        )
+        fixed, why = best.gains, best.binding
+        if fixed is None:
+            found = [(most_stable_gain(self.kind, c, self.joint, self.box, **kw), c) for c in cands]
+            found = [(m, K, c) for (K, m), c in found if K is not None]
+            if found:
+                _, K, c = max(found, key=lambda f: f[0])
+                fixed = KINDS[self.kind].from_K(c, K)
+        if fixed is None:
+            st = self([g])[0]
+            return None, len(cands), st, f"no certified {names} ({best.status}: {why})"
+        xr = coordinates_of(fixed, self.template, self.lay)
+        st = self([concrete_gains(self.template, self.lay, xr)])[0]
+        if not st.feasible:
+            return None, len(cands), st, "restored not certified"
+        return xr, len(cands), st, "certified"
