@@ -17,10 +17,11 @@ from typing import NamedTuple
 
 import numpy as np
 
+from fricjax import formats
 from fricjax.errors import DataError, ParameterError, message
 
-FORMAT = "fricjax.drive/1"
-KINDS = ("revolute", "prismatic")
+FORMAT = formats.tag("drive")
+KINDS = formats.DRIVE["optional"]["kind"]["enum"]
 
 
 class DriveSpec(NamedTuple):
@@ -107,37 +108,15 @@ def drive_to_json(spec: DriveSpec, notes=None) -> dict:
     return d
 
 
-def _num(d, key, where, default):
-    v = d.get(key, default)
-    if isinstance(v, str) and v.strip().lower() in ("inf", "infinity"):
-        return math.inf
-    if isinstance(v, bool) or not isinstance(v, (int, float)):
-        raise DataError(message(f"{where}.{key}", "a number", v, f'write e.g. "{key}": {default}'))
-    return float(v)
-
-
 def drive_from_json(d, where: str = "drive") -> DriveSpec:
-    """A checked :class:`DriveSpec` from its JSON dict; missing fields take the defaults;
-    a bad field is a one-line error naming it."""
+    """A checked :class:`DriveSpec` from its JSON dict (:func:`fricjax.formats.read`, kind
+    ``drive``); missing fields take the defaults; a bad field is a one-line error naming it."""
     if not isinstance(d, dict):
         raise DataError(message(where, "a JSON object", type(d).__name__, "see docs/formats.md"))
-    if "format" in d and d["format"] != FORMAT:
-        raise DataError(message(f"{where}.format", repr(FORMAT), d["format"], "fix the tag"))
+    d = formats.read("drive", d, what=where)
     base = DriveSpec()
-    known = set(DriveSpec._fields) | {"format", "units", "assumed"}
-    extra = sorted(set(d) - known)
-    if extra:
-        raise DataError(
-            message(where, f"fields among {sorted(DriveSpec._fields)}", extra, "remove them")
-        )
-    kind = d.get("kind", base.kind)
-    if kind not in KINDS:
-        raise DataError(message(f"{where}.kind", "revolute or prismatic", kind, "fix it"))
-    vals = {k: _num(d, k, where, getattr(base, k)) for k in DriveSpec._fields[1:-1]}
-    comp = d.get("compliant", False)
-    if not isinstance(comp, bool):
-        raise DataError(message(f"{where}.compliant", "true or false", comp, "fix it"))
-    spec = DriveSpec(kind=kind, compliant=comp, **vals)
+    vals = {k: float(d.get(k, getattr(base, k))) for k in DriveSpec._fields[1:-1]}
+    spec = DriveSpec(kind=d.get("kind", base.kind), compliant=d.get("compliant", False), **vals)
     validate(spec, where)
     return spec
 
@@ -162,13 +141,10 @@ def validate(spec: DriveSpec, where: str = "drive") -> None:
 
 def load_drive(path) -> DriveSpec:
     """Read ``drive.json`` (or a params file's ``"drive"`` block) from ``path``."""
-    from fricjax.io import read_json, reading
-
-    d = read_json(path, "--drive")
-    with reading("--drive", d):
-        if isinstance(d, dict) and "drive" in d and isinstance(d["drive"], dict):
-            d = d["drive"]
-        return drive_from_json(d, "--drive")
+    d = formats.read_json(path, "--drive")
+    if isinstance(d, dict) and isinstance(d.get("drive"), dict):
+        d = d["drive"]
+    return drive_from_json(d, "--drive")
 
 
 def drive_from_log(t, q, tau, kind: str = "revolute", *, margin: float = 1.5):
@@ -243,30 +219,28 @@ def reference_from_samples(t, q, dt: float, *, duration=None, smooth_hz: float =
 
 def read_reference_csv(path, dt: float, *, duration=None):
     """The reference of a CSV with columns ``t`` [s], ``q_ref`` [rad or m][, ``qd_ref``,
-    ``qdd_ref``] (header row) on the grid ``dt`` [s]; missing derivatives are computed as in
-    :func:`reference_from_samples`."""
-    import pandas as pd
-
+    ``qdd_ref``] (header row; read by :func:`fricjax.io.read_csv`, the log reader) on the grid
+    ``dt`` [s]; missing derivatives are computed as in :func:`reference_from_samples`."""
+    from fricjax.io import NonNumeric, read_csv
     from fricjax.reference import Reference
 
-    try:
-        df = pd.read_csv(path)
-    except Exception as err:  # noqa: BLE001 - any parse failure is one line
-        raise DataError(
-            message("--reference", "a CSV with a header row", str(err)[:80], "fix it")
-        ) from None
+    cols = read_csv(path, "t,q_ref[,qd_ref,qdd_ref]", "")
     for c in ("t", "q_ref"):
-        if c not in df.columns:
+        if c not in cols:
             raise DataError(
                 message(
                     "--reference",
                     "columns t, q_ref[, qd_ref, qdd_ref]",
-                    list(df.columns),
+                    list(cols),
                     f"add a column {c!r}",
                 )
             )
-    t = df["t"].to_numpy(float)
-    q = df["q_ref"].to_numpy(float)
+    for c, v in cols.items():
+        if isinstance(v, NonNumeric) and c in ("t", "q_ref", "qd_ref", "qdd_ref"):
+            raise DataError(
+                message(f"--reference: {c}", "numbers", v.value, f"fix data row {v.row + 1}")
+            )
+    t, q = cols["t"], cols["q_ref"]
     if not (np.all(np.isfinite(t)) and np.all(np.isfinite(q)) and np.all(np.diff(t) > 0)):
         raise DataError(
             message(
@@ -276,17 +250,13 @@ def read_reference_csv(path, dt: float, *, duration=None):
                 "fix the file",
             )
         )
-    if "qd_ref" not in df.columns:
+    if "qd_ref" not in cols:
         return reference_from_samples(t, q, dt, duration=duration)
     t0 = t - t[0]
     T = t0[-1] if duration is None else min(float(duration), t0[-1])
     tt = np.arange(int(math.floor(T / dt + 1e-9)) + 1) * dt
-    qd = np.interp(tt, t0, df["qd_ref"].to_numpy(float))
-    qdd = (
-        np.interp(tt, t0, df["qdd_ref"].to_numpy(float))
-        if "qdd_ref" in df.columns
-        else np.gradient(qd, dt)
-    )
+    qd = np.interp(tt, t0, cols["qd_ref"])
+    qdd = np.interp(tt, t0, cols["qdd_ref"]) if "qdd_ref" in cols else np.gradient(qd, dt)
     return Reference(tt, np.interp(tt, t0, q), qd, qdd)
 
 

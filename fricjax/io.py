@@ -1,5 +1,7 @@
-"""Small I/O helpers: atomic writes, JSON encoding of arrays and NamedTuples, and the cheap
-checks of input and output paths that every command runs before it computes anything.
+"""Small I/O helpers: atomic writes, JSON encoding of arrays and NamedTuples, the cheap checks of
+input and output paths that every command runs before it computes anything, and the one CSV
+reader (:func:`read_csv`: logs and references). The JSON files themselves are read and written
+through :mod:`fricjax.formats`.
 
 Outputs are written to a temporary file in the target folder and renamed into place, so that an
 interrupted or failing command never leaves a half-written file. The file gets the permissions a
@@ -13,20 +15,16 @@ from __future__ import annotations
 
 import contextlib
 import json
-import math
 import os
 import re
 import tempfile
 from collections.abc import Callable
 from pathlib import Path
+from typing import Any, NamedTuple
 
 import numpy as np
 
 from fricjax.errors import DataError, message
-
-#: A number in a JSON input beyond this magnitude is refused as absurd (no fricjax quantity in SI
-#: units comes near it; it would overflow the solvers' squares).
-JSON_ABSURD = 1e30
 
 
 def to_jsonable(obj):
@@ -181,54 +179,6 @@ def check_output_dir(path: str | os.PathLike, what: str = "--out") -> Path:
     return p
 
 
-# ------------------------------------------------------------------ reading JSON inputs
-
-
-def read_json(path: str | os.PathLike, what: str):
-    """Load the JSON file ``path`` (``what`` names it in messages), refusing what fricjax never
-    writes: NaN or Infinity literals and numbers beyond :data:`JSON_ABSURD` in magnitude."""
-    check_input_file(path, what)
-    try:
-        with open(path, encoding="utf-8") as f:
-            obj = json.load(f)
-    except json.JSONDecodeError as err:
-        raise DataError(
-            message(what, "valid JSON", f"{path} ({err.msg} at line {err.lineno})", "fix the file")
-        ) from None
-    except UnicodeDecodeError:
-        raise DataError(
-            message(what, "a UTF-8 JSON text file", f"{path} (binary)", "pass the JSON file")
-        ) from None
-    bad = _bad_number(obj, "")
-    if bad is not None:
-        field, value = bad
-        raise DataError(
-            message(
-                f"{what}{field}",
-                f"a finite number of magnitude below {JSON_ABSURD:g}",
-                value,
-                "fix the file (fricjax writes non-finite values as the strings 'inf'/'-inf')",
-            )
-        )
-    return obj
-
-
-def _bad_number(obj, at: str):
-    if isinstance(obj, dict):
-        for k, v in obj.items():
-            got = _bad_number(v, f"{at}.{k}")
-            if got is not None:
-                return got
-    elif isinstance(obj, list):
-        for i, v in enumerate(obj):
-            got = _bad_number(v, f"{at}[{i}]")
-            if got is not None:
-                return got
-    elif isinstance(obj, float) and not (math.isfinite(obj) and abs(obj) <= JSON_ABSURD):
-        return at, obj
-    return None
-
-
 @contextlib.contextmanager
 def reading(what: str, data=None):
     """Turn the builtin ``ValueError``/``TypeError``/``KeyError`` that converting the fields of
@@ -275,3 +225,82 @@ def _locate(data, err) -> str:
         return ""
 
     return walk(data, "")
+
+
+# ------------------------------------------------------------------ CSV
+
+
+class NonNumeric(NamedTuple):
+    """A CSV column that is not all numbers: its first bad data ``row`` (0-based) and ``value``."""
+
+    row: int
+    value: Any
+
+
+def _is_number(s: str) -> bool:
+    try:
+        float(s)
+        return True
+    except ValueError:
+        return False
+
+
+def read_csv(
+    path: str | os.PathLike,
+    header: str = "t,q,tau[,qd]",
+    hint: str = " or map them with --columns t=...,q=...,tau=...",
+) -> dict:
+    """The columns of the CSV file ``path`` (a header row, then one sample per row; ``,`` or
+    ``;`` separated) as ``{name: float64 array (n,)}``, empty cells ``nan``; a column holding a
+    non-number is :class:`NonNumeric` (where and what). ``header`` names the expected columns in
+    the messages (``hint`` follows the one of a header-less file; the defaults are a log's). An
+    empty file, a file of blank lines, a first row of numbers (no header) or an unparsable file
+    is a one-line :class:`fricjax.errors.DataError`."""
+    import pandas as pd
+
+    path = Path(path)
+    if path.stat().st_size == 0:
+        raise DataError(
+            f"{path}: the file is empty; pass a CSV with a header row {header} "
+            "and one sample per row"
+        )
+    with open(path, errors="replace") as f:
+        first = next((line.strip() for line in f if line.strip()), "")
+    if not first:
+        raise DataError(
+            f"{path}: the file has no data (only blank lines); pass a CSV with a "
+            f"header row {header}"
+        )
+    cells = [c.strip().strip('"') for c in first.replace(";", ",").split(",")]
+    if all(_is_number(c) for c in cells if c):
+        raise DataError(
+            f"{path}: row 1 is numbers, not a header; add a header row naming the "
+            f"columns ({header}){hint}"
+        )
+    sep = ";" if first.count(";") > first.count(",") else ","
+    try:
+        df = pd.read_csv(path, sep=sep, skipinitialspace=True)
+    except Exception as e:  # pandas parser errors carry their own line numbers
+        raise DataError(
+            f"{path}: cannot parse as CSV ({str(e).splitlines()[0]}); "
+            "pass a comma-separated file with a header row"
+        ) from None
+    return frame_columns(df, str(path))
+
+
+def frame_columns(df, source: str) -> dict:
+    """The columns of a pandas ``DataFrame`` as :func:`read_csv` returns them (``source`` names
+    it in messages); no data row is a :class:`fricjax.errors.DataError`."""
+    out = {}
+    for c in df.columns:
+        col = df[c]
+        name = str(c).strip()
+        try:
+            out[name] = col.to_numpy(dtype=float, na_value=np.nan)
+        except (ValueError, TypeError):
+            vals = col.to_numpy()
+            bad = next((i for i, x in enumerate(vals) if not _is_number(str(x))), 0)
+            out[name] = NonNumeric(bad, vals[bad])
+    if not out or len(df) == 0:
+        raise DataError(f"{source}: no data rows after the header; pass a log with samples")
+    return out

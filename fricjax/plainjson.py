@@ -4,15 +4,18 @@ This module imports nothing but the standard library and numpy, so a machine wit
 controller PC, a CI job, a colleague's laptop) can read what ``fricjax identify`` and
 ``fricjax synthesize`` wrote and check the LMI certificate independently of the code that
 solved it. ``import fricjax.plainjson`` runs the package ``__init__`` (which imports JAX to turn
-on float64); without JAX, load this one file by path (it is self-contained)::
+on float64); without JAX, load this one file by path (it loads ``formats.py`` and ``errors.py``
+beside it the same way, under names outside the ``fricjax`` package)::
 
     import importlib.util
     spec = importlib.util.spec_from_file_location("plainjson", "fricjax/plainjson.py")
     plainjson = importlib.util.module_from_spec(spec); spec.loader.exec_module(plainjson)
 
-Formats: docs/formats.md. Arrays come back as float64 ``numpy.ndarray``; JSON ``null`` inside a
-numeric list (e.g. the level of the zero node) becomes ``nan``; the strings ``"inf"`` /
-``"-inf"`` (how :func:`fricjax.io.to_jsonable` writes infinities) become ``inf`` / ``-inf``.
+Formats: docs/formats.md; every file is read and checked through the schemas of
+:mod:`fricjax.formats` (numpy and the standard library only). Arrays come back as float64
+``numpy.ndarray``; JSON ``null`` inside a numeric list (e.g. the level of the zero node)
+becomes ``nan``; the strings ``"inf"`` / ``"-inf"`` (how :func:`fricjax.io.to_jsonable` writes
+infinities) become ``inf`` / ``-inf``.
 
 The certificate check (:func:`verify_controller`) is a second, independent implementation of
 :func:`fricjax.lmi.verify_json`: the bounded-real LMI and the pole-disk LMI are rebuilt here and
@@ -23,129 +26,55 @@ Hamiltonian test at ``gamma`` (no eigenvalue on the imaginary axis), not by the 
 
 from __future__ import annotations
 
-import json
 import math
 import os
 
 import numpy as np
 
-if __package__:  # imported as fricjax.plainjson: the package's exception tree
-    from fricjax.errors import DataError
-else:  # loaded alone by path (no fricjax package, possibly no JAX)
+if __package__:  # imported as fricjax.plainjson
+    from fricjax import formats
+else:  # loaded alone by path: fricjax/formats.py beside it, by path too (no package, no JAX)
+    import importlib.util
+    import sys
 
-    class DataError(ValueError):
-        """A file that is not the fricjax JSON it claims to be (stand-in for
-        :class:`fricjax.errors.DataError` when this file is loaded alone)."""
+    formats = sys.modules.get("_fricjax_formats")
+    if formats is None:
+        _here = os.path.dirname(os.path.abspath(__file__))
+        _spec = importlib.util.spec_from_file_location(
+            "_fricjax_formats", os.path.join(_here, "formats.py")
+        )
+        formats = importlib.util.module_from_spec(_spec)
+        sys.modules["_fricjax_formats"] = formats
+        _spec.loader.exec_module(formats)
 
-
-PARAMS_FORMAT = "fricjax.params/1"
-#: Keys of a params file that hold numeric lists (converted to arrays).
-_PARAMS_ARRAYS = {
-    "fuzzy": ("nodes", "alpha", "levels"),
-    "steady_state": ("velocity", "friction"),
-}
+#: :class:`fricjax.errors.DataError` (loaded by path beside this file when it is loaded alone).
+DataError = formats.DataError
+PARAMS_FORMAT = formats.tag("params")
+#: A (nested) JSON list of numbers as a float64 array (:func:`fricjax.formats.array`).
+array = formats.array
+_num = formats.number
 _EPS = np.finfo(float).eps
-
-
-def _read(src, what: str) -> dict:
-    """``src`` as a dict: a dict is returned as is, a path is read as JSON."""
-    if isinstance(src, dict):
-        return src
-    if not isinstance(src, (str, os.PathLike)):
-        raise DataError(
-            f"{what}: expected a path or a dict, got {type(src).__name__}; "
-            "pass the JSON file's path"
-        )
-    try:
-        with open(src) as f:
-            d = json.load(f)
-    except FileNotFoundError:
-        raise DataError(
-            f"{what}: expected an existing file, got {str(src)!r}; check the path"
-        ) from None
-    except json.JSONDecodeError as err:
-        raise DataError(
-            f"{what}: expected valid JSON, got {str(src)!r} ({err.msg} at line {err.lineno}); "
-            "regenerate the file"
-        ) from None
-    if not isinstance(d, dict):
-        raise DataError(
-            f"{what}: expected a JSON object, got {type(d).__name__}; regenerate the file"
-        )
-    return d
-
-
-def _num(x):
-    """A JSON number, ``null`` or ``"inf"`` as a float."""
-    if x is None:
-        return math.nan
-    if isinstance(x, str):
-        return float(x)  # "inf", "-inf", "nan"
-    return float(x)
-
-
-def array(x) -> np.ndarray:
-    """A (nested) JSON list of numbers as a float64 array, any shape; ``null`` -> ``nan``,
-    ``"inf"`` -> ``inf``."""
-    if isinstance(x, list):
-        return np.array([array(v) for v in x], dtype=float) if x else np.zeros(0)
-    return np.asarray(_num(x), dtype=float)
-
-
-def _require(d: dict, keys, where: str, fix: str) -> None:
-    for k in keys:
-        if k not in d:
-            raise DataError(f"{where}.{k}: expected a value, got nothing (missing key); {fix}")
 
 
 def load_params(src) -> dict:
     """A ``fricjax.params/1`` file (``fricjax identify --out``) as a plain dict.
 
-    ``src``: a path or an already parsed dict. Numbers stay floats (SI units of its ``units``
-    block: rad, rad/s, N m, kg m^2, N m/rad, N m s/rad, 1/s); ``fuzzy.nodes`` [rad/s],
-    ``fuzzy.alpha`` [1/s], ``fuzzy.levels`` [N m] become ``(n,)`` arrays (the zero node's level
-    is ``nan``), ``steady_state.velocity`` [rad/s] / ``friction`` [N m] ``(201,)`` arrays.
-    Raises :class:`DataError` for another format tag or a missing field.
+    ``src``: a path or an already parsed dict, read and checked by the params schema
+    (:func:`fricjax.formats.read`). Numbers become floats (SI units of its ``units`` block:
+    rad, rad/s, N m, kg m^2, N m/rad, N m s/rad, 1/s); ``fuzzy.nodes`` [rad/s], ``fuzzy.alpha``
+    [1/s], ``fuzzy.levels`` [N m] become ``(n,)`` arrays (the zero node's level is ``nan``),
+    ``steady_state.velocity`` [rad/s] / ``friction`` [N m] ``(201,)`` arrays. Raises
+    :class:`DataError` for another format tag, a missing field or a field of the wrong type.
     """
-    d = _read(src, "params")
-    if d.get("format") != PARAMS_FORMAT:
-        raise DataError(
-            f"params.format: expected {PARAMS_FORMAT!r}, got {d.get('format')!r}; pass a file "
-            "written by fricjax identify"
-        )
-    _require(
-        d, ("inertia", "bias", "stribeck", "sigma0", "fuzzy"), "params", "re-run fricjax identify"
-    )
-    _require(
-        d["fuzzy"], ("nodes", "alpha", "sigma0", "d0"), "params.fuzzy", "re-run fricjax identify"
-    )
-    out = dict(d)
-    out["inertia"], out["bias"], out["sigma0"] = (
-        float(d["inertia"]),
-        float(d["bias"]),
-        float(d["sigma0"]),
-    )
-    out["stribeck"] = {k: _num(v) for k, v in d["stribeck"].items()}
-    for block, keys in _PARAMS_ARRAYS.items():
-        if isinstance(d.get(block), dict):
-            out[block] = dict(d[block])
-            for k in keys:
-                if k in d[block]:
-                    out[block][k] = array(d[block][k])
-    out["fuzzy"]["sigma0"] = float(d["fuzzy"]["sigma0"])
-    out["fuzzy"]["d0"] = float(d["fuzzy"]["d0"])
-    return out
+    return formats.read("params", src, what="params", arrays=True)
 
 
 def load_gains(d: dict) -> dict:
-    """A gains dict (``fricjax.controllers.gains_to_dict`` form, ``"kind"`` pd / dob / proposed)
-    with its numeric lists as arrays: ``l`` [rad/(N m s)], ``kappa`` [1/s], ``kappa_prime``
-    [N m/rad] ``(n,)``, ``fuzzy.nodes`` [rad/s] and ``fuzzy.alpha`` [1/s] ``(n,)``."""
-    if not isinstance(d, dict) or "kind" not in d:
-        raise DataError(
-            f"gains: expected a JSON object with a 'kind', got {type(d).__name__}; pass a "
-            "controller block written by fricjax"
-        )
+    """A gains dict (``fricjax.controllers.gains_to_dict`` form, ``"kind"`` pd / dob / proposed /
+    fuzzy_ff, checked by :func:`fricjax.formats.check`) with its numeric lists as arrays: ``l``
+    [rad/(N m s)], ``kappa`` [1/s], ``kappa_prime`` [N m/rad] ``(n,)``, ``fuzzy.nodes`` [rad/s]
+    and ``fuzzy.alpha`` [1/s] ``(n,)``."""
+    formats.check("gains", d, "gains", "pass a controller block written by fricjax")
     out = {}
     for k, v in d.items():
         if k == "fuzzy" and isinstance(v, dict):
@@ -162,25 +91,16 @@ def load_gains(d: dict) -> dict:
 def load_controller(src) -> dict:
     """A ``controller.json`` (``fricjax synthesize --out``) as a plain dict of numpy arrays.
 
-    Returns the file's keys with ``K (nu, n)``, ``P (n, n)``, ``gamma`` (float), ``max_pole``
-    [rad/s] and ``gain_bound`` (``inf`` when the file has ``null``), and the vertices stacked:
-    ``A (m, n, n)``, ``B1 (m, n, nw)``, ``B2 (m, n, nu)``, ``C1 (p, n)``, ``D2 (p, nu)``,
-    ``D1 (p, nw)``; ``controller`` is :func:`load_gains` of the gains block (or None). With the
-    built-in joint: ``n = 3`` (state ``(z_hat, e, e_dot)`` in rad, rad, rad/s), ``m = 28``.
+    Read and checked by the controller schema (:func:`fricjax.formats.read`, with the fields of
+    the certificate required). Returns the file's keys with ``K (nu, n)``, ``P (n, n)``,
+    ``gamma`` (float), ``max_pole`` [rad/s] and ``gain_bound`` (``inf`` when the file has
+    ``null``), and the vertices stacked: ``A (m, n, n)``, ``B1 (m, n, nw)``, ``B2 (m, n, nu)``,
+    ``C1 (p, n)``, ``D2 (p, nu)``, ``D1 (p, nw)``; ``controller`` is :func:`load_gains` of the
+    gains block (or None). With the built-in joint: ``n = 3`` (state ``(z_hat, e, e_dot)`` in
+    rad, rad, rad/s), ``m = 28``.
     """
-    d = _read(src, "controller")
-    _require(
-        d,
-        ("K", "P", "gamma", "vertices"),
-        "controller",
-        "pass a file written by fricjax synthesize",
-    )
+    d = formats.read("controller", src, what="controller", need=formats.CERTIFICATE)
     verts = d["vertices"]
-    if not isinstance(verts, list) or not verts:
-        raise DataError(
-            f"controller.vertices: expected a non-empty list, got {type(verts).__name__}; "
-            "regenerate the file with fricjax synthesize"
-        )
     out = dict(d)
     try:
         out["A"] = np.stack([array(v["A"]) for v in verts])
@@ -194,8 +114,8 @@ def load_controller(src) -> dict:
         out["P"] = array(d["P"])
     except (KeyError, TypeError, ValueError, IndexError) as err:
         raise DataError(
-            f"controller.vertices: expected A, B1, B2, C1 matrices per vertex, got an error "
-            f"({err!r}); regenerate the file with fricjax synthesize"
+            f"controller.vertices: expected A, B1, B2, C1 matrices of one shape per vertex, got "
+            f"an error ({err!r}); regenerate the file with fricjax synthesize"
         ) from None
     out["gamma"] = _num(d["gamma"])
     out["max_pole"] = math.inf if d.get("max_pole") is None else float(d["max_pole"])
@@ -333,9 +253,13 @@ def verify_sampled(src) -> dict:
     Returns ``{"ok": bool, "reasons": [str], "rho": (m,), "lmi_min_eig": (m,),
     "p_min_eig": (m,), "n_vertices": m, "predicted_chatter": float}``.
     """
-    d = src if isinstance(src, dict) else _read(src, "controller")
-    d = d.get("sampled", d)
-    _require(d, ("vertices", "P", "dt"), "sampled", "write the file with fricjax synthesize")
+    if isinstance(src, dict) and "sampled" not in src:
+        d = src  # the "sampled" block itself
+    else:
+        d = formats.read("controller", src, what="controller", need=("sampled",))["sampled"]
+    fix = "write the file with fricjax synthesize"
+    formats.require(d, formats.SAMPLED_CERTIFICATE, "sampled", fix)
+    formats.check(formats.SAMPLED, d, "sampled", fix)
     reasons = []
     verts = d["vertices"]
     Ps = d["P"].get("per_vertex", []) if isinstance(d["P"], dict) else d["P"]

@@ -23,10 +23,8 @@ Units follow the joint (rad, rad/s, N m; m, m/s, N for a prismatic axis).
 
 from __future__ import annotations
 
-import json
 import math
 import sys
-from pathlib import Path
 
 import jax
 import jax.numpy as jnp
@@ -37,26 +35,12 @@ from fricjax.errors import DataError, ParameterError, message
 
 #: Which controllers a file can provide, by name.
 NAMES = ("pd", "dob", "proposed")
+#: The kinds of file (:mod:`fricjax.formats`) :func:`load_gains` reads besides ``params``.
+FILE_KINDS = ("tuned", "controller", "tuned_gains", "gains")
 
 
 # --------------------------------------------------------------------------------------------
 # Gains from a file
-
-
-def _read(path_or_dict):
-    if isinstance(path_or_dict, dict):
-        return path_or_dict, "the given dict"
-    path = Path(path_or_dict)
-    try:
-        return json.loads(path.read_text()), str(path)
-    except FileNotFoundError:
-        raise DataError(
-            message("FILE", "an existing JSON file", str(path), "check the path")
-        ) from None
-    except (OSError, ValueError) as err:
-        raise DataError(
-            message("FILE", "a readable JSON file", str(path), f"check the file ({err})")
-        ) from None
 
 
 def _fuzzy_of_params(f: dict):
@@ -73,15 +57,13 @@ def presets_from_params(params: dict, *, delay: float = 1.0, dt: float = 1e-3) -
     identified inertia; PD: Table II's gains; DOB: Table II's PD with the nominal model (inertia,
     Stribeck ``fv``) from ``params`` and Table II's cut-off, ``delay`` [samples] the delay of the
     loop it runs in; proposed: Table II's gains on the params' fuzzy model
-    (:func:`fricjax.controllers.table2_proposed`, as ``fricjax synthesize`` starts from)."""
+    (:func:`fricjax.controllers.table2_proposed`, as ``fricjax synthesize`` starts from). Only
+    ``inertia`` and ``fuzzy`` are required (checked by the params schema's rules for them)."""
+    from fricjax import formats
     from fricjax.controllers.fuzzy_observer import fuzzy_from_dict
     from fricjax.controllers.presets import TABLE2_DOB_CUTOFF, TABLE2_PD, dob_gains, table2_proposed
 
-    for k in ("inertia", "fuzzy"):
-        if k not in params:
-            raise DataError(
-                message(f"PARAMS.{k}", "a value", "nothing", "pass a file from `fricjax identify`")
-            )
+    formats.read("params", params, what="PARAMS", only=("inertia", "fuzzy"))
     J = float(params["inertia"])
     if not (math.isfinite(J) and J > 0):
         raise ParameterError(
@@ -110,30 +92,39 @@ def load_gains(path_or_dict, controller: str | None = None, *, delay=None, dt: f
     ``delay`` (set it to the delay of the loop the controller runs in); ``dt`` [s]: the control
     period the DOB cut-off is checked against.
     """
+    from fricjax import formats
     from fricjax.controllers.dob_control import DOBGains
     from fricjax.controllers.serialize import gains_from_dict
 
-    d, where = _read(path_or_dict)
     if controller is not None and controller not in NAMES:
         raise ParameterError(
             message("controller", f"one of {list(NAMES)}", controller, "pick one of them")
         )
-    if not isinstance(d, dict):
-        raise DataError(
-            message(where, "a JSON object", type(d).__name__, "pass a fricjax gains file")
-        )
-    if d.get("format") == "fricjax.params/1":
+    where = "the given dict" if isinstance(path_or_dict, dict) else "FILE"
+    d = path_or_dict if isinstance(path_or_dict, dict) else formats.read_json(path_or_dict, where)
+    kind = formats.kind_of(d)
+    if kind == "params":
         g = presets_from_params(d, delay=1.0 if delay is None else float(delay), dt=dt)[
             controller or "proposed"
         ]
         return g
-    if "kind" in d:
+    if kind not in FILE_KINDS:
+        raise DataError(
+            message(
+                where,
+                'a tuned, controller, tuned-gains, params file or a gains block ("kind")',
+                d.get("format", sorted(d)[:8]) if isinstance(d, dict) else type(d).__name__,
+                "pass the file written by fricjax tune, synthesize or identify",
+            )
+        )
+    d = formats.read(kind, d, what=where)
+    if kind == "gains":
         blocks = {d["kind"]: d}
-    elif isinstance(d.get("gains"), dict):
+    elif kind == "tuned_gains":
         blocks = dict(d["gains"])
-    elif "controller" in d:
-        blocks = {k: d[k] for k in ("pd", "dob") if isinstance(d.get(k), dict)}
-        c = d["controller"]
+    else:
+        blocks = {k: {"kind": k, **d[k]} for k in ("pd", "dob") if k in d}
+        c = d.get("controller")
         if c is None:
             raise DataError(
                 message(
@@ -143,16 +134,7 @@ def load_gains(path_or_dict, controller: str | None = None, *, delay=None, dt: f
                     "the synthesis failed (see its status); synthesize again",
                 )
             )
-        blocks[c.get("kind", "proposed") if isinstance(c, dict) else "proposed"] = c
-    else:
-        raise DataError(
-            message(
-                where,
-                'a tuned, controller, tuned-gains, params file or a gains block ("kind")',
-                sorted(d)[:8],
-                "pass the file written by fricjax tune, synthesize or identify",
-            )
-        )
+        blocks[c["kind"]] = c
     if controller is None:
         controller = "proposed" if "proposed" in blocks else next(iter(blocks))
     if controller not in blocks:

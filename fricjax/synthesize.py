@@ -15,6 +15,7 @@ import sys
 
 import numpy as np
 
+from fricjax import formats
 from fricjax.errors import DataError, ParameterError, message
 
 #: Default mismatch box relative to the model: |dsigma0| <= 10% sigma0, |dd0| <= 50% d0.
@@ -30,35 +31,14 @@ MAX_POLE = 3000.0
 
 
 def params_from_json(d: dict):
-    """``(joint_like, fuzzy, inertia, box)`` from an identify PARAMS dict.
-
-    Required keys: ``inertia``, and ``fuzzy`` {nodes, alpha, sigma0, d0} or ``stribeck``
-    {fc_pos, fc_neg, fs_pos, fs_neg, vs, delta, fv} with ``sigma0``; optional ``uncertainty``
-    {dsigma0, dd0} (absolute half-widths).
-    """
+    """``(fuzzy, inertia, box)`` from an identify PARAMS dict, checked by the params schema
+    (:func:`fricjax.formats.read`: the tag, ``inertia`` [kg m^2], ``fuzzy`` {nodes [rad/s],
+    alpha [1/s], sigma0 [N m/rad], d0 [N m s/rad]}, ...); optional ``uncertainty`` {dsigma0,
+    dd0} (absolute half-widths, default 10 % of sigma0 and 50 % of d0)."""
     from fricjax.controllers.fuzzy_observer import fuzzy_from_dict
-    from fricjax.friction import StribeckParams
-    from fricjax.fuzzy import fuzzy_from_stribeck
 
-    if not isinstance(d, dict):
-        raise DataError(
-            message(
-                "PARAMS",
-                "a JSON object",
-                type(d).__name__,
-                "pass the file written by `fricjax identify`",
-            )
-        )
-    if "inertia" not in d:
-        raise DataError(
-            message(
-                "PARAMS.inertia",
-                "the joint inertia in kg m^2",
-                "nothing",
-                'add "inertia" (written by `fricjax identify`)',
-            )
-        )
-    inertia = _float(d["inertia"], "PARAMS.inertia")
+    d = formats.read("params", d, what="PARAMS")
+    inertia = float(d["inertia"])
     if not (math.isfinite(inertia) and inertia > 0):
         raise ParameterError(
             message(
@@ -68,64 +48,16 @@ def params_from_json(d: dict):
                 "fix the identified inertia",
             )
         )
-    if "fuzzy" in d:
-        fz = fuzzy_from_dict(d["fuzzy"], "PARAMS.fuzzy")
-    elif "stribeck" in d:
-        st = d["stribeck"]
-        keys = ("fc_pos", "fc_neg", "fs_pos", "fs_neg", "vs", "delta", "fv")
-        for k in keys:
-            if k not in st:
-                raise DataError(
-                    message(f"PARAMS.stribeck.{k}", "a value", "nothing", f'add "{k}" to stribeck')
-                )
-        if "sigma0" not in d:
-            raise DataError(
-                message(
-                    "PARAMS.sigma0",
-                    "the presliding stiffness in N m/rad",
-                    "nothing",
-                    'add "sigma0" or a "fuzzy" block',
-                )
-            )
-        fz = fuzzy_from_stribeck(
-            StribeckParams(*[_float(st[k], f"PARAMS.stribeck.{k}") for k in keys]),
-            sigma0=_float(d["sigma0"], "PARAMS.sigma0"),
-        )
-    else:
-        raise DataError(
-            message(
-                "PARAMS",
-                'a "fuzzy" or a "stribeck" block',
-                sorted(d),
-                "write PARAMS with `fricjax identify`",
-            )
-        )
+    fz = fuzzy_from_dict(d["fuzzy"], "PARAMS.fuzzy")
     unc = d.get("uncertainty") or {}
-    if not isinstance(unc, dict):
-        raise DataError(
-            message("PARAMS.uncertainty", "an object {dsigma0, dd0}", unc, "fix or remove it")
-        )
-    ds = DEFAULT_DSIGMA0 * float(fz.sigma0)
-    ds = _float(unc.get("dsigma0", ds), "PARAMS.uncertainty.dsigma0")
-    dd = _float(unc.get("dd0", DEFAULT_DD0 * float(fz.d0)), "PARAMS.uncertainty.dd0")
+    ds = float(unc.get("dsigma0", DEFAULT_DSIGMA0 * float(fz.sigma0)))
+    dd = float(unc.get("dd0", DEFAULT_DD0 * float(fz.d0)))
     for name, x in (("dsigma0", ds), ("dd0", dd)):
         if not (math.isfinite(x) and x >= 0):
             raise ParameterError(
                 message(f"PARAMS.uncertainty.{name}", "a half-width >= 0", x, "fix the file")
             )
     return fz, inertia, (ds, dd)
-
-
-def _float(x, name: str) -> float:
-    """``float(x)``, or a one-line error naming the field ``name``."""
-    if isinstance(x, bool) or not isinstance(x, (int, float, str)):
-        raise DataError(message(name, "a number", x, "fix the file written by `fricjax identify`"))
-    try:
-        return float(x)
-    except ValueError:
-        raise DataError(
-            message(name, "a number", x, "fix the file written by `fricjax identify`")
-        ) from None
 
 
 def builtin_params():
@@ -198,11 +130,13 @@ def controller_to_json(result, vertices, gains, **settings) -> dict:
 
 
 def controller_from_json(d: dict):
-    """The proposed controller's gains from a ``controller.json`` dict (or its
-    ``"controller"`` block); raises :class:`fricjax.errors.DataError` if there is none."""
+    """The controller's gains from a ``controller.json`` or ``tuned.json`` dict, or a bare gains
+    block, checked by their schemas (:func:`fricjax.formats.read`); raises
+    :class:`fricjax.errors.DataError` if the file has none."""
     from fricjax.controllers.serialize import gains_from_dict
 
-    if isinstance(d, dict) and "controller" in d:
+    d = formats.read(("controller", "tuned", "gains"), d, what="controller")
+    if "controller" in d:
         d = d["controller"]
         if d is None:
             raise DataError(
@@ -321,9 +255,9 @@ def sampled_to_json(result, gains, report, *, kind: str, joint_name: str, box) -
 def load_params_file(path: str):
     """``(fuzzy, inertia, box)`` of :func:`params_from_json` from the PARAMS file ``path``;
     every defect of the file is a one-line :class:`fricjax.errors.DataError`."""
-    from fricjax.io import read_json, reading
+    from fricjax.io import reading
 
-    d = read_json(path, "PARAMS")
+    d = formats.read("params", path, what="PARAMS")
     with reading("PARAMS", d):
         return params_from_json(d)
 
@@ -331,7 +265,6 @@ def load_params_file(path: str):
 def _run_sampled(args) -> int:
     """``fricjax synthesize --model sampled``: the built-in joint (a PARAMS file has no
     two-mass/drive model, so it is refused with a pointer to --model continuous)."""
-    from fricjax.io import write_json_atomic
     from fricjax.sampled_model import default_box
 
     if args.params:
@@ -363,7 +296,7 @@ def _run_sampled(args) -> int:
         kind=args.kind, box=box, chatter_bound=args.chatter_bound
     )
     out = sampled_to_json(res, gs, report, kind=args.kind, joint_name="paper_joint", box=box)
-    write_json_atomic(args.out, out)
+    formats.write("controller", args.out, out)
     k = np.asarray(res.K).ravel().tolist()
     last = report["rounds"][report["chosen"]] if report["rounds"] else {}
     print(

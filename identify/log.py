@@ -28,11 +28,12 @@ from __future__ import annotations
 
 import os
 from pathlib import Path
-from typing import Any, NamedTuple
+from typing import NamedTuple
 
 import numpy as np
 
 from fricjax.errors import DataError, message
+from fricjax.io import NonNumeric, frame_columns, read_csv
 
 POSITION_UNITS = {"rad": 1.0, "deg": np.pi / 180.0, "m": 1.0}
 EFFORT_UNITS = ("Nm", "N")
@@ -120,71 +121,6 @@ def _parse_columns(columns) -> dict:
     return out
 
 
-def _read_csv(path: Path) -> dict:
-    import pandas as pd
-
-    if path.stat().st_size == 0:
-        raise DataError(
-            f"{path}: the file is empty; pass a CSV with a header row t,q,tau[,qd] "
-            "and one sample per row"
-        )
-    with open(path, errors="replace") as f:
-        first = ""
-        for line in f:
-            if line.strip():
-                first = line.strip()
-                break
-    if not first:
-        raise DataError(
-            f"{path}: the file has no data (only blank lines); pass a CSV with a "
-            "header row t,q,tau[,qd]"
-        )
-    cells = [c.strip().strip('"') for c in first.replace(";", ",").split(",")]
-    if all(_is_number(c) for c in cells if c):
-        raise DataError(
-            f"{path}: row 1 is numbers, not a header; add a header row naming the "
-            "columns (t,q,tau[,qd]) or map them with --columns t=...,q=...,tau=..."
-        )
-    sep = ";" if first.count(";") > first.count(",") else ","
-    try:
-        df = pd.read_csv(path, sep=sep, skipinitialspace=True)
-    except Exception as e:  # pandas parser errors carry their own line numbers
-        raise DataError(
-            f"{path}: cannot parse as CSV ({str(e).splitlines()[0]}); "
-            "pass a comma-separated file with a header row"
-        ) from None
-    return _frame_to_dict(df, str(path))
-
-
-def _is_number(s: str) -> bool:
-    try:
-        float(s)
-        return True
-    except ValueError:
-        return False
-
-
-def _frame_to_dict(df, source: str) -> dict:
-    out = {}
-    for c in df.columns:
-        col = df[c]
-        name = str(c).strip()
-        try:
-            out[name] = col.to_numpy(dtype=float, na_value=np.nan)
-        except (ValueError, TypeError):
-            vals = col.to_numpy()
-            bad = next((i for i, x in enumerate(vals) if not _is_number(str(x))), 0)
-            out[name] = _NonNumeric(bad, vals[bad])
-    if not out or len(df) == 0:
-        raise DataError(f"{source}: no data rows after the header; pass a log with samples")
-    return out
-
-
-class _NonNumeric(NamedTuple):
-    row: int
-    value: Any
-
-
 def _read_npz(path: Path) -> dict:
     try:
         with np.load(path, allow_pickle=False) as z:
@@ -265,13 +201,13 @@ def load_log(
         if path.suffix.lower() == ".npz":
             raw = _read_npz(path)
         else:
-            raw = _read_csv(path)
+            raw = read_csv(path)
     elif isinstance(source, dict):
         name = "<dict>"
         raw = {k: np.asarray(v, dtype=float).reshape(-1) for k, v in source.items()}
     elif hasattr(source, "columns") and hasattr(source, "to_numpy"):
         name = "<DataFrame>"
-        raw = _frame_to_dict(source, name)
+        raw = frame_columns(source, name)
     else:
         from fricjax.errors import FricjaxTypeError
 
@@ -296,7 +232,7 @@ def load_log(
                 f"columns: {have}; rename it or map it with --columns {field}=NAME"
             )
         v = raw[col]
-        if isinstance(v, _NonNumeric):
+        if isinstance(v, NonNumeric):
             raise DataError(
                 f"{name}: row {v.row + 1}, column {col!r}: {v.value!r} is not a "
                 "number; fix or remove that row (or pass --drop-bad-rows if it is "

@@ -1,41 +1,20 @@
 """The params JSON (``"format": "fricjax.params/1"``), written by ``fricjax identify`` and read by
-``fricjax synthesize / tune / sweep``. Its fields are documented in ``docs/identify.md``.
+``fricjax synthesize / tune / sweep``. Its schema is the ``params`` kind of :mod:`fricjax.formats`;
+its fields are documented in ``docs/identify.md``.
 """
 
 from __future__ import annotations
 
-import json
-from pathlib import Path
+from fricjax import formats
 
-from fricjax.errors import DataError
-
-FORMAT = "fricjax.params/1"
+FORMAT = formats.tag("params")
 
 
-def load_params(path) -> dict:
-    """Read a params JSON file and check its format tag; returns the dict."""
-    path = Path(path)
-    try:
-        d = json.loads(path.read_text())
-    except FileNotFoundError:
-        raise DataError(
-            f"{path}: no such file; pass the JSON written by fricjax identify --out"
-        ) from None
-    except json.JSONDecodeError as e:
-        raise DataError(
-            f"{path}: not valid JSON (line {e.lineno}: {e.msg}); pass the file "
-            "written by fricjax identify --out"
-        ) from None
-    if not isinstance(d, dict) or d.get("format") != FORMAT:
-        got = d.get("format") if isinstance(d, dict) else type(d).__name__
-        raise DataError(
-            f"{path}: format {got!r} is not {FORMAT!r}; pass a params file written "
-            "by fricjax identify"
-        )
-    for key in ("inertia", "bias", "stribeck", "sigma0", "fuzzy"):
-        if key not in d:
-            raise DataError(f"{path}: missing field {key!r}; re-run fricjax identify")
-    return d
+def load_params(path, what: str = "params") -> dict:
+    """Read a params JSON file (or check a parsed dict) through the params schema
+    (:func:`fricjax.formats.read`: the tag, the required fields and their types); returns the
+    dict. ``what`` names it in the one-line errors (e.g. ``"PARAMS"``)."""
+    return formats.read("params", path, what=what)
 
 
 def params_to_stribeck(params: dict):

@@ -1,5 +1,5 @@
 """Derivative-free tuning (Nelder-Mead) of any controller's gains under the same score, starts and
-budget (``tune``).
+budget (:func:`nelder_mead`).
 """
 
 from __future__ import annotations
@@ -34,7 +34,7 @@ def scale_gains(base, fields: Sequence[str], x):
 
 
 class TuneResult(NamedTuple):
-    """Outcome of :func:`tune`: the best feasible ``gains``, its :class:`Score`, its
+    """Outcome of :func:`nelder_mead`: the best feasible ``gains``, its :class:`Score`, its
     log-scales ``x`` ``(len(fields),)`` [-] relative to the start, the simulations used and the
     history ``(x, cost, Score)`` of every simulation."""
 
@@ -45,7 +45,7 @@ class TuneResult(NamedTuple):
     history: list  # (x, cost, Score) of every simulation
 
 
-def tune(
+def nelder_mead(
     joint,
     controller: Controller,
     start,

@@ -45,11 +45,11 @@ import numpy as np
 
 from fricjax.errors import ParameterError, SpecError, message
 
-#: Chatter penalty slope above the bound (the fair comparison's, fricjax.tune.nelder_mead.tune).
+#: Chatter penalty slope above the bound (the fair comparison's, nelder_mead.nelder_mead).
 CHATTER_WEIGHT = 100.0
 #: Width (in chatter / bound) over which the chatter penalty's kink is smoothed.
 CHATTER_SMOOTH = 0.02
-#: Cost of a diverged run [rad] (as fricjax.tune.nelder_mead.tune).
+#: Cost of a diverged run [rad] (as nelder_mead.nelder_mead).
 DIVERGED_COST = 1.0
 
 

@@ -35,7 +35,6 @@ the certificate has one (the LMI certificate does), else the run stops with
 
 from __future__ import annotations
 
-import json
 import math
 import time
 from pathlib import Path
@@ -224,7 +223,7 @@ def search(
     """
     from fricjax.tune.coordinates import concrete_gains
 
-    from fricjax.io import write_json_atomic
+    from fricjax import formats
 
     st = SearchSettings() if settings is None else settings
     if not (isinstance(st.steps, int) and st.steps >= 0):
@@ -260,13 +259,8 @@ def search(
                     "run without --resume first, or pass --checkpoint PATH",
                 )
             )
-        try:
-            state = json.loads(ck.read_text())
-        except ValueError as err:
-            raise CheckpointError(
-                message("checkpoint", "a JSON checkpoint", str(ck), f"delete it ({err})")
-            ) from err
-        if state.get("problem") != problem_id:
+        state = formats.read("checkpoint", ck)  # CheckpointError naming the defect
+        if state["problem"] != problem_id:
             raise CheckpointError(
                 message(
                     "checkpoint",
@@ -378,7 +372,7 @@ def search(
             "seconds": secs,
         }
         if ck is not None:
-            write_json_atomic(ck, state)
+            formats.write("checkpoint", ck, state)
     X = np.array(state["x"], float)
     cost = np.array(state["cost"], float)
     grad = np.array(state["grad"], float)
@@ -531,7 +525,7 @@ def search(
             seconds=sec0 + time.perf_counter() - t_start,
         )
         if ck is not None:
-            write_json_atomic(ck, state)
+            formats.write("checkpoint", ck, state)
         if progress is not None:
             progress.update(1)
             progress.set_postfix(cost=f"{float(np.min(cost)):.4g}", acc=int(accepted.sum()))

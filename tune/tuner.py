@@ -17,7 +17,7 @@ Objective (:func:`make_objective`), per plant ``p`` of the batch, on the traject
     c_p = rms_p (1 + w s softplus((chatter_p / bound - 1) / s)) + effort_weight rms(tau_cmd)_p
 
 with ``w = 100`` and ``s = 0.02``: the fair comparison's ``rms (1 + w max(0, chatter/bound - 1))``
-(fricjax.tune.nelder_mead.tune) with its kink smoothed over 2% of the bound (below 0.9 bound the
+(nelder_mead.nelder_mead) with its kink smoothed over 2% of the bound (below 0.9 bound the
 difference is < 1.4%; the gradient then sees the bound before a step crosses it), and
 ``c_p = 1 rad`` if the run diverged.
 
@@ -88,11 +88,11 @@ from fricjax.errors import (
     message,
 )
 
-#: Chatter penalty slope above the bound (the fair comparison's, fricjax.tune.nelder_mead.tune).
+#: Chatter penalty slope above the bound (the fair comparison's, nelder_mead.nelder_mead).
 CHATTER_WEIGHT = 100.0
 #: Width (in chatter / bound) over which the chatter penalty's kink is smoothed.
 CHATTER_SMOOTH = 0.02
-#: Cost of a diverged run [rad] (as fricjax.tune.nelder_mead.tune).
+#: Cost of a diverged run [rad] (as nelder_mead.nelder_mead).
 DIVERGED_COST = 1.0
 #: Shipped result of `fricjax tune` on the built-in joint (the demo's cached row).
 #: The shipped `fricjax tune` result (package data, read through importlib.resources).
@@ -789,10 +789,11 @@ def tuned_to_json(result: TuneResult, problem: Problem) -> dict:
     :func:`fricjax.synthesize.controller_from_json` reads), ``rms_initial``, ``rms_final``,
     ``history`` (one entry per accepted iterate) and the settings."""
     from fricjax.controllers.serialize import gains_to_dict
+    from fricjax.formats import tag
 
     d = problem.description
     return {
-        "format": "fricjax.tuned/1",
+        "format": tag("tuned"),
         "controller": gains_to_dict(result.gains),
         "rms_initial": result.rms_initial,
         "rms_final": result.rms_final,
@@ -850,16 +851,17 @@ def demo_step(ctx) -> None:
     """
     import matplotlib.pyplot as plt
 
-    from fricjax.io import save_figure_atomic, write_json_atomic
+    from fricjax import formats
+    from fricjax.io import save_figure_atomic
     from fricjax.synthesize import controller_from_json
 
     if ctx.retune:
         prob = build_problem(ctx.joint, reference=ctx.reference)
         res = run_problem(prob, progress=getattr(ctx, "progress", None))
         d = tuned_to_json(res, prob)
-        write_json_atomic(Path(ctx.out) / "gradient_tuned.json", d)
+        formats.write("tuned", Path(ctx.out) / "gradient_tuned.json", d)
     else:
-        d = json.loads(GRADIENT_TUNED_PATH.read_text())
+        d = formats.read("tuned", GRADIENT_TUNED_PATH)
     gains = controller_from_json(d)
     _, s = ctx.run("proposed_gradient_tuned", gains)
     ctx.results["gradient_tuning"] = {

@@ -1,6 +1,7 @@
 """The fair comparison: every controller tuned by one procedure, one budget, one chatter bound.
 
-Procedure (:func:`tune`, the same for PD, DOB and the proposed controller):
+Procedure (:func:`fricjax.tune.nelder_mead.nelder_mead`, the same for PD, DOB and the proposed
+controller):
 
 * the tuned parameters are log-scales ``x_f`` of named gain fields relative to a start
   (``field = start_field * exp(x_f)``; an array field such as ``l`` is scaled as a whole, which
@@ -24,9 +25,8 @@ from __future__ import annotations
 
 import math
 
-from fricjax.errors import message
 from fricjax.metrics import default_chatter_bound
-from fricjax.tune.nelder_mead import fair_starts, tune
+from fricjax.tune.nelder_mead import fair_starts, nelder_mead
 
 #: Where the demo's cached tuned gains live (shipped as package data).
 #: The shipped preset (package data, read through importlib.resources).
@@ -44,7 +44,7 @@ def fair_comparison(
     key=None,
     progress=None,
 ) -> dict:
-    """Tune PD, DOB and the proposed controller alike (:func:`tune`, :func:`fair_starts`).
+    """Tune PD, DOB and the proposed controller alike (:func:`nelder_mead`, :func:`fair_starts`).
 
     Returns ``{"gains": {name: gains}, "score": {name: Score}, "settings": {...}}``.
     """
@@ -62,7 +62,7 @@ def fair_comparison(
         },
     }
     for name, (start, fields) in fair_starts(joint).items():
-        res = tune(
+        res = nelder_mead(
             joint,
             controller_for(start),
             start,
@@ -79,11 +79,13 @@ def fair_comparison(
 
 
 def save_tuned(path, result: dict) -> None:
-    """Write :func:`fair_comparison`'s gains and settings as JSON (atomically)."""
+    """Write :func:`fair_comparison`'s gains and settings (:func:`fricjax.formats.write`, kind
+    ``tuned_gains``)."""
+    from fricjax import formats
     from fricjax.controllers.serialize import gains_to_dict
-    from fricjax.io import write_json_atomic
 
-    write_json_atomic(
+    formats.write(
+        "tuned_gains",
         path,
         {
             "about": "gains tuned by fricjax.app.compare.fair_comparison on paper_joint() "
@@ -96,23 +98,10 @@ def save_tuned(path, result: dict) -> None:
 
 
 def load_tuned(path=None) -> dict:
-    """``{name: gains}`` from a :func:`save_tuned` file (default: the shipped preset)."""
-    import json
-
+    """``({name: gains}, settings)`` from a :func:`save_tuned` file (default: the shipped
+    preset), read through :func:`fricjax.formats.read` (kind ``tuned_gains``)."""
+    from fricjax import formats
     from fricjax.controllers.serialize import gains_from_dict
-    from fricjax.errors import DataError
 
-    path = TUNED_GAINS_PATH if path is None else path
-    try:
-        with open(path) as f:
-            d = json.load(f)
-    except (OSError, ValueError) as err:
-        raise DataError(
-            message(
-                "tuned gains",
-                "a readable JSON file",
-                str(path),
-                f"run `fricjax demo --retune` ({err})",
-            )
-        ) from err
+    d = formats.read("tuned_gains", TUNED_GAINS_PATH if path is None else path)
     return {k: gains_from_dict(g) for k, g in d["gains"].items()}, d.get("settings", {})

@@ -42,18 +42,16 @@ import it.
 from __future__ import annotations
 
 import importlib.resources
-import json
 import math
 import time
 from collections.abc import Sequence
-from pathlib import Path
 from typing import Any, NamedTuple
 
 import jax
 import jax.numpy as jnp
 import numpy as np
 
-from fricjax.errors import DataError, ParameterError, message
+from fricjax.errors import ParameterError, message
 from fricjax.metrics import chatter, default_chatter_bound
 from fricjax.simulate import Controller, rms_error, simulate
 from fricjax.tune.nelder_mead import scale_gains
@@ -374,8 +372,8 @@ def merge_v2(parts: Sequence[dict]) -> dict:
 
 def save_v2(path, result: dict, extra: dict | None = None) -> None:
     """Write :func:`fair_comparison_v2`'s result (gains in the ``gains_to_dict`` format)."""
+    from fricjax import formats
     from fricjax.controllers.serialize import gains_to_dict
-    from fricjax.io import write_json_atomic
 
     ctrls = {}
     for name, e in result["controllers"].items():
@@ -394,26 +392,17 @@ def save_v2(path, result: dict, extra: dict | None = None) -> None:
     }
     if extra:
         d.update(extra)
-    write_json_atomic(path, d)
+    formats.write("tuned_v2", path, d)
 
 
 def load_v2(path=None) -> dict:
-    """The v2 data file: ``{"settings", "chatter_bound", "controllers": {name: {"nominal":
-    (controller, gains), "robust": (controller, gains), ...}}, ...}``."""
+    """The v2 data file (:func:`fricjax.formats.read`, kind ``tuned_v2``): ``{"settings",
+    "chatter_bound", "controllers": {name: {"nominal": (controller, gains), "robust":
+    (controller, gains), ...}}, ...}``."""
+    from fricjax import formats
     from fricjax.controllers.serialize import controller_from_dict
 
-    path = TUNED_V2_PATH if path is None else Path(path)
-    try:
-        d = json.loads(Path(path).read_text())
-    except (OSError, ValueError) as err:
-        raise DataError(
-            message(
-                "tuned v2 gains",
-                "a readable JSON file",
-                str(path),
-                f"run `fricjax demo --retune` ({err})",
-            )
-        ) from err
+    d = formats.read("tuned_v2", TUNED_V2_PATH if path is None else path)
     for e in d["controllers"].values():
         for k in ("nominal", "robust"):
             e[k] = controller_from_dict(e[k])
@@ -495,7 +484,7 @@ def retune_v2(joint, path, *, settings: V2Settings | None = None, progress=None,
 def add_heldout(path, *, joint=None, names=None) -> dict:
     """Score the robust-tuned gains of the data file at ``path`` on its held-out sweep
     (settings ``heldout_samples``, ``heldout_seed``, ``width``) and add the figures to it."""
-    from fricjax.io import write_json_atomic
+    from fricjax import formats
 
     d = load_v2(path)
     s = d["settings"]
@@ -508,9 +497,9 @@ def add_heldout(path, *, joint=None, names=None) -> dict:
     _, summary = score_heldout(
         ctrls, s["heldout_samples"], s["heldout_seed"], joint=joint, width=s["width"]
     )
-    raw = json.loads(Path(path).read_text())
+    raw = formats.read("tuned_v2", path)
     raw["heldout"] = heldout_figures(summary)
-    write_json_atomic(path, raw)
+    formats.write("tuned_v2", path, raw)
     return load_v2(path)
 
 

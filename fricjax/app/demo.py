@@ -143,9 +143,9 @@ def step_tuned(ctx: Context) -> None:
     ones'), and ``results["tuned_v2"]`` holds every seed, the spread and the held-out sweep
     figures recorded with the gains. ``controllers.json`` holds every robust-tuned controller.
     """
+    from fricjax import formats
     from fricjax.app.compare_v2 import TUNED_V2_PATH, load_v2, retune_v2, score_seeds
     from fricjax.controllers.serialize import gains_to_dict
-    from fricjax.io import write_json_atomic
 
     path = TUNED_V2_PATH
     if ctx.retune:
@@ -185,7 +185,8 @@ def step_tuned(ctx: Context) -> None:
         "controllers": table,
     }
     ctx.results["tuning"] = d["settings"]
-    write_json_atomic(
+    formats.write(
+        "controllers",
         Path(ctx.out) / "controllers.json",
         {
             "about": "every robust-tuned controller of the demo's fair comparison v2; "
@@ -208,12 +209,12 @@ def step_synthesized(ctx: Context) -> None:
     whole certificate) into the output folder."""
     from importlib import resources
 
+    from fricjax import formats
     from fricjax.controllers.presets import table2_proposed
     from fricjax.controllers.serialize import gains_from_dict
     from fricjax.loop_model import state_feedback_gain
 
     if ctx.retune:
-        from fricjax.io import write_json_atomic
         from fricjax.sampled_model import default_box
         from fricjax.synthesize import sampled_to_json, synthesize_sampled_controller
 
@@ -222,10 +223,10 @@ def step_synthesized(ctx: Context) -> None:
             ctx.joint, kind="proposed", box=box, reference=ctx.reference
         )
         d = sampled_to_json(res, gs, report, kind="proposed", joint_name="paper_joint", box=box)
-        write_json_atomic(Path(ctx.out) / "controller.json", d)
+        formats.write("controller", Path(ctx.out) / "controller.json", d)
         source = str(Path(ctx.out) / "controller.json")
     else:
-        d = json.loads((resources.files("fricjax") / "data" / "synthesized.json").read_text())
+        d = formats.read("controller", resources.files("fricjax") / "data" / "synthesized.json")
         source = "fricjax/data/synthesized.json (shipped; --retune recomputes)"
     s = d["sampled"]
     gs = None if d["controller"] is None else gains_from_dict(d["controller"])
@@ -403,7 +404,7 @@ def run_demo(out="fricjax-demo", *, retune=False, progress=True, drive=None) -> 
     ``drive``: a :class:`fricjax.drivespec.DriveSpec` replacing the built-in joint's drive."""
     from tqdm import tqdm
 
-    from fricjax.io import write_json_atomic
+    from fricjax import formats
 
     out = Path(out)
     t0 = time.perf_counter()
@@ -420,7 +421,7 @@ def run_demo(out="fricjax-demo", *, retune=False, progress=True, drive=None) -> 
     ctx.results["ratios"] = _ratios(ctx.results["rms"])
     ctx.results["chatter_bound"] = ctx.results.get("dob_sweep", {}).get("chatter_bound")
     ctx.results["seconds"] = time.perf_counter() - t0
-    write_json_atomic(out / "results.json", ctx.results)
+    formats.write("demo_results", out / "results.json", ctx.results)
     return ctx.results
 
 

@@ -162,10 +162,11 @@ def _segments(text):
 
 def run(args) -> int:
     """Run the identification described by parsed ``args``; returns 0."""
+    from fricjax import formats
     from fricjax.errors import SpecError, message
     from fricjax.identify.log import load_log
     from fricjax.identify.pipeline import identify
-    from fricjax.io import to_jsonable, write_json_atomic
+    from fricjax.io import to_jsonable
 
     segments = args.segments
     log = load_log(
@@ -214,7 +215,7 @@ def run(args) -> int:
 
         save_plots(res, args.plots)
     if args.out:
-        write_json_atomic(args.out, res.params)
+        formats.write("params", args.out, res.params)
     else:
         print(json.dumps(to_jsonable(res.params), indent=2))
     from fricjax.identify.report import summary_lines, warning_lines
@@ -241,15 +242,15 @@ def _add_drive_and_reference(params: dict, log, path, deg: bool = False) -> None
     from fricjax.drivespec import motion_of
 
     params["motion"] = motion_of(log.q, log.dt)
-    try:
-        import pandas as pd
+    from fricjax.errors import DataError
+    from fricjax.io import read_csv
 
-        df = pd.read_csv(path) if str(path).lower().endswith(".csv") else None
-    except Exception:  # noqa: BLE001 - the log was read already; no q_ref then
-        df = None
-    if df is not None and "q_ref" in df.columns and "t" in df.columns:
-        t = df["t"].to_numpy(float)
-        qr = df["q_ref"].to_numpy(float)
+    try:  # the log's own reader (fricjax.io.read_csv), for the column the log reader skips
+        cols = read_csv(path) if str(path).lower().endswith(".csv") else {}
+    except DataError:  # the log was read already; no q_ref then
+        cols = {}
+    t, qr = cols.get("t"), cols.get("q_ref")
+    if isinstance(t, np.ndarray) and isinstance(qr, np.ndarray):
         ok = np.isfinite(t) & np.isfinite(qr)
         if ok.sum() > 10:
             scale = np.pi / 180 if deg else 1.0

@@ -77,9 +77,13 @@ def register(subparsers) -> None:
 
 
 def _read_json(path: str, what: str):
-    from fricjax.io import read_json
+    from fricjax.formats import read_json
 
     return read_json(path, what)
+
+
+#: The kinds of file CONTROLLER.json may be (:mod:`fricjax.formats`).
+CONTROLLER_KINDS = ("controller", "tuned", "controllers", "gains", "params")
 
 
 def _baseline(kind: str, d):
@@ -157,7 +161,9 @@ def run(args) -> int:
         raise SpecError(
             message("--samples", "an integer >= 1", args.samples, "pass e.g. --samples 1000")
         )
-    d = _read_json(args.controller, "CONTROLLER.json")
+    from fricjax import formats
+
+    d = formats.read(CONTROLLER_KINDS, args.controller, what="CONTROLLER.json")
     plant = _plant(args, d)
     extra = {}
     unit = {"q": "rad"}
@@ -214,9 +220,10 @@ def _plant(args, d):
     if args.params:
         from fricjax.identify.params import load_params
 
-        _read_json(args.params, "--params")
-        return load_params(args.params)
-    if isinstance(d, dict) and d.get("format") == "fricjax.params/1":
+        return load_params(args.params, "--params")
+    from fricjax.formats import kind_of
+
+    if kind_of(d) == "params":
         return d
     if isinstance(d, dict) and isinstance(d.get("plant"), dict):
         return d["plant"]
@@ -272,11 +279,11 @@ def _add_saturated_periods(result, summary: dict, path) -> None:
     ``summary`` and rewrite ``summary.json``."""
     import numpy as np
 
-    from fricjax.io import write_json_atomic
+    from fricjax import formats
 
     sat = np.asarray(result.metrics.saturated_fraction, float)
     for k, name in enumerate(result.controllers):
         col = sat[:, k]
         summary["controllers"][name]["saturated_periods_median"] = float(np.median(col))
         summary["controllers"][name]["saturated_periods_p95"] = float(np.percentile(col, 95))
-    write_json_atomic(path, summary)
+    formats.write("sweep_summary", path, summary)

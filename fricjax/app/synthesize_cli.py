@@ -101,7 +101,7 @@ def register(subparsers) -> None:
 def run(args) -> int:
     """Synthesize for parsed ``args``; returns 0 if the certificate verified, else 3 (the file
     is written with its status and no gains)."""
-    from fricjax.io import write_json_atomic
+    from fricjax import formats
 
     model = getattr(args, "model", None) or ("continuous" if args.params else "sampled")
     if model == "sampled":
@@ -119,9 +119,7 @@ def run(args) -> int:
 
     pd_ = None
     if args.params:
-        from fricjax.io import read_json
-
-        pd_ = read_json(args.params, "PARAMS")
+        pd_ = formats.read("params", args.params, what="PARAMS")
     spec, _ = resolve_drive(args, pd_)
     u = units(kind_of(pd_, spec))
     res, V, gs = synthesize_controller(
@@ -147,7 +145,7 @@ def run(args) -> int:
         from fricjax.app.user_joint import plant_block
 
         out["plant"] = plant_block(pd_, spec)
-    write_json_atomic(args.out, out)
+    formats.write("controller", args.out, out)
     k = np.asarray(res.K).ravel().tolist()
     print(
         f"status {res.status}, gamma {res.gamma:.4g} {u['gamma']}, K {k} -> {args.out} "

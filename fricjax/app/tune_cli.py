@@ -126,12 +126,11 @@ def _joint(path, args=None):
     with the built-in joint's drive and sensor) and the identified fuzzy model the controller
     runs (its nodes and ``alpha_i``; a fuzzy block without them is refused)."""
     from fricjax.identify.params import load_params, params_to_joint
-    from fricjax.io import read_json, reading
+    from fricjax.io import reading
     from fricjax.plant import paper_joint
     from fricjax.synthesize import params_from_json
 
-    read_json(path, "PARAMS")  # folder, binary, NaN, absurd numbers: one line each
-    d = load_params(path)
+    d = load_params(path, "PARAMS")  # the params schema: every defect one line
     drive = paper_joint()
     if args is not None:
         from fricjax.app.drive_cli import resolve_drive
@@ -141,17 +140,6 @@ def _joint(path, args=None):
 
         drive = apply_drive(drive, spec)
     with reading("PARAMS", d):
-        if not isinstance(d["fuzzy"], dict) or "alpha" not in d["fuzzy"]:
-            from fricjax.errors import DataError, message
-
-            raise DataError(
-                message(
-                    "PARAMS.fuzzy.alpha",
-                    "the identified rates alpha_i [1/s], one per node",
-                    "nothing",
-                    "re-run `fricjax identify` (tune runs the identified fuzzy model)",
-                )
-            )
         fuzzy, _, _ = params_from_json(d)
         joint = params_to_joint(
             d,
@@ -192,8 +180,8 @@ def run(args) -> int:
     the exit code."""
     from tqdm import tqdm
 
+    from fricjax import formats
     from fricjax.errors import NoAnswerError, SolverError
-    from fricjax.io import write_json_atomic
     from fricjax.plant import paper_joint
     from fricjax.reference import paper_reference
     from fricjax.tune.tuner import (
@@ -219,9 +207,9 @@ def run(args) -> int:
 
         # the identified fuzzy models, Table II's gains carried onto each joint's scale
         start = [_start_for(f, inertia_ratio(total_inertia(j))) for j, f in zip(joints, fuzzies)]
-        from fricjax.io import read_json
+        from fricjax.identify.params import load_params
 
-        pdicts = [read_json(p, "PARAMS") for p in args.params]
+        pdicts = [load_params(p, "PARAMS") for p in args.params]
         pdict = pdicts[0]
     else:
         joints = [paper_joint()]
@@ -274,7 +262,7 @@ def run(args) -> int:
             from fricjax.app.user_joint import plant_block
 
             out["plant"] = plant_block(pd_, resolve_drive(args, pd_)[0])
-        write_json_atomic(out_path, out)
+        formats.write("tuned", out_path, out)
         ok = all(h["feasible"] and h["verified"] for h in res.history)
         print(
             f"RMS {res.rms_initial:.4g} -> {res.rms_final:.4g} {u['q']} "

@@ -333,9 +333,10 @@ def fuzzy_ff_to_dict(g: FuzzyFFGains, order: int | None = None) -> dict:
 
 def fuzzy_ff_from_dict(d: dict, *, dt: float = 1e-3) -> FuzzyFFGains:
     """The inverse of :func:`fuzzy_ff_to_dict` (validated; ``dt`` [s] the control period)."""
-    from fricjax.controllers.fuzzy_observer import _require, fuzzy_from_dict
+    from fricjax.controllers.fuzzy_observer import fuzzy_from_dict
+    from fricjax.formats import GAINS, require
 
-    _require(d, ("k_p", "k_d", "cutoff", "inertia", "theta", "fuzzy"), "gains")
+    require(d, GAINS["fuzzy_ff"]["fields"], "gains", error=ParameterError)
     fz = fuzzy_from_dict(d["fuzzy"])
     defaults = FuzzyFFGains._field_defaults
     vals = {}

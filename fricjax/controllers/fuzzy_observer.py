@@ -11,6 +11,7 @@ import jax
 import jax.numpy as jnp
 
 from fricjax.errors import ParameterError, message
+from fricjax.formats import FUZZY, require
 from fricjax.fuzzy import FuzzyParams, memberships
 from fricjax.simulate import Controller
 
@@ -169,7 +170,7 @@ def fuzzy_from_dict(d: dict, name: str = "fuzzy") -> FuzzyParams:
     """:class:`FuzzyParams` from ``{"nodes", "alpha", "sigma0", "d0", "membership"}``."""
     from fricjax.fuzzy import Gaussian, Triangular, validate_fuzzy
 
-    _require(d, ("nodes", "alpha", "sigma0", "d0"), name)
+    require(d, FUZZY["fields"], name, error=ParameterError)
     mem = d.get("membership", {"type": "triangular"})
     mtype = mem.get("type", "triangular") if isinstance(mem, dict) else str(mem)
     if mtype == "triangular":
@@ -194,17 +195,3 @@ def fuzzy_from_dict(d: dict, name: str = "fuzzy") -> FuzzyParams:
     )
     validate_fuzzy(fz, name)
     return fz
-
-
-def _require(d, keys, name):
-    if not isinstance(d, dict):
-        raise ParameterError(
-            message(
-                name, "a JSON object", type(d).__name__, "see docs/controllers.md for the format"
-            )
-        )
-    for k in keys:
-        if k not in d:
-            raise ParameterError(
-                message(f"{name}.{k}", "a value", "nothing (missing key)", f'add "{k}" to {name}')
-            )

@@ -10,10 +10,11 @@ import jax.numpy as jnp
 import numpy as np
 
 from fricjax.controllers.dob_control import DOBGains, dob
-from fricjax.controllers.fuzzy_observer import ProposedGains, _require, fuzzy_from_dict, proposed
+from fricjax.controllers.fuzzy_observer import ProposedGains, fuzzy_from_dict, proposed
 from fricjax.controllers.pd_control import PDGains, pd
 from fricjax.controllers.validation import validate_gains
 from fricjax.errors import FricjaxTypeError, ParameterError, message
+from fricjax.formats import GAINS, require
 from fricjax.simulate import Controller
 
 __all__ = ["gains_to_dict", "gains_from_dict", "controller_for", "controller_from_dict"]
@@ -77,10 +78,11 @@ def gains_to_dict(gains, *, order: int | None = None) -> dict:
 def gains_from_dict(d: dict, *, dt: float = 1e-3):
     """The inverse of :func:`gains_to_dict` (validated; ``dt`` [s] the control period that the
     DOB cut-off is checked against)."""
-    _require(d, ("kind",), "gains")
+    require(d, ("kind",), "gains", error=ParameterError)
     kind = d["kind"]
+    if isinstance(kind, str) and kind in GAINS:  # its required fields (fricjax.formats.GAINS)
+        require(d, GAINS[kind]["fields"], "gains", error=ParameterError)
     if kind == "pd":
-        _require(d, ("kp", "kd"), "gains")
         g = PDGains(
             float(d["kp"]),
             float(d["kd"]),
@@ -88,7 +90,6 @@ def gains_from_dict(d: dict, *, dt: float = 1e-3):
             float(d.get("ff_viscous", 0.0)),
         )
     elif kind == "dob":
-        _require(d, ("kp", "kd", "inertia", "fv", "cutoff"), "gains")
         g = DOBGains(
             float(d["kp"]),
             float(d["kd"]),
@@ -100,7 +101,6 @@ def gains_from_dict(d: dict, *, dt: float = 1e-3):
             float(d.get("ff_viscous", 0.0)),
         )
     elif kind == "proposed":
-        _require(d, ("k_p", "k_d", "k_z", "lambda", "l", "kappa", "kappa_prime", "fuzzy"), "gains")
         g = ProposedGains(
             float(d["k_p"]),
             float(d["k_d"]),

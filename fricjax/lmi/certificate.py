@@ -8,6 +8,7 @@ import math
 
 import numpy as np
 
+from fricjax import formats
 from fricjax.errors import ShapeError, message
 from fricjax.lmi.blocks import HinfResult, VerifyReport, _Settings
 from fricjax.lmi.verification import _verify_arrays
@@ -67,7 +68,10 @@ def controller_json(result: HinfResult, vertices: Vertices) -> dict:
 
 
 def verify_json(d: dict) -> VerifyReport:
-    """Re-check a :func:`controller_json` dict with numpy only (same tests as :func:`verify`)."""
+    """Re-check a :func:`controller_json` dict with numpy only (same tests as :func:`verify`),
+    after the controller schema's checks (:func:`fricjax.formats.read`, the certificate's fields
+    required: what :func:`fricjax.plainjson.load_controller` checks)."""
+    formats.read("controller", d, what="certificate", need=formats.CERTIFICATE)
     try:
         verts = d["vertices"]
         A = np.array([x["A"] for x in verts], float)

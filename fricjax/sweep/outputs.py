@@ -26,11 +26,13 @@ def csv_rows(result: SweepResult) -> tuple[list[str], list[list]]:
 
 
 def write_outputs(result: SweepResult, out_dir, *, chatter_bound: float | None = None) -> dict:
-    """Write ``samples.csv``, ``summary.json`` and ``sweep.png`` into ``out_dir`` atomically;
-    returns the summary (``chatter_bound`` as in :func:`summarize`)."""
+    """Write ``samples.csv``, ``summary.json`` (:func:`fricjax.formats.write`, kind
+    ``sweep_summary``) and ``sweep.png`` into ``out_dir`` atomically; returns the summary
+    (``chatter_bound`` as in :func:`summarize`)."""
     from pathlib import Path
 
-    from fricjax.io import save_figure_atomic, write_atomic, write_json_atomic
+    from fricjax import formats
+    from fricjax.io import save_figure_atomic, write_atomic
 
     out = Path(out_dir)
     header, rows = csv_rows(result)
@@ -44,7 +46,7 @@ def write_outputs(result: SweepResult, out_dir, *, chatter_bound: float | None =
     write_atomic(out / "samples.csv", write_csv)
     summary = summarize(result, chatter_bound=chatter_bound)
     summary["timing"] = result.timing
-    write_json_atomic(out / "summary.json", summary)
+    formats.write("sweep_summary", out / "summary.json", summary)
     import matplotlib.pyplot as plt
 
     fig = plot_sweep(result)
