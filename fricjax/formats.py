@@ -176,7 +176,7 @@ VERTEX = {
     "fields": {"A": "mat", "B1": "mat", "B2": "mat", "C1": "mat"},
     "optional": {"D2": "mat", "D1": "mat"},
 }
-SAMPLED = {"fields": {}, "optional": {"dt": "num", "vertices": "list", "P": "any", "K": "?numsn"}}
+SAMPLED = {"fields": {}, "optional": {"dt": "num", "vertices": "list", "P": "any", "K": "?matn"}}
 #: The fields of a sampled certificate (the ``"sampled"`` block, :mod:`fricjax.lmi_sampled`).
 SAMPLED_CERTIFICATE = ("vertices", "P", "dt")
 _GAINS_BLOCKS = {"pd": "gains:pd", "dob": "gains:dob"}
@@ -186,8 +186,8 @@ CONTROLLER = {
         "format": "str",
         "controller": "?gains",
         **_GAINS_BLOCKS,
-        "K": "?numsn",
-        "P": "?numsn",
+        "K": "?matn",
+        "P": "?matn",
         "gamma": "?num",
         "max_pole": "?num",
         "gain_bound": "?num",
@@ -409,8 +409,9 @@ def _bad_number(obj, at: str):
 def kind_of(d) -> str | None:
     """The kind of a parsed file: by its tag, else (a file written before kinds had tags) by its
     shape: a ``"kind"``: a bare ``gains`` block; ``"gains"``: ``tuned_gains``;
-    ``"controllers"``: ``controllers``; ``"controller"``, ``"K"`` or ``"sampled"``:
-    ``controller``. None for anything else (an unknown tag included)."""
+    ``"controllers"``: ``controllers`` (``tuned_v2`` if its entries are ``{"nominal", "robust"}``
+    pairs); ``"controller"``, ``"K"`` or ``"sampled"``: ``controller``. None for anything else
+    (an unknown tag included)."""
     if not isinstance(d, dict):
         return None
     if "format" in d:
@@ -420,7 +421,8 @@ def kind_of(d) -> str | None:
     if isinstance(d.get("gains"), dict):
         return "tuned_gains"
     if isinstance(d.get("controllers"), dict):
-        return "controllers"
+        v2 = any(isinstance(e, dict) and "robust" in e for e in d["controllers"].values())
+        return "tuned_v2" if v2 else "controllers"
     if any(k in d for k in ("controller", "K", "sampled")):
         return "controller"
     return None
