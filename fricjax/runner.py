@@ -100,8 +100,10 @@ def load_gains(path_or_dict, controller: str | None = None, *, delay=None, dt: f
         raise ParameterError(
             message("controller", f"one of {list(NAMES)}", controller, "pick one of them")
         )
-    where = "the given dict" if isinstance(path_or_dict, dict) else "FILE"
-    d = path_or_dict if isinstance(path_or_dict, dict) else formats.read_json(path_or_dict, where)
+    if isinstance(path_or_dict, dict):
+        d, where = path_or_dict, "the given dict"
+    else:
+        d, where = formats.read_json(path_or_dict, "FILE"), str(path_or_dict)
     kind = formats.kind_of(d)
     if kind == "params":
         g = presets_from_params(d, delay=1.0 if delay is None else float(delay), dt=dt)[
