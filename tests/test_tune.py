@@ -120,9 +120,10 @@ def test_default_certificate_is_the_sampled_loop(problem, ref):
     start (Table II: its frozen v = 0 loop is unstable at 1 kHz) is restored by re-synthesizing
     (k_p, k_d), and every accepted iterate's vertices, rebuilt from scratch, have spectral
     radius < 1."""
+    from fricjax.tune.tuner import SampledCertificate
+
     from fricjax.lmi_sampled import _CACHE, _PLANTS, build_vertices, spectral_radii
     from fricjax.sampled_model import KINDS, default_box
-    from fricjax.tune.tuner import SampledCertificate
 
     prob = build_problem(reference=ref, settings=TuneSettings(steps=2))
     cert = prob.certifier[0]

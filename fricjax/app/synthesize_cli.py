@@ -101,7 +101,7 @@ def register(subparsers) -> None:
 def run(args) -> int:
     """Synthesize for parsed ``args``; returns 0 if the certificate verified, else 3 (the file
     is written with its status and no gains)."""
-    from fricjax.io import write_json_atomic
+    from fricjax import formats
 
     if (getattr(args, "model", None) or "sampled") == "sampled":
         return _run_sampled(args)
@@ -118,9 +118,7 @@ def run(args) -> int:
 
     pd_ = None
     if args.params:
-        from fricjax.io import read_json
-
-        pd_ = read_json(args.params, "PARAMS")
+        pd_ = formats.read("params", args.params, what="PARAMS")
     spec, _ = resolve_drive(args, pd_)
     u = units(kind_of(pd_, spec))
     res, V, gs = synthesize_controller(
@@ -146,7 +144,7 @@ def run(args) -> int:
         from fricjax.app.user_joint import plant_block
 
         out["plant"] = plant_block(pd_, spec)
-    write_json_atomic(args.out, out)
+    formats.write("controller", args.out, out)
     k = np.asarray(res.K).ravel().tolist()
     print(
         f"status {res.status}, gamma {res.gamma:.4g} {u['gamma']}, K {k} -> {args.out} "
@@ -167,9 +165,9 @@ def run(args) -> int:
 def _run_sampled(args) -> int:
     """``fricjax synthesize --model sampled``: the built-in joint, or the identified joint of
     PARAMS with its drive (``--drive``) and reference (the log's ``q_ref``, ``--reference``)."""
+    from fricjax import formats
     from fricjax.app.drive_cli import kind_of, resolve_drive, resolve_reference
     from fricjax.drivespec import apply_drive, units
-    from fricjax.io import read_json, write_json_atomic
     from fricjax.plant import paper_joint
     from fricjax.sampled_model import default_box
     from fricjax.synthesize import sampled_to_json, synthesize_sampled_controller
@@ -191,7 +189,7 @@ def _run_sampled(args) -> int:
                 )
             )
     box = default_box(args.box_width) if args.box_width > 0 else {}
-    pd_ = read_json(args.params, "PARAMS") if args.params else None
+    pd_ = formats.read("params", args.params, what="PARAMS") if args.params else None
     spec, _ = resolve_drive(args, pd_)
     u = units(kind_of(pd_, spec))
     template, name = None, "paper_joint"
@@ -217,7 +215,7 @@ def _run_sampled(args) -> int:
         from fricjax.app.user_joint import plant_block
 
         out["plant"] = plant_block(pd_, spec)
-    write_json_atomic(args.out, out)
+    formats.write("controller", args.out, out)
     k = np.asarray(res.K).ravel().tolist()
     last = report["rounds"][report["chosen"]] if report["rounds"] else {}
     excl = sorted(res.info.get("unstabilizable_nodes", {}))

@@ -162,8 +162,8 @@ def run(args) -> int:
     the exit code."""
     from tqdm import tqdm
 
+    from fricjax import formats
     from fricjax.errors import NoAnswerError, SolverError
-    from fricjax.io import write_json_atomic
     from fricjax.plant import paper_joint
     from fricjax.reference import paper_reference
     from fricjax.tune.tuner import (
@@ -188,9 +188,9 @@ def run(args) -> int:
         # each joint's identified fuzzy model, the gains carried onto its scale, with the
         # acceleration feed-forward of its inertia (the same structure for every kind)
         start = [design_template(args.kind, j, f) for j, f in zip(joints, fuzzies)]
-        from fricjax.io import read_json
+        from fricjax.identify.params import load_params
 
-        pdicts = [read_json(p, "PARAMS") for p in args.params]
+        pdicts = [load_params(p, "PARAMS") for p in args.params]
         pdict = pdicts[0]
     else:
         joints = [paper_joint()]
@@ -244,7 +244,7 @@ def run(args) -> int:
             from fricjax.app.user_joint import plant_block
 
             out["plant"] = plant_block(pd_, resolve_drive(args, pd_)[0])
-        write_json_atomic(out_path, out)
+        formats.write("tuned", out_path, out)
         ok = all(h["feasible"] and h["verified"] for h in res.history)
         if args.certificate == "continuous":
             what = f"LMI gamma {cert.gamma:g} {u['gamma']}"

@@ -104,35 +104,21 @@ def inertia_ratio(inertia: float) -> float:
 
 def load_joint(path, args=None):
     """``(joint, fuzzy)`` from a PARAMS file: the plant (identified mechanics and LuGre friction
-    with the built-in joint's drive and sensor) and the identified fuzzy model the controller
-    runs (its nodes and ``alpha_i``; a fuzzy block without them is refused)."""
+    with the drive of ``args`` (``--drive``, else the file's, else the built-in joint's)) and the
+    identified fuzzy model the controller runs (its nodes and ``alpha_i``)."""
     from fricjax.identify.params import load_params, params_to_joint
-    from fricjax.io import read_json, reading
+    from fricjax.io import reading
     from fricjax.plant import paper_joint
     from fricjax.synthesize import params_from_json
 
-    read_json(path, "PARAMS")  # folder, binary, NaN, absurd numbers: one line each
-    d = load_params(path)
+    d = load_params(path, "PARAMS")  # the params schema: every defect one line
     drive = paper_joint()
     if args is not None:
         from fricjax.app.drive_cli import resolve_drive
-
-        spec, _ = resolve_drive(args, d)
         from fricjax.drivespec import apply_drive
 
-        drive = apply_drive(drive, spec)
+        drive = apply_drive(drive, resolve_drive(args, d)[0])
     with reading("PARAMS", d):
-        if not isinstance(d["fuzzy"], dict) or "alpha" not in d["fuzzy"]:
-            from fricjax.errors import DataError, message
-
-            raise DataError(
-                message(
-                    "PARAMS.fuzzy.alpha",
-                    "the identified rates alpha_i [1/s], one per node",
-                    "nothing",
-                    "re-run `fricjax identify` (tune runs the identified fuzzy model)",
-                )
-            )
         fuzzy, _, _ = params_from_json(d)
         joint = params_to_joint(
             d,
