@@ -11,8 +11,10 @@ proposed controller: ``l_i, k_p, k_d, k_z, kappa'_i``; paper trajectory shortene
 Every method minimizes the same compiled objective (``BatchObjective.evaluate``) restricted to
 the certified set (the tuner's default, the sampled-loop check ``SampledCertificate`` over the
 +-20 % box; the start, Table II's gains, is outside it and is restored once, by re-synthesizing
-its (k_p, k_d), before any method runs, so all three start from the same certified point): the
-gradient tuner accepts only
+its (k_p, k_d) (and k_z over its outer grid), before any method runs, so all three start from
+the same certified point): the
+gradient tuner (its trust region restarted at the initial radius whenever it converges, as
+Nelder-Mead is restarted when its simplex collapses) accepts only
 certified iterates; Nelder-Mead (scipy, initial simplex steps log 2 as the fair comparison) and
 CMA-ES (``cma``, sigma0 0.3, 0.1 and 0.03: each its own run with the whole budget, the best
 of them is the baseline; default population, the population evaluated as one vmapped batch)
@@ -437,7 +439,9 @@ def main():
     result = {"benchmark": "tune", "duration_s": args.duration, "popsize": popsize}
     steps = 10**6  # the wall-time budget stops the gradient tuner
     if args.only in (None, "nominal"):
-        prob = certified_start(build_problem(reference=ref, settings=TuneSettings(steps=steps)))
+        prob = certified_start(
+            build_problem(reference=ref, settings=TuneSettings(steps=steps, restarts=steps))
+        )
         result["nominal"], _ = run_problem_bench(
             "nominal", prob, args.budget_nominal, popsize, args.seed, load, sigmas
         )
@@ -447,7 +451,7 @@ def main():
                 reference=ref,
                 plants=args.plants,
                 robust="cvar",
-                settings=TuneSettings(steps=steps),
+                settings=TuneSettings(steps=steps, restarts=steps),
             )
         )
         result["robust"], xs = run_problem_bench(

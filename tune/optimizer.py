@@ -17,7 +17,16 @@ active row with coordinates ``x``, cost ``c``, gradient ``g`` and Gauss-Newton H
    the first certified one is accepted and ``Delta`` becomes its length. If none decreases the
    cost or none is certified, ``Delta`` becomes a quarter of the shortest radius tried; a row
    whose ``Delta`` falls below ``min_radius`` is done.
-4. One ``jacfwd`` model call at the accepted points gives their new ``g, H``.
+   A row whose improving candidates were all rejected by the certificate then tries them
+   *along the certified set's boundary*: each step ``d`` with the part that would lower the
+   certificate's margin ``m`` below ``max(m(x), SLIDE_MARGIN)`` removed, on the margin's
+   linearization (its gradient by forward differences, one certificate call per coordinate),
+   all measured in one batched call (``tangent``); failing that, the certified point of the
+   segment to its best rejected candidate (bisection, ``project``).
+4. One ``jacfwd`` model call at the accepted points gives their new ``g, H``. A row whose
+   radius falls below ``min_radius`` may start again at ``radius`` (``restarts``): the
+   objective is flat at the scale of an encoder count, so a converged trust region does not
+   prove a local minimum.
 
 Why this and not a line search on the gradient: the objective is piecewise smooth at the scale
 of an encoder count (the quantizer's gradient is straight-through) and has a smoothed but steep
@@ -57,6 +66,7 @@ class SearchSettings(NamedTuple):
     shrink: float = 8.0  # the radius is divided by this after an iteration without a step [-]
     project: int = 4  # bisection steps of the projection onto the certified set (0: none) [-]
     tangent: bool = True  # blocked rows also try their steps along the certified boundary
+    restarts: int = 0  # a row that converged starts again from its point at ``radius`` [-]
     subspaces: bool = True  # also the model's steps without / with only each tuned field
 
 
@@ -387,6 +397,7 @@ def search(
             "rms": rms.tolist(),
             "radius": [float(st.radius)] * R,
             "done": [False] * R,
+            "restarts": [int(st.restarts)] * R,
             "history": history,
             "cost_initial": cost.tolist(),
             "rms_initial": rms.tolist(),
@@ -405,6 +416,7 @@ def search(
     rms = np.array(state["rms"], float)
     radius = np.array(state["radius"], float)
     done = np.array(state["done"], bool)
+    restarts = np.array(state.get("restarts", [0] * R), int)
     history = state["history"]
     n_runs, n_model, n_cert = state["runs"], state["model_runs"], state["cert"]
     sec0 = float(state["seconds"])
@@ -545,6 +557,9 @@ def search(
             if not accepted[r]:
                 radius[r] = min(radius[r], radii[r, 0] or radius[r]) / st.shrink
                 done[r] = radius[r] < st.min_radius
+                if done[r] and restarts[r] > 0:  # the objective is flat at the count's scale:
+                    restarts[r] -= 1  # steps of the initial radius measure it again
+                    radius[r], done[r] = st.radius, False
         if np.any(accepted):
             m = model(X)
             n_model += R * M
@@ -561,6 +576,7 @@ def search(
             rms=rms.tolist(),
             radius=radius.tolist(),
             done=done.tolist(),
+            restarts=restarts.tolist(),
             history=history,
             runs=n_runs,
             model_runs=n_model,

@@ -4,15 +4,16 @@ The paper tuned the observer gains ``l_i`` by hand; :func:`tune` tunes them (and
 ``kappa_i``, ``kappa'_i``, ``k_p``, ``k_d``, ``k_z`` of eq. 12, or the PD / DOB gains, so the
 baselines can be tuned by the same machinery) by gradient descent on a differentiable objective
 through :func:`fricjax.simulate.simulate`'s ``lax.scan``, and accepts a step only if the
-candidate's closed loop passes an LMI certificate (proposed controller only).
+candidate passes a certificate (:mod:`fricjax.tune.certificate`: by default the sampled-loop
+check of every node at every corner of a +-20 % box, for every controller kind).
 
 Parameters (:class:`Param`). Each tuned gain entry is an unconstrained coordinate ``x``:
 ``"linear"`` fields are the gain itself (``l_i``: signed), ``"log"`` fields are
 ``start * exp(x)`` (positive gains stay positive; an entry that is 0 in the start stays 0 and is
 not a parameter, e.g. ``kappa'_i`` outside the presliding band).
 
-Objective (:func:`make_objective`), per plant ``p`` of the batch, on the trajectory scored over
-``[t0, end]``:
+Objective (:func:`fricjax.tune.objective.make_batch_objective`), per plant ``p`` of the batch,
+on the trajectory scored over ``[t0, end]``:
 
     c_p = rms_p (1 + w s softplus((chatter_p / bound - 1) / s)) + effort_weight rms(tau_cmd)_p
 
@@ -29,29 +30,21 @@ cost is the mean over plants (``robust="mean"``) or the CVaR: the mean of the wo
 tangents in one pass, no stored residuals; DESIGN.md point 10) or reverse mode (``jax.grad``),
 vmapped over starts and plants, one compiled function per problem.
 
-Certificate (:class:`Certifier`, proposed controller): the closed-loop vertices
-``A_i + B2_i K`` of :func:`fricjax.loop_model.loop_vertices`, built from the candidate's own
-``l_i, kappa_i, kappa'_i, lambda, alpha_i`` and ``K = (s_z k_z, -k_p, -k_d)``, every node times
-every corner of the mismatch box ``|dsigma0| <= ds, |dd0| <= dd``, must admit one ``P > 0`` with
-the bounded-real LMI at level ``gamma`` (an *analysis* problem: ``B2`` is set to 0 so the
-checker's ``Y`` has no effect). Feasible means: the frozen local loops are quadratically stable
-over the whole polytope (one Lyapunov function) and the rms gain from a torque disturbance to
-the position error is below ``gamma`` [rad/(N m)]. Every feasible answer is re-checked by
-:func:`fricjax.lmi.verify` (``eigvalsh`` of each LMI, ``P > 0``, Hamiltonian H-inf norms of the
-vertices) on vertices rebuilt from the candidate's gains. docs/tune.md says which loop model
-and level make this meaningful on the built-in joint.
+Certificate (:mod:`fricjax.tune.certificate`): by default :class:`SampledCertificate`, the
+sampled loop the simulator runs at every fuzzy node times every corner of the mismatch box, each
+vertex with spectral radius < 1 (exact eigenvalues); ``certificate="continuous"`` is the paper's
+LMI (:class:`LMICertificate`: one ``P`` of the bounded-real LMI at level ``gamma`` over the
+continuous frozen models). docs/tune.md says what each certifies.
 
 Search (:func:`tune`, :mod:`fricjax.tune.optimizer`): a batched Gauss-Newton trust-region
 method; per iteration every start of every joint proposes steps on its Levenberg-Marquardt
 path (and on coordinate subspaces), all measured in one vmapped forward call
 (:mod:`fricjax.tune.objective`: joints x starts x candidates x plants x noise seeds); per start
-the best measured decrease that passes the certificate is accepted (a pluggable function,
-default :class:`LMICertificate`), else the certified point of the segment to the best rejected
-one (bisection), else the radius shrinks. A start outside the certified set is moved by the
-certificate's restoration (:func:`restore` for the LMI) or the run stops with the reason. The
+the best measured decrease that passes the certificate is accepted (a pluggable function),
+else a step along the certified set's boundary, else the certified point of the segment to the
+best rejected one (bisection), else the radius shrinks. A start outside the certified set is
+moved by the certificate's ``restore`` or the run stops with the reason. The
 state after every iteration can be checkpointed (atomic JSON) and resumed bit for bit.
-:func:`make_objective` is the first tuner's single-joint objective (forward or reverse mode),
-kept for callers and the benchmark's reverse-mode timing.
 """
 
 from __future__ import annotations
@@ -64,7 +57,6 @@ from pathlib import Path
 from typing import Any, NamedTuple
 
 import jax
-import jax.numpy as jnp
 import numpy as np
 from fricjax.tune.certificate import (  # noqa: F401 (public names of fricjax.tune.tuner)
     Certificate,
@@ -88,7 +80,6 @@ from fricjax.tune.coordinates import (  # noqa: F401 (public names of fricjax.tu
 from fricjax.tune.optimizer import SearchSettings, _check_grad, search  # noqa: F401
 
 from fricjax.controllers.fuzzy_observer import ProposedGains
-from fricjax.controllers.serialize import controller_for
 from fricjax.controllers.validation import validate_gains
 from fricjax.errors import (
     FricjaxTypeError,
@@ -96,135 +87,6 @@ from fricjax.errors import (
     SpecError,
     message,
 )
-
-#: Chatter penalty slope above the bound (the fair comparison's, nelder_mead.nelder_mead).
-CHATTER_WEIGHT = 100.0
-#: Width (in chatter / bound) over which the chatter penalty's kink is smoothed.
-CHATTER_SMOOTH = 0.02
-#: Cost of a diverged run [rad] (as nelder_mead.nelder_mead).
-DIVERGED_COST = 1.0
-#: Shipped result of `fricjax tune` on the built-in joint (the demo's cached row).
-#: The shipped `fricjax tune` result (package data, read through importlib.resources).
-GRADIENT_TUNED_PATH = (
-    __import__("importlib.resources").resources.files("fricjax") / "data" / "gradient_tuned.json"
-)
-
-# --------------------------------------------------------------------------------------------
-# Objective
-
-
-class Objective(NamedTuple):
-    """The compiled objective of a problem.
-
-    ``value_and_grad(X (S, P)) -> (cost (S,), grad (S, P), rms (S,), chatter (S,),
-    diverged (S,))`` where ``rms``/``chatter`` are batch means over the plants and ``diverged``
-    the number of diverged plants; ``value(X)`` the same without the gradient (grad zeros).
-    """
-
-    value_and_grad: Any
-    value: Any
-    mode: str
-    n_plants: int
-
-
-def stack_joints(joints):
-    """One :class:`fricjax.plant.Joint` whose leaves have a leading plant axis."""
-    return jax.tree_util.tree_map(
-        lambda *xs: jnp.stack([jnp.asarray(x, float) for x in xs]), *joints
-    )
-
-
-def make_objective(
-    joints,
-    start,
-    lay: Layout,
-    reference,
-    *,
-    key=None,
-    t0: float = 0.5,
-    chatter_bound: float,
-    effort_weight: float = 0.0,
-    robust: str = "mean",
-    cvar_alpha: float = 0.25,
-    mode: str = "forward",
-    dt: float = 1e-3,
-    substeps: int = 10,
-) -> Objective:
-    """The objective of the module docstring over the plants ``joints`` (a list), jitted.
-
-    ``mode="forward"`` differentiates by ``jax.jacfwd`` (one pass, ``P`` tangents),
-    ``"reverse"`` by ``jax.grad`` (stores the scan's residuals: memory ~ steps). ``dt`` is the
-    control period [s]; the objective maps coordinates of shape ``(starts, P)`` to costs [rad].
-    """
-    from fricjax.metrics import chatter
-    from fricjax.simulate import _check_inputs, _simulate, rms_error
-
-    if mode not in ("forward", "reverse"):
-        raise SpecError(message("mode", "'forward' or 'reverse'", mode, "use 'forward'"))
-    if robust not in ("mean", "cvar"):
-        raise SpecError(message("robust", "'mean' or 'cvar'", robust, "use 'mean'"))
-    if not (0 < cvar_alpha <= 1):
-        raise ParameterError(message("cvar_alpha", "a fraction in (0, 1]", cvar_alpha, "e.g. 0.25"))
-    controller = controller_for(start)
-    for j in joints:  # concrete checks before tracing (the plant sub-step, the reference)
-        _check_inputs(j, controller, reference, dt, substeps, None)
-    from fricjax.friction import static_exponents
-
-    jb = static_exponents(stack_joints(joints))  # one integer Stribeck exponent: products
-    n_plants = len(joints)
-    n_worst = max(1, math.ceil(cvar_alpha * n_plants))
-    key = jax.random.PRNGKey(0) if key is None else key
-    ref = jax.tree_util.tree_map(lambda a: jnp.asarray(a, float), reference)
-    dist = jnp.zeros_like(ref.t)
-    bound = float(chatter_bound)
-
-    def one_plant(j, g):
-        tr = _simulate(j, controller, g, ref, key, dist, float(dt), int(substeps))
-        rms = rms_error(tr, t0)
-        ch = chatter(tr, t0)
-        # The fair comparison's kink rms (1 + w max(0, r - 1)), r = chatter / bound, smoothed
-        # over a width CHATTER_SMOOTH of r, so the gradient sees an active bound before a
-        # step crosses it (with the kink, steps along the bound are rejected, not slid along).
-        r = (ch / bound - 1.0) / CHATTER_SMOOTH
-        c = rms * (1.0 + CHATTER_WEIGHT * CHATTER_SMOOTH * jax.nn.softplus(r))
-        if effort_weight:
-            mask = tr.t >= t0 - 1e-9
-            eff = jnp.sqrt(jnp.sum(jnp.where(mask, tr.tau_cmd**2, 0.0)) / jnp.sum(mask))
-            c = c + effort_weight * eff
-        bad = tr.status.diverged | ~jnp.isfinite(c)
-        c = jnp.where(bad, DIVERGED_COST, c)
-        return c, (rms, ch, bad)
-
-    def cost(x):
-        g = unpack(start, lay, x)
-        c, (rms, ch, bad) = jax.vmap(one_plant, in_axes=(0, None))(jb, g)
-        if robust == "cvar" and n_plants > 1:
-            total = jnp.mean(jax.lax.top_k(c, n_worst)[0])
-        else:
-            total = jnp.mean(c)
-        aux = (total, jnp.mean(rms), jnp.mean(ch), jnp.sum(bad))
-        return total, aux
-
-    if mode == "forward":
-
-        def vg(x):
-            grad, aux = jax.jacfwd(cost, has_aux=True)(x)
-            return (aux[0], grad) + aux[1:]
-    else:
-
-        def vg(x):
-            (_, aux), grad = jax.value_and_grad(cost, has_aux=True)(x)
-            return (aux[0], grad) + aux[1:]
-
-    def val(x):
-        _, aux = cost(x)
-        return (aux[0], jnp.zeros_like(x)) + aux[1:]
-
-    from fricjax.batch import batched
-
-    # The starts are sharded over the local devices (fricjax.batch: one runner for every batch).
-    return Objective(batched(vg), batched(val), mode, n_plants)
-
 
 # --------------------------------------------------------------------------------------------
 # The search (fricjax.tune.optimizer) on a problem
@@ -655,68 +517,3 @@ def tuned_to_json(result: TuneResult, problem: Problem) -> dict:
         "problem": problem.problem_id,
         "settings": {k: d[k] for k in d if k not in ("joint", "start")},
     }
-
-
-def plot_history(tuned: dict):
-    """Figure of the tuning history: RMS of every accepted iterate per start, and gamma."""
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    fig, ax = plt.subplots(figsize=(7, 3.8))
-    h = tuned["history"]
-    for s in sorted({e["start"] for e in h}):
-        e = [x for x in h if x["start"] == s]
-        ax.semilogy(
-            [x["iteration"] for x in e], [x["rms"] for x in e], "o-", ms=3, label=f"start {s}"
-        )
-    ax.axhline(tuned["rms_initial"], color="k", ls=":", lw=0.8, label="start (Table II l_i)")
-    g = next((x["gamma"] for x in h if x["gamma"] is not None), None)
-    ok = all(x["feasible"] and x["verified"] for x in h)
-    ax.set(
-        xlabel="iteration (accepted iterates)",
-        ylabel="RMS error [rad]",
-        title=f"gradient tuning, LMI certificate at gamma = {g}: "
-        f"{'every' if ok else 'NOT every'} accepted iterate feasible and verified",
-    )
-    ax.title.set_fontsize(9)
-    ax.legend(fontsize=8)
-    fig.tight_layout()
-    return fig
-
-
-def demo_step(ctx) -> None:
-    """Demo step: the row ``proposed_gradient_tuned`` and ``tuning_history.png``.
-
-    Uses the shipped :data:`GRADIENT_TUNED_PATH` (a `fricjax tune` result on the built-in
-    joint) unless ``ctx.retune`` (then the CLI defaults are rerun, minutes).
-    """
-    import matplotlib.pyplot as plt
-
-    from fricjax import formats
-    from fricjax.io import save_figure_atomic
-    from fricjax.synthesize import controller_from_json
-
-    if ctx.retune:
-        prob = build_problem(ctx.joint, reference=ctx.reference)
-        res = run_problem(prob, progress=getattr(ctx, "progress", None))
-        d = tuned_to_json(res, prob)
-        formats.write("tuned", Path(ctx.out) / "gradient_tuned.json", d)
-    else:
-        d = formats.read("tuned", GRADIENT_TUNED_PATH)
-    gains = controller_from_json(d)
-    _, s = ctx.run("proposed_gradient_tuned", gains)
-    ctx.results["gradient_tuning"] = {
-        "rms_initial": d["rms_initial"],
-        "rms_final_recorded": d["rms_final"],
-        "rms_resimulated": s.rms,
-        "iterations": len({h["iteration"] for h in d["history"]}),
-        "all_feasible_verified": all(h["feasible"] and h["verified"] for h in d["history"]),
-        "n_simulations": d["n_simulations"],
-        "stopped": d["stopped"],
-    }
-    fig = plot_history(d)
-    path = save_figure_atomic(fig, Path(ctx.out) / "tuning_history.png", dpi=110)
-    plt.close(fig)
-    ctx.results.setdefault("figures", []).append(str(path))

@@ -324,7 +324,7 @@ def step_plots(ctx: Context) -> None:
 def _gradient_tuned(ctx: Context) -> None:
     """Demo step: the proposed controller with observer gains tuned by :mod:`fricjax.tune`
     (row ``proposed_gradient_tuned``, plot ``tuning_history.png``)."""
-    from fricjax.tune.tuner import demo_step
+    from fricjax.app.tuning_demo import demo_step
 
     demo_step(ctx)
 

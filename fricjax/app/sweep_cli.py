@@ -63,6 +63,15 @@ def register(subparsers) -> None:
         type=input_file,
         help="distributions (default: +-20%% on every plant parameter)",
     )
+    p.add_argument(
+        "--baseline",
+        metavar="TUNED.json",
+        type=input_file,
+        action="append",
+        default=[],
+        help="a tuned or synthesized PD or DOB (`fricjax tune --kind pd`, ...) that replaces "
+        "that baseline, so every controller runs as tuned under the same rules (repeatable)",
+    )
     p.add_argument("--seed", type=int, default=0, help="seed of the samples (default 0)")
     p.add_argument(
         "--chunk",
@@ -172,6 +181,8 @@ def run(args) -> int:
     else:
         with reading("CONTROLLER.json", d):
             controllers = controllers_from_json(d)
+    for path in args.baseline:
+        controllers.update(_baseline_file(path))
     if plant is not None:
         pass
     elif args.spec:
@@ -233,6 +244,28 @@ def _plant(args, d):
     if isinstance(d, dict) and isinstance(d.get("plant"), dict):
         return d["plant"]
     return None
+
+
+def _baseline_file(path) -> dict:
+    """``{kind: (controller, gains)}`` of a ``--baseline`` file (its own controller's kind)."""
+    from fricjax.controllers.serialize import controller_for
+    from fricjax.io import reading
+    from fricjax.synthesize import controller_from_json
+
+    d = _read_json(path, "--baseline")
+    with reading("--baseline", d):
+        g = controller_from_json(d)
+    kind = (d.get("controller") or {}).get("kind") if isinstance(d, dict) else None
+    if kind not in ("pd", "dob"):
+        raise SpecError(
+            message(
+                "--baseline",
+                "a PD or DOB controller file (`fricjax tune --kind pd`)",
+                f"{path} holding {kind!r}",
+                "pass the proposed controller as CONTROLLER.json",
+            )
+        )
+    return {kind: (controller_for(g), g)}
 
 
 def _user_joint(args, d, plant):
