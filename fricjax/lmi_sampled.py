@@ -576,42 +576,49 @@ def _hat_closed(tv: Transformed, K, idx=None):
     return A[None] + np.einsum("vni,bim->bvnm", B, KC)
 
 
-def h2_figures(tv: Transformed, vs: VertexSet, Ks, w, idx, chunk: int = 2**22):
+def gramians(A, Q, tol: float = 1e-15, max_doublings: int = 60):
+    """``X = A X A' + Q`` for stacks ``A (..., n, n)`` (every spectral radius < 1) and
+    ``Q (..., n, n)`` by Smith's doubling: ``X <- X + A X A'``, ``A <- A A``, until
+    ``A^(2^k)`` is below ``tol`` relative (about ``log2(35 / (1 - rho))`` steps: 17 at
+    ``rho = 0.9995``), every matrix of the stack at once."""
+    X = np.array(Q, float)
+    Ak = np.array(A, float)
+    for _ in range(max_doublings):
+        X = X + Ak @ X @ np.swapaxes(Ak, -1, -2)
+        Ak = Ak @ Ak
+        if np.max(np.abs(Ak)) < tol:
+            break
+    return X
+
+
+def h2_figures(tv: Transformed, vs: VertexSet, Ks, w, idx):
     """``(chatter (k,), error (k,))`` predicted at each ``Ks (k, 1, 2)`` over the vertices
     ``idx``, weighted by ``w`` per node: ``chatter = sqrt(sum_i w_i ||noise -> tau_cmd -
     tau_prev||_2^2)`` [N m], ``error = sqrt(sum_i w_i ||unit torque -> e||_2^2)``; ``inf``
-    where a vertex has spectral radius >= :data:`RHO_MAX`. The gramians
-    ``X = A X A' + B B'`` of every (K, vertex) are one batched solve of
-    ``(I - A (x) A) vec X = vec(B B')`` (both right-hand sides at once), in chunks of about
-    ``chunk`` matrix entries."""
+    where a vertex has spectral radius >= :data:`RHO_MAX`. The gramians of every (K, vertex)
+    are computed together (:func:`gramians`)."""
     Ks = np.asarray(Ks, float).reshape(-1, 1, 2)
     idx = np.asarray(idx)
     Acl = _hat_closed(tv, Ks, idx)  # (k, m, n, n)
     k, m, n = Acl.shape[:3]
     ch, er = np.full(k, math.inf), np.full(k, math.inf)
-    ok = np.max(np.abs(np.linalg.eigvals(Acl)), axis=(-1, -2)) < RHO_MAX
+    good = np.flatnonzero(np.max(np.abs(np.linalg.eigvals(Acl)), axis=(-1, -2)) < RHO_MAX)
+    if good.size == 0:
+        return ch, er
     wmap = {float(x): float(wi) for x, wi in zip(sorted(set(vs.node.tolist())), w)}
     wv = np.array([wmap[float(vs.node[v])] for v in idx])
     Bn = tv.Bw[idx][:, :, :2] * tv.cw[0]
     Bd = tv.Bw[idx][:, :, 2:] * tv.cw[2]
-    Q = np.stack([Bn @ np.swapaxes(Bn, 1, 2), Bd @ np.swapaxes(Bd, 1, 2)], -1)  # (m, n, n, 2)
-    rhs = Q.reshape(m, n * n, 2)
-    Cz = np.broadcast_to(tv.Cd[idx], (k, m, 1, n)).copy()  # chatter rows: Cd + Dd K on y
-    Cz[..., :2] += tv.Dd[idx][None] @ (Ks * tv.s[:2])[:, None]
-    Ce = tv.Ce[idx]
-    eye = np.eye(n * n)
-    good = np.flatnonzero(ok)
-    step = max(1, chunk // (m * n**4))
-    for lo in range(0, good.size, step):
-        sel = good[lo : lo + step]
-        A = Acl[sel]
-        lhs = eye - np.einsum("bvij,bvkl->bvikjl", A, A).reshape(len(sel), m, n * n, n * n)
-        X = np.linalg.solve(lhs, np.broadcast_to(rhs, (len(sel),) + rhs.shape))
-        X = X.reshape(len(sel), m, n, n, 2)
-        c = np.einsum("bvi,bvij,bvj->bv", Cz[sel][:, :, 0], X[..., 0], Cz[sel][:, :, 0])
-        e = np.einsum("vi,bvij,vj->bv", Ce[:, 0], X[..., 1], Ce[:, 0])
-        ch[sel] = np.sqrt(np.maximum(c @ wv, 0.0))
-        er[sel] = np.sqrt(np.maximum(e @ wv, 0.0))
+    A = Acl[good]
+    X = gramians(A, np.broadcast_to(Bn @ np.swapaxes(Bn, 1, 2), A.shape))
+    Xd = gramians(A, np.broadcast_to(Bd @ np.swapaxes(Bd, 1, 2), A.shape))
+    Cz = np.broadcast_to(tv.Cd[idx][:, 0], (good.size, m, n)).copy()  # Cd + Dd K on y
+    Cz[..., :2] += tv.Dd[idx][None, :, 0, :1] * (Ks[good] * tv.s[:2])
+    Ce = tv.Ce[idx][:, 0]
+    c = np.einsum("bvi,bvij,bvj->bv", Cz, X, Cz)
+    e = np.einsum("vi,bvij,vj->bv", Ce, Xd, Ce)
+    ch[good] = np.sqrt(np.maximum(c @ wv, 0.0))
+    er[good] = np.sqrt(np.maximum(e @ wv, 0.0))
     return ch, er
 
 
@@ -633,19 +640,35 @@ def _search(tv, vs, w, bound, grid):
     if not feas:
         best = min(f[1] for f in figs)
         return None, best, math.nan, f"chatter bound (least predicted chatter {best:.3g} N m)"
-    # the box corners of the candidates in ascending error, in doubling batches (one batched
-    # eigenvalue call each) until one is stable at every vertex
-    lo, size = 0, 1
-    while lo < min(len(feas), 200):
-        part = feas[lo : min(lo + size, 200)]
-        Kb = np.stack([Ks[i] for i, _, _ in part])
-        rho = np.max(np.abs(np.linalg.eigvals(_hat_closed(tv, Kb))), axis=-1)  # (b, m)
-        ok = np.flatnonzero(np.all(rho < 1.0, axis=1))
-        if ok.size:
-            i, ch, er = part[ok[0]]
-            return Ks[i], ch, er, ""
-        lo, size = lo + len(part), min(2 * size, 32)
+    # the box corners of the candidates in ascending error, in doubling batches, until one is
+    # stable at every vertex; the vertices that failed a candidate are checked first (cutting
+    # planes: the same few corners reject most candidates, one small eigenvalue call each)
+    Kf = np.stack([Ks[i] for i, _, _ in feas[:200]])
+    i = _first_stable(tv, Kf)
+    if i is not None:
+        _, ch, er = feas[i]
+        return Kf[i], ch, er, ""
     return None, feas[0][1], feas[0][2], "stability of the box corners"
+
+
+def _first_stable(tv: Transformed, Ks) -> int | None:
+    """Index of the first ``K`` of ``Ks (k, 1, 2)`` whose closed loop is stable at every vertex
+    of ``tv`` (module docstring of :func:`_search`), or None."""
+    hard = np.zeros(0, int)
+    lo, size = 0, 1
+    while lo < len(Ks):
+        part = np.arange(lo, min(lo + size, len(Ks)))
+        if hard.size:  # the vertices that rejected earlier candidates first
+            rh = np.max(np.abs(np.linalg.eigvals(_hat_closed(tv, Ks[part], hard))), axis=-1)
+            part = part[np.all(rh < 1.0, axis=1)]
+        if part.size:
+            rho = np.max(np.abs(np.linalg.eigvals(_hat_closed(tv, Ks[part]))), axis=-1)
+            ok = np.flatnonzero(np.all(rho < 1.0, axis=1))
+            if ok.size:
+                return int(part[ok[0]])
+            hard = np.union1d(hard, np.argmax(rho, axis=1))
+        lo, size = lo + size, min(2 * size, 32)
+    return None
 
 
 def most_stable_gain(kind: str, gains, joint, box=None, *, dt=1e-3, nodes=None, points=25):
@@ -665,17 +688,13 @@ def most_stable_gain(kind: str, gains, joint, box=None, *, dt=1e-3, nodes=None, 
     Ks = np.stack([-kp.ravel(), -kd.ravel()], axis=1)[:, None, :]
     nom = np.flatnonzero(vs.nominal)
     rho_nom = np.max(np.abs(np.linalg.eigvals(_hat_closed(tv, Ks, nom))), axis=(-1, -2))
-    order = [i for i in np.argsort(rho_nom, kind="stable") if rho_nom[i] < 1.0]
-    lo, size = 0, 1
-    while lo < len(order):
-        part = order[lo : lo + size]
-        rho = np.max(np.abs(np.linalg.eigvals(_hat_closed(tv, Ks[part]))), axis=(-1, -2))
-        ok = np.flatnonzero(rho < 1.0)
-        if ok.size:
-            best = ok[np.argmin(rho[ok])]
-            return Ks[part[best]].reshape(1, 2), float(1.0 - rho[best])
-        lo, size = lo + len(part), min(2 * size, 32)
-    return None, math.nan
+    order = np.array([i for i in np.argsort(rho_nom, kind="stable") if rho_nom[i] < 1.0], int)
+    i = _first_stable(tv, Ks[order]) if order.size else None
+    if i is None:
+        return None, math.nan
+    K = Ks[order[i]]
+    rho = np.max(np.abs(np.linalg.eigvals(_hat_closed(tv, K)[0])))
+    return K.reshape(1, 2), float(1.0 - rho)
 
 
 def gain_ranges(joint):

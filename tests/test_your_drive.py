@@ -122,94 +122,53 @@ def test_identified_spec_perturbs_only_what_the_joint_has():
     assert s.parameters["sigma0"].kind == "uniform"
 
 
-@pytest.mark.slow
-@pytest.mark.skip(
-    reason="issue 18, open: after the merge the EMPS chain ran past 7 minutes on this machine "
-    "(the continuous LMI on 27 nodes takes ~34 s a check); it passed on its branch in 73-127 s"
-)
+@pytest.mark.slow  # ~2 min: identify, three syntheses, three tunings, a sweep
 def test_emps_chain_from_the_cli(tmp_path, capsys):
-    """identify -> synthesize -> tune (1 step) -> sweep, on EMPS with the drive read from the
-    log (force limit 1.5x the log's range, 1 kHz, its encoder step)."""
+    """identify -> synthesize (proposed, PD, DOB: each certified on the sampled loop over the
+    +-20 % box) -> tune each from its synthesis (2 certified steps) -> sweep the identified
+    drive with the tuned PD and DOB as baselines, on EMPS with the drive read from the log
+    (force limit 1.5x the log's range, 1 kHz, its encoder step). The tuned compensator beats
+    both on the held-out joints, saturating in under 5 % of the periods."""
     params = tmp_path / "params.json"
-    assert (
-        main(
-            [
-                "identify",
-                str(EMPS),
-                "--position-unit",
-                "m",
-                "--effort-unit",
-                "N",
-                "--out",
-                str(params),
-                "--no-progress",
-            ]
-        )
-        == 0
-    )
+    argv = ["identify", str(EMPS), "--position-unit", "m", "--effort-unit", "N"]
+    assert main([*argv, "--out", str(params), "--no-progress"]) == 0
     err = capsys.readouterr().err
     assert "inertia 9" in err and "kg" in err and "warning:" in err
     d = json.loads(params.read_text())
     assert d["drive"]["kind"] == "prismatic" and d["drive"]["dt"] == pytest.approx(1e-3)
     assert len(d["reference"]["q"]) == 24841
-    # synthesize: a certificate, or exit 3 naming the constraint that fails
-    ctrl = tmp_path / "controller.json"
-    rc = main(["synthesize", str(params), "--out", str(ctrl), "--dsigma0", "0"])
-    out = capsys.readouterr()
-    assert rc in (0, 3)
-    assert "m/N" in out.out
-    if rc == 3:
-        assert "vertices" in out.err or "infeasible" in out.err
-    assert json.loads(ctrl.read_text())["plant"]["drive"]["kind"] == "prismatic"
-    # tune: the start is checked before the first iteration
-    rc = main(
-        [
-            "tune",
-            str(params),
-            "--out",
-            str(tmp_path / "tuned.json"),
-            "--steps",
-            "1",
-            "--duration",
-            "1",
-            "--no-progress",
-        ]
-    )
-    out = capsys.readouterr()
-    assert rc in (0, 3)
-    if rc == 3:
-        assert "not LMI-certified" in out.err
-        assert "vertices" in out.err or "infeasib" in out.err  # the constraint that fails
-    # sweep the identified joint: its drive, its reference, what was identified
+    tuned = {}
+    for kind in ("proposed", "pd", "dob"):
+        ctrl = tmp_path / f"controller-{kind}.json"
+        rc = main(["synthesize", str(params), "--kind", kind, "--out", str(ctrl)])
+        out = capsys.readouterr().out
+        assert rc == 0 and "status optimal" in out and " m chatter" in out and " N " in out
+        c = json.loads(ctrl.read_text())
+        assert c["plant"]["drive"]["kind"] == "prismatic" and c["sampled"]["rho_max"] < 1
+        from fricjax.plainjson import verify_sampled
+
+        assert verify_sampled(str(ctrl))["ok"]  # the certificate, with numpy alone
+        tuned[kind] = tmp_path / f"tuned-{kind}.json"
+        argv = ["tune", str(params), "--start", str(ctrl), "--out", str(tuned[kind])]
+        assert main([*argv, "--steps", "2", "--duration", "3", "--no-progress"]) == 0
+        out = capsys.readouterr().out
+        assert "all certified (sampled loop, +-20% box)" in out and "reference: the log" in out
+        t = json.loads(tuned[kind].read_text())
+        assert t["controller"]["kind"] == kind and t["rms_final"] <= t["rms_initial"]
     sw = tmp_path / "sw"
-    rc = main(
-        [
-            "sweep",
-            str(params),
-            "--samples",
-            "2",
-            "--duration",
-            "3",
-            "--out",
-            str(sw),
-            "--no-progress",
-        ]
-    )
+    argv = ["sweep", str(tuned["proposed"]), "--baseline", str(tuned["pd"])]
+    argv += ["--baseline", str(tuned["dob"]), "--samples", "8", "--duration", "3"]
+    assert main([*argv, "--seed", "7", "--out", str(sw), "--no-progress"]) == 0
     out = capsys.readouterr().out
-    assert rc == 0
     assert "saturated" in out and " m," in out
     s = json.loads((sw / "summary.json").read_text())
     assert set(s["controllers"]) == {"pd", "dob", "proposed"}
     assert "link_inertia" not in s["spec"]["parameters"]
-    for c in s["controllers"].values():
-        assert 0.0 <= c["saturated_fraction"] <= 1.0
-    # the scaled PD tracks the log's reference on the 95 kg axis within the force limit, and
-    # the proposed controller carried over by the inertia and sigma0 ratios stays bounded,
-    # saturating in under 5 % of the periods
-    assert s["controllers"]["pd"]["saturated_fraction"] == 0.0
-    assert s["controllers"]["pd"]["rms_median"] < 0.01
-    assert s["controllers"]["proposed"]["rms_median"] < 0.01
-    assert s["controllers"]["proposed"]["saturated_periods_p95"] < 0.05
+    c = s["controllers"]
+    for k in ("pd", "dob"):  # held-out joints: median and 95th percentile
+        assert c["proposed"]["rms_median"] < c[k]["rms_median"], (k, c)
+        assert c["proposed"]["rms_p95"] < c[k]["rms_p95"], (k, c)
+    assert c["proposed"]["saturated_periods_p95"] < 0.05 and c["proposed"]["diverged_fraction"] == 0
 
 
 def test_scaled_paper_reference_covers_the_log_motion():

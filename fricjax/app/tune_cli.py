@@ -86,6 +86,13 @@ def register(subparsers) -> None:
         "acceleration feed-forward of its inertia, as the fair comparison)",
     )
     p.add_argument(
+        "--start",
+        metavar="CONTROLLER.json",
+        type=input_file,
+        help="start from these gains (a `fricjax synthesize` or `fricjax tune` result; its kind "
+        "is tuned) instead of Table II's scaled to the joint",
+    )
+    p.add_argument(
         "--certificate",
         choices=("sampled", "continuous", "none"),
         default="sampled",
@@ -204,6 +211,8 @@ def run(args) -> int:
             from fricjax.drivespec import apply_drive
 
             joints = [apply_drive(joints[0], resolve_drive(args, None)[0])]
+    if args.start:
+        start = [_start_file(args.start, args)] * len(joints)
     spec, _ = resolve_drive(args, pdict)
     _check_rate(spec)
     # one reference for the batch: the first joint's (its log's q_ref, or --reference)
@@ -264,6 +273,19 @@ def run(args) -> int:
         if os.path.exists(ck):
             os.unlink(ck)
     return 0
+
+
+def _start_file(path, args):
+    """The gains of ``--start`` (a controller or tuned file); sets ``args.kind`` to their kind."""
+    from fricjax import formats
+    from fricjax.io import reading
+    from fricjax.synthesize import controller_from_json
+
+    d = formats.read(("controller", "tuned"), path, what="--start")
+    with reading("--start", d):
+        g = controller_from_json(d)
+    args.kind = (d.get("controller") or {}).get("kind", "proposed")
+    return g
 
 
 def _certificate(args):
