@@ -407,6 +407,11 @@ def certified_start(prob):
     xr, _, _, reason = cert.restore(x0)
     if xr is None:
         raise SystemExit(f"the start cannot be certified: {reason}")
+    from fricjax.tune.optimizer import _best_of, subspace_groups
+
+    st = prob.settings
+    n = st.candidates + (len(subspace_groups(prob.layout)) if st.subspaces else 0)
+    xr = _best_of(prob.objective, np.atleast_2d(xr), 0, n)  # as the search does
     print(f"start restored into the certified set in {time.perf_counter() - t:.1f} s")
     return prob._replace(x_starts=np.asarray(xr)[None])
 

@@ -577,8 +577,8 @@ def _hat_closed(tv: Transformed, K, idx=None):
 
 
 def gramians(A, Q, tol: float = 1e-15, max_doublings: int = 60):
-    """``X = A X A' + Q`` for stacks ``A (..., n, n)`` (every spectral radius < 1) and
-    ``Q (..., n, n)`` by Smith's doubling: ``X <- X + A X A'``, ``A <- A A``, until
+    """``X = A X A' + Q`` for stacks ``A (m, n, n)`` (every spectral radius < 1; any leading
+    shape) and ``Q`` of the same shape by Smith's doubling: ``X <- X + A X A'``, ``A <- A A``, until
     ``A^(2^k)`` is below ``tol`` relative (about ``log2(35 / (1 - rho))`` steps: 17 at
     ``rho = 0.9995``), every matrix of the stack at once."""
     X = np.array(Q, float)

@@ -278,12 +278,15 @@ class SampledCertificate:
         return out
 
     def restore(self, x):
-        """``(x, steps, status, reason)``: ``x`` with its feedback gains re-synthesized on the
-        certificate's vertices, or ``(None, ...)`` with the reason. The synthesis
+        """``(X, steps, status, reason)``: certified points ``X (k, P)`` (the search starts
+        from the one of least cost), or ``(None, ...)`` with the reason: ``x`` with its feedback
+        gains re-synthesized on the certificate's vertices. The synthesis
         (:func:`fricjax.lmi_sampled.synthesize_best`) holds every other gain but ``k_z`` / the
         DOB cut-off when those are tuned (its outer grid); if no ``K`` meets the chatter bound
         (the objective's penalty, not the certificate), the most stable certified ``K``
-        (:func:`fricjax.lmi_sampled.most_stable_gain`) is the start instead."""
+        (:func:`fricjax.lmi_sampled.most_stable_gain`) is the start instead. ``X`` holds the best
+        synthesis first, then every other certified one of the outer grid (``status`` is the
+        first's)."""
         from fricjax.lmi_sampled import most_stable_gain, outer_grid, synthesize_best
         from fricjax.sampled_model import KINDS
 
@@ -296,7 +299,7 @@ class SampledCertificate:
         outer = {"proposed": "k_z", "dob": "cutoff"}.get(self.kind)
         cands = outer_grid(self.kind, g) if outer in tuned else [g]
         kw = dict(dt=self.dt, nodes=self.nodes)
-        best, _ = synthesize_best(
+        best, results = synthesize_best(
             self.kind,
             g,
             self.joint,
@@ -320,4 +323,11 @@ class SampledCertificate:
         st = self([concrete_gains(self.template, self.lay, xr)])[0]
         if not st.feasible:
             return None, len(cands), st, "restored not certified"
-        return xr, len(cands), st, "certified"
+        # every certified synthesis of the outer grid: the search measures them and starts
+        # from the best (the synthesis optimizes a disturbance H2, not the task)
+        rows = [xr] + [
+            coordinates_of(r.gains, self.template, self.lay)
+            for r in results
+            if r.gains is not None and r is not best
+        ]
+        return np.stack(rows), len(cands), st, "certified"

@@ -110,6 +110,17 @@ def check(certify, gains_list) -> CertCheck:
 SLIDE_MARGIN = 1e-3
 
 
+def _best_of(objective, Xc, task, rows: int):
+    """The row of ``Xc (k, P)`` (certified restoration candidates) of least measured cost, in
+    one batched call padded to the search's compiled batch of ``rows``."""
+    if len(Xc) == 1:
+        return Xc[0]
+    Xc = Xc[:rows]
+    pad = np.concatenate([Xc, np.repeat(Xc[:1], rows - len(Xc), axis=0)])
+    c = np.asarray(objective.evaluate(jnp.asarray(pad), jnp.full(rows, task))[0])[: len(Xc)]
+    return Xc[int(np.argmin(np.where(np.isfinite(c), c, np.inf)))]
+
+
 def _margin_gradient(certify, gains_of, x, h: float = 1e-4):
     """``(d margin / dx (P,), margin, certificate calls)`` of the certificate's margin at ``x``
     by forward differences of step ``h``; the gradient None if it gives no finite margin."""
@@ -313,6 +324,8 @@ def search(
         m = objective.model(jnp.asarray(Xm), tj)
         return [np.asarray(a) for a in m]
 
+    # candidates per row of an iteration: the compiled batch is rows x n_cand
+    n_cand = st.candidates + (len(subspace_groups(lay)) if st.subspaces else 0)
     if state is None:
         notes, n_cert = [], 0
         cc = None
@@ -343,8 +356,9 @@ def search(
                     raise SolverError(
                         message("start", "a certified start", why, f"restoration failed: {reason}")
                     )
+                xr = _best_of(objective, np.atleast_2d(xr), tasks[r], R * n_cand)
                 notes.append(
-                    f"{why}: moved to the nearest certified point found ({k} restoration steps, "
+                    f"{why}: moved to a certified point ({k} restoration steps, "
                     f"|dx| = {float(np.linalg.norm(xr - X[r])):.3g}, changes "
                     + ", ".join(
                         f"{n} {a:.4g}->{b:.4g}"

@@ -69,6 +69,12 @@ def register(subparsers) -> None:
         help="initial trust radius (default 0.5)",
     )
     p.add_argument(
+        "--restarts",
+        type=number(ge=0, integer=True, example=2),
+        default=0,
+        help="restart a converged search at the initial radius up to N times (default 0)",
+    )
+    p.add_argument(
         "--candidates",
         type=number(ge=1, integer=True, example=8),
         default=8,
@@ -234,7 +240,12 @@ def run(args) -> int:
         robust=args.robust,
         certificate=cert,
         box=box,
-        settings=TuneSettings(steps=args.steps, radius=args.radius, candidates=args.candidates),
+        settings=TuneSettings(
+            steps=args.steps,
+            radius=args.radius,
+            candidates=args.candidates,
+            restarts=args.restarts,
+        ),
     )
     _check_start(prob, u)
     ck = args.checkpoint or f"{args.out}.ckpt.json"
