@@ -112,9 +112,9 @@ def run_problem_bench(name, prob, budget, popsize, seed, load, sigmas=(0.3, 0.1,
     certify = prob.certifier[0]
     x0 = prob.x_starts[0]
     P = x0.size
-    from fricjax.tune.optimizer import subspace_groups
+    from fricjax.tune.optimizer import candidates_per_row
 
-    K = prob.settings.candidates + (len(subspace_groups(lay)) if prob.settings.subspaces else 0)
+    K = candidates_per_row(prob.settings, lay)
     zero = lambda n: jnp.zeros(n, int)  # noqa: E731
 
     def fwd(X):
@@ -407,10 +407,9 @@ def certified_start(prob):
     xr, _, _, reason = cert.restore(x0)
     if xr is None:
         raise SystemExit(f"the start cannot be certified: {reason}")
-    from fricjax.tune.optimizer import _best_of, subspace_groups
+    from fricjax.tune.optimizer import _best_of, candidates_per_row
 
-    st = prob.settings
-    n = st.candidates + (len(subspace_groups(prob.layout)) if st.subspaces else 0)
+    n = candidates_per_row(prob.settings, prob.layout)
     xr = _best_of(prob.objective, np.atleast_2d(xr), 0, n)  # as the search does
     print(f"start restored into the certified set in {time.perf_counter() - t:.1f} s")
     return prob._replace(x_starts=np.asarray(xr)[None])

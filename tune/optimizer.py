@@ -68,6 +68,7 @@ class SearchSettings(NamedTuple):
     tangent: bool = True  # blocked rows also try their steps along the certified boundary
     restarts: int = 0  # a row that converged starts again from its point at ``radius`` [-]
     subspaces: bool = True  # also the model's steps without / with only each tuned field
+    descent: int = 4  # also steepest-descent steps of 4 Delta, Delta, Delta/4, ... [-]
 
 
 class CertCheck(NamedTuple):
@@ -166,6 +167,12 @@ def lm_steps(g, H, rho_max_factor, radius, k: int) -> tuple[np.ndarray, np.ndarr
             mu = hi
         steps[i] = -V @ (gt / (lam + mu))
     return steps, radii
+
+
+def candidates_per_row(st: SearchSettings, lay) -> int:
+    """Candidates one row measures per iteration: the LM path, the subspace steps and the
+    steepest-descent steps (the compiled batch is rows x this)."""
+    return st.candidates + (len(subspace_groups(lay)) if st.subspaces else 0) + st.descent
 
 
 def subspace_groups(lay) -> list[np.ndarray]:
@@ -325,7 +332,7 @@ def search(
         return [np.asarray(a) for a in m]
 
     # candidates per row of an iteration: the compiled batch is rows x n_cand
-    n_cand = st.candidates + (len(subspace_groups(lay)) if st.subspaces else 0)
+    n_cand = candidates_per_row(st, lay)
     if state is None:
         notes, n_cert = [], 0
         cc = None
@@ -437,7 +444,8 @@ def search(
     t_start = time.perf_counter()
     groups = subspace_groups(lay) if st.subspaces else []
     K0 = st.candidates
-    K = K0 + len(groups)
+    K = candidates_per_row(st, lay)
+    K1 = K0 + len(groups)  # the steepest-descent steps follow
     calls = 0
     while state["iteration"] < st.steps and not np.all(done):
         it = state["iteration"] + 1
@@ -450,6 +458,12 @@ def search(
                 ds, rs = lm_steps(grad[r][S], hess[r][np.ix_(S, S)], 1.0, radius[r], 1)
                 C[r * K + K0 + k, S] += ds[0]
                 radii[r, K0 + k] = rs[0]
+            gn = float(np.linalg.norm(grad[r]))
+            if gn > 0 and np.all(np.isfinite(grad[r])):  # the model's curvature can mislead:
+                for j in range(st.descent):  # the plain gradient at a few lengths
+                    rho = st.expand * radius[r] * 4.0**-j
+                    C[r * K + K1 + j] -= rho * grad[r] / gn
+                    radii[r, K1 + j] = rho
         ev = objective.evaluate(jnp.asarray(C), jnp.asarray(np.repeat(tasks, K)))
         c_c, r_c, ch_c, dv_c = (np.asarray(a) for a in ev[:4])
         n_runs += int(np.sum(~done)) * K * M
