@@ -51,8 +51,8 @@ def sampled():
 
     jax.config.update("jax_enable_x64", True)
     from fricjax.controllers import table2_proposed
-    from fricjax.lmi_sampled import _CACHE, certify_sampled
     from fricjax.plant import paper_joint
+    from fricjax.sampled_certificate import _CACHE, certify_sampled
 
     j = paper_joint()
     g = table2_proposed(j)._replace(k_z=6299.6, k_p=79.6, k_d=0.495)

@@ -122,8 +122,9 @@ def test_default_certificate_is_the_sampled_loop(problem, ref):
     radius < 1."""
     from fricjax.tune.tuner import SampledCertificate
 
-    from fricjax.lmi_sampled import _CACHE, _PLANTS, build_vertices, spectral_radii
+    from fricjax.sampled_certificate import _CACHE
     from fricjax.sampled_model import KINDS, default_box
+    from fricjax.sampled_vertices import _PLANTS, build_vertices, spectral_radii
 
     prob = build_problem(reference=ref, settings=TuneSettings(steps=2))
     cert = prob.certifier[0]

@@ -218,8 +218,9 @@ class SampledCertificate:
     """
 
     def __init__(self, template, joint, box=None, *, dt=1e-3, lay=None, chatter_bound=None):
-        from fricjax.lmi_sampled import certify_sampled, default_nodes
+        from fricjax.sampled_certificate import certify_sampled
         from fricjax.sampled_model import default_box, kind_of
+        from fricjax.sampled_vertices import default_nodes
 
         self.kind = kind_of(template)
         self.template, self.joint, self.lay, self.dt = template, joint, lay, float(dt)
@@ -246,7 +247,7 @@ class SampledCertificate:
         }
 
     def __call__(self, gains_list) -> list:
-        from fricjax.lmi_sampled import _cache_key, certify_sampled
+        from fricjax.sampled_certificate import _cache_key, certify_sampled
 
         gl = list(gains_list)
         out = [None] * len(gl)
