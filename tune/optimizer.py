@@ -17,7 +17,10 @@ active row with coordinates ``x``, cost ``c``, gradient ``g`` and Gauss-Newton H
    the first certified one is accepted and ``Delta`` becomes its length. If none decreases the
    cost or none is certified, ``Delta`` becomes a quarter of the shortest radius tried; a row
    whose ``Delta`` falls below ``min_radius`` is done.
-   A row whose improving candidates were all rejected by the certificate then tries them
+   If no step of the model decreases the cost, steepest-descent steps of lengths ``4 Delta,
+   Delta, Delta / 4, ...`` (measured in the same call, ``descent``) are tried the same way: on a
+   CVaR with an active chatter penalty the Gauss-Newton curvature can point every model step
+   uphill. A row whose improving candidates were all rejected by the certificate then tries them
    *along the certified set's boundary*: each step ``d`` with the part that would lower the
    certificate's margin ``m`` below ``max(m(x), SLIDE_MARGIN)`` removed, on the margin's
    linearization (its gradient by forward differences, one certificate call per coordinate),
@@ -68,7 +71,7 @@ class SearchSettings(NamedTuple):
     tangent: bool = True  # blocked rows also try their steps along the certified boundary
     restarts: int = 0  # a row that converged starts again from its point at ``radius`` [-]
     subspaces: bool = True  # also the model's steps without / with only each tuned field
-    descent: int = 4  # also steepest-descent steps of 4 Delta, Delta, Delta/4, ... [-]
+    descent: int = 4  # steepest-descent steps of 4 Delta, Delta, ... if no model step passes [-]
 
 
 class CertCheck(NamedTuple):
@@ -496,11 +499,17 @@ def search(
 
         for r in np.flatnonzero(~done):
             sl = slice(r * K, (r + 1) * K)
-            order = np.argsort(c_c[sl], kind="stable")
+            # the model's steps by measured cost, then (only if none of those is accepted)
+            # the steepest-descent steps: the model's path is the one followed while it works
+            order = [
+                i
+                for grp in (np.arange(K1), np.arange(K1, K))
+                for i in grp[np.argsort(c_c[sl][grp], kind="stable")]
+            ]
             rho_fail = math.inf  # shortest rejected step on the LM path
             for i in order:
                 if not (np.isfinite(c_c[sl][i]) and c_c[sl][i] < cost[r] and radii[r, i] > 0):
-                    break
+                    continue
                 if i < K0 and radii[r, i] >= rho_fail:
                     continue  # a longer step on the same path as a rejected one: not checked
                 cc = check(certs[tasks[r]], [gains_of(C[sl][i], tasks[r])])
