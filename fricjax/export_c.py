@@ -23,6 +23,9 @@ through ``ctypes`` (the :class:`fricjax.runner.Runner` interface, about a micros
 Each controller kind is one function registered with :func:`c_kind` for its gains type: it
 returns a :class:`CKind` (state fields, constants, init and step bodies). A new kind adds one such
 function and nothing else.
+
+Over 500 lines: most of it is the C text of the three controllers' steps, which must stay next
+to the Python that writes it.
 """
 
 from __future__ import annotations

@@ -30,6 +30,9 @@ trailing ``n`` (``vecn``) allows ``null`` elements, a leading ``?`` (``?num``) a
 This file imports only the standard library and numpy (and :mod:`fricjax.errors`, which imports
 nothing), so :mod:`fricjax.plainjson` loads it by path on a machine without JAX; loaded alone, it
 loads ``errors.py`` beside it the same way. Only :func:`write` needs the package.
+
+Over 500 lines: the schema tables of every file kind (pure data) and the one validating reader
+and writer they share.
 """
 
 from __future__ import annotations

@@ -29,10 +29,14 @@ spectral radius below 1. Nonlinear parameters (``k_z``, the DOB cut-off) are sea
 loop (:func:`synthesize_best`).
 
 :func:`fricjax.sampled_certificate.certify_sampled` is the fast per-candidate check (cached
-open-loop vertices, one batched eigenvalue call). It certifies: every *frozen* node model at every corner of the box is stable
-(spectral radius < 1). It does not certify: switching between nodes (the memberships' motion),
-the quantization's nonlinearity (modelled as white noise), saturation, or parameter values
-between the corners (the box's interior is not convex in these matrices).
+open-loop vertices, one batched eigenvalue call). It certifies: every *frozen* node model at
+every corner of the box is stable (spectral radius < 1). It does not certify: switching
+between nodes (the memberships' motion), the quantization's nonlinearity (modelled as white
+noise), saturation, or parameter values between the corners (the box's interior is not convex
+in these matrices).
+
+Over 500 lines: two syntheses of the same problem (the exact search and the LMI form) share its
+coordinates, figures and JSON.
 """
 
 from __future__ import annotations

@@ -36,6 +36,9 @@ A controller kind is one function ``lti(gains, node, dt, joint) -> ControllerLTI
 its gains and ``K``: :data:`KINDS`. :func:`fricjax.sampled_model.period_map` is one period of
 the simulator's own code (tests check it against :func:`fricjax.simulate.simulate` and its
 ``jax.jacfwd`` against these matrices).
+
+Over 500 lines: the plant's and each controller kind's discrete models are written once here,
+because the tests check them against one control period of the simulator together.
 """
 
 from __future__ import annotations

@@ -1,5 +1,9 @@
 """The whole identification: log -> prepared signals -> static fit -> sigma0 -> fuzzy fit ->
-uncertainty box -> params dict (``"format": "fricjax.params/1"``)."""
+uncertainty box -> params dict (``"format": "fricjax.params/1"``).
+
+Over 500 lines: the identification's one sequence of steps and the params dict it writes; each
+step's method lives in its own module (static, dynamic, inertia, prepare).
+"""
 
 from __future__ import annotations
 

@@ -12,6 +12,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from examples import params_dict
 
 from fricjax import formats, plainjson
 from fricjax.errors import CheckpointError, DataError, FricjaxError
@@ -19,35 +20,6 @@ from fricjax.errors import CheckpointError, DataError, FricjaxError
 ROOT = Path(__file__).resolve().parents[1]
 PLAINJSON = ROOT / "fricjax" / "plainjson.py"
 PD = {"kind": "pd", "kp": 3.6, "kd": 0.21}
-
-
-def _params():
-    return {
-        "format": "fricjax.params/1",
-        "kind": "revolute",
-        "inertia": 0.01,
-        "bias": 0.001,
-        "stribeck": {
-            "fc_pos": 0.042,
-            "fc_neg": 0.041,
-            "fs_pos": 0.067,
-            "fs_neg": 0.066,
-            "vs": 0.02,
-            "delta": 2.0,
-            "fv": 0.02,
-        },
-        "sigma0": 1e4,
-        "fuzzy": {
-            "nodes": [-0.1, 0.0, 0.1],
-            "alpha": [-1.5e4, 0.0, -1.4e4],
-            "levels": [0.066, None, 0.07],
-            "sigma0": 1e4,
-            "d0": 0.02,
-            "membership": "triangular",
-        },
-        "uncertainty": {"dsigma0": 500.0, "dd0": 0.005},
-        "steady_state": {"velocity": [-0.1, 0.0, 0.1], "friction": [-0.07, 0.0, 0.07]},
-    }
 
 
 def _certificate():
@@ -66,7 +38,7 @@ def _certificate():
 
 #: One valid file per kind (what its writer writes, smallest form).
 EXAMPLES = {
-    "params": _params(),
+    "params": params_dict(),
     "controller": _certificate(),
     "tuned": {"controller": dict(PD), "rms_initial": 2.0, "rms_final": 1.0, "history": []},
     "tuned_gains": {"about": "test", "gains": {"pd": dict(PD)}},
@@ -251,14 +223,16 @@ def test_json_text_defects(tmp_path):
 
 
 def test_read_arrays_and_partial_checks():
-    p = formats.read("params", _params(), arrays=True)
+    p = formats.read("params", params_dict(), arrays=True)
     assert p["fuzzy"]["nodes"].dtype == float and p["fuzzy"]["nodes"].shape == (3,)
     assert np.isnan(p["fuzzy"]["levels"][1]) and p["inertia"] == 0.01
     assert isinstance(p["steady_state"]["friction"], np.ndarray)
     s = formats.read("sweep_summary", EXAMPLES["sweep_summary"], arrays=True)
     assert s["controllers"] == {"pd": {"rms_median": "inf"}}  # values of "obj": as they are
     # only: just the named fields (no tag), each required
-    assert formats.read("params", {"inertia": 1.0, "fuzzy": _params()["fuzzy"]}, only=("inertia",))
+    assert formats.read(
+        "params", {"inertia": 1.0, "fuzzy": params_dict()["fuzzy"]}, only=("inertia",)
+    )
     with pytest.raises(DataError, match=r"^PARAMS\.fuzzy: expected a value"):
         formats.read("params", {"inertia": 1.0}, what="PARAMS", only=("inertia", "fuzzy"))
     # need: fields this reader needs beyond the schema's
@@ -288,7 +262,7 @@ def test_require_and_check_raise_the_class_asked():
 
 def _params_variants() -> dict:
     """Params files the readers must agree on: name -> (JSON text, accepted)."""
-    good = _params()
+    good = params_dict()
     v = {"good (a null level)": (good, True)}
     v["no tag"] = ({k: x for k, x in good.items() if k != "format"}, False)
     v["tag of a controller"] = ({**good, "format": "fricjax.controller/1"}, False)

@@ -9,6 +9,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from examples import params_dict
 
 from fricjax import interop, plainjson
 from fricjax.errors import DataError
@@ -47,37 +48,6 @@ def controller_file(tmp_path_factory):
     return path
 
 
-def _params_dict():
-    """A minimal fricjax.params/1 dict (the fields docs/identify.md lists)."""
-    return {
-        "format": "fricjax.params/1",
-        "kind": "revolute",
-        "units": {"position": "rad", "effort": "N m"},
-        "inertia": 0.01,
-        "bias": 0.001,
-        "stribeck": {
-            "fc_pos": 0.042,
-            "fc_neg": 0.041,
-            "fs_pos": 0.067,
-            "fs_neg": 0.066,
-            "vs": 0.02,
-            "delta": 2.0,
-            "fv": 0.02,
-        },
-        "sigma0": 1e4,
-        "fuzzy": {
-            "nodes": [-0.1, 0.0, 0.1],
-            "alpha": [-1.5e4, 0.0, -1.4e4],
-            "levels": [0.066, None, 0.07],
-            "sigma0": 1e4,
-            "d0": 0.02,
-            "membership": "triangular",
-        },
-        "uncertainty": {"dsigma0": 500.0, "dd0": 0.005, "method": "test"},
-        "steady_state": {"velocity": [-0.1, 0.0, 0.1], "friction": [-0.07, 0.0, 0.07]},
-    }
-
-
 def _run(code: str) -> subprocess.CompletedProcess:
     return subprocess.run(
         [sys.executable, "-c", textwrap.dedent(code)],
@@ -94,7 +64,7 @@ def _run(code: str) -> subprocess.CompletedProcess:
 
 def test_plainjson_loads_and_verifies_without_jax(controller_file, tmp_path):
     params = tmp_path / "params.json"
-    params.write_text(json.dumps(_params_dict()))
+    params.write_text(json.dumps(params_dict()))
     code = f"""
         import importlib.util, sys
         sys.modules["jax"] = None  # as if JAX were not installed: any import of it fails
@@ -143,7 +113,7 @@ def test_load_params_matches_fricjax_readers(tmp_path):
 
     from fricjax.synthesize import params_from_json
 
-    d = _params_dict()
+    d = params_dict()
     path = tmp_path / "params.json"
     path.write_text(json.dumps(d))
     p = plainjson.load_params(path)
@@ -160,7 +130,7 @@ def test_load_params_matches_fricjax_readers(tmp_path):
 
 @pytest.mark.parametrize("drop", ["inertia", "fuzzy", "sigma0"])
 def test_load_params_missing_field(drop):
-    d = _params_dict()
+    d = params_dict()
     del d[drop]
     with pytest.raises(DataError, match=rf"params\.{drop}: expected a value"):
         plainjson.load_params(d)

@@ -151,32 +151,11 @@ def test_model_gradient_and_hessian_vs_finite_differences():
 
 @pytest.mark.slow  # two identified joints of the proposed controller, one vmapped run
 def test_cli_tunes_several_joints(tmp_path, capsys):
+    from examples import params_dict
+
     from fricjax.app.cli import main
 
-    base = {
-        "format": "fricjax.params/1",
-        "kind": "revolute",
-        "units": {"position": "rad", "effort": "N m"},
-        "bias": 0.0,
-        "stribeck": {
-            "fc_pos": 0.042,
-            "fc_neg": 0.041,
-            "fs_pos": 0.067,
-            "fs_neg": 0.066,
-            "vs": 0.02,
-            "delta": 2.0,
-            "fv": 0.02,
-        },
-        "sigma0": 1e4,
-        "fuzzy": {
-            "nodes": [-0.1, 0.0, 0.1],
-            "alpha": [-1.5e4, 0.0, -1.4e4],
-            "levels": [0.066, None, 0.07],
-            "sigma0": 1e4,
-            "d0": 0.02,
-            "membership": "triangular",
-        },
-    }
+    base = {**params_dict(), "bias": 0.0}
     paths = []
     for name, J in (("a", 0.01), ("b", 0.012)):
         p = tmp_path / f"{name}.json"

@@ -43,6 +43,9 @@ or a list of objects with ``feasible``/``verified`` (:class:`fricjax.tune.tuner.
 every accepted iterate passed it. A start that fails it is moved by ``certify.restore(x)`` if
 the certificate has one (the LMI certificate does), else the run stops with
 :class:`fricjax.errors.SolverError`.
+
+Over 500 lines: one algorithm, the certified trust-region search with its checkpoint and
+restoration, whose steps share the row state.
 """
 
 from __future__ import annotations

@@ -45,6 +45,9 @@ else a step along the certified set's boundary, else the certified point of the 
 best rejected one (bisection), else the radius shrinks. A start outside the certified set is
 moved by the certificate's ``restore`` or the run stops with the reason. The
 state after every iteration can be checkpointed (atomic JSON) and resumed bit for bit.
+
+Over 500 lines: the problem (starts, plants, certificates, settings hash) and its run are one
+idea; the coordinates, objective, search and certificates are their own modules.
 """
 
 from __future__ import annotations

@@ -37,6 +37,9 @@ P(beats the strongest DOB) with its Wilson interval.
 
 This module is application level (it drives :mod:`fricjax.sweep`); the core does not
 import it.
+
+Over 500 lines: one procedure (tune every controller alike, nominal and robust, then score them
+on held-out joints) and its file, kept together so the fairness rules sit in one place.
 """
 
 from __future__ import annotations

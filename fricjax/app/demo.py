@@ -15,6 +15,9 @@ append a step. Steps, in order:
    ``controllers.json`` (every robust-tuned controller, the format ``fricjax sweep`` reads);
 4. ``synthesized``: the proposed controller with the LMI's ``K`` (:mod:`fricjax.synthesize`);
 5. ``plots``: Fig. 6, Fig. 7, friction estimates, Stribeck vs fuzzy, memberships.
+
+Over 500 lines: the demo is one list of steps (Table I, the figures, the fair comparison, the
+sweep), each short; splitting it would scatter one command.
 """
 
 from __future__ import annotations

@@ -103,32 +103,19 @@ def inertia_ratio(inertia: float) -> float:
 
 
 def load_joint(path, args=None):
-    """``(joint, fuzzy)`` from a PARAMS file: the plant (identified mechanics and LuGre friction
-    with the drive of ``args`` (``--drive``, else the file's, else the built-in joint's)) and the
-    identified fuzzy model the controller runs (its nodes and ``alpha_i``)."""
-    from fricjax.identify.params import load_params, params_to_joint
+    """``(joint, fuzzy)`` from a PARAMS file: the plant (identified mechanics and LuGre friction,
+    :func:`joint_from_params`, with the drive of ``args``: ``--drive``, else the file's, else
+    the built-in joint's) and the identified fuzzy model the controller runs (its nodes and
+    ``alpha_i``)."""
+    from fricjax.app.drive_cli import builtin_spec, resolve_drive
+    from fricjax.identify.params import load_params
     from fricjax.io import reading
-    from fricjax.plant import paper_joint
     from fricjax.synthesize import params_from_json
 
     d = load_params(path, "PARAMS")  # the params schema: every defect one line
-    drive = paper_joint()
-    if args is not None:
-        from fricjax.app.drive_cli import resolve_drive
-        from fricjax.drivespec import apply_drive
-
-        drive = apply_drive(drive, resolve_drive(args, d)[0])
+    spec = builtin_spec() if args is None else resolve_drive(args, d)[0]
     with reading("PARAMS", d):
-        fuzzy, _, _ = params_from_json(d)
-        joint = params_to_joint(
-            d,
-            torque_limit=drive.torque_limit,
-            torque_noise=drive.torque_noise,
-            delay=drive.delay,
-            current_lag=drive.current_lag,
-            sensor=drive.sensor,
-        )
-    return joint, fuzzy
+        return joint_from_params(d, spec), params_from_json(d)[0]
 
 
 def proposed_start(fuzzy, ratio):
