@@ -17,10 +17,11 @@ active row with coordinates ``x``, cost ``c``, gradient ``g`` and Gauss-Newton H
    the first certified one is accepted and ``Delta`` becomes its length. If none decreases the
    cost or none is certified, ``Delta`` becomes a quarter of the shortest radius tried; a row
    whose ``Delta`` falls below ``min_radius`` is done.
-   If no step of the model decreases the cost, steepest-descent steps of lengths ``4 Delta,
-   Delta, Delta / 4, ...`` (measured in the same call, ``descent``) are tried the same way: on a
-   CVaR with an active chatter penalty the Gauss-Newton curvature can point every model step
-   uphill. A row whose improving candidates were all rejected by the certificate then tries them
+   A row that would stop (no model step accepted and ``Delta`` about to fall below
+   ``min_radius``) first tries steepest-descent steps of lengths ``2, 1/2, 1/8, ...`` times the
+   initial radius (measured in the same call, ``descent``): on a CVaR with an active chatter
+   penalty the Gauss-Newton curvature can point every model step uphill. A row whose improving
+   candidates were all rejected by the certificate then tries them
    *along the certified set's boundary*: each step ``d`` with the part that would lower the
    certificate's margin ``m`` below ``max(m(x), SLIDE_MARGIN)`` removed, on the margin's
    linearization (its gradient by forward differences, one certificate call per coordinate),
@@ -74,7 +75,7 @@ class SearchSettings(NamedTuple):
     tangent: bool = True  # blocked rows also try their steps along the certified boundary
     restarts: int = 0  # a row that converged starts again from its point at ``radius`` [-]
     subspaces: bool = True  # also the model's steps without / with only each tuned field
-    descent: int = 4  # steepest-descent steps of 4 Delta, Delta, ... if no model step passes [-]
+    descent: int = 4  # steepest-descent steps (2, 1/2, 1/8, .. x radius) before a row stops [-]
 
 
 class CertCheck(NamedTuple):
@@ -466,8 +467,8 @@ def search(
                 radii[r, K0 + k] = rs[0]
             gn = float(np.linalg.norm(grad[r]))
             if gn > 0 and np.all(np.isfinite(grad[r])):  # the model's curvature can mislead:
-                for j in range(st.descent):  # the plain gradient at a few lengths
-                    rho = st.expand * radius[r] * 4.0**-j
+                for j in range(st.descent):  # the plain gradient at the initial radius's scale
+                    rho = 2.0 * st.radius * 4.0**-j
                     C[r * K + K1 + j] -= rho * grad[r] / gn
                     radii[r, K1 + j] = rho
         ev = objective.evaluate(jnp.asarray(C), jnp.asarray(np.repeat(tasks, K)))
@@ -502,13 +503,12 @@ def search(
 
         for r in np.flatnonzero(~done):
             sl = slice(r * K, (r + 1) * K)
-            # the model's steps by measured cost, then (only if none of those is accepted)
-            # the steepest-descent steps: the model's path is the one followed while it works
-            order = [
-                i
-                for grp in (np.arange(K1), np.arange(K1, K))
-                for i in grp[np.argsort(c_c[sl][grp], kind="stable")]
-            ]
+            # the model's steps by measured cost; the steepest-descent steps only for a row that
+            # would otherwise stop (its radius shrunk below min_radius): the model's path is
+            # followed while it works
+            last = min(radius[r], radii[r, 0] or radius[r]) / st.shrink < st.min_radius
+            grps = (np.arange(K1), np.arange(K1, K)) if last else (np.arange(K1),)
+            order = [i for g in grps for i in g[np.argsort(c_c[sl][g], kind="stable")]]
             rho_fail = math.inf  # shortest rejected step on the LM path
             for i in order:
                 if not (np.isfinite(c_c[sl][i]) and c_c[sl][i] < cost[r] and radii[r, i] > 0):
