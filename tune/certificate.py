@@ -8,7 +8,7 @@ with ``restore(x)`` for a start outside the certified set (:mod:`fricjax.tune.op
   and friction parameter) has spectral radius below 1. The nodes whose frozen model no
   ``(k_p, k_d)`` stabilizes are left out once, from the start's gains, and named; a check of one
   candidate rebuilds only the controller's rows of the cached open-loop vertices (one batched
-  ``eigvals``, ~15 ms on the built-in joint's 517 vertices). It does not certify switching
+  ``eigvals``, ~10 ms on the built-in joint's 517 vertices). It does not certify switching
   between nodes, quantization, saturation or the box's interior (docs/tune.md).
 * :class:`LMICertificate` (``--certificate continuous``): the paper's continuous frozen loop
   models with one common ``P`` of the bounded-real LMI at level ``gamma``
@@ -209,7 +209,7 @@ class SampledCertificate:
     ``certify(gains_list) -> [CertStatus]`` with ``margin = 1 - max spectral radius`` and
     ``max_real = ln(max spectral radius) / dt`` [1/s] (the continuous-time equivalent);
     ``restore(x)`` moves a start outside the certified set by re-synthesizing its feedback gains
-    (:func:`fricjax.lmi_sampled.synthesize_search` with every other gain held).
+    (:meth:`restore`).
 
     ``template`` the start's gains (any kind of :data:`fricjax.sampled_model.KINDS`), ``joint``
     the nominal joint, ``box`` name -> relative half-width (default +-20 % on every parameter of
