@@ -62,7 +62,9 @@ from fricjax.sampled_vertices import (  # noqa: F401 (re-exported: the sampled d
     closed_loops,
     controller_lti,
     default_nodes,
+    gain_grid,
     gain_ranges,
+    log_grid,
     spectral_radii,
     subset,
     transform,
@@ -362,8 +364,7 @@ def _search(tv, vs, w, bound, grid):
     """Best ``(kp, kd)`` on a log grid: least error, chatter <= bound, stable at every vertex.
     Returns ``(K, chatter, error, binding)``."""
     nom = np.flatnonzero(vs.nominal)
-    kp, kd = np.meshgrid(grid[0], grid[1], indexing="ij")
-    Ks = np.stack([-kp.ravel(), -kd.ravel()], axis=1)[:, None, :]
+    Ks = gain_grid(grid[0], grid[1])
     rho_nom = np.max(np.abs(np.linalg.eigvals(_hat_closed(tv, Ks, nom))), axis=(-1, -2))
     stable = np.flatnonzero(rho_nom < 1.0)
     if stable.size == 0:
@@ -415,13 +416,7 @@ def most_stable_gain(kind: str, gains, joint, box=None, *, dt=1e-3, nodes=None, 
     when no ``K`` meets a synthesis's chatter bound."""
     vs = build_vertices(kind, gains, joint, box, dt=dt, nodes=nodes)
     tv = transform(vs)
-    (kp0, kp1), (kd0, kd1) = gain_ranges(joint)
-    kp, kd = np.meshgrid(
-        np.logspace(math.log10(kp0), math.log10(kp1), points),
-        np.logspace(math.log10(kd0), math.log10(kd1), points),
-        indexing="ij",
-    )
-    Ks = np.stack([-kp.ravel(), -kd.ravel()], axis=1)[:, None, :]
+    Ks = gain_grid(*(log_grid(r, points) for r in gain_ranges(joint)))
     nom = np.flatnonzero(vs.nominal)
     rho_nom = np.max(np.abs(np.linalg.eigvals(_hat_closed(tv, Ks, nom))), axis=(-1, -2))
     order = np.array([i for i in np.argsort(rho_nom, kind="stable") if rho_nom[i] < 1.0], int)

@@ -318,18 +318,25 @@ def gain_ranges(joint):
     return (1e2 * J, 1e7 * J), (J, 1e5 * J)
 
 
+def log_grid(r, points: int) -> np.ndarray:
+    """``points`` values log-spaced over the range ``r = (lo, hi)``, ``(points,)``."""
+    return np.logspace(math.log10(r[0]), math.log10(r[1]), points)
+
+
+def gain_grid(kp, kd) -> np.ndarray:
+    """Every ``K = (-kp_i, -kd_j)`` of the values ``kp (p,)``, ``kd (q,)``: ``(p q, 1, 2)``, kp
+    major."""
+    KP, KD = np.meshgrid(kp, kd, indexing="ij")
+    return np.stack([-KP.ravel(), -KD.ravel()], axis=1)[:, None, :]
+
+
 def unstabilizable_nodes(vs, tv=None, kp_range=(1.0, 1e5), kd_range=(1e-2, 1e3), points=25):
     """``{node: least spectral radius}`` of the nominal node models that no ``K = (-kp, -kd)``
     of the log grid stabilizes (on the built-in joint: +-0.01 rad/s, where the Stribeck slope
     with the bristle damping makes the frozen motion locally unstable); the ranges as
     :func:`gain_ranges` of the joint."""
     tv = transform(vs) if tv is None else tv
-    g0 = [
-        np.logspace(math.log10(kp_range[0]), math.log10(kp_range[1]), points),
-        np.logspace(math.log10(kd_range[0]), math.log10(kd_range[1]), points),
-    ]
-    kp, kd = np.meshgrid(*g0, indexing="ij")
-    Kg = np.stack([-kp.ravel(), -kd.ravel()], axis=1)[:, None, :]
+    Kg = gain_grid(log_grid(kp_range, points), log_grid(kd_range, points))
     nom = np.flatnonzero(vs.nominal)
     rmin = np.max(np.abs(np.linalg.eigvals(_hat_closed(tv, Kg, nom))), axis=-1).min(axis=0)
     return {float(vs.node[v]): float(r) for v, r in zip(nom, rmin) if r >= 1.0}

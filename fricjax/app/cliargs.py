@@ -137,3 +137,16 @@ def output_dir(text: str) -> str:
 
     _wrap(check_output_dir, text, "--out")
     return text
+
+
+def refuse_flags(flags, when: str, belongs: str, fix: str) -> None:
+    """One-line :class:`fricjax.errors.ParameterError` for the first of ``flags`` (``(name,
+    value, unset)`` triples) that was given although ``when`` rules it out (it belongs to
+    ``belongs``)."""
+    from fricjax.errors import ParameterError, message
+
+    for flag, value, unset in flags:
+        if value != unset:
+            raise ParameterError(
+                message(flag, f"no value with {when} (it belongs to {belongs})", value, fix)
+            )

@@ -292,18 +292,23 @@ def fair_comparison_v2(
                 progress=progress,
             )
             entry[mode] = res.gains
-            entry["train"][mode] = {
-                "cost": res.cost,
-                "rms": res.rms.tolist(),
-                "chatter": res.chatter.tolist(),
-                "x": res.x.tolist(),
-                "n_evals": res.n_evals,
-                "seconds": time.perf_counter() - t,
-            }
+            entry["train"][mode] = _train_record(res, t)
             if log is not None:
                 log(f"{name} {mode}: cost {res.cost:.4g} ({time.perf_counter() - t:.0f} s)")
         out["controllers"][name] = entry
     return pick_dob(out)
+
+
+def _train_record(res, t0: float) -> dict:
+    """The ``train`` entry of one tuning ``res`` started at ``time.perf_counter() == t0``."""
+    return {
+        "cost": res.cost,
+        "rms": res.rms.tolist(),
+        "chatter": res.chatter.tolist(),
+        "x": res.x.tolist(),
+        "n_evals": res.n_evals,
+        "seconds": time.perf_counter() - t0,
+    }
 
 
 def refine_v2(joint, result: dict, name: str, settings: V2Settings | None = None, log=None):
@@ -329,14 +334,7 @@ def refine_v2(joint, result: dict, name: str, settings: V2Settings | None = None
             ev, e[mode], e["fields"], budget=settings.budget, bound=bound, starts=(0.0,)
         )
         new[mode] = res.gains
-        new["train"][mode] = {
-            "cost": res.cost,
-            "rms": res.rms.tolist(),
-            "chatter": res.chatter.tolist(),
-            "x": res.x.tolist(),
-            "n_evals": res.n_evals,
-            "seconds": time.perf_counter() - t,
-        }
+        new["train"][mode] = _train_record(res, t)
         if log is not None:
             log(f"{name}_r2 {mode}: cost {res.cost:.4g} ({time.perf_counter() - t:.0f} s)")
     result["controllers"][f"{name}_r2"] = new

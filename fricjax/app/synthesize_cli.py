@@ -8,7 +8,6 @@ import sys
 
 import numpy as np
 
-from fricjax.errors import ParameterError, message
 from fricjax.synthesize import (
     builtin_params,
     controller_to_json,
@@ -166,28 +165,25 @@ def _run_sampled(args) -> int:
     """``fricjax synthesize --model sampled``: the built-in joint, or the identified joint of
     PARAMS with its drive (``--drive``) and reference (the log's ``q_ref``, ``--reference``)."""
     from fricjax import formats
+    from fricjax.app.cliargs import refuse_flags
     from fricjax.app.drive_cli import kind_of, resolve_drive, resolve_reference
     from fricjax.drivespec import apply_drive, units
     from fricjax.plant import paper_joint
     from fricjax.sampled_model import default_box
     from fricjax.synthesize import sampled_to_json, synthesize_sampled_controller
 
-    for flag, value, off in (
-        ("--gamma", args.gamma, None),
-        ("--max-pole", args.max_pole, None),
-        ("--control-weight", args.control_weight, 0.0),
-        ("--dsigma0", args.dsigma0, None),
-        ("--dd0", args.dd0, None),
-    ):
-        if value != off:
-            raise ParameterError(
-                message(
-                    flag,
-                    "no value with --model sampled (it belongs to the continuous synthesis)",
-                    value,
-                    "add --model continuous, or drop the flag (--box-width sizes the sampled box)",
-                )
-            )
+    refuse_flags(
+        [
+            ("--gamma", args.gamma, None),
+            ("--max-pole", args.max_pole, None),
+            ("--control-weight", args.control_weight, 0.0),
+            ("--dsigma0", args.dsigma0, None),
+            ("--dd0", args.dd0, None),
+        ],
+        "--model sampled",
+        "the continuous synthesis",
+        "add --model continuous, or drop the flag (--box-width sizes the sampled box)",
+    )
     box = default_box(args.box_width) if args.box_width > 0 else {}
     pd_ = formats.read("params", args.params, what="PARAMS") if args.params else None
     spec, _ = resolve_drive(args, pd_)
@@ -196,7 +192,7 @@ def _run_sampled(args) -> int:
     if args.params:
         from fricjax.app.user_joint import design_template, load_joint
 
-        joint, fuzzy = load_joint(args.params, args)
+        joint, fuzzy = load_joint(pd_, args)
         template, name = design_template(args.kind, joint, fuzzy), str(args.params)
     else:
         joint = apply_drive(paper_joint(), spec) if args.drive else paper_joint()

@@ -195,16 +195,15 @@ def run(args) -> int:
     pdict = None
     if args.params:
         from fricjax.app.user_joint import design_template, load_joint
+        from fricjax.identify.params import load_params
 
-        joints, fuzzies = zip(*(load_joint(p, args) for p in args.params))
+        pdicts = [load_params(p, "PARAMS") for p in args.params]  # each file read once
+        pdict = pdicts[0]
+        joints, fuzzies = zip(*(load_joint(d, args) for d in pdicts))
         joints = list(joints)
         # each joint's identified fuzzy model, the gains carried onto its scale, with the
         # acceleration feed-forward of its inertia (the same structure for every kind)
         start = [design_template(args.kind, j, f) for j, f in zip(joints, fuzzies)]
-        from fricjax.identify.params import load_params
-
-        pdicts = [load_params(p, "PARAMS") for p in args.params]
-        pdict = pdicts[0]
     else:
         joints = [paper_joint()]
         start = None
@@ -302,24 +301,22 @@ def _start_file(path, args):
 def _certificate(args):
     """``(certificate, box)`` for :func:`fricjax.tune.tuner.build_problem` from the flags; a
     continuous-LMI flag without ``--certificate continuous`` is refused in one line."""
-    from fricjax.errors import ParameterError, message
+    from fricjax.app.cliargs import refuse_flags
     from fricjax.sampled_model import default_box
     from fricjax.tune.tuner import Certificate
 
-    lmi = {"--gamma": args.gamma, "--dsigma0": args.dsigma0, "--dd0": args.dd0}
-    lmi["--friction"] = args.friction
     if args.certificate != "continuous":
-        for flag, value in lmi.items():
-            if value is not None:
-                raise ParameterError(
-                    message(
-                        flag,
-                        f"no value with --certificate {args.certificate} (it belongs to the "
-                        "continuous LMI)",
-                        value,
-                        "add --certificate continuous, or drop the flag",
-                    )
-                )
+        refuse_flags(
+            [
+                ("--gamma", args.gamma, None),
+                ("--dsigma0", args.dsigma0, None),
+                ("--dd0", args.dd0, None),
+                ("--friction", args.friction, None),
+            ],
+            f"--certificate {args.certificate}",
+            "the continuous LMI",
+            "add --certificate continuous, or drop the flag",
+        )
         if args.certificate == "none":
             return None, None
         return "sampled", default_box(args.box_width) if args.box_width > 0 else {}

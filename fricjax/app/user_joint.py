@@ -102,17 +102,17 @@ def inertia_ratio(inertia: float) -> float:
     return float(inertia) / float(total_inertia(paper_joint()))
 
 
-def load_joint(path, args=None):
-    """``(joint, fuzzy)`` from a PARAMS file: the plant (identified mechanics and LuGre friction,
-    :func:`joint_from_params`, with the drive of ``args``: ``--drive``, else the file's, else
-    the built-in joint's) and the identified fuzzy model the controller runs (its nodes and
-    ``alpha_i``)."""
+def load_joint(src, args=None):
+    """``(joint, fuzzy)`` from a PARAMS file or its dict ``src`` (checked by the schema): the
+    plant (identified mechanics and LuGre friction, :func:`joint_from_params`, with the drive of
+    ``args``: ``--drive``, else the file's, else the built-in joint's) and the identified fuzzy
+    model the controller runs (its nodes and ``alpha_i``)."""
     from fricjax.app.drive_cli import builtin_spec, resolve_drive
     from fricjax.identify.params import load_params
     from fricjax.io import reading
     from fricjax.synthesize import params_from_json
 
-    d = load_params(path, "PARAMS")  # the params schema: every defect one line
+    d = load_params(src, "PARAMS")  # the params schema: every defect one line
     spec = builtin_spec() if args is None else resolve_drive(args, d)[0]
     with reading("PARAMS", d):
         return joint_from_params(d, spec), params_from_json(d)[0]

@@ -8,6 +8,7 @@ from collections.abc import Mapping
 from typing import Any, NamedTuple
 
 from fricjax.errors import SpecError, message
+from fricjax.sampled_model import BOX_PARAMETERS
 
 # --------------------------------------------------------------------------------------------
 # Parameters and distributions
@@ -114,20 +115,9 @@ class Spec(NamedTuple):
     t0: float = 0.5  # start of the scored window [s]
 
 
-#: The parameters of :func:`default_spec`: every mechanical and friction parameter of the joint.
-DEFAULT_PARAMETERS = (
-    "inertia",
-    "link_inertia",
-    "stiffness",
-    "gear_damping",
-    "coulomb",
-    "static",
-    "viscous",
-    "stribeck_velocity",
-    "sigma0",
-    "sigma1",
-    "ripple",
-)
+#: The parameters of :func:`default_spec`: every mechanical and friction parameter of the joint
+#: (those of the sampled model's mismatch box, and the ripple, a disturbance there).
+DEFAULT_PARAMETERS = (*BOX_PARAMETERS, "ripple")
 
 
 def default_spec(width: float = 0.2) -> Spec:
