@@ -118,6 +118,21 @@ def test_batch_resume_bitwise(pd_batch, tmp_path):
         assert [h["x"] for h in a.history] == [h["x"] for h in b.history]
 
 
+def test_restarts_continue_a_converged_search(pd_batch):
+    """With a large min_radius (and only the model's steps) the search converges within a few
+    iterations; ``restarts`` starts a converged row again at the initial radius: more runs, a
+    cost no higher (the same path up to the first convergence, then only certified
+    decreases)."""
+    prob, _, _ = pd_batch
+    st = prob.settings._replace(steps=40, min_radius=0.1, descent=0, tangent=False, project=0)
+    r0 = run_batch(prob._replace(settings=st))
+    r2 = run_batch(prob._replace(settings=st._replace(restarts=2)))
+    for a, b in zip(r0, r2):
+        assert a.stopped.startswith("converged")
+        assert b.n_sims > a.n_sims and b.cost_final <= a.cost_final
+        assert all(h["certified"] for h in b.history)
+
+
 def test_uncertified_start_without_restore_is_refused(pd_batch):
     prob, _, _ = pd_batch
     bad = prob._replace(certifier=[lambda gl: [False] * len(gl)] * 2)
