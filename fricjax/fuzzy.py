@@ -2,11 +2,11 @@
 
 Local linear models ``z' = alpha_i z + v``, ``F = sigma0 z + d0 v`` at node velocities ``v_i``,
 blended by normalized memberships ``mu_i(v)`` (singleton fuzzifier, product inference and
-centre-average defuzzifier reduce to these, DESIGN.md point 2):
+centre-average defuzzifier reduce to these, docs/design.md point 2):
 
     z' = (sum_i mu_i(v) alpha_i) z + v,     F = sigma0 z + d0 v          (eq. 9)
 
-The steady state of the simulated dynamics (eq. 9, DESIGN.md point 1) is
+The steady state of the simulated dynamics (eq. 9, docs/design.md point 1) is
 ``F_ss(v) = -sigma0 v / alpha(v) + d0 v``; ``alpha_i = -sigma0 |v_i| / F_i`` (eq. 8 with ``|v_i|``)
 puts ``F_ss(v_i) = sign(v_i) F_i + d0 v_i`` exactly on the Stribeck levels ``F_i`` at the nodes.
 At the node ``v = 0``, ``alpha = 0`` (pure Dahl spring, ``z ~ q``).
@@ -23,7 +23,7 @@ import numpy as np
 from fricjax.errors import ParameterError, ShapeError, message
 from fricjax.friction import Model, StribeckParams, register_model, stribeck_level
 
-#: The paper's seven local models, rad/s (DESIGN.md point 6: Table II's 9-value row is a typo).
+#: The paper's seven local models, rad/s (docs/design.md point 6: Table II's 9-value row is a typo).
 PAPER_NODES = (-0.5, -0.1, -0.01, 0.0, 0.01, 0.1, 0.5)
 
 

@@ -340,7 +340,7 @@ def test_json_nan_literal_and_binary_refused(tmp_path, capsys):
 
 
 def test_sweep_accepts_every_controller_kind():
-    from fricjax.controllers import DOBGains, PDGains, ProposedGains, gains_to_dict, table2_proposed
+    from fricjax.controllers import DOBGains, PDGains, gains_to_dict, table2_proposed
     from fricjax.controllers.presets import table2_dob
 
     for g in (PDGains(3.0, 0.2), table2_dob(), table2_proposed()):
@@ -352,8 +352,10 @@ def test_sweep_accepts_every_controller_kind():
         assert {"pd", "dob"} <= set(got)
         if isinstance(g, (PDGains, DOBGains)):
             np.testing.assert_allclose(gains_to_dict(gains)["kp"], gains_to_dict(g)["kp"])
-        else:
-            assert isinstance(gains, ProposedGains)
+        else:  # the proposed gains come back whole: K, the observer's l_i and the fuzzy model
+            np.testing.assert_allclose(gains.k_z, g.k_z)
+            np.testing.assert_allclose(gains.l, g.l)
+            np.testing.assert_allclose(gains.fuzzy.alpha, g.fuzzy.alpha)
 
 
 def test_tune_reads_the_identified_fuzzy_model(tmp_path):

@@ -53,7 +53,7 @@ def test_flags_are_set_by_import():
     flags = os.environ.get("XLA_FLAGS", "")
     assert _xla.WHILE_LOOP_KEY in flags
     assert "--xla_force_host_platform_device_count=" in flags
-    assert len(jax.local_devices()) >= 1
+    assert len(jax.local_devices()) == _xla.host_device_count()  # one CPU device per core
 
 
 def test_closed_loop_scan_compiles_to_one_kernel():

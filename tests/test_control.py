@@ -144,11 +144,18 @@ def test_z_hat_bounded_through_reversals(joint, table2, ref):
 
 
 def test_readings_stability(joint, table2, ref):
-    """Literal eq. 12 (tau* = +k_z z_hat with -l tau*) diverges; the consistent one does not."""
+    """Literal eq. 12 (tau* = +k_z z_hat with -l tau*) has an observer mode that runs away at
+    ~ +7000 /s near v = 0; in the consistent reading the observer's own rate is negative at every
+    node and no frozen mode is within a hundredth of that. (That the consistent loop does not
+    diverge when simulated is test_readings_simulated.)"""
     J = total_inertia(joint)
     node0 = 3
     lit = np.max(np.linalg.eigvals(fuzzy_plant_matrix(table2, J, node0, reading="literal")).real)
     assert lit > 1000.0  # ~ +4.5 * 1574.9 = +7087 /s
+    for i in range(len(table2.fuzzy.nodes)):
+        lit_i = np.max(np.linalg.eigvals(fuzzy_plant_matrix(table2, J, i, reading="literal")).real)
+        con_i = np.max(np.linalg.eigvals(fuzzy_plant_matrix(table2, J, i)).real)
+        assert con_i < max(0.0, 0.01 * lit_i), (i, con_i, lit_i)
     # consistent: the observer's own rate alpha + l k_z is negative at every node
     l = np.asarray(TABLE2_L)
     assert np.all(np.asarray(table2.fuzzy.alpha) + l * 1574.9 <= 0)

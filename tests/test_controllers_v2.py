@@ -10,6 +10,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
+from scipy import stats
 
 from fricjax.controllers import (
     TABLE2_PD,
@@ -306,8 +307,10 @@ def test_summary_p_beats_dob_and_chatter_over_bound():
         )
     assert set(s["p_beats_dob"]) == {"a", "b"}
     assert s["p_beats_dob"]["b"] == pytest.approx(np.mean(rms[:, 2] < rms[:, 1]))
-    lo, hi = s["p_beats_dob_ci95"]["a"]
-    assert lo <= s["p_beats_dob"]["a"] <= hi
+    # the interval is Wilson's score interval (scipy's, independent of fricjax's formula)
+    wins_a = int(np.sum(rms[:, 0] < rms[:, 1]))
+    ref = stats.binomtest(wins_a, n).proportion_ci(0.95, method="wilson")
+    np.testing.assert_allclose(s["p_beats_dob_ci95"]["a"], [ref.low, ref.high], rtol=1e-9)
 
 
 def test_sweep_cli_reads_a_controllers_block(ffg):

@@ -45,11 +45,8 @@ def modules() -> dict:
     """``{module name: source path}`` of every module of fricjax and its subpackages."""
     out = {"fricjax": Path(fricjax.__file__)}
     todo = [fricjax]
-    for sub in ("fricjax.identify", "fricjax.tune"):
-        try:
-            todo.append(importlib.import_module(sub))
-        except ModuleNotFoundError:
-            pass
+    for sub in ("fricjax.identify", "fricjax.tune"):  # installed from identify/ and tune/
+        todo.append(importlib.import_module(sub))
     while todo:
         pkg = todo.pop()
         out[pkg.__name__] = Path(pkg.__file__)

@@ -82,7 +82,7 @@ def test_fuzzy_steady_state_hits_stribeck_nodes(membership):
         np.testing.assert_allclose(f, stribeck(ST, nodes), rtol=1e-12, atol=1e-15)
     # (overlapping Gaussians blend in the v = 0 node, alpha = 0: eq. 8 alone is not exact there,
     # which is why identify/ refines alpha_i through the dynamics)
-    # the steady state of the fuzzy model is that of its simulated dynamics (DESIGN.md point 1)
+    # the steady state of the fuzzy model is that of its simulated dynamics (docs/design.md point 1)
     for v in (0.3, -0.05, 0.004):
         _, force = hold(p, v, 1e-3, 200)
         np.testing.assert_allclose(force, fuzzy_steady_state(p, v), rtol=1e-9)

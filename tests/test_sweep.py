@@ -261,6 +261,17 @@ def test_spearman_and_wilson():
     assert sw.spearman(x, -x) == pytest.approx(-1.0)
     r = stats.spearmanr(np.sin(x), np.cos(3 * x))
     assert sw.spearman(np.sin(x), np.cos(3 * x)) == pytest.approx(r.statistic)
+    # p_beats' interval is Wilson's score interval: scipy's, at every count (0 and n included)
+    n = 20
+    for wins in (0, 1, 7, 19, 20):
+        rms = np.ones((n, 2))
+        rms[:wins, 0] = 0.5
+        m = sw.RunMetrics(rms, rms, rms, rms, rms, np.zeros((n, 2), np.int64))
+        res = sw.SweepResult(("a", "b"), ("inertia",), np.zeros((n, 1)), m, 0, {}, {})
+        p, (lo, hi) = sw.p_beats(res, "a", "b")
+        ref = stats.binomtest(wins, n).proportion_ci(0.95, method="wilson")
+        assert p == wins / n
+        np.testing.assert_allclose([lo, hi], [ref.low, ref.high], rtol=1e-9, atol=1e-15)
 
 
 # ---------------------------------------------------------------- CLI

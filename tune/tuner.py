@@ -27,7 +27,7 @@ difference is < 1.4%; the gradient then sees the bound before a step crosses it)
 minimizes, so a gradient-tuned controller is comparable to the fair-comparison ones. The batch
 cost is the mean over plants (``robust="mean"``) or the CVaR: the mean of the worst
 ``ceil(alpha N)`` plants (``robust="cvar"``). Gradients by forward mode (``jax.jacfwd``: all
-tangents in one pass, no stored residuals; DESIGN.md point 10) or reverse mode (``jax.grad``),
+tangents in one pass, no stored residuals; docs/design.md point 10) or reverse mode (``jax.grad``),
 vmapped over starts and plants, one compiled function per problem.
 
 Certificate (:mod:`fricjax.tune.certificate`): by default :class:`SampledCertificate`, the

@@ -2,7 +2,7 @@
 
 Factories are cached, so ``pd() is pd()``: the simulator is compiled once per controller kind.
 
-Error convention: ``e = q - q_ref``, ``e_dot = qd - qd_ref`` (DESIGN.md point 3); the paper's
+Error convention: ``e = q - q_ref``, ``e_dot = qd - qd_ref`` (docs/design.md point 3); the paper's
 error is ``e_p = q_ref - q = -e``. The friction terms of the observer (``alpha(v)``, ``+v``,
 ``d0 v``) and the memberships use the *measured* joint velocity ``v = obs.qd``.
 

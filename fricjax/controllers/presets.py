@@ -19,7 +19,7 @@ __all__ = ["TABLE2_PD", "dob_gains", "table2_proposed", "TABLE2_L", "KAPPA_BAND"
 TABLE2_PD = PDGains(3.6, 0.21)
 
 
-#: Table II's l_i on the paper's seven nodes (DESIGN.md point 6).
+#: Table II's l_i on the paper's seven nodes (docs/design.md point 6).
 TABLE2_L = (0.0, -0.5, -1.5, -4.5, -1.5, 0.5, 0.0)
 
 

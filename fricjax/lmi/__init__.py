@@ -14,7 +14,7 @@ lemma in the ``(P, Y)`` change of variables (paper, LMI at the bottom of the pag
 which certifies ``||C_cl (sI - A_cl)^-1 B1_i + D1||_inf < gamma`` for every vertex and, by
 convexity in ``(A, B1, B2)``, for every model of their convex hull (quadratic stability).
 With ``D2 = 0`` control costs nothing and minimizing ``gamma`` drives ``|K|`` to infinity
-(DESIGN.md point 11); implementability is enforced by a pole disk (``|eig(A_i + B2_i K)| <
+(docs/design.md point 11); implementability is enforced by a pole disk (``|eig(A_i + B2_i K)| <
 max_pole``, Chilali-Gahinet region ``[[-r P, A_i P + B2_i Y], [*, -r P]] < 0``) and optionally a
 gain bound (``[[k^2 I, Y], [Y^T, P]] >= 0`` with ``P >= I``, which gives ``||K||_2 <= k``).
 
