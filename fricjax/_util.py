@@ -1,4 +1,4 @@
-"""Numerical helpers that are safe under ``grad`` at the singular points (docs/design.md point 9)."""
+"""Numerical helpers safe under ``grad`` at the singular points (docs/design.md point 9)."""
 
 from __future__ import annotations
 

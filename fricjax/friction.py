@@ -10,8 +10,8 @@ one registry (:data:`MODELS`, :func:`register_model`: this module's models here,
 * ``steady_state(p, v)`` -> the friction at constant velocity (N m).
 
 The single-state models share ``z' = v - a(v) z`` with ``a >= 0``; ``exp_step`` integrates it
-exactly (docs/design.md point 8), so it is stable at any step and any stiffness (sigma0 up to 1e6 and
-beyond). Sign convention: ``F > 0`` for ``v > 0`` (the joint is ``J qdd = tau - F``).
+exactly (docs/design.md point 8), so it is stable at any step and any stiffness (sigma0 up to 1e6
+and beyond). Sign convention: ``F > 0`` for ``v > 0`` (the joint is ``J qdd = tau - F``).
 """
 
 from __future__ import annotations
