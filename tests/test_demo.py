@@ -1,4 +1,5 @@
-"""The demo's results.json has the fields it claims; synthesize's controller.json round-trips."""
+"""``fricjax reproduce --quick`` (which runs the demo): every documented figure within its
+tolerance, and the demo's results.json has the fields it claims."""
 
 import json
 import math
@@ -6,14 +7,32 @@ import math
 import pytest
 
 from fricjax.app.cli import main
+from fricjax.app.reproduce import STAGES, documented
+
+
+@pytest.fixture(scope="module")
+def reproduced(tmp_path_factory):
+    out = tmp_path_factory.mktemp("reproduce")
+    assert main(["reproduce", "--quick", "--no-progress", "--out", str(out)]) == 0
+    return out
 
 
 @pytest.mark.slow
-def test_demo_json_fields(tmp_path, capsys):
-    assert main(["demo", "--out", str(tmp_path), "--json"]) == 0
-    printed = json.loads(capsys.readouterr().out)
+def test_reproduce_quick_recomputes_every_documented_figure(reproduced, capsys):
+    report = json.loads((reproduced / "figures.json").read_text())
+    assert report["quick"] and report["stages_done"] == [s[0] for s in STAGES]
+    rows = {r["name"]: r for r in report["figures"]}
+    quick = {n for n, d in documented().items() if d["quick"]}
+    assert quick <= set(rows) and len(quick) >= 15
+    bad = [r for r in rows.values() if not r["ok"]]
+    assert not bad, bad
+    assert "| `table2.pd.rms` |" in (reproduced / "figures.md").read_text()
+
+
+@pytest.mark.slow
+def test_demo_results_fields(reproduced):
+    tmp_path = reproduced / "demo"
     saved = json.loads((tmp_path / "results.json").read_text())
-    assert printed["rms"] == saved["rms"]
     for k in (
         "pd",
         "dob",
@@ -42,23 +61,10 @@ def test_demo_json_fields(tmp_path, capsys):
     _assert_headline_figures(saved)
 
 
-#: The demo's headline figures (README "What the demo measures", docs/controllers.md) [rad]:
-#: the value the demo prints and its noise scatter. Table II rows: torque-noise seed 0, spread
-#: (max - min) over seeds 0..5. Tuned rows (fair comparison v2, robust-tuned gains): the median
-#: over torque-noise seeds 0..4, with the spread of those five seeds. The sweep: 16 joints at
-#: sweep seed 0, spread over sweep seeds 0..3. Measured with fricjax after issues 13 and 15 on
-#: the CPU. A change that moves a figure by more than its noise spread fails.
+#: The demo's 16-joint sweep (not a documented figure, printed by the demo) [rad]: sweep seed 0,
+#: spread over sweep seeds 0..3. The documented figures (Table II rows, the tuned rows, the
+#: held-out sweeps) are checked by test_reproduce_quick_recomputes_every_documented_figure.
 HEADLINE = {
-    "rms": {
-        "pd": (0.0126211, 3.3e-5),
-        "dob": (0.00154795, 2.9e-5),  # the demo's chosen Q-filter cut-off: 20 Hz
-        "proposed": (0.00351860, 3.4e-5),
-        "pd_tuned": (2.43887e-4, 3.9e-6),
-        "dob_tuned": (9.59474e-5, 6.7e-6),
-        "proposed_tuned": (1.33745e-4, 7.0e-6),
-        "fuzzy_ff_tuned": (3.89467e-5, 3.6e-6),
-        "proposed_synthesized": (2.81012e-4, 1e-9),  # seed 0, as synthesized.json recorded
-    },
     "sweep_median": {
         "pd": (2.36399e-4, 4.9e-6),
         "dob": (9.41607e-5, 1.7e-6),
@@ -69,8 +75,6 @@ HEADLINE = {
 
 
 def _assert_headline_figures(saved):
-    for name, (value, spread) in HEADLINE["rms"].items():
-        assert saved["rms"][name] == pytest.approx(value, abs=spread), name
     for name, (value, spread) in HEADLINE["sweep_median"].items():
         assert saved["sweep"]["rms_median"][name] == pytest.approx(value, abs=spread), name
     assert saved["dob_sweep"]["chosen_cutoff_hz"] == 20.0

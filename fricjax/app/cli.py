@@ -40,6 +40,7 @@ SUBCOMMANDS = (
     "fricjax.app.sweep_cli",
     "fricjax.runner",
     "fricjax.export_c",
+    "fricjax.app.reproduce",
 )
 
 EXIT_OK = 0

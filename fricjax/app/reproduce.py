@@ -1,0 +1,326 @@
+"""``fricjax reproduce``: recompute the documented figures of the built-in joint from the package.
+
+The documented figures (README's table "What the demo measures" and its sentences) are stated
+once, in ``fricjax/data/figures.json`` (:data:`DOCUMENTED`): each with its value, its tolerance
+(the figure's measured spread, and how it was measured), the run that computes it (``quick``:
+also in ``--quick``) and where the docs quote it. README's table is written from that file
+(:func:`readme_table`, ``python -m fricjax.app.reproduce --write-readme``; tests/test_docs.py
+fails when README.md differs from what it writes).
+
+A run, in stages (each writes ``DIR/figures.json`` and ``DIR/figures.md`` when it ends, so an
+interrupted run keeps what it finished):
+
+1. ``demo``: :func:`fricjax.app.demo.run_demo` (Table II's gains, the calibration, the fair
+   comparison v2's gains on the nominal joint over 5 noise seeds, the synthesized and the
+   gradient-tuned proposed controller); ``--quick`` scores the shipped tuned gains, the full run
+   retunes everything first (``demo --retune``: the fair comparison's Nelder-Mead tuning, the
+   sampled synthesis, the gradient tuning; tens of minutes on 2 cores);
+2. ``heldout``: the v2 robust gains (shipped, or just retuned) on 64 held-out +-20 % joints
+   (sweep seed 0) - medians, 95th percentiles, P(beats the DOB), chatter over the bound;
+3. ``sweep1000``: the gradient-tuned proposed controller on 1000 +-20 % joints.
+
+Output: ``{"figures": [{"name", "value", "documented", "tolerance", "where", "ok"}], "quick",
+"seconds"}``; one line on stdout per figure outside its tolerance; exit 0 when the run finished,
+whatever it found (the report says what disagrees).
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import sys
+import time
+from importlib import resources
+from pathlib import Path
+
+#: The documented figures: ``{name: {"value", "tolerance", "spread", "quick", "where"}}``.
+DOCUMENTED_FILE = "figures.json"
+
+
+def documented() -> dict:
+    """The documented figures, read from the package data (``fricjax/data/figures.json``)."""
+    text = resources.files("fricjax").joinpath("data", DOCUMENTED_FILE).read_text()
+    return json.loads(text)["figures"]
+
+
+# -------------------------------------------------------------------------- what each stage gives
+
+
+def demo_figures(r: dict) -> dict:
+    """Figures of a :func:`fricjax.app.demo.run_demo` result ``r`` (RMS in rad)."""
+    rms = r["rms"]
+    return {
+        "table2.pd.rms": rms["pd"],
+        "table2.dob.rms": rms["dob"],
+        "table2.proposed.rms": rms["proposed"],
+        "table2.pd_over_proposed": rms["pd"] / rms["proposed"],
+        "table2.dob_cutoff_hz": r["dob_sweep"]["chosen_cutoff_hz"],
+        "calibration.pd_without_friction_over_pd": rms["pd_no_coulomb"] / rms["pd"],
+        "v2.pd.rms": rms["pd_tuned"],
+        "v2.dob.rms": rms["dob_tuned"],
+        "v2.proposed.rms": rms["proposed_tuned"],
+        "v2.fuzzy_ff.rms": rms["fuzzy_ff_tuned"],
+        "synthesized.proposed.rms": rms["proposed_synthesized"],
+        "gradient.proposed.rms": rms["proposed_gradient_tuned"],
+    }
+
+
+def heldout_figures(summary: dict) -> dict:
+    """Figures of the held-out sweep's :func:`fricjax.sweep.summarize` dict."""
+    c = summary["controllers"]
+    out = {}
+    for k in ("pd", "dob", "proposed", "fuzzy_ff"):
+        out[f"heldout.{k}.median"] = c[k]["rms_median"]
+        out[f"heldout.{k}.p95"] = c[k]["rms_p95"]
+    out["heldout.proposed.p_beats_dob"] = summary["p_beats_dob"]["proposed"]
+    out["heldout.fuzzy_ff.p_beats_dob"] = summary["p_beats_dob"]["fuzzy_ff"]
+    out["heldout.dob_over_fuzzy_ff.median"] = c["dob"]["rms_median"] / c["fuzzy_ff"]["rms_median"]
+    out["heldout.fuzzy_ff.chatter_over_bound"] = c["fuzzy_ff"]["chatter_over_bound"]
+    return out
+
+
+def sweep1000_figures(summary: dict) -> dict:
+    """Figures of the 1000-joint sweep of the gradient-tuned proposed controller."""
+    c = summary["controllers"]["proposed"]
+    return {"sweep1000.gradient.median": c["rms_median"], "sweep1000.gradient.p95": c["rms_p95"]}
+
+
+# -------------------------------------------------------------------------- the stages
+
+
+def _stage_demo(out: Path, quick: bool, progress: bool, state: dict) -> dict:
+    from fricjax.app.demo import run_demo
+
+    r = run_demo(out / "demo", retune=not quick, progress=progress)
+    state["v2_path"] = r["tuned_v2"]["source"]
+    return demo_figures(r)
+
+
+def _stage_heldout(out: Path, quick: bool, progress: bool, state: dict) -> dict:
+    from fricjax.app.compare_v2 import load_v2, score_heldout
+
+    d = load_v2(state.get("v2_path"))
+    s = d["settings"]
+    names = ("pd", "dob", "proposed", "fuzzy_ff")
+    ctrls = {n: d["controllers"][n]["robust"] for n in names}
+    _, summary = score_heldout(ctrls, s["heldout_samples"], s["heldout_seed"], width=s["width"])
+    return heldout_figures(summary)
+
+
+def _stage_sweep1000(out: Path, quick: bool, progress: bool, state: dict) -> dict:
+    from fricjax import formats
+    from fricjax import sweep as sw
+    from fricjax.app.tuning_demo import GRADIENT_TUNED_PATH
+    from fricjax.controllers.serialize import controller_for
+    from fricjax.synthesize import controller_from_json
+
+    path = GRADIENT_TUNED_PATH if quick else out / "demo" / "gradient_tuned.json"
+    gains = controller_from_json(formats.read("tuned", path))
+    res = sw.run_sweep(
+        {"proposed": (controller_for(gains), gains)}, 1000, sw.default_spec(0.2), seed=0,
+        progress=progress,
+    )  # fmt: skip
+    return sweep1000_figures(sw.summarize(res))
+
+
+#: ``(name, description, stage)`` in the order they run.
+STAGES = (
+    ("demo", "the demo's figures", _stage_demo),
+    ("heldout", "64 held-out joints", _stage_heldout),
+    ("sweep1000", "1000-joint sweep", _stage_sweep1000),
+)
+
+
+# -------------------------------------------------------------------------- the report
+
+
+def compare(values: dict, docs: dict | None = None) -> list[dict]:
+    """One row per documented figure computed so far: ``value`` against ``documented`` within
+    ``tolerance`` (absolute, in the figure's unit)."""
+    docs = documented() if docs is None else docs
+    rows = []
+    for name, d in docs.items():
+        if name not in values:
+            continue
+        v = float(values[name])
+        ok = math.isfinite(v) and abs(v - d["value"]) <= d["tolerance"]
+        rows.append(
+            {"name": name, "value": v, "documented": d["value"], "tolerance": d["tolerance"],
+             "where": d["where"], "ok": bool(ok)}
+        )  # fmt: skip
+    return rows
+
+
+def figures_md(rows: list[dict], quick: bool) -> str:
+    """``figures.md``: the comparison as a Markdown table."""
+    lines = [
+        f"# fricjax reproduce{' --quick' if quick else ''}",
+        "",
+        "| figure | value | documented | tolerance | within | where |",
+        "| --- | --- | --- | --- | --- | --- |",
+    ]
+    for r in rows:
+        lines.append(
+            f"| `{r['name']}` | {r['value']:.4g} | {r['documented']:.4g} | {r['tolerance']:.2g} "
+            f"| {'yes' if r['ok'] else '**no**'} | {r['where']} |"
+        )
+    return "\n".join(lines) + "\n"
+
+
+def _write(out: Path, rows: list[dict], quick: bool, t0: float, done: list[str]) -> None:
+    from fricjax.io import write_atomic, write_json_atomic
+
+    write_json_atomic(
+        out / "figures.json",
+        {"figures": rows, "quick": quick, "stages_done": done,
+         "seconds": time.perf_counter() - t0},
+    )  # fmt: skip
+    write_atomic(out / "figures.md", lambda tmp: Path(tmp).write_text(figures_md(rows, quick)))
+
+
+def reproduce(out, *, quick: bool = False, progress: bool = True, stages=None) -> list[dict]:
+    """Run the stages (all of :data:`STAGES`, or those named in ``stages``), writing the report
+    into ``out`` after each; returns the rows of :func:`compare`."""
+    from tqdm import tqdm
+
+    out = Path(out)
+    out.mkdir(parents=True, exist_ok=True)
+    docs = documented()
+    t0 = time.perf_counter()
+    values: dict = {}
+    state: dict = {}
+    done: list[str] = []
+    todo = [s for s in STAGES if stages is None or s[0] in stages]
+    bar = tqdm(todo, desc="fricjax reproduce", file=sys.stderr, disable=not progress)
+    rows: list[dict] = []
+    for name, desc, stage in bar:
+        bar.set_postfix_str(desc)
+        values.update(stage(out, quick, progress, state))
+        done.append(name)
+        rows = compare(values, docs)
+        _write(out, rows, quick, t0, done)
+    return rows
+
+
+# -------------------------------------------------------------------------- README's table
+
+
+def _fmt(x: float) -> str:
+    """README's style: ``2.4e-4`` below 1e-3, two significant digits below 0.01, else three."""
+    if 0 < abs(x) < 1e-3:
+        m, e = f"{x:.1e}".split("e")
+        return f"{m}e-{int(e[1:])}"
+    return f"{x:.2g}" if abs(x) < 0.01 else f"{x:.3g}"
+
+
+#: README's table: (row label, paper's figure, then figure names per column; None = empty).
+README_ROWS = (
+    ("PD (+ feed-forward when tuned)", "0.0125", "table2.pd.rms", "v2.pd.rms", "heldout.pd"),
+    ("DOB (+ feed-forward when tuned; the strongest DOB)", "0.0013", "table2.dob.rms",
+     "v2.dob.rms", "heldout.dob"),
+    ("proposed (the paper's fuzzy observer)", "0.0006", "table2.proposed.rms", "v2.proposed.rms",
+     "heldout.proposed"),
+    ("proposed, K from the sampled-data synthesis", "", "synthesized.proposed.rms", None, None),
+    ("proposed, `fricjax tune` (nominal joint, every step certified on the sampled loop)", "",
+     None, "gradient.proposed.rms", "sweep1000.gradient"),
+    ("fuzzy feed-forward + DOB (new)", "", None, "v2.fuzzy_ff.rms", "heldout.fuzzy_ff"),
+)  # fmt: skip
+README_BEGIN = "<!-- figures: written by `python -m fricjax.app.reproduce --write-readme` -->"
+README_END = "<!-- /figures -->"
+
+
+def readme_table(docs: dict | None = None) -> str:
+    """README's table of the built-in joint's figures, from :func:`documented`."""
+    docs = documented() if docs is None else docs
+
+    def cell(name):
+        return "" if name is None else _fmt(docs[name]["value"])
+
+    def pair(prefix):
+        if prefix is None:
+            return ""
+        if prefix.startswith("sweep1000"):
+            return f"{cell(prefix + '.median')} / {cell(prefix + '.p95')} (1000 joints)"
+        return f"{cell(prefix + '.median')} / {cell(prefix + '.p95')}"
+
+    lines = [
+        README_BEGIN,
+        "| RMS tracking error [rad] | paper | Table II gains | tuned by the same rules (robust, "
+        "median of 5 noise seeds) | held-out +-20 % joints: median / p95 |",
+        "| --- | --- | --- | --- | --- |",
+    ]
+    for label, paper, t2, tuned, held in README_ROWS:
+        tuned_cell = cell(tuned) + (" (one seed)" if tuned == "gradient.proposed.rms" else "")
+        lines.append(f"| {label} | {paper} | {cell(t2)} | {tuned_cell} | {pair(held)} |")
+    v = {n: d["value"] for n, d in docs.items()}
+    n_heldout = 64  # the fair comparison's held-out joints (tuned_v2.json settings)
+    lines += [
+        "",
+        f"With Table II's gains the proposed controller beats PD {v['table2.pd_over_proposed']:.1f}x "
+        "but not the DOB. Tuned by the same procedure and budget, robustly over 8 training plants "
+        "under the same chatter bound, the paper's controller loses to the strongest DOB on the "
+        f"held-out joints (it wins on {100 * v['heldout.proposed.p_beats_dob']:.0f} % of them), "
+        "while the fuzzy friction model driven by the reference as feed-forward, with a DOB on "
+        f"the residual, beats that DOB on {round(n_heldout * v['heldout.fuzzy_ff.p_beats_dob'])} "
+        f"of {n_heldout} held-out joints ({v['heldout.dob_over_fuzzy_ff.median']:.1f}x lower "
+        "median). It exceeds the chatter bound on "
+        f"{100 * v['heldout.fuzzy_ff.chatter_over_bound']:.0f} % of those joints (the target was "
+        "5 %). Every figure here is recomputed by `fricjax reproduce --quick` (names, values "
+        "and tolerances: `fricjax/data/figures.json`).",
+        README_END,
+    ]
+    return "\n".join(lines)
+
+
+def write_readme(path) -> None:
+    """Replace README's figures block (between :data:`README_BEGIN` and :data:`README_END`)."""
+    path = Path(path)
+    text = path.read_text()
+    i, j = text.index(README_BEGIN), text.index(README_END) + len(README_END)
+    path.write_text(text[:i] + readme_table() + text[j:])
+
+
+# -------------------------------------------------------------------------- the command
+
+
+def register(subparsers) -> None:
+    """Add the ``reproduce`` subcommand to ``subparsers``."""
+    from fricjax.app.cliargs import output_dir
+
+    p = subparsers.add_parser(
+        "reproduce",
+        help="recompute the documented figures of the built-in joint and compare them",
+        description="Recompute every documented figure of the built-in joint (README's table and "
+        "its sentences) from the package alone and compare each with its documented value "
+        "within its tolerance (the figure's measured spread). --quick scores the shipped tuned "
+        "gains (every simulation, sweep and held-out score recomputed; about 5 minutes on 2 "
+        "cores); without it every tuning is rerun first (tens of minutes).",
+    )
+    p.add_argument("--out", type=output_dir, default="fricjax-reproduce",
+                   help="output folder: figures.json, figures.md, the demo's files (default "
+                   "fricjax-reproduce/)")  # fmt: skip
+    p.add_argument("--quick", action="store_true",
+                   help="score the shipped tuned gains instead of retuning")  # fmt: skip
+    p.add_argument("--no-progress", action="store_true", help="no progress bar")
+    p.set_defaults(func=run)
+
+
+def run(args) -> int:
+    """``fricjax reproduce``: run, then one line per figure outside its tolerance."""
+    rows = reproduce(args.out, quick=args.quick, progress=not args.no_progress)
+    bad = [r for r in rows if not r["ok"]]
+    for r in bad:
+        print(
+            f"{r['name']}: {r['value']:.4g}, documented {r['documented']:.4g} +- "
+            f"{r['tolerance']:.2g} ({r['where']})"
+        )
+    print(
+        f"fricjax reproduce: {len(rows) - len(bad)} of {len(rows)} figures within their "
+        f"tolerance; {Path(args.out) / 'figures.md'}"
+    )
+    return 0
+
+
+if __name__ == "__main__":  # python -m fricjax.app.reproduce --write-readme [README.md]
+    if sys.argv[1:2] == ["--write-readme"]:
+        write_readme(sys.argv[2] if len(sys.argv) > 2 else "README.md")

@@ -1,0 +1,52 @@
+"""``fricjax reproduce``'s parts that need no long run: the documented figures file, the
+comparison, README's generated table. (The run itself: tests/test_demo.py, slow.)"""
+
+from pathlib import Path
+
+import pytest
+
+from fricjax.app import reproduce as rp
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+def test_readme_table_is_what_the_generator_writes():
+    text = (ROOT / "README.md").read_text()
+    i, j = text.index(rp.README_BEGIN), text.index(rp.README_END) + len(rp.README_END)
+    assert text[i:j] == rp.readme_table(), "run: python -m fricjax.app.reproduce --write-readme"
+
+
+def test_every_documented_figure_is_computed_by_a_stage_and_states_its_spread():
+    docs = rp.documented()
+    fake = {"rms": {k: 1.0 for k in ("pd", "dob", "proposed", "pd_no_coulomb", "pd_tuned",
+            "dob_tuned", "proposed_tuned", "fuzzy_ff_tuned", "proposed_synthesized",
+            "proposed_gradient_tuned")}, "dob_sweep": {"chosen_cutoff_hz": 20.0}}  # fmt: skip
+    c = {k: {"rms_median": 1.0, "rms_p95": 2.0, "chatter_over_bound": 0.1}
+         for k in ("pd", "dob", "proposed", "fuzzy_ff")}  # fmt: skip
+    summary = {"controllers": c, "p_beats_dob": {"proposed": 0.1, "fuzzy_ff": 1.0}}
+    computed = {
+        **rp.demo_figures(fake),
+        **rp.heldout_figures(summary),
+        **rp.sweep1000_figures({"controllers": {"proposed": c["proposed"]}}),
+    }
+    assert set(docs) == set(computed)
+    for name, d in docs.items():
+        assert d["tolerance"] >= 0 and d["spread"] and d["where"], name
+    assert sum(d["quick"] for d in docs.values()) >= 15
+
+
+def test_compare_flags_a_figure_outside_its_tolerance():
+    docs = {"a": {"value": 1.0, "tolerance": 0.1, "where": "x"},
+            "b": {"value": 2.0, "tolerance": 0.0, "where": "y"}}  # fmt: skip
+    rows = {r["name"]: r for r in rp.compare({"a": 1.05, "b": 2.0 + 1e-12}, docs)}
+    assert rows["a"]["ok"] and not rows["b"]["ok"]
+    assert not rp.compare({"a": float("nan")}, docs)[0]["ok"]
+    assert rp.compare({}, docs) == []  # a stage not run yet: no row
+    md = rp.figures_md(list(rows.values()), quick=True)
+    assert "| `b` | 2 | 2 |" in md and "**no**" in md
+
+
+@pytest.mark.parametrize("x, text", [(2.4388e-4, "2.4e-4"), (9.59e-5, "9.6e-5"),
+                                     (0.0126211, "0.0126"), (0.00154795, "0.0015")])  # fmt: skip
+def test_readme_number_format(x, text):
+    assert rp._fmt(x) == text
