@@ -179,8 +179,9 @@ def run(args) -> int:
     if plant is not None:
         controllers, spec, extra, unit = _user_joint(args, d, plant)
     else:
+        joint, extra, unit = _builtin_joint(args)
         with reading("CONTROLLER.json", d):
-            controllers = controllers_from_json(d)
+            controllers = controllers_from_json(d, joint)
     for path in args.baseline:
         controllers.update(_baseline_file(path))
     if plant is not None:
@@ -190,7 +191,7 @@ def run(args) -> int:
         with reading("--spec", sd):
             spec = sw.spec_from_json(sd)
     else:
-        spec = sw.default_spec()
+        spec = _default_spec(joint)
     result = sw.run_sweep(
         controllers,
         args.samples,
@@ -309,6 +310,43 @@ def _user_joint(args, d, plant):
     else:
         extra["duration"] = args.duration
     return controllers, spec, extra, units(dspec.kind)
+
+
+#: Parameters of a compliant transmission: not perturbed on a joint a rigid ``--drive`` made rigid.
+TRANSMISSION_PARAMETERS = ("link_inertia", "stiffness", "gear_damping")
+
+
+def _default_spec(joint):
+    """:func:`fricjax.sweep.default_spec` over what ``joint`` has (no transmission parameters
+    on a rigid joint)."""
+    from fricjax import sweep as sw
+    from fricjax.sweep.specs import Spec
+
+    spec = sw.default_spec()
+    if joint.transmission is not None:
+        return spec
+    return Spec({k: v for k, v in spec.parameters.items() if k not in TRANSMISSION_PARAMETERS})
+
+
+def _builtin_joint(args):
+    """``(joint, run_sweep kwargs, units)`` for the built-in joint: ``--drive`` applied to it and
+    ``--reference`` read on its rate, as ``tune`` does (without them: today's joint and the
+    paper reference over ``--duration``)."""
+    from fricjax.app.drive_cli import resolve_drive, resolve_reference
+    from fricjax.drivespec import apply_drive, units
+    from fricjax.plant import paper_joint
+
+    dspec, _ = resolve_drive(args, None)
+    joint = apply_drive(paper_joint(), dspec) if args.drive else paper_joint()
+    extra = {"dt": dspec.dt}
+    if args.drive or args.reference:
+        extra["joint"] = joint
+    ref, _ = resolve_reference(args, None, dspec.dt, args.duration)
+    if ref is not None:
+        extra["reference"] = ref
+    else:
+        extra["duration"] = args.duration
+    return joint, extra, units(dspec.kind)
 
 
 def _add_saturated_periods(result, summary: dict, path) -> None:
