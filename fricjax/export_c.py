@@ -338,62 +338,136 @@ double fricjax_controller_step(fricjax_controller_state *s, const fricjax_observ
 {step}}}
 """
 
-REPLAY_C = """\
+#: The longest row ``replay.c`` reads, in characters without the newline (docs/deploy.md); a
+#: longer line is a bad row (its line number is right: the rest of it is skipped).
+REPLAY_MAX_LINE = 4095
+
+REPLAY_C = (
+    """\
 /* replay.c: rows t,dt,q,qd,q_ref,qd_ref,qdd_ref on stdin (CSV, one per period, no header),
  * one commanded effort per line on stdout; initializes on the first row (like fricjax replay).
+ * A bad row (not 7 numbers, NaN/inf, dt <= 0, longer than REPLAY_MAX_LINE characters, or an
+ * effort or state that would not be finite) is a fault: exit 2 naming the line, or with
+ * --on-bad-row hold the last effort again (0 before the first), the state kept, a warning on
+ * stderr. It never writes NaN or inf.
+ * Usage: replay [--on-bad-row stop|hold] < rows.csv
  * Build: cc -std=c99 -O2 -o replay replay.c fricjax_controller.c -lm
  */
+#include <math.h>
 #include <stdio.h>
 #include <stdlib.h>
+#include <string.h>
 
 #include "fricjax_controller.h"
 
-static int parse(char *line, double x[7])
+#define REPLAY_MAX_LINE """
+    + str(REPLAY_MAX_LINE)
+    + r"""
+#define STR2(x) #x
+#define STR(x) STR2(x)
+
+static const char *parse(char *line, double x[7])
 {
     char *p = line, *end;
     int i;
     for (i = 0; i < 7; ++i) {
         x[i] = strtod(p, &end);
-        if (end == p) return 0;
+        if (end == p) return "not 7 numbers";
         p = end;
-        while (*p == ' ' || *p == '\\t') ++p;
+        while (*p == ' ' || *p == '\t') ++p;
         if (i < 6) {
-            if (*p != ',') return 0;
+            if (*p != ',') return "not 7 numbers";
             ++p;
         }
     }
-    while (*p == ' ' || *p == '\\t' || *p == '\\r' || *p == '\\n') ++p;
-    return *p == '\\0';
+    while (*p == ' ' || *p == '\t' || *p == '\r' || *p == '\n') ++p;
+    if (*p != '\0') return "not 7 numbers";
+    for (i = 0; i < 7; ++i)
+        if (!isfinite(x[i])) return "a NaN or inf";
+    if (!(x[1] > 0.0)) return "dt <= 0";
+    return NULL;
 }
 
-int main(void)
+/* The state is doubles (or one unused char): every double of it must be finite. */
+static int finite_state(const fricjax_controller_state *s)
 {
-    char line[1024];
-    double x[7];
+    size_t k;
+    double d;
+    for (k = 0; k + sizeof d <= sizeof *s; k += sizeof d) {
+        memcpy(&d, (const char *)s + k, sizeof d);
+        if (!isfinite(d)) return 0;
+    }
+    return 1;
+}
+
+static int blank(const char *p)
+{
+    while (*p == ' ' || *p == '\t' || *p == '\r' || *p == '\n') ++p;
+    return *p == '\0';
+}
+
+int main(int argc, char **argv)
+{
+    static char line[REPLAY_MAX_LINE + 2];
+    double x[7], tau, last = 0.0;
     long n = 0;
-    int started = 0;
-    fricjax_controller_state s;
+    int started = 0, hold = 0;
+    fricjax_controller_state s, saved;
     fricjax_observation o;
+    if (argc == 3 && strcmp(argv[1], "--on-bad-row") == 0
+        && (strcmp(argv[2], "stop") == 0 || strcmp(argv[2], "hold") == 0)) {
+        hold = argv[2][0] == 'h';
+    } else if (argc != 1) {
+        fprintf(stderr, "replay: usage: replay [--on-bad-row stop|hold] < rows.csv\n");
+        return 2;
+    }
+    memset(&s, 0, sizeof s);
     setvbuf(stdout, NULL, _IOLBF, 0);
     while (fgets(line, sizeof line, stdin)) {
+        const char *why = NULL;
+        size_t len = strlen(line);
         ++n;
-        if (line[0] == '\\n' || line[0] == '\\r' || line[0] == '\\0') continue;
-        if (!parse(line, x)) {
-            fprintf(stderr, "replay: line %ld: expected 7 numbers t,dt,q,qd,q_ref,qd_ref,qdd_ref;"
-                            " write one row per period, no header\\n", n);
-            return 2;
+        if (len > REPLAY_MAX_LINE && line[len - 1] != '\n') {
+            int c;
+            while ((c = getchar()) != EOF && c != '\n') {
+            }
+            why = "longer than " STR(REPLAY_MAX_LINE) " characters (the limit of replay.c)";
+        } else if (blank(line)) {
+            continue;
+        } else {
+            why = parse(line, x);
         }
-        o.t = x[0]; o.dt = x[1]; o.q = x[2]; o.qd = x[3];
-        o.q_ref = x[4]; o.qd_ref = x[5]; o.qdd_ref = x[6];
-        if (!started) {
-            fricjax_controller_init(&s, &o);
-            started = 1;
+        if (why == NULL) {
+            int was = started;
+            o.t = x[0]; o.dt = x[1]; o.q = x[2]; o.qd = x[3];
+            o.q_ref = x[4]; o.qd_ref = x[5]; o.qdd_ref = x[6];
+            saved = s;
+            if (!started) {
+                fricjax_controller_init(&s, &o);
+                started = 1;
+            }
+            tau = fricjax_controller_step(&s, &o);
+            if (!isfinite(tau) || !finite_state(&s)) {
+                s = saved;
+                started = was;
+                why = "the effort or state would not be finite: values too large";
+            }
         }
-        printf("%.17g\\n", fricjax_controller_step(&s, &o));
+        if (why != NULL) {
+            fprintf(stderr, "replay: line %ld: %s; expected 7 finite numbers "
+                            "t,dt,q,qd,q_ref,qd_ref,qdd_ref with dt > 0; write one row per "
+                            "period, no header%s\n", n, why,
+                    hold ? " (held the last effort)" : "");
+            if (!hold) return 2;
+            tau = last;
+        }
+        last = tau;
+        printf("%.17g\n", tau);
     }
     return 0;
 }
 """
+)
 
 
 def _constants(consts) -> str:

@@ -252,6 +252,22 @@ class Runner:
         self._sv = self._step(self._sv, row)
         return float(np.asarray(self._sv)[-1])
 
+    def step_row_checked(self, row) -> float | None:
+        """:meth:`step_row` that keeps the state when the period's new state or effort is not
+        finite (a row too large for the controller's arithmetic, e.g. ``q = 1e308``): returns
+        None and the runner is as it was before the call, so one bad row never poisons the
+        later ones."""
+        before = self._sv
+        if self._sv is None:
+            self._sv = self._init(row)
+        sv = self._step(self._sv, row)
+        flat = np.asarray(sv)
+        if not np.all(np.isfinite(flat)):
+            self._sv = before
+            return None
+        self._sv = sv
+        return float(flat[-1])
+
 
 # --------------------------------------------------------------------------------------------
 # The drive and sensor stage for another simulator's mechanics
@@ -333,12 +349,27 @@ def register(subparsers) -> None:
         "replay",
         help="run a controller over stdin/stdout: rows t,dt,q,qd,q_ref,qd_ref,qdd_ref in, "
         "one commanded effort per line out",
+        description="Run a controller over stdin/stdout: rows t,dt,q,qd,q_ref,qd_ref,qdd_ref "
+        "in (CSV, one per period, no header), one commanded effort per line out. A bad row "
+        "(not 7 numbers, NaN/inf, dt <= 0, or values too large for the controller's "
+        "arithmetic) is a fault: replay stops with exit 2 naming the line, or, with "
+        "--on-bad-row hold, writes the last effort again (0 before the first), leaves the "
+        "state as it was and warns on stderr; it never writes NaN or inf.",
     )
     _common_args(p)
+    p.add_argument(
+        "--on-bad-row",
+        choices=ON_BAD_ROW,
+        default="stop",
+        help="stop: exit 2 naming the line (default); hold: repeat the last effort, keep the "
+        "state, warn on stderr and go on",
+    )
     p.set_defaults(func=run_replay)
 
 
 def _common_args(p) -> None:
+    from fricjax.app.cliargs import number
+
     p.add_argument(
         "file",
         metavar="CONTROLLER_OR_TUNED.json",
@@ -366,36 +397,70 @@ def _common_args(p) -> None:
     )
     p.add_argument(
         "--dt",
-        type=float,
+        type=number(gt=0, le=1.0, unit="s", example="1e-3"),
         default=1e-3,
         help="control period [s] the DOB cut-off is checked against (default 1e-3)",
     )
 
 
+#: What ``fricjax replay`` does with a bad row (``--on-bad-row``).
+ON_BAD_ROW = ("stop", "hold")
+#: What a row must be (the messages say it).
+ROW_TEXT = "7 finite numbers t,dt,q,qd,q_ref,qd_ref,qdd_ref with dt > 0"
+
+
+def parse_row(line: str, row: np.ndarray) -> str | None:
+    """Fill ``row`` (float64 ``(7,)``, order :data:`ROW`) from one CSV line; returns None, or
+    why the line is not a usable row (not 7 numbers, a NaN/inf, ``dt <= 0``)."""
+    parts = line.split(",")
+    if len(parts) != 7:
+        return f"{len(parts)} fields"
+    try:
+        row[:] = [float(p) for p in parts]
+    except ValueError:
+        return "a field that is not a number"
+    if not np.all(np.isfinite(row)):
+        bad = ROW[int(np.argmin(np.isfinite(row)))]
+        return f"{bad} is {float(row[ROW.index(bad)])!r}"
+    if not row[1] > 0:
+        return f"dt is {float(row[1])!r} (a period is > 0 s)"
+    return None
+
+
 def run_replay(args) -> int:
-    """``fricjax replay``: one line out per row in, flushed at once (usable in a pipe)."""
+    """``fricjax replay``: one line out per row in, flushed at once (usable in a pipe). A bad
+    row (:func:`parse_row`, or a non-finite effort) stops with exit 2 or, with ``--on-bad-row
+    hold``, repeats the last effort with the state kept (a warning per row on stderr)."""
     g = load_gains(args.file, args.controller, delay=args.delay, dt=args.dt)
     r = Runner(g, dt=args.dt, dob_order=args.dob_order, reading=args.reading)
+    hold = getattr(args, "on_bad_row", "stop") == "hold"
     out = sys.stdout
     row = np.zeros(7)
+    last = 0.0
     for n, line in enumerate(sys.stdin, start=1):
         line = line.strip()
         if not line:
             continue
-        parts = line.split(",")
-        try:
-            if len(parts) != 7:
-                raise ValueError(f"{len(parts)} fields")
-            row[:] = [float(p) for p in parts]
-        except ValueError as err:
-            raise DataError(
-                message(
-                    f"stdin line {n}",
-                    "7 numbers t,dt,q,qd,q_ref,qd_ref,qdd_ref",
-                    line[:60],
-                    f"write one row per period, no header ({err})",
-                )
-            ) from None
-        out.write(repr(r.step_row(row)) + "\n")
+        why = parse_row(line, row)
+        tau = None
+        if why is None:
+            tau = r.step_row_checked(row)
+            if tau is None:
+                why = "the controller's effort or state would not be finite: values too large"
+        if tau is None:
+            text = message(
+                f"stdin line {n}",
+                ROW_TEXT,
+                line[:60],
+                f"write one row per period in the joint's units, no header ({why})",
+            )
+            if not hold:
+                raise DataError(text)
+            print(
+                f"fricjax replay: warning: {text}; held the last effort {last!r}", file=sys.stderr
+            )
+            tau = last
+        last = tau
+        out.write(repr(tau) + "\n")
         out.flush()
     return 0
