@@ -528,20 +528,17 @@ def controller_c(gains, *, dob_order: int = 2, reading: str = "consistent", sour
 
 
 def export_c(gains, out_dir, **options) -> list[Path]:
-    """Write :func:`controller_c`'s files into ``out_dir`` (created; atomically per file);
-    returns their paths."""
-    from fricjax.io import write_atomic
+    """Write :func:`controller_c`'s files into ``out_dir`` (created), all or none
+    (:func:`fricjax.io.write_all_atomic`); returns their paths."""
+    from fricjax.io import write_all_atomic
 
     out = Path(out_dir)
-    out.mkdir(parents=True, exist_ok=True)
-    paths = []
-    for name, text in controller_c(gains, **options).items():
 
-        def write(tmp, text=text):
-            Path(tmp).write_text(text)
+    def writer(text):
+        return lambda tmp: Path(tmp).write_text(text)
 
-        paths.append(write_atomic(out / name, write))
-    return paths
+    files = controller_c(gains, **options)
+    return write_all_atomic([(out / name, writer(text)) for name, text in files.items()])
 
 
 _ROW_C = """\
@@ -669,7 +666,11 @@ def register(subparsers) -> None:
         "a replay.c reading rows t,dt,q,qd,q_ref,qd_ref,qdd_ref from stdin",
     )
     _common_args(p)
-    p.add_argument("--out", default="fricjax_c", help="output directory (default fricjax_c)")
+    from fricjax.app.cliargs import output_dir
+
+    p.add_argument(
+        "--out", type=output_dir, default="fricjax_c", help="output directory (default fricjax_c)"
+    )
     p.set_defaults(func=run)
 
 

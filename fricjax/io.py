@@ -8,7 +8,10 @@ interrupted or failing command never leaves a half-written file. The file gets t
 plain ``open()`` would give (``0o666`` less the user's umask), not ``mkstemp``'s ``0o600``.
 Missing parent folders of an output are created (like ``mkdir -p``); the nearest existing one
 must be a writable folder, which :func:`check_output_file` / :func:`check_output_dir` verify up
-front.
+front. A command writing several files writes them all or none (:func:`write_all_atomic`). An
+output path that is a symlink is written through: the link's target gets the new content and the
+link stays. A temporary file is named ``.NAME.PID.RANDOM.tmp``; one left by a killed writer
+(its pid gone) is removed by the next write of ``NAME``. Errors name the user's path.
 """
 
 from __future__ import annotations
@@ -54,24 +57,110 @@ def _umask() -> int:
     return mask
 
 
-def write_atomic(path: str | os.PathLike, write: Callable[[str], None]) -> Path:
-    """Call ``write(tmp_path)`` then rename ``tmp_path`` onto ``path`` (same folder, atomic).
+#: A writer's temporary file for ``name``: ``.NAME.PID.RANDOM.tmp`` in the target's folder (the
+#: pid lets the next write remove what a killed writer left).
+_TMP = re.compile(r"\.(?P<name>.+)\.(?P<pid>[0-9]+)\.[A-Za-z0-9_]+\.tmp")
+#: A temporary file of fricjax before pids were in the names (``mkstemp``'s), removed when older.
+_OLD_TMP_AGE = 3600.0
 
-    Missing parent folders are created; the file gets mode ``0o666 & ~umask``.
-    """
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
-    os.close(fd)
+
+def _alive(pid: int) -> bool:
+    if pid == os.getpid():
+        return True  # this process's own (another thread's) write
     try:
-        os.chmod(tmp, 0o666 & ~_umask())
-        write(tmp)
-        os.replace(tmp, path)
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    except OSError:  # alive under another user
+        return True
+    return True
+
+
+def _remove_stale(path: Path) -> None:
+    """Remove the temporary files of ``path`` that a writer killed mid-write left: those whose
+    pid is gone, and old-style ones (no pid) older than :data:`_OLD_TMP_AGE` s."""
+    import time
+
+    try:
+        names = os.listdir(path.parent)
+    except OSError:
+        return
+    prefix = f".{path.name}."
+    for n in names:
+        if not (n.startswith(prefix) and n.endswith(".tmp")):
+            continue
+        m = _TMP.fullmatch(n)
+        stale_pid = m is not None and m["name"] == path.name and not _alive(int(m["pid"]))
+        p = path.parent / n
+        try:
+            if stale_pid or (m is None and time.time() - p.stat().st_mtime > _OLD_TMP_AGE):
+                p.unlink()
+        except OSError:
+            pass
+
+
+def output_target(path: str | os.PathLike) -> Path:
+    """Where a write to ``path`` lands: a symlink's target (the link itself is kept, so ``--out``
+    a link writes through it, as ``open(path, "w")`` would); any other path as given."""
+    p = Path(path)
+    return Path(os.path.realpath(p)) if p.is_symlink() else p
+
+
+def write_all_atomic(items) -> list[Path]:
+    """Write several files, all or none: ``items`` is ``[(path, write), ...]``; every
+    ``write(tmp_path)`` runs first (each into a temporary file next to its target), and only
+    when all succeeded are they renamed into place. A failure removes every temporary file and
+    leaves the targets as they were. Missing parent folders are created; each file gets mode
+    ``0o666 & ~umask``; a symlinked target is written through (:func:`output_target`). An
+    ``OSError`` names the user's path, never the temporary file."""
+    import errno
+    import secrets
+
+    items = list(items)
+    for path, _ in items:  # a folder in a target's place: refused before anything is written
+        if output_target(path).is_dir():
+            raise IsADirectoryError(errno.EISDIR, os.strerror(errno.EISDIR), str(path))
+    mode = 0o666 & ~_umask()
+    done: list[tuple[Path, Path, str]] = []
+    try:
+        for path, write in items:
+            given = str(path)
+            path = output_target(path)
+            try:
+                path.parent.mkdir(parents=True, exist_ok=True)
+                _remove_stale(path)
+                tmp = path.parent / f".{path.name}.{os.getpid()}.{secrets.token_hex(4)}.tmp"
+                fd = os.open(tmp, os.O_WRONLY | os.O_CREAT | os.O_EXCL, mode)
+                os.close(fd)
+                done.append((tmp, path, given))
+                os.chmod(tmp, mode)
+                write(str(tmp))
+            except OSError as err:
+                raise _named(err, given) from None
+        for tmp, path, given in done:
+            try:
+                os.replace(tmp, path)
+            except OSError as err:
+                raise _named(err, given) from None
     except BaseException:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
+        for tmp, _, _ in done:
+            if os.path.lexists(tmp):
+                os.unlink(tmp)
         raise
-    return path
+    return [Path(given) for _, _, given in done]
+
+
+def _named(err: OSError, path: str) -> OSError:
+    """``err`` with the user's ``path`` as its file name (not a temporary file's)."""
+    return type(err)(err.errno, err.strerror or str(err), path)
+
+
+def write_atomic(path: str | os.PathLike, write: Callable[[str], None]) -> Path:
+    """Call ``write(tmp_path)`` then rename ``tmp_path`` onto ``path`` (same folder, atomic):
+    :func:`write_all_atomic` for one file (a symlink is written through; an error names
+    ``path``; a killed writer's leftovers are removed)."""
+    write_all_atomic([(path, write)])
+    return Path(path)
 
 
 def write_json_atomic(path: str | os.PathLike, obj, *, indent: int = 2) -> Path:
@@ -141,11 +230,15 @@ def _check_writable_folder(folder: Path, what: str, path) -> None:
         with tempfile.TemporaryFile(dir=anc):
             pass
     except OSError as err:
+        import errno
+
+        # a pseudo file system (/proc, /sys) answers ENOENT for a folder that exists
+        reason = "no files can be created there" if err.errno == errno.ENOENT else err.strerror
         raise DataError(
             message(
                 what,
                 "a path in a writable folder",
-                f"{path} ({anc}: {err.strerror})",
+                f"{path} ({anc}: {reason})",
                 "pass a path in a folder you can write to",
             )
         ) from None
@@ -177,6 +270,24 @@ def check_output_dir(path: str | os.PathLike, what: str = "--out") -> Path:
         )
     _check_writable_folder(p, what, path)
     return p
+
+
+def check_outputs(folder: str | os.PathLike, names, what: str = "--out") -> None:
+    """Raise :class:`DataError` unless the files ``names`` can all be written into ``folder``
+    (:func:`check_output_dir`, and none of them an existing folder): checked before a long
+    computation whose results would otherwise be lost."""
+    check_output_dir(folder, what)
+    for name in names:
+        p = Path(folder) / name
+        if output_target(p).is_dir():
+            raise DataError(
+                message(
+                    what,
+                    f"a folder where {', '.join(names)} can be written",
+                    f"{folder} ({p} is a folder)",
+                    "remove that folder or pass another --out",
+                )
+            )
 
 
 @contextlib.contextmanager

@@ -164,29 +164,22 @@ def identification_experiment(
 def write_reference(path, exp: Experiment) -> None:
     """Write ``exp`` as CSV (``.csv``: columns ``t,q_ref,qd_ref,qdd_ref,q,tau``, the last two
     empty) or NPZ (``.npz``: ``q``, ``tau`` NaN), atomically."""
-    import os
-    import tempfile
     from pathlib import Path
 
-    path = Path(path)
-    d = path.parent if str(path.parent) else Path(".")
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", dir=d)
-    try:
-        if path.suffix.lower() == ".npz":
-            os.close(fd)
+    from fricjax.io import write_atomic
+
+    def write(tmp):
+        if Path(path).suffix.lower() == ".npz":
             nan = np.full(len(exp.t), np.nan)
             with open(tmp, "wb") as fh:
                 np.savez(fh, t=exp.t, q_ref=exp.q, qd_ref=exp.qd, qdd_ref=exp.qdd, q=nan, tau=nan)
         else:
-            with os.fdopen(fd, "w") as fh:
+            with open(tmp, "w") as fh:
                 fh.write("t,q_ref,qd_ref,qdd_ref,q,tau\n")
                 for row in zip(exp.t, exp.q, exp.qd, exp.qdd):
                     fh.write("{:.6f},{:.9g},{:.9g},{:.9g},,\n".format(*row))
-        os.replace(tmp, path)
-    except BaseException:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
-        raise
+
+    write_atomic(path, write)
 
 
 def register(subparsers) -> None:
@@ -221,6 +214,9 @@ def register(subparsers) -> None:
 
 def run(args) -> int:
     """Write the reference; one summary line on stdout; returns 0."""
+    from fricjax.io import check_output_file
+
+    check_output_file(args.out)
     require_positive("rate", args.rate, "pass the sampling rate in Hz, e.g. 1000")
     exp = identification_experiment(
         v_min=args.v_min,

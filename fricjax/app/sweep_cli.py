@@ -91,6 +91,8 @@ def _read_json(path: str, what: str):
     return read_json(path, what)
 
 
+#: The files a sweep writes into ``--out``.
+OUTPUTS = ("samples.csv", "summary.json", "sweep.png")
 #: The kinds of file CONTROLLER.json may be (:mod:`fricjax.formats`).
 CONTROLLER_KINDS = ("controller", "tuned", "controllers", "gains", "params")
 
@@ -171,7 +173,9 @@ def run(args) -> int:
             message("--samples", "an integer >= 1", args.samples, "pass e.g. --samples 1000")
         )
     from fricjax import formats
+    from fricjax.io import check_outputs
 
+    check_outputs(args.out, OUTPUTS)  # before any work: every output can be written
     d = formats.read(CONTROLLER_KINDS, args.controller, what="CONTROLLER.json")
     plant = _plant(args, d)
     extra = {}
@@ -206,9 +210,13 @@ def run(args) -> int:
         from fricjax.metrics import default_chatter_bound
 
         bound = default_chatter_bound(extra["joint"], extra.get("reference"))
-    summary = sw.write_outputs(result, args.out, chatter_bound=bound)
+    summary = sw.write_outputs(
+        result,
+        args.out,
+        chatter_bound=bound,
+        amend=lambda s: _add_saturated_periods(result, s),
+    )
     out = Path(args.out)
-    _add_saturated_periods(result, summary, out / "summary.json")
     for name, c in summary["controllers"].items():
         print(
             f"{name:>10}: RMS median {c['rms_median']:.4g} {unit['q']}, p95 {c['rms_p95']:.4g} "
@@ -349,17 +357,14 @@ def _builtin_joint(args):
     return joint, extra, units(dspec.kind)
 
 
-def _add_saturated_periods(result, summary: dict, path) -> None:
+def _add_saturated_periods(result, summary: dict) -> None:
     """Add per controller the median and 95th percentile over the runs of the fraction of
     periods with ``|tau_cmd|`` above the limit (``saturated_fraction`` counts runs with any) to
-    ``summary`` and rewrite ``summary.json``."""
+    ``summary``."""
     import numpy as np
-
-    from fricjax import formats
 
     sat = np.asarray(result.metrics.saturated_fraction, float)
     for k, name in enumerate(result.controllers):
         col = sat[:, k]
         summary["controllers"][name]["saturated_periods_median"] = float(np.median(col))
         summary["controllers"][name]["saturated_periods_p95"] = float(np.percentile(col, 95))
-    formats.write("sweep_summary", path, summary)

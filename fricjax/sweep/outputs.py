@@ -25,14 +25,19 @@ def csv_rows(result: SweepResult) -> tuple[list[str], list[list]]:
     return header, rows
 
 
-def write_outputs(result: SweepResult, out_dir, *, chatter_bound: float | None = None) -> dict:
+def write_outputs(
+    result: SweepResult, out_dir, *, chatter_bound: float | None = None, amend=None
+) -> dict:
     """Write ``samples.csv``, ``summary.json`` (:func:`fricjax.formats.write`, kind
-    ``sweep_summary``) and ``sweep.png`` into ``out_dir`` atomically; returns the summary
-    (``chatter_bound`` as in :func:`summarize`)."""
+    ``sweep_summary``) and ``sweep.png`` into ``out_dir``, all or none
+    (:func:`fricjax.io.write_all_atomic`); returns the summary (``chatter_bound`` as in
+    :func:`summarize`; ``amend(summary)``, if given, adds to it before it is written)."""
     from pathlib import Path
 
+    import matplotlib.pyplot as plt
+
     from fricjax import formats
-    from fricjax.io import save_figure_atomic, write_atomic
+    from fricjax.io import write_all_atomic
 
     out = Path(out_dir)
     header, rows = csv_rows(result)
@@ -43,15 +48,19 @@ def write_outputs(result: SweepResult, out_dir, *, chatter_bound: float | None =
             w.writerow(header)
             w.writerows(rows)
 
-    write_atomic(out / "samples.csv", write_csv)
     summary = summarize(result, chatter_bound=chatter_bound)
     summary["timing"] = result.timing
-    formats.write("sweep_summary", out / "summary.json", summary)
-    import matplotlib.pyplot as plt
-
+    if amend is not None:
+        amend(summary)
     fig = plot_sweep(result)
     try:
-        save_figure_atomic(fig, out / "sweep.png", dpi=120)
+        write_all_atomic(
+            [
+                (out / "samples.csv", write_csv),
+                (out / "summary.json", lambda tmp: formats.write("sweep_summary", tmp, summary)),
+                (out / "sweep.png", lambda tmp: fig.savefig(tmp, format="png", dpi=120)),
+            ]
+        )
     finally:
         plt.close(fig)
     return summary
