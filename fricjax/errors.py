@@ -107,6 +107,8 @@ def _plain(value, depth: int) -> str:
 
 
 def _num(x) -> str:
+    if isinstance(x, int) and abs(x) > 10**15:
+        return f"an integer of {len(str(abs(x)))} digits"
     return repr(x)
 
 

@@ -41,6 +41,7 @@ import json
 import math
 import numbers
 import os
+import sys
 
 import numpy as np
 
@@ -73,6 +74,8 @@ message = errors.message
 #: A number in a JSON input beyond this magnitude is refused as absurd (no fricjax quantity in SI
 #: units comes near it; it would overflow the solvers' squares).
 JSON_ABSURD = 1e30
+#: The deepest nesting of lists and objects a JSON input may have (fricjax writes at most 6).
+JSON_MAX_DEPTH = 64
 #: The strings that stand for a non-finite number (how fricjax writes infinities).
 NONFINITE = frozenset({"inf", "+inf", "-inf", "infinity", "+infinity", "-infinity", "nan"})
 
@@ -381,6 +384,28 @@ def read_json(path, what: str, *, error=None):
         raise error(
             message(what, "valid JSON", f"{path} ({err.msg} at line {err.lineno})", "fix the file")
         ) from None
+    except RecursionError:
+        obj = None  # nested beyond Python's parser: refused just below
+    except ValueError as err:  # an integer literal of more digits than Python converts
+        raise error(
+            message(
+                what,
+                f"numbers of magnitude below {JSON_ABSURD:g}",
+                f"{path} (an integer of more than {sys.get_int_max_str_digits()} digits)"
+                if "integer string conversion" in str(err)
+                else f"{path} ({' '.join(str(err).split())[:80]})",
+                "fix the file",
+            )
+        ) from None
+    if obj is None and text.strip() != "null" or _depth_over(obj, JSON_MAX_DEPTH):
+        raise error(
+            message(
+                what,
+                f"JSON nested at most {JSON_MAX_DEPTH} levels deep",
+                f"{path} (nested deeper)",
+                "pass the file fricjax wrote (docs/formats.md)",
+            )
+        )
     bad = _bad_number(obj, "")
     if bad is not None:
         raise error(
@@ -394,13 +419,27 @@ def read_json(path, what: str, *, error=None):
     return obj
 
 
+def _depth_over(obj, limit: int) -> bool:
+    """Whether ``obj``'s lists and objects nest more than ``limit`` levels (iterative: a
+    hostile depth never reaches Python's recursion limit)."""
+    stack = [(obj, 1)]
+    while stack:
+        o, d = stack.pop()
+        if isinstance(o, (dict, list)):
+            if d > limit:
+                return True
+            stack.extend((v, d + 1) for v in (o.values() if isinstance(o, dict) else o))
+    return False
+
+
 def _bad_number(obj, at: str):
     if isinstance(obj, dict):
         items = ((f"{at}.{k}", v) for k, v in obj.items())
     elif isinstance(obj, list):
         items = ((f"{at}[{i}]", v) for i, v in enumerate(obj))
     else:
-        ok = not isinstance(obj, float) or (math.isfinite(obj) and abs(obj) <= JSON_ABSURD)
+        number = isinstance(obj, (int, float)) and not isinstance(obj, bool)
+        ok = not number or abs(obj) <= JSON_ABSURD  # False for nan, inf; exact for any int
         return None if ok else (at, obj)
     for where, v in items:
         got = _bad_number(v, where)

@@ -35,6 +35,8 @@ from fricjax.errors import DataError, ParameterError, message
 
 #: Which controllers a file can provide, by name.
 NAMES = ("pd", "dob", "proposed")
+#: How messages name the file :func:`load_gains` reads (the ``replay``/``export-c`` argument).
+FILE = "CONTROLLER_OR_TUNED.json"
 #: The kinds of file (:mod:`fricjax.formats`) :func:`load_gains` reads besides ``params``.
 FILE_KINDS = ("tuned", "controller", "tuned_gains", "gains")
 
@@ -103,7 +105,7 @@ def load_gains(path_or_dict, controller: str | None = None, *, delay=None, dt: f
     if isinstance(path_or_dict, dict):
         d, where = path_or_dict, "the given dict"
     else:
-        d, where = formats.read_json(path_or_dict, "FILE"), str(path_or_dict)
+        d, where = formats.read_json(path_or_dict, FILE), FILE
     kind = formats.kind_of(d)
     if kind == "params":
         g = presets_from_params(d, delay=1.0 if delay is None else float(delay), dt=dt)[

@@ -89,7 +89,7 @@ def test_load_gains_from_every_file_kind(tmp_path):
         load_gains({"controller": None})
     with pytest.raises(DataError, match="dob"):
         load_gains(ctrl, "dob")
-    with pytest.raises(DataError, match="FILE"):
+    with pytest.raises(DataError, match="CONTROLLER_OR_TUNED.json"):
         load_gains(tmp_path / "missing.json")
 
 
