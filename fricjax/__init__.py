@@ -20,6 +20,7 @@ more; fricjax then warns once, naming the fix (import fricjax first).
 
 from fricjax import _xla
 
+_xla.exit_on_interrupt_while_starting()
 _xla.configure()
 
 try:

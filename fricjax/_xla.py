@@ -116,3 +116,36 @@ def configure() -> None:
             )
         return
     os.environ["XLA_FLAGS"] = new
+
+
+def _is_console() -> bool:
+    """Whether this process is the ``fricjax`` command (the console script or ``python -m
+    fricjax``), not a program that imports fricjax."""
+    import sys
+
+    argv = list(getattr(sys, "orig_argv", []))
+    if "-m" in argv[:-1] and argv[argv.index("-m") + 1] == "fricjax":
+        return True
+    return os.path.basename(sys.argv[0] if sys.argv else "") == "fricjax"
+
+
+def exit_on_interrupt_while_starting() -> None:
+    """For the ``fricjax`` command only: a Ctrl-C while it imports (JAX takes seconds) ends
+    the process at once with exit code 130, before anything was written, instead of a
+    ``KeyboardInterrupt`` traceback from inside an import. :func:`fricjax.app.cli.main`
+    restores Python's own handler when it starts."""
+    import signal
+    import sys
+
+    if not _is_console():
+        return
+
+    def handler(signum, frame):
+        sys.stderr.write("fricjax: interrupted\n")
+        sys.stderr.flush()
+        os._exit(130)
+
+    try:
+        signal.signal(signal.SIGINT, handler)
+    except ValueError:  # not the main thread
+        pass

@@ -82,6 +82,8 @@ NONFINITE = frozenset({"inf", "+inf", "-inf", "infinity", "+infinity", "-infinit
 #: What each rule name expects, as an error message says it.
 EXPECTED = {
     "num": "a number",
+    "pos": "a number > 0 (finite)",
+    "nonneg": "a number >= 0 (finite)",
     "int": "an integer",
     "bool": "true or false",
     "str": "a string",
@@ -100,6 +102,12 @@ EXPECTED = {
 # ------------------------------------------------------------------ the schemas (pure data)
 
 STRIBECK_KEYS = ("fc_pos", "fc_neg", "fs_pos", "fs_neg", "vs", "delta", "fv")
+#: The identified levels are magnitudes (>= 0); the Stribeck velocity and exponent are > 0.
+STRIBECK_RULES = {
+    **{k: "nonneg" for k in ("fc_pos", "fc_neg", "fs_pos", "fs_neg", "fv")},
+    "vs": "pos",
+    "delta": "pos",
+}
 FUZZY = {
     "fields": {"nodes": "vec", "alpha": "vec", "sigma0": "num", "d0": "num"},
     "optional": {"levels": "vecn", "membership": "any", "width": "num"},
@@ -159,10 +167,10 @@ DRIVE = {
 }
 PARAMS = {
     "fields": {
-        "inertia": "num",
+        "inertia": "pos",
         "bias": "num",
-        "stribeck": {"fields": {k: "num" for k in STRIBECK_KEYS}},
-        "sigma0": "num",
+        "stribeck": {"fields": STRIBECK_RULES},
+        "sigma0": "pos",
         "fuzzy": FUZZY,
     },
     "optional": {
@@ -570,8 +578,17 @@ def _bad_leaf(x, at: str, null: bool, depth):
     return None
 
 
+def _finite_at_least(x, low: float, strict: bool) -> bool:
+    if not is_number(x) or isinstance(x, str):
+        return False
+    v = float(x)
+    return math.isfinite(v) and (v > low if strict else v >= low)
+
+
 _SIMPLE = {
     "num": is_number,
+    "pos": lambda x: _finite_at_least(x, 0.0, True),
+    "nonneg": lambda x: _finite_at_least(x, 0.0, False),
     "int": lambda x: isinstance(x, numbers.Integral) and not isinstance(x, bool),
     "bool": lambda x: isinstance(x, bool),
     "str": lambda x: isinstance(x, str),
@@ -680,7 +697,7 @@ def convert(rule, value):
         name = rule.lstrip("?").partition(":")[0]
         if value is None and rule.startswith("?"):
             return None
-        if name == "num":
+        if name in ("num", "pos", "nonneg"):
             return number(value)
         if name.rstrip("n") in _ARRAYS:
             return array(value)

@@ -356,17 +356,37 @@ def _is_number(s: str) -> bool:
         return False
 
 
+#: The most data rows a CSV input may have (logs and references): about 8 minutes at 1 kHz,
+#: far more than identification needs, and a bound on the memory a command uses.
+MAX_ROWS = 500_000
+
+
+def count_rows(path: str | os.PathLike) -> int:
+    """The number of lines of ``path`` (read in 1 MiB blocks: bounded memory)."""
+    n = 0
+    last = b"\n"
+    with open(path, "rb") as f:
+        while block := f.read(1 << 20):
+            n += block.count(b"\n")
+            last = block[-1:]
+    return n + (last != b"\n")
+
+
 def read_csv(
     path: str | os.PathLike,
     header: str = "t,q,tau[,qd]",
     hint: str = " or map them with --columns t=...,q=...,tau=...",
+    usecols=None,
 ) -> dict:
     """The columns of the CSV file ``path`` (a header row, then one sample per row; ``,`` or
     ``;`` separated) as ``{name: float64 array (n,)}``, empty cells ``nan``; a column holding a
     non-number is :class:`NonNumeric` (where and what). ``header`` names the expected columns in
-    the messages (``hint`` follows the one of a header-less file; the defaults are a log's). An
-    empty file, a file of blank lines, a first row of numbers (no header) or an unparsable file
-    is a one-line :class:`fricjax.errors.DataError`."""
+    the messages (``hint`` follows the one of a header-less file; the defaults are a log's).
+    ``usecols``: the names of the only columns to parse (the others are skipped, which bounds
+    the memory); the returned dict's ``header`` attribute lists every column of the file. An
+    empty file, a file of blank lines, a first row of numbers (no header), a column name given
+    twice, more than :data:`MAX_ROWS` data rows or an unparsable file is a one-line
+    :class:`fricjax.errors.DataError`."""
     import pandas as pd
 
     path = Path(path)
@@ -382,26 +402,57 @@ def read_csv(
             f"{path}: the file has no data (only blank lines); pass a CSV with a "
             f"header row {header}"
         )
+    sep = ";" if first.count(";") > first.count(",") else ","
     cells = [c.strip().strip('"') for c in first.replace(";", ",").split(",")]
     if all(_is_number(c) for c in cells if c):
         raise DataError(
             f"{path}: row 1 is numbers, not a header; add a header row naming the "
             f"columns ({header}){hint}"
         )
-    sep = ";" if first.count(";") > first.count(",") else ","
+    names = [c.strip().strip('"') for c in first.split(sep)]
+    seen: dict[str, int] = {}
+    for i, c in enumerate(names):
+        if c in seen:
+            raise DataError(
+                f"{path}: column {c!r} appears twice in the header (columns {seen[c] + 1} and "
+                f"{i + 1}); rename or remove one of them"
+            )
+        seen[c] = i
+    rows = count_rows(path) - 1
+    if rows > MAX_ROWS:
+        raise DataError(
+            f"{path}: {rows} rows, more than the {MAX_ROWS} a log or reference may have "
+            "(docs/formats.md); cut it to the part with motion or decimate it (a few minutes "
+            "at 1 kHz are plenty)"
+        )
+    keep = None if usecols is None else {str(c) for c in usecols}
     try:
-        df = pd.read_csv(path, sep=sep, skipinitialspace=True)
+        df = pd.read_csv(
+            path,
+            sep=sep,
+            skipinitialspace=True,
+            usecols=None if keep is None else (lambda c: str(c).strip().strip('"') in keep),
+        )
     except Exception as e:  # pandas parser errors carry their own line numbers
         raise DataError(
             f"{path}: cannot parse as CSV ({str(e).splitlines()[0]}); "
             "pass a comma-separated file with a header row"
         ) from None
-    return frame_columns(df, str(path))
+    out = Columns(frame_columns(df, str(path), allow_empty=keep is not None))
+    out.header = names
+    return out
 
 
-def frame_columns(df, source: str) -> dict:
+class Columns(dict):
+    """:func:`read_csv`'s columns; ``header``: every column name of the file, in order."""
+
+    header: list
+
+
+def frame_columns(df, source: str, allow_empty: bool = False) -> dict:
     """The columns of a pandas ``DataFrame`` as :func:`read_csv` returns them (``source`` names
-    it in messages); no data row is a :class:`fricjax.errors.DataError`."""
+    it in messages); no data row is a :class:`fricjax.errors.DataError` (no column as well,
+    unless ``allow_empty``: the caller names the missing ones)."""
     out = {}
     for c in df.columns:
         col = df[c]
@@ -412,6 +463,8 @@ def frame_columns(df, source: str) -> dict:
             vals = col.to_numpy()
             bad = next((i for i, x in enumerate(vals) if not _is_number(str(x))), 0)
             out[name] = NonNumeric(bad, vals[bad])
+    if not out and allow_empty:
+        return out
     if not out or len(df) == 0:
         raise DataError(f"{source}: no data rows after the header; pass a log with samples")
     return out

@@ -45,6 +45,15 @@ ABSURD = 1e12
 #: A value this many times beyond the column's 99th percentile of magnitude is a corrupt row.
 OUTLIER = 1e6
 GAP_POLICIES = ("refuse", "longest")
+#: The fields ``--columns`` maps to the log's own column names (``q_ref``: the reference
+#: ``identify`` stores, docs/your_joint.md).
+FIELDS = ("t", "q", "tau", "qd", "q_ref")
+#: A median sampling period above this [s] is not a joint log in seconds (e.g. milliseconds).
+MAX_PERIOD = 0.1
+#: Whole-number positions spanning at least this many steps of 1 are encoder counts.
+COUNTS_SPAN = 100
+#: A prismatic axis that travels farther [m] or faster [m/s] is not logged in metres.
+PRISMATIC_SPAN, PRISMATIC_SPEED = 100.0, 50.0
 
 
 class Log(NamedTuple):
@@ -100,9 +109,9 @@ def _parse_columns(columns) -> dict:
     """``{"t": "time", ...}`` from a dict or a ``"t=time,q=pos"`` string (log name per field)."""
     if columns is None:
         return {}
-    if isinstance(columns, dict):
-        return dict(columns)
     out = {}
+    if isinstance(columns, dict):
+        columns = ",".join(f"{k}={v}" for k, v in columns.items())
     for part in str(columns).split(","):
         part = part.strip()
         if not part:
@@ -118,18 +127,59 @@ def _parse_columns(columns) -> dict:
             )
         k, v = part.split("=", 1)
         out[k.strip()] = v.strip()
+    unknown = sorted(set(out) - set(FIELDS))
+    if unknown:
+        raise DataError(
+            message(
+                "--columns",
+                f"fields among {', '.join(FIELDS)}",
+                unknown[0],
+                "map only those fields, e.g. t=time,q=pos,tau=torque",
+            )
+        )
     return out
 
 
 def _read_npz(path: Path) -> dict:
+    """The 1-D real arrays of an ``.npz`` (a zip of ``.npy``); anything else is one line."""
+    from fricjax.io import MAX_ROWS
+
+    with open(path, "rb") as f:
+        magic = f.read(4)
+    if magic != b"PK\x03\x04":
+        what = "a single .npy array" if magic[:1] == b"\x93" else "not a zip archive"
+        raise DataError(
+            f"{path}: not an NPZ file ({what}); pass an .npz written by numpy.savez with "
+            "arrays t, q, tau [, qd], or name a CSV log .csv"
+        )
     try:
         with np.load(path, allow_pickle=False) as z:
-            return {k: np.asarray(z[k], dtype=float).reshape(-1) for k in z.files}
+            arrays = {k: z[k] for k in z.files}
     except Exception as e:
+        text = " ".join(str(e).split())[:120]
         raise DataError(
-            f"{path}: cannot read as NPZ ({e}); pass an .npz with arrays t, q, tau "
+            f"{path}: cannot read as NPZ ({text}); pass an .npz with arrays t, q, tau "
             "[, qd] of equal length"
         ) from None
+    out = {}
+    for k, a in arrays.items():
+        if a.dtype.kind not in "biuf":
+            raise DataError(
+                f"{path}: array {k!r} has dtype {a.dtype} (not real numbers); store real "
+                "float64 values (for a complex array: its real part, if that is the data)"
+            )
+        if a.ndim > 1 and sorted(a.shape)[-2] > 1:
+            raise DataError(
+                f"{path}: array {k!r} has shape {a.shape}; store one 1-D array per column "
+                "(t, q, tau [, qd]) of equal length"
+            )
+        if a.size > MAX_ROWS:
+            raise DataError(
+                f"{path}: array {k!r} has {a.size} samples, more than the {MAX_ROWS} a log "
+                "may have (docs/formats.md); cut it to the part with motion or decimate it"
+            )
+        out[k] = np.asarray(a, dtype=float).reshape(-1)
+    return out
 
 
 def load_log(
@@ -201,10 +251,11 @@ def load_log(
         if path.suffix.lower() == ".npz":
             raw = _read_npz(path)
         else:
-            raw = read_csv(path)
+            wanted = [mapping.get(f, f) for f in ("t", "q", "tau", "qd")]
+            raw = read_csv(path, usecols=wanted)
     elif isinstance(source, dict):
         name = "<dict>"
-        raw = {k: np.asarray(v, dtype=float).reshape(-1) for k, v in source.items()}
+        raw = {k: _real_column(v, k) for k, v in source.items()}
     elif hasattr(source, "columns") and hasattr(source, "to_numpy"):
         name = "<DataFrame>"
         raw = frame_columns(source, name)
@@ -226,7 +277,7 @@ def load_log(
         if col not in raw:
             if field == "qd" and "qd" not in mapping:
                 continue
-            have = ", ".join(map(str, raw)) or "none"
+            have = ", ".join(map(str, getattr(raw, "header", raw))) or "none"
             raise DataError(
                 f"{name}: missing column {col!r} (field {field}); the log has "
                 f"columns: {have}; rename it or map it with --columns {field}=NAME"
@@ -334,6 +385,9 @@ def load_log(
         resampled = True
         t = tg
 
+    if check_units:
+        _check_time_unit(name, names["t"], dt)
+        _check_position_unit(name, names["q"], data["q"], t, kind)
     scale = POSITION_UNITS[position_unit]
     q = data["q"] * scale
     qd = data["qd"] * scale if "qd" in data else None
@@ -379,12 +433,64 @@ def load_log(
     return Log(t=t, q=q, tau=tau, qd=qd, dt=dt, kind=kind, info=info)
 
 
+def _real_column(v, name) -> np.ndarray:
+    """A dict log's column as float64 ``(n,)``; complex or 2-D data is one line."""
+    a = np.asarray(v)
+    if a.dtype.kind == "c":
+        raise DataError(
+            f"<dict>: column {name!r} is complex; pass real float64 values (its real part, "
+            "if that is the data)"
+        )
+    if a.ndim > 1 and sorted(a.shape)[-2] > 1:
+        raise DataError(f"<dict>: column {name!r} has shape {a.shape}; pass 1-D arrays")
+    try:
+        return np.asarray(a, dtype=float).reshape(-1)
+    except (TypeError, ValueError):
+        raise DataError(f"<dict>: column {name!r} is not numbers; pass float arrays") from None
+
+
 def data_val(data, names, i, col):
     """The value of log column ``col`` at row ``i`` as text (for error messages)."""
     for k, nm in names.items():
         if nm == col:
             return repr(float(data[k][i]))
     return "?"
+
+
+def _check_time_unit(name, tcol, dt) -> None:
+    """Refuse a median sampling period beyond :data:`MAX_PERIOD` s (time not in seconds)."""
+    if dt > MAX_PERIOD:
+        raise DataError(
+            f"{name}: column {tcol!r} steps by {dt:.6g} per sample (median), {1 / dt:.3g} "
+            "samples per s if that is seconds; time looks like milliseconds (or another "
+            "unit): pass t in seconds (milliseconds / 1000), or --no-unit-check if the log "
+            "really is sampled this slowly"
+        )
+
+
+def _check_position_unit(name, qcol, q, t, kind) -> None:
+    """Refuse a position in encoder counts (whole numbers spanning :data:`COUNTS_SPAN` or more
+    in steps of 1), and a prismatic position beyond :data:`PRISMATIC_SPAN` m or
+    :data:`PRISMATIC_SPEED` m/s."""
+    span = float(np.ptp(q)) if q.size else 0.0
+    steps = np.abs(np.diff(q))
+    step = float(np.min(steps[steps > 0])) if np.any(steps > 0) else 0.0
+    if span >= COUNTS_SPAN and step >= 1.0 and np.all(q == np.round(q)):
+        raise DataError(
+            f"{name}: column {qcol!r} holds whole numbers spanning {span:.6g} in steps of "
+            f"{step:.6g}, which look like encoder counts; convert them to rad (counts * 2 pi "
+            "/ counts per revolution) or m (counts * metres per count), or pass "
+            "--no-unit-check"
+        )
+    if kind == "prismatic" and len(q) > 1:
+        speed = float(np.percentile(steps / np.diff(t), 99.5))
+        if span > PRISMATIC_SPAN or speed > PRISMATIC_SPEED:
+            raise DataError(
+                f"{name}: column {qcol!r} spans {span:.4g} with speeds up to {speed:.3g} per "
+                f"s, which is not metres (limits {PRISMATIC_SPAN:g} m, "
+                f"{PRISMATIC_SPEED:g} m/s); convert mm / 1000 or counts to m, or pass "
+                "--no-unit-check"
+            )
 
 
 def _corrupt(v: np.ndarray, field: str) -> np.ndarray:

@@ -144,139 +144,142 @@ def identify(
         from tqdm import tqdm
 
         bar = tqdm(total=None, desc="identify", unit="it", file=sys.stderr, leave=False)
+    try:
+        if segments is None:
+            segs = find_constant_velocity(prep)
+        else:
+            segs = []
+            for a, b in segments:
+                i0, i1 = np.searchsorted(prep.t, [a, b])
+                if i1 - i0 < 3:
+                    raise DataError(
+                        f"segments: ({a}, {b}) s holds fewer than 3 samples; pass "
+                        "segments inside the log's time range"
+                    )
+                vel = (prep.q_raw[i1 - 1] - prep.q_raw[i0]) / (prep.t[i1 - 1] - prep.t[i0])
+                segs.append(Segment(int(i0), int(i1), float(vel)))
+        revs = find_reversals(prep)
+        v_noise = _velocity_noise(prep)
+        v_min = 10 * v_noise
+        rows = _rows(prep, segs, revs, v_min)
+        ifit = None
+        if isinstance(inertia, str) and inertia not in ("cv", "joint"):
+            from fricjax.errors import ParameterError, message
 
-    if segments is None:
-        segs = find_constant_velocity(prep)
-    else:
-        segs = []
-        for a, b in segments:
-            i0, i1 = np.searchsorted(prep.t, [a, b])
-            if i1 - i0 < 3:
-                raise DataError(
-                    f"segments: ({a}, {b}) s holds fewer than 3 samples; pass "
-                    "segments inside the log's time range"
-                )
-            vel = (prep.q_raw[i1 - 1] - prep.q_raw[i0]) / (prep.t[i1 - 1] - prep.t[i0])
-            segs.append(Segment(int(i0), int(i1), float(vel)))
-    revs = find_reversals(prep)
-    v_noise = _velocity_noise(prep)
-    v_min = 10 * v_noise
-    rows = _rows(prep, segs, revs, v_min)
-    ifit = None
-    if isinstance(inertia, str) and inertia not in ("cv", "joint"):
-        from fricjax.errors import ParameterError, message
-
-        raise ParameterError(
-            message("inertia", "'cv', 'joint' or a number", inertia, "pass one of them")
-        )
-    if inertia == "cv":
-        ifit = fit_inertia(log, max_cutoff=resonance / 4.0 if resonance else cutoff)
-        J_fixed = ifit.inertia
-    elif inertia == "joint":
-        J_fixed = None
-    else:
-        J_fixed = float(inertia)
-    _, hunting = _hunting(log, prep, segs, len(rows.v) - len(segs))
-    if J_fixed is None:
-        static = fit_static(rows, bias=bias, robust=True, progress=bar)
-    else:
-        held = Rows(np.zeros_like(rows.qdd), rows.v, rows.tau - J_fixed * rows.qdd, rows.w)
-        st0 = fit_static(held, bias=bias, robust=True, progress=bar)
-        static = st0._replace(inertia=float(J_fixed), rows=rows)
-    J, b, st = static.inertia, static.bias, static.stribeck
-    sdata = segment_stats(prep, segs, J, b)
-    # raw effort: the filter would smear the presliding transients the dynamic model must fit
-    f_meas = prep.tau_raw - J * prep.qdd - b
-
-    moving = np.abs(prep.qd) > v_min
-    speeds = np.abs(prep.qd[moving])
-    # node range: the slowest steady speed or the 1st percentile of the moving speeds, whichever
-    # is lower (but above the velocity noise), up to the fastest speed in the log
-    v_lo = float(max(np.percentile(speeds, 1), 3 * v_min))
-    if len(sdata.velocity):
-        v_lo = min(v_lo, float(np.min(np.abs(sdata.velocity))))
-    v_hi = float(np.percentile(speeds, 99.9))
-    v_lo = min(v_lo, v_hi / 10)
-    from fricjax.friction import stribeck_level
-
-    if steady_constraint not in ("hard", "weighted"):
-        from fricjax.errors import ParameterError, message
-
-        raise ParameterError(
-            message("steady_constraint", "'hard' or 'weighted'", steady_constraint, "pass one")
-        )
-
-    def _static_mag(vv):
-        vv = np.asarray(vv, float)
-        return np.abs(np.sign(vv) * _np_level(st, vv) + st.fv * vv)
-
-    if steady_source not in ("map", "segments"):
-        from fricjax.errors import ParameterError, message
-
-        raise ParameterError(
-            message("steady_source", "'map' or 'segments'", steady_source, "pass one")
-        )
-    seg_anchor = None
-    if nodes is None and steady_source == "segments" and len(sdata.velocity) >= 2:
-        sv = np.round(np.asarray(sdata.velocity), 12)
-        uniq = {}
-        for vk, fk, nk in zip(sv, sdata.friction, sdata.n):
-            key = float(np.sign(vk) * float(f"{abs(vk):.2g}"))  # one node per hold speed
-            a = uniq.setdefault(key, [0.0, 0.0, 0.0])
-            a[0] += vk * nk
-            a[1] += fk * nk
-            a[2] += nk
-        pts = sorted((a[0] / a[2], a[1] / a[2]) for a in uniq.values())
-        nodes = np.array([p[0] for p in pts if p[0] < 0] + [0.0] + [p[0] for p in pts if p[0] > 0])
-        fr = {p[0]: p[1] for p in pts}
-        # magnitude of the steady friction at each node (1 at the zero node, unused)
-        seg_anchor = np.array([abs(fr[x]) if x != 0 else 1.0 for x in nodes])
-    if nodes is None:
-        nodes = auto_nodes(v_lo, v_hi, nodes_per_decade)
-        if node_tol:
-            nodes = refine_nodes(nodes, _static_mag, _steady_on_map(st), tol=node_tol)
-    nodes = np.asarray(nodes, float)
-
-    levels0 = np.asarray(stribeck_level(st, nodes))
-    if seg_anchor is not None:  # eq. 8 start on the segments' friction
-        lv = np.maximum(seg_anchor - st.fv * np.abs(nodes), 1e-3 * seg_anchor)
-        levels0 = np.where(nodes != 0, lv, 1.0)
-    windows = [(r.start, r.stop) for r in revs]
-    if sigma0 is None:
-        if not windows:
-            raise DataError(
-                "log: no velocity reversal found to fit sigma0 (presliding "
-                "stiffness); log a motion that reverses, or pass --sigma0"
+            raise ParameterError(
+                message("inertia", "'cv', 'joint' or a number", inertia, "pass one of them")
             )
-        s0, s0_rmse, curve, rev_res = fit_sigma0(
-            nodes, levels0, st.fv, prep.qd, prep.dt, f_meas, windows, return_residual=True
+        if inertia == "cv":
+            ifit = fit_inertia(log, max_cutoff=resonance / 4.0 if resonance else cutoff)
+            J_fixed = ifit.inertia
+        elif inertia == "joint":
+            J_fixed = None
+        else:
+            J_fixed = float(inertia)
+        _, hunting = _hunting(log, prep, segs, len(rows.v) - len(segs))
+        if J_fixed is None:
+            static = fit_static(rows, bias=bias, robust=True, progress=bar)
+        else:
+            held = Rows(np.zeros_like(rows.qdd), rows.v, rows.tau - J_fixed * rows.qdd, rows.w)
+            st0 = fit_static(held, bias=bias, robust=True, progress=bar)
+            static = st0._replace(inertia=float(J_fixed), rows=rows)
+        J, b, st = static.inertia, static.bias, static.stribeck
+        sdata = segment_stats(prep, segs, J, b)
+        # raw effort: the filter would smear the presliding transients the dynamic model must fit
+        f_meas = prep.tau_raw - J * prep.qdd - b
+
+        moving = np.abs(prep.qd) > v_min
+        speeds = np.abs(prep.qd[moving])
+        # node range: the slowest steady speed or the 1st percentile of the moving speeds, whichever
+        # is lower (but above the velocity noise), up to the fastest speed in the log
+        v_lo = float(max(np.percentile(speeds, 1), 3 * v_min))
+        if len(sdata.velocity):
+            v_lo = min(v_lo, float(np.min(np.abs(sdata.velocity))))
+        v_hi = float(np.percentile(speeds, 99.9))
+        v_lo = min(v_lo, v_hi / 10)
+        from fricjax.friction import stribeck_level
+
+        if steady_constraint not in ("hard", "weighted"):
+            from fricjax.errors import ParameterError, message
+
+            raise ParameterError(
+                message("steady_constraint", "'hard' or 'weighted'", steady_constraint, "pass one")
+            )
+
+        def _static_mag(vv):
+            vv = np.asarray(vv, float)
+            return np.abs(np.sign(vv) * _np_level(st, vv) + st.fv * vv)
+
+        if steady_source not in ("map", "segments"):
+            from fricjax.errors import ParameterError, message
+
+            raise ParameterError(
+                message("steady_source", "'map' or 'segments'", steady_source, "pass one")
+            )
+        seg_anchor = None
+        if nodes is None and steady_source == "segments" and len(sdata.velocity) >= 2:
+            sv = np.round(np.asarray(sdata.velocity), 12)
+            uniq = {}
+            for vk, fk, nk in zip(sv, sdata.friction, sdata.n):
+                key = float(np.sign(vk) * float(f"{abs(vk):.2g}"))  # one node per hold speed
+                a = uniq.setdefault(key, [0.0, 0.0, 0.0])
+                a[0] += vk * nk
+                a[1] += fk * nk
+                a[2] += nk
+            pts = sorted((a[0] / a[2], a[1] / a[2]) for a in uniq.values())
+            nodes = np.array(
+                [p[0] for p in pts if p[0] < 0] + [0.0] + [p[0] for p in pts if p[0] > 0]
+            )
+            fr = {p[0]: p[1] for p in pts}
+            # magnitude of the steady friction at each node (1 at the zero node, unused)
+            seg_anchor = np.array([abs(fr[x]) if x != 0 else 1.0 for x in nodes])
+        if nodes is None:
+            nodes = auto_nodes(v_lo, v_hi, nodes_per_decade)
+            if node_tol:
+                nodes = refine_nodes(nodes, _static_mag, _steady_on_map(st), tol=node_tol)
+        nodes = np.asarray(nodes, float)
+
+        levels0 = np.asarray(stribeck_level(st, nodes))
+        if seg_anchor is not None:  # eq. 8 start on the segments' friction
+            lv = np.maximum(seg_anchor - st.fv * np.abs(nodes), 1e-3 * seg_anchor)
+            levels0 = np.where(nodes != 0, lv, 1.0)
+        windows = [(r.start, r.stop) for r in revs]
+        if sigma0 is None:
+            if not windows:
+                raise DataError(
+                    "log: no velocity reversal found to fit sigma0 (presliding "
+                    "stiffness); log a motion that reverses, or pass --sigma0"
+                )
+            s0, s0_rmse, curve, rev_res = fit_sigma0(
+                nodes, levels0, st.fv, prep.qd, prep.dt, f_meas, windows, return_residual=True
+            )
+            n_eff_rev = effective_samples(rev_res)
+        else:
+            s0, s0_rmse, curve, n_eff_rev = float(sigma0), float("nan"), [], float("nan")
+        steady = None
+        if len(sdata.velocity):
+            steady = (sdata.velocity, sdata.friction, sdata.n * steady_weight)
+        anchor = _static_mag(nodes) if steady_constraint == "hard" else None
+        if seg_anchor is not None:
+            anchor = seg_anchor
+        dyn = fit_fuzzy(
+            nodes,
+            levels0,
+            st.fv,
+            s0,
+            prep.qd,
+            prep.dt,
+            f_meas,
+            method=method,
+            steady=steady,
+            anchor=anchor,
+            fit_d0=anchor is None,
+            maxiter=maxiter,
+            progress=bar,
         )
-        n_eff_rev = effective_samples(rev_res)
-    else:
-        s0, s0_rmse, curve, n_eff_rev = float(sigma0), float("nan"), [], float("nan")
-    steady = None
-    if len(sdata.velocity):
-        steady = (sdata.velocity, sdata.friction, sdata.n * steady_weight)
-    anchor = _static_mag(nodes) if steady_constraint == "hard" else None
-    if seg_anchor is not None:
-        anchor = seg_anchor
-    dyn = fit_fuzzy(
-        nodes,
-        levels0,
-        st.fv,
-        s0,
-        prep.qd,
-        prep.dt,
-        f_meas,
-        method=method,
-        steady=steady,
-        anchor=anchor,
-        fit_d0=anchor is None,
-        maxiter=maxiter,
-        progress=bar,
-    )
-    if bar is not None:
-        bar.close()
+    finally:  # closed before any error message, so that stays one line
+        if bar is not None:
+            bar.close()
     f_model = np.asarray(simulate_fuzzy(dyn.fuzzy, prep.qd, prep.dt, _z0(dyn, f_meas, prep)))
     params = _assemble(
         log,

@@ -157,7 +157,8 @@ def prepare(log: Log, *, cutoff: float | None = None, velocity_source: str = "q"
 def _chord_velocity(q, dt, h):
     n = len(q)
     v = np.full(n, np.nan)
-    v[h : n - h] = (q[2 * h :] - q[: n - 2 * h]) / (2 * h * dt)
+    if n > 2 * h:  # a log shorter than one chord window has no chord velocity
+        v[h : n - h] = (q[2 * h :] - q[: n - 2 * h]) / (2 * h * dt)
     return v
 
 

@@ -215,10 +215,34 @@ def _join_negative_lists(argv: list[str]) -> list[str]:
 
 
 def main(argv: list[str] | None = None) -> int:
-    """Entry point of the console script; returns the exit code (:data:`EXIT_CODES`)."""
-    if argv is None:
+    """Entry point of the console script; returns the exit code (:data:`EXIT_CODES`).
+
+    Interrupted as the console script (``argv`` None), it flushes its output and ends the
+    process at once with :data:`EXIT_INTERRUPTED` (``os._exit``): a normal interpreter exit
+    would tear the JAX/XLA runtime down while its threads may still run a computation the
+    interrupt left behind, which can crash (a segmentation fault instead of 130)."""
+    console = argv is None
+    if console:
+        import signal
+
         argv = sys.argv[1:]
+        try:  # the start-up handler (fricjax._xla) gives way to KeyboardInterrupt
+            signal.signal(signal.SIGINT, signal.default_int_handler)
+        except ValueError:  # not the main thread
+            pass
         _watch_interrupts()
+    code = _main(argv)
+    if console and code == EXIT_INTERRUPTED:
+        for stream in (sys.stdout, sys.stderr):
+            try:
+                stream.flush()
+            except (OSError, ValueError):
+                pass
+        os._exit(EXIT_INTERRUPTED)
+    return code
+
+
+def _main(argv: list[str]) -> int:
     argv = _join_negative_lists(list(argv))
     debug = "--debug" in argv
     command = next((a for a in argv if not a.startswith("-")), None)

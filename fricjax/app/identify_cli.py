@@ -209,7 +209,9 @@ def run(args) -> int:
         from fricjax.identify.coulomb_viscous import apply_coulomb_viscous
 
         apply_coulomb_viscous(res.params)
-    _add_drive_and_reference(res.params, log, args.log, args.position_unit == "deg")
+    _add_drive_and_reference(
+        res.params, log, args.log, args.position_unit == "deg", columns=args.columns
+    )
     if args.plots:
         from fricjax.identify.plots import save_plots
 
@@ -229,7 +231,7 @@ def run(args) -> int:
     return 0
 
 
-def _add_drive_and_reference(params: dict, log, path, deg: bool = False) -> None:
+def _add_drive_and_reference(params: dict, log, path, deg: bool = False, columns=None) -> None:
     """Put what the log shows of its drive (``"drive"``, :func:`fricjax.drivespec.drive_from_log`)
     and its ``q_ref`` column, if any (``"reference"``: ``{"dt", "q"}`` on the log's grid), into
     ``params``."""
@@ -243,16 +245,28 @@ def _add_drive_and_reference(params: dict, log, path, deg: bool = False) -> None
 
     params["motion"] = motion_of(log.q, log.dt)
     from fricjax.errors import DataError
+    from fricjax.identify.log import _parse_columns
     from fricjax.io import read_csv
 
+    tcol = log.info.get("columns", {}).get("t", "t")
+    rcol = _parse_columns(columns).get("q_ref", "q_ref")
     try:  # the log's own reader (fricjax.io.read_csv), for the column the log reader skips
-        cols = read_csv(path) if str(path).lower().endswith(".csv") else {}
+        cols = read_csv(path, usecols=[tcol, rcol]) if str(path).lower().endswith(".csv") else {}
     except DataError:  # the log was read already; no q_ref then
         cols = {}
-    t, qr = cols.get("t"), cols.get("q_ref")
+    t, qr = cols.get(tcol), cols.get(rcol)
     if isinstance(t, np.ndarray) and isinstance(qr, np.ndarray):
-        ok = np.isfinite(t) & np.isfinite(qr)
-        if ok.sum() > 10:
+        inside = np.isfinite(t) & (t >= log.t[0]) & (t <= log.t[-1])
+        empty = inside & ~np.isfinite(qr)
+        ok = inside & np.isfinite(qr)
+        if empty.any():  # never filled: a gap in the reference is not a reference
+            first = int(np.argmax(empty)) + 1
+            params.setdefault("warnings", []).append(
+                f"column {rcol!r} has {int(empty.sum())} empty or non-finite cells (first at "
+                f"row {first}); not stored as the reference (tune and sweep use the paper "
+                "reference scaled to the log); fill them or pass --reference REF.csv"
+            )
+        elif ok.sum() > 10:
             scale = np.pi / 180 if deg else 1.0
             q = np.interp(log.t, t[ok], qr[ok] * scale)
             params["reference"] = {"dt": float(spec.dt), "q": q.tolist(), "source": "q_ref"}
