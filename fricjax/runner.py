@@ -65,7 +65,9 @@ def presets_from_params(params: dict, *, delay: float = 1.0, dt: float = 1e-3) -
     from fricjax.controllers.fuzzy_observer import fuzzy_from_dict
     from fricjax.controllers.presets import TABLE2_DOB_CUTOFF, TABLE2_PD, dob_gains, table2_proposed
 
-    formats.read("params", params, what="PARAMS", only=("inertia", "fuzzy"))
+    # only what the presets use; a "stribeck" block, when present, must be valid too
+    only = ("inertia", "fuzzy", *(("stribeck",) if "stribeck" in params else ()))
+    formats.read("params", params, what="PARAMS", only=only)
     J = float(params["inertia"])
     if not (math.isfinite(J) and J > 0):
         raise ParameterError(

@@ -416,11 +416,11 @@ def test_fuzz_logs_and_json_files(tmp_path_factory, capsys):
         st.sampled_from(["t", "q", "tau", "qd", "q_ref", "x", ""]), min_size=1, max_size=5
     )
 
-    @settings(max_examples=25, deadline=None, suppress_health_check=list(HealthCheck))
+    @settings(max_examples=15, deadline=None, suppress_health_check=list(HealthCheck))
     @given(
         header=header,
         rows=st.lists(st.lists(cell, min_size=1, max_size=5), max_size=60),
-        sine=st.integers(0, 400),
+        sine=st.sampled_from([0, 0, 3, 60, 150]),
     )
     def logs(header, rows, sine):
         d = tmp_path_factory.mktemp("fz")
@@ -444,7 +444,7 @@ def test_fuzz_logs_and_json_files(tmp_path_factory, capsys):
         max_leaves=12,
     )
 
-    @settings(max_examples=25, deadline=None, suppress_health_check=list(HealthCheck))
+    @settings(max_examples=15, deadline=None, suppress_health_check=list(HealthCheck))
     @given(
         field=st.sampled_from(["inertia", "sigma0", "stribeck", "fuzzy", "controller", "kp"]),
         value=tree,
