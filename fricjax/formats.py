@@ -635,7 +635,9 @@ def check(rule, value, at: str, fix: str = "see docs/formats.md", *, error=None)
             )
         _check_compound(GAINS[k], value, at, fix, error)
     elif not _SIMPLE[name](value):
-        raise error(message(at, EXPECTED[name], value, fix))
+        # a value that is no number at all is told so; a number out of range gets the range
+        shown = "num" if name in ("pos", "nonneg") and not is_number(value) else name
+        raise error(message(at, EXPECTED[shown], value, fix))
 
 
 def _check_compound(rule: dict, value, at: str, fix: str, error) -> None:

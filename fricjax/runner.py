@@ -65,15 +65,18 @@ def presets_from_params(params: dict, *, delay: float = 1.0, dt: float = 1e-3) -
     from fricjax.controllers.fuzzy_observer import fuzzy_from_dict
     from fricjax.controllers.presets import TABLE2_DOB_CUTOFF, TABLE2_PD, dob_gains, table2_proposed
 
-    # only what the presets use; a "stribeck" block, when present, must be valid too
-    only = ("inertia", "fuzzy", *(("stribeck",) if "stribeck" in params else ()))
-    formats.read("params", params, what="PARAMS", only=only)
+    formats.read("params", params, what="PARAMS", only=("inertia", "fuzzy"))
+    st = params.get("stribeck", {})
+    if not isinstance(st, dict):  # the one other field the presets use: stribeck.fv
+        raise DataError(message("PARAMS.stribeck", "a JSON object", st, "re-run fricjax identify"))
+    if "fv" in st:
+        formats.check("nonneg", st["fv"], "PARAMS.stribeck.fv", "re-run fricjax identify")
     J = float(params["inertia"])
     if not (math.isfinite(J) and J > 0):
         raise ParameterError(
             message("PARAMS.inertia", "a positive inertia", J, "fix the identified inertia")
         )
-    fv = float(params.get("stribeck", {}).get("fv", params["fuzzy"].get("d0", 0.0)))
+    fv = float(st.get("fv", params["fuzzy"].get("d0", 0.0)))
     fz = fuzzy_from_dict(_fuzzy_of_params(params["fuzzy"]), "PARAMS.fuzzy")
     return {
         "pd": TABLE2_PD._replace(ff_inertia=J),
