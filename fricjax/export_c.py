@@ -656,6 +656,21 @@ class CRunner:
         return self._step(self._state, self._xp)
 
 
+def _out_dir(text: str) -> str:
+    """``argparse`` type of ``--out``: a folder that is or can be made writable
+    (:func:`fricjax.io.check_output_dir`), checked while parsing."""
+    import argparse
+
+    from fricjax.errors import FricjaxError
+    from fricjax.io import check_output_dir
+
+    try:
+        check_output_dir(text, "--out")
+    except FricjaxError as err:
+        raise argparse.ArgumentTypeError(str(err).split(": ", 1)[-1]) from None
+    return text
+
+
 def register(subparsers) -> None:
     """Add the ``export-c`` subcommand."""
     from fricjax.runner import _common_args
@@ -666,10 +681,8 @@ def register(subparsers) -> None:
         "a replay.c reading rows t,dt,q,qd,q_ref,qd_ref,qdd_ref from stdin",
     )
     _common_args(p)
-    from fricjax.app.cliargs import output_dir
-
     p.add_argument(
-        "--out", type=output_dir, default="fricjax_c", help="output directory (default fricjax_c)"
+        "--out", type=_out_dir, default="fricjax_c", help="output directory (default fricjax_c)"
     )
     p.set_defaults(func=run)
 

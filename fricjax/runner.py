@@ -374,9 +374,25 @@ def register(subparsers) -> None:
     p.set_defaults(func=run_replay)
 
 
-def _common_args(p) -> None:
-    from fricjax.app.cliargs import number
+def _period(text: str) -> float:
+    """``argparse`` type of ``--dt``: a control period in (0, 1] s (the core layer's own copy
+    of :func:`fricjax.app.cliargs.number`'s rule, which it may not import)."""
+    import argparse
 
+    from fricjax.errors import plain
+
+    try:
+        x = float(text)
+    except ValueError:
+        x = text
+    if not (isinstance(x, float) and math.isfinite(x) and 0 < x <= 1.0):
+        raise argparse.ArgumentTypeError(
+            f"expected a number > 0 and <= 1 [s], got {plain(x)}; pass e.g. 1e-3"
+        )
+    return x
+
+
+def _common_args(p) -> None:
     p.add_argument(
         "file",
         metavar="CONTROLLER_OR_TUNED.json",
@@ -404,7 +420,7 @@ def _common_args(p) -> None:
     )
     p.add_argument(
         "--dt",
-        type=number(gt=0, le=1.0, unit="s", example="1e-3"),
+        type=_period,
         default=1e-3,
         help="control period [s] the DOB cut-off is checked against (default 1e-3)",
     )
