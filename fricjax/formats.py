@@ -41,6 +41,7 @@ import json
 import math
 import numbers
 import os
+import sys
 
 import numpy as np
 
@@ -73,12 +74,16 @@ message = errors.message
 #: A number in a JSON input beyond this magnitude is refused as absurd (no fricjax quantity in SI
 #: units comes near it; it would overflow the solvers' squares).
 JSON_ABSURD = 1e30
+#: The deepest nesting of lists and objects a JSON input may have (fricjax writes at most 6).
+JSON_MAX_DEPTH = 64
 #: The strings that stand for a non-finite number (how fricjax writes infinities).
 NONFINITE = frozenset({"inf", "+inf", "-inf", "infinity", "+infinity", "-infinity", "nan"})
 
 #: What each rule name expects, as an error message says it.
 EXPECTED = {
     "num": "a number",
+    "pos": "a number > 0 (finite)",
+    "nonneg": "a number >= 0 (finite)",
     "int": "an integer",
     "bool": "true or false",
     "str": "a string",
@@ -97,6 +102,12 @@ EXPECTED = {
 # ------------------------------------------------------------------ the schemas (pure data)
 
 STRIBECK_KEYS = ("fc_pos", "fc_neg", "fs_pos", "fs_neg", "vs", "delta", "fv")
+#: The identified levels are magnitudes (>= 0); the Stribeck velocity and exponent are > 0.
+STRIBECK_RULES = {
+    **{k: "nonneg" for k in ("fc_pos", "fc_neg", "fs_pos", "fs_neg", "fv")},
+    "vs": "pos",
+    "delta": "pos",
+}
 FUZZY = {
     "fields": {"nodes": "vec", "alpha": "vec", "sigma0": "num", "d0": "num"},
     "optional": {"levels": "vecn", "membership": "any", "width": "num"},
@@ -156,10 +167,10 @@ DRIVE = {
 }
 PARAMS = {
     "fields": {
-        "inertia": "num",
+        "inertia": "pos",
         "bias": "num",
-        "stribeck": {"fields": {k: "num" for k in STRIBECK_KEYS}},
-        "sigma0": "num",
+        "stribeck": {"fields": STRIBECK_RULES},
+        "sigma0": "pos",
         "fuzzy": FUZZY,
     },
     "optional": {
@@ -381,6 +392,28 @@ def read_json(path, what: str, *, error=None):
         raise error(
             message(what, "valid JSON", f"{path} ({err.msg} at line {err.lineno})", "fix the file")
         ) from None
+    except RecursionError:
+        obj = None  # nested beyond Python's parser: refused just below
+    except ValueError as err:  # an integer literal of more digits than Python converts
+        raise error(
+            message(
+                what,
+                f"numbers of magnitude below {JSON_ABSURD:g}",
+                f"{path} (an integer of more than {sys.get_int_max_str_digits()} digits)"
+                if "integer string conversion" in str(err)
+                else f"{path} ({' '.join(str(err).split())[:80]})",
+                "fix the file",
+            )
+        ) from None
+    if obj is None and text.strip() != "null" or _depth_over(obj, JSON_MAX_DEPTH):
+        raise error(
+            message(
+                what,
+                f"JSON nested at most {JSON_MAX_DEPTH} levels deep",
+                f"{path} (nested deeper)",
+                "pass the file fricjax wrote (docs/formats.md)",
+            )
+        )
     bad = _bad_number(obj, "")
     if bad is not None:
         raise error(
@@ -394,13 +427,27 @@ def read_json(path, what: str, *, error=None):
     return obj
 
 
+def _depth_over(obj, limit: int) -> bool:
+    """Whether ``obj``'s lists and objects nest more than ``limit`` levels (iterative: a
+    hostile depth never reaches Python's recursion limit)."""
+    stack = [(obj, 1)]
+    while stack:
+        o, d = stack.pop()
+        if isinstance(o, (dict, list)):
+            if d > limit:
+                return True
+            stack.extend((v, d + 1) for v in (o.values() if isinstance(o, dict) else o))
+    return False
+
+
 def _bad_number(obj, at: str):
     if isinstance(obj, dict):
         items = ((f"{at}.{k}", v) for k, v in obj.items())
     elif isinstance(obj, list):
         items = ((f"{at}[{i}]", v) for i, v in enumerate(obj))
     else:
-        ok = not isinstance(obj, float) or (math.isfinite(obj) and abs(obj) <= JSON_ABSURD)
+        number = isinstance(obj, (int, float)) and not isinstance(obj, bool)
+        ok = not number or abs(obj) <= JSON_ABSURD  # False for nan, inf; exact for any int
         return None if ok else (at, obj)
     for where, v in items:
         got = _bad_number(v, where)
@@ -531,8 +578,17 @@ def _bad_leaf(x, at: str, null: bool, depth):
     return None
 
 
+def _finite_at_least(x, low: float, strict: bool) -> bool:
+    if not is_number(x) or isinstance(x, str):
+        return False
+    v = float(x)
+    return math.isfinite(v) and (v > low if strict else v >= low)
+
+
 _SIMPLE = {
     "num": is_number,
+    "pos": lambda x: _finite_at_least(x, 0.0, True),
+    "nonneg": lambda x: _finite_at_least(x, 0.0, False),
     "int": lambda x: isinstance(x, numbers.Integral) and not isinstance(x, bool),
     "bool": lambda x: isinstance(x, bool),
     "str": lambda x: isinstance(x, str),
@@ -579,7 +635,9 @@ def check(rule, value, at: str, fix: str = "see docs/formats.md", *, error=None)
             )
         _check_compound(GAINS[k], value, at, fix, error)
     elif not _SIMPLE[name](value):
-        raise error(message(at, EXPECTED[name], value, fix))
+        # a value that is no number at all is told so; a number out of range gets the range
+        shown = "num" if name in ("pos", "nonneg") and not is_number(value) else name
+        raise error(message(at, EXPECTED[shown], value, fix))
 
 
 def _check_compound(rule: dict, value, at: str, fix: str, error) -> None:
@@ -641,7 +699,7 @@ def convert(rule, value):
         name = rule.lstrip("?").partition(":")[0]
         if value is None and rule.startswith("?"):
             return None
-        if name == "num":
+        if name in ("num", "pos", "nonneg"):
             return number(value)
         if name.rstrip("n") in _ARRAYS:
             return array(value)

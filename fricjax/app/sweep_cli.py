@@ -91,6 +91,8 @@ def _read_json(path: str, what: str):
     return read_json(path, what)
 
 
+#: The files a sweep writes into ``--out``.
+OUTPUTS = ("samples.csv", "summary.json", "sweep.png")
 #: The kinds of file CONTROLLER.json may be (:mod:`fricjax.formats`).
 CONTROLLER_KINDS = ("controller", "tuned", "controllers", "gains", "params")
 
@@ -171,7 +173,9 @@ def run(args) -> int:
             message("--samples", "an integer >= 1", args.samples, "pass e.g. --samples 1000")
         )
     from fricjax import formats
+    from fricjax.io import check_outputs
 
+    check_outputs(args.out, OUTPUTS)  # before any work: every output can be written
     d = formats.read(CONTROLLER_KINDS, args.controller, what="CONTROLLER.json")
     plant = _plant(args, d)
     extra = {}
@@ -179,8 +183,9 @@ def run(args) -> int:
     if plant is not None:
         controllers, spec, extra, unit = _user_joint(args, d, plant)
     else:
+        joint, extra, unit = _builtin_joint(args)
         with reading("CONTROLLER.json", d):
-            controllers = controllers_from_json(d)
+            controllers = controllers_from_json(d, joint)
     for path in args.baseline:
         controllers.update(_baseline_file(path))
     if plant is not None:
@@ -190,7 +195,7 @@ def run(args) -> int:
         with reading("--spec", sd):
             spec = sw.spec_from_json(sd)
     else:
-        spec = sw.default_spec()
+        spec = _default_spec(joint)
     result = sw.run_sweep(
         controllers,
         args.samples,
@@ -205,9 +210,13 @@ def run(args) -> int:
         from fricjax.metrics import default_chatter_bound
 
         bound = default_chatter_bound(extra["joint"], extra.get("reference"))
-    summary = sw.write_outputs(result, args.out, chatter_bound=bound)
+    summary = sw.write_outputs(
+        result,
+        args.out,
+        chatter_bound=bound,
+        amend=lambda s: _add_saturated_periods(result, s),
+    )
     out = Path(args.out)
-    _add_saturated_periods(result, summary, out / "summary.json")
     for name, c in summary["controllers"].items():
         print(
             f"{name:>10}: RMS median {c['rms_median']:.4g} {unit['q']}, p95 {c['rms_p95']:.4g} "
@@ -311,17 +320,51 @@ def _user_joint(args, d, plant):
     return controllers, spec, extra, units(dspec.kind)
 
 
-def _add_saturated_periods(result, summary: dict, path) -> None:
+#: Parameters of a compliant transmission: not perturbed on a joint a rigid ``--drive`` made rigid.
+TRANSMISSION_PARAMETERS = ("link_inertia", "stiffness", "gear_damping")
+
+
+def _default_spec(joint):
+    """:func:`fricjax.sweep.default_spec` over what ``joint`` has (no transmission parameters
+    on a rigid joint)."""
+    from fricjax import sweep as sw
+    from fricjax.sweep.specs import Spec
+
+    spec = sw.default_spec()
+    if joint.transmission is not None:
+        return spec
+    return Spec({k: v for k, v in spec.parameters.items() if k not in TRANSMISSION_PARAMETERS})
+
+
+def _builtin_joint(args):
+    """``(joint, run_sweep kwargs, units)`` for the built-in joint: ``--drive`` applied to it and
+    ``--reference`` read on its rate, as ``tune`` does (without them: today's joint and the
+    paper reference over ``--duration``)."""
+    from fricjax.app.drive_cli import resolve_drive, resolve_reference
+    from fricjax.drivespec import apply_drive, units
+    from fricjax.plant import paper_joint
+
+    dspec, _ = resolve_drive(args, None)
+    joint = apply_drive(paper_joint(), dspec) if args.drive else paper_joint()
+    extra = {"dt": dspec.dt}
+    if args.drive or args.reference:
+        extra["joint"] = joint
+    ref, _ = resolve_reference(args, None, dspec.dt, args.duration)
+    if ref is not None:
+        extra["reference"] = ref
+    else:
+        extra["duration"] = args.duration
+    return joint, extra, units(dspec.kind)
+
+
+def _add_saturated_periods(result, summary: dict) -> None:
     """Add per controller the median and 95th percentile over the runs of the fraction of
     periods with ``|tau_cmd|`` above the limit (``saturated_fraction`` counts runs with any) to
-    ``summary`` and rewrite ``summary.json``."""
+    ``summary``."""
     import numpy as np
-
-    from fricjax import formats
 
     sat = np.asarray(result.metrics.saturated_fraction, float)
     for k, name in enumerate(result.controllers):
         col = sat[:, k]
         summary["controllers"][name]["saturated_periods_median"] = float(np.median(col))
         summary["controllers"][name]["saturated_periods_p95"] = float(np.percentile(col, 95))
-    formats.write("sweep_summary", path, summary)
