@@ -1,0 +1,176 @@
+"""One Lyapunov matrix for every vertex of a polytope of sampled closed loops (quadratic stability).
+
+Given the frozen closed-loop matrices ``A_i (m, n, n)`` of the sampled polytope (every operating
+node times every corner of the mismatch box, :mod:`fricjax.sampled_vertices`, in its balanced
+coordinates), :func:`common_lyapunov` looks for one ``P (n, n)`` with
+
+    P > 0   and   A_i' P A_i - (1 - eps) P < 0   for every vertex i,
+
+``eps`` in ``[0, 1)`` the stated decay margin: ``V(x) = x' P x`` then falls by at least the factor
+``1 - eps`` per sample along ``x+ = A_i x``.
+
+**What it proves.** ``A -> A' P A`` is convex in ``A``, so the inequality holds for every convex
+combination ``A(mu) = sum_i mu_i A_i`` as well, and ``V`` falls at every step whatever ``mu`` does
+from one step to the next. Hence the linear loop ``x+ = A(mu_k) x`` is exponentially stable for
+every blend of the nodes (the membership-weighted observer, a Takagi-Sugeno system), every
+switching sequence between them, at any speed, and every plant in the convex hull of the box
+corners that is itself a convex combination of the corner matrices (quadratic stability of the
+polytope; Boyd et al., *Linear Matrix Inequalities in System and Control Theory*, SIAM 1994,
+sec. 5.1). Every blend's spectral radius is at most ``sqrt(1 - eps)``.
+
+**What it does not prove.** Quantization (the encoder, as a nonlinearity), saturation of the
+effort, the nonlinear friction state beyond its linearization at the nodes, plants of the box
+whose matrices are not convex combinations of the corners' (the sampled matrices depend
+nonlinearly on the parameters), and nodes left out of the polytope (named where they are).
+
+Solver: cvxpy with Clarabel, an interior-point conic solver: it returns an accurate ``P`` or a
+certificate of infeasibility (SCS, first-order, is also installed but converges to ~1e-4 and
+often reports "inaccurate" on problems this tight; Clarabel does not warm-start, so the tuner's
+fast path re-uses the last ``P`` instead: :func:`decrease_eigs`). Scaling: ``I <= P <= kappa I``
+with ``kappa`` minimized (the best-conditioned certificate), the inequality strict by ``delta
+I``. Every result is checked again with ``numpy.linalg.eigvalsh`` (:func:`check`) before it is
+called feasible; :mod:`fricjax.plainjson` repeats that check with numpy alone.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from typing import NamedTuple
+
+import numpy as np
+
+#: The default decay margin ``eps`` [-]: ``V`` falls by at least ``1e-5`` of itself per sample.
+DEFAULT_MARGIN = 1e-5
+#: Strictness of the solved inequality, relative to ``P >= I``.
+DELTA = 1e-7
+#: Largest condition number ``kappa`` of ``P`` the solver may use.
+KAPPA_MAX = 1e9
+_EPS = np.finfo(float).eps
+
+
+class CommonP(NamedTuple):
+    """Outcome of :func:`common_lyapunov`: ``status`` ("feasible", "infeasible",
+    "not_verified": the solver's ``P`` fails the numpy check, "solver_error"), ``P (n, n)`` (None
+    unless feasible), ``margin`` the ``eps`` used, ``kappa`` the bound on ``P``'s condition
+    number, ``min_eig`` the least eigenvalue over the vertices of ``(1 - eps) P - A_i' P A_i``
+    relative to ``||P||_2`` (> 0 when feasible), ``seconds`` (build + solve), ``solver``."""
+
+    status: str
+    P: np.ndarray | None
+    margin: float
+    kappa: float
+    min_eig: float
+    seconds: float
+    solver: str
+
+
+def decrease_eigs(P, A, margin: float = DEFAULT_MARGIN) -> np.ndarray:
+    """The least eigenvalue of ``(1 - eps) P - A_i' P A_i`` per vertex, ``(m,)``, relative to
+    ``||P||_2``, minus the rounding floor ``100 n eps_mach max(1, ||A_i||_2)^2``: > 0 where the
+    decrease holds beyond rounding. ``P (n, n)``, ``A (m, n, n)`` (or ``(b, m, n, n)``); one
+    batched ``numpy.linalg.eigvalsh`` (the tuner's fast path: no solve)."""
+    P = np.asarray(P, float)
+    P = 0.5 * (P + P.T)
+    A = np.asarray(A, float)
+    L = (1.0 - margin) * P - np.swapaxes(A, -1, -2) @ P @ A
+    L = 0.5 * (L + np.swapaxes(L, -1, -2))
+    pn = float(np.linalg.norm(P, 2))
+    if not (math.isfinite(pn) and pn > 0):
+        return np.full(A.shape[:-2], -np.inf)
+    an = np.linalg.norm(A, 2, axis=(-2, -1))
+    floor = 100 * P.shape[0] * _EPS * np.maximum(1.0, an) ** 2
+    return np.linalg.eigvalsh(L)[..., 0] / pn - floor
+
+
+def check(P, A, margin: float = DEFAULT_MARGIN) -> tuple[bool, float]:
+    """``(ok, min_eig)``: ``P`` symmetric positive definite and every vertex's decrease positive
+    beyond rounding (:func:`decrease_eigs`); ``min_eig`` the least relative eigenvalue."""
+    P = np.asarray(P, float)
+    if P.ndim != 2 or P.shape[0] != P.shape[1] or not np.all(np.isfinite(P)):
+        return False, -math.inf
+    if np.max(np.abs(P - P.T)) > 1e-9 * max(1.0, float(np.max(np.abs(P)))):
+        return False, -math.inf
+    pe = np.linalg.eigvalsh(0.5 * (P + P.T))
+    if not pe[0] > 100 * P.shape[0] * _EPS * pe[-1]:
+        return False, -math.inf
+    d = decrease_eigs(P, A, margin)
+    mn = float(np.min(d)) if d.size else math.inf
+    return bool(mn > 0), mn
+
+
+def common_lyapunov(
+    A,
+    margin: float = DEFAULT_MARGIN,
+    *,
+    solver: str = "CLARABEL",
+    kappa_max: float = KAPPA_MAX,
+    delta: float = DELTA,
+) -> CommonP:
+    """One ``P`` for every vertex ``A (m, n, n)``: ``I <= P <= kappa I``, ``(1 - eps) P - A_i' P
+    A_i >= delta I`` with ``kappa <= kappa_max`` minimized (module docstring), in cvxpy; checked
+    again by :func:`check`. ``margin`` the decay margin ``eps`` in ``[0, 1)``."""
+    import cvxpy as cp
+
+    A = np.asarray(A, float)
+    if A.ndim != 3 or A.shape[1] != A.shape[2] or not np.all(np.isfinite(A)):
+        raise ValueError(f"A: expected finite (m, n, n) matrices, got shape {A.shape}")
+    if not (0.0 <= margin < 1.0):
+        raise ValueError(f"margin: expected a decay margin in [0, 1), got {margin}")
+    t0 = time.perf_counter()
+    m, n = A.shape[:2]
+    # P = sum_k p_k E_k over the upper triangle: each vertex's matrix is affine in p, built by one
+    # einsum (cvxpy compiles one (n^2, nv) matrix per vertex instead of an A' P A expression)
+    iu = np.triu_indices(n)
+    nv = len(iu[0])
+    E = np.zeros((nv, n, n))
+    E[np.arange(nv), iu[0], iu[1]] = 1.0
+    E[np.arange(nv), iu[1], iu[0]] = 1.0
+    F = (1.0 - margin) * E[None] - np.einsum("vji,kjl,vlm->vkim", A, E, A)  # (m, nv, n, n)
+    p = cp.Variable(nv)
+    kappa = cp.Variable()
+    Pm = cp.reshape(E.reshape(nv, n * n).T @ p, (n, n), order="C")
+    I = np.eye(n)
+    cons = [Pm >> I, Pm << kappa * I, kappa <= kappa_max]
+    Fm = F.reshape(m, nv, n * n)
+    for i in range(m):
+        cons.append(cp.reshape(Fm[i].T @ p, (n, n), order="C") >> delta * I)
+    prob = cp.Problem(cp.Minimize(kappa), cons)
+    try:
+        prob.solve(solver=solver)
+    except cp.error.SolverError:
+        return CommonP("solver_error", None, margin, math.nan, math.nan, _dt(t0), solver)
+    if prob.status not in ("optimal", "optimal_inaccurate") or p.value is None:
+        st = "infeasible" if "infeasible" in str(prob.status) else "solver_error"
+        return CommonP(st, None, margin, math.nan, math.nan, _dt(t0), solver)
+    P = (E.reshape(nv, n * n).T @ p.value).reshape(n, n)
+    P = 0.5 * (P + P.T)
+    P = P / np.linalg.eigvalsh(P)[0]  # smallest eigenvalue 1: the stored normalization
+    ok, mn = check(P, A, margin)
+    st = "feasible" if ok else "not_verified"
+    kap = float(np.linalg.cond(P))
+    return CommonP(st, P if ok else None, margin, kap, mn, _dt(t0), solver)
+
+
+def _dt(t0: float) -> float:
+    return time.perf_counter() - t0
+
+
+def largest_width(feasible, hi: float, *, lo: float = 0.0, tol: float = 0.01):
+    """The largest box half-width ``w`` in ``[lo, hi]`` for which ``feasible(w)`` (a common
+    ``P`` exists), by bisection to ``tol``: ``(w, tried)`` with ``tried`` the list of ``(w,
+    feasible)`` evaluated; ``w`` None when not even ``lo`` is feasible. Assumes a smaller box is
+    no harder (its corners lie inside the larger box's hull, up to the nonlinear map from
+    parameters to matrices)."""
+    tried = []
+    ok_lo = feasible(lo)
+    tried.append((lo, bool(ok_lo)))
+    if not ok_lo:
+        return None, tried
+    a, b = lo, hi
+    while b - a > tol:
+        mid = 0.5 * (a + b)
+        f = bool(feasible(mid))
+        tried.append((mid, f))
+        a, b = (mid, b) if f else (a, mid)
+    return a, tried
