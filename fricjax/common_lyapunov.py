@@ -36,6 +36,7 @@ from __future__ import annotations
 
 import math
 import time
+import warnings
 from typing import NamedTuple
 
 import numpy as np
@@ -43,7 +44,7 @@ import numpy as np
 #: The default decay margin ``eps`` [-]: ``V`` falls by at least ``1e-5`` of itself per sample.
 DEFAULT_MARGIN = 1e-5
 #: Strictness of the solved inequality, relative to ``P >= I``.
-DELTA = 1e-7
+DELTA = 1e-2
 #: Largest condition number ``kappa`` of ``P`` the solver may use.
 KAPPA_MAX = 1e9
 _EPS = np.finfo(float).eps
@@ -137,7 +138,9 @@ def common_lyapunov(
         cons.append(cp.reshape(Fm[i].T @ p, (n, n), order="C") >> delta * I)
     prob = cp.Problem(cp.Minimize(kappa), cons)
     try:
-        prob.solve(solver=solver)
+        with warnings.catch_warnings():  # "inaccurate": the numpy check below decides
+            warnings.simplefilter("ignore", UserWarning)
+            prob.solve(solver=solver)
     except cp.error.SolverError:
         return CommonP("solver_error", None, margin, math.nan, math.nan, _dt(t0), solver)
     if prob.status not in ("optimal", "optimal_inaccurate") or p.value is None:
@@ -167,6 +170,10 @@ def largest_width(feasible, hi: float, *, lo: float = 0.0, tol: float = 0.01):
     tried.append((lo, bool(ok_lo)))
     if not ok_lo:
         return None, tried
+    ok_hi = feasible(hi)
+    tried.append((hi, bool(ok_hi)))
+    if ok_hi:
+        return hi, tried
     a, b = lo, hi
     while b - a > tol:
         mid = 0.5 * (a + b)

@@ -242,48 +242,163 @@ def verify_controller(src) -> dict:
     return report
 
 
+def _canon(x):
+    """``x`` as the JSON value it is written as (:func:`fricjax.io.to_jsonable`'s rules: NaN
+    ``null``, infinities ``"inf"``/``"-inf"``, tuples and arrays lists, keys strings)."""
+    if isinstance(x, dict):
+        return {str(k): _canon(v) for k, v in x.items()}
+    if isinstance(x, (list, tuple)):
+        return [_canon(v) for v in x]
+    if isinstance(x, (str, bool)) or x is None:
+        return x
+    if isinstance(x, (int, np.integer)):
+        return int(x)
+    a = np.asarray(x)
+    if a.ndim:
+        return [_canon(v) for v in a]
+    if a.dtype == bool:
+        return bool(a)
+    v = float(a)
+    return v if math.isfinite(v) else (None if math.isnan(v) else ("inf" if v > 0 else "-inf"))
+
+
+def certificate_digest(d: dict) -> str:
+    """SHA-256 (hex) of what a certificate is bound to: the file's ``status``, its
+    ``"controller"`` gains block and its ``"sampled"`` block without ``"digest"``, as canonical
+    JSON (sorted keys, no spaces, floats by ``repr``: an exact round trip). Written by
+    :func:`bind`; any edit of the gains, ``sampled.K``, a vertex, ``P`` or a status changes it.
+    An integrity check against edits and truncation, not a signature: whoever can write the
+    file can recompute it (the numeric checks of :func:`verify_sampled` still apply)."""
+    import hashlib
+    import json
+
+    smp = {k: v for k, v in (d.get("sampled") or {}).items() if k != "digest"}
+    body = {"status": d.get("status"), "controller": d.get("controller"), "sampled": smp}
+    text = json.dumps(_canon(body), sort_keys=True, separators=(",", ":"), allow_nan=False)
+    return hashlib.sha256(text.encode()).hexdigest()
+
+
+def bind(d: dict) -> dict:
+    """``d`` (a controller file's dict with a ``"sampled"`` block) with
+    ``sampled.digest = certificate_digest(d)``; returns ``d``."""
+    if isinstance(d.get("sampled"), dict):
+        d["sampled"]["digest"] = certificate_digest(d)
+    return d
+
+
+def _gains_K(c: dict):
+    """``K (1, 2)`` of a gains block: ``(-kp, -kd)`` (pd, dob) or ``(-k_p, -k_d)`` (proposed);
+    None for another kind."""
+    names = {"pd": ("kp", "kd"), "dob": ("kp", "kd"), "proposed": ("k_p", "k_d")}.get(c.get("kind"))
+    if names is None or not all(isinstance(c.get(n), (int, float)) for n in names):
+        return None
+    return -np.array([[float(c[names[0]]), float(c[names[1]])]])
+
+
+def binding_reasons(d: dict) -> list:
+    """Why the certificate of the controller file ``d`` is not bound to its gains (empty when
+    it is): the digest (:func:`certificate_digest`), ``sampled.K`` against the gains block's
+    feedback gains, and the statuses against the presence of gains."""
+    reasons = []
+    smp, ctrl = d.get("sampled"), d.get("controller")
+    st, sst = d.get("status"), (smp or {}).get("status")
+    certified = sst == "optimal" and (st in (None, "optimal"))
+    if ctrl is not None and not certified:
+        reasons.append(
+            f"status {st!r} / sampled.status {sst!r} with gains: a file whose synthesis failed "
+            "holds no gains"
+        )
+    if ctrl is None and certified:
+        reasons.append("status optimal but no controller gains")
+    if "digest" not in (smp or {}):
+        reasons.append("no sampled.digest: the certificate is not bound to the gains")
+    elif smp["digest"] != certificate_digest(d):
+        reasons.append(
+            "sampled.digest does not match the gains, vertices and P (the file was edited)"
+        )
+    if isinstance(ctrl, dict) and smp and smp.get("K") is not None:
+        Kg = _gains_K(ctrl)
+        Ks = np.asarray(smp["K"], float)
+        if Kg is not None and (Ks.shape != Kg.shape or not np.allclose(Ks, Kg, rtol=1e-12)):
+            reasons.append(f"sampled.K {Ks.tolist()} is not the gains' feedback {Kg.tolist()}")
+    return reasons
+
+
+def _common_check(P, A, margin):
+    """``(p_min, min_eig (m,))``: the least eigenvalue of ``P`` relative to ``||P||_2`` and, per
+    vertex, of ``(1 - margin) P - A_k' P A_k`` relative to ``||P||_2`` minus the rounding floor
+    ``100 n eps max(1, ||A_k||_2)^2`` (numpy ``eigvalsh`` only)."""
+    n = P.shape[0]
+    P = 0.5 * (P + P.T)
+    pn = np.linalg.norm(P, 2)
+    pe = np.linalg.eigvalsh(P)
+    L = (1.0 - margin) * P - np.swapaxes(A, 1, 2) @ P @ A
+    L = 0.5 * (L + np.swapaxes(L, 1, 2))
+    floor = 100 * n * _EPS * np.maximum(1.0, np.linalg.norm(A, 2, axis=(1, 2))) ** 2
+    return float(pe[0] / pn - 100 * n * _EPS), np.linalg.eigvalsh(L)[:, 0] / pn - floor
+
+
 def verify_sampled(src) -> dict:
     """Re-check the ``"sampled"`` certificate of a ``controller.json`` with numpy only.
 
     ``src``: a path, the file's dict, or its ``"sampled"`` block. For every vertex ``k``:
-    the spectral radius of ``A_cl,k`` (``numpy.linalg.eigvals``) below 1, and, at its
-    certificate ``P_k``, ``eigvalsh(P_k) > 0`` and ``eigvalsh(P_k - A_cl,k P_k A_cl,k^T) > 0``
-    beyond rounding (``100 n eps ||.||_2``); the second proves the first without eigenvalues.
+    the spectral radius of ``A_cl,k`` (``numpy.linalg.eigvals``) below 1; the common
+    certificate ``P.common`` where the file has one: ``eigvalsh(P) > 0`` and ``eigvalsh((1 -
+    margin) P - A_cl,k' P A_cl,k) > 0`` beyond rounding (quadratic stability of the polytope:
+    every blend and switching sequence); the frozen-vertex certificates ``P.per_vertex[k]``:
+    ``eigvalsh(P_k) > 0`` and ``eigvalsh(P_k - A_cl,k P_k A_cl,k^T) > 0`` (each frozen vertex
+    alone). Given the whole file (not its block alone), also that the certificate is bound to
+    the gains (:func:`binding_reasons`: digest, ``sampled.K``, statuses).
 
-    Returns ``{"ok": bool, "reasons": [str], "rho": (m,), "lmi_min_eig": (m,),
-    "p_min_eig": (m,), "n_vertices": m, "predicted_chatter": float}``.
+    Returns ``{"ok": bool, "reasons": [str], "certificate": "common" | "frozen-vertex
+    stability" | None, "rho": (m,), "lmi_min_eig": (m,), "p_min_eig": (m,), "common_min_eig":
+    (m,) or None, "n_vertices": m, "predicted_chatter": float}``.
     """
+    full = None
     if isinstance(src, dict) and "sampled" not in src:
         d = src  # the "sampled" block itself
     else:
-        d = formats.read("controller", src, what="controller", need=("sampled",))["sampled"]
+        full = formats.read("controller", src, what="controller", need=("sampled",))
+        d = full["sampled"]
     fix = "write the file with fricjax synthesize"
     formats.require(d, formats.SAMPLED_CERTIFICATE, "sampled", fix)
     formats.check(formats.SAMPLED, d, "sampled", fix)
-    reasons = []
+    reasons = [] if full is None else binding_reasons(full)
     verts = d["vertices"]
-    Ps = d["P"].get("per_vertex", []) if isinstance(d["P"], dict) else d["P"]
-    if not verts or any("A_cl" not in v for v in verts):
-        return {
-            "ok": False,
-            "reasons": [f"no certificate (status {d.get('status')}: {d.get('binding')})"],
-            "rho": np.zeros(0),
-            "lmi_min_eig": np.zeros(0),
-            "p_min_eig": np.zeros(0),
-            "n_vertices": 0,
-            "predicted_chatter": _num(d.get("predicted_chatter")),
-        }
-    A = np.stack([array(v["A_cl"]) for v in verts])
+    Pd = d["P"] if isinstance(d["P"], dict) else {"per_vertex": d["P"]}
+    Ps = Pd.get("per_vertex", [])
+    empty = {
+        "rho": np.zeros(0),
+        "lmi_min_eig": np.zeros(0),
+        "p_min_eig": np.zeros(0),
+        "common_min_eig": None,
+        "n_vertices": 0,
+        "predicted_chatter": _num(d.get("predicted_chatter")),
+        "certificate": None,
+    }
+    if (
+        not isinstance(verts, list)
+        or not verts
+        or any(not isinstance(v, dict) or "A_cl" not in v for v in verts)
+    ):
+        why = [f"no certificate (status {d.get('status')}: {d.get('binding')})"]
+        return {"ok": False, "reasons": reasons + why, **empty}
+    try:
+        A = np.stack([array(v["A_cl"]) for v in verts])
+        if A.ndim != 3 or A.shape[1] != A.shape[2] or not np.all(np.isfinite(A)):
+            raise ValueError(f"shape {A.shape}")
+    except (TypeError, ValueError) as err:
+        why = [f"sampled.vertices: A_cl are not finite square matrices of one shape ({err})"]
+        return {"ok": False, "reasons": reasons + why, **empty}
     m, n = A.shape[0], A.shape[1]
     rho = np.max(np.abs(np.linalg.eigvals(A)), axis=1)
     lmi = np.full(m, np.nan)
     pmin = np.full(m, np.nan)
-    common = not isinstance(Ps, list)
-    if not common and len(Ps) != m:
-        reasons.append(f"{len(Ps)} certificates for {m} vertices")
+    if not isinstance(Ps, list) or len(Ps) != m:
+        reasons.append(f"{len(Ps) if isinstance(Ps, list) else 'no'} certificates for {m} vertices")
     else:
         for k in range(m):
-            P = array(Ps if common else Ps[k])
+            P = array(Ps[k])
             P = 0.5 * (P + P.T)
             L = P - A[k] @ P @ A[k].T
             L = 0.5 * (L + L.T)
@@ -304,12 +419,32 @@ def verify_sampled(src) -> dict:
             )
     if np.any(rho >= 1):
         reasons.append(f"spectral radius >= 1 at vertices {np.flatnonzero(rho >= 1).tolist()[:10]}")
+    cmin, claim = None, d.get("certificate")
+    if Pd.get("common") is not None:
+        margin = _num(Pd.get("margin", 0.0))
+        P = array(Pd["common"])
+        if P.shape != (n, n) or not np.all(np.isfinite(P)) or not (0 <= margin < 1):
+            reasons.append(f"P.common is not a finite ({n}, {n}) matrix with margin in [0, 1)")
+        else:
+            p0, cmin = _common_check(P, A, margin)
+            if not p0 > 0:
+                reasons.append(f"P.common is not positive definite (min eig {p0:.3g})")
+            if np.any(~(cmin > 0)):
+                bad = np.flatnonzero(~(cmin > 0)).tolist()[:10]
+                reasons.append(f"(1 - margin) P - A' P A not positive definite at vertices {bad}")
+    elif claim == "common":
+        reasons.append('certificate "common" but no P.common')
+    got = "common" if cmin is not None else "frozen-vertex stability"
+    if claim is not None and claim != got:
+        reasons.append(f"certificate {claim!r} but the file holds {got!r}")
     return {
         "ok": not reasons,
         "reasons": reasons,
+        "certificate": got,
         "rho": rho,
         "lmi_min_eig": lmi,
         "p_min_eig": pmin,
+        "common_min_eig": cmin,
         "n_vertices": m,
         "predicted_chatter": _num(d.get("predicted_chatter")),
     }

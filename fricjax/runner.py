@@ -120,6 +120,10 @@ def load_gains(path_or_dict, controller: str | None = None, *, delay=None, dt: f
             )
         )
     d = formats.read(kind, d, what=where)
+    if kind in ("controller", "tuned"):
+        from fricjax.sampled_certificate import require_certificate
+
+        require_certificate(d, where)
     if kind == "gains":
         blocks = {d["kind"]: d}
     elif kind == "tuned_gains":
@@ -370,6 +374,9 @@ def _common_args(p) -> None:
         default=1e-3,
         help="control period [s] the DOB cut-off is checked against (default 1e-3)",
     )
+    from fricjax.sampled_certificate import add_certificate_flag
+
+    add_certificate_flag(p)
 
 
 def run_replay(args) -> int:

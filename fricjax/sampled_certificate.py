@@ -3,11 +3,14 @@ open-loop vertices, one batched eigenvalue call per candidate (docs/lmi.md, docs
 
 from __future__ import annotations
 
+import contextlib
+import contextvars
 import math
 from typing import Any, NamedTuple
 
 import numpy as np
 
+from fricjax.errors import message
 from fricjax.sampled_model import KINDS, default_box
 from fricjax.sampled_vertices import (
     VertexSet,
@@ -106,3 +109,143 @@ def certify_sampled(
     if batch:
         return CertResult(m > 0, m, rho, bad)
     return CertResult(bool(m[0] > 0), float(m[0]), rho[0], bad)
+
+
+# --- one Lyapunov matrix for the whole polytope (fricjax.common_lyapunov) -----------------
+
+
+def balanced_closed_loops(vs: VertexSet, K):
+    """``(A_hat (m, n, n), T (n, n), s (n,))``: the closed loops ``A + B K C`` of ``vs`` in the
+    coordinates the certificate is stored in, ``x_hat = diag(s)^-1 T x`` (the open-loop
+    balancing of :func:`fricjax.sampled_vertices.transform`, then the closed loop balanced
+    again, so that the Lyapunov inequalities are well conditioned)."""
+    from fricjax.sampled_vertices import _hat_closed, _scales, transform
+
+    tv = transform(vs)
+    Acl = _hat_closed(tv, np.asarray(K, float).reshape(1, 1, 2))[0]
+    d = _scales(Acl, np.flatnonzero(vs.nominal))
+    return Acl / d[None, :, None] * d[None, None, :], tv.T, tv.s * d
+
+
+def _scaled_box(box: dict, t: float) -> dict:
+    return {k: t * float(w) for k, w in box.items()}
+
+
+def common_next_best(
+    kind: str, gains, joint, box=None, *, dt: float = 1e-3, nodes=None, margin=None, tol=0.1
+) -> dict:
+    """Where no common ``P`` exists on the design's polytope, the next best, measured: the
+    largest node set whose nominal models share one (nodes dropped one at a time, the one in
+    most pairs without a common ``P`` first), and, for that set, the largest fraction ``t`` of
+    the box (every half-width times ``t``, bisection to ``tol``) for which one exists. Returns
+    ``{"nodes", "dropped_nodes", "box_fraction" (None: not even the nominal models), "box",
+    "tried": [[t, feasible], ...], "seconds"}``."""
+    import time
+
+    from fricjax.common_lyapunov import DEFAULT_MARGIN, common_lyapunov, largest_width
+
+    t0 = time.perf_counter()
+    margin = DEFAULT_MARGIN if margin is None else float(margin)
+    box = default_box() if box is None else dict(box)
+    nodes = list(default_nodes(joint, gains) if nodes is None else nodes)
+    K = KINDS[kind].to_K(gains)
+
+    def loops(nd, bx):
+        return balanced_closed_loops(build_vertices(kind, gains, joint, bx, dt=dt, nodes=nd), K)[0]
+
+    def feasible(nd, bx):
+        return common_lyapunov(loops(nd, bx), margin).status == "feasible"
+
+    keep, dropped = list(nodes), []
+    while keep and not feasible(keep, {}):
+        bad = {v: 0 for v in keep}
+        for i, a in enumerate(keep):
+            for b in keep[i + 1 :]:
+                if not feasible([a, b], {}):
+                    bad[a] += 1
+                    bad[b] += 1
+        worst = max(keep, key=lambda v: (bad[v], abs(v) == 0.0))
+        keep.remove(worst)
+        dropped.append(worst)
+    if not keep:
+        return {
+            "nodes": [],
+            "dropped_nodes": dropped,
+            "box_fraction": None,
+            "box": None,
+            "tried": [],
+            "seconds": time.perf_counter() - t0,
+        }
+    t, tried = largest_width(lambda f: f == 0 or feasible(keep, _scaled_box(box, f)), 1.0, tol=tol)
+    return {
+        "nodes": keep,
+        "dropped_nodes": dropped,
+        "box_fraction": t,
+        "box": None if t is None else _scaled_box(box, t),
+        "tried": [[float(a), bool(b)] for a, b in tried],
+        "seconds": time.perf_counter() - t0,
+    }
+
+
+# --- every command that runs a controller file checks its certificate first ---------------
+
+#: Off inside :func:`unchecked` (``--no-certificate-check``): the loaders then skip
+#: :func:`require_certificate`.
+_CHECK = contextvars.ContextVar("fricjax_certificate_check", default=True)
+
+
+@contextlib.contextmanager
+def unchecked():
+    """Run a block without the controller-file certificate check (``--no-certificate-check``)."""
+    tok = _CHECK.set(False)
+    try:
+        yield
+    finally:
+        _CHECK.reset(tok)
+
+
+def require_certificate(d: dict, where: str = "controller file") -> None:
+    """Refuse a controller or tuned file whose certificate does not hold or is not bound to its
+    gains; the one check every command that runs a controller file makes
+    (:func:`fricjax.runner.load_gains`, :func:`fricjax.synthesize.controller_from_json`).
+
+    A file with a ``"sampled"`` block is checked by :func:`fricjax.plainjson.verify_sampled`
+    (numpy: the spectral radii, the common ``P`` and the frozen-vertex ``P_k`` by ``eigvalsh``)
+    with its binding (:func:`fricjax.plainjson.binding_reasons`: the digest of gains, vertices
+    and ``P``, ``sampled.K`` against the gains, the statuses); a continuous certificate (``K``,
+    ``P``, ``gamma``, ``vertices``) by :func:`fricjax.plainjson.verify_controller`. A file that
+    claims no certificate (a tuned file, a preset) passes. Raises :class:`DataError` in one
+    line naming the first reason and the fix."""
+    if not _CHECK.get() or not isinstance(d, dict):
+        return
+    from fricjax.errors import DataError
+    from fricjax.plainjson import verify_controller, verify_sampled
+
+    fix = "re-run fricjax synthesize, or pass --no-certificate-check to run it uncertified"
+    if isinstance(d.get("sampled"), dict):
+        try:
+            rep = verify_sampled(d)
+        except (ValueError, TypeError, KeyError, np.linalg.LinAlgError) as err:
+            rep = {"ok": False, "reasons": [f"unreadable certificate ({err})"]}
+        if not rep["ok"]:
+            raise DataError(
+                message(f"{where}: sampled certificate", "one that holds", rep["reasons"][0], fix)
+            )
+    elif all(k in d for k in ("K", "P", "gamma", "vertices")):
+        if d.get("controller") is not None:
+            rep = verify_controller(d)
+            if not rep["ok"]:
+                raise DataError(
+                    message(f"{where}: LMI certificate", "one that holds", rep["reasons"][0], fix)
+                )
+
+
+def add_certificate_flag(p) -> None:
+    """``--no-certificate-check`` (:func:`fricjax.sampled_certificate.require_certificate`;
+    handled once in :func:`fricjax.app.cli.main`)."""
+    p.add_argument(
+        "--no-certificate-check",
+        action="store_true",
+        help="run the controller file even if its certificate does not hold or is not bound "
+        "to its gains (says so on stderr)",
+    )

@@ -10,12 +10,14 @@ the certificate of :func:`fricjax.lmi.controller_json` (``K``, ``P``, ``gamma``,
 
 from __future__ import annotations
 
+import json
 import math
 
 import numpy as np
 
 from fricjax import formats
 from fricjax.errors import DataError, ParameterError, message
+from fricjax.io import to_jsonable
 
 #: Default mismatch box relative to the model: |dsigma0| <= 10% sigma0, |dd0| <= 50% d0.
 DEFAULT_DSIGMA0 = 0.1
@@ -133,8 +135,10 @@ def controller_from_json(d: dict):
     block, checked by their schemas (:func:`fricjax.formats.read`); raises
     :class:`fricjax.errors.DataError` if the file has none."""
     from fricjax.controllers.serialize import gains_from_dict
+    from fricjax.sampled_certificate import require_certificate
 
     d = formats.read(("controller", "tuned", "gains"), d, what="controller")
+    require_certificate(d, "controller")
     if "controller" in d:
         d = d["controller"]
         if d is None:
@@ -238,19 +242,35 @@ def synthesize_sampled_controller(
     return best, best.gains, report
 
 
-def sampled_to_json(result, gains, report, *, kind: str, joint_name: str, box) -> dict:
+def sampled_to_json(
+    result, gains, report, *, kind: str, joint_name: str, box, joint=None, common: bool = True
+) -> dict:
     """``controller.json`` of the sampled synthesis: ``controller`` (gains), ``model``,
-    ``sampled`` (:func:`fricjax.lmi_sampled.sampled_json`), ``simulated`` (the rounds)."""
+    ``sampled`` (:func:`fricjax.lmi_sampled.sampled_json`, with the common ``P`` where one
+    exists), ``simulated`` (the rounds); bound to the gains by ``sampled.digest``
+    (:func:`fricjax.plainjson.bind`). Where no common ``P`` exists and ``joint`` is given,
+    ``sampled.common_next_best`` holds the largest node set and box fraction for which one
+    does (:func:`fricjax.sampled_certificate.common_next_best`)."""
     from fricjax.controllers.serialize import gains_to_dict
     from fricjax.lmi_sampled import sampled_json
+    from fricjax.plainjson import bind
 
-    return {
+    smp = sampled_json(result, kind=kind, common=common)
+    if common and joint is not None and gains is not None and smp["P"]["common"] is None:
+        from fricjax.sampled_certificate import common_next_best
+
+        nodes = sorted(set(result.vertices.node.tolist()))
+        smp["common_next_best"] = common_next_best(
+            kind, gains, joint, box, dt=result.vertices.dt, nodes=nodes, margin=smp["P"]["margin"]
+        )
+    out = {
         "model": {"kind": "sampled", "controller": kind, "joint": joint_name, "box": box},
         "status": result.status,
         "controller": None if gains is None else gains_to_dict(gains),
-        "sampled": sampled_json(result, kind=kind),
+        "sampled": smp,
         "simulated": report,
     }
+    return bind(json.loads(json.dumps(to_jsonable(out))))
 
 
 def load_params_file(path: str):

@@ -19,7 +19,6 @@ from fricjax.lmi_sampled import (
     build_vertices,
     certify_sampled,
     controller_lti,
-    sampled_json,
     spectral_radii,
     synthesize_search,
 )
@@ -221,10 +220,15 @@ def test_synthesized_is_certified_and_stable_on_sampled_joints(synthesized):
 
 
 def test_sampled_certificate_checks_with_numpy_alone(synthesized, tmp_path):
-    _, _, r = synthesized
-    block = sampled_json(r, kind="proposed")
+    from fricjax.synthesize import sampled_to_json
+
+    _, box, r = synthesized
+    d = sampled_to_json(r, r.gains, {}, kind="proposed", joint_name="paper_joint", box=box)
+    block = d["sampled"]
+    assert block["P"]["common_status"] in ("feasible", "infeasible")
+    assert block["certificate"] == ("common" if block["P"]["common"] else "frozen-vertex stability")
     path = tmp_path / "controller.json"
-    path.write_text(json.dumps({"sampled": block}))
+    path.write_text(json.dumps(d))
     bad = json.loads(path.read_text())
     bad["sampled"]["vertices"][0]["A_cl"] = (
         1.02 * np.asarray(bad["sampled"]["vertices"][0]["A_cl"])

@@ -230,7 +230,18 @@ def main(argv: list[str] | None = None) -> int:
             parser.print_help(sys.stderr)
             return EXIT_BAD_INPUT
         prog = f"fricjax {args.command}"
-        code = int(args.func(args) or 0)
+        if getattr(args, "no_certificate_check", False):
+            from fricjax.sampled_certificate import unchecked
+
+            print(
+                f"{prog}: --no-certificate-check: the controller file's certificate is NOT "
+                "checked; it runs uncertified",
+                file=sys.stderr,
+            )
+            with unchecked():
+                code = int(args.func(args) or 0)
+        else:
+            code = int(args.func(args) or 0)
         if _interrupted():
             print(f"{prog}: interrupted", file=sys.stderr)
             return EXIT_INTERRUPTED

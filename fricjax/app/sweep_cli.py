@@ -79,6 +79,9 @@ def register(subparsers) -> None:
         help="samples per compiled batch (default: ~64 runs per device)",
     )
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
+    from fricjax.sampled_certificate import add_certificate_flag
+
+    add_certificate_flag(p)
     from fricjax.app.drive_cli import add_drive_args
 
     add_drive_args(p)

@@ -206,7 +206,7 @@ def _run_sampled(args) -> int:
         template=template,
         dt=spec.dt,
     )
-    out = sampled_to_json(res, gs, report, kind=args.kind, joint_name=name, box=box)
+    out = sampled_to_json(res, gs, report, kind=args.kind, joint_name=name, box=box, joint=joint)
     if pd_ is not None:
         from fricjax.app.user_joint import plant_block
 
@@ -223,6 +223,8 @@ def _run_sampled(args) -> int:
         + (f"; nodes left out (no gain stabilizes them): {excl}" if excl else "")
         + f" -> {args.out}"
     )
+    if res.status == "optimal":
+        print(_certificate_line(out["sampled"]))
     if res.status != "optimal":
         print(
             f"fricjax synthesize: no certified controller ({res.status}: {res.binding}); the "
@@ -232,3 +234,25 @@ def _run_sampled(args) -> int:
         )
         return 3
     return 0
+
+
+def _certificate_line(smp: dict) -> str:
+    """What the written certificate proves, in one line (never a silent downgrade)."""
+    P = smp["P"]
+    if P.get("common") is not None:
+        return (
+            f"certificate: common P (margin {P['margin']:g}, condition {P.get('kappa', 0):.3g}) "
+            f"over {len(smp['vertices'])} vertices: stable for every blend and switching of the "
+            "nodes and every plant in the box's corner hull (not quantization, saturation)"
+        )
+    nb = smp.get("common_next_best") or {}
+    frac = nb.get("box_fraction")
+    best = (
+        f"; a common P exists for nodes {nb['nodes']} on {frac:.3g} of the box"
+        if frac is not None
+        else (f"; none even on the nominal nodes {nb.get('nodes')}" if nb else "")
+    )
+    return (
+        f"certificate: NO common P ({P.get('common_status')}): frozen-vertex stability only "
+        f"(each frozen node x corner stable, not the blend or switching){best}"
+    )

@@ -155,6 +155,9 @@ def register(subparsers) -> None:
     from fricjax.app.drive_cli import add_drive_args
 
     add_drive_args(p)
+    from fricjax.sampled_certificate import add_certificate_flag
+
+    add_certificate_flag(p)
     p.set_defaults(func=run)
 
 
