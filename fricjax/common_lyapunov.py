@@ -26,10 +26,10 @@ nonlinearly on the parameters), and nodes left out of the polytope (named where 
 Solver: cvxpy with Clarabel, an interior-point conic solver: it returns an accurate ``P`` or a
 certificate of infeasibility (SCS, first-order, is also installed but converges to ~1e-4 and
 often reports "inaccurate" on problems this tight; Clarabel does not warm-start, so the tuner's
-fast path re-uses the last ``P`` instead: :func:`decrease_eigs`). Scaling: ``I <= P <= kappa I``
-with ``kappa`` minimized (the best-conditioned certificate), the inequality strict by ``delta
-I``. Every result is checked again with ``numpy.linalg.eigvalsh`` (:func:`check`) before it is
-called feasible; :mod:`fricjax.plainjson` repeats that check with numpy alone.
+fast path re-uses the last ``P`` instead: :func:`decrease_eigs`). Scaling: ``I / kappa_max <= P
+<= I`` and the decrease ``t I`` maximized (the most robust certificate; no common ``P`` when
+``t <= 0``). Every result is checked again with ``numpy.linalg.eigvalsh`` (:func:`check`)
+before it is called feasible; :mod:`fricjax.plainjson` repeats that check with numpy alone.
 """
 
 from __future__ import annotations
@@ -43,18 +43,16 @@ import numpy as np
 
 #: The default decay margin ``eps`` [-]: ``V`` falls by at least ``1e-5`` of itself per sample.
 DEFAULT_MARGIN = 1e-5
-#: Strictness of the solved inequality, relative to ``P >= I``.
-DELTA = 1e-2
 #: Largest condition number ``kappa`` of ``P`` the solver may use.
-KAPPA_MAX = 1e9
+KAPPA_MAX = 1e8
 _EPS = np.finfo(float).eps
 
 
 class CommonP(NamedTuple):
     """Outcome of :func:`common_lyapunov`: ``status`` ("feasible", "infeasible",
     "not_verified": the solver's ``P`` fails the numpy check, "solver_error"), ``P (n, n)`` (None
-    unless feasible), ``margin`` the ``eps`` used, ``kappa`` the bound on ``P``'s condition
-    number, ``min_eig`` the least eigenvalue over the vertices of ``(1 - eps) P - A_i' P A_i``
+    unless feasible), ``margin`` the ``eps`` used, ``kappa`` ``P``'s condition number,
+    ``min_eig`` the least eigenvalue over the vertices of ``(1 - eps) P - A_i' P A_i``
     relative to ``||P||_2`` (> 0 when feasible), ``seconds`` (build + solve), ``solver``."""
 
     status: str
@@ -106,11 +104,13 @@ def common_lyapunov(
     *,
     solver: str = "CLARABEL",
     kappa_max: float = KAPPA_MAX,
-    delta: float = DELTA,
 ) -> CommonP:
-    """One ``P`` for every vertex ``A (m, n, n)``: ``I <= P <= kappa I``, ``(1 - eps) P - A_i' P
-    A_i >= delta I`` with ``kappa <= kappa_max`` minimized (module docstring), in cvxpy; checked
-    again by :func:`check`. ``margin`` the decay margin ``eps`` in ``[0, 1)``."""
+    """One ``P`` for every vertex ``A (m, n, n)`` (module docstring), in cvxpy: the most robust
+    one, ``max t`` subject to ``I / kappa_max <= P <= I`` and ``(1 - eps) P - A_i' P A_i >= t
+    I`` at every vertex (the largest decrease relative to ``||P||``, condition number at most
+    ``kappa_max``), so that a nearby candidate passes the same ``P`` (the tuner's fast path);
+    "infeasible" when ``t <= 0``. Checked again by :func:`check`; returned normalized to its
+    least eigenvalue 1. ``margin`` the decay margin ``eps`` in ``[0, 1)``."""
     import cvxpy as cp
 
     A = np.asarray(A, float)
@@ -129,14 +129,14 @@ def common_lyapunov(
     E[np.arange(nv), iu[1], iu[0]] = 1.0
     F = (1.0 - margin) * E[None] - np.einsum("vji,kjl,vlm->vkim", A, E, A)  # (m, nv, n, n)
     p = cp.Variable(nv)
-    kappa = cp.Variable()
+    t = cp.Variable()
     Pm = cp.reshape(E.reshape(nv, n * n).T @ p, (n, n), order="C")
     I = np.eye(n)
-    cons = [Pm >> I, Pm << kappa * I, kappa <= kappa_max]
+    cons = [Pm >> I / kappa_max, Pm << I]
     Fm = F.reshape(m, nv, n * n)
     for i in range(m):
-        cons.append(cp.reshape(Fm[i].T @ p, (n, n), order="C") >> delta * I)
-    prob = cp.Problem(cp.Minimize(kappa), cons)
+        cons.append(cp.reshape(Fm[i].T @ p, (n, n), order="C") >> t * I)
+    prob = cp.Problem(cp.Maximize(t), cons)
     try:
         with warnings.catch_warnings():  # "inaccurate": the numpy check below decides
             warnings.simplefilter("ignore", UserWarning)
@@ -146,6 +146,8 @@ def common_lyapunov(
     if prob.status not in ("optimal", "optimal_inaccurate") or p.value is None:
         st = "infeasible" if "infeasible" in str(prob.status) else "solver_error"
         return CommonP(st, None, margin, math.nan, math.nan, _dt(t0), solver)
+    if not float(t.value) > 0:
+        return CommonP("infeasible", None, margin, math.nan, float(t.value), _dt(t0), solver)
     P = (E.reshape(nv, n * n).T @ p.value).reshape(n, n)
     P = 0.5 * (P + P.T)
     P = P / np.linalg.eigvalsh(P)[0]  # smallest eigenvalue 1: the stored normalization

@@ -278,6 +278,18 @@ def certificate_digest(d: dict) -> str:
     return hashlib.sha256(text.encode()).hexdigest()
 
 
+def tuned_digest(d: dict) -> str:
+    """SHA-256 (hex) binding a tuned file's ``"certificate"`` block (without its ``"digest"``)
+    to its ``"controller"`` gains block, as :func:`certificate_digest`."""
+    import hashlib
+    import json
+
+    cert = {k: v for k, v in (d.get("certificate") or {}).items() if k != "digest"}
+    body = {"controller": d.get("controller"), "certificate": cert}
+    text = json.dumps(_canon(body), sort_keys=True, separators=(",", ":"), allow_nan=False)
+    return hashlib.sha256(text.encode()).hexdigest()
+
+
 def bind(d: dict) -> dict:
     """``d`` (a controller file's dict with a ``"sampled"`` block) with
     ``sampled.digest = certificate_digest(d)``; returns ``d``."""

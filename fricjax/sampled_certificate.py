@@ -231,6 +231,12 @@ def require_certificate(d: dict, where: str = "controller file") -> None:
             raise DataError(
                 message(f"{where}: sampled certificate", "one that holds", rep["reasons"][0], fix)
             )
+    elif isinstance(d.get("certificate"), dict) and d["certificate"].get("kind") == "common":
+        why = tuned_common_reasons(d)
+        if why:
+            raise DataError(
+                message(f"{where}: common-P certificate", "one that holds", why[0], fix)
+            )
     elif all(k in d for k in ("K", "P", "gamma", "vertices")):
         if d.get("controller") is not None:
             rep = verify_controller(d)
@@ -249,3 +255,47 @@ def add_certificate_flag(p) -> None:
         help="run the controller file even if its certificate does not hold or is not bound "
         "to its gains (says so on stderr)",
     )
+
+
+def tuned_common_reasons(d: dict, joint=None) -> list:
+    """Why the common-P certificate of a tuned file ``d`` (``fricjax tune --certificate
+    common``) does not hold (empty when it does): its digest
+    (:func:`fricjax.plainjson.tuned_digest`), ``P.common`` positive definite, and, rebuilt from
+    the file's gains on ``joint`` (default: the built-in joint, for a file without a ``"plant"``
+    block; with one, the rebuild is skipped), every vertex's ``(1 - eps) P - A_i' P A_i > 0``
+    in the stored coordinates (:func:`fricjax.common_lyapunov.decrease_eigs`)."""
+    from fricjax.common_lyapunov import check
+    from fricjax.plainjson import tuned_digest
+
+    c = d["certificate"]
+    if c.get("digest") != tuned_digest(d):
+        return ["certificate.digest does not match the gains and the certificate (edited file)"]
+    if c.get("status") != "feasible" or (c.get("P") or {}).get("common") is None:
+        return [f"certificate status {c.get('status')!r}: no common P for these gains"]
+    try:
+        P = np.asarray(c["P"]["common"], float)
+        margin = float(c["P"]["margin"])
+        T = np.asarray(c["coordinates"]["T"], float)
+        s = np.asarray(c["coordinates"]["s"], float)
+    except (KeyError, TypeError, ValueError) as err:
+        return [f"certificate: unreadable P or coordinates ({err})"]
+    if joint is None and "plant" in d:
+        ok, _ = check(P, np.zeros((1,) + P.shape), margin)
+        return [] if ok else ["certificate: P.common is not positive definite"]
+    from fricjax.controllers.serialize import gains_from_dict
+    from fricjax.plant import paper_joint
+    from fricjax.sampled_vertices import closed_loops
+
+    g = gains_from_dict(d["controller"])
+    vs = build_vertices(
+        c["controller"],
+        g,
+        paper_joint() if joint is None else joint,
+        c["box"],
+        dt=float(c["dt"]),
+        nodes=c["nodes"],
+    )
+    A = closed_loops(vs, KINDS[c["controller"]].to_K(g))
+    A = (1.0 / s)[:, None] * (T @ A @ np.linalg.inv(T)) * s[None, :]
+    ok, mn = check(P, A, margin)
+    return [] if ok else [f"(1 - eps) P - A' P A not positive definite (least {mn:.3g})"]

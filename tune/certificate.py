@@ -332,3 +332,122 @@ class SampledCertificate:
             if r.gains is not None and r is not best
         ]
         return np.stack(rows), len(cands), st, "certified"
+
+
+class CommonCertificate(SampledCertificate):
+    """The common-P certificate as a tuner function (``--certificate common``): a candidate
+    passes when its frozen vertices are stable (:class:`SampledCertificate`, one batched
+    ``eigvals``) and one Lyapunov matrix ``P`` satisfies ``A_i' P A_i - (1 - eps) P < 0`` at
+    every vertex of the same polytope (:mod:`fricjax.common_lyapunov`: every blend and switching
+    sequence of the nodes, every plant in the corners' hull; not quantization or saturation).
+
+    Fast path: the last accepted ``P`` is kept and a candidate is checked against it by one
+    batched ``eigvalsh`` of ``(1 - eps) P - A_i' P A_i`` (no solve); the SDP (cvxpy + Clarabel,
+    which has no warm start: the kept ``P`` is the warm start) is solved only when that fails.
+    The vertices are expressed in the start's coordinates (``T``, ``s`` fixed at
+    construction), so a kept ``P`` stays meaningful when the controller's own gains move.
+    ``n_fast`` / ``n_solves`` count both; each status says which decided it (``"common P (fast
+    check)"``, ``"common P (SDP solve)"``, ``"no common P"``, ``"unstable vertex"``), and the
+    history records it. ``margin`` the decay margin ``eps``; ``nodes`` the operating nodes
+    [rad/s] (default the start's fuzzy nodes less those no gain stabilizes); other arguments as
+    :class:`SampledCertificate`."""
+
+    def __init__(self, template, joint, box=None, *, margin=None, nodes=None, **kw):
+        from fricjax.common_lyapunov import DEFAULT_MARGIN, common_lyapunov
+        from fricjax.sampled_certificate import balanced_closed_loops
+        from fricjax.sampled_vertices import default_nodes
+
+        super().__init__(template, joint, box, **kw)
+        if nodes is not None:  # a node set of its own (e.g. a common_next_best's)
+            self.nodes = [float(v) for v in nodes]
+            self.excluded = {
+                v: math.nan for v in default_nodes(joint, template) if v not in self.nodes
+            }
+            self.describe["excluded_nodes"] = sorted(self.excluded)
+        self.margin = DEFAULT_MARGIN if margin is None else float(margin)
+        self._vs: dict = {}
+        vs = self._vertices(template)
+        from fricjax.sampled_model import KINDS
+
+        A, self.T, self.s = balanced_closed_loops(vs, KINDS[self.kind].to_K(template))
+        self.Ti = np.linalg.inv(self.T)
+        r = common_lyapunov(A, self.margin)
+        self.P = r.P
+        self.n_fast, self.n_solves = 0, 1
+        self.solve_seconds = [r.seconds]
+        self.describe = {
+            **self.describe,
+            "kind": "common",
+            "margin": self.margin,
+            "start_common_status": r.status,
+        }
+
+    def _vertices(self, g):
+        from fricjax.sampled_certificate import _cache_key
+        from fricjax.sampled_vertices import build_vertices
+
+        key = repr(_cache_key(self.kind, g, None, None, 0))
+        vs = self._vs.get(key)
+        if vs is None:
+            if len(self._vs) > 16:
+                self._vs.clear()
+            vs = self._vs[key] = build_vertices(
+                self.kind, g, self.joint, self.box, dt=self.dt, nodes=self.nodes
+            )
+        return vs
+
+    def closed_loops(self, g) -> np.ndarray:
+        """The candidate's closed-loop vertices ``(m, n, n)`` in the start's coordinates."""
+        from fricjax.sampled_model import KINDS
+        from fricjax.sampled_vertices import closed_loops
+
+        A = closed_loops(self._vertices(g), KINDS[self.kind].to_K(g))
+        return (1.0 / self.s)[:, None] * (self.T @ A @ self.Ti) * self.s[None, :]
+
+    def __call__(self, gains_list) -> list:
+        from fricjax.common_lyapunov import common_lyapunov, decrease_eigs
+
+        gl = list(gains_list)
+        frozen = super().__call__(gl)
+        out = []
+        for g, st in zip(gl, frozen):
+            if not st.feasible:
+                out.append(st._replace(status="unstable vertex"))
+                continue
+            A = self.closed_loops(g)
+            d = None
+            if self.P is not None:
+                self.n_fast += 1
+                d = float(np.min(decrease_eigs(self.P, A, self.margin)))
+                if d > 0:
+                    out.append(st._replace(status="common P (fast check)", margin=d))
+                    continue
+            r = common_lyapunov(A, self.margin)
+            self.n_solves += 1
+            self.solve_seconds.append(r.seconds)
+            if r.status == "feasible":
+                self.P = r.P
+                out.append(st._replace(status="common P (SDP solve)", margin=r.min_eig))
+            else:
+                m = d if d is not None else -1e-12
+                out.append(
+                    CertStatus(
+                        False,
+                        False,
+                        math.nan,
+                        "no common P",
+                        math.nan,
+                        st.max_real,
+                        f"no common P ({r.status}) over {len(A)} vertices",
+                        min(m, -1e-12),
+                    )
+                )
+        return out
+
+    def counts(self) -> dict:
+        """``{"fast_checks", "sdp_solves", "sdp_seconds"}`` so far."""
+        return {
+            "fast_checks": self.n_fast,
+            "sdp_solves": self.n_solves,
+            "sdp_seconds": float(np.sum(self.solve_seconds)),
+        }

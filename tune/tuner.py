@@ -65,6 +65,7 @@ from fricjax.tune.certificate import (  # noqa: F401 (public names of fricjax.tu
     Certificate,
     Certifier,
     CertStatus,
+    CommonCertificate,
     LMICertificate,
     SampledCertificate,
     closed_loop_vertices,
@@ -302,8 +303,10 @@ def build_problem(
 
     ``certificate``: ``"default"`` or ``"sampled"`` (:class:`SampledCertificate`, every
     controller kind: the sampled loop at every node x every corner of ``box``, name ->
-    relative half-width, default :func:`fricjax.sampled_model.default_box`, +-20 %),
-    ``"continuous"`` (the paper's LMI, :class:`LMICertificate`, with the :class:`Certificate`
+    relative half-width, default :func:`fricjax.sampled_model.default_box`, +-20 %: frozen-vertex
+    stability), ``"common"`` (:class:`CommonCertificate`: one Lyapunov matrix for all those
+    vertices, every blend and switching of the nodes; fast check against the last ``P``, an SDP
+    solve only when it fails), ``"continuous"`` (the paper's LMI, :class:`LMICertificate`, with the :class:`Certificate`
     defaults ``"estimate"``, ``dsigma0 = 0``, ``dd0 = 0.5 d0``, ``gamma = 100``; proposed
     controller only), a :class:`Certificate` (the LMI with those settings), None, a function
     ``certify(gains_list) -> ok | (ok, margin)`` used for every joint, a list of such functions
@@ -386,11 +389,11 @@ def build_problem(
         cvar_alpha=cvar_alpha,
     )
     if isinstance(certificate, str):
-        if certificate not in ("default", "sampled", "continuous"):
+        if certificate not in ("default", "sampled", "common", "continuous"):
             raise SpecError(
                 message(
                     "certificate",
-                    "'sampled', 'continuous', None or a function",
+                    "'sampled', 'common', 'continuous', None or a function",
                     certificate,
                     "pass certificate='sampled'",
                 )
@@ -398,9 +401,9 @@ def build_problem(
         if certificate == "continuous":
             certificate = Certificate(dd0=math.nan)  # dd0 = 0.5 d0 of each joint's fuzzy model
     if isinstance(certificate, str):  # the sampled-loop check, one per joint
+        cls = CommonCertificate if certificate == "common" else SampledCertificate
         certs = [
-            SampledCertificate(g, j, box, lay=lay, chatter_bound=b)
-            for j, g, b in zip(joints, templates, bounds)
+            cls(g, j, box, lay=lay, chatter_bound=b) for j, g, b in zip(joints, templates, bounds)
         ]
         desc_c = [c.describe for c in certs]
     elif certificate is None:
@@ -519,4 +522,39 @@ def tuned_to_json(result: TuneResult, problem: Problem) -> dict:
         "task": result.task,
         "problem": problem.problem_id,
         "settings": {k: d[k] for k in d if k not in ("joint", "start")},
+        **_certificate_block(result, problem),
     }
+
+
+def _certificate_block(result: TuneResult, problem: Problem) -> dict:
+    """``{"certificate": ...}`` of a run under :class:`CommonCertificate`: the kept ``P``
+    checked once more on the tuned gains' vertices (``P.common``, ``P.margin``, the coordinates
+    ``T``, ``s`` it is expressed in, the nodes and box, ``status``), the fast checks and SDP
+    solves the run used, and ``digest`` binding it to the gains
+    (:func:`fricjax.plainjson.tuned_digest`); ``{}`` for any other certificate."""
+    from fricjax.controllers.serialize import gains_to_dict
+    from fricjax.plainjson import tuned_digest
+
+    certs = (
+        problem.certifier if isinstance(problem.certifier, list | tuple) else [problem.certifier]
+    )
+    c = certs[min(result.task, len(certs) - 1)] if certs else None
+    if not isinstance(c, CommonCertificate):
+        return {}
+    st = c([result.gains])[0]
+    ok = bool(st.feasible and st.verified) and c.P is not None
+    block = {
+        "kind": "common",
+        "status": "feasible" if ok else "infeasible",
+        "controller": c.kind,
+        "dt": c.dt,
+        "box": c.box,
+        "nodes": list(c.nodes),
+        "excluded_nodes": sorted(c.excluded),
+        "coordinates": {"T": c.T.tolist(), "s": c.s.tolist()},
+        "P": {"common": c.P.tolist() if ok else None, "margin": c.margin},
+        "checks": c.counts(),
+    }
+    out = {"certificate": block}
+    block["digest"] = tuned_digest(out | {"controller": gains_to_dict(result.gains)})
+    return out

@@ -100,10 +100,12 @@ def register(subparsers) -> None:
     )
     p.add_argument(
         "--certificate",
-        choices=("sampled", "continuous", "none"),
+        choices=("sampled", "common", "continuous", "none"),
         default="sampled",
-        help="the check every accepted iterate passes: sampled (default; the 1 kHz loop the "
-        "simulator runs, every node x every corner of a +-BOX_WIDTH box, docs/tune.md), "
+        help="the check every accepted iterate passes: sampled (default; frozen-vertex "
+        "stability of the 1 kHz loop the simulator runs, every node x every corner of a "
+        "+-BOX_WIDTH box, docs/tune.md), common (one Lyapunov matrix for all those vertices: "
+        "every blend and switching of the nodes; docs/lmi.md), "
         "continuous (the paper's LMI: --gamma, --dsigma0, --dd0, --friction; proposed only) or "
         "none",
     )
@@ -271,7 +273,17 @@ def run(args) -> int:
         if args.certificate == "continuous":
             what = f"LMI gamma {cert.gamma:g} {u['gamma']}"
         else:
-            what = "no certificate" if cert is None else f"sampled loop, +-{box_pct:g}% box"
+            what = (
+                "no certificate"
+                if cert is None
+                else f"{_CERT_NAMES[cert]}, sampled loop, +-{box_pct:g}% box"
+            )
+            if "certificate" in out:
+                c = out["certificate"]
+                what += (
+                    f"; common P {c['status']}, {c['checks']['fast_checks']} fast checks, "
+                    f"{c['checks']['sdp_solves']} SDP solves"
+                )
         print(
             f"RMS {res.rms_initial:.4g} -> {res.rms_final:.4g} {u['q']} "
             f"({100 * (1 - res.rms_final / res.rms_initial):.1f}% lower), "
@@ -286,6 +298,10 @@ def run(args) -> int:
         if os.path.exists(ck):
             os.unlink(ck)
     return 0
+
+
+#: What each ``--certificate`` proves, in the summary line.
+_CERT_NAMES = {"sampled": "frozen-vertex stability", "common": "common P (every blend)"}
 
 
 def _start_file(path, args):
@@ -322,7 +338,7 @@ def _certificate(args):
         )
         if args.certificate == "none":
             return None, None
-        return "sampled", default_box(args.box_width) if args.box_width > 0 else {}
+        return args.certificate, default_box(args.box_width) if args.box_width > 0 else {}
     cert = Certificate(
         args.friction or "estimate",
         float(args.dsigma0 or 0.0),
