@@ -360,8 +360,9 @@ def h2_figures(tv: Transformed, vs: VertexSet, Ks, w, idx):
     return ch, er
 
 
-def _search(tv, vs, w, bound, grid):
-    """Best ``(kp, kd)`` on a log grid: least error, chatter <= bound, stable at every vertex.
+def _search(tv, vs, w, bound, grid, common=False):
+    """Best ``(kp, kd)`` on a log grid: least error, chatter <= bound, stable at every vertex
+    (with ``common``: and one common Lyapunov matrix for all of them, :func:`_first_common`).
     Returns ``(K, chatter, error, binding)``."""
     nom = np.flatnonzero(vs.nominal)
     Ks = gain_grid(grid[0], grid[1])
@@ -381,11 +382,48 @@ def _search(tv, vs, w, bound, grid):
     # stable at every vertex; the vertices that failed a candidate are checked first (cutting
     # planes: the same few corners reject most candidates, one small eigenvalue call each)
     Kf = np.stack([Ks[i] for i, _, _ in feas[:200]])
-    i = _first_stable(tv, Kf)
+    if common:
+        i, why = _first_common(tv, nom, Kf)
+        if i is None:
+            return None, feas[0][1], feas[0][2], why
+    else:
+        i = _first_stable(tv, Kf)
     if i is not None:
         _, ch, er = feas[i]
         return Kf[i], ch, er, ""
     return None, feas[0][1], feas[0][2], "stability of the box corners"
+
+
+#: Candidates (in ascending predicted error) :func:`_first_common` tries before giving up.
+COMMON_CANDIDATES = 12
+
+
+def _first_common(tv: Transformed, nom, Ks, limit: int = COMMON_CANDIDATES):
+    """``(index, reason)``: the first ``K`` of ``Ks (k, 1, 2)`` (at most ``limit`` tried) whose
+    closed loops share one Lyapunov matrix (:func:`fricjax.common_lyapunov.common_lyapunov`):
+    first on the nominal node models ``nom`` alone (a few small solves), then, stable at every
+    vertex, on the whole polytope. ``(None, reason)`` if none does."""
+    from fricjax.common_lyapunov import DEFAULT_MARGIN, common_lyapunov
+
+    def balanced(A, idx):
+        d = _scales(A, idx)
+        return A / d[None, :, None] * d[None, None, :]
+
+    n_nom = 0
+    for i in range(min(limit, len(Ks))):
+        An = _hat_closed(tv, Ks[i], nom)[0]
+        if common_lyapunov(balanced(An, np.arange(len(nom))), DEFAULT_MARGIN).status != "feasible":
+            continue
+        n_nom += 1
+        A = _hat_closed(tv, Ks[i])[0]
+        if np.max(np.abs(np.linalg.eigvals(A))) >= 1.0:
+            continue
+        if common_lyapunov(balanced(A, nom), DEFAULT_MARGIN).status == "feasible":
+            return i, ""
+    where = "the box's vertices" if n_nom else "the nominal node models alone"
+    return None, (
+        f"common Lyapunov matrix: none for the {min(limit, len(Ks))} best candidates on {where}"
+    )
 
 
 def _first_stable(tv: Transformed, Ks) -> int | None:
@@ -444,6 +482,7 @@ def synthesize_search(
     points: int = 25,
     refine: int = 3,
     exclude: bool = True,
+    common: bool = False,
 ) -> SampledResult:
     """The default synthesis: ``K = (-kp, -kd)`` minimizing the predicted error (H2 of a unit
     torque disturbance, weighted over the nominal nodes) under the predicted chatter bound,
@@ -452,7 +491,10 @@ def synthesize_search(
     A node whose frozen model no gain of the range stabilizes is dropped from the request and
     listed in ``info["unstabilizable_nodes"]`` (``exclude=True``), or makes it infeasible.
     No LMI conservatism: the certificate is the spectral radius of every vertex and one
-    Lyapunov matrix per vertex (:func:`sampled_json`). ``dt`` [s], ``nodes`` ``(n,)`` [rad/s],
+    Lyapunov matrix per vertex (:func:`sampled_json`). With ``common``, a candidate is accepted
+    only if one Lyapunov matrix holds at every vertex (:func:`_first_common`: the best
+    :data:`COMMON_CANDIDATES` by predicted error are tried), else "infeasible". ``dt`` [s],
+    ``nodes`` ``(n,)`` [rad/s],
     ``chatter_bound`` [N m], ``kp_range`` [N m/rad], ``kd_range`` [N m s/rad] (default
     :func:`gain_ranges` of the joint)."""
     from scipy.linalg import solve_discrete_lyapunov
@@ -509,7 +551,7 @@ def synthesize_search(
     K = None
     for r in range(refine + 1):
         grid = [np.logspace(lo[d], hi[d], points) for d in range(2)]
-        Kr, ch, er, binding = _search(tv, vs, w, bound, grid)
+        Kr, ch, er, binding = _search(tv, vs, w, bound, grid, common)
         if Kr is None:
             if K is None:
                 nanK = np.full((1, 2), np.nan)

@@ -180,6 +180,7 @@ def synthesize_sampled_controller(
     reference=None,
     template=None,
     dt: float = 1e-3,
+    common: bool = False,
 ):
     """The sampled-data synthesis (:mod:`fricjax.lmi_sampled`) on ``joint`` (default
     :func:`fricjax.plant.paper_joint`): the outer loop over ``k_z`` / the DOB cut-off, then
@@ -187,7 +188,9 @@ def synthesize_sampled_controller(
     and re-synthesize with the synthesis bound moved (secant in log) until the simulated chatter
     is within 3 % of the bound (the prediction holds the noise part only; the reference adds a
     little). The result is the round of least simulated RMS whose chatter is at or under the
-    bound. Returns ``(result, gains, report)``; ``report`` has every round's figures."""
+    bound. With ``common``, every candidate must carry one Lyapunov matrix for the whole
+    polytope (:func:`fricjax.lmi_sampled.synthesize_search`). Returns ``(result, gains,
+    report)``; ``report`` has every round's figures."""
     from fricjax.controllers.serialize import controller_for
     from fricjax.lmi_sampled import synthesize_best, synthesize_search
     from fricjax.metrics import default_chatter_bound, score
@@ -199,7 +202,7 @@ def synthesize_sampled_controller(
     ref = paper_reference() if reference is None else reference
     g0 = sampled_template(kind, joint) if template is None else template
     bound = default_chatter_bound(joint, ref) if chatter_bound is None else float(chatter_bound)
-    best, _ = synthesize_best(kind, g0, joint, box, chatter_bound=bound, dt=dt)
+    best, _ = synthesize_best(kind, g0, joint, box, chatter_bound=bound, dt=dt, common=common)
     rounds = []
     target = bound
     tried = []  # (synthesis bound, simulated chatter, rms, result)
@@ -230,7 +233,9 @@ def synthesize_sampled_controller(
             target = t2 * math.exp((math.log(bound) - math.log(c2)) / slope)
         else:
             target = target * bound / sc.chatter
-        nxt = synthesize_search(kind, best.gains, joint, box, chatter_bound=target, dt=dt)
+        nxt = synthesize_search(
+            kind, best.gains, joint, box, chatter_bound=target, dt=dt, common=common
+        )
         if nxt.gains is None:
             break
         best = nxt

@@ -154,3 +154,21 @@ def test_every_command_refuses_a_tampered_file(bound, cmd, tmp_path, capsys, mon
         capsys.readouterr()
         assert main(argv + ["--no-certificate-check"]) == 0
         assert "NOT checked" in capsys.readouterr().err
+
+
+def test_synthesis_under_the_common_p_constraint():
+    """With ``common``, the chosen K carries one P (checked by eigvalsh); on a node set whose
+    frozen models share none (v = 0 with the sliding nodes, measured), it is infeasible and
+    says why."""
+    j = paper_joint()
+    r = synthesize_search("pd", TABLE2_PD, j, BOX, nodes=NODES, points=9, refine=0, common=True)
+    assert r.status == "optimal", r.binding
+    d = sampled_to_json(r, r.gains, {}, kind="pd", joint_name="paper_joint", box=BOX)
+    P = np.asarray(d["sampled"]["P"]["common"])
+    A = np.stack([np.asarray(v["A_cl"]) for v in d["sampled"]["vertices"]])
+    L = (1 - d["sampled"]["P"]["margin"]) * P - np.swapaxes(A, 1, 2) @ P @ A
+    assert np.all(np.linalg.eigvalsh(0.5 * (L + np.swapaxes(L, 1, 2)))[:, 0] > 0)
+    r0 = synthesize_search(
+        "pd", TABLE2_PD, j, {}, nodes=(0.0, 0.1), points=9, refine=0, common=True
+    )
+    assert r0.status == "infeasible" and "common Lyapunov matrix" in r0.binding

@@ -73,6 +73,14 @@ def register(subparsers) -> None:
         help="relative half-width of the mismatch box of the sampled synthesis (0: nominal)",
     )
     p.add_argument(
+        "--certificate",
+        choices=("frozen", "common"),
+        default="frozen",
+        help="what the sampled synthesis requires of its K: frozen (default; frozen-vertex "
+        "stability, a common P written where one exists) or common (one Lyapunov matrix for "
+        "every node x box corner: every blend and switching of the nodes; docs/lmi.md)",
+    )
+    p.add_argument(
         "--chatter-bound",
         type=number(gt=0, unit="N m", example=0.002),
         default=None,
@@ -104,6 +112,14 @@ def run(args) -> int:
 
     if (getattr(args, "model", None) or "sampled") == "sampled":
         return _run_sampled(args)
+    from fricjax.app.cliargs import refuse_flags
+
+    refuse_flags(
+        [("--certificate", args.certificate, "frozen")],
+        "--model continuous",
+        "the sampled synthesis",
+        "drop --certificate, or use --model sampled",
+    )
     if args.params:
         fz, inertia, box = load_params_file(args.params)
     else:
@@ -205,6 +221,7 @@ def _run_sampled(args) -> int:
         reference=reference,
         template=template,
         dt=spec.dt,
+        common=args.certificate == "common",
     )
     out = sampled_to_json(res, gs, report, kind=args.kind, joint_name=name, box=box, joint=joint)
     if pd_ is not None:
