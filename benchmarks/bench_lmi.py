@@ -8,7 +8,10 @@ certificate, clarabel fallback when undecided). Median over repeats after one wa
 Sampled certificate (``fricjax.lmi_sampled.certify_sampled``, the tuner's per-candidate check):
 one candidate over every vertex of the default +-20 % box (the synthesized proposed controller
 on the built-in joint), cold (vertices built) and warm (cached vertices, one batched eigenvalue
-call), and a batch of 16 candidates per call.
+call), and a batch of 16 candidates per call. Common P (``fricjax.common_lyapunov``, the
+tuner's ``--certificate common``) on the same vertices: the fast check of one candidate against a
+kept P (closed loops + one batched Cholesky; target <= 20 ms warm) and one full SDP solve (target
+<= 60 s).
 Last line: one JSON object.
 """
 
@@ -80,7 +83,52 @@ def sampled():
     }
 
 
+def common():
+    """The common-P certificate on the same 517 vertices: the tuner's fast path (one candidate's
+    closed loops on the cached vertices, in fixed coordinates, and one batched Cholesky of
+    ``(1 - eps) P - A_i' P A_i`` less its floor against a kept ``P``) warm [ms], the batched
+    ``eigvalsh`` of the same matrices (what the verifier computes) [ms], and one full SDP solve
+    (cvxpy build + Clarabel) [s] with its status."""
+    import jax
+
+    jax.config.update("jax_enable_x64", True)
+    from fricjax.common_lyapunov import common_lyapunov, decrease_eigs, decrease_holds
+    from fricjax.controllers import table2_proposed
+    from fricjax.plant import paper_joint
+    from fricjax.sampled_certificate import balanced_closed_loops, certify_sampled
+    from fricjax.sampled_model import KINDS
+    from fricjax.sampled_vertices import build_vertices, closed_loops, default_nodes
+
+    j = paper_joint()
+    g = table2_proposed(j)._replace(k_z=6299.6, k_p=79.6, k_d=0.495)
+    ex = certify_sampled("proposed", g, j).excluded_nodes
+    nodes = [v for v in default_nodes(j, g) if v not in ex]
+    vs = build_vertices("proposed", g, j, nodes=nodes)
+    A, T, sc = balanced_closed_loops(vs, KINDS["proposed"].to_K(g))
+    Ti = np.linalg.inv(T)
+    # a kept P: the common one of the sliding nodes' nominal models (one exists there)
+    sl = np.flatnonzero(vs.nominal & (vs.node != 0.0))
+    P = common_lyapunov(A[sl]).P
+
+    def fast(k):
+        Acl = closed_loops(vs, KINDS["proposed"].to_K(g._replace(k_p=70.0 + k)))
+        Ah = (1.0 / sc)[:, None] * (T @ Acl @ Ti) * sc[None, :]
+        return decrease_holds(P, Ah)
+
+    fast_ms = median_ms(fast, 20)
+    eig_ms = median_ms(lambda k: decrease_eigs(P, A), 20)
+    r = common_lyapunov(A)
+    return {
+        "vertices": int(A.shape[0]),
+        "fast_ms": fast_ms,
+        "eigvalsh_ms": eig_ms,
+        "sdp_s": r.seconds,
+        "sdp_status": r.status,
+    }
+
+
 def main():
+    cm = common()
     sm = sampled()
     settings = dict(gamma=1e3, max_pole=6e4)
     batch = [vertices(s) for s in np.linspace(0.8, 1.2, 16)]
@@ -113,6 +161,11 @@ def main():
         f"continuous re-solve {resolve / sm['warm_ms']:5.2f}x faster"
     )
     print(
+        f"common P ({cm['vertices']} vertices): fast check {cm['fast_ms']:6.1f} ms per "
+        f"candidate (eigvalsh alone {cm['eigvalsh_ms']:5.2f} ms), full SDP solve "
+        f"{cm['sdp_s']:6.1f} s ({cm['sdp_status']})"
+    )
+    print(
         json.dumps(
             {
                 "benchmark": "lmi",
@@ -128,6 +181,11 @@ def main():
                 "sampled_warm_ms": round(sm["warm_ms"], 2),
                 "sampled_batch16_per_candidate_ms": round(sm["batch16_per_candidate_ms"], 2),
                 "sampled_new_l_ms": round(sm["new_l_ms"], 2),
+                "common_vertices": cm["vertices"],
+                "common_fast_check_ms": round(cm["fast_ms"], 2),
+                "common_eigvalsh_ms": round(cm["eigvalsh_ms"], 2),
+                "common_sdp_s": round(cm["sdp_s"], 1),
+                "common_sdp_status": cm["sdp_status"],
             }
         )
     )

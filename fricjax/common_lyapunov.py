@@ -26,7 +26,7 @@ nonlinearly on the parameters), and nodes left out of the polytope (named where 
 Solver: cvxpy with Clarabel, an interior-point conic solver: it returns an accurate ``P`` or a
 certificate of infeasibility (SCS, first-order, is also installed but converges to ~1e-4 and
 often reports "inaccurate" on problems this tight; Clarabel does not warm-start, so the tuner's
-fast path re-uses the last ``P`` instead: :func:`decrease_eigs`). Scaling: ``I / kappa_max <= P
+fast path re-uses the last ``P`` instead: :func:`decrease_holds`). Scaling: ``I / kappa_max <= P
 <= I`` and the decrease ``t I`` maximized (the most robust certificate; no common ``P`` when
 ``t <= 0``). Every result is checked again with ``numpy.linalg.eigvalsh`` (:func:`check`)
 before it is called feasible; :mod:`fricjax.plainjson` repeats that check with numpy alone.
@@ -64,22 +64,44 @@ class CommonP(NamedTuple):
     solver: str
 
 
-def decrease_eigs(P, A, margin: float = DEFAULT_MARGIN) -> np.ndarray:
-    """The least eigenvalue of ``(1 - eps) P - A_i' P A_i`` per vertex, ``(m,)``, relative to
-    ``||P||_2``, minus the rounding floor ``100 n eps_mach max(1, ||A_i||_2)^2``: > 0 where the
-    decrease holds beyond rounding. ``P (n, n)``, ``A (m, n, n)`` (or ``(b, m, n, n)``); one
-    batched ``numpy.linalg.eigvalsh`` (the tuner's fast path: no solve)."""
+def _decrease(P, A, margin):
+    """``((1 - eps) P - A' P A) / ||P||_2`` symmetrized and the rounding floor ``100 n eps_mach
+    max(1, ||A||_F)^2`` per vertex (the Frobenius norm bounds the 2-norm and costs no SVD)."""
     P = np.asarray(P, float)
     P = 0.5 * (P + P.T)
     A = np.asarray(A, float)
     L = (1.0 - margin) * P - np.swapaxes(A, -1, -2) @ P @ A
     L = 0.5 * (L + np.swapaxes(L, -1, -2))
     pn = float(np.linalg.norm(P, 2))
-    if not (math.isfinite(pn) and pn > 0):
-        return np.full(A.shape[:-2], -np.inf)
-    an = np.linalg.norm(A, 2, axis=(-2, -1))
+    an = np.sqrt(np.sum(A * A, axis=(-2, -1)))
     floor = 100 * P.shape[0] * _EPS * np.maximum(1.0, an) ** 2
-    return np.linalg.eigvalsh(L)[..., 0] / pn - floor
+    return L / pn, floor, pn
+
+
+def decrease_eigs(P, A, margin: float = DEFAULT_MARGIN) -> np.ndarray:
+    """The least eigenvalue of ``(1 - eps) P - A_i' P A_i`` per vertex, ``(m,)``, relative to
+    ``||P||_2``, minus the rounding floor ``100 n eps_mach max(1, ||A_i||_F)^2``: > 0 where the
+    decrease holds beyond rounding. ``P (n, n)``, ``A (m, n, n)`` (or ``(b, m, n, n)``); one
+    batched ``numpy.linalg.eigvalsh``."""
+    L, floor, pn = _decrease(P, A, margin)
+    if not (math.isfinite(pn) and pn > 0):
+        return np.full(np.shape(A)[:-2], -np.inf)
+    return np.linalg.eigvalsh(L)[..., 0] - floor
+
+
+def decrease_holds(P, A, margin: float = DEFAULT_MARGIN) -> bool:
+    """Whether :func:`decrease_eigs` is positive at every vertex, by one batched Cholesky
+    factorization of ``L_i - floor_i I`` (it exists iff the least eigenvalue exceeds the floor):
+    the tuner's fast path, several times cheaper than the eigenvalues."""
+    L, floor, pn = _decrease(P, A, margin)
+    if not (math.isfinite(pn) and pn > 0) or not np.all(np.isfinite(L)):
+        return False
+    n = L.shape[-1]
+    try:
+        np.linalg.cholesky(L - floor[..., None, None] * np.eye(n))
+    except np.linalg.LinAlgError:
+        return False
+    return True
 
 
 def check(P, A, margin: float = DEFAULT_MARGIN) -> tuple[bool, float]:

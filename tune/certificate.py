@@ -342,15 +342,17 @@ class CommonCertificate(SampledCertificate):
     sequence of the nodes, every plant in the corners' hull; not quantization or saturation).
 
     Fast path: the last accepted ``P`` is kept and a candidate is checked against it by one
-    batched ``eigvalsh`` of ``(1 - eps) P - A_i' P A_i`` (no solve); the SDP (cvxpy + Clarabel,
+    batched Cholesky factorization of ``(1 - eps) P - A_i' P A_i`` less its rounding floor
+    (:func:`fricjax.common_lyapunov.decrease_holds`; no solve); the SDP (cvxpy + Clarabel,
     which has no warm start: the kept ``P`` is the warm start) is solved only when that fails.
     The vertices are expressed in the start's coordinates (``T``, ``s`` fixed at
     construction), so a kept ``P`` stays meaningful when the controller's own gains move.
     ``n_fast`` / ``n_solves`` count both; each status says which decided it (``"common P (fast
     check)"``, ``"common P (SDP solve)"``, ``"no common P"``, ``"unstable vertex"``), and the
-    history records it. ``margin`` the decay margin ``eps``; ``nodes`` the operating nodes
-    [rad/s] (default the start's fuzzy nodes less those no gain stabilizes); other arguments as
-    :class:`SampledCertificate`."""
+    history records it; a status's ``margin`` is the frozen one (``1 - max spectral radius``)
+    when the common ``P`` holds, negative when it does not. ``margin`` the decay margin
+    ``eps``; ``nodes`` the operating nodes [rad/s] (default the start's fuzzy nodes less those
+    no gain stabilizes); other arguments as :class:`SampledCertificate`."""
 
     def __init__(self, template, joint, box=None, *, margin=None, nodes=None, **kw):
         from fricjax.common_lyapunov import DEFAULT_MARGIN, common_lyapunov
@@ -405,7 +407,7 @@ class CommonCertificate(SampledCertificate):
         return (1.0 / self.s)[:, None] * (self.T @ A @ self.Ti) * self.s[None, :]
 
     def __call__(self, gains_list) -> list:
-        from fricjax.common_lyapunov import common_lyapunov, decrease_eigs
+        from fricjax.common_lyapunov import common_lyapunov, decrease_holds
 
         gl = list(gains_list)
         frozen = super().__call__(gl)
@@ -415,21 +417,20 @@ class CommonCertificate(SampledCertificate):
                 out.append(st._replace(status="unstable vertex"))
                 continue
             A = self.closed_loops(g)
-            d = None
             if self.P is not None:
                 self.n_fast += 1
-                d = float(np.min(decrease_eigs(self.P, A, self.margin)))
-                if d > 0:
-                    out.append(st._replace(status="common P (fast check)", margin=d))
+                if decrease_holds(self.P, A, self.margin):
+                    # the margin the search slides on: the frozen one (> 0 here)
+                    out.append(st._replace(status="common P (fast check)"))
                     continue
             r = common_lyapunov(A, self.margin)
             self.n_solves += 1
             self.solve_seconds.append(r.seconds)
             if r.status == "feasible":
                 self.P = r.P
-                out.append(st._replace(status="common P (SDP solve)", margin=r.min_eig))
+                out.append(st._replace(status="common P (SDP solve)"))
             else:
-                m = d if d is not None else -1e-12
+                m = -1e-12
                 out.append(
                     CertStatus(
                         False,

@@ -306,11 +306,12 @@ def build_problem(
     relative half-width, default :func:`fricjax.sampled_model.default_box`, +-20 %: frozen-vertex
     stability), ``"common"`` (:class:`CommonCertificate`: one Lyapunov matrix for all those
     vertices, every blend and switching of the nodes; fast check against the last ``P``, an SDP
-    solve only when it fails), ``"continuous"`` (the paper's LMI, :class:`LMICertificate`, with the :class:`Certificate`
-    defaults ``"estimate"``, ``dsigma0 = 0``, ``dd0 = 0.5 d0``, ``gamma = 100``; proposed
-    controller only), a :class:`Certificate` (the LMI with those settings), None, a function
-    ``certify(gains_list) -> ok | (ok, margin)`` used for every joint, a list of such functions
-    (one per joint), or a factory (an object with ``for_joint(joint, template) -> certify``).
+    solve only when it fails), ``"continuous"`` (the paper's LMI, :class:`LMICertificate`,
+    with the :class:`Certificate` defaults ``"estimate"``, ``dsigma0 = 0``, ``dd0 = 0.5 d0``,
+    ``gamma = 100``; proposed controller only), a :class:`Certificate` (the LMI with those
+    settings), None, a function ``certify(gains_list) -> ok | (ok, margin)`` used for every
+    joint, a list of such functions (one per joint), or a factory (an object with
+    ``for_joint(joint, template) -> certify``).
     ``mode`` must be ``"forward"`` (the model's Jacobians are forward-mode).
     """
     from fricjax.tune.objective import make_batch_objective
