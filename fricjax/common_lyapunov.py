@@ -92,7 +92,8 @@ def decrease_eigs(P, A, margin: float = DEFAULT_MARGIN) -> np.ndarray:
 def decrease_holds(P, A, margin: float = DEFAULT_MARGIN) -> bool:
     """Whether :func:`decrease_eigs` is positive at every vertex, by one batched Cholesky
     factorization of ``L_i - floor_i I`` (it exists iff the least eigenvalue exceeds the floor):
-    the tuner's fast path, several times cheaper than the eigenvalues."""
+    the tuner's fast path, several times cheaper than the eigenvalues. ``P (n, n)``, ``A (m, n,
+    n)``, ``margin`` [-]."""
     L, floor, pn = _decrease(P, A, margin)
     if not (math.isfinite(pn) and pn > 0) or not np.all(np.isfinite(L)):
         return False

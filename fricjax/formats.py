@@ -212,6 +212,7 @@ TUNED = {
         "x": "vec",
         "history": {"each": "obj"},
         "plant": PARAMS,
+        "certificate": "obj",  # tune --certificate common (tune.tuner._certificate_block)
     },
 }
 

@@ -137,7 +137,8 @@ def common_next_best(
     """Where no common ``P`` exists on the design's polytope, the next best, measured: the
     largest node set whose nominal models share one (nodes dropped one at a time, the one in
     most pairs without a common ``P`` first), and, for that set, the largest fraction ``t`` of
-    the box (every half-width times ``t``, bisection to ``tol``) for which one exists. Returns
+    the box (every half-width times ``t``, bisection to ``tol``) for which one exists. ``dt``
+    [s], ``nodes`` ``(n,)`` [rad/s] (default the gains' fuzzy nodes), ``margin`` [-]. Returns
     ``{"nodes", "dropped_nodes", "box_fraction" (None: not even the nominal models), "box",
     "tried": [[t, feasible], ...], "seconds"}``."""
     import time

@@ -217,6 +217,9 @@ class SampledCertificate:
     ``restore``), ``chatter_bound`` [N m] the restoration's synthesis bound.
     """
 
+    #: Whether :meth:`restore`'s synthesis requires one common Lyapunov matrix.
+    common_synthesis = False
+
     def __init__(self, template, joint, box=None, *, dt=1e-3, lay=None, chatter_bound=None):
         from fricjax.sampled_certificate import certify_sampled
         from fricjax.sampled_model import default_box, kind_of
@@ -308,6 +311,7 @@ class SampledCertificate:
             candidates=cands,
             chatter_bound=self.chatter_bound,
             exclude=False,
+            common=self.common_synthesis,
             **kw,
         )
         fixed, why = best.gains, best.binding
@@ -353,6 +357,8 @@ class CommonCertificate(SampledCertificate):
     when the common ``P`` holds, negative when it does not. ``margin`` the decay margin
     ``eps``; ``nodes`` the operating nodes [rad/s] (default the start's fuzzy nodes less those
     no gain stabilizes); other arguments as :class:`SampledCertificate`."""
+
+    common_synthesis = True  # restore: the gain search under the common-P constraint
 
     def __init__(self, template, joint, box=None, *, margin=None, nodes=None, **kw):
         from fricjax.common_lyapunov import DEFAULT_MARGIN, common_lyapunov
