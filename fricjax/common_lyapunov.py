@@ -127,21 +127,128 @@ def common_lyapunov(
     *,
     solver: str = "CLARABEL",
     kappa_max: float = KAPPA_MAX,
+    reduce: bool = True,
 ) -> CommonP:
     """One ``P`` for every vertex ``A (m, n, n)`` (module docstring), in cvxpy: the most robust
     one, ``max t`` subject to ``I / kappa_max <= P <= I`` and ``(1 - eps) P - A_i' P A_i >= t
     I`` at every vertex (the largest decrease relative to ``||P||``, condition number at most
     ``kappa_max``), so that a nearby candidate passes the same ``P`` (the tuner's fast path);
-    "infeasible" when ``t <= 0``. Checked again by :func:`check`; returned normalized to its
-    least eigenvalue 1. ``margin`` the decay margin ``eps`` in ``[0, 1)``."""
-    import cvxpy as cp
-
+    "infeasible" when ``t <= 0``. With ``reduce``, states never read (a zero column in every
+    ``A_i``: the bristle state of the quasi-static friction) or reset every step (a zero row:
+    the encoder noise) are peeled off first (:func:`_peel`), the SDP solved on the rest and
+    ``P`` lifted back (:func:`_lift`: exact, no conservatism: such a state's block of the
+    inequality follows from the rest's). The SDP runs on a growing subset of the vertices
+    (:func:`_active_set`; exact: a subset without ``P`` proves none exists). Checked again by
+    :func:`check` on the full ``A``;
+    returned normalized to its least eigenvalue 1. ``margin`` the decay margin ``eps`` in
+    ``[0, 1)``."""
     A = np.asarray(A, float)
     if A.ndim != 3 or A.shape[1] != A.shape[2] or not np.all(np.isfinite(A)):
         raise ValueError(f"A: expected finite (m, n, n) matrices, got shape {A.shape}")
     if not (0.0 <= margin < 1.0):
         raise ValueError(f"margin: expected a decay margin in [0, 1), got {margin}")
     t0 = time.perf_counter()
+    keep, steps = _peel(A) if reduce else (list(range(A.shape[1])), [])
+    st, P, t = _active_set(A[:, keep][:, :, keep], margin, solver, kappa_max)
+    if P is None:
+        return CommonP(st, None, margin, math.nan, t, _dt(t0), solver)
+    for j, how, kp in reversed(steps):
+        P = _lift(A, P, j, how, kp, margin)
+        if P is None:
+            return CommonP("not_verified", None, margin, math.nan, t, _dt(t0), solver)
+    P = 0.5 * (P + P.T)
+    P = P / np.linalg.eigvalsh(P)[0]  # smallest eigenvalue 1: the stored normalization
+    ok, mn = check(P, A, margin)
+    st = "feasible" if ok else "not_verified"
+    kap = float(np.linalg.cond(P))
+    return CommonP(st, P if ok else None, margin, kap, mn, _dt(t0), solver)
+
+
+def _peel(A):
+    """``(keep, steps)``: the states left after removing, one at a time, a state whose column is
+    zero in every ``A_i`` (never read) or whose row is (reset to 0 every step); ``steps`` the
+    ``(state, "col" | "row", states before its removal)`` in removal order."""
+    keep, steps = list(range(A.shape[1])), []
+    while len(keep) > 1:
+        sub = A[:, keep][:, :, keep]
+        for pos, j in enumerate(keep):
+            how = "col" if not np.any(sub[:, :, pos]) else "row" if not np.any(sub[:, pos]) else ""
+            if how:
+                steps.append((j, how, list(keep)))
+                keep.remove(j)
+                break
+        else:
+            break
+    return keep, steps
+
+
+def _lift(A, Pr, j, how, kp, margin):
+    """``P`` on the states ``kp`` (``j`` among them) from ``Pr`` on the others:
+    ``diag(Pr, c)`` with ``c`` chosen so the inequality holds with ``j`` back. A never-read
+    state (``x_j+ = a_i' x_r``): ``L = diag(L_r - c a_i a_i', (1 - eps) c)``, so ``c = min_i
+    lambda_min(L_r,i) / (2 ||a_i||^2)``. A reset state (``x_r+ = A_rr x_r + b_i x_j``, ``x_j+ =
+    0``): the Schur complement ``(1 - eps) c - b' Pr b - g' L_r^-1 g > 0`` (``g = A_rr' Pr
+    b``), so ``c`` twice the largest such term. None when ``L_r`` is not positive definite."""
+    pos = kp.index(j)
+    rest = [k for k in kp if k != j]
+    sub = A[:, kp][:, :, kp]
+    Arr = sub[:, [kp.index(k) for k in rest]][:, :, [kp.index(k) for k in rest]]
+    Lr = (1.0 - margin) * Pr - np.swapaxes(Arr, 1, 2) @ Pr @ Arr
+    Lr = 0.5 * (Lr + np.swapaxes(Lr, 1, 2))
+    lam = np.linalg.eigvalsh(Lr)[:, 0]
+    if not np.all(lam > 0):
+        return None
+    ri = [kp.index(k) for k in rest]
+    if how == "col":
+        a = sub[:, pos][:, ri]  # (m, r)
+        an = np.sum(a * a, axis=1)
+        c = 0.5 * float(np.min(lam / np.maximum(an, 1e-300)))
+        c = min(c, float(np.linalg.norm(Pr, 2)))
+    else:
+        b = sub[:, ri, pos]  # (m, r)
+        g = np.einsum("mji,jk,mk->mi", Arr, Pr, b)
+        d = np.einsum("mi,ij,mj->m", b, Pr, b)
+        s = np.einsum("mi,mi->m", g, np.linalg.solve(Lr, g[..., None])[..., 0])
+        c = 2.0 * float(np.max(d + s)) / (1.0 - margin)
+        c = max(c, 1e-9 * float(np.linalg.norm(Pr, 2)))
+    n = len(kp)
+    P = np.zeros((n, n))
+    P[np.ix_(ri, ri)] = Pr
+    P[pos, pos] = c
+    return P
+
+
+#: Vertices of the first active set and added per round (:func:`_active_set`).
+ACTIVE_BATCH = 16
+
+
+def _active_set(A, margin, solver, kappa_max, rounds: int = 12):
+    """``(status, P or None, t)``: the SDP on a growing subset of the vertices, exact either
+    way: a subset without a common ``P`` proves the whole set has none, and a subset's ``P``
+    that passes :func:`decrease_eigs` at every vertex is one for the whole set. Starts from the
+    :data:`ACTIVE_BATCH` vertices of largest spectral radius and adds the most violated ones;
+    after ``rounds`` the whole set is solved at once."""
+    m = A.shape[0]
+    if m <= 2 * ACTIVE_BATCH:
+        return _solve(A, margin, solver, kappa_max)
+    rho = np.max(np.abs(np.linalg.eigvals(A)), axis=-1)
+    act = list(np.argsort(-rho)[:ACTIVE_BATCH])
+    for _ in range(rounds):
+        st, P, t = _solve(A[act], margin, solver, kappa_max)
+        if P is None:
+            return st, None, t
+        d = decrease_eigs(P, A, margin)
+        bad = [int(i) for i in np.argsort(d) if d[i] <= 0 and i not in act]
+        if not bad:
+            return st, P, t
+        act += bad[:ACTIVE_BATCH]
+    return _solve(A, margin, solver, kappa_max)
+
+
+def _solve(A, margin, solver, kappa_max):
+    """``(status, P or None, t)`` of the SDP of :func:`common_lyapunov` on ``A (m, n, n)``."""
+    import cvxpy as cp
+
     m, n = A.shape[:2]
     # P = sum_k p_k E_k over the upper triangle: each vertex's matrix is affine in p, built by one
     # einsum (cvxpy compiles one (n^2, nv) matrix per vertex instead of an A' P A expression)
@@ -165,19 +272,14 @@ def common_lyapunov(
             warnings.simplefilter("ignore", UserWarning)
             prob.solve(solver=solver)
     except cp.error.SolverError:
-        return CommonP("solver_error", None, margin, math.nan, math.nan, _dt(t0), solver)
+        return "solver_error", None, math.nan
     if prob.status not in ("optimal", "optimal_inaccurate") or p.value is None:
         st = "infeasible" if "infeasible" in str(prob.status) else "solver_error"
-        return CommonP(st, None, margin, math.nan, math.nan, _dt(t0), solver)
+        return st, None, math.nan
     if not float(t.value) > 0:
-        return CommonP("infeasible", None, margin, math.nan, float(t.value), _dt(t0), solver)
+        return "infeasible", None, float(t.value)
     P = (E.reshape(nv, n * n).T @ p.value).reshape(n, n)
-    P = 0.5 * (P + P.T)
-    P = P / np.linalg.eigvalsh(P)[0]  # smallest eigenvalue 1: the stored normalization
-    ok, mn = check(P, A, margin)
-    st = "feasible" if ok else "not_verified"
-    kap = float(np.linalg.cond(P))
-    return CommonP(st, P if ok else None, margin, kap, mn, _dt(t0), solver)
+    return "feasible", 0.5 * (P + P.T), float(t.value)
 
 
 def _dt(t0: float) -> float:

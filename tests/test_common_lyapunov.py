@@ -79,3 +79,38 @@ def test_largest_width_bisects():
     w, log = largest_width(feasible, 0.2, tol=0.005)
     assert 0.137 - 0.005 <= w <= 0.137 and len(log) == len(tried)
     assert largest_width(lambda w: False, 0.2)[0] is None
+
+
+def test_peeled_states_lift_back_exactly():
+    """A state never read (zero column) and one reset every step (zero row) are removed before
+    the solve and put back; the lifted P passes eigvalsh on the full matrices, as the unreduced
+    solve does."""
+    A, _ = _with_common_p(8, 4, seed=5, contraction=0.9)
+    rng = np.random.default_rng(2)
+    m = len(A)
+    full = np.zeros((m, 6, 6))
+    full[:, :4, :4] = A
+    full[:, 4, :4] = rng.normal(size=(m, 4))  # x4+ = a' x: read by nobody (column 4 zero)
+    full[:, :4, 5] = 0.3 * rng.normal(size=(m, 4))  # x5 feeds the rest, x5+ = 0 (row 5 zero)
+    r = common_lyapunov(full, margin=0.01)
+    assert r.status == "feasible"
+    L = 0.99 * r.P - np.swapaxes(full, 1, 2) @ r.P @ full
+    assert np.linalg.eigvalsh(r.P)[0] > 0
+    assert np.all(np.linalg.eigvalsh(0.5 * (L + np.swapaxes(L, 1, 2)))[:, 0] > 0)
+    assert common_lyapunov(full, margin=0.01, reduce=False).status == "feasible"
+
+
+def test_active_set_is_exact_on_large_sets():
+    """Over 32 vertices the SDP grows a subset: a P found passes every vertex by eigvalsh, and
+    the diverging pair hidden among 60 contractions is still found infeasible."""
+    A, _ = _with_common_p(70, 4, seed=7, contraction=0.97)
+    r = common_lyapunov(A, margin=0.01)
+    assert r.status == "feasible"
+    L = 0.99 * r.P - np.swapaxes(A, 1, 2) @ r.P @ A
+    assert np.all(np.linalg.eigvalsh(0.5 * (L + np.swapaxes(L, 1, 2)))[:, 0] > 0)
+    A1 = np.array([[0.5, 2.0], [0.0, 0.5]])
+    rng = np.random.default_rng(3)
+    C = rng.normal(size=(60, 2, 2))
+    C *= 0.3 / np.linalg.norm(C, 2, axis=(1, 2))[:, None, None]
+    mix = np.concatenate([C[:30], A1[None], C[30:], A1.T[None]])
+    assert common_lyapunov(mix, margin=0.0).status == "infeasible"
