@@ -118,12 +118,21 @@ def common():
     fast_ms = median_ms(fast, 20)
     eig_ms = median_ms(lambda k: decrease_eigs(P, A), 20)
     r = common_lyapunov(A)
+    # a polytope that has one (docs/lmi.md: the sliding nodes x +-2.5 %): the solve that must
+    # verify every vertex
+    from fricjax.sampled_model import default_box
+
+    vf = build_vertices("proposed", g, j, default_box(0.025), nodes=[-0.5, -0.1, 0.1, 0.5])
+    rf = common_lyapunov(balanced_closed_loops(vf, KINDS["proposed"].to_K(g))[0])
     return {
         "vertices": int(A.shape[0]),
         "fast_ms": fast_ms,
         "eigvalsh_ms": eig_ms,
         "sdp_s": r.seconds,
         "sdp_status": r.status,
+        "feasible_vertices": int(len(vf.node)),
+        "feasible_sdp_s": rf.seconds,
+        "feasible_status": rf.status,
     }
 
 
@@ -163,7 +172,8 @@ def main():
     print(
         f"common P ({cm['vertices']} vertices): fast check {cm['fast_ms']:6.1f} ms per "
         f"candidate (eigvalsh alone {cm['eigvalsh_ms']:5.2f} ms), full SDP solve "
-        f"{cm['sdp_s']:6.1f} s ({cm['sdp_status']})"
+        f"{cm['sdp_s']:6.1f} s ({cm['sdp_status']}); on {cm['feasible_vertices']} vertices "
+        f"with one: {cm['feasible_sdp_s']:6.1f} s ({cm['feasible_status']})"
     )
     print(
         json.dumps(
@@ -186,6 +196,9 @@ def main():
                 "common_eigvalsh_ms": round(cm["eigvalsh_ms"], 2),
                 "common_sdp_s": round(cm["sdp_s"], 1),
                 "common_sdp_status": cm["sdp_status"],
+                "common_feasible_vertices": cm["feasible_vertices"],
+                "common_feasible_sdp_s": round(cm["feasible_sdp_s"], 1),
+                "common_feasible_status": cm["feasible_status"],
             }
         )
     )
