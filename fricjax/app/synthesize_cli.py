@@ -264,10 +264,13 @@ def _certificate_line(smp: dict) -> str:
         )
     nb = smp.get("common_next_best") or {}
     frac = nb.get("box_fraction")
+    widths = list((nb.get("box") or {}).values())
+    where = f"on {frac:.3g} of the box (+-{100 * max(widths):.3g} %)" if widths else "without a box"
+    dropped = f" (dropped {nb['dropped_nodes']})" if nb.get("dropped_nodes") else ""
     best = (
-        f"; a common P exists for nodes {nb['nodes']} on {frac:.3g} of the box"
+        f"; next best: a common P for nodes {nb['nodes']}{dropped} {where}"
         if frac is not None
-        else (f"; none even on the nominal nodes {nb.get('nodes')}" if nb else "")
+        else ("; none even for a single node's nominal model" if nb else "")
     )
     return (
         f"certificate: NO common P ({P.get('common_status')}): frozen-vertex stability only "
