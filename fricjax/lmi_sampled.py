@@ -360,8 +360,9 @@ def h2_figures(tv: Transformed, vs: VertexSet, Ks, w, idx):
     return ch, er
 
 
-def _search(tv, vs, w, bound, grid):
-    """Best ``(kp, kd)`` on a log grid: least error, chatter <= bound, stable at every vertex.
+def _search(tv, vs, w, bound, grid, common=False):
+    """Best ``(kp, kd)`` on a log grid: least error, chatter <= bound, stable at every vertex
+    (with ``common``: and one common Lyapunov matrix for all of them, :func:`_first_common`).
     Returns ``(K, chatter, error, binding)``."""
     nom = np.flatnonzero(vs.nominal)
     Ks = gain_grid(grid[0], grid[1])
@@ -381,11 +382,48 @@ def _search(tv, vs, w, bound, grid):
     # stable at every vertex; the vertices that failed a candidate are checked first (cutting
     # planes: the same few corners reject most candidates, one small eigenvalue call each)
     Kf = np.stack([Ks[i] for i, _, _ in feas[:200]])
-    i = _first_stable(tv, Kf)
+    if common:
+        i, why = _first_common(tv, nom, Kf)
+        if i is None:
+            return None, feas[0][1], feas[0][2], why
+    else:
+        i = _first_stable(tv, Kf)
     if i is not None:
         _, ch, er = feas[i]
         return Kf[i], ch, er, ""
     return None, feas[0][1], feas[0][2], "stability of the box corners"
+
+
+#: Candidates (in ascending predicted error) :func:`_first_common` tries before giving up.
+COMMON_CANDIDATES = 12
+
+
+def _first_common(tv: Transformed, nom, Ks, limit: int = COMMON_CANDIDATES):
+    """``(index, reason)``: the first ``K`` of ``Ks (k, 1, 2)`` (at most ``limit`` tried) whose
+    closed loops share one Lyapunov matrix (:func:`fricjax.common_lyapunov.common_lyapunov`):
+    first on the nominal node models ``nom`` alone (a few small solves), then, stable at every
+    vertex, on the whole polytope. ``(None, reason)`` if none does."""
+    from fricjax.common_lyapunov import DEFAULT_MARGIN, common_lyapunov
+
+    def balanced(A, idx):
+        d = _scales(A, idx)
+        return A / d[None, :, None] * d[None, None, :]
+
+    n_nom = 0
+    for i in range(min(limit, len(Ks))):
+        An = _hat_closed(tv, Ks[i], nom)[0]
+        if common_lyapunov(balanced(An, np.arange(len(nom))), DEFAULT_MARGIN).status != "feasible":
+            continue
+        n_nom += 1
+        A = _hat_closed(tv, Ks[i])[0]
+        if np.max(np.abs(np.linalg.eigvals(A))) >= 1.0:
+            continue
+        if common_lyapunov(balanced(A, nom), DEFAULT_MARGIN).status == "feasible":
+            return i, ""
+    where = "the box's vertices" if n_nom else "the nominal node models alone"
+    return None, (
+        f"common Lyapunov matrix: none for the {min(limit, len(Ks))} best candidates on {where}"
+    )
 
 
 def _first_stable(tv: Transformed, Ks) -> int | None:
@@ -444,6 +482,7 @@ def synthesize_search(
     points: int = 25,
     refine: int = 3,
     exclude: bool = True,
+    common: bool = False,
 ) -> SampledResult:
     """The default synthesis: ``K = (-kp, -kd)`` minimizing the predicted error (H2 of a unit
     torque disturbance, weighted over the nominal nodes) under the predicted chatter bound,
@@ -452,7 +491,10 @@ def synthesize_search(
     A node whose frozen model no gain of the range stabilizes is dropped from the request and
     listed in ``info["unstabilizable_nodes"]`` (``exclude=True``), or makes it infeasible.
     No LMI conservatism: the certificate is the spectral radius of every vertex and one
-    Lyapunov matrix per vertex (:func:`sampled_json`). ``dt`` [s], ``nodes`` ``(n,)`` [rad/s],
+    Lyapunov matrix per vertex (:func:`sampled_json`). With ``common``, a candidate is accepted
+    only if one Lyapunov matrix holds at every vertex (:func:`_first_common`: the best
+    :data:`COMMON_CANDIDATES` by predicted error are tried), else "infeasible". ``dt`` [s],
+    ``nodes`` ``(n,)`` [rad/s],
     ``chatter_bound`` [N m], ``kp_range`` [N m/rad], ``kd_range`` [N m s/rad] (default
     :func:`gain_ranges` of the joint)."""
     from scipy.linalg import solve_discrete_lyapunov
@@ -509,7 +551,7 @@ def synthesize_search(
     K = None
     for r in range(refine + 1):
         grid = [np.logspace(lo[d], hi[d], points) for d in range(2)]
-        Kr, ch, er, binding = _search(tv, vs, w, bound, grid)
+        Kr, ch, er, binding = _search(tv, vs, w, bound, grid, common)
         if Kr is None:
             if K is None:
                 nanK = np.full((1, 2), np.nan)
@@ -565,19 +607,32 @@ def _r(x, digits=17):
     return np.vectorize(lambda v: float(f"{v:.{digits}g}"))(a).tolist() if a.size else a.tolist()
 
 
-def sampled_json(res: SampledResult, *, kind: str) -> dict:
+def sampled_json(
+    res: SampledResult, *, kind: str, common: bool = True, margin: float | None = None
+) -> dict:
     """The ``"sampled"`` block of controller.json (numpy-checkable, docs/formats.md).
 
     ``vertices[k].A_cl`` is the closed loop of vertex ``k`` in the balanced coordinates
-    ``x_hat = diag(s)^-1 T x`` of ``coordinates`` (``T``, ``s``; ``state`` names ``x``), and
-    ``P.per_vertex[k]`` its Lyapunov certificate there: ``P > 0`` and
-    ``P - A_cl P A_cl^T > 0`` (which proves spectral radius < 1 by itself).
+    ``x_hat = diag(s)^-1 T x`` of ``coordinates`` (``T``, ``s``; ``state`` names ``x``). Two
+    certificates there:
+
+    * ``P.common`` (with ``common``; :func:`fricjax.common_lyapunov.common_lyapunov`): one ``P``
+      with ``P > 0`` and ``A_cl,k' P A_cl,k - (1 - margin) P < 0`` at every vertex, which proves
+      stability for every blend and switching sequence of the nodes and every plant in the
+      corners' hull (quadratic stability); ``null`` with ``P.common_status`` "infeasible" where
+      none exists (then ``certificate`` is "frozen-vertex stability", never "common");
+    * ``P.per_vertex[k]`` (frozen-vertex stability): ``P_k > 0`` and ``P_k - A_cl,k P_k
+      A_cl,k^T > 0``, which proves only that each frozen vertex has spectral radius < 1.
     """
+    from fricjax.common_lyapunov import DEFAULT_MARGIN, common_lyapunov
+
+    margin = DEFAULT_MARGIN if margin is None else float(margin)
     vs = res.vertices
     K = np.asarray(res.K, float)
     ok = bool(np.all(np.isfinite(K))) and res.status == "optimal"
     coords = res.info.get("coordinates")
     verts, Ps = [], []
+    pblock = {"per_vertex": Ps, "common": None, "margin": margin, "common_status": "not solved"}
     if ok:
         Acl = res.info["A_cl_hat"]
         for k in range(len(vs.node)):
@@ -588,9 +643,20 @@ def sampled_json(res: SampledResult, *, kind: str) -> dict:
                     "A_cl": _r(Acl[k]),
                 }
             )
-        Ps = [_r(P) for P in res.P]
+        Ps += [_r(P) for P in res.P]
         coords = {"T": _r(coords["T"]), "s": _r(coords["s"])}
+        if common:
+            # solved on the stored (rounded) matrices: what the file's reader checks
+            cp_ = common_lyapunov(np.stack([np.asarray(v["A_cl"]) for v in verts]), margin)
+            pblock.update(
+                common=None if cp_.P is None else _r(cp_.P),
+                common_status=cp_.status,
+                kappa=cp_.kappa,
+                solver=cp_.solver,
+                solve_seconds=cp_.seconds,
+            )
     info = {k: v for k, v in res.info.items() if k not in ("coordinates", "A_cl_hat")}
+    have_common = pblock["common"] is not None
     return {
         "kind": kind,
         "dt": vs.dt,
@@ -602,8 +668,12 @@ def sampled_json(res: SampledResult, *, kind: str) -> dict:
         "rho_max": float(np.max(res.rho)) if ok else None,
         "coordinates": None if not ok else {k: v for k, v in coords.items()},
         "vertices": verts,
-        "P": {"per_vertex": Ps},
-        "lmi": "per vertex k: P_k > 0 and P_k - A_cl,k P_k A_cl,k^T > 0",
+        "certificate": "common" if have_common else ("frozen-vertex stability" if ok else None),
+        "P": pblock,
+        "lmi": (
+            "common: P > 0 and A_cl,k^T P A_cl,k - (1 - margin) P < 0 at every vertex k; "
+            "per_vertex (frozen-vertex stability): P_k > 0 and P_k - A_cl,k P_k A_cl,k^T > 0"
+        ),
         "predicted_chatter": res.predicted_chatter,
         "predicted_error_h2": res.predicted_error,
         "info": info,

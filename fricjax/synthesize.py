@@ -10,12 +10,14 @@ the certificate of :func:`fricjax.lmi.controller_json` (``K``, ``P``, ``gamma``,
 
 from __future__ import annotations
 
+import json
 import math
 
 import numpy as np
 
 from fricjax import formats
 from fricjax.errors import DataError, ParameterError, message
+from fricjax.io import to_jsonable
 
 #: Default mismatch box relative to the model: |dsigma0| <= 10% sigma0, |dd0| <= 50% d0.
 DEFAULT_DSIGMA0 = 0.1
@@ -133,8 +135,10 @@ def controller_from_json(d: dict):
     block, checked by their schemas (:func:`fricjax.formats.read`); raises
     :class:`fricjax.errors.DataError` if the file has none."""
     from fricjax.controllers.serialize import gains_from_dict
+    from fricjax.sampled_certificate import require_certificate
 
     d = formats.read(("controller", "tuned", "gains"), d, what="controller")
+    require_certificate(d, "controller")
     if "controller" in d:
         d = d["controller"]
         if d is None:
@@ -176,6 +180,7 @@ def synthesize_sampled_controller(
     reference=None,
     template=None,
     dt: float = 1e-3,
+    common: bool = False,
 ):
     """The sampled-data synthesis (:mod:`fricjax.lmi_sampled`) on ``joint`` (default
     :func:`fricjax.plant.paper_joint`): the outer loop over ``k_z`` / the DOB cut-off, then
@@ -183,7 +188,9 @@ def synthesize_sampled_controller(
     and re-synthesize with the synthesis bound moved (secant in log) until the simulated chatter
     is within 3 % of the bound (the prediction holds the noise part only; the reference adds a
     little). The result is the round of least simulated RMS whose chatter is at or under the
-    bound. Returns ``(result, gains, report)``; ``report`` has every round's figures."""
+    bound. With ``common``, every candidate must carry one Lyapunov matrix for the whole
+    polytope (:func:`fricjax.lmi_sampled.synthesize_search`). Returns ``(result, gains,
+    report)``; ``report`` has every round's figures."""
     from fricjax.controllers.serialize import controller_for
     from fricjax.lmi_sampled import synthesize_best, synthesize_search
     from fricjax.metrics import default_chatter_bound, score
@@ -195,7 +202,7 @@ def synthesize_sampled_controller(
     ref = paper_reference() if reference is None else reference
     g0 = sampled_template(kind, joint) if template is None else template
     bound = default_chatter_bound(joint, ref) if chatter_bound is None else float(chatter_bound)
-    best, _ = synthesize_best(kind, g0, joint, box, chatter_bound=bound, dt=dt)
+    best, _ = synthesize_best(kind, g0, joint, box, chatter_bound=bound, dt=dt, common=common)
     rounds = []
     target = bound
     tried = []  # (synthesis bound, simulated chatter, rms, result)
@@ -226,7 +233,9 @@ def synthesize_sampled_controller(
             target = t2 * math.exp((math.log(bound) - math.log(c2)) / slope)
         else:
             target = target * bound / sc.chatter
-        nxt = synthesize_search(kind, best.gains, joint, box, chatter_bound=target, dt=dt)
+        nxt = synthesize_search(
+            kind, best.gains, joint, box, chatter_bound=target, dt=dt, common=common
+        )
         if nxt.gains is None:
             break
         best = nxt
@@ -238,19 +247,35 @@ def synthesize_sampled_controller(
     return best, best.gains, report
 
 
-def sampled_to_json(result, gains, report, *, kind: str, joint_name: str, box) -> dict:
+def sampled_to_json(
+    result, gains, report, *, kind: str, joint_name: str, box, joint=None, common: bool = True
+) -> dict:
     """``controller.json`` of the sampled synthesis: ``controller`` (gains), ``model``,
-    ``sampled`` (:func:`fricjax.lmi_sampled.sampled_json`), ``simulated`` (the rounds)."""
+    ``sampled`` (:func:`fricjax.lmi_sampled.sampled_json`, with the common ``P`` where one
+    exists), ``simulated`` (the rounds); bound to the gains by ``sampled.digest``
+    (:func:`fricjax.plainjson.bind`). Where no common ``P`` exists and ``joint`` is given,
+    ``sampled.common_next_best`` holds the largest node set and box fraction for which one
+    does (:func:`fricjax.sampled_certificate.common_next_best`)."""
     from fricjax.controllers.serialize import gains_to_dict
     from fricjax.lmi_sampled import sampled_json
+    from fricjax.plainjson import bind
 
-    return {
+    smp = sampled_json(result, kind=kind, common=common)
+    if common and joint is not None and gains is not None and smp["P"]["common"] is None:
+        from fricjax.sampled_certificate import common_next_best
+
+        nodes = sorted(set(result.vertices.node.tolist()))
+        smp["common_next_best"] = common_next_best(
+            kind, gains, joint, box, dt=result.vertices.dt, nodes=nodes, margin=smp["P"]["margin"]
+        )
+    out = {
         "model": {"kind": "sampled", "controller": kind, "joint": joint_name, "box": box},
         "status": result.status,
         "controller": None if gains is None else gains_to_dict(gains),
-        "sampled": sampled_json(result, kind=kind),
+        "sampled": smp,
         "simulated": report,
     }
+    return bind(json.loads(json.dumps(to_jsonable(out))))
 
 
 def load_params_file(path: str):

@@ -29,6 +29,15 @@ IO: dict[str, dict[str, object]] = {
         "`friction_estimate.png`, `stribeck_vs_fuzzy.png`, `memberships.png`; Table I on "
         "stdout (or the results JSON with `--json`).",
     },
+    "reproduce": {
+        "inputs": "nothing: the package's documented figures (`fricjax/data/figures.json`: "
+        "value, tolerance, how the tolerance was measured, where the docs quote it) and its "
+        "shipped tuned gains (`--quick`) or a retuning from scratch (without it).",
+        "outputs": "in `--out`: `figures.json` (`{\"figures\": [{name, value, documented, "
+        "tolerance, where, ok}], \"quick\", \"stages_done\", \"seconds\"}`, written after "
+        "each stage, so Ctrl-C keeps what is done), `figures.md` and the demo's files in "
+        "`demo/`; one line on stdout per figure outside its tolerance, then a summary line.",
+    },
     "identify": {
         "inputs": "`LOG`: a CSV with a header row or an NPZ with columns `t` [s], `q` [rad or "
         "m], `tau` [N m or N] and optionally `qd` (docs/identify.md, docs/your_joint.md).",

@@ -73,6 +73,14 @@ def register(subparsers) -> None:
         help="relative half-width of the mismatch box of the sampled synthesis (0: nominal)",
     )
     p.add_argument(
+        "--certificate",
+        choices=("frozen", "common"),
+        default="frozen",
+        help="what the sampled synthesis requires of its K: frozen (default; frozen-vertex "
+        "stability, a common P written where one exists) or common (one Lyapunov matrix for "
+        "every node x box corner: every blend and switching of the nodes; docs/lmi.md)",
+    )
+    p.add_argument(
         "--chatter-bound",
         type=number(gt=0, unit="N m", example=0.002),
         default=None,
@@ -104,6 +112,14 @@ def run(args) -> int:
 
     if (getattr(args, "model", None) or "sampled") == "sampled":
         return _run_sampled(args)
+    from fricjax.app.cliargs import refuse_flags
+
+    refuse_flags(
+        [("--certificate", args.certificate, "frozen")],
+        "--model continuous",
+        "the sampled synthesis",
+        "drop --certificate, or use --model sampled",
+    )
     if args.params:
         fz, inertia, box = load_params_file(args.params)
     else:
@@ -205,8 +221,9 @@ def _run_sampled(args) -> int:
         reference=reference,
         template=template,
         dt=spec.dt,
+        common=args.certificate == "common",
     )
-    out = sampled_to_json(res, gs, report, kind=args.kind, joint_name=name, box=box)
+    out = sampled_to_json(res, gs, report, kind=args.kind, joint_name=name, box=box, joint=joint)
     if pd_ is not None:
         from fricjax.app.user_joint import plant_block
 
@@ -223,6 +240,8 @@ def _run_sampled(args) -> int:
         + (f"; nodes left out (no gain stabilizes them): {excl}" if excl else "")
         + f" -> {args.out}"
     )
+    if res.status == "optimal":
+        print(_certificate_line(out["sampled"]))
     if res.status != "optimal":
         print(
             f"fricjax synthesize: no certified controller ({res.status}: {res.binding}); the "
@@ -232,3 +251,28 @@ def _run_sampled(args) -> int:
         )
         return 3
     return 0
+
+
+def _certificate_line(smp: dict) -> str:
+    """What the written certificate proves, in one line (never a silent downgrade)."""
+    P = smp["P"]
+    if P.get("common") is not None:
+        return (
+            f"certificate: common P (margin {P['margin']:g}, condition {P.get('kappa', 0):.3g}) "
+            f"over {len(smp['vertices'])} vertices: stable for every blend and switching of the "
+            "nodes and every plant in the box's corner hull (not quantization, saturation)"
+        )
+    nb = smp.get("common_next_best") or {}
+    frac = nb.get("box_fraction")
+    widths = list((nb.get("box") or {}).values())
+    where = f"on {frac:.3g} of the box (+-{100 * max(widths):.3g} %)" if widths else "without a box"
+    dropped = f" (dropped {nb['dropped_nodes']})" if nb.get("dropped_nodes") else ""
+    best = (
+        f"; next best: a common P for nodes {nb['nodes']}{dropped} {where}"
+        if frac is not None
+        else ("; none even for a single node's nominal model" if nb else "")
+    )
+    return (
+        f"certificate: NO common P ({P.get('common_status')}): frozen-vertex stability only "
+        f"(each frozen node x corner stable, not the blend or switching){best}"
+    )
