@@ -543,7 +543,9 @@ def export_c(gains, out_dir, **options) -> list[Path]:
 
 _ROW_C = """\
 /* Row interface for fricjax.export_c.CRunner (ctypes): observations as double[7]. */
+#include <math.h>
 #include <stddef.h>
+#include <string.h>
 
 #include "fricjax_controller.h"
 
@@ -567,6 +569,29 @@ double fricjax_row_step(fricjax_controller_state *s, const double *x)
     fricjax_observation o;
     row(x, &o);
     return fricjax_controller_step(s, &o);
+}
+
+/* The state is doubles (or one unused char): every double of it must be finite. */
+static int finite_state(const fricjax_controller_state *s)
+{
+    size_t k;
+    double d;
+    for (k = 0; k + sizeof d <= sizeof *s; k += sizeof d) {
+        memcpy(&d, (const char *)s + k, sizeof d);
+        if (!isfinite(d)) return 0;
+    }
+    return 1;
+}
+
+/* fricjax_row_step that keeps the state when the new state or the effort is not finite:
+   *ok = 0 and the state is as before the call (one bad row never poisons the next ones). */
+double fricjax_row_step_checked(fricjax_controller_state *s, const double *x, int *ok)
+{
+    fricjax_controller_state saved = *s;
+    double tau = fricjax_row_step(s, x);
+    *ok = isfinite(tau) && finite_state(s);
+    if (!*ok) *s = saved;
+    return tau;
 }
 """
 
@@ -617,6 +642,12 @@ class CRunner:
         self._lib.fricjax_row_step.restype = ctypes.c_double
         self._lib.fricjax_row_step.argtypes = [ctypes.c_void_p, dp]
         self._lib.fricjax_row_init.argtypes = [ctypes.c_void_p, dp]
+        self._lib.fricjax_row_step_checked.restype = ctypes.c_double
+        self._lib.fricjax_row_step_checked.argtypes = [
+            ctypes.c_void_p, dp, ctypes.POINTER(ctypes.c_int)
+        ]  # fmt: skip
+        self._ok = ctypes.c_int(1)
+        self._okp = ctypes.byref(self._ok)
         self._state = ctypes.create_string_buffer(max(8, int(self._lib.fricjax_state_size())))
         self._x = np.zeros(7)
         self._xp = self._x.ctypes.data_as(dp)
@@ -655,45 +686,13 @@ class CRunner:
             self._started = True
         return self._step(self._state, self._xp)
 
-
-def _out_dir(text: str) -> str:
-    """``argparse`` type of ``--out``: a folder that is or can be made writable
-    (:func:`fricjax.io.check_output_dir`), checked while parsing."""
-    import argparse
-
-    from fricjax.errors import FricjaxError
-    from fricjax.io import check_output_dir
-
-    try:
-        check_output_dir(text, "--out")
-    except FricjaxError as err:
-        raise argparse.ArgumentTypeError(str(err).split(": ", 1)[-1]) from None
-    return text
-
-
-def register(subparsers) -> None:
-    """Add the ``export-c`` subcommand."""
-    from fricjax.runner import _common_args
-
-    p = subparsers.add_parser(
-        "export-c",
-        help="write the controller's step as dependency-free C99 (fricjax_controller.h/.c) and "
-        "a replay.c reading rows t,dt,q,qd,q_ref,qd_ref,qdd_ref from stdin",
-    )
-    _common_args(p)
-    p.add_argument(
-        "--out", type=_out_dir, default="fricjax_c", help="output directory (default fricjax_c)"
-    )
-    p.set_defaults(func=run)
-
-
-def run(args) -> int:
-    """``fricjax export-c``: write the files, print what was written."""
-    from fricjax.runner import load_gains
-
-    g = load_gains(args.file, args.controller, delay=args.delay, dt=args.dt)
-    paths = export_c(
-        g, args.out, dob_order=args.dob_order, reading=args.reading, source=Path(args.file).name
-    )
-    print(f"{type(g).__name__} -> " + ", ".join(str(p) for p in paths))
-    return 0
+    def step_row_checked(self, row) -> float | None:
+        """:meth:`step_row` that keeps the state when the new state or the effort is not finite:
+        returns None and the runner is as it was (as
+        :meth:`fricjax.runner.Runner.step_row_checked`)."""
+        self._x[:] = row
+        if not self._started:
+            self._init(self._state, self._xp)
+            self._started = True
+        tau = self._lib.fricjax_row_step_checked(self._state, self._xp, self._okp)
+        return tau if self._ok.value else None

@@ -13,10 +13,8 @@
   identify``), from which it builds the presets of the fair comparison.
 * :class:`SimulatedDrive` is the drive and sensor stage of :mod:`fricjax.drive` for a loop that
   drives another simulator's mechanics (numpy in and out).
-* ``fricjax replay CONTROLLER_OR_TUNED.json`` (:func:`register`) runs a :class:`Runner` over
-  stdin/stdout: rows ``t,dt,q,qd,q_ref,qd_ref,qdd_ref`` (CSV, one per period, no header), one
-  commanded effort per line out (``repr``: exact round trip), the format of the exported C
-  ``replay`` (:mod:`fricjax.export_c`).
+* ``fricjax replay CONTROLLER_OR_TUNED.json`` (:mod:`fricjax.app.replay_cli`) runs a
+  :class:`Runner` over stdin/stdout.
 
 Units follow the joint (rad, rad/s, N m; m, m/s, N for a prismatic axis).
 """
@@ -24,7 +22,6 @@ Units follow the joint (rad, rad/s, N m; m, m/s, N for a prismatic axis).
 from __future__ import annotations
 
 import math
-import sys
 
 import jax
 import jax.numpy as jnp
@@ -168,6 +165,8 @@ def load_gains(path_or_dict, controller: str | None = None, *, delay=None, dt: f
 # --------------------------------------------------------------------------------------------
 # The runner
 
+#: Where :class:`Runner` runs the step: the jitted JAX step, or the exported C step (ctypes).
+BACKENDS = ("jax", "c")
 #: Order of the observation fields in a row (and in :meth:`Runner.step_row`).
 ROW = ("t", "dt", "q", "qd", "q_ref", "qd_ref", "qdd_ref")
 
@@ -181,10 +180,23 @@ class Runner:
     returns the commanded effort [N m] (before the drive's delay, limit and noise:
     :mod:`fricjax.drive`). The first call initializes the state on its own observation, as
     :func:`fricjax.simulate.simulate` does (or call :meth:`reset` with another one).
+
+    ``backend="c"``: the same interface over the exported C step
+    (:class:`fricjax.export_c.CRunner`, compiled once with the system C compiler, called
+    through ``ctypes``; about 1 us per call against tens for the JAX step,
+    benchmarks/bench_runner.py); equal to the JAX step to rounding (tests/test_export_c.py).
+    The controller's state is then C's (:attr:`state` is None).
     """
 
     def __init__(
-        self, gains, controller=None, *, dt: float = 1e-3, dob_order=2, reading="consistent"
+        self,
+        gains,
+        controller=None,
+        *,
+        dt: float = 1e-3,
+        dob_order=2,
+        reading="consistent",
+        backend: str = "jax",
     ):
         from fricjax.controllers.serialize import controller_for
         from fricjax.controllers.validation import validate_gains
@@ -194,7 +206,23 @@ class Runner:
             raise ParameterError(
                 message("dt", "a positive control period in s", dt, "pass e.g. 1e-3")
             )
+        if backend not in BACKENDS:
+            raise ParameterError(message("backend", " or ".join(BACKENDS), backend, "pass 'c'"))
         validate_gains(gains, dt=dt)
+        self._c = None
+        if backend == "c":
+            if controller is not None:
+                raise ParameterError(
+                    message("controller", "None with backend='c'", controller,
+                            "the C step is generated from the gains; drop controller=")
+                )  # fmt: skip
+            from fricjax.export_c import CRunner
+
+            self.gains, self.controller, self.dt = gains, None, float(dt)
+            self._c = CRunner(gains, dt=dt, dob_order=dob_order, reading=reading)
+            self.reset, self.step = self._c.reset, self._c.step
+            self.step_row, self.step_row_checked = self._c.step_row, self._c.step_row_checked
+            return
         if controller is None:
             controller = controller_for(gains, dob_order=dob_order, reading=reading)
         if not isinstance(controller, Controller):
@@ -231,8 +259,11 @@ class Runner:
 
     @property
     def state(self):
-        """The controller state (the controller's pytree), None before the first step."""
-        return None if self._sv is None else self._unravel(self._sv[:-1])
+        """The controller state (the controller's pytree), None before the first step (and
+        with ``backend="c"``)."""
+        if self._c is not None or self._sv is None:
+            return None
+        return self._unravel(self._sv[:-1])
 
     def reset(self, t, q, qd, q_ref, qd_ref, qdd_ref, dt=None) -> None:
         """Initialize the controller state on this observation (``controller.init``)."""
@@ -348,149 +379,3 @@ class SimulatedDrive:
         from fricjax.drive import effort_noise
 
         return np.asarray(effort_noise(self.drive, key, n))
-
-
-# --------------------------------------------------------------------------------------------
-# fricjax replay
-
-
-def register(subparsers) -> None:
-    """Add the ``replay`` subcommand."""
-    p = subparsers.add_parser(
-        "replay",
-        help="run a controller over stdin/stdout: rows t,dt,q,qd,q_ref,qd_ref,qdd_ref in, "
-        "one commanded effort per line out",
-        description="Run a controller over stdin/stdout: rows t,dt,q,qd,q_ref,qd_ref,qdd_ref "
-        "in (CSV, one per period, no header), one commanded effort per line out. A bad row "
-        "(not 7 numbers, NaN/inf, dt <= 0, or values too large for the controller's "
-        "arithmetic) is a fault: replay stops with exit 2 naming the line, or, with "
-        "--on-bad-row hold, writes the last effort again (0 before the first), leaves the "
-        "state as it was and warns on stderr; it never writes NaN or inf.",
-    )
-    _common_args(p)
-    p.add_argument(
-        "--on-bad-row",
-        choices=ON_BAD_ROW,
-        default="stop",
-        help="stop: exit 2 naming the line (default); hold: repeat the last effort, keep the "
-        "state, warn on stderr and go on",
-    )
-    p.set_defaults(func=run_replay)
-
-
-def _period(text: str) -> float:
-    """``argparse`` type of ``--dt``: a control period in (0, 1] s (the core layer's own copy
-    of :func:`fricjax.app.cliargs.number`'s rule, which it may not import)."""
-    import argparse
-
-    from fricjax.errors import plain
-
-    try:
-        x = float(text)
-    except ValueError:
-        x = text
-    if not (isinstance(x, float) and math.isfinite(x) and 0 < x <= 1.0):
-        raise argparse.ArgumentTypeError(
-            f"expected a number > 0 and <= 1 [s], got {plain(x)}; pass e.g. 1e-3"
-        )
-    return x
-
-
-def _common_args(p) -> None:
-    p.add_argument(
-        "file",
-        metavar="CONTROLLER_OR_TUNED.json",
-        help="a tuned, controller, tuned-gains or params file (or a gains block)",
-    )
-    p.add_argument(
-        "--controller",
-        choices=NAMES,
-        default=None,
-        help="which controller of the file (default: the file's own; proposed for presets)",
-    )
-    p.add_argument(
-        "--delay",
-        type=float,
-        choices=(0.0, 1.0),
-        default=None,
-        help="the loop's computation delay [samples] for a DOB's nominal model (default: "
-        "the file's; 1 for params presets)",
-    )
-    p.add_argument("--dob-order", type=int, default=2, help="Q-filter order of a DOB (default 2)")
-    p.add_argument(
-        "--reading",
-        default="consistent",
-        help="sign reading of the proposed controller (docs/controllers.md; default consistent)",
-    )
-    p.add_argument(
-        "--dt",
-        type=_period,
-        default=1e-3,
-        help="control period [s] the DOB cut-off is checked against (default 1e-3)",
-    )
-    from fricjax.sampled_certificate import add_certificate_flag
-
-    add_certificate_flag(p)
-
-
-#: What ``fricjax replay`` does with a bad row (``--on-bad-row``).
-ON_BAD_ROW = ("stop", "hold")
-#: What a row must be (the messages say it).
-ROW_TEXT = "7 finite numbers t,dt,q,qd,q_ref,qd_ref,qdd_ref with dt > 0"
-
-
-def parse_row(line: str, row: np.ndarray) -> str | None:
-    """Fill ``row`` (float64 ``(7,)``, order :data:`ROW`) from one CSV line; returns None, or
-    why the line is not a usable row (not 7 numbers, a NaN/inf, ``dt <= 0``)."""
-    parts = line.split(",")
-    if len(parts) != 7:
-        return f"{len(parts)} fields"
-    try:
-        row[:] = [float(p) for p in parts]
-    except ValueError:
-        return "a field that is not a number"
-    if not np.all(np.isfinite(row)):
-        bad = ROW[int(np.argmin(np.isfinite(row)))]
-        return f"{bad} is {float(row[ROW.index(bad)])!r}"
-    if not row[1] > 0:
-        return f"dt is {float(row[1])!r} (a period is > 0 s)"
-    return None
-
-
-def run_replay(args) -> int:
-    """``fricjax replay``: one line out per row in, flushed at once (usable in a pipe). A bad
-    row (:func:`parse_row`, or a non-finite effort) stops with exit 2 or, with ``--on-bad-row
-    hold``, repeats the last effort with the state kept (a warning per row on stderr)."""
-    g = load_gains(args.file, args.controller, delay=args.delay, dt=args.dt)
-    r = Runner(g, dt=args.dt, dob_order=args.dob_order, reading=args.reading)
-    hold = getattr(args, "on_bad_row", "stop") == "hold"
-    out = sys.stdout
-    row = np.zeros(7)
-    last = 0.0
-    for n, line in enumerate(sys.stdin, start=1):
-        line = line.strip()
-        if not line:
-            continue
-        why = parse_row(line, row)
-        tau = None
-        if why is None:
-            tau = r.step_row_checked(row)
-            if tau is None:
-                why = "the controller's effort or state would not be finite: values too large"
-        if tau is None:
-            text = message(
-                f"stdin line {n}",
-                ROW_TEXT,
-                line[:60],
-                f"write one row per period in the joint's units, no header ({why})",
-            )
-            if not hold:
-                raise DataError(text)
-            print(
-                f"fricjax replay: warning: {text}; held the last effort {last!r}", file=sys.stderr
-            )
-            tau = last
-        last = tau
-        out.write(repr(tau) + "\n")
-        out.flush()
-    return 0

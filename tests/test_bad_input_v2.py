@@ -9,6 +9,7 @@ hypothesis under the same rule.
 import json
 import os
 import re
+import shutil
 import subprocess
 import sys
 
@@ -80,18 +81,22 @@ GOOD = "0,0.001,0,0,0.1,0,0"
         "0.001,-0.001,0,0,0.1,0,0",
     ],
 )
-def test_replay_bad_row_is_a_fault(monkeypatch, capsys, tmp_path, bad):
-    code, out, err = _replay(monkeypatch, capsys, tmp_path, [GOOD, bad, GOOD])
+@pytest.mark.parametrize("backend", ["jax", "c"])
+def test_replay_bad_row_is_a_fault(monkeypatch, capsys, tmp_path, bad, backend):
+    if backend == "c" and shutil.which("cc") is None:
+        pytest.skip("no C compiler")  # reason: --backend c compiles the exported step
+    b = ("--backend", backend)
+    code, out, err = _replay(monkeypatch, capsys, tmp_path, [GOOD, bad, GOOD], *b)
     assert code == 2 and len(out) == 1
     assert "stdin line 2" in _one_line(err)
     code, out, err = _replay(
-        monkeypatch, capsys, tmp_path, [GOOD, bad, GOOD], "--on-bad-row", "hold"
+        monkeypatch, capsys, tmp_path, [GOOD, bad, GOOD], "--on-bad-row", "hold", *b
     )
     assert code == 0 and len(out) == 3
     tau = [float(x) for x in out]
     assert all(np.isfinite(tau)) and tau[1] == tau[0]
     # the state was not poisoned: the third row gives what it gives after the first alone
-    _, clean, _ = _replay(monkeypatch, capsys, tmp_path, [GOOD, GOOD])
+    _, clean, _ = _replay(monkeypatch, capsys, tmp_path, [GOOD, GOOD], *b)
     assert tau[2] == float(clean[1])
     assert "line 2" in err and "held the last effort" in err
 

@@ -153,6 +153,34 @@ def test_cli_export_c_and_c_replay_match_fricjax_replay(rows, tmp_path, capsys, 
     np.testing.assert_allclose(c, py, rtol=1e-12, atol=1e-12 * np.max(np.abs(py)))
 
 
+def test_replay_backend_c_and_runner_backend_c_equal_the_jax_step(
+    rows, tmp_path, capsys, monkeypatch
+):
+    """`fricjax replay --backend c` and `Runner(backend="c")`: the exported C step through ctypes,
+    the same efforts as the JAX step (to rounding) through the same interface."""
+    import io
+    import json
+
+    from fricjax.runner import Runner
+
+    gains = KINDS["proposed"][0]
+    f = tmp_path / "tuned.json"
+    f.write_text(json.dumps({"format": "fricjax.tuned/1", "controller": gains_to_dict(gains)}))
+    text = "\n".join(",".join(repr(float(x)) for x in r) for r in rows[:300]) + "\n"
+    got = {}
+    for backend in ("jax", "c"):
+        monkeypatch.setattr("sys.stdin", io.StringIO(text))
+        assert main(["replay", str(f), "--backend", backend]) == 0
+        got[backend] = np.array([float(x) for x in capsys.readouterr().out.split()])
+    scale = np.max(np.abs(got["jax"]))
+    np.testing.assert_allclose(got["c"], got["jax"], rtol=1e-12, atol=1e-12 * scale)
+    rj, rc = Runner(gains), Runner(gains, backend="c")
+    tj = np.array([rj.step_row(x) for x in rows[:300]])
+    tc = np.array([rc.step_row(x) for x in rows[:300]])
+    np.testing.assert_allclose(tc, tj, rtol=1e-12, atol=1e-12 * scale)
+    assert rc.state is None and rc.step_row_checked(np.full(7, np.nan)) is None
+
+
 def test_c_replay_rejects_a_bad_row(tmp_path):
     exe = build(tmp_path, controller_c(TABLE2_PD))
     r = subprocess.run([str(exe)], input="t,dt,q\n", capture_output=True, text=True)

@@ -33,8 +33,8 @@ IO: dict[str, dict[str, object]] = {
         "inputs": "nothing: the package's documented figures (`fricjax/data/figures.json`: "
         "value, tolerance, how the tolerance was measured, where the docs quote it) and its "
         "shipped tuned gains (`--quick`) or a retuning from scratch (without it).",
-        "outputs": "in `--out`: `figures.json` (`{\"figures\": [{name, value, documented, "
-        "tolerance, where, ok}], \"quick\", \"stages_done\", \"seconds\"}`, written after "
+        "outputs": 'in `--out`: `figures.json` (`{"figures": [{name, value, documented, '
+        'tolerance, where, ok}], "quick", "stages_done", "seconds"}`, written after '
         "each stage, so Ctrl-C keeps what is done), `figures.md` and the demo's files in "
         "`demo/`; one line on stdout per figure outside its tolerance, then a summary line.",
     },

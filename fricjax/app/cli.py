@@ -38,8 +38,8 @@ SUBCOMMANDS = (
     "fricjax.app.synthesize_cli",
     "fricjax.app.tune_cli",
     "fricjax.app.sweep_cli",
-    "fricjax.runner",
-    "fricjax.export_c",
+    "fricjax.app.replay_cli",
+    "fricjax.app.export_c_cli",
     "fricjax.app.reproduce",
 )
 

@@ -221,8 +221,8 @@ README_ROWS = (
     ("proposed (the paper's fuzzy observer)", "0.0006", "table2.proposed.rms", "v2.proposed.rms",
      "heldout.proposed"),
     ("proposed, K from the sampled-data synthesis", "", "synthesized.proposed.rms", None, None),
-    ("proposed, `fricjax tune` (nominal joint, every step frozen-vertex stable on the sampled loop)", "",
-     None, "gradient.proposed.rms", "sweep1000.gradient"),
+    ("proposed, `fricjax tune` (nominal joint, every step frozen-vertex stable on the sampled "
+     "loop)", "", None, "gradient.proposed.rms", "sweep1000.gradient"),
     ("fuzzy feed-forward + DOB (new)", "", None, "v2.fuzzy_ff.rms", "heldout.fuzzy_ff"),
 )  # fmt: skip
 README_BEGIN = "<!-- figures: written by `python -m fricjax.app.reproduce --write-readme` -->"
@@ -256,17 +256,18 @@ def readme_table(docs: dict | None = None) -> str:
     n_heldout = 64  # the fair comparison's held-out joints (tuned_v2.json settings)
     lines += [
         "",
-        f"With Table II's gains the proposed controller beats PD {v['table2.pd_over_proposed']:.1f}x "
-        "but not the DOB. Tuned by the same procedure and budget, robustly over 8 training plants "
-        "under the same chatter bound, the paper's controller loses to the strongest DOB on the "
-        f"held-out joints (it wins on {100 * v['heldout.proposed.p_beats_dob']:.0f} % of them), "
-        "while the fuzzy friction model driven by the reference as feed-forward, with a DOB on "
-        f"the residual, beats that DOB on {round(n_heldout * v['heldout.fuzzy_ff.p_beats_dob'])} "
-        f"of {n_heldout} held-out joints ({v['heldout.dob_over_fuzzy_ff.median']:.1f}x lower "
-        "median). It exceeds the chatter bound on "
-        f"{100 * v['heldout.fuzzy_ff.chatter_over_bound']:.0f} % of those joints (the target was "
-        "5 %). Every figure here is recomputed by `fricjax reproduce --quick` (names, values "
-        "and tolerances: `fricjax/data/figures.json`).",
+        "With Table II's gains the proposed controller beats PD "
+        f"{v['table2.pd_over_proposed']:.1f}x but not the DOB. Tuned by the same procedure "
+        "and budget, robustly over 8 training plants under the same chatter bound, the paper's "
+        "controller loses to the strongest DOB on the held-out joints (it wins on "
+        f"{100 * v['heldout.proposed.p_beats_dob']:.0f} % of them), while the fuzzy friction "
+        "model driven by the reference as feed-forward, with a DOB on the residual, beats that "
+        f"DOB on {round(n_heldout * v['heldout.fuzzy_ff.p_beats_dob'])} of {n_heldout} "
+        f"held-out joints ({v['heldout.dob_over_fuzzy_ff.median']:.1f}x lower median). It "
+        "exceeds the chatter bound on "
+        f"{100 * v['heldout.fuzzy_ff.chatter_over_bound']:.0f} % of those joints (the target "
+        "was 5 %). Every figure here is recomputed by `fricjax reproduce --quick` (names, "
+        "values and tolerances: `fricjax/data/figures.json`).",
         README_END,
     ]
     return "\n".join(lines)
