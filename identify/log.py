@@ -338,6 +338,14 @@ def load_log(
     q = data["q"] * scale
     qd = data["qd"] * scale if "qd" in data else None
     tau = data["tau"]
+    t_span = float(np.ptp(tau))
+    if t_span <= 1e-12 * max(float(np.max(np.abs(tau))), 1e-300):
+        what = "all zero" if not np.any(tau) else f"constant ({float(tau[0]):.6g})"
+        raise DataError(
+            f"{name}: effort column {names['tau']!r} is {what}: no effort to identify from; "
+            "log the commanded torque (or current times the torque constant) in it, or map "
+            "the right column with --columns tau=NAME"
+        )
 
     span = float(np.ptp(q))
     steps_q = np.abs(np.diff(q))

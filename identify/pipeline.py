@@ -177,12 +177,15 @@ def identify(
     else:
         J_fixed = float(inertia)
     _, hunting = _hunting(log, prep, segs, len(rows.v) - len(segs))
+    held = None
     if J_fixed is None:
         static = fit_static(rows, bias=bias, robust=True, progress=bar)
     else:
         held = Rows(np.zeros_like(rows.qdd), rows.v, rows.tau - J_fixed * rows.qdd, rows.w)
         st0 = fit_static(held, bias=bias, robust=True, progress=bar)
         static = st0._replace(inertia=float(J_fixed), rows=rows)
+    srows = rows if J_fixed is None else held
+    static, static_choice = _simplest_static(static, srows, bias, J_fixed)
     J, b, st = static.inertia, static.bias, static.stribeck
     sdata = segment_stats(prep, segs, J, b)
     # raw effort: the filter would smear the presliding transients the dynamic model must fit
@@ -297,6 +300,9 @@ def identify(
         uncertainty_box(s0, curve, n_eff_rev, float(dyn.fuzzy.d0), dyn.d0_halfwidth),
     )
     params["inertia_fit"] = _inertia_report(ifit, J_fixed)
+    params["fit"]["static_model"] = static_choice
+    if static_choice["model"] == "coulomb-viscous":
+        params["stribeck"]["model"] = "coulomb-viscous"
     for sq, fl in zip(params["quality"]["segments"], hunting):
         sq["hunting"] = bool(fl)
     params["warnings"] = list(params["inertia_fit"]["warnings"])
@@ -307,9 +313,64 @@ def identify(
             "mean friction there is below the friction at the mean speed; stiffen the "
             "position loop or hold longer"
         )
+    params["warnings"] += sanity_warnings(params)
     return Identification(
         log, prep, segs, revs, static, sdata, s0, curve, dyn, f_meas, f_model, params, ifit
     )
+
+
+def _simplest_static(static, rows, bias, J_fixed, margin: float = 0.01):
+    """The simplest static map the data supports: where the Stribeck fit is degenerate
+    (:func:`degenerate_stribeck`: ``fs < fc`` or the exponent ran away), Coulomb + viscous
+    replaces it unless the Stribeck class's held-out effort RMS (:func:`heldout_static_rmse`)
+    is lower by more than ``margin`` (relative). Returns ``(static, choice dict)``."""
+    from .static import degenerate_stribeck, heldout_static_rmse
+
+    why = degenerate_stribeck(static.stribeck)
+    if not why:
+        return static, {"model": "stribeck", "chosen_by": "not degenerate"}
+    rs, rc = heldout_static_rmse(rows, static.stribeck, bias)
+    choice = {
+        "degenerate": why,
+        "heldout_rmse": {"stribeck": rs, "coulomb-viscous": rc},
+        "criterion": "held-out effort RMS on 5 interleaved folds of the static rows; "
+        f"Coulomb + viscous unless the Stribeck class is lower by more than {margin:.0%}",
+    }
+    if rc > (1 - margin) * rs:
+        cv = fit_static(rows, bias=bias, with_stribeck=False, robust=True)
+        if J_fixed is not None:
+            cv = cv._replace(inertia=float(J_fixed), rows=static.rows)
+        return cv, {"model": "coulomb-viscous", **choice}
+    return static, {"model": "stribeck", **choice}
+
+
+def sanity_warnings(params: dict) -> list:
+    """What must not pass silently: an effort fit worse than the effort's own mean (r^2 < 0,
+    with what is likely missing) and holds where the fuzzy model simulated over the logged
+    motion is off the measured mean friction by more than 10%."""
+    out = []
+    q = params.get("quality") or {}
+    for key, what in (("effort_static", "static"), ("effort_dynamic", "dynamic")):
+        r2 = (q.get(key) or {}).get("r2")
+        if r2 is not None and not r2 >= 0:
+            out.append(
+                f"effort fit ({what}) r2 {r2:.3g} < 0: the model explains the effort worse "
+                "than its mean; likely missing: a position-dependent load (gravity, cogging: "
+                "--load gravity or --load fourier:N), a resonance (--resonance HZ), or the "
+                "effort's unit or sign (--effort-unit; is tau the commanded effort?)"
+            )
+    bad = []
+    for g in q.get("segments") or []:
+        f, fm = float(g["friction"]), float(g["fuzzy_model"])
+        if abs(fm - f) > 0.1 * abs(f):
+            bad.append(f"{g['velocity']:.3g} ({(fm - f) / abs(f):+.0%})")
+    if bad:
+        out.append(
+            "fuzzy model off the holds by more than 10% (simulated over the logged motion, "
+            f"mean over each hold) at v = {', '.join(bad)}: the friction there is not what "
+            "the model says; check those holds (hunting, creep) or pass --steady-source segments"
+        )
+    return out
 
 
 def _inertia_report(ifit, J_fixed):
@@ -417,13 +478,22 @@ def uncertainty_box(sigma0, sigma0_curve, n_eff_sigma0, d0, d0_halfwidth):
     return out
 
 
+def stribeck_decay(v, vs, delta):
+    """``exp(-(|v|/vs)^delta)`` in numpy without overflow: as ``exp(-exp(delta log(|v|/vs)))``
+    with the exponent clipped at 700 (where the decay is 0 to double precision anyway); 1 at
+    ``v = 0``. Shape of ``v``."""
+    av = np.abs(np.asarray(v, float)) / float(vs)
+    z = float(delta) * np.log(np.maximum(av, 1e-300))
+    return np.where(av > 0, np.exp(-np.exp(np.minimum(z, 700.0))), 1.0)
+
+
 def _np_level(st, v):
     """``g(v)`` of the static map (numpy: no jit compile per node count)."""
     v = np.asarray(v, float)
     pos = v >= 0
     fc = np.where(pos, st.fc_pos, st.fc_neg)
     fs = np.where(pos, st.fs_pos, st.fs_neg)
-    return fc + (fs - fc) * np.exp(-(np.abs(v / st.vs) ** st.delta))
+    return fc + (fs - fc) * stribeck_decay(v, st.vs, st.delta)
 
 
 def _steady_on_map(st):

@@ -19,9 +19,10 @@ def summary_lines(params: dict) -> list[str]:
     s = params.get("stribeck", {})
     q = params.get("quality", {})
     r2 = (q.get("effort_dynamic") or q.get("effort_static") or {}).get("r2", math.nan)
+    r2_text = f"{r2:.4f}" if not r2 < 0 else f"{r2:.3g} (below 0: worse than the mean; see warning)"
     lines = [
         f"inertia {params['inertia']:.4g} {u['inertia']}, bias {params['bias']:.4g} "
-        f"{u['effort']}, effort fit r2 {r2:.4f}",
+        f"{u['effort']}, effort fit r2 {r2_text}",
     ]
     if s:
         lines.append(

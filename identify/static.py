@@ -109,9 +109,48 @@ class StaticFit(NamedTuple):
 
 
 def _basis(v, vs, delta):
-    av = np.abs(v)
-    e = np.exp(-((av / vs) ** delta))
-    return e
+    """``exp(-(|v|/vs)^delta)`` (without overflow at a large ``delta``)."""
+    av = np.abs(np.asarray(v, float)) / float(vs)
+    z = float(delta) * np.log(np.maximum(av, 1e-300))
+    return np.where(av > 0, np.exp(-np.exp(np.minimum(z, 700.0))), 1.0)
+
+
+def degenerate_stribeck(p: StribeckParams, delta_max: float = 10.0) -> list:
+    """Why the Stribeck map ``p`` is degenerate (empty when it is not): a static level below
+    its Coulomb level on a side (the dip is upside down) or an exponent ``delta`` above
+    ``delta_max`` (a step, the fit ran to its bound). Strings, one per cause."""
+    out = []
+    for side in ("pos", "neg"):
+        fc, fs = getattr(p, f"fc_{side}"), getattr(p, f"fs_{side}")
+        if fs < fc:
+            out.append(f"fs_{side} {fs:.4g} < fc_{side} {fc:.4g}")
+    if p.delta > delta_max:
+        out.append(f"Stribeck exponent {p.delta:.3g} > {delta_max:g}")
+    return out
+
+
+def heldout_static_rmse(rows: Rows, p: StribeckParams, bias: float | None, folds: int = 5):
+    """Held-out effort RMS of the Stribeck map class with ``p``'s shape ``(vs, delta)`` and of
+    Coulomb + viscous on ``rows`` (``bias``: None fitted, else known; weighted linear least
+    squares on ``folds`` interleaved folds, each row predicted by the fit without its
+    fold): ``(stribeck, coulomb_viscous)`` [N m]. The shape is held (chosen on all rows: the
+    Stribeck score is, if anything, optimistic)."""
+    fit_bias = bias is None
+    y = rows.tau if fit_bias else rows.tau - float(bias)
+    k = np.arange(len(y)) % folds
+    out = []
+    for ws in (True, False):
+        X = _linear_design(rows, p.vs, p.delta, fit_bias, ws)
+        se, wsum = 0.0, 0.0
+        for f in range(folds):
+            tr, va = k != f, k == f
+            sw = np.sqrt(rows.w[tr])
+            th, *_ = np.linalg.lstsq(X[tr] * sw[:, None], y[tr] * sw, rcond=None)
+            r = y[va] - X[va] @ th
+            se += float(np.sum(rows.w[va] * r * r))
+            wsum += float(np.sum(rows.w[va]))
+        out.append(float(np.sqrt(se / max(wsum, 1e-300))))
+    return tuple(out)
 
 
 def _linear_design(rows: Rows, vs, delta, fit_bias: bool, with_stribeck: bool = True):
