@@ -171,6 +171,17 @@ PARAMS = {
         "drive": "obj",
         "reference": "obj",
         "motion": "obj",
+        # the position-dependent load (files written before it have none: no load)
+        "load": {
+            "fields": {"order": "int", "sin": "list", "cos": "list"},
+            "optional": {
+                "model": {"enum": ("none", "gravity", "fourier")},
+                "mgl": "num",
+                "q0": "num",
+                "chosen_by": "str",
+                "heldout_rmse": "obj",
+            },
+        },
     },
 }
 #: The fields of a continuous certificate (``fricjax.lmi.controller_json``).

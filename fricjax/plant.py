@@ -1,4 +1,8 @@
-"""The robot joint (paper eq. 1): ``J qdd = tau - F(v) - bias - ripple(q) + delta``.
+"""The robot joint (paper eq. 1): ``J qdd = tau - F(v) - bias - ripple(q) - load(q) + delta``.
+
+``load(q)`` is a position-dependent load torque (gravity ``m g l sin(q + q0)``, cogging), a
+Fourier series in the position (:class:`PositionLoad`; what ``fricjax identify`` finds); on a
+compliant joint it acts on the link (at the link position), where gravity does.
 
 Optionally a compliant transmission (two-mass joint): the motor inertia ``J`` carries the drive
 torque, the friction and the encoder; a gear spring ``k`` and damper ``c`` couple it to the link
@@ -38,6 +42,25 @@ class Transmission(NamedTuple):
     damping: float  # c [N m s/rad]
 
 
+class PositionLoad(NamedTuple):
+    """Load torque ``sum_k sin_k sin(k q) + cos_k cos(k q)`` [N m], ``k = 1..len(sin)``
+    (one revolution the fundamental; gravity is ``k = 1``: ``m g l sin(q + q0)`` has
+    ``sin_1 = m g l cos q0``, ``cos_1 = m g l sin q0``)."""
+
+    sin: tuple  # (N,) [N m]
+    cos: tuple  # (N,) [N m]
+
+
+def load_torque(load: PositionLoad | None, q):
+    """The load torque of ``load`` at position ``q`` [rad] (jax; 0 for None)."""
+    if load is None:
+        return 0.0 * q
+    out = 0.0 * q
+    for k, (a, b) in enumerate(zip(load.sin, load.cos), start=1):
+        out = out + a * jnp.sin(k * q) + b * jnp.cos(k * q)
+    return out
+
+
 class Joint(NamedTuple):
     """A single robot joint with friction and the limits of its drive."""
 
@@ -52,6 +75,7 @@ class Joint(NamedTuple):
     current_lag: float = 0.0  # current-loop time constant [s]; 0: none
     transmission: Transmission | None = None  # None: rigid joint
     sensor: Sensor = Sensor()
+    load: PositionLoad | None = None  # position-dependent load torque; None: none
 
 
 class PlantState(NamedTuple):
@@ -82,13 +106,14 @@ def resonance_hz(joint: Joint) -> float:
 def _derivatives(joint: Joint, s: PlantState, friction_force, tau):
     """Accelerations of motor and link [rad/s^2] given the friction force over the step."""
     ripple = joint.ripple_amplitude * jnp.sin(2 * jnp.pi * s.q / joint.ripple_period)
-    load = tau - friction_force - joint.bias - ripple
+    drive = tau - friction_force - joint.bias - ripple
     tr = joint.transmission
     if tr is None:
-        acc = load / joint.inertia
+        acc = (drive - load_torque(joint.load, s.q)) / joint.inertia
         return acc, acc
     spring = tr.stiffness * (s.q - s.q_link) + tr.damping * (s.qd - s.qd_link)
-    return (load - spring) / joint.inertia, spring / tr.link_inertia
+    link = spring - load_torque(joint.load, s.q_link)
+    return (drive - spring) / joint.inertia, link / tr.link_inertia
 
 
 def plant_substep(joint: Joint, s: PlantState, tau, dt):

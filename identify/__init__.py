@@ -25,6 +25,7 @@ from .params import (
     load_params,
     params_to_fuzzy,
     params_to_joint,
+    params_to_load,
     params_to_lugre,
     params_to_stribeck,
 )
@@ -79,6 +80,7 @@ __all__ = [
     "prepare",
     "params_to_fuzzy",
     "params_to_joint",
+    "params_to_load",
     "params_to_lugre",
     "params_to_stribeck",
     "segment_stats",

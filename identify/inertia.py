@@ -60,6 +60,8 @@ class InertiaFit(NamedTuple):
     candidates: list  # per candidate: cutoff, model, inertia, validation_rmse, attenuation
     identifiability: dict  # inertia_std, inertia_halfwidth, relative, condition, rows, n_eff
     warnings: list
+    load: dict | None = None  # position-dependent load (:func:`load_dict`), None: none fitted
+    compliance: dict | None = None  # what the J-versus-cutoff drift showed (None: not looked)
 
 
 def position_noise(q, dt: float) -> float:
@@ -91,6 +93,65 @@ class _Rows(NamedTuple):
     var_v: float
     var_a: float
     cutoff: float
+    q: np.ndarray  # filtered position at the rows [rad]
+
+
+def parse_load(text) -> int | None:
+    """``--load``: ``"auto"`` -> None (chosen by held-out error), ``"none"`` -> 0, ``"gravity"``
+    -> 1, ``"fourier:N"`` -> ``N`` (harmonics 1..N of one revolution, N in 1..36)."""
+    from fricjax.errors import ParameterError, message
+
+    if text is None or text == "auto":
+        return None
+    if isinstance(text, int) and not isinstance(text, bool) and 0 <= text <= 36:
+        return int(text)
+    t = str(text).strip()
+    if t in ("none", "gravity"):
+        return 0 if t == "none" else 1
+    if t.startswith("fourier:") and t[8:].isdigit() and 1 <= int(t[8:]) <= 36:
+        return int(t[8:])
+    raise ParameterError(
+        message("load", "auto, none, gravity or fourier:N (N in 1..36)", text, "pass one of them")
+    )
+
+
+def load_columns(q, order: int):
+    """Regressor columns of a position-dependent load of ``order`` harmonics, ``(n, 2 order)``:
+    ``sin(k q), cos(k q)`` for ``k = 1..order`` (``order = 1``: gravity ``m g l sin(q + q0)``
+    = ``m g l cos q0 sin q + m g l sin q0 cos q``)."""
+    q = np.asarray(q, float)
+    cols = []
+    for k in range(1, order + 1):
+        cols += [np.sin(k * q), np.cos(k * q)]
+    return np.stack(cols, axis=1) if cols else np.zeros((len(q), 0))
+
+
+def load_torque(load: dict | None, q):
+    """The load torque ``sum_k a_k sin(k q) + b_k cos(k q)`` [N m] of a params ``"load"`` block
+    at positions ``q`` (shape of ``q``; 0 for None or ``model: "none"``)."""
+    q = np.asarray(q, float)
+    out = np.zeros_like(q)
+    if not load:
+        return out
+    for k, (a, b) in enumerate(zip(load.get("sin", []), load.get("cos", [])), start=1):
+        out = out + a * np.sin(k * q) + b * np.cos(k * q)
+    return out
+
+
+def load_dict(order: int, coef, chosen_by: str, scores: dict) -> dict:
+    """The params ``"load"`` block of ``order`` harmonics with coefficients ``coef`` =
+    ``[a_1, b_1, a_2, b_2, ...]``: ``model``, ``order``, ``sin``, ``cos``, the first
+    harmonic's amplitude ``mgl`` [N m] and phase ``q0`` [rad] (``mgl sin(q + q0)``)."""
+    a = [float(x) for x in coef[0::2]]
+    b = [float(x) for x in coef[1::2]]
+    model = "none" if order == 0 else "gravity" if order == 1 else "fourier"
+    out = {"model": model, "order": int(order), "sin": a, "cos": b}
+    if order >= 1:
+        out["mgl"] = float(np.hypot(a[0], b[0]))
+        out["q0"] = float(np.arctan2(b[0], a[0]))
+    out["chosen_by"] = chosen_by
+    out["heldout_rmse"] = scores
+    return out
 
 
 def _signals(log: Log, cutoff: float, sigma_q: float):
@@ -122,17 +183,20 @@ def _rows(log: Log, cutoff: float, sigma_q: float) -> _Rows:
     m[n - edge :] = False
     k = max(1, int(np.floor(1.0 / dt / (5 * cutoff))))
     idx = np.flatnonzero(m)[::k]
-    return _Rows(idx, qdd[idx], qd[idx], tf[idx], var_v, var_a, cutoff)
+    qf = butter_filtfilt(log.q, dt, cutoff)
+    return _Rows(idx, qdd[idx], qd[idx], tf[idx], var_v, var_a, cutoff, qf[idx])
 
 
-def _design(r: _Rows, model: str, shape=None):
+def _design(r: _Rows, model: str, shape=None, order: int = 0):
+    """Columns ``[qdd, v, sign v, 1, (Stribeck pos, neg), (sin k q, cos k q for k <= order)]``."""
     v = r.v
     cols = [r.qdd, v, np.sign(v), np.ones_like(v)]
     if model == "stribeck":
         vs, delta = shape
         e = np.exp(-((np.abs(v) / vs) ** delta))
         cols += [(v > 0) * e, -1.0 * (v < 0) * e]
-    return np.stack(cols, axis=1)
+    X = np.stack(cols, axis=1)
+    return np.concatenate([X, load_columns(r.q, order)], axis=1) if order else X
 
 
 def _solve(X, y, w, noise_diag):
@@ -198,6 +262,9 @@ def fit_inertia(
     max_attenuation: float = 0.02,
     warn_rel: float = 0.1,
     max_cutoff: float | None = None,
+    load=None,
+    detect_compliance: bool = True,
+    drift_tol: float = 0.04,
 ) -> InertiaFit:
     """Inertia, bias, Coulomb and viscous friction of ``log`` by cross-validated robust inverse
     dynamics (see the module docstring). ``cutoffs`` [Hz]: candidate filter cutoffs (default 8
@@ -207,7 +274,19 @@ def fit_inertia(
     half-width of ``J`` above which a warning says the log does not excite the inertia;
     ``max_cutoff`` [Hz]: the highest cutoff (identify passes a quarter of the joint's first
     resonance when it is known: above it the rigid model ``J qdd`` does not hold, a motor-side
-    encoder sees the motor inertia alone)."""
+    encoder sees the motor inertia alone).
+
+    ``load``: the position-dependent load's harmonic order (:func:`parse_load`: 0 none, 1
+    gravity ``m g l sin(q + q0)``, N a Fourier series ``sum_k a_k sin kq + b_k cos kq``), or
+    None to choose among 0..3 (revolute; 0 for a prismatic axis) by the held-out criterion:
+    the lowest order whose best candidate is within 1% of the best of all.
+
+    ``detect_compliance``: with no ``max_cutoff``, look at ``J`` of the chosen model over the
+    cutoffs: a rigid joint's ``J`` does not depend on the cutoff once the filter passes the
+    motion; a compliant one's rises towards its antiresonance (a motor-side encoder: the link
+    lags). The plateau is the pair of adjacent cutoffs where ``J`` changes least; the first
+    higher cutoff where ``J`` leaves the plateau by more than ``drift_tol`` marks the
+    compliance, and the fit is redone with the cutoffs capped below it (``compliance``)."""
     from .dynamic import effective_samples
     from .static import idim_ls
 
@@ -218,6 +297,11 @@ def fit_inertia(
         cutoffs = np.geomspace(min(2.0, top / 2), top, 8)
     elif max_cutoff is not None:
         cutoffs = [c for c in cutoffs if c <= max_cutoff] or [float(max_cutoff)]
+    load = parse_load(load)
+    if load is None:
+        orders = [0, 1, 2, 3] if log.kind == "revolute" else [0]
+    else:
+        orders = [int(load)]
     sigma_q = position_noise(log.q, dt)
     rows = {}
     atten = {}
@@ -253,11 +337,11 @@ def fit_inertia(
     b_val = block(t_val)
     shapes = {c: _best_shape(rows[c]) for c in ok}
 
-    def cv(c, model):
+    def cv(c, model, order):
         r = rows[c]
-        X = _design(r, model, shapes.get(c))
+        X = _design(r, model, shapes.get(c), order)
         b_tr = block(log.t[r.idx])
-        Xv = _design(rv, model, shapes.get(c))
+        Xv = _design(rv, model, shapes.get(c), order)
         res = []
         for f in range(folds):
             tr, va = b_tr != f, b_val == f
@@ -269,15 +353,17 @@ def fit_inertia(
 
     cands = []
     for c in ok:
-        for model in ("coulomb-viscous", "stribeck"):
-            cands.append(
-                {
-                    "cutoff": c,
-                    "model": model,
-                    "validation_rmse": cv(c, model),
-                    "attenuation": float(atten[c]),
-                }
-            )
+        for order in orders:
+            for model in ("coulomb-viscous", "stribeck"):
+                cands.append(
+                    {
+                        "cutoff": c,
+                        "model": model,
+                        "load_order": order,
+                        "validation_rmse": cv(c, model, order),
+                        "attenuation": float(atten[c]),
+                    }
+                )
     # the IDIM-LS baseline (plain OLS on every decimated sample, no row selection) at the
     # validation cutoff, scored on the same held-out blocks
     idim = idim_ls(log, cutoff=c_val)
@@ -304,19 +390,26 @@ def fit_inertia(
         {
             "cutoff": float(c_val),
             "model": "idim-ls",
+            "load_order": 0,
             "validation_rmse": idim_val,
             "attenuation": float(atten[c_val]),
         }
     )
-    best = min(cands, key=lambda d: d["validation_rmse"])
     for d in cands:  # every candidate's full-data estimate, for the report
         if d["model"] == "idim-ls":
             d["inertia"] = idim.inertia
             continue
         r = rows[d["cutoff"]]
-        X = _design(r, d["model"], shapes.get(d["cutoff"]))
+        X = _design(r, d["model"], shapes.get(d["cutoff"]), d["load_order"])
         th, _ = _fit(X, r.tau, _noise_diag(r, X.shape[1]))
         d["inertia"] = float(th[0])
+    order, best, scores = _choose(cands, orders)
+    comp = None
+    if detect_compliance and max_cutoff is None and best["model"] != "idim-ls":
+        comp = _compliance(cands, best, drift_tol)
+        if comp is not None:  # the same criterion, over the cutoffs below the drift
+            kept = [d for d in cands if d["cutoff"] <= comp["cap_hz"] * (1 + 1e-9)]
+            order, best, scores = _choose(kept, orders)
     if best["model"] == "idim-ls":
         J, fv, fc, b = idim.inertia, idim.fv, idim.fc, idim.offset
         r = rv
@@ -325,18 +418,15 @@ def fit_inertia(
         w = np.ones(len(r.tau))
     else:
         r = rows[best["cutoff"]]
-        X = _design(r, best["model"], shapes.get(best["cutoff"]))
+        X = _design(r, best["model"], shapes.get(best["cutoff"]), order)
         th, w = _fit(X, r.tau, _noise_diag(r, X.shape[1]))
         J, fv, fc, b = (float(x) for x in th[:4])
     ident = _identifiability(X, r.tau - X @ th, w, J, effective_samples)
-    same = sorted((d["cutoff"], d["inertia"]) for d in cands if d["model"] == best["model"])
-    lower = [jj for cc, jj in same if cc < best["cutoff"]]
-    if lower and abs(lower[-1] / J - 1) > 0.1:
-        warnings.append(
-            f"inertia: J changes with the filter cutoff ({lower[-1]:.4g} one cutoff below "
-            f"{best['cutoff']:.3g} Hz, {J:.4g} at it): a compliant joint or a delay? Pass "
-            "--resonance (the joint's first resonance) or a lower --cutoff"
-        )
+    load_d = None
+    if order or load is not None:
+        how = "given (--load)" if load is not None else "lowest held-out error (within 1%)"
+        coef = th[X.shape[1] - 2 * order :] if order else []
+        load_d = load_dict(order, coef, how, {_order_name(o): scores[o] for o in orders})
     if ident["relative"] > warn_rel or not np.isfinite(ident["relative"]):
         warnings.append(
             f"inertia: the log hardly excites J (95% half-width {ident['relative']:.0%} of "
@@ -355,7 +445,62 @@ def fit_inertia(
         cands,
         ident,
         warnings,
+        load_d,
+        comp,
     )
+
+
+def _choose(cands, orders):
+    """The chosen candidate: the simplest load the data supports (the lowest order whose best
+    held-out criterion is within 1% of the best of all), then its lowest criterion. Returns
+    ``(order, candidate, {order: best criterion})``."""
+    overall = min(d["validation_rmse"] for d in cands)
+    scores = {}
+    for o in orders:
+        sc = [d["validation_rmse"] for d in cands if d["load_order"] == o]
+        scores[o] = min(sc, default=np.inf)
+    order = next(o for o in sorted(orders) if scores[o] <= 1.01 * overall)
+    best = min((d for d in cands if d["load_order"] == order), key=lambda d: d["validation_rmse"])
+    return order, best, scores
+
+
+def _order_name(order: int) -> str:
+    return "none" if order == 0 else "gravity" if order == 1 else f"fourier:{order}"
+
+
+def _compliance(cands, best, tol):
+    """The J-versus-cutoff drift of the chosen model and load (see :func:`fit_inertia`): a dict
+    (``plateau_hz``, ``plateau_inertia``, ``drift_hz``, ``drift_inertia``, ``cap_hz``,
+    ``method``) where ``J`` leaves its plateau by more than ``tol`` above it, else None."""
+    ser = sorted(
+        (d["cutoff"], d["inertia"])
+        for d in cands
+        if d["model"] == best["model"] and d["load_order"] == best["load_order"]
+    )
+    if len(ser) < 3:
+        return None
+    c = np.array([x[0] for x in ser])
+    J = np.array([x[1] for x in ser])
+    if np.any(J <= 0):
+        return None
+    ch = np.abs(J[1:] / J[:-1] - 1)
+    p = int(np.argmin(ch))
+    ref = 0.5 * (J[p] + J[p + 1])
+    for k in range(p + 2, len(J)):
+        if abs(J[k] / ref - 1) > tol:
+            return {
+                "plateau_hz": [float(c[p]), float(c[p + 1])],
+                "plateau_inertia": float(ref),
+                "drift_hz": float(c[k]),
+                "drift_inertia": float(J[k]),
+                "cap_hz": float(c[k - 1]),
+                "method": f"J of the chosen model over the filter cutoffs: it leaves its "
+                f"plateau by more than {tol:.0%} at {c[k]:.3g} Hz (a rigid joint's J does not "
+                "depend on the cutoff; a compliant one's moves towards its antiresonance), "
+                f"so the first resonance lies above about {c[k - 1]:.3g} Hz and the cutoffs "
+                f"are capped at {c[k - 1]:.3g} Hz (the same held-out criterion below it)",
+            }
+    return None
 
 
 def _block_log(log: Log, edges, f):

@@ -52,7 +52,8 @@ def params_to_fuzzy(params: dict):
 
 
 def params_to_joint(params: dict, *, model: str = "lugre", **overrides):
-    """A rigid :class:`fricjax.plant.Joint` with the identified inertia, bias and friction.
+    """A rigid :class:`fricjax.plant.Joint` with the identified inertia, bias, friction and
+    position-dependent load (:func:`params_to_load`).
 
     ``model``: ``"lugre"`` (static map + ``sigma0``), ``"stribeck"`` (static map) or ``"fuzzy"``
     (the eq. 9 model). ``overrides`` replace any other field of ``Joint`` (limits, sensor...).
@@ -63,5 +64,19 @@ def params_to_joint(params: dict, *, model: str = "lugre", **overrides):
         model
     ](params)
     return Joint(
-        inertia=float(params["inertia"]), friction=fr, bias=float(params["bias"])
+        inertia=float(params["inertia"]),
+        friction=fr,
+        bias=float(params["bias"]),
+        load=params_to_load(params),
     )._replace(**overrides)
+
+
+def params_to_load(params: dict):
+    """:class:`fricjax.plant.PositionLoad` of the params ``"load"`` block, None where there is
+    none (``order`` 0, or a file written before the block existed)."""
+    from fricjax.plant import PositionLoad
+
+    ld = params.get("load") or {}
+    if not ld.get("order"):
+        return None
+    return PositionLoad(tuple(float(x) for x in ld["sin"]), tuple(float(x) for x in ld["cos"]))

@@ -100,6 +100,7 @@ def identify(
     maxiter: int = 40,
     inertia: str | float = "cv",
     steady_source: str = "map",
+    load=None,
     progress: bool = False,
     **load_kwargs,
 ) -> Identification:
@@ -127,18 +128,42 @@ def identify(
     constant-velocity segments' speeds and anchors the steady state on their mean friction
     (a data-driven curve, for friction the Stribeck family does not fit, e.g. a joint that
     creeps below its friction level); with ``nodes`` given it is ignored.
+    ``load``: the position-dependent load (:func:`fricjax.identify.inertia.parse_load`):
+    None/``"auto"`` (default: none, gravity or a Fourier series of order 2..3 in ``q``, chosen
+    by :func:`fit_inertia`'s held-out criterion, revolute joints only), ``"none"``,
+    ``"gravity"`` (``m g l sin(q + q0)``) or ``"fourier:N"``; identified with ``J``, bias and
+    friction, then subtracted from the effort before the friction fits (``params["load"]``).
+    With ``inertia`` ``"joint"`` or a number, a load is fitted only when forced.
     ``progress``: tqdm bar on stderr.
     """
     if not isinstance(log, Log):
         log = load_log(log, **load_kwargs)
+    from .inertia import load_torque, parse_load
     from .prepare import auto_cutoff
 
+    order = parse_load(load)
+    if isinstance(inertia, str) and inertia not in ("cv", "joint"):
+        from fricjax.errors import ParameterError, message
+
+        raise ParameterError(
+            message("inertia", "'cv', 'joint' or a number", inertia, "pass one of them")
+        )
+    ifit = None
+    if inertia == "cv" or order:
+        ifit = fit_inertia(log, max_cutoff=resonance / 4.0 if resonance else cutoff, load=order)
     fc = cutoff
     if fc is None:
         fc = auto_cutoff(log.q, log.dt)
         if resonance:
             fc = min(fc, resonance / 4.0)
+        elif ifit is not None and ifit.compliance:
+            fc = min(fc, ifit.compliance["cap_hz"])
     prep = prepare(log, cutoff=fc)
+    load_block = ifit.load if ifit is not None else None
+    tau_load = load_torque(load_block, prep.q)
+    if load_block and load_block["order"]:
+        # the identified load off the effort: the friction fits see tau - load(q)
+        prep = prep._replace(tau=prep.tau - tau_load, tau_raw=prep.tau_raw - tau_load)
     bar = None
     if progress:
         from tqdm import tqdm
@@ -162,15 +187,7 @@ def identify(
     v_noise = _velocity_noise(prep)
     v_min = 10 * v_noise
     rows = _rows(prep, segs, revs, v_min)
-    ifit = None
-    if isinstance(inertia, str) and inertia not in ("cv", "joint"):
-        from fricjax.errors import ParameterError, message
-
-        raise ParameterError(
-            message("inertia", "'cv', 'joint' or a number", inertia, "pass one of them")
-        )
     if inertia == "cv":
-        ifit = fit_inertia(log, max_cutoff=resonance / 4.0 if resonance else cutoff)
         J_fixed = ifit.inertia
     elif inertia == "joint":
         J_fixed = None
@@ -298,7 +315,9 @@ def identify(
         windows,
         method,
         uncertainty_box(s0, curve, n_eff_rev, float(dyn.fuzzy.d0), dyn.d0_halfwidth),
+        tau_load,
     )
+    params["load"] = load_block or {"model": "none", "order": 0, "sin": [], "cos": []}
     params["inertia_fit"] = _inertia_report(ifit, J_fixed)
     params["fit"]["static_model"] = static_choice
     if static_choice["model"] == "coulomb-viscous":
@@ -336,7 +355,7 @@ def _simplest_static(static, rows, bias, J_fixed, margin: float = 0.01):
         "criterion": "held-out effort RMS on 5 interleaved folds of the static rows; "
         f"Coulomb + viscous unless the Stribeck class is lower by more than {margin:.0%}",
     }
-    if rc > (1 - margin) * rs:
+    if not rs < (1 - margin) * rc:
         cv = fit_static(rows, bias=bias, with_stribeck=False, robust=True)
         if J_fixed is not None:
             cv = cv._replace(inertia=float(J_fixed), rows=static.rows)
@@ -350,14 +369,29 @@ def sanity_warnings(params: dict) -> list:
     motion is off the measured mean friction by more than 10%."""
     out = []
     q = params.get("quality") or {}
+    fit = params.get("fit") or {}
+    c_fit = fit.get("cutoff_hz")
+    c_val = ((params.get("inertia_fit") or {}).get("validation") or {}).get("cutoff_hz")
+    likely = []
+    if c_fit and c_val and c_fit > 1.5 * c_val:
+        likely.append(
+            f"acceleration noise: the filter's {c_fit:.3g} Hz is above the highest cutoff "
+            f"where J's acceleration is clean ({c_val:.3g} Hz; pass --cutoff {c_val:.3g})"
+        )
+    if not (params.get("load") or {}).get("order"):
+        likely.append(
+            "a position-dependent load (gravity, cogging: --load gravity or --load fourier:N)"
+        )
+    likely += [
+        "a resonance (--resonance HZ)",
+        "the effort's unit or sign (--effort-unit; is tau the commanded effort?)",
+    ]
     for key, what in (("effort_static", "static"), ("effort_dynamic", "dynamic")):
         r2 = (q.get(key) or {}).get("r2")
         if r2 is not None and not r2 >= 0:
             out.append(
                 f"effort fit ({what}) r2 {r2:.3g} < 0: the model explains the effort worse "
-                "than its mean; likely missing: a position-dependent load (gravity, cogging: "
-                "--load gravity or --load fourier:N), a resonance (--resonance HZ), or the "
-                "effort's unit or sign (--effort-unit; is tau the commanded effort?)"
+                f"than its mean; likely missing: {'; '.join(likely)}"
             )
     bad = []
     for g in q.get("segments") or []:
@@ -392,6 +426,7 @@ def _inertia_report(ifit, J_fixed):
         "identifiability": ifit.identifiability,
         "candidates": ifit.candidates,
         "warnings": ifit.warnings,
+        "compliance": ifit.compliance,
     }
 
 
@@ -530,6 +565,7 @@ def _assemble(
     windows,
     method,
     unc,
+    tau_load,
 ):
     from fricjax.fuzzy import fuzzy_steady_state
 
@@ -591,7 +627,7 @@ def _assemble(
                 "r2": static.r2,
                 "rows": int(len(static.rows.v)),
             },
-            "effort_dynamic": _quality(prep.tau, tau_pred),
+            "effort_dynamic": _quality(prep.tau + tau_load, tau_pred + tau_load),
             "friction_dynamic": _quality(f_meas, f_model),
             "sigma0_rmse_on_reversals": s0_rmse,
             "dynamic_loss_start": dyn.loss_start,

@@ -30,6 +30,23 @@ def summary_lines(params: dict) -> list[str]:
             f"{s['fs_pos']:.4g}/{s['fs_neg']:.4g} {u['effort']} (+/-), viscous {s['fv']:.4g} "
             f"{u['damping']}, Stribeck velocity {s['vs']:.4g} {u['qd']}"
         )
+    ld = params.get("load") or {}
+    if ld.get("order"):
+        sc = ld.get("heldout_rmse") or {}
+        how = ld.get("chosen_by", "")
+        lines.append(
+            f"load: {ld['model']} (order {ld['order']}), first harmonic m g l "
+            f"{ld['mgl']:.4g} {u['effort']} sin(q + {ld['q0']:.4g}); {how}"
+            + (f"; held-out RMS {', '.join(f'{k} {v:.3g}' for k, v in sc.items())}" if sc else "")
+        )
+    comp = (params.get("inertia_fit") or {}).get("compliance")
+    if comp:
+        lines.append(
+            f"compliance found from the log: J {comp['plateau_inertia']:.4g} at "
+            f"{comp['plateau_hz'][0]:.3g}..{comp['plateau_hz'][1]:.3g} Hz, "
+            f"{comp['drift_inertia']:.4g} at {comp['drift_hz']:.3g} Hz: the first resonance "
+            f"lies above about {comp['cap_hz']:.3g} Hz; cutoffs capped at {comp['cap_hz']:.3g} Hz"
+        )
     fz = params.get("fuzzy") or {}
     nodes = fz.get("nodes") or []
     lines.append(

@@ -298,3 +298,144 @@ def lugre_log(*, bandwidth=30.0, counts=2**17, noise=0.003, bias=0.08, seed=0, p
     vv = np.concatenate([-np.geomspace(0.001, 0.6, 40)[::-1], np.geomspace(0.001, 0.6, 40)])
     truth = {"inertia": J, "bias": bias, "curve": (vv, lugre_static(vv, p)), "params": dict(p)}
     return log, truth
+
+
+# ------------------------------------------------------------------------------ issue 27 joints
+# A gravity-loaded link and a two-mass compliant joint (MuJoCo), the sharp-Coulomb rigid joint.
+
+
+def _pd_servo_log(m, t, qr, qdr, kp, kd, noise, counts, seed, n_sub):
+    """Run MuJoCo model ``m`` under a 1 kHz PD servo on dof 0 (zero-order hold; amplifier
+    noise into the plant, not the log): ``{"t", "q", "tau"}`` with ``q`` quantized."""
+    import mujoco
+
+    d = mujoco.MjData(m)
+    rng = np.random.default_rng(seed)
+    q = np.empty(len(t))
+    tau = np.empty(len(t))
+    for k in range(len(t)):
+        q[k] = d.qpos[0]
+        tau[k] = kp * (qr[k] - d.qpos[0]) + kd * (qdr[k] - d.qvel[0])
+        d.qfrc_applied[0] = tau[k] + noise * rng.standard_normal()
+        mujoco.mj_step(m, d, nstep=n_sub)
+    return {"t": t, "q": quantize(q, counts), "tau": tau}
+
+
+def gravity_log(
+    *,
+    mgl=2.0,
+    inertia=0.08,
+    q0=0.4,
+    fc=0.3,
+    fv=0.15,
+    bandwidth=25.0,
+    counts=2**16,
+    noise=0.005,
+    seed=5,
+    timestep=1e-4,
+    **ref_kw,
+):
+    """A MuJoCo link on a horizontal hinge (gravity ``-z``, axis ``y``): the centre of mass at
+    ``l`` from the axis gives the load ``m g l sin(q + q0)`` (``q0``: the zero of the encoder
+    away from the horizontal); total inertia ``inertia`` about the hinge (body + armature),
+    stiff friction loss ``fc`` and damping ``fv``. 1 kHz PD servo (no gravity feed-forward).
+    Returns ``(log, truth)``."""
+    import mujoco
+
+    g = 9.81
+    mass = 1.0
+    ll = mgl / (mass * g)
+    i_com = 0.01
+    arm = inertia - i_com - mass * ll * ll
+    assert arm > 0
+    # encoder q = hinge angle - q0... the hinge's own zero: the link at angle q0 above +x
+    cx, cz = ll * np.cos(q0), -ll * np.sin(q0)
+    # MuJoCo: rotation by q about +y takes x to -z; the gravity torque about +y of a mass at
+    # (x, z) is m g x: with the COM at angle phi below +x after rotation, m g l cos(q + phi)
+    xml = f"""
+<mujoco>
+  <option timestep="{timestep:g}" gravity="0 0 -{g}" integrator="implicitfast"/>
+  <worldbody>
+    <body name="link">
+      <joint name="hinge" type="hinge" axis="0 1 0" armature="{arm:.10g}" damping="{fv:g}"
+             frictionloss="{fc:g}" solreffriction="{2 * timestep:g} 1"/>
+      <inertial pos="{cx:.10g} 0 {cz:.10g}" mass="{mass:g}" diaginertia="{i_com} {i_com} {i_com}"/>
+    </body>
+  </worldbody>
+</mujoco>"""
+    m = mujoco.MjModel.from_xml_string(xml)
+    t, qr, qdr, _ = issue_reference(**ref_kw)
+    kp, kd = pd_gains(bandwidth, inertia)
+    log = _pd_servo_log(m, t, qr, qdr, kp, kd, noise, counts, seed, int(round(1e-3 / timestep)))
+    # the gravity torque the drive works against at q, from MuJoCo itself (qfrc_bias at rest)
+    d = mujoco.MjData(m)
+    qs = np.linspace(-np.pi, np.pi, 73)
+    gt = []
+    for qq in qs:
+        d.qpos[0], d.qvel[0] = qq, 0.0
+        mujoco.mj_forward(m, d)
+        gt.append(float(d.qfrc_bias[0]))
+    truth = {
+        "inertia": inertia,
+        "mgl": mgl,
+        "fc": fc,
+        "fv": fv,
+        "load_q": qs,
+        "load_tau": np.asarray(gt),
+    }
+    return log, truth
+
+
+def compliant_log(
+    *,
+    motor_inertia=0.01,
+    link_inertia=0.02,
+    resonance=35.0,
+    zeta=0.05,
+    fc=0.3,
+    fv=0.1,
+    bandwidth=25.0,
+    counts=2**18,
+    noise=0.003,
+    seed=6,
+    timestep=1e-4,
+    **ref_kw,
+):
+    """A MuJoCo two-mass joint: a motor body (inertia ``motor_inertia``, friction loss ``fc``,
+    damping ``fv``, the encoder and the drive torque) and a link body on a spring hinge
+    (stiffness for a first resonance ``resonance`` Hz, damping ratio ``zeta``); 1 kHz PD on the
+    motor position (gains for the total inertia). Returns ``(log, truth)``."""
+    Jm, Jl = motor_inertia, link_inertia
+    w = 2 * np.pi * resonance
+    k = w * w / (1 / Jm + 1 / Jl)
+    c = 2 * zeta * np.sqrt(k * Jm * Jl / (Jm + Jl))
+    import mujoco
+
+    xml = f"""
+<mujoco>
+  <option timestep="{timestep:g}" gravity="0 0 0" integrator="implicitfast"/>
+  <worldbody>
+    <body name="motor">
+      <joint name="m" type="hinge" axis="0 0 1" damping="{fv:g}" frictionloss="{fc:g}"
+             solreffriction="{2 * timestep:g} 1"/>
+      <inertial pos="0 0 0" mass="1" diaginertia="0.01 0.01 {Jm:.10g}"/>
+      <body name="link">
+        <joint name="spring" type="hinge" axis="0 0 1" stiffness="{k:.10g}" damping="{c:.10g}"/>
+        <inertial pos="0 0 0" mass="1" diaginertia="0.01 0.01 {Jl:.10g}"/>
+      </body>
+    </body>
+  </worldbody>
+</mujoco>"""
+    m = mujoco.MjModel.from_xml_string(xml)
+    t, qr, qdr, _ = issue_reference(**ref_kw)
+    kp, kd = pd_gains(bandwidth, Jm + Jl)
+    log = _pd_servo_log(m, t, qr, qdr, kp, kd, noise, counts, seed, int(round(1e-3 / timestep)))
+    truth = {
+        "inertia": Jm + Jl,
+        "motor_inertia": Jm,
+        "resonance": resonance,
+        "antiresonance": np.sqrt(k / Jl) / (2 * np.pi),
+        "fc": fc,
+        "fv": fv,
+    }
+    return log, truth

@@ -131,8 +131,29 @@ def register(subparsers) -> None:
         help="static map: Stribeck (default) or plain Coulomb + viscous fitted on the steady "
         "segments (the fuzzy levels follow it)",
     )
+    p.add_argument(
+        "--load",
+        type=checked(_load),
+        default="auto",
+        help="position-dependent load identified with J, bias and friction: auto (default: "
+        "none, gravity or a Fourier series in q of order 2..3, by held-out torque error; "
+        "revolute joints), none, gravity (m g l sin(q + q0)) or fourier:N (harmonics 1..N "
+        "of one revolution)",
+    )
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
     p.set_defaults(func=run)
+
+
+def _load(text):
+    """``--load``: auto, none, gravity or fourier:N (checked by ``parse_load``)."""
+    from fricjax.errors import SpecError
+    from fricjax.identify.inertia import parse_load
+
+    try:
+        parse_load(text)
+    except ValueError as e:
+        raise SpecError(str(e).replace("load:", "--load:", 1)) from None
+    return text
 
 
 def _segments(text):
@@ -203,6 +224,7 @@ def run(args) -> int:
         method=args.method,
         inertia=args.inertia,
         steady_source=args.steady_source,
+        load=args.load,
         progress=not args.no_progress,
     )
     if args.model == "coulomb-viscous":
