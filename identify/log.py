@@ -338,14 +338,6 @@ def load_log(
     q = data["q"] * scale
     qd = data["qd"] * scale if "qd" in data else None
     tau = data["tau"]
-    t_span = float(np.ptp(tau))
-    if t_span <= 1e-12 * max(float(np.max(np.abs(tau))), 1e-300):
-        what = "all zero" if not np.any(tau) else f"constant ({float(tau[0]):.6g})"
-        raise DataError(
-            f"{name}: effort column {names['tau']!r} is {what}: no effort to identify from; "
-            "log the commanded torque (or current times the torque constant) in it, or map "
-            "the right column with --columns tau=NAME"
-        )
 
     span = float(np.ptp(q))
     steps_q = np.abs(np.diff(q))
@@ -385,6 +377,21 @@ def load_log(
         "notes": notes,
     }
     return Log(t=t, q=q, tau=tau, qd=qd, dt=dt, kind=kind, info=info)
+
+
+def check_effort(log: Log) -> None:
+    """Refuse a log whose effort column is all zero or constant (nothing to identify from):
+    one :class:`DataError` line naming the column. ``load_log`` accepts such a log (a
+    position-only log has uses); :func:`fricjax.identify.identify` calls this first."""
+    tau = np.asarray(log.tau, float)
+    if np.ptp(tau) <= 1e-12 * max(float(np.max(np.abs(tau))), 1e-300):
+        what = "all zero" if not np.any(tau) else f"constant ({float(tau[0]):.6g})"
+        col = (log.info.get("columns") or {}).get("tau", "tau")
+        raise DataError(
+            f"{log.info.get('file', 'log')}: effort column {col!r} is {what}: no effort to "
+            "identify from; log the commanded torque (or current times the torque constant) "
+            "in it, or map the right column with --columns tau=NAME"
+        )
 
 
 def data_val(data, names, i, col):

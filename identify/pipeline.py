@@ -25,7 +25,7 @@ from .dynamic import (
     simulate_fuzzy,
 )
 from .inertia import InertiaFit, fit_inertia
-from .log import Log, load_log
+from .log import Log, check_effort, load_log
 from .params import FORMAT
 from .prepare import (
     Prepared,
@@ -138,6 +138,7 @@ def identify(
     """
     if not isinstance(log, Log):
         log = load_log(log, **load_kwargs)
+    check_effort(log)
     from .inertia import load_torque, parse_load
     from .prepare import auto_cutoff
 

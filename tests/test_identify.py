@@ -379,6 +379,15 @@ def test_params_roundtrip_to_joint(tmp_path):
     back = load_params(tmp_path / "p.json")
     j = params_to_joint(back)
     assert j.inertia == 0.01 and j.friction.sigma0 == 2e3
+    assert j.load is None  # a file written before the "load" block: no load
+    d["load"] = {"model": "gravity", "order": 1, "sin": [1.2], "cos": [-0.5]}
+    write_json_atomic(tmp_path / "g.json", d)
+    jg = params_to_joint(load_params(tmp_path / "g.json"))
+    assert jg.load.sin == (1.2,) and jg.load.cos == (-0.5,)
+    d["load"] = {"order": 1, "sin": "x", "cos": []}
+    write_json_atomic(tmp_path / "h.json", d)
+    with pytest.raises(DataError, match="load.sin"):
+        load_params(tmp_path / "h.json")
     fz = params_to_joint(back, model="fuzzy").friction
     assert isinstance(fz, FuzzyParams) and isinstance(fz.membership, Triangular)
     (tmp_path / "q.json").write_text(json.dumps({"format": "other"}))

@@ -85,6 +85,8 @@ def _check_inertia(log, truth):
     assert fit.validation_rmse <= fit.idim["validation_rmse"]
     ident = fit.identifiability
     assert ident["relative"] < 0.05 and ident["condition"] < 100 and not fit.warnings
+    # a rigid joint without a load: no compliance found, no load chosen (issue 27)
+    assert fit.compliance is None and fit.load is None
     # the true J lies within a few standard errors (the model error is not in them)
     assert abs(fit.inertia - truth["inertia"]) <= max(4 * ident["inertia_std"], 0.01 * fit.inertia)
     return fit
