@@ -517,7 +517,7 @@ def uncertainty_box(sigma0, sigma0_curve, n_eff_sigma0, d0, d0_halfwidth):
 def stribeck_decay(v, vs, delta):
     """``exp(-(|v|/vs)^delta)`` in numpy without overflow: as ``exp(-exp(delta log(|v|/vs)))``
     with the exponent clipped at 700 (where the decay is 0 to double precision anyway); 1 at
-    ``v = 0``. Shape of ``v``."""
+    ``v = 0``. ``v``, ``vs`` [rad/s] (m/s); returns the shape of ``v``."""
     av = np.abs(np.asarray(v, float)) / float(vs)
     z = float(delta) * np.log(np.maximum(av, 1e-300))
     return np.where(av > 0, np.exp(-np.exp(np.minimum(z, 700.0))), 1.0)
