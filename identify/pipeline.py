@@ -159,6 +159,10 @@ def identify(
             fc = min(fc, resonance / 4.0)
         elif ifit is not None and ifit.compliance:
             fc = min(fc, ifit.compliance["cap_hz"])
+        if ifit is not None:
+            # no higher than where the acceleration is clean (the inertia fit's validation
+            # cutoff: errors-in-variables correction <= 2%); above it J qdd is mostly noise
+            fc = min(fc, ifit.validation_cutoff)
     prep = prepare(log, cutoff=fc)
     load_block = ifit.load if ifit is not None else None
     tau_load = load_torque(load_block, prep.q)

@@ -36,7 +36,8 @@ def summary_lines(params: dict) -> list[str]:
         how = ld.get("chosen_by", "")
         lines.append(
             f"load: {ld['model']} (order {ld['order']}), first harmonic m g l "
-            f"{ld['mgl']:.4g} {u['effort']} sin(q + {ld['q0']:.4g}); {how}"
+            f"{ld['mgl']:.4g} {u['effort']} sin(q {'-' if ld['q0'] < 0 else '+'} "
+            f"{abs(ld['q0']):.4g}); {how}"
             + (f"; held-out RMS {', '.join(f'{k} {v:.3g}' for k, v in sc.items())}" if sc else "")
         )
     comp = (params.get("inertia_fit") or {}).get("compliance")

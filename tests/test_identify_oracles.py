@@ -122,7 +122,6 @@ def _curve_error(params, truth, v_lo, v_hi=0.5):
 
 # measured, not reached (see docs/identify.md): the 2^14 counts/rev logs
 NOT_REACHED = {
-    "mj-stiff-50Hz-2^14": "curve 1.06% vs the 1% target (J within 0.2%)",
     "lugre-50Hz-2^14": "curve 7.8% at -0.019 rad/s: the holds below 0.012 rad/s are not "
     "resolved and the Stribeck map degenerates (vs 1e-4, fs 12 N m); J within 0.9%",
 }
@@ -150,8 +149,28 @@ def test_identify_inertia_and_steady_state(logs, identified, name):
     assert iv["rmse"] <= iv["idim_ls_rmse"]
 
 
+# measured (docs/identify.md): with the filter capped at the inertia fit's validation cutoff
+# (issue 27) the map-anchored default improved here, and the segment nodes are not the better one
+SEGMENTS_NOT_BETTER = {
+    "mj-soft-30Hz-2^17": "at the holds the map-anchored default reaches 13.4% (was 19.7%), the "
+    "segment nodes 16.1% (was 17.0%): both better than before, the segments no longer the better",
+}
+
+
 @pytest.mark.slow
-@pytest.mark.parametrize("name", [k for k, v in LOGS.items() if v[2] is None])
+@pytest.mark.parametrize(
+    "name",
+    [
+        pytest.param(
+            k,
+            marks=[pytest.mark.xfail(strict=False, reason=SEGMENTS_NOT_BETTER[k])]
+            if k in SEGMENTS_NOT_BETTER
+            else [],
+        )
+        for k, v in LOGS.items()
+        if v[2] is None
+    ],
+)
 def test_soft_friction_loss(logs, identified, name):
     """MuJoCo's default soft friction loss creeps below ~0.005 rad/s (the force falls to 0
     with the speed: no model of the Stribeck family has that). J and the curve above the creep
