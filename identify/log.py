@@ -449,6 +449,21 @@ def _real_column(v, name) -> np.ndarray:
         raise DataError(f"<dict>: column {name!r} is not numbers; pass float arrays") from None
 
 
+def check_effort(log: Log) -> None:
+    """Refuse a log whose effort column is all zero or constant (nothing to identify from):
+    one :class:`DataError` line naming the column. ``load_log`` accepts such a log (a
+    position-only log has uses); :func:`fricjax.identify.identify` calls this first."""
+    tau = np.asarray(log.tau, float)
+    if np.ptp(tau) <= 1e-12 * max(float(np.max(np.abs(tau))), 1e-300):
+        what = "all zero" if not np.any(tau) else f"constant ({float(tau[0]):.6g})"
+        col = (log.info.get("columns") or {}).get("tau", "tau")
+        raise DataError(
+            f"{log.info.get('file', 'log')}: effort column {col!r} is {what}: no effort to "
+            "identify from; log the commanded torque (or current times the torque constant) "
+            "in it, or map the right column with --columns tau=NAME"
+        )
+
+
 def data_val(data, names, i, col):
     """The value of log column ``col`` at row ``i`` as text (for error messages)."""
     for k, nm in names.items():

@@ -25,7 +25,7 @@ from .dynamic import (
     simulate_fuzzy,
 )
 from .inertia import InertiaFit, fit_inertia
-from .log import Log, load_log
+from .log import Log, check_effort, load_log
 from .params import FORMAT
 from .prepare import (
     Prepared,
@@ -100,6 +100,7 @@ def identify(
     maxiter: int = 40,
     inertia: str | float = "cv",
     steady_source: str = "map",
+    load=None,
     progress: bool = False,
     **load_kwargs,
 ) -> Identification:
@@ -127,18 +128,47 @@ def identify(
     constant-velocity segments' speeds and anchors the steady state on their mean friction
     (a data-driven curve, for friction the Stribeck family does not fit, e.g. a joint that
     creeps below its friction level); with ``nodes`` given it is ignored.
+    ``load``: the position-dependent load (:func:`fricjax.identify.inertia.parse_load`):
+    None/``"auto"`` (default: none, gravity or a Fourier series of order 2..3 in ``q``, chosen
+    by :func:`fit_inertia`'s held-out criterion, revolute joints only), ``"none"``,
+    ``"gravity"`` (``m g l sin(q + q0)``) or ``"fourier:N"``; identified with ``J``, bias and
+    friction, then subtracted from the effort before the friction fits (``params["load"]``).
+    With ``inertia`` ``"joint"`` or a number, a load is fitted only when forced.
     ``progress``: tqdm bar on stderr.
     """
     if not isinstance(log, Log):
         log = load_log(log, **load_kwargs)
+    check_effort(log)
+    from .inertia import load_torque, parse_load
     from .prepare import auto_cutoff
 
+    order = parse_load(load)
+    if isinstance(inertia, str) and inertia not in ("cv", "joint"):
+        from fricjax.errors import ParameterError, message
+
+        raise ParameterError(
+            message("inertia", "'cv', 'joint' or a number", inertia, "pass one of them")
+        )
+    ifit = None
+    if inertia == "cv" or order:
+        ifit = fit_inertia(log, max_cutoff=resonance / 4.0 if resonance else cutoff, load=order)
     fc = cutoff
     if fc is None:
         fc = auto_cutoff(log.q, log.dt)
         if resonance:
             fc = min(fc, resonance / 4.0)
+        elif ifit is not None and ifit.compliance:
+            fc = min(fc, ifit.compliance["cap_hz"])
+        if ifit is not None:
+            # no higher than where the acceleration is clean (the inertia fit's validation
+            # cutoff: errors-in-variables correction <= 2%); above it J qdd is mostly noise
+            fc = min(fc, ifit.validation_cutoff)
     prep = prepare(log, cutoff=fc)
+    load_block = ifit.load if ifit is not None else None
+    tau_load = load_torque(load_block, prep.q)
+    if load_block and load_block["order"]:
+        # the identified load off the effort: the friction fits see tau - load(q)
+        prep = prep._replace(tau=prep.tau - tau_load, tau_raw=prep.tau_raw - tau_load)
     bar = None
     if progress:
         from tqdm import tqdm
@@ -162,27 +192,22 @@ def identify(
         v_noise = _velocity_noise(prep)
         v_min = 10 * v_noise
         rows = _rows(prep, segs, revs, v_min)
-        ifit = None
-        if isinstance(inertia, str) and inertia not in ("cv", "joint"):
-            from fricjax.errors import ParameterError, message
-
-            raise ParameterError(
-                message("inertia", "'cv', 'joint' or a number", inertia, "pass one of them")
-            )
         if inertia == "cv":
-            ifit = fit_inertia(log, max_cutoff=resonance / 4.0 if resonance else cutoff)
             J_fixed = ifit.inertia
         elif inertia == "joint":
             J_fixed = None
         else:
             J_fixed = float(inertia)
         _, hunting = _hunting(log, prep, segs, len(rows.v) - len(segs))
+        held = None
         if J_fixed is None:
             static = fit_static(rows, bias=bias, robust=True, progress=bar)
         else:
             held = Rows(np.zeros_like(rows.qdd), rows.v, rows.tau - J_fixed * rows.qdd, rows.w)
             st0 = fit_static(held, bias=bias, robust=True, progress=bar)
             static = st0._replace(inertia=float(J_fixed), rows=rows)
+        srows = rows if J_fixed is None else held
+        static, static_choice = _simplest_static(static, srows, bias, J_fixed)
         J, b, st = static.inertia, static.bias, static.stribeck
         sdata = segment_stats(prep, segs, J, b)
         # raw effort: the filter would smear the presliding transients the dynamic model must fit
@@ -298,8 +323,13 @@ def identify(
         windows,
         method,
         uncertainty_box(s0, curve, n_eff_rev, float(dyn.fuzzy.d0), dyn.d0_halfwidth),
+        tau_load,
     )
+    params["load"] = load_block or {"model": "none", "order": 0, "sin": [], "cos": []}
     params["inertia_fit"] = _inertia_report(ifit, J_fixed)
+    params["fit"]["static_model"] = static_choice
+    if static_choice["model"] == "coulomb-viscous":
+        params["stribeck"]["model"] = "coulomb-viscous"
     for sq, fl in zip(params["quality"]["segments"], hunting):
         sq["hunting"] = bool(fl)
     params["warnings"] = list(params["inertia_fit"]["warnings"])
@@ -310,9 +340,79 @@ def identify(
             "mean friction there is below the friction at the mean speed; stiffen the "
             "position loop or hold longer"
         )
+    params["warnings"] += sanity_warnings(params)
     return Identification(
         log, prep, segs, revs, static, sdata, s0, curve, dyn, f_meas, f_model, params, ifit
     )
+
+
+def _simplest_static(static, rows, bias, J_fixed, margin: float = 0.01):
+    """The simplest static map the data supports: where the Stribeck fit is degenerate
+    (:func:`degenerate_stribeck`: ``fs < fc`` or the exponent ran away), Coulomb + viscous
+    replaces it unless the Stribeck class's held-out effort RMS (:func:`heldout_static_rmse`)
+    is lower by more than ``margin`` (relative). Returns ``(static, choice dict)``."""
+    from .static import degenerate_stribeck, heldout_static_rmse
+
+    why = degenerate_stribeck(static.stribeck)
+    if not why:
+        return static, {"model": "stribeck", "chosen_by": "not degenerate"}
+    rs, rc = heldout_static_rmse(rows, static.stribeck, bias)
+    choice = {
+        "degenerate": why,
+        "heldout_rmse": {"stribeck": rs, "coulomb-viscous": rc},
+        "criterion": "held-out effort RMS on 5 interleaved folds of the static rows; "
+        f"Coulomb + viscous unless the Stribeck class is lower by more than {margin:.0%}",
+    }
+    if not rs < (1 - margin) * rc:
+        cv = fit_static(rows, bias=bias, with_stribeck=False, robust=True)
+        if J_fixed is not None:
+            cv = cv._replace(inertia=float(J_fixed), rows=static.rows)
+        return cv, {"model": "coulomb-viscous", **choice}
+    return static, {"model": "stribeck", **choice}
+
+
+def sanity_warnings(params: dict) -> list:
+    """What must not pass silently: an effort fit worse than the effort's own mean (r^2 < 0,
+    with what is likely missing) and holds where the fuzzy model simulated over the logged
+    motion is off the measured mean friction by more than 10%."""
+    out = []
+    q = params.get("quality") or {}
+    fit = params.get("fit") or {}
+    c_fit = fit.get("cutoff_hz")
+    c_val = ((params.get("inertia_fit") or {}).get("validation") or {}).get("cutoff_hz")
+    likely = []
+    if c_fit and c_val and c_fit > 1.5 * c_val:
+        likely.append(
+            f"acceleration noise: the filter's {c_fit:.3g} Hz is above the highest cutoff "
+            f"where J's acceleration is clean ({c_val:.3g} Hz; pass --cutoff {c_val:.3g})"
+        )
+    if not (params.get("load") or {}).get("order"):
+        likely.append(
+            "a position-dependent load (gravity, cogging: --load gravity or --load fourier:N)"
+        )
+    likely += [
+        "a resonance (--resonance HZ)",
+        "the effort's unit or sign (--effort-unit; is tau the commanded effort?)",
+    ]
+    for key, what in (("effort_static", "static"), ("effort_dynamic", "dynamic")):
+        r2 = (q.get(key) or {}).get("r2")
+        if r2 is not None and not r2 >= 0:
+            out.append(
+                f"effort fit ({what}) r2 {r2:.3g} < 0: the model explains the effort worse "
+                f"than its mean; likely missing: {'; '.join(likely)}"
+            )
+    bad = []
+    for g in q.get("segments") or []:
+        f, fm = float(g["friction"]), float(g["fuzzy_model"])
+        if abs(fm - f) > 0.1 * abs(f):
+            bad.append(f"{g['velocity']:.3g} ({(fm - f) / abs(f):+.0%})")
+    if bad:
+        out.append(
+            "fuzzy model off the holds by more than 10% (simulated over the logged motion, "
+            f"mean over each hold) at v = {', '.join(bad)}: the friction there is not what "
+            "the model says; check those holds (hunting, creep) or pass --steady-source segments"
+        )
+    return out
 
 
 def _inertia_report(ifit, J_fixed):
@@ -334,6 +434,7 @@ def _inertia_report(ifit, J_fixed):
         "identifiability": ifit.identifiability,
         "candidates": ifit.candidates,
         "warnings": ifit.warnings,
+        "compliance": ifit.compliance,
     }
 
 
@@ -420,13 +521,22 @@ def uncertainty_box(sigma0, sigma0_curve, n_eff_sigma0, d0, d0_halfwidth):
     return out
 
 
+def stribeck_decay(v, vs, delta):
+    """``exp(-(|v|/vs)^delta)`` in numpy without overflow: as ``exp(-exp(delta log(|v|/vs)))``
+    with the exponent clipped at 700 (where the decay is 0 to double precision anyway); 1 at
+    ``v = 0``. ``v``, ``vs`` [rad/s] (m/s); returns the shape of ``v``."""
+    av = np.abs(np.asarray(v, float)) / float(vs)
+    z = float(delta) * np.log(np.maximum(av, 1e-300))
+    return np.where(av > 0, np.exp(-np.exp(np.minimum(z, 700.0))), 1.0)
+
+
 def _np_level(st, v):
     """``g(v)`` of the static map (numpy: no jit compile per node count)."""
     v = np.asarray(v, float)
     pos = v >= 0
     fc = np.where(pos, st.fc_pos, st.fc_neg)
     fs = np.where(pos, st.fs_pos, st.fs_neg)
-    return fc + (fs - fc) * np.exp(-(np.abs(v / st.vs) ** st.delta))
+    return fc + (fs - fc) * stribeck_decay(v, st.vs, st.delta)
 
 
 def _steady_on_map(st):
@@ -463,6 +573,7 @@ def _assemble(
     windows,
     method,
     unc,
+    tau_load,
 ):
     from fricjax.fuzzy import fuzzy_steady_state
 
@@ -524,7 +635,7 @@ def _assemble(
                 "r2": static.r2,
                 "rows": int(len(static.rows.v)),
             },
-            "effort_dynamic": _quality(prep.tau, tau_pred),
+            "effort_dynamic": _quality(prep.tau + tau_load, tau_pred + tau_load),
             "friction_dynamic": _quality(f_meas, f_model),
             "sigma0_rmse_on_reversals": s0_rmse,
             "dynamic_loss_start": dyn.loss_start,

@@ -19,15 +19,34 @@ def summary_lines(params: dict) -> list[str]:
     s = params.get("stribeck", {})
     q = params.get("quality", {})
     r2 = (q.get("effort_dynamic") or q.get("effort_static") or {}).get("r2", math.nan)
+    r2_text = f"{r2:.4f}" if not r2 < 0 else f"{r2:.3g} (below 0: worse than the mean; see warning)"
     lines = [
         f"inertia {params['inertia']:.4g} {u['inertia']}, bias {params['bias']:.4g} "
-        f"{u['effort']}, effort fit r2 {r2:.4f}",
+        f"{u['effort']}, effort fit r2 {r2_text}",
     ]
     if s:
         lines.append(
             f"friction: Coulomb {s['fc_pos']:.4g}/{s['fc_neg']:.4g} {u['effort']}, static "
             f"{s['fs_pos']:.4g}/{s['fs_neg']:.4g} {u['effort']} (+/-), viscous {s['fv']:.4g} "
             f"{u['damping']}, Stribeck velocity {s['vs']:.4g} {u['qd']}"
+        )
+    ld = params.get("load") or {}
+    if ld.get("order"):
+        sc = ld.get("heldout_rmse") or {}
+        how = ld.get("chosen_by", "")
+        lines.append(
+            f"load: {ld['model']} (order {ld['order']}), first harmonic m g l "
+            f"{ld['mgl']:.4g} {u['effort']} sin(q {'-' if ld['q0'] < 0 else '+'} "
+            f"{abs(ld['q0']):.4g}); {how}"
+            + (f"; held-out RMS {', '.join(f'{k} {v:.3g}' for k, v in sc.items())}" if sc else "")
+        )
+    comp = (params.get("inertia_fit") or {}).get("compliance")
+    if comp:
+        lines.append(
+            f"compliance found from the log: J {comp['plateau_inertia']:.4g} at "
+            f"{comp['plateau_hz'][0]:.3g}..{comp['plateau_hz'][1]:.3g} Hz, "
+            f"{comp['drift_inertia']:.4g} at {comp['drift_hz']:.3g} Hz: the first resonance "
+            f"lies above about {comp['cap_hz']:.3g} Hz; cutoffs capped at {comp['cap_hz']:.3g} Hz"
         )
     fz = params.get("fuzzy") or {}
     nodes = fz.get("nodes") or []
