@@ -168,10 +168,21 @@ def verify_controller(src) -> dict:
     "p_min_eig": float, "max_real": (m,) [1/s], "pole_radius": (m,) [rad/s],
     "hinf_below_gamma": (m,) bool, "gain_norm": float}``.
     """
-    d = src if isinstance(src, dict) and "A" in src else load_controller(src)
-    A, B1, B2, C1, D2, D1 = (np.asarray(d[k], float) for k in ("A", "B1", "B2", "C1", "D2", "D1"))
-    K, P, gamma = np.asarray(d["K"], float), np.asarray(d["P"], float), float(d["gamma"])
-    max_pole, gain_bound = float(d["max_pole"]), float(d["gain_bound"])
+    try:  # null, strings or ragged lists: a reason, never an exception
+        d = src if isinstance(src, dict) and "A" in src else load_controller(src)
+        A, B1, B2, C1, D2, D1 = (
+            np.asarray(d[k], float) for k in ("A", "B1", "B2", "C1", "D2", "D1")
+        )
+        K, P, gamma = np.asarray(d["K"], float), np.asarray(d["P"], float), float(d["gamma"])
+        max_pole, gain_bound = float(d["max_pole"]), float(d["gain_bound"])
+        if A.ndim != 3 or A.shape[1] != A.shape[2]:
+            raise ValueError(f"A has shape {A.shape}")
+    except (TypeError, ValueError, KeyError) as err:
+        why = f"the certificate's matrices are not finite numbers of matching shapes ({err})"
+        return {"ok": False, "reasons": [why], "lmi_max_eig": np.zeros(0),
+                "pole_lmi_max_eig": np.zeros(0), "p_min_eig": math.nan, "max_real": np.zeros(0),
+                "pole_radius": np.zeros(0), "hinf_below_gamma": np.zeros(0, bool),
+                "gain_norm": math.nan}  # fmt: skip
     m, n = A.shape[0], A.shape[1]
     reasons = []
     nanv = np.full(m, np.nan)
@@ -336,6 +347,16 @@ def binding_reasons(d: dict) -> list:
     return reasons
 
 
+def _square(x, n: int):
+    """``x`` as a finite float64 ``(n, n)`` matrix, or None (null, a string, a ragged or a
+    non-finite list): a malformed certificate is a reason, never an exception."""
+    try:
+        M = array(x)
+    except (TypeError, ValueError):
+        return None
+    return M if M.shape == (n, n) and np.all(np.isfinite(M)) else None
+
+
 def _common_check(P, A, margin):
     """``(p_min, min_eig (m,))``: the least eigenvalue of ``P`` relative to ``||P||_2`` and, per
     vertex, of ``(1 - margin) P - A_k' P A_k`` relative to ``||P||_2`` minus the rounding floor
@@ -399,7 +420,7 @@ def verify_sampled(src) -> dict:
         A = np.stack([array(v["A_cl"]) for v in verts])
         if A.ndim != 3 or A.shape[1] != A.shape[2] or not np.all(np.isfinite(A)):
             raise ValueError(f"shape {A.shape}")
-    except (TypeError, ValueError) as err:
+    except (TypeError, ValueError) as err:  # null, strings, ragged or unequal shapes
         why = [f"sampled.vertices: A_cl are not finite square matrices of one shape ({err})"]
         return {"ok": False, "reasons": reasons + why, **empty}
     m, n = A.shape[0], A.shape[1]
@@ -409,8 +430,11 @@ def verify_sampled(src) -> dict:
     if not isinstance(Ps, list) or len(Ps) != m:
         reasons.append(f"{len(Ps) if isinstance(Ps, list) else 'no'} certificates for {m} vertices")
     else:
-        for k in range(m):
-            P = array(Ps[k])
+        bad = [k for k in range(m) if _square(Ps[k], n) is None]
+        if bad:
+            reasons.append(f"sampled.P.per_vertex: not finite ({n}, {n}) matrices at {bad[:10]}")
+        for k in (k for k in range(m) if k not in bad):
+            P = _square(Ps[k], n)
             P = 0.5 * (P + P.T)
             L = P - A[k] @ P @ A[k].T
             L = 0.5 * (L + L.T)
@@ -434,8 +458,8 @@ def verify_sampled(src) -> dict:
     cmin, claim = None, d.get("certificate")
     if Pd.get("common") is not None:
         margin = _num(Pd.get("margin", 0.0))
-        P = array(Pd["common"])
-        if P.shape != (n, n) or not np.all(np.isfinite(P)) or not (0 <= margin < 1):
+        P = _square(Pd["common"], n)
+        if P is None or not (0 <= margin < 1):
             reasons.append(f"P.common is not a finite ({n}, {n}) matrix with margin in [0, 1)")
         else:
             p0, cmin = _common_check(P, A, margin)

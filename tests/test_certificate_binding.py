@@ -172,3 +172,21 @@ def test_synthesis_under_the_common_p_constraint():
         "pd", TABLE2_PD, j, {}, nodes=(0.0, 0.1), points=9, refine=0, common=True
     )
     assert r0.status == "infeasible" and "common Lyapunov matrix" in r0.binding
+
+
+@pytest.mark.parametrize("where", ["A_cl", "per_vertex", "common"])
+@pytest.mark.parametrize("bad", [None, "inf", [[1.0, 2.0], [3.0]], [[float("inf")]]])
+def test_malformed_matrices_are_reasons_not_exceptions(bound, where, bad):
+    """null, a string, a ragged or a non-finite matrix anywhere in the certificate: the verifier
+    says which matrix is unusable (issue 29 item 10) instead of raising LinAlgError/ValueError."""
+    d = copy.deepcopy(bound)
+    s = d["sampled"]
+    if where == "A_cl":
+        s["vertices"][3]["A_cl"] = bad
+    elif where == "per_vertex":
+        s["P"]["per_vertex"][3] = bad
+    else:
+        s["P"]["common"] = bad
+    rep = verify_sampled(d)
+    assert not rep["ok"]
+    assert any(where.replace("per_vertex", "P") in r or "A_cl" in r for r in rep["reasons"]), rep

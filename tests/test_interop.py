@@ -184,11 +184,17 @@ def test_verify_agrees_with_lmi_verify_json(controller_file):
         "P not positive": lambda d: d.update(P=(-np.asarray(d["P"])).tolist()),
         "NaN K": lambda d: d["K"][0].__setitem__(0, float("nan")),
         "unstable vertex": lambda d: d["vertices"][5]["A"][1].__setitem__(1, 1e5),
+        # malformed matrices are reasons, not exceptions (issue 29 item 10)
+        "null P": lambda d: d.update(P=None),
+        "string P": lambda d: d.update(P="inf"),
+        "ragged P": lambda d: d.update(P=[[1.0, 2.0], [3.0]]),
+        "ragged A": lambda d: d["vertices"][2].update(A=[[1.0], [2.0, 3.0]]),
     }
     for name, tamper in cases.items():
         d = copy.deepcopy(raw)
         tamper(d)
-        assert not verify_json(d).ok, name
+        if name.split()[0] not in ("null", "string", "ragged"):
+            assert not verify_json(d).ok, name
         r = plainjson.verify_controller(d)
         assert not r["ok"] and r["reasons"], name
     d = copy.deepcopy(raw)
