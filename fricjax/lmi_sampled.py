@@ -408,6 +408,90 @@ def _first_stable(tv: Transformed, Ks) -> int | None:
     return None
 
 
+def _nominal_radii(vs, tv, kp_range, kd_range, points):
+    """``(Kg (k, 1, 2), nom (m,), rho (k, m))``: the log grid of gains and the spectral radius
+    of every nominal node model under each."""
+    Kg = gain_grid(log_grid(kp_range, points), log_grid(kd_range, points))
+    nom = np.flatnonzero(vs.nominal)
+    rho = np.max(np.abs(np.linalg.eigvals(_hat_closed(tv, Kg, nom))), axis=-1)
+    return Kg, nom, rho
+
+
+def conflicting_nodes(vs, tv, kp_range, kd_range, points=25, skip=()):
+    """``{node: least spectral radius}`` of the nominal nodes (not in ``skip``) left unstable
+    by the gain of the grid that stabilizes the most of them (ties: the least largest radius
+    over those it stabilizes), when no gain stabilizes them all: each such node is stable for
+    some gains, but only for gains the others cannot take (on a light joint with an undamped
+    presliding spring: v = 0 only for the least ``kd``, the moving nodes only for more)."""
+    Kg, nom, rho = _nominal_radii(vs, tv, kp_range, kd_range, points)
+    keep = np.array([float(vs.node[v]) not in skip for v in nom])
+    if not keep.any():
+        return {}
+    r = rho[:, keep]
+    st = r < 1.0
+    if st.all(axis=1).any():
+        return {}
+    count = st.sum(axis=1)
+    worst = np.where(st, r, 0.0).max(axis=1)
+    best = np.lexsort((worst, -count))[0]
+    ix = nom[keep]
+    return {float(vs.node[v]): float(r[:, k].min()) for k, v in enumerate(ix) if not st[best, k]}
+
+
+#: Engineer's words for the states of the sampled loop (:mod:`fricjax.sampled_model`).
+_STATE_WORDS = {
+    "q": "the position",
+    "qd": "the velocity",
+    "z": "the friction's presliding (bristle) spring",
+    "q_link": "the gear spring",
+    "qd_link": "the gear spring",
+    "tau_m": "the current loop",
+    "tau_prev": "the one-sample delay",
+    "q_prev": "the velocity estimate",
+    "vf_prev": "the velocity filter",
+    "n_enc": "the encoder noise",
+    "c:z_hat": "the friction observer's integrator",
+    "c:vlp": "the observer's velocity low-pass",
+    "c:tau1": "the observer's torque memory",
+    "c:tau2": "the observer's torque memory",
+}
+
+
+def node_reason(vs, tv, node, kp_range, kd_range, points=25) -> str:
+    """Why the nominal model at ``node`` [rad/s] is left out, in words: whether any gain of
+    the grid stabilizes it alone; its unstable (or slowest) mode under the gain that is most
+    stable there: frequency [Hz], spectral radius and the states that take part in it most
+    (participation factors ``|v_i w_i|`` of the right and left eigenvectors, natural
+    coordinates)."""
+    Kg, nom, rho = _nominal_radii(vs, tv, kp_range, kd_range, points)
+    k = [i for i, v in enumerate(nom) if float(vs.node[v]) == float(node)][0]
+    i = int(np.argmin(rho[:, k]))
+    A = closed_loops(subset(vs, np.arange(len(vs.node)) == nom[k]), Kg[i])[0]
+    lam, R = np.linalg.eig(A)
+    L = np.linalg.inv(R)
+    j = int(np.argmax(np.abs(lam)))
+    part = np.abs(R[:, j] * L[j, :])
+    part = part / max(part.sum(), 1e-300)
+    words = []
+    for s in np.argsort(-part)[:3]:
+        nm = vs.names[s]
+        w = _STATE_WORDS.get(nm, "the DOB's disturbance filter" if nm.startswith("c:y") else nm)
+        if part[s] > 0.1 and w not in words:
+            words.append(w)
+    f = abs(float(np.angle(lam[j]))) / (2 * math.pi * vs.dt)
+    mode = "a real mode" if f < 1e-9 else f"a mode at {f:.3g} Hz"
+    alone = (
+        "no gain in the search range stabilizes its frozen model"
+        if rho[:, k].min() >= 1.0
+        else "its frozen model is stable only for gains that leave another node unstable"
+    )
+    kp, kd = -Kg[i, 0, 0], -Kg[i, 0, 1]
+    return (
+        f"v = {float(node):g}: {alone}; at its most stable gain (kp {kp:.3g}, kd {kd:.3g}) "
+        f"{mode} of spectral radius {abs(lam[j]):.5f} in {' and '.join(words) or 'the loop'}"
+    )
+
+
 def most_stable_gain(kind: str, gains, joint, box=None, *, dt=1e-3, nodes=None, points=25):
     """``(K (1, 2) or None, margin)``: of the log grid of :func:`gain_ranges`, the ``K = (-kp,
     -kd)`` stable at every vertex of the box whose nominal nodes are the most stable (the
@@ -476,7 +560,10 @@ def synthesize_search(
     # nodes whose frozen model no K of the grid stabilizes are excluded (``exclude=True``) or
     # make the request infeasible
     bad = unstabilizable_nodes(vs, tv, kp_range, kd_range, points)
+    if exclude:  # nodes each stabilizable, but not by one K together with the others
+        bad = {**bad, **conflicting_nodes(vs, tv, kp_range, kd_range, points, skip=bad)}
     info["unstabilizable_nodes"] = bad
+    info["left_out"] = {str(v): node_reason(vs, tv, v, kp_range, kd_range, points) for v in bad}
     if bad and not exclude:
         worst = max(bad, key=bad.get)
         return SampledResult(
@@ -554,6 +641,51 @@ def synthesize_search(
         info,
     )
     return res._replace(info={**info, "coordinates": {"T": tv.T, "s": tv.s * d}, "A_cl_hat": Acl})
+
+
+def nearest_feasible(kind, gains, joint, box, *, dt=1e-3, chatter_bound=None, steps=4) -> dict:
+    """The nearest request :func:`synthesize_search` answers when ``(box, chatter_bound)`` has
+    no answer: ``{"chatter_bound": the least predicted chatter of a gain stable at every vertex
+    of ``box`` [N m], ``"box_width": the largest relative half-width (bisection, ``steps``
+    halvings) certified at ``chatter_bound``, ``"left_out": {node: why}``}`` (None where
+    none was found). Each figure costs a synthesis or a few; called on a failure only."""
+    from fricjax.sampled_model import default_box
+
+    out = {"chatter_bound": None, "box_width": None, "left_out": {}}
+    loose = synthesize_search(kind, gains, joint, box, dt=dt, chatter_bound=math.inf)
+    out["left_out"] = loose.info.get("left_out", {})
+    if loose.status == "optimal":
+        # the least chatter of a gain stable at every vertex: raise the bound from the least
+        # predicted on the nominal nodes until a synthesis is certified
+        lo = synthesize_search(kind, gains, joint, box, dt=dt, chatter_bound=1e-300)
+        b = lo.predicted_chatter if math.isfinite(lo.predicted_chatter) else None
+        for _ in range(steps if b else 0):
+            if synthesize_search(kind, gains, joint, box, dt=dt, chatter_bound=b).status == (
+                "optimal"
+            ):
+                out["chatter_bound"] = float(b)
+                break
+            b *= 1.25
+        if out["chatter_bound"] is None:
+            out["chatter_bound"] = float(loose.predicted_chatter)
+    width = max((float(w) for w in (box or {}).values()), default=0.0)
+    lo_w, hi_w = 0.0, width
+    ok = None
+    for _ in range(steps if width > 0 else 0):
+        mid = 0.5 * (lo_w + hi_w) if ok is not None or lo_w > 0 else 0.5 * width
+        r = synthesize_search(
+            kind, gains, joint, default_box(mid) if mid > 0 else {}, dt=dt,
+            chatter_bound=chatter_bound,
+        )
+        if r.status == "optimal":
+            lo_w, ok = mid, mid
+        else:
+            hi_w = mid
+    if ok is None and width > 0:
+        r0 = synthesize_search(kind, gains, joint, {}, dt=dt, chatter_bound=chatter_bound)
+        ok = 0.0 if r0.status == "optimal" else None
+    out["box_width"] = ok
+    return out
 
 
 # --- JSON ----------------------------------------------------------------------------------

@@ -8,6 +8,7 @@ import math
 from typing import NamedTuple
 
 import jax.numpy as jnp
+import numpy as np
 
 from fricjax.simulate import Trajectory, rms_error
 
@@ -73,3 +74,85 @@ def default_chatter_bound(joint, reference=None, t0: float = 0.5) -> float:
     if reference is not None:
         bound = max(bound, FEEDFORWARD_MARGIN * feedforward_chatter(joint, reference, t0))
     return bound
+
+
+# --- the bound a user's drive sets (an identified joint) ----------------------------------
+
+#: Phase lag [rad] the drive's delay, zero-order hold, velocity filter and current lag may take
+#: at the design bandwidth (:func:`design_bandwidth`): 30 degrees, leaving a PD of damping
+#: :data:`DESIGN_DAMPING` about 35 degrees of phase margin.
+PHASE_BUDGET = math.pi / 6
+#: Damping ratio of the design loop (:func:`loop_chatter`).
+DESIGN_DAMPING = 0.7
+
+
+def _drive_phase(joint, dt: float, w: float) -> float:
+    """Phase lag [rad] at ``w`` [rad/s] of the drive of ``joint`` sampled at ``dt`` [s]: the
+    delay and the zero-order hold ``w dt (delay + 1/2)``, the velocity filter ``atan(w /
+    w_f)``, the current lag ``atan(w tau)``."""
+    wf = 2 * math.pi * float(joint.sensor.velocity_cutoff)
+    lag = w * dt * (float(joint.delay) + 0.5) + math.atan(float(joint.current_lag) * w)
+    return lag + (math.atan(w / wf) if math.isfinite(wf) else 0.0)
+
+
+def design_bandwidth(joint, dt: float = 1e-3) -> float:
+    """The loop bandwidth [rad/s] the drive allows: the frequency at which its phase lag
+    (:func:`_drive_phase`) reaches :data:`PHASE_BUDGET`, by bisection below Nyquist (1 kHz,
+    one-sample delay, 200 Hz filter: 215 rad/s, 34 Hz)."""
+    lo, hi = 0.0, math.pi / dt
+    if _drive_phase(joint, dt, hi) <= PHASE_BUDGET:
+        return hi
+    for _ in range(80):
+        mid = 0.5 * (lo + hi)
+        lo, hi = (mid, hi) if _drive_phase(joint, dt, mid) < PHASE_BUDGET else (lo, mid)
+    return lo
+
+
+def loop_chatter(joint, dt: float = 1e-3, bandwidth: float | None = None) -> float:
+    """RMS of ``tau_cmd[k] - tau_cmd[k-1]`` [N m or N] that the encoder step (white, variance
+    ``step^2 / 12``) and the effort noise (``torque_noise`` RMS per period) force on a PD of
+    ``bandwidth`` [rad/s] (default :func:`design_bandwidth`): ``kp = J w^2``, ``kd = 2 zeta J
+    w`` (``zeta`` :data:`DESIGN_DAMPING`, ``J`` the total inertia) on the sampled loop the
+    simulator runs (:func:`fricjax.sampled_model.sampled_model`: the velocity filter, delay and
+    lag) at the joint's rigid mechanics with its viscous friction only (the Coulomb, static and
+    bristle terms removed: the noise loop, not an operating point). The H2 norm of the noise
+    channels to the first difference, by one discrete Lyapunov equation."""
+    from scipy.linalg import solve_discrete_lyapunov
+
+    from fricjax.friction import StribeckParams
+    from fricjax.plant import rigid, total_inertia
+    from fricjax.sampled_model import KINDS, sampled_model
+
+    J = float(total_inertia(joint))
+    w = design_bandwidth(joint, dt) if bandwidth is None else float(bandwidth)
+    fr = joint.friction
+    fv = float(getattr(getattr(fr, "stribeck", fr), "fv", 0.0))
+    j = rigid(joint)._replace(
+        inertia=J, friction=StribeckParams.symmetric(0.0, 0.0, 1.0, 2.0, fv), bias=0.0
+    )
+    m = sampled_model(j, KINDS["pd"].lti(_pd_template(J), 0.0, dt), 0.0, dt)
+    K = np.array([[-J * w * w, -2 * DESIGN_DAMPING * J * w]])
+    A = m.closed(K)
+    if np.max(np.abs(np.linalg.eigvals(A))) >= 1.0:
+        return math.inf
+    Bn = m.Bw[:, :2]
+    X = solve_discrete_lyapunov(A, Bn @ Bn.T)
+    Cz = m.Cd + m.Dd @ K @ m.C
+    return float(np.sqrt(max(float((Cz @ X @ Cz.T)[0, 0]), 0.0)))
+
+
+def _pd_template(J: float):
+    from fricjax.controllers.pd_control import PDGains
+
+    return PDGains(0.0, 0.0, ff_inertia=J)
+
+
+def drive_chatter_bound(joint, reference=None, *, dt: float = 1e-3, t0: float = 0.5) -> float:
+    """The chatter bound [N m or N] of a user's drive: ``sqrt(loop^2 + ff^2)``, the chatter the
+    drive's encoder step and effort noise force on a loop of its design bandwidth
+    (:func:`loop_chatter`) and the chatter the acceleration feed-forward commands on
+    ``reference`` (:func:`feedforward_chatter`; the two are uncorrelated). No limit guessed
+    from a log enters it."""
+    loop = loop_chatter(joint, dt)
+    ff = 0.0 if reference is None else feedforward_chatter(joint, reference, t0)
+    return float(math.hypot(loop, ff))

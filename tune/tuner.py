@@ -15,12 +15,13 @@ not a parameter, e.g. ``kappa'_i`` outside the presliding band).
 Objective (:func:`fricjax.tune.objective.make_batch_objective`), per plant ``p`` of the batch,
 on the trajectory scored over ``[t0, end]``:
 
-    c_p = rms_p (1 + w s softplus((chatter_p / bound - 1) / s)) + effort_weight rms(tau_cmd)_p
+    c_p = rms_p (1 + w h(chatter_p / bound - 1)) + effort_weight rms(tau_cmd)_p
 
-with ``w = 100`` and ``s = 0.02``: the fair comparison's ``rms (1 + w max(0, chatter/bound - 1))``
-(nelder_mead.nelder_mead) with its kink smoothed over 2% of the bound (below 0.9 bound the
-difference is < 1.4%; the gradient then sees the bound before a step crosses it), and
-``c_p = 1 rad`` if the run diverged.
+with ``w = 100`` and ``h`` (:func:`fricjax.tune.objective.chatter_hinge`, ``s = 0.02``): the fair
+comparison's ``rms (1 + w max(0, chatter/bound - 1))`` (nelder_mead.nelder_mead) with its kink
+rounded over 2% of the bound *above* it, so at or under the bound the cost is the RMS alone (the
+tuner holds the bound as stated rather than stopping short of it), and ``c_p = 1 rad`` if the run
+diverged.
 
 ``chatter`` and ``bound`` are :func:`fricjax.metrics.chatter` and
 :func:`fricjax.metrics.default_chatter_bound`: the same cost the fair comparison's Nelder-Mead
@@ -227,8 +228,10 @@ class Problem(NamedTuple):
     joints: tuple = ()
 
 
-def perturbed_joints(joint, n_plants: int, *, width: float = 0.2, seed: int = 0):
-    """The nominal joint and ``n_plants - 1`` joints drawn from
+def perturbed_joints(joint, n_plants: int, *, width: float = 0.2, seed: int = 0, spec=None):
+    """The nominal joint and ``n_plants - 1`` joints drawn by the sweep's sampler
+    (:func:`fricjax.sweep.sampling.draw_samples`) from ``spec`` (a :class:`fricjax.sweep.Spec`,
+    e.g. an identified joint's: only what was identified), default
     :func:`fricjax.sweep.default_spec` (every plant parameter uniform within +-width)."""
     from fricjax.sweep.sampling import draw_samples, perturb, validate_spec
     from fricjax.sweep.specs import default_spec
@@ -237,7 +240,7 @@ def perturbed_joints(joint, n_plants: int, *, width: float = 0.2, seed: int = 0)
         raise ParameterError(message("plants", "an integer >= 1", n_plants, "e.g. --plants 4"))
     if n_plants == 1:
         return [joint]
-    vs = validate_spec(default_spec(width), joint)
+    vs = validate_spec(default_spec(width) if spec is None else spec, joint)
     vals = draw_samples(vs, n_plants - 1, seed, joint=joint)
     return [joint] + [perturb(joint, dict(zip(vs.names, map(float, row)))) for row in vals]
 
@@ -288,6 +291,7 @@ def build_problem(
     mode: str = "forward",
     t0: float = 0.5,
     seed: int = 0,
+    plant_spec=None,
 ) -> Problem:
     """A tuning problem over one joint or several (``joint`` a list: one task each, each with
     its own gains, plants and certificate, tuned in one vmapped run).
@@ -298,7 +302,8 @@ def build_problem(
     :data:`DEFAULT_PARAMS` of the start's type or any list of its field names (strings: the
     transform is ``"log"`` for fields >= 0, else ``"linear"``), so a new controller kind needs
     no change here; the fair comparison's chatter bound (per joint); ``plants`` = the joint and
-    ``plants - 1`` draws of ``default_spec`` (+-20%); ``seeds`` noise seeds per plant.
+    ``plants - 1`` draws of ``plant_spec`` (a :class:`fricjax.sweep.Spec`, one for all or a list
+    per joint; default ``default_spec``, +-20%); ``seeds`` noise seeds per plant.
 
     ``certificate``: ``"default"`` or ``"sampled"`` (:class:`SampledCertificate`, every
     controller kind: the sampled loop at every node x every corner of ``box``, name ->
@@ -368,11 +373,17 @@ def build_problem(
                     "tune joints whose gains have the same non-zero entries together",
                 )
             )
-    bounds = [
-        default_chatter_bound(j, reference, t0) if chatter_bound is None else float(chatter_bound)
-        for j in joints
-    ]
-    plant_sets = [perturbed_joints(j, plants, seed=seed) for j in joints]
+    if isinstance(chatter_bound, list | tuple):  # one per joint
+        bounds = [float(b) for b in chatter_bound]
+    else:
+        bounds = [
+            default_chatter_bound(j, reference, t0)
+            if chatter_bound is None
+            else float(chatter_bound)
+            for j in joints
+        ]
+    specs = plant_spec if isinstance(plant_spec, list | tuple) else [plant_spec] * len(joints)
+    plant_sets = [perturbed_joints(j, plants, seed=seed, spec=sp) for j, sp in zip(joints, specs)]
     objective = make_batch_objective(
         templates,
         plant_sets,
@@ -456,6 +467,8 @@ def build_problem(
         "t0": t0,
         "seed": seed,
     }
+    if plant_spec is not None:  # (absent otherwise: the hash of a default problem is kept)
+        desc["plant_spec"] = repr(plant_spec)
     return Problem(
         templates[0],
         lay,

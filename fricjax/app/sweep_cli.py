@@ -201,10 +201,10 @@ def run(args) -> int:
         **extra,
     )
     bound = None
-    if "joint" in extra:  # the user's joint: its limit, and the feed-forward on its reference
-        from fricjax.metrics import default_chatter_bound
+    if "joint" in extra:  # the user's joint: the bound its drive sets, as tune and synthesize
+        from fricjax.metrics import drive_chatter_bound
 
-        bound = default_chatter_bound(extra["joint"], extra.get("reference"))
+        bound = drive_chatter_bound(extra["joint"], extra.get("reference"))
     summary = sw.write_outputs(result, args.out, chatter_bound=bound)
     out = Path(args.out)
     _add_saturated_periods(result, summary, out / "summary.json")

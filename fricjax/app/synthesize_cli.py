@@ -76,7 +76,9 @@ def register(subparsers) -> None:
         "--chatter-bound",
         type=number(gt=0, unit="N m", example=0.002),
         default=None,
-        help="chatter bound [N m or N] (default 0.2%% of the effort limit)",
+        help="chatter bound [N m or N] (default: on an identified joint the chatter its drive's "
+        "encoder step and effort noise force on a loop of its design bandwidth, with the "
+        "reference's feed-forward, docs/your_joint.md; built-in joint 0.2%% of its 1 N m limit)",
     )
     p.add_argument(
         "--dsigma0",
@@ -197,16 +199,31 @@ def _run_sampled(args) -> int:
     else:
         joint = apply_drive(paper_joint(), spec) if args.drive else paper_joint()
     reference, ref_src = resolve_reference(args, pd_, spec.dt)
+    bound = args.chatter_bound
+    if bound is None and pd_ is not None:  # the user's drive sets it (docs/your_joint.md)
+        from fricjax.metrics import drive_chatter_bound
+
+        bound = drive_chatter_bound(joint, reference, dt=spec.dt)
     res, gs, report = synthesize_sampled_controller(
         joint,
         kind=args.kind,
         box=box,
-        chatter_bound=args.chatter_bound,
+        chatter_bound=bound,
         reference=reference,
         template=template,
         dt=spec.dt,
     )
     out = sampled_to_json(res, gs, report, kind=args.kind, joint_name=name, box=box)
+    near = None
+    if res.status != "optimal":  # the nearest request that has an answer (docs/lmi.md)
+        from fricjax.lmi_sampled import nearest_feasible
+        from fricjax.synthesize import sampled_template
+
+        g0 = template if template is not None else sampled_template(args.kind, joint)
+        near = nearest_feasible(
+            args.kind, g0, joint, box, dt=spec.dt, chatter_bound=report["chatter_bound"]
+        )
+        out["nearest_feasible"] = near
     if pd_ is not None:
         from fricjax.app.user_joint import plant_block
 
@@ -214,21 +231,36 @@ def _run_sampled(args) -> int:
     formats.write("controller", args.out, out)
     k = np.asarray(res.K).ravel().tolist()
     last = report["rounds"][report["chosen"]] if report["rounds"] else {}
-    excl = sorted(res.info.get("unstabilizable_nodes", {}))
+    why = res.info.get("left_out", {})
     print(
         f"status {res.status} {res.binding}, K {k}, predicted chatter "
         f"{res.predicted_chatter:.3g} {u['effort']}, simulated rms "
         f"{last.get('rms', float('nan')):.3g} {u['q']} chatter "
         f"{last.get('chatter', float('nan')):.3g} {u['effort']} on {ref_src}"
-        + (f"; nodes left out (no gain stabilizes them): {excl}" if excl else "")
+        + f" (chatter bound {report['chatter_bound']:.3g} {u['effort']})"
+        + (f"; {len(why)} node(s) left out of the certificate" if why else "")
         + f" -> {args.out}"
     )
+    for reason in why.values():  # per node, why (docs/lmi.md)
+        print(f"  left out: {reason}")
     if res.status != "optimal":
+        cb, bw = near["chatter_bound"], near["box_width"]
+        hint = [
+            f"--chatter-bound {cb:.3g} ({u['effort']}, the least a gain stable at every "
+            "vertex of this box commands)"
+            if cb is not None
+            else "no chatter bound (no gain is stable at every vertex of this box)",
+            f"--box-width {bw:g} (the largest certified at this bound)"
+            if bw is not None
+            else "no box width (not even the nominal model is certified at this bound)",
+        ]
         print(
             f"fricjax synthesize: no certified controller ({res.status}: {res.binding}); the "
-            "file holds the status and no gains: try a smaller --box-width or a larger "
-            "--chatter-bound",
+            f"file holds the status, no gains and the nearest feasible request: "
+            f"{'; or '.join(hint)}",
             file=sys.stderr,
         )
+        for reason in near["left_out"].values():
+            print(f"  left out: {reason}", file=sys.stderr)
         return 3
     return 0

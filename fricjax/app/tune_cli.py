@@ -16,6 +16,10 @@ import sys
 import time
 
 
+#: ``--plants`` on an identified joint: the nominal plant and 7 draws of its identified spec.
+IDENTIFIED_PLANTS = 8
+
+
 def register(subparsers) -> None:
     """Add the ``fricjax tune`` subcommand to the CLI's ``subparsers``."""
     from fricjax.app.cliargs import input_file, number, output_file
@@ -41,8 +45,11 @@ def register(subparsers) -> None:
     p.add_argument(
         "--plants",
         type=number(ge=1, integer=True, example=4),
-        default=1,
-        help="plants per joint: nominal + N-1 at +-20%%",
+        default=None,
+        help="plants per joint: the nominal one + N-1 drawn as the sweep draws them (on an "
+        "identified joint from what was identified, docs/your_joint.md; else every "
+        "parameter +-20%%); default %d on an identified joint, 1 on the built-in one"
+        % IDENTIFIED_PLANTS,
     )
     p.add_argument(
         "--seeds",
@@ -88,8 +95,17 @@ def register(subparsers) -> None:
         choices=("proposed", "pd", "dob"),
         default="proposed",
         help="controller to tune (default proposed: l_i, k_p, k_d, k_z, kappa'_i; pd: kp, kd; "
-        "dob: kp, kd, cutoff), each from Table II's gains on the joint (PD and DOB with the "
-        "acceleration feed-forward of its inertia, as the fair comparison)",
+        "dob: kp, kd, cutoff; more with --fields), each from Table II's gains on the joint (PD "
+        "and DOB with the feed-forward J qdd_ref + f_v qd_ref of the identified inertia and "
+        "viscous term, as the fair comparison)",
+    )
+    p.add_argument(
+        "--fields",
+        type=_field_list,
+        default=None,
+        help="gain fields to tune, comma-separated (default per kind as --kind says); pd: "
+        "kp, kd, ff_inertia, ff_viscous; dob: kp, kd, cutoff, ff_inertia, ff_viscous; "
+        "proposed: l, k_p, k_d, k_z, kappa_prime, ff_inertia (a field 0 in the start stays 0)",
     )
     p.add_argument(
         "--start",
@@ -158,6 +174,43 @@ def register(subparsers) -> None:
     p.set_defaults(func=run)
 
 
+#: The fields ``--fields`` accepts per kind.
+TUNABLE = {
+    "pd": ("kp", "kd", "ff_inertia", "ff_viscous"),
+    "dob": ("kp", "kd", "cutoff", "ff_inertia", "ff_viscous"),
+    "proposed": ("l", "k_p", "k_d", "k_z", "kappa_prime", "ff_inertia"),
+}
+
+
+def _field_list(text: str):
+    """``--fields kp,kd,ff_viscous`` -> a tuple of names (checked against the kind in
+    :func:`_check_fields`)."""
+    import argparse
+
+    names = tuple(f.strip() for f in str(text).split(",") if f.strip())
+    if not names:
+        raise argparse.ArgumentTypeError("expected field names, e.g. kp,kd,ff_viscous")
+    return names
+
+
+def _check_fields(args) -> None:
+    """One-line refusal of a ``--fields`` name the kind cannot tune."""
+    from fricjax.errors import ParameterError, message
+
+    if args.fields is None:
+        return
+    bad = [f for f in args.fields if f not in TUNABLE[args.kind]]
+    if bad:
+        raise ParameterError(
+            message(
+                "--fields",
+                f"fields of {args.kind} from {list(TUNABLE[args.kind])}",
+                ",".join(bad),
+                "drop them or change --kind",
+            )
+        )
+
+
 def _out_paths(out, params):
     from pathlib import Path
 
@@ -218,6 +271,7 @@ def run(args) -> int:
             joints = [apply_drive(joints[0], resolve_drive(args, None)[0])]
     if args.start:
         start = [_start_file(args.start, args)] * len(joints)
+    _check_fields(args)
     spec, _ = resolve_drive(args, pdict)
     _check_rate(spec)
     # one reference for the batch: the first joint's (its log's q_ref, or --reference)
@@ -228,12 +282,23 @@ def run(args) -> int:
 
     u = units(spec.kind)
     cert, box = _certificate(args)
+    plant_spec, bounds = None, None
+    if args.params:  # robust over what was identified; the bound the drive sets
+        from fricjax.app.user_joint import identified_spec
+        from fricjax.metrics import drive_chatter_bound
+
+        plant_spec = [identified_spec(d) for d in pdicts]
+        bounds = [drive_chatter_bound(j, reference, dt=spec.dt) for j in joints]
+    plants = args.plants or (IDENTIFIED_PLANTS if args.params else 1)
     box_pct = 100 * args.box_width
     prob = build_problem(
         joints,
         start=start,
+        params=None if args.fields is None else list(args.fields),
         reference=reference,
-        plants=args.plants,
+        plants=plants,
+        plant_spec=plant_spec,
+        chatter_bound=bounds,
         seeds=args.seeds,
         starts=args.starts,
         robust=args.robust,

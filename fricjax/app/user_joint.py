@@ -132,11 +132,15 @@ def design_template(kind: str, joint, fuzzy=None):
     """The gains the sampled synthesis holds (all but ``K``) for ``kind`` on a user's ``joint``:
     :func:`proposed_start` on its identified ``fuzzy`` model, or :func:`scaled_baselines`,
     each with the acceleration feed-forward of the joint's total inertia (as the built-in
-    joint's :func:`fricjax.synthesize.sampled_template`)."""
+    joint's :func:`fricjax.synthesize.sampled_template`); the PD and DOB also with the viscous
+    feed-forward ``ff_viscous`` of the identified viscous term (the fair comparison's
+    structure: ``J qdd_ref + f_v qd_ref``, DESIGN.md point 13)."""
     from fricjax.plant import total_inertia
 
     J = float(total_inertia(joint))
     if kind == "proposed":
         return proposed_start(fuzzy, inertia_ratio(J))._replace(ff_inertia=J)
     base, _ = scaled_baselines(joint)
-    return base[kind][1]._replace(ff_inertia=J)
+    fr = joint.friction
+    fv = float(getattr(getattr(fr, "stribeck", fr), "fv", 0.0))
+    return base[kind][1]._replace(ff_inertia=J, ff_viscous=fv)

@@ -1,0 +1,113 @@
+"""Issue 24: the design chain on a user's drive: the chatter bound its drive sets, the nodes a
+certificate must leave out (and why), the penalty that holds the bound as stated, the plants
+drawn from what was identified, the baselines' feed-forward."""
+
+import math
+
+import jax
+import numpy as np
+import pytest
+
+from fricjax.controllers import pd
+from fricjax.controllers.pd_control import PDGains
+from fricjax.friction import StribeckParams
+from fricjax.metrics import (
+    DESIGN_DAMPING,
+    PHASE_BUDGET,
+    chatter,
+    design_bandwidth,
+    drive_chatter_bound,
+    feedforward_chatter,
+    loop_chatter,
+)
+from fricjax.plant import paper_joint, rigid
+from fricjax.reference import Reference
+from fricjax.sensor import Sensor
+from fricjax.simulate import simulate
+
+
+def _rigid_joint(J=0.005, counts=2**14, noise=0.0, cutoff=200.0, fv=0.01):
+    fr = StribeckParams.symmetric(1e-12, 1e-12, 1.0, 2.0, fv)  # the noise loop: viscous only
+    return rigid(paper_joint())._replace(
+        inertia=J,
+        friction=fr,
+        ripple_amplitude=0.0,
+        torque_limit=math.inf,
+        torque_noise=noise,
+        current_lag=0.0,
+        sensor=Sensor(counts, cutoff),
+    )
+
+
+def test_design_bandwidth_is_the_phase_budget():
+    # no filter, no lag: w dt (delay + 1/2) = 30 degrees exactly
+    j = _rigid_joint(cutoff=math.inf)
+    assert design_bandwidth(j) == pytest.approx(PHASE_BUDGET / 1.5e-3, rel=1e-9)
+    w = design_bandwidth(_rigid_joint())  # with the 200 Hz filter: lower
+    assert w < PHASE_BUDGET / 1.5e-3
+    assert w * 1.5e-3 + math.atan(w / (2 * math.pi * 200)) == pytest.approx(PHASE_BUDGET)
+
+
+@pytest.mark.parametrize("counts,noise", [(2**14, 0.0), (2**17, 0.002)])
+def test_loop_chatter_matches_a_simulation(counts, noise):
+    """The Lyapunov figure against fricjax's nonlinear loop (the quantizer itself, not white
+    noise): a PD of the design bandwidth tracking a slow ramp (the encoder steps through its
+    quanta, no feed-forward chatter)."""
+    j = _rigid_joint(counts=counts, noise=noise)
+    J, w = 0.005, design_bandwidth(j)
+    t = np.arange(0.0, 3.0, 1e-3)
+    ref = Reference(t, 0.3 * t, 0.3 + 0 * t, 0 * t)
+    g = PDGains(J * w * w, 2 * DESIGN_DAMPING * J * w)
+    sim = float(chatter(simulate(j, pd(), g, ref, key=jax.random.PRNGKey(1))))
+    assert loop_chatter(j) == pytest.approx(sim, rel=0.15)
+
+
+def test_drive_bound_adds_the_feedforward_in_quadrature():
+    j = _rigid_joint(counts=2**17)
+    t = np.arange(0.0, 3.0, 1e-3)
+    ref = Reference(t, np.sin(3 * t), 3 * np.cos(3 * t), -9 * np.sin(3 * t))
+    ff = feedforward_chatter(j, ref)
+    assert ff > 0
+    assert drive_chatter_bound(j, ref) == pytest.approx(math.hypot(loop_chatter(j), ff))
+    # a coarser encoder forces more chatter on the same loop; no limit enters it
+    coarse = _rigid_joint(counts=2**14)
+    assert loop_chatter(coarse) > 4 * loop_chatter(j)
+    assert drive_chatter_bound(j._replace(torque_limit=1e-3)) == pytest.approx(loop_chatter(j))
+
+
+def test_chatter_hinge_is_zero_up_to_the_bound():
+    import jax.numpy as jnp
+
+    from fricjax.tune.objective import CHATTER_SMOOTH, chatter_hinge
+
+    x = jnp.array([-0.5, -0.05, 0.0])
+    assert np.all(np.asarray(chatter_hinge(x)) == 0.0)
+    s = CHATTER_SMOOTH
+    # continuous with its slope at s, and the fair comparison's max(0, x) - s/2 beyond
+    d = jax.grad(lambda y: chatter_hinge(y))
+    assert float(d(s - 1e-9)) == pytest.approx(float(d(s + 1e-9)), abs=1e-6)
+    assert float(chatter_hinge(0.3)) == pytest.approx(0.3 - s / 2)
+
+
+def test_tuner_plants_from_an_identified_spec():
+    """A rigid identified joint: the sweep's default spec refuses its link inertia; its
+    identified spec draws only what was identified."""
+    from fricjax.app.user_joint import identified_spec
+    from fricjax.tune.tuner import perturbed_joints
+
+    j = _rigid_joint()._replace(
+        friction=paper_joint().friction, transmission=None, inertia=0.005
+    )
+    ps = perturbed_joints(j, 4, spec=identified_spec({}), seed=3)
+    assert len(ps) == 4 and ps[0] is j
+    inertias = [float(p.inertia) for p in ps[1:]]
+    assert all(0.8 * 0.005 <= x <= 1.2 * 0.005 for x in inertias) and len(set(inertias)) == 3
+    assert all(p.transmission is None and p.sensor == j.sensor for p in ps)
+
+
+def test_tune_fields_refused_in_one_line(capsys):
+    from fricjax.app.cli import main
+
+    assert main(["tune", "--kind", "pd", "--fields", "kp,cutoff", "--steps", "0"]) == 2
+    err = capsys.readouterr().err
+    assert "--fields" in err and "cutoff" in err and "Traceback" not in err
