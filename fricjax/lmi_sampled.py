@@ -674,7 +674,11 @@ def nearest_feasible(kind, gains, joint, box, *, dt=1e-3, chatter_bound=None, st
     for _ in range(steps if width > 0 else 0):
         mid = 0.5 * (lo_w + hi_w) if ok is not None or lo_w > 0 else 0.5 * width
         r = synthesize_search(
-            kind, gains, joint, default_box(mid) if mid > 0 else {}, dt=dt,
+            kind,
+            gains,
+            joint,
+            default_box(mid) if mid > 0 else {},
+            dt=dt,
             chatter_bound=chatter_bound,
         )
         if r.status == "optimal":

@@ -245,13 +245,17 @@ def _level(st, v):
     fc = st.fc_pos if pos else st.fc_neg
     fs = st.fs_pos if pos else st.fs_neg
     x = abs(v / st.vs)
-    ex = math.exp(-(x**st.delta)) if x > 0 else 1.0
+    if x <= 0:
+        return float(fs), 0.0
+    # in logs: x^delta overflows a float far above the Stribeck velocity (an identified vs of
+    # nanometres per second, delta of tens), where the map is its Coulomb level, flat
+    lx = float(st.delta) * math.log(x)
+    ex = math.exp(-math.exp(lx)) if lx < 700.0 else 0.0
     g = fc + (fs - fc) * ex
-    dg = (
-        -(fs - fc) * ex * st.delta * x ** (st.delta - 1) * math.copysign(1.0, v) / st.vs
-        if x > 0
-        else 0.0
-    )
+    dg = 0.0
+    if ex > 0.0:  # d/dv of exp(-x^delta): -delta x^(delta-1) exp(-x^delta) sign(v) / vs
+        w = math.exp(lx - math.exp(lx) - math.log(x)) if lx - math.log(x) < 700.0 else 0.0
+        dg = -(fs - fc) * st.delta * w * math.copysign(1.0, v) / st.vs
     return float(g), float(dg)
 
 

@@ -77,7 +77,6 @@ def test_drive_bound_adds_the_feedforward_in_quadrature():
 
 def test_chatter_hinge_is_zero_up_to_the_bound():
     import jax.numpy as jnp
-
     from fricjax.tune.objective import CHATTER_SMOOTH, chatter_hinge
 
     x = jnp.array([-0.5, -0.05, 0.0])
@@ -92,12 +91,11 @@ def test_chatter_hinge_is_zero_up_to_the_bound():
 def test_tuner_plants_from_an_identified_spec():
     """A rigid identified joint: the sweep's default spec refuses its link inertia; its
     identified spec draws only what was identified."""
-    from fricjax.app.user_joint import identified_spec
     from fricjax.tune.tuner import perturbed_joints
 
-    j = _rigid_joint()._replace(
-        friction=paper_joint().friction, transmission=None, inertia=0.005
-    )
+    from fricjax.app.user_joint import identified_spec
+
+    j = _rigid_joint()._replace(friction=paper_joint().friction, transmission=None, inertia=0.005)
     ps = perturbed_joints(j, 4, spec=identified_spec({}), seed=3)
     assert len(ps) == 4 and ps[0] is j
     inertias = [float(p.inertia) for p in ps[1:]]
@@ -111,3 +109,19 @@ def test_tune_fields_refused_in_one_line(capsys):
     assert main(["tune", "--kind", "pd", "--fields", "kp,cutoff", "--steps", "0"]) == 2
     err = capsys.readouterr().err
     assert "--fields" in err and "cutoff" in err and "Traceback" not in err
+
+
+def test_stribeck_slope_of_a_wild_fit_does_not_overflow():
+    """An identified Stribeck velocity of nanometres per second with a steep shape (a fit a
+    compliant joint's log can give): ``x^delta`` overflows a float at the fuzzy nodes; the
+    sampled model's level and slope stay finite (the Coulomb level, flat), and agree with
+    central differences where the map is smooth."""
+    from fricjax.sampled_model import _level
+
+    wild = StribeckParams(0.04, 0.04, 357.0, 91.0, 4.4e-9, 40.0, 0.02)
+    assert _level(wild, 0.5) == (0.04, 0.0) and _level(wild, -0.5) == (0.04, 0.0)
+    st = StribeckParams(0.04, 0.05, 0.07, 0.08, 0.02, 2.0, 0.01)
+    for v in (0.003, -0.01, 0.05):
+        h = 1e-7
+        fd = (_level(st, v + h)[0] - _level(st, v - h)[0]) / (2 * h)
+        assert _level(st, v)[1] == pytest.approx(fd, rel=1e-6)

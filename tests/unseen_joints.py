@@ -1,11 +1,11 @@
 """Unseen rigid rotary joints for the design chain (test-only code, not part of the package).
 
 :func:`rotary_log`: a rigid rotary joint with LuGre friction of asymmetric levels, integrated by
-scipy's ``solve_ivp(method="Radau")`` (not fricjax's plant), servoed by a PD (on the true state, sampled at 1 kHz) that
-holds it, the amplifier noise a torque constant over each 1 kHz period; the log
-holds what a drive logs: ``t``, the encoder position ``q`` (``counts`` per revolution), the
-commanded torque ``tau`` and the reference ``q_ref`` played. Friction and bias scale with the
-inertia (the same accelerations as :data:`oracles.LUGRE` on its 0.05 kg m^2 joint), so a
+scipy's ``solve_ivp(method="Radau")`` (not fricjax's plant), servoed by a PD (on the true
+state, sampled at 1 kHz) that holds it, the amplifier noise a torque constant over each 1 kHz
+period; the log holds what a drive logs: ``t``, the encoder position ``q`` (``counts`` per
+revolution), the commanded torque ``tau`` and the reference ``q_ref`` played. Friction and bias
+scale with the inertia (the same accelerations as :data:`oracles.LUGRE` on its 0.05 kg m^2 joint), so a
 light and a heavy joint differ in their scale and encoder, not in how friction-dominated they
 are. The excitation is :func:`oracles.issue_reference` (shortened with ``paper_duration``).
 """
@@ -68,8 +68,16 @@ def rotary_log(
         q_r, qd_r, n = ref(tt)
         return rhs(tt, x, kp * (q_r - x[0]) + kd * (qd_r - x[1]) + n)
 
-    sol = solve_ivp(f, (t[0], t[-1]), np.zeros(3), method="Radau", t_eval=t, rtol=1e-7,
-                    atol=[1e-10, 1e-9, 1e-12 * inertia / oracles.J_TRUE], max_step=1e-3)
+    sol = solve_ivp(
+        f,
+        (t[0], t[-1]),
+        np.zeros(3),
+        method="Radau",
+        t_eval=t,
+        rtol=1e-7,
+        atol=[1e-10, 1e-9, 1e-12 * inertia / oracles.J_TRUE],
+        max_step=1e-3,
+    )
     assert sol.success, sol.message
     q, v = sol.y[0], sol.y[1]
     tau = kp * (qr - q) + kd * (qdr - v)

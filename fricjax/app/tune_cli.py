@@ -15,7 +15,6 @@ import math
 import sys
 import time
 
-
 #: ``--plants`` on an identified joint: the nominal plant and 7 draws of its identified spec.
 IDENTIFIED_PLANTS = 8
 
@@ -48,8 +47,8 @@ def register(subparsers) -> None:
         default=None,
         help="plants per joint: the nominal one + N-1 drawn as the sweep draws them (on an "
         "identified joint from what was identified, docs/your_joint.md; else every "
-        "parameter +-20%%); default %d on an identified joint, 1 on the built-in one"
-        % IDENTIFIED_PLANTS,
+        f"parameter +-20%%); default {IDENTIFIED_PLANTS} on an identified joint, 1 on the "
+        "built-in one",
     )
     p.add_argument(
         "--seeds",
