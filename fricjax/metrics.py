@@ -116,9 +116,7 @@ def loop_chatter(joint, dt: float = 1e-3, bandwidth: float | None = None) -> flo
     simulator runs (:func:`fricjax.sampled_model.sampled_model`: the velocity filter, delay and
     lag) at the joint's rigid mechanics with its viscous friction only (the Coulomb, static and
     bristle terms removed: the noise loop, not an operating point). The H2 norm of the noise
-    channels to the first difference, by one discrete Lyapunov equation."""
-    from scipy.linalg import solve_discrete_lyapunov
-
+    channels to the first difference, by its discrete Lyapunov equation (Smith's doubling)."""
     from fricjax.friction import StribeckParams
     from fricjax.plant import rigid, total_inertia
     from fricjax.sampled_model import KINDS, sampled_model
@@ -136,7 +134,14 @@ def loop_chatter(joint, dt: float = 1e-3, bandwidth: float | None = None) -> flo
     if np.max(np.abs(np.linalg.eigvals(A))) >= 1.0:
         return math.inf
     Bn = m.Bw[:, :2]
-    X = solve_discrete_lyapunov(A, Bn @ Bn.T)
+    # X = A X A' + Bn Bn' by doubling (sums only: the states span 1e-8 m to 1e6 N, where a
+    # direct solve is ill-conditioned)
+    X, Ak = Bn @ Bn.T, A
+    for _ in range(60):
+        X = X + Ak @ X @ Ak.T
+        Ak = Ak @ Ak
+        if np.max(np.abs(Ak)) < 1e-15:
+            break
     Cz = m.Cd + m.Dd @ K @ m.C
     return float(np.sqrt(max(float((Cz @ X @ Cz.T)[0, 0]), 0.0)))
 

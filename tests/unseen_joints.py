@@ -5,9 +5,10 @@ scipy's ``solve_ivp(method="Radau")`` (not fricjax's plant), servoed by a PD (on
 state, sampled at 1 kHz) that holds it, the amplifier noise a torque constant over each 1 kHz
 period; the log holds what a drive logs: ``t``, the encoder position ``q`` (``counts`` per
 revolution), the commanded torque ``tau`` and the reference ``q_ref`` played. Friction and bias
-scale with the inertia (the same accelerations as :data:`oracles.LUGRE` on its 0.05 kg m^2 joint), so a
-light and a heavy joint differ in their scale and encoder, not in how friction-dominated they
-are. The excitation is :func:`oracles.issue_reference` (shortened with ``paper_duration``).
+scale with the inertia (the same accelerations as :data:`oracles.LUGRE` on its 0.05 kg m^2
+joint), so a light and a heavy joint differ in their scale and encoder, not in how
+friction-dominated they are. The excitation is :func:`oracles.issue_reference` (shortened
+with ``paper_duration``).
 """
 
 from __future__ import annotations
