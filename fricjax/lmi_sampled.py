@@ -643,12 +643,16 @@ def synthesize_search(
     return res._replace(info={**info, "coordinates": {"T": tv.T, "s": tv.s * d}, "A_cl_hat": Acl})
 
 
-def nearest_feasible(kind, gains, joint, box, *, dt=1e-3, chatter_bound=None, steps=4) -> dict:
+def nearest_feasible(
+    kind, gains, joint, box, *, dt=1e-3, chatter_bound=None, steps=4, binding=""
+) -> dict:
     """The nearest request :func:`synthesize_search` answers when ``(box, chatter_bound)`` has
     no answer: ``{"chatter_bound": the least predicted chatter of a gain stable at every vertex
     of ``box`` [N m], ``"box_width": the largest relative half-width (bisection, ``steps``
     halvings) certified at ``chatter_bound``, ``"left_out": {node: why}``}`` (None where
-    none was found). Each figure costs a synthesis or a few; called on a failure only."""
+    none was found; no box width when ``binding`` is not the box corners: the chatter bound and
+    the nominal nodes' stability bind on the nominal models, which no narrower box changes). Each figure costs a synthesis or a
+    few; called on a failure only."""
     from fricjax.sampled_model import default_box
 
     out = {"chatter_bound": None, "box_width": None, "left_out": {}}
@@ -669,6 +673,8 @@ def nearest_feasible(kind, gains, joint, box, *, dt=1e-3, chatter_bound=None, st
         if out["chatter_bound"] is None:
             out["chatter_bound"] = float(loose.predicted_chatter)
     width = max((float(w) for w in (box or {}).values()), default=0.0)
+    if binding and "box corners" not in binding:  # the nominal models bind: no box helps
+        return out
     lo_w, hi_w = 0.0, width
     ok = None
     for _ in range(steps if width > 0 else 0):

@@ -2,7 +2,9 @@
 certificate must leave out (and why), the penalty that holds the bound as stated, the plants
 drawn from what was identified, the baselines' feed-forward."""
 
+import json
 import math
+from pathlib import Path
 
 import jax
 import numpy as np
@@ -125,3 +127,48 @@ def test_stribeck_slope_of_a_wild_fit_does_not_overflow():
         h = 1e-7
         fd = (_level(st, v + h)[0] - _level(st, v - h)[0]) / (2 * h)
         assert _level(st, v)[1] == pytest.approx(fd, rel=1e-6)
+
+
+UNSEEN = Path(__file__).parent / "data" / "unseen"
+
+
+@pytest.mark.slow  # ~1 min per synthesis on 2 cores
+@pytest.mark.parametrize("joint", ["light", "heavy"])
+def test_unseen_joint_defaults_certify_every_kind(joint, tmp_path, capsys):
+    """Rigid rotary joints no part of fricjax was tuned on (tests/data/unseen: another
+    simulator's logs, identified): `synthesize --kind K` with the defaults returns a
+    frozen-vertex stability certificate for every kind, re-checked with numpy alone, and names
+    each node it leaves out with a reason."""
+    from fricjax.app.cli import main
+    from fricjax.plainjson import verify_sampled
+
+    params = UNSEEN / f"{joint}_params.json"
+    if not params.exists():
+        pytest.skip(f"{params.name} not stored")
+    for kind in ("pd", "dob", "proposed"):
+        out = tmp_path / f"{kind}.json"
+        assert main(["synthesize", str(params), "--kind", kind, "--out", str(out)]) == 0, kind
+        text = capsys.readouterr().out
+        assert "status optimal" in text and "chatter bound" in text
+        c = json.loads(out.read_text())
+        assert verify_sampled(str(out))["ok"], kind
+        left = c["sampled"]["info"].get("left_out", {})
+        assert set(map(float, left)) == set(c["sampled"]["info"]["unstabilizable_nodes"])
+        assert all(r.startswith("v = ") and "spectral radius" in r for r in left.values())
+        assert c["controller"]["kind"] == kind
+        if kind != "proposed":  # the fair comparison's feed-forward
+            assert c["controller"]["ff_viscous"] > 0
+
+
+@pytest.mark.slow
+def test_infeasible_request_answers_with_the_nearest_feasible(tmp_path, capsys):
+    from fricjax.app.cli import main
+
+    out = tmp_path / "pd.json"
+    argv = ["synthesize", str(UNSEEN / "light_params.json"), "--kind", "pd"]
+    assert main([*argv, "--chatter-bound", "1e-4", "--out", str(out)]) == 3
+    err = capsys.readouterr().err
+    near = json.loads(out.read_text())["nearest_feasible"]
+    assert near["chatter_bound"] > 1e-4 and f"--chatter-bound {near['chatter_bound']:.3g}" in err
+    # the bound it names is feasible
+    assert main([*argv, "--chatter-bound", repr(near["chatter_bound"]), "--out", str(out)]) == 0

@@ -221,7 +221,14 @@ def _run_sampled(args) -> int:
 
         g0 = template if template is not None else sampled_template(args.kind, joint)
         near = nearest_feasible(
-            args.kind, g0, joint, box, dt=spec.dt, chatter_bound=report["chatter_bound"]
+            args.kind,
+            g0,
+            joint,
+            box,
+            dt=spec.dt,
+            chatter_bound=report["chatter_bound"],
+            steps=3,
+            binding=res.binding,
         )
         out["nearest_feasible"] = near
     if pd_ is not None:
@@ -252,7 +259,8 @@ def _run_sampled(args) -> int:
             else "no chatter bound (no gain is stable at every vertex of this box)",
             f"--box-width {bw:g} (the largest certified at this bound)"
             if bw is not None
-            else "no box width (not even the nominal model is certified at this bound)",
+            else "no box width (the bound binds on the nominal models, or not even they are "
+            "certified at it)",
         ]
         print(
             f"fricjax synthesize: no certified controller ({res.status}: {res.binding}); the "
