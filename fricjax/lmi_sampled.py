@@ -457,16 +457,11 @@ _STATE_WORDS = {
 }
 
 
-def node_reason(vs, tv, node, kp_range, kd_range, points=25) -> str:
-    """Why the nominal model at ``node`` [rad/s] is left out, in words: whether any gain of
-    the grid stabilizes it alone; its unstable (or slowest) mode under the gain that is most
-    stable there: frequency [Hz], spectral radius and the states that take part in it most
-    (participation factors ``|v_i w_i|`` of the right and left eigenvectors, natural
-    coordinates)."""
-    Kg, nom, rho = _nominal_radii(vs, tv, kp_range, kd_range, points)
-    k = [i for i, v in enumerate(nom) if float(vs.node[v]) == float(node)][0]
-    i = int(np.argmin(rho[:, k]))
-    A = closed_loops(subset(vs, np.arange(len(vs.node)) == nom[k]), Kg[i])[0]
+def _mode_words(vs, v: int, K) -> str:
+    """The slowest mode of vertex ``v``'s closed loop under ``K (1, 2)``: "a mode at f Hz (or a
+    real mode) of spectral radius r in <states>" (the states of largest participation factors
+    ``|v_i w_i|``, right and left eigenvectors, natural coordinates, in words)."""
+    A = closed_loops(subset(vs, np.arange(len(vs.node)) == v), K)[0]
     lam, R = np.linalg.eig(A)
     L = np.linalg.inv(R)
     j = int(np.argmax(np.abs(lam)))
@@ -480,6 +475,16 @@ def node_reason(vs, tv, node, kp_range, kd_range, points=25) -> str:
             words.append(w)
     f = abs(float(np.angle(lam[j]))) / (2 * math.pi * vs.dt)
     mode = "a real mode" if f < 1e-9 else f"a mode at {f:.3g} Hz"
+    return f"{mode} of spectral radius {abs(lam[j]):.5f} in {' and '.join(words) or 'the loop'}"
+
+
+def node_reason(vs, tv, node, kp_range, kd_range, points=25) -> str:
+    """Why the nominal model at ``node`` [rad/s] is left out, in words: whether any gain of
+    the grid stabilizes it alone; its unstable (or slowest) mode under the gain that is most
+    stable there (:func:`_mode_words`: frequency [Hz], spectral radius, the states in it)."""
+    Kg, nom, rho = _nominal_radii(vs, tv, kp_range, kd_range, points)
+    k = [i for i, v in enumerate(nom) if float(vs.node[v]) == float(node)][0]
+    i = int(np.argmin(rho[:, k]))
     alone = (
         "no gain in the search range stabilizes its frozen model"
         if rho[:, k].min() >= 1.0
@@ -488,8 +493,50 @@ def node_reason(vs, tv, node, kp_range, kd_range, points=25) -> str:
     kp, kd = -Kg[i, 0, 0], -Kg[i, 0, 1]
     return (
         f"v = {float(node):g}: {alone}; at its most stable gain (kp {kp:.3g}, kd {kd:.3g}) "
-        f"{mode} of spectral radius {abs(lam[j]):.5f} in {' and '.join(words) or 'the loop'}"
+        f"{_mode_words(vs, int(nom[k]), Kg[i])}"
     )
+
+
+def corner_conflicts(vs, tv, kp_range, kd_range, points=25, chunk=25) -> dict:
+    """``{node: (least largest corner radius, reason)}`` of the nodes to leave out when no gain
+    of the grid is stable at every vertex: the gain that keeps the most nodes stable at all
+    their box corners (ties: the least largest radius over those) leaves the others unstable;
+    each is named with its worst corner and the slowest mode there under the gain most stable
+    at its corners. Empty if one gain is stable everywhere."""
+    Kg = gain_grid(log_grid(kp_range, points), log_grid(kd_range, points))
+    nodes = sorted(set(vs.node.tolist()))
+    worst = np.empty((len(Kg), len(nodes)))
+    for i in range(0, len(Kg), chunk):  # (chunk, m) radii, reduced per node
+        rho = np.max(np.abs(np.linalg.eigvals(_hat_closed(tv, Kg[i : i + chunk]))), axis=-1)
+        for j, v in enumerate(nodes):
+            worst[i : i + chunk, j] = rho[:, vs.node == v].max(axis=1)
+    st = worst < 1.0
+    if st.all(axis=1).any():
+        return {}
+    best = np.lexsort((np.where(st, worst, 0.0).max(axis=1), -st.sum(axis=1)))[0]
+    out = {}
+    for j, v in enumerate(nodes):
+        if st[best, j]:
+            continue
+        i = int(np.argmin(worst[:, j]))
+        idx = np.flatnonzero(vs.node == v)
+        rho = np.max(np.abs(np.linalg.eigvals(_hat_closed(tv, Kg[i], idx)[0])), axis=-1)
+        c = int(idx[int(np.argmax(rho))])
+        corner = ", ".join(f"{k} x{f:g}" for k, f in vs.corner[c].items() if f != 1.0)
+        alone = (
+            "no gain in the search range keeps all its box corners stable"
+            if worst[:, j].min() >= 1.0
+            else "its box corners are stable only for gains that leave another node unstable"
+        )
+        out[float(v)] = (
+            float(worst[:, j].min()),
+            (
+                f"v = {float(v):g}: {alone}; at its most stable gain (kp {-Kg[i, 0, 0]:.3g}, kd "
+                f"{-Kg[i, 0, 1]:.3g}) the corner ({corner or 'nominal'}) has "
+                f"{_mode_words(vs, c, Kg[i])}"
+            ),
+        )
+    return out
 
 
 def most_stable_gain(kind: str, gains, joint, box=None, *, dt=1e-3, nodes=None, points=25):
@@ -594,9 +641,36 @@ def synthesize_search(
     lo = np.log10([kp_range[0], kd_range[0]])
     hi = np.log10([kp_range[1], kd_range[1]])
     K = None
-    for r in range(refine + 1):
+    retried = not exclude
+    r = 0
+    while r <= refine:
         grid = [np.logspace(lo[d], hi[d], points) for d in range(2)]
         Kr, ch, er, binding = _search(tv, vs, w, bound, grid)
+        if Kr is None and K is None and not retried and binding.endswith("box corners"):
+            # no gain is stable at every corner: leave out the nodes whose corners conflict
+            # with the others' (:func:`corner_conflicts`) and search again, once
+            retried = True
+            extra = corner_conflicts(vs, tv, kp_range, kd_range, points)
+            if extra and len(extra) < len(set(vs.node.tolist())):
+                info["left_out"].update({str(v): why for v, (_, why) in extra.items()})
+                bad = {**bad, **{v: r0 for v, (r0, _) in extra.items()}}
+                info["unstabilizable_nodes"] = bad
+                vs = subset(vs, ~np.isin(vs.node, list(extra)))
+                unodes = sorted(set(vs.node.tolist()))
+                w = (
+                    node_weights(unodes, membership=mem)
+                    if weights is None
+                    else np.asarray(
+                        [
+                            wi
+                            for x, wi in zip(sorted(set(unodes) | set(bad)), weights)
+                            if x in unodes
+                        ]
+                    )
+                )
+                tv = transform(vs)
+                continue
+        r += 1
         if Kr is None:
             if K is None:
                 nanK = np.full((1, 2), np.nan)
@@ -618,7 +692,7 @@ def synthesize_search(
         c = np.log10(-K.ravel())
         step = (hi - lo) / (points - 1)
         lo, hi = c - 2 * step, c + 2 * step
-        info["refinements"] = r
+        info["refinements"] = r - 1
     Acl = _hat_closed(tv, K)[0]
     rhos = np.max(np.abs(np.linalg.eigvals(Acl)), axis=-1)
     # the certificate's coordinates: the closed loop balanced again (the feedback K adds
@@ -651,8 +725,8 @@ def nearest_feasible(
     of ``box`` [N m], ``"box_width": the largest relative half-width (bisection, ``steps``
     halvings) certified at ``chatter_bound``, ``"left_out": {node: why}``}`` (None where
     none was found; no box width when ``binding`` is not the box corners: the chatter bound and
-    the nominal nodes' stability bind on the nominal models, which no narrower box changes). Each figure costs a synthesis or a
-    few; called on a failure only."""
+    the nominal nodes' stability bind on the nominal models, which no narrower box changes).
+    Each figure costs a synthesis or a few; called on a failure only."""
     from fricjax.sampled_model import default_box
 
     out = {"chatter_bound": None, "box_width": None, "left_out": {}}
