@@ -153,11 +153,14 @@ def _pd_template(J: float):
 
 
 def drive_chatter_bound(joint, reference=None, *, dt: float = 1e-3, t0: float = 0.5) -> float:
-    """The chatter bound [N m or N] of a user's drive: ``sqrt(loop^2 + ff^2)``, the chatter the
-    drive's encoder step and effort noise force on a loop of its design bandwidth
-    (:func:`loop_chatter`) and the chatter the acceleration feed-forward commands on
-    ``reference`` (:func:`feedforward_chatter`; the two are uncorrelated). No limit guessed
-    from a log enters it."""
+    """The chatter bound [N m or N] of a user's drive: ``loop + ff``, the chatter the drive's
+    encoder step and effort noise force on a loop of its design bandwidth
+    (:func:`loop_chatter`) plus the chatter the acceleration feed-forward commands on
+    ``reference`` (:func:`feedforward_chatter`). The sum, not the RMS sum ``sqrt(loop^2 +
+    ff^2)`` of uncorrelated parts: the feedback's answer to the reference (the tracking error
+    at its accelerations and reversals) is correlated with the feed-forward, and the sum is the
+    bound of the RMS of the two whatever their correlation. No limit guessed from a log enters
+    it."""
     loop = loop_chatter(joint, dt)
     ff = 0.0 if reference is None else feedforward_chatter(joint, reference, t0)
-    return float(math.hypot(loop, ff))
+    return float(loop + ff)

@@ -64,13 +64,13 @@ def test_loop_chatter_matches_a_simulation(counts, noise):
     assert loop_chatter(j) == pytest.approx(sim, rel=0.15)
 
 
-def test_drive_bound_adds_the_feedforward_in_quadrature():
+def test_drive_bound_adds_the_feedforward():
     j = _rigid_joint(counts=2**17)
     t = np.arange(0.0, 3.0, 1e-3)
     ref = Reference(t, np.sin(3 * t), 3 * np.cos(3 * t), -9 * np.sin(3 * t))
     ff = feedforward_chatter(j, ref)
     assert ff > 0
-    assert drive_chatter_bound(j, ref) == pytest.approx(math.hypot(loop_chatter(j), ff))
+    assert drive_chatter_bound(j, ref) == pytest.approx(loop_chatter(j) + ff)
     # a coarser encoder forces more chatter on the same loop; no limit enters it
     coarse = _rigid_joint(counts=2**14)
     assert loop_chatter(coarse) > 4 * loop_chatter(j)
