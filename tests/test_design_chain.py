@@ -153,7 +153,9 @@ def test_unseen_joint_defaults_certify_every_kind(joint, tmp_path, capsys):
         c = json.loads(out.read_text())
         assert verify_sampled(str(out))["ok"], kind
         left = c["sampled"]["info"].get("left_out", {})
-        assert set(map(float, left)) == set(c["sampled"]["info"]["unstabilizable_nodes"])
+        assert set(map(float, left)) == set(
+            map(float, c["sampled"]["info"]["unstabilizable_nodes"])
+        )
         assert all(r.startswith("v = ") and "spectral radius" in r for r in left.values())
         assert c["controller"]["kind"] == kind
         if kind != "proposed":  # the fair comparison's feed-forward
