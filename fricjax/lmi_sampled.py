@@ -422,7 +422,9 @@ def conflicting_nodes(vs, tv, kp_range, kd_range, points=25, skip=()):
     by the gain of the grid that stabilizes the most of them (ties: the least largest radius
     over those it stabilizes), when no gain stabilizes them all: each such node is stable for
     some gains, but only for gains the others cannot take (on a light joint with an undamped
-    presliding spring: v = 0 only for the least ``kd``, the moving nodes only for more)."""
+    presliding spring: v = 0 only for the least ``kd``, the moving nodes only for more).
+    ``vs`` the :class:`VertexSet` (``m`` vertices), ``tv`` its :class:`Transformed`; ``kp_range``
+    [N m/rad], ``kd_range`` [N m s/rad]; nodes [rad/s]."""
     Kg, nom, rho = _nominal_radii(vs, tv, kp_range, kd_range, points)
     keep = np.array([float(vs.node[v]) not in skip for v in nom])
     if not keep.any():
@@ -502,7 +504,9 @@ def corner_conflicts(vs, tv, kp_range, kd_range, points=25, chunk=25) -> dict:
     of the grid is stable at every vertex: the gain that keeps the most nodes stable at all
     their box corners (ties: the least largest radius over those) leaves the others unstable;
     each is named with its worst corner and the slowest mode there under the gain most stable
-    at its corners. Empty if one gain is stable everywhere."""
+    at its corners. Empty if one gain is stable everywhere. ``vs`` the :class:`VertexSet`
+    (``m`` vertices), ``tv`` its :class:`Transformed`; ``kp_range`` [N m/rad], ``kd_range``
+    [N m s/rad]; ``chunk`` gains per eigenvalue call ``(chunk, m, n, n)``."""
     Kg = gain_grid(log_grid(kp_range, points), log_grid(kd_range, points))
     nodes = sorted(set(vs.node.tolist()))
     worst = np.empty((len(Kg), len(nodes)))
