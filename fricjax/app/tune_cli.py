@@ -15,6 +15,9 @@ import math
 import sys
 import time
 
+#: ``--plants`` on an identified joint: the nominal plant and 7 draws of its identified spec.
+IDENTIFIED_PLANTS = 8
+
 
 def register(subparsers) -> None:
     """Add the ``fricjax tune`` subcommand to the CLI's ``subparsers``."""
@@ -41,8 +44,11 @@ def register(subparsers) -> None:
     p.add_argument(
         "--plants",
         type=number(ge=1, integer=True, example=4),
-        default=1,
-        help="plants per joint: nominal + N-1 at +-20%%",
+        default=None,
+        help="plants per joint: the nominal one + N-1 drawn as the sweep draws them (on an "
+        "identified joint from what was identified, docs/your_joint.md; else every "
+        f"parameter +-20%%); default {IDENTIFIED_PLANTS} on an identified joint, 1 on the "
+        "built-in one",
     )
     p.add_argument(
         "--seeds",
@@ -88,8 +94,17 @@ def register(subparsers) -> None:
         choices=("proposed", "pd", "dob"),
         default="proposed",
         help="controller to tune (default proposed: l_i, k_p, k_d, k_z, kappa'_i; pd: kp, kd; "
-        "dob: kp, kd, cutoff), each from Table II's gains on the joint (PD and DOB with the "
-        "acceleration feed-forward of its inertia, as the fair comparison)",
+        "dob: kp, kd, cutoff; more with --fields), each from Table II's gains on the joint (PD "
+        "and DOB with the feed-forward J qdd_ref + f_v qd_ref of the identified inertia and "
+        "viscous term, as the fair comparison)",
+    )
+    p.add_argument(
+        "--fields",
+        type=_field_list,
+        default=None,
+        help="gain fields to tune, comma-separated (default per kind as --kind says); pd: "
+        "kp, kd, ff_inertia, ff_viscous; dob: kp, kd, cutoff, ff_inertia, ff_viscous; "
+        "proposed: l, k_p, k_d, k_z, kappa_prime, ff_inertia (a field 0 in the start stays 0)",
     )
     p.add_argument(
         "--start",
@@ -163,6 +178,43 @@ def register(subparsers) -> None:
     p.set_defaults(func=run)
 
 
+#: The fields ``--fields`` accepts per kind.
+TUNABLE = {
+    "pd": ("kp", "kd", "ff_inertia", "ff_viscous"),
+    "dob": ("kp", "kd", "cutoff", "ff_inertia", "ff_viscous"),
+    "proposed": ("l", "k_p", "k_d", "k_z", "kappa_prime", "ff_inertia"),
+}
+
+
+def _field_list(text: str):
+    """``--fields kp,kd,ff_viscous`` -> a tuple of names (checked against the kind in
+    :func:`_check_fields`)."""
+    import argparse
+
+    names = tuple(f.strip() for f in str(text).split(",") if f.strip())
+    if not names:
+        raise argparse.ArgumentTypeError("expected field names, e.g. kp,kd,ff_viscous")
+    return names
+
+
+def _check_fields(args) -> None:
+    """One-line refusal of a ``--fields`` name the kind cannot tune."""
+    from fricjax.errors import ParameterError, message
+
+    if args.fields is None:
+        return
+    bad = [f for f in args.fields if f not in TUNABLE[args.kind]]
+    if bad:
+        raise ParameterError(
+            message(
+                "--fields",
+                f"fields of {args.kind} from {list(TUNABLE[args.kind])}",
+                ",".join(bad),
+                "drop them or change --kind",
+            )
+        )
+
+
 def _out_paths(out, params):
     from pathlib import Path
 
@@ -223,6 +275,7 @@ def run(args) -> int:
             joints = [apply_drive(joints[0], resolve_drive(args, None)[0])]
     if args.start:
         start = [_start_file(args.start, args)] * len(joints)
+    _check_fields(args)
     spec, _ = resolve_drive(args, pdict)
     _check_rate(spec)
     # one reference for the batch: the first joint's (its log's q_ref, or --reference)
@@ -233,12 +286,23 @@ def run(args) -> int:
 
     u = units(spec.kind)
     cert, box = _certificate(args)
+    plant_spec, bounds = None, None
+    if args.params:  # robust over what was identified; the bound the drive sets
+        from fricjax.app.user_joint import identified_spec
+        from fricjax.metrics import drive_chatter_bound
+
+        plant_spec = [identified_spec(d) for d in pdicts]
+        bounds = [drive_chatter_bound(j, reference, dt=spec.dt) for j in joints]
+    plants = args.plants or (IDENTIFIED_PLANTS if args.params else 1)
     box_pct = 100 * args.box_width
     prob = build_problem(
         joints,
         start=start,
+        params=None if args.fields is None else list(args.fields),
         reference=reference,
-        plants=args.plants,
+        plants=plants,
+        plant_spec=plant_spec,
+        chatter_bound=bounds,
         seeds=args.seeds,
         starts=args.starts,
         robust=args.robust,
@@ -251,6 +315,7 @@ def run(args) -> int:
             restarts=args.restarts,
         ),
     )
+    _leave_out_as_the_start(prob, getattr(args, "start_left_out", set()))
     _check_start(prob, u)
     ck = args.checkpoint or f"{args.out}.ckpt.json"
     bar = tqdm(total=args.steps, desc="fricjax tune", file=sys.stderr, disable=args.no_progress)
@@ -314,7 +379,25 @@ def _start_file(path, args):
     with reading("--start", d):
         g = controller_from_json(d)
     args.kind = (d.get("controller") or {}).get("kind", "proposed")
+    info = (d.get("sampled") or {}).get("info") or {}
+    args.start_left_out = {float(v) for v in info.get("unstabilizable_nodes") or {}}
     return g
+
+
+def _leave_out_as_the_start(prob, nodes) -> None:
+    """The sampled certificate of each joint leaves out the nodes the ``--start`` synthesis
+    left out (its ``sampled.info.unstabilizable_nodes``: a node no gain stabilizes, or none
+    together with the others, docs/lmi.md), so that every tuned iterate is certified on the
+    same nodes as its start; the certificate's description names them."""
+    certs = prob.certifier if isinstance(prob.certifier, list | tuple) else [prob.certifier]
+    for c in certs:
+        if not nodes or not hasattr(c, "excluded") or not hasattr(c, "nodes"):
+            continue
+        extra = {v for v in nodes if v in c.nodes}
+        if extra and len(extra) < len(c.nodes):
+            c.excluded.update({v: math.nan for v in extra})
+            c.nodes = [v for v in c.nodes if v not in extra]
+            c.describe["excluded_nodes"] = sorted(c.excluded)
 
 
 def _certificate(args):

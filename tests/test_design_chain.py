@@ -1,0 +1,176 @@
+"""Issue 24: the design chain on a user's drive: the chatter bound its drive sets, the nodes a
+certificate must leave out (and why), the penalty that holds the bound as stated, the plants
+drawn from what was identified, the baselines' feed-forward."""
+
+import json
+import math
+from pathlib import Path
+
+import jax
+import numpy as np
+import pytest
+
+from fricjax.controllers import pd
+from fricjax.controllers.pd_control import PDGains
+from fricjax.friction import StribeckParams
+from fricjax.metrics import (
+    DESIGN_DAMPING,
+    PHASE_BUDGET,
+    chatter,
+    design_bandwidth,
+    drive_chatter_bound,
+    feedforward_chatter,
+    loop_chatter,
+)
+from fricjax.plant import paper_joint, rigid
+from fricjax.reference import Reference
+from fricjax.sensor import Sensor
+from fricjax.simulate import simulate
+
+
+def _rigid_joint(J=0.005, counts=2**14, noise=0.0, cutoff=200.0, fv=0.01):
+    fr = StribeckParams.symmetric(1e-12, 1e-12, 1.0, 2.0, fv)  # the noise loop: viscous only
+    return rigid(paper_joint())._replace(
+        inertia=J,
+        friction=fr,
+        ripple_amplitude=0.0,
+        torque_limit=math.inf,
+        torque_noise=noise,
+        current_lag=0.0,
+        sensor=Sensor(counts, cutoff),
+    )
+
+
+def test_design_bandwidth_is_the_phase_budget():
+    # no filter, no lag: w dt (delay + 1/2) = 30 degrees exactly
+    j = _rigid_joint(cutoff=math.inf)
+    assert design_bandwidth(j) == pytest.approx(PHASE_BUDGET / 1.5e-3, rel=1e-9)
+    w = design_bandwidth(_rigid_joint())  # with the 200 Hz filter: lower
+    assert w < PHASE_BUDGET / 1.5e-3
+    assert w * 1.5e-3 + math.atan(w / (2 * math.pi * 200)) == pytest.approx(PHASE_BUDGET)
+
+
+@pytest.mark.parametrize("counts,noise", [(2**14, 0.0), (2**17, 0.002)])
+def test_loop_chatter_matches_a_simulation(counts, noise):
+    """The Lyapunov figure against fricjax's nonlinear loop (the quantizer itself, not white
+    noise): a PD of the design bandwidth tracking a slow ramp (the encoder steps through its
+    quanta, no feed-forward chatter)."""
+    j = _rigid_joint(counts=counts, noise=noise)
+    J, w = 0.005, design_bandwidth(j)
+    t = np.arange(0.0, 3.0, 1e-3)
+    ref = Reference(t, 0.3 * t, 0.3 + 0 * t, 0 * t)
+    g = PDGains(J * w * w, 2 * DESIGN_DAMPING * J * w)
+    sim = float(chatter(simulate(j, pd(), g, ref, key=jax.random.PRNGKey(1))))
+    assert loop_chatter(j) == pytest.approx(sim, rel=0.15)
+
+
+def test_drive_bound_adds_the_feedforward():
+    j = _rigid_joint(counts=2**17)
+    t = np.arange(0.0, 3.0, 1e-3)
+    ref = Reference(t, np.sin(3 * t), 3 * np.cos(3 * t), -9 * np.sin(3 * t))
+    ff = feedforward_chatter(j, ref)
+    assert ff > 0
+    assert drive_chatter_bound(j, ref) == pytest.approx(loop_chatter(j) + ff)
+    # a coarser encoder forces more chatter on the same loop; no limit enters it
+    coarse = _rigid_joint(counts=2**14)
+    assert loop_chatter(coarse) > 4 * loop_chatter(j)
+    assert drive_chatter_bound(j._replace(torque_limit=1e-3)) == pytest.approx(loop_chatter(j))
+
+
+def test_chatter_hinge_is_zero_up_to_the_bound():
+    import jax.numpy as jnp
+    from fricjax.tune.objective import CHATTER_SMOOTH, chatter_hinge
+
+    x = jnp.array([-0.5, -0.05, 0.0])
+    assert np.all(np.asarray(chatter_hinge(x)) == 0.0)
+    s = CHATTER_SMOOTH
+    # continuous with its slope at s, and the fair comparison's max(0, x) - s/2 beyond
+    d = jax.grad(lambda y: chatter_hinge(y))
+    assert float(d(s - 1e-9)) == pytest.approx(float(d(s + 1e-9)), abs=1e-6)
+    assert float(chatter_hinge(0.3)) == pytest.approx(0.3 - s / 2)
+
+
+def test_tuner_plants_from_an_identified_spec():
+    """A rigid identified joint: the sweep's default spec refuses its link inertia; its
+    identified spec draws only what was identified."""
+    from fricjax.tune.tuner import perturbed_joints
+
+    from fricjax.app.user_joint import identified_spec
+
+    j = _rigid_joint()._replace(friction=paper_joint().friction, transmission=None, inertia=0.005)
+    ps = perturbed_joints(j, 4, spec=identified_spec({}), seed=3)
+    assert len(ps) == 4 and ps[0] is j
+    inertias = [float(p.inertia) for p in ps[1:]]
+    assert all(0.8 * 0.005 <= x <= 1.2 * 0.005 for x in inertias) and len(set(inertias)) == 3
+    assert all(p.transmission is None and p.sensor == j.sensor for p in ps)
+
+
+def test_tune_fields_refused_in_one_line(capsys):
+    from fricjax.app.cli import main
+
+    assert main(["tune", "--kind", "pd", "--fields", "kp,cutoff", "--steps", "0"]) == 2
+    err = capsys.readouterr().err
+    assert "--fields" in err and "cutoff" in err and "Traceback" not in err
+
+
+def test_stribeck_slope_of_a_wild_fit_does_not_overflow():
+    """An identified Stribeck velocity of nanometres per second with a steep shape (a fit a
+    compliant joint's log can give): ``x^delta`` overflows a float at the fuzzy nodes; the
+    sampled model's level and slope stay finite (the Coulomb level, flat), and agree with
+    central differences where the map is smooth."""
+    from fricjax.sampled_model import _level
+
+    wild = StribeckParams(0.04, 0.04, 357.0, 91.0, 4.4e-9, 40.0, 0.02)
+    assert _level(wild, 0.5) == (0.04, 0.0) and _level(wild, -0.5) == (0.04, 0.0)
+    st = StribeckParams(0.04, 0.05, 0.07, 0.08, 0.02, 2.0, 0.01)
+    for v in (0.003, -0.01, 0.05):
+        h = 1e-7
+        fd = (_level(st, v + h)[0] - _level(st, v - h)[0]) / (2 * h)
+        assert _level(st, v)[1] == pytest.approx(fd, rel=1e-6)
+
+
+UNSEEN = Path(__file__).parent / "data" / "unseen"
+
+
+@pytest.mark.slow  # ~1 min per synthesis on 2 cores
+@pytest.mark.parametrize("joint", ["light", "heavy"])
+def test_unseen_joint_defaults_certify_every_kind(joint, tmp_path, capsys):
+    """Rigid rotary joints no part of fricjax was tuned on (tests/data/unseen: another
+    simulator's logs, identified): `synthesize --kind K` with the defaults returns a
+    frozen-vertex stability certificate for every kind, re-checked with numpy alone, and names
+    each node it leaves out with a reason."""
+    from fricjax.app.cli import main
+    from fricjax.plainjson import verify_sampled
+
+    params = UNSEEN / f"{joint}_params.json"
+    if not params.exists():
+        pytest.skip(f"{params.name} not stored")
+    for kind in ("pd", "dob", "proposed"):
+        out = tmp_path / f"{kind}.json"
+        assert main(["synthesize", str(params), "--kind", kind, "--out", str(out)]) == 0, kind
+        text = capsys.readouterr().out
+        assert "status optimal" in text and "chatter bound" in text
+        c = json.loads(out.read_text())
+        assert verify_sampled(str(out))["ok"], kind
+        left = c["sampled"]["info"].get("left_out", {})
+        assert set(map(float, left)) == set(
+            map(float, c["sampled"]["info"]["unstabilizable_nodes"])
+        )
+        assert all(r.startswith("v = ") and "spectral radius" in r for r in left.values())
+        assert c["controller"]["kind"] == kind
+        if kind != "proposed":  # the fair comparison's feed-forward
+            assert c["controller"]["ff_viscous"] > 0
+
+
+@pytest.mark.slow
+def test_infeasible_request_answers_with_the_nearest_feasible(tmp_path, capsys):
+    from fricjax.app.cli import main
+
+    out = tmp_path / "pd.json"
+    argv = ["synthesize", str(UNSEEN / "light_params.json"), "--kind", "pd"]
+    assert main([*argv, "--chatter-bound", "1e-4", "--out", str(out)]) == 3
+    err = capsys.readouterr().err
+    near = json.loads(out.read_text())["nearest_feasible"]
+    assert near["chatter_bound"] > 1e-4 and f"--chatter-bound {near['chatter_bound']:.3g}" in err
+    # the bound it names is feasible
+    assert main([*argv, "--chatter-bound", repr(near["chatter_bound"]), "--out", str(out)]) == 0
