@@ -134,7 +134,7 @@ def design_template(kind: str, joint, fuzzy=None):
     each with the acceleration feed-forward of the joint's total inertia (as the built-in
     joint's :func:`fricjax.synthesize.sampled_template`); the PD and DOB also with the viscous
     feed-forward ``ff_viscous`` of the identified viscous term (the fair comparison's
-    structure: ``J qdd_ref + f_v qd_ref``, DESIGN.md point 13)."""
+    structure: ``J qdd_ref + f_v qd_ref``, docs/design.md point 13)."""
     from fricjax.plant import total_inertia
 
     J = float(total_inertia(joint))
