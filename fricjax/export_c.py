@@ -342,6 +342,21 @@ double fricjax_controller_step(fricjax_controller_state *s, const fricjax_observ
 #: longer line is a bad row (its line number is right: the rest of it is skipped).
 REPLAY_MAX_LINE = 4095
 
+#: C: whether every double of a controller state is finite (replay.c and CRunner's row.c).
+FINITE_STATE_C = """
+/* The state is doubles (or one unused char): every double of it must be finite. */
+static int finite_state(const fricjax_controller_state *s)
+{
+    size_t k;
+    double d;
+    for (k = 0; k + sizeof d <= sizeof *s; k += sizeof d) {
+        memcpy(&d, (const char *)s + k, sizeof d);
+        if (!isfinite(d)) return 0;
+    }
+    return 1;
+}
+"""
+
 REPLAY_C = (
     """\
 /* replay.c: rows t,dt,q,qd,q_ref,qd_ref,qdd_ref on stdin (CSV, one per period, no header),
@@ -388,18 +403,9 @@ static const char *parse(char *line, double x[7])
     return NULL;
 }
 
-/* The state is doubles (or one unused char): every double of it must be finite. */
-static int finite_state(const fricjax_controller_state *s)
-{
-    size_t k;
-    double d;
-    for (k = 0; k + sizeof d <= sizeof *s; k += sizeof d) {
-        memcpy(&d, (const char *)s + k, sizeof d);
-        if (!isfinite(d)) return 0;
-    }
-    return 1;
-}
-
+"""
+    + FINITE_STATE_C
+    + r"""
 static int blank(const char *p)
 {
     while (*p == ' ' || *p == '\t' || *p == '\r' || *p == '\n') ++p;
@@ -541,7 +547,8 @@ def export_c(gains, out_dir, **options) -> list[Path]:
     return write_all_atomic([(out / name, writer(text)) for name, text in files.items()])
 
 
-_ROW_C = """\
+_ROW_C = (
+    """\
 /* Row interface for fricjax.export_c.CRunner (ctypes): observations as double[7]. */
 #include <math.h>
 #include <stddef.h>
@@ -571,18 +578,9 @@ double fricjax_row_step(fricjax_controller_state *s, const double *x)
     return fricjax_controller_step(s, &o);
 }
 
-/* The state is doubles (or one unused char): every double of it must be finite. */
-static int finite_state(const fricjax_controller_state *s)
-{
-    size_t k;
-    double d;
-    for (k = 0; k + sizeof d <= sizeof *s; k += sizeof d) {
-        memcpy(&d, (const char *)s + k, sizeof d);
-        if (!isfinite(d)) return 0;
-    }
-    return 1;
-}
-
+"""
+    + FINITE_STATE_C
+    + """
 /* fricjax_row_step that keeps the state when the new state or the effort is not finite:
    *ok = 0 and the state is as before the call (one bad row never poisons the next ones). */
 double fricjax_row_step_checked(fricjax_controller_state *s, const double *x, int *ok)
@@ -594,6 +592,7 @@ double fricjax_row_step_checked(fricjax_controller_state *s, const double *x, in
     return tau;
 }
 """
+)
 
 
 class CRunner:

@@ -601,6 +601,16 @@ def most_stable_gain(kind: str, gains, joint, box=None, *, dt=1e-3, nodes=None, 
     return K.reshape(1, 2), float(1.0 - rho)
 
 
+def _kept_weights(unodes, left_out, weights, membership):
+    """The node weights of the nodes ``unodes`` kept once ``left_out`` are left out: the
+    memberships' own (:func:`node_weights`) or the caller's ``weights`` (one per node of
+    ``unodes`` and ``left_out`` together, sorted) less the left-out ones."""
+    if weights is None:
+        return node_weights(unodes, membership=membership)
+    every = sorted(set(unodes) | set(left_out))
+    return np.asarray([wi for x, wi in zip(every, weights) if x not in left_out])
+
+
 def synthesize_search(
     kind: str,
     gains,
@@ -676,13 +686,7 @@ def synthesize_search(
     if bad:
         vs = subset(vs, ~np.isin(vs.node, list(bad)))
         unodes = sorted(set(vs.node.tolist()))
-        w = (
-            node_weights(unodes, membership=mem)
-            if weights is None
-            else np.asarray(
-                [wi for x, wi in zip(sorted(set(unodes) | set(bad)), weights) if x not in bad]
-            )
-        )
+        w = _kept_weights(unodes, bad, weights, mem)
         tv = transform(vs)
     lo = np.log10([kp_range[0], kd_range[0]])
     hi = np.log10([kp_range[1], kd_range[1]])
@@ -703,17 +707,7 @@ def synthesize_search(
                 info["unstabilizable_nodes"] = bad
                 vs = subset(vs, ~np.isin(vs.node, list(extra)))
                 unodes = sorted(set(vs.node.tolist()))
-                w = (
-                    node_weights(unodes, membership=mem)
-                    if weights is None
-                    else np.asarray(
-                        [
-                            wi
-                            for x, wi in zip(sorted(set(unodes) | set(bad)), weights)
-                            if x in unodes
-                        ]
-                    )
-                )
+                w = _kept_weights(unodes, bad, weights, mem)
                 tv = transform(vs)
                 continue
         r += 1

@@ -174,3 +174,24 @@ def test_infeasible_request_answers_with_the_nearest_feasible(tmp_path, capsys):
     assert near["chatter_bound"] > 1e-4 and f"--chatter-bound {near['chatter_bound']:.3g}" in err
     # the bound it names is feasible
     assert main([*argv, "--chatter-bound", repr(near["chatter_bound"]), "--out", str(out)]) == 0
+
+
+def test_sweep_of_a_tuned_dob_file_runs_its_own_gains_and_scaled_baselines():
+    """A tuned DOB file on an identified joint: the sweep runs the file's DOB (not a baseline in
+    its place) beside the PD scaled to the joint (not Table II's unscaled one)."""
+    import argparse
+
+    from fricjax.app.drive_cli import resolve_drive
+    from fricjax.app.sweep_cli import _user_joint
+    from fricjax.app.user_joint import joint_from_params, scaled_baselines
+    from fricjax.controllers.serialize import gains_to_dict
+
+    plant = json.loads((UNSEEN / "light_params.json").read_text())
+    args = argparse.Namespace(drive=None, reference=None, spec=None, duration=1.0, params=None)
+    joint = joint_from_params(plant, resolve_drive(args, plant)[0])
+    base, _ = scaled_baselines(joint)
+    mine = base["dob"][1]._replace(kp=3.0 * base["dob"][1].kp)
+    d = {"format": "fricjax.tuned/1", "controller": gains_to_dict(mine), "plant": plant}
+    controllers, *_ = _user_joint(args, d, plant)
+    assert controllers["dob"][1].kp == mine.kp
+    assert controllers["pd"][1].kp == base["pd"][1].kp

@@ -305,9 +305,10 @@ def _user_joint(args, d, plant):
         else:
             with reading("CONTROLLER.json", d):
                 controllers = controllers_from_json(d, joint)
+            own = (d.get("controller") or {}).get("kind")  # the file's own controller stays
             for k in ("pd", "dob"):
-                if k not in d:
-                    controllers[k] = base[k]
+                if k not in d and k != own:
+                    controllers[k] = base[k]  # the baselines scaled to the identified joint
     if args.spec:
         sd = _read_json(args.spec, "--spec")
         with reading("--spec", sd):
