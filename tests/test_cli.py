@@ -562,14 +562,14 @@ def test_round_trip_identify_synthesize_tune_sweep(tmp_path, capsys):
     assert (params.stat().st_mode & 0o777) == 0o666 & ~_umask()
 
     ctrl = tmp_path / "controller.json"
-    # the drive identify guessed from the log (limit 1.5 x the largest |tau| seen, 0.146 N m)
-    # makes the default chatter bound (0.2 % of it) infeasible: synthesize says so (exit 3);
-    # with the built-in joint's bound (its 1 N m limit) it certifies
-    assert main(["synthesize", str(params), "--out", str(ctrl)]) == 3
-    assert "chatter bound" in capsys.readouterr().err
-    assert main(["synthesize", str(params), "--out", str(ctrl), "--chatter-bound", "2e-3"]) == 0
+    # the defaults give an answer: the chatter bound is the one the drive identify read from the
+    # log sets (its encoder step and effort noise on a loop of its bandwidth, plus what the
+    # reference's feed-forward commands), no longer a fraction of a limit guessed from the log
+    assert main(["synthesize", str(params), "--out", str(ctrl)]) == 0
+    assert "status optimal" in capsys.readouterr().out
     c = json.loads(ctrl.read_text())
     np.testing.assert_allclose(c["controller"]["fuzzy"]["alpha"], p["fuzzy"]["alpha"])
+    assert c["sampled"]["rho_max"] < 1  # (an infeasible request: tests/test_design_chain.py)
 
     tuned = tmp_path / "tuned.json"
     argv = ["tune", str(params), "--out", str(tuned), "--steps", "1", "--duration", "1.5"]
