@@ -116,7 +116,7 @@ def _build_c(tmp_path):
     import shutil
 
     if shutil.which("cc") is None:
-        pytest.skip("no C compiler")
+        pytest.skip("no C compiler")  # reason: the exported C replay needs one to build
     from fricjax.controllers.presets import TABLE2_PD
     from fricjax.export_c import export_c
 

@@ -143,8 +143,7 @@ def test_unseen_joint_defaults_certify_every_kind(joint, tmp_path, capsys):
     from fricjax.plainjson import verify_sampled
 
     params = UNSEEN / f"{joint}_params.json"
-    if not params.exists():
-        pytest.skip(f"{params.name} not stored")
+    assert params.exists(), f"{params} missing (tests/data/unseen/README.md says how it was made)"
     for kind in ("pd", "dob", "proposed"):
         out = tmp_path / f"{kind}.json"
         assert main(["synthesize", str(params), "--kind", kind, "--out", str(out)]) == 0, kind

@@ -275,10 +275,13 @@ def readme_table(docs: dict | None = None) -> str:
 
 def write_readme(path) -> None:
     """Replace README's figures block (between :data:`README_BEGIN` and :data:`README_END`)."""
+    from fricjax.io import write_atomic
+
     path = Path(path)
     text = path.read_text()
     i, j = text.index(README_BEGIN), text.index(README_END) + len(README_END)
-    path.write_text(text[:i] + readme_table() + text[j:])
+    new = text[:i] + readme_table() + text[j:]
+    write_atomic(path, lambda tmp: Path(tmp).write_text(new))
 
 
 # -------------------------------------------------------------------------- the command
