@@ -26,7 +26,7 @@ def test_every_documented_figure_is_computed_by_a_stage_and_states_its_spread():
     summary = {"controllers": c, "p_beats_dob": {"proposed": 0.1, "fuzzy_ff": 1.0}}
     computed = {
         **rp.demo_figures(fake),
-        **rp.heldout_figures(summary),
+        **rp.heldout_values(summary),
         **rp.sweep1000_figures({"controllers": {"proposed": c["proposed"]}}),
     }
     assert set(docs) == set(computed)

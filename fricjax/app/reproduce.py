@@ -65,8 +65,9 @@ def demo_figures(r: dict) -> dict:
     }
 
 
-def heldout_figures(summary: dict) -> dict:
-    """Figures of the held-out sweep's :func:`fricjax.sweep.summarize` dict."""
+def heldout_values(summary: dict) -> dict:
+    """Figures of the held-out sweep's :func:`fricjax.sweep.summarize` dict (or of the
+    ``"heldout"`` block :func:`fricjax.app.compare_v2.heldout_figures` writes from it)."""
     c = summary["controllers"]
     out = {}
     for k in ("pd", "dob", "proposed", "fuzzy_ff"):
@@ -100,11 +101,13 @@ def _stage_heldout(out: Path, quick: bool, progress: bool, state: dict) -> dict:
     from fricjax.app.compare_v2 import load_v2, score_heldout
 
     d = load_v2(state.get("v2_path"))
+    if not quick:  # the retuning scored its gains on the held-out joints already, in this run
+        return heldout_values(d["heldout"])
     s = d["settings"]
     names = ("pd", "dob", "proposed", "fuzzy_ff")
     ctrls = {n: d["controllers"][n]["robust"] for n in names}
     _, summary = score_heldout(ctrls, s["heldout_samples"], s["heldout_seed"], width=s["width"])
-    return heldout_figures(summary)
+    return heldout_values(summary)
 
 
 def _stage_sweep1000(out: Path, quick: bool, progress: bool, state: dict) -> dict:
