@@ -5,10 +5,11 @@ docs/lmi.md), gamma = 1e3, pole disk 6e4 rad/s. Cold = ``lmi.synthesize`` (build
 verify); re-solve = ``FeasibilityChecker.check`` (direct conic data + clarabel, verify) and the
 cvxpy-Parameter backend, and the barrier backend (phase-I log-det barrier from the last
 certificate, clarabel fallback when undecided). Median over repeats after one warm-up.
-Sampled certificate (``fricjax.lmi_sampled.certify_sampled``, the tuner's per-candidate check):
+Sampled certificate (``fricjax.design.lmi_sampled.certify_sampled``, the tuner's per-candidate
+check):
 one candidate over every vertex of the default +-20 % box (the synthesized proposed controller
 on the built-in joint), cold (vertices built) and warm (cached vertices, one batched eigenvalue
-call), and a batch of 16 candidates per call. Common P (``fricjax.common_lyapunov``, the
+call), and a batch of 16 candidates per call. Common P (``fricjax.design.common_lyapunov``, the
 tuner's ``--certificate common``) on the same vertices: the fast check of one candidate against a
 kept P (closed loops + one batched Cholesky; target <= 20 ms warm) and one full SDP solve (target
 <= 60 s).
@@ -22,7 +23,7 @@ import time
 
 import numpy as np
 
-from fricjax import lmi
+from fricjax.design import lmi
 
 SIGMA0 = 1e4
 NODES = np.array([-0.5, -0.1, -0.01, 0.0, 0.01, 0.1, 0.5])
@@ -54,8 +55,8 @@ def sampled():
 
     jax.config.update("jax_enable_x64", True)
     from fricjax.controllers import table2_proposed
+    from fricjax.design.sampled_certificate import _CACHE, certify_sampled
     from fricjax.plant import paper_joint
-    from fricjax.sampled_certificate import _CACHE, certify_sampled
 
     j = paper_joint()
     g = table2_proposed(j)._replace(k_z=6299.6, k_p=79.6, k_d=0.495)
@@ -92,12 +93,12 @@ def common():
     import jax
 
     jax.config.update("jax_enable_x64", True)
-    from fricjax.common_lyapunov import common_lyapunov, decrease_eigs, decrease_holds
     from fricjax.controllers import table2_proposed
+    from fricjax.design.common_lyapunov import common_lyapunov, decrease_eigs, decrease_holds
+    from fricjax.design.sampled_certificate import balanced_closed_loops, certify_sampled
+    from fricjax.design.sampled_model import KINDS
+    from fricjax.design.sampled_vertices import build_vertices, closed_loops, default_nodes
     from fricjax.plant import paper_joint
-    from fricjax.sampled_certificate import balanced_closed_loops, certify_sampled
-    from fricjax.sampled_model import KINDS
-    from fricjax.sampled_vertices import build_vertices, closed_loops, default_nodes
 
     j = paper_joint()
     g = table2_proposed(j)._replace(k_z=6299.6, k_p=79.6, k_d=0.495)
@@ -120,7 +121,7 @@ def common():
     r = common_lyapunov(A)
     # a polytope that has one (docs/lmi.md: the sliding nodes x +-2.5 %): the solve that must
     # verify every vertex
-    from fricjax.sampled_model import default_box
+    from fricjax.design.sampled_model import default_box
 
     vf = build_vertices("proposed", g, j, default_box(0.025), nodes=[-0.5, -0.1, 0.1, 0.5])
     rf = common_lyapunov(balanced_closed_loops(vf, KINDS["proposed"].to_K(g))[0])

@@ -21,10 +21,10 @@ from fricjax.app.drive_cli import resolve_drive, resolve_reference
 from fricjax.app.user_joint import identified_spec, joint_from_params
 from fricjax.batch import simulate_batch
 from fricjax.controllers.serialize import controller_for
+from fricjax.design.synthesize import controller_from_json
 from fricjax.metrics import chatter, drive_chatter_bound
 from fricjax.simulate import rms_error
 from fricjax.sweep.sampling import draw_samples, perturb, validate_spec
-from fricjax.synthesize import controller_from_json
 
 f = sys.argv[1]
 n = int(sys.argv[2])

@@ -195,14 +195,14 @@ PARAMS = {
         },
     },
 }
-#: The fields of a continuous certificate (``fricjax.lmi.controller_json``).
+#: The fields of a continuous certificate (``fricjax.design.lmi.controller_json``).
 CERTIFICATE = ("K", "P", "gamma", "vertices")
 VERTEX = {
     "fields": {"A": "mat", "B1": "mat", "B2": "mat", "C1": "mat"},
     "optional": {"D2": "mat", "D1": "mat"},
 }
 SAMPLED = {"fields": {}, "optional": {"dt": "num", "vertices": "list", "P": "any", "K": "?matn"}}
-#: The fields of a sampled certificate (the ``"sampled"`` block, :mod:`fricjax.lmi_sampled`).
+#: The fields of a sampled certificate (the ``"sampled"`` block, :mod:`fricjax.design.lmi_sampled`).
 SAMPLED_CERTIFICATE = ("vertices", "P", "dt")
 _GAINS_BLOCKS = {"pd": "gains:pd", "dob": "gains:dob"}
 CONTROLLER = {

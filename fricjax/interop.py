@@ -20,7 +20,7 @@ What is exported (continuous time, SI units, the conventions of docs/lmi_model.m
 * :func:`precompensated_local_model` (Fig. 3, solid): the same joint with the observer and
   compensator of eq. 10 and 11 (the inner loop of Fig. 2) at node ``i``, input ``tau*``
   [N m], output ``e`` [rad], state ``(z, z_hat, e, e_dot)``. Closing it with the outer gain
-  gives :func:`fricjax.loop_model.fuzzy_plant_matrix`.
+  gives :func:`fricjax.design.loop_model.fuzzy_plant_matrix`.
 """
 
 from __future__ import annotations
@@ -81,7 +81,7 @@ def _names(prefix, n):
 def vertex_systems(source, K=None, *, closed_loop: bool = True) -> list:
     """One ``control.StateSpace`` per vertex of the polytope.
 
-    ``source``: :class:`fricjax.lmi.Vertices`, a controller.json dict (raw or
+    ``source``: :class:`fricjax.design.lmi.Vertices`, a controller.json dict (raw or
     :func:`fricjax.plainjson.load_controller`'s) or its path. ``K (nu, n)``: the state feedback
     ``u = K X`` (default: the file's ``K``; required for ``Vertices`` when ``closed_loop``).
     Closed loop: ``(A_i + B2_i K, B1_i, C1 + D2 K, D1)``, inputs ``w`` (``nw``), outputs ``zp``
@@ -195,11 +195,11 @@ def precompensated_matrices(
 ):
     """``(A (4, 4), B (4, 1), C (1, 4))`` of :func:`precompensated_local_model` (numpy).
 
-    Built from :func:`fricjax.loop_model.local_matrices` (the model of the controller's code)
+    Built from :func:`fricjax.design.loop_model.local_matrices` (the model of the controller's code)
     with the plant's own friction state added, as in
-    :func:`fricjax.loop_model.fuzzy_plant_matrix`.
+    :func:`fricjax.design.loop_model.fuzzy_plant_matrix`.
     """
-    from fricjax.loop_model import _reading, local_matrices
+    from fricjax.design.loop_model import _reading, local_matrices
 
     rd = _reading(reading)
     fz = gains.fuzzy
@@ -229,7 +229,7 @@ def precompensated_local_model(
     ``d0 + dd0`` [N m s/rad]. Regulation form (``q_ref = 0``, ``e = q``). ``control.StateSpace``
     from ``tau*`` [N m] to ``e`` [rad], state ``(z, z_hat, e, e_dot)``. Closed by the outer
     gain (``tau* = K X`` on ``(z_hat, e, e_dot)``) its matrix is
-    :func:`fricjax.loop_model.fuzzy_plant_matrix`.
+    :func:`fricjax.design.loop_model.fuzzy_plant_matrix`.
     """
     ct = require_control()
     A, B, C = precompensated_matrices(gains, inertia, i, dsigma0=dsigma0, dd0=dd0, reading=reading)

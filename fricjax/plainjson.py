@@ -18,10 +18,11 @@ becomes ``nan``; the strings ``"inf"`` / ``"-inf"`` (how :func:`fricjax.io.to_js
 infinities) become ``inf`` / ``-inf``.
 
 The certificate check (:func:`verify_controller`) is a second, independent implementation of
-:func:`fricjax.lmi.verify_json`: the bounded-real LMI and the pole-disk LMI are rebuilt here and
+:func:`fricjax.design.lmi.verify_json`: the bounded-real LMI and the pole-disk LMI are rebuilt here
+and
 their eigenvalues taken with ``numpy.linalg.eigvalsh``; the H-infinity bound is checked by the
 Hamiltonian test at ``gamma`` (no eigenvalue on the imaginary axis), not by the norm iteration
-``fricjax.lmi`` uses.
+``fricjax.design.lmi`` uses.
 """
 
 from __future__ import annotations

@@ -125,7 +125,7 @@ def load_gains(path_or_dict, controller: str | None = None, *, delay=None, dt: f
         )
     d = formats.read(kind, d, what=where)
     if kind in ("controller", "tuned"):
-        from fricjax.sampled_certificate import require_certificate
+        from fricjax.design.sampled_certificate import require_certificate
 
         require_certificate(d, where)
     if kind == "gains":

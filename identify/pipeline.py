@@ -496,7 +496,8 @@ def uncertainty_box(sigma0, sigma0_curve, n_eff_sigma0, d0, d0_halfwidth):
     the reversals (:func:`profile_halfwidth`, with ``n_eff_sigma0`` independent samples), the
     larger side; ``dd0`` [N m s/rad]: the Gauss-Newton half-width of ``d0`` from the dynamic
     fit (``d0_halfwidth``). Both absolute (not divided by ``J``), as
-    :func:`fricjax.loop_model.loop_vertices` and ``fricjax synthesize`` take them, and bounded
+    :func:`fricjax.design.loop_model.loop_vertices` and ``fricjax synthesize`` take them, and
+    bounded
     by the estimate itself (``sigma0 - dsigma0 >= 0``, ``d0 - dd0 >= 0``: the box keeps the
     model physical); a curve that stays flat to the grid's end (``sigma0`` not identifiable)
     gives the bound. Returns a dict with ``dsigma0``, ``dd0`` (``dsigma0`` absent when

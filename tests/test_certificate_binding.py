@@ -9,10 +9,10 @@ import numpy as np
 import pytest
 
 from fricjax.controllers import TABLE2_PD
-from fricjax.lmi_sampled import synthesize_search
+from fricjax.design.lmi_sampled import synthesize_search
+from fricjax.design.synthesize import sampled_to_json
 from fricjax.plainjson import certificate_digest, verify_sampled
 from fricjax.plant import paper_joint
-from fricjax.synthesize import sampled_to_json
 
 NODES = (-0.5, -0.1, 0.1, 0.5)
 BOX = {"inertia": 0.1, "sigma0": 0.1}

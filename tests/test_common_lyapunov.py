@@ -1,9 +1,10 @@
-"""The common-P LMI of the sampled polytope (fricjax.common_lyapunov), checked with eigvalsh."""
+"""The common-P LMI of the sampled polytope (fricjax.design.common_lyapunov), checked with
+eigvalsh."""
 
 import numpy as np
 import pytest
 
-from fricjax.common_lyapunov import check, common_lyapunov, decrease_eigs, largest_width
+from fricjax.design.common_lyapunov import check, common_lyapunov, decrease_eigs, largest_width
 
 
 def _with_common_p(m, n, seed, contraction=0.95):

@@ -22,9 +22,9 @@ from fricjax.controllers import (
     table2_proposed,
     validate_gains,
 )
+from fricjax.design.loop_model import fuzzy_plant_matrix
 from fricjax.errors import ParameterError, ShapeError
 from fricjax.fuzzy import memberships
-from fricjax.loop_model import fuzzy_plant_matrix
 from fricjax.plant import Joint, paper_joint, total_inertia, without_limits
 from fricjax.reference import constant_velocity, paper_reference
 from fricjax.sensor import Sensor

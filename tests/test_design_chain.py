@@ -118,7 +118,7 @@ def test_stribeck_slope_of_a_wild_fit_does_not_overflow():
     compliant joint's log can give): ``x^delta`` overflows a float at the fuzzy nodes; the
     sampled model's level and slope stay finite (the Coulomb level, flat), and agree with
     central differences where the map is smooth."""
-    from fricjax.sampled_model import _level
+    from fricjax.design.sampled_model import _level
 
     wild = StribeckParams(0.04, 0.04, 357.0, 91.0, 4.4e-9, 40.0, 0.02)
     assert _level(wild, 0.5) == (0.04, 0.0) and _level(wild, -0.5) == (0.04, 0.0)

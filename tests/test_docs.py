@@ -47,7 +47,7 @@ _ARRAY_ANNOTATIONS = ("Array", "ndarray", "ArrayLike")
 def public_modules() -> list[str]:
     names = []
     for pkg in (fricjax, fricjax.identify, fricjax.tune):
-        # subpackages too (fricjax.lmi is one): their modules are where objects are defined
+        # subpackages too (fricjax.design.lmi is one): their modules are where objects are defined
         for m in pkgutil.walk_packages(pkg.__path__, prefix=f"{pkg.__name__}."):
             if not any(part.startswith("_") for part in m.name.split(".")):
                 names.append(m.name)
@@ -134,7 +134,7 @@ def test_public_modules_found():
     mods = public_modules()
     for m in (
         "fricjax.friction",
-        "fricjax.lmi",
+        "fricjax.design.lmi",
         "fricjax.identify.pipeline",
         "fricjax.sweep",
         "fricjax.interop",

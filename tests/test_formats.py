@@ -331,7 +331,7 @@ def _run_alone(reader: str, paths) -> list[bool]:
 def test_plainjson_and_the_jax_readers_agree_on_params_files(tmp_path):
     from fricjax.identify import load_params
 
-    from fricjax.synthesize import load_params_file
+    from fricjax.design.synthesize import load_params_file
 
     variants = _params_variants()
     paths = []
@@ -350,7 +350,7 @@ def test_plainjson_and_the_jax_readers_agree_on_params_files(tmp_path):
 
 
 def test_plainjson_and_the_jax_readers_agree_on_controller_files(tmp_path):
-    from fricjax.lmi import verify_json
+    from fricjax.design.lmi import verify_json
 
     good = _certificate()
     variants = {"good": (good, True)}

@@ -37,8 +37,8 @@ def joint_model():
 @pytest.fixture(scope="module")
 def controller_file(tmp_path_factory):
     """A controller.json of the built-in joint, as `fricjax synthesize` writes it."""
+    from fricjax.design.synthesize import builtin_params, controller_to_json, synthesize_controller
     from fricjax.io import write_json_atomic
-    from fricjax.synthesize import builtin_params, controller_to_json, synthesize_controller
 
     fz, inertia, box = builtin_params()
     res, V, gs = synthesize_controller(fz, inertia, box)
@@ -111,7 +111,7 @@ def test_plainjson_in_package_uses_fricjax_errors():
 def test_load_params_matches_fricjax_readers(tmp_path):
     from fricjax.identify import load_params, params_to_fuzzy
 
-    from fricjax.synthesize import params_from_json
+    from fricjax.design.synthesize import params_from_json
 
     d = params_dict()
     path = tmp_path / "params.json"
@@ -152,7 +152,7 @@ def test_load_errors_are_one_line(tmp_path):
 
 
 def test_load_controller_contents(controller_file):
-    from fricjax.synthesize import controller_from_json
+    from fricjax.design.synthesize import controller_from_json
 
     raw = json.loads(controller_file.read_text())
     c = plainjson.load_controller(controller_file)
@@ -167,7 +167,7 @@ def test_load_controller_contents(controller_file):
 
 
 def test_verify_agrees_with_lmi_verify_json(controller_file):
-    from fricjax.lmi import verify_json
+    from fricjax.design.lmi import verify_json
 
     raw = json.loads(controller_file.read_text())
     ref = verify_json(raw)
@@ -203,7 +203,7 @@ def test_verify_agrees_with_lmi_verify_json(controller_file):
 
 
 def test_hinf_below_brackets_the_norm():
-    from fricjax.lmi import hinf_norm
+    from fricjax.design.lmi import hinf_norm
 
     rng = np.random.default_rng(0)
     for _ in range(20):
@@ -247,7 +247,7 @@ def test_vertex_systems_closed_loop(controller_file, control):
 
 
 def test_vertex_systems_open_and_from_vertices(controller_file, control):
-    from fricjax.lmi import make_vertices
+    from fricjax.design.lmi import make_vertices
 
     c = plainjson.load_controller(controller_file)
     V = make_vertices(c["A"], c["B1"], c["B2"], c["C1"], c["D2"], c["D1"])
@@ -306,7 +306,7 @@ def test_local_plant_transfer_function(joint_model, control):
 def test_precompensated_model(joint_model, reading, control):
     """Against the transfer function solved by hand from eq. 1, 9, 10, 11 in the s-domain."""
     from fricjax.controllers import READINGS
-    from fricjax.loop_model import fuzzy_plant_matrix, state_feedback_gain
+    from fricjax.design.loop_model import fuzzy_plant_matrix, state_feedback_gain
 
     g, J = joint_model
     rd = READINGS[reading]

@@ -3,7 +3,8 @@
 Every import of every module of ``fricjax`` (subpackages included: ``fricjax.identify``,
 ``fricjax.tune``, ``fricjax.sweep``, ``fricjax.app``, ...) is read with :mod:`ast`, function-local
 imports included, and resolved to the module it names (``from fricjax import demo`` names the
-module ``fricjax.demo``; ``from fricjax.lmi import verify`` names ``fricjax.lmi``). The test fails
+module ``fricjax.demo``; ``from fricjax.design.lmi import verify`` names ``fricjax.design.lmi``).
+The test fails
 
 * on an **upward** import: a module importing one of a higher layer (:data:`LAYERS`), and
 * on an **import cycle** between modules (a strongly connected group of two or more), whether

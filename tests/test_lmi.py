@@ -1,10 +1,11 @@
-"""Tests of fricjax.lmi: certificates, H-infinity norms, Riccati cross-check, errors, fast path."""
+"""Tests of fricjax.design.lmi: certificates, H-infinity norms, Riccati cross-check, errors, fast
+path."""
 
 import numpy as np
 import pytest
 import scipy.linalg as sla
 
-from fricjax import lmi
+from fricjax.design import lmi
 from fricjax.errors import ParameterError, ShapeError, SolverError
 
 SIGMA0 = 1e4

@@ -4,7 +4,7 @@ import numpy as np
 import pytest
 
 from fricjax.controllers import table2_proposed
-from fricjax.loop_model import (
+from fricjax.design.loop_model import (
     closed_loop_jacobian,
     gains_from_state_feedback,
     local_matrices,
@@ -59,10 +59,10 @@ def test_matches_paper_form_up_to_documented_factors(setup):
 
 
 def test_synthesis_verified(setup):
-    from fricjax.synthesize import builtin_params, synthesize_controller
+    from fricjax.design.synthesize import builtin_params, synthesize_controller
 
     res, V, gs = synthesize_controller(*builtin_params())
     assert res.verified and gs is not None
-    from fricjax.lmi import verify
+    from fricjax.design.lmi import verify
 
     assert verify(res, V).ok

@@ -14,17 +14,23 @@ import pytest
 
 from fricjax.controllers import TABLE2_PD, dob, pd, proposed, table2_proposed
 from fricjax.controllers.presets import table2_dob
-from fricjax.friction import steady_state
-from fricjax.lmi_sampled import (
+from fricjax.design.lmi_sampled import (
     build_vertices,
     certify_sampled,
     controller_lti,
     spectral_radii,
     synthesize_search,
 )
+from fricjax.design.sampled_model import (
+    KINDS,
+    friction_linear,
+    period_map,
+    sampled_model,
+    scale_joint,
+)
+from fricjax.friction import steady_state
 from fricjax.plant import PlantState, paper_joint, total_inertia
 from fricjax.reference import paper_reference
-from fricjax.sampled_model import KINDS, friction_linear, period_map, sampled_model, scale_joint
 from fricjax.simulate import Observation, simulate
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -220,7 +226,7 @@ def test_synthesized_is_certified_and_stable_on_sampled_joints(synthesized):
 
 
 def test_sampled_certificate_checks_with_numpy_alone(synthesized, tmp_path):
-    from fricjax.synthesize import sampled_to_json
+    from fricjax.design.synthesize import sampled_to_json
 
     _, box, r = synthesized
     d = sampled_to_json(r, r.gains, {}, kind="proposed", joint_name="paper_joint", box=box)
@@ -259,8 +265,8 @@ def test_sampled_certificate_checks_with_numpy_alone(synthesized, tmp_path):
 @pytest.mark.slow
 def test_synthesize_cli_sampled_writes_a_numpy_checkable_certificate(tmp_path):
     from fricjax.app.cli import main
+    from fricjax.design.synthesize import controller_from_json
     from fricjax.plainjson import verify_sampled
-    from fricjax.synthesize import controller_from_json
 
     out = tmp_path / "controller.json"
     rc = main(["synthesize", "--kind", "pd", "--box-width", "0", "--out", str(out)])
@@ -283,8 +289,8 @@ def test_shipped_synthesized_controller_is_what_the_code_measures():
     from importlib import resources
 
     from fricjax.controllers import controller_for, gains_from_dict
+    from fricjax.design.sampled_model import default_box
     from fricjax.metrics import score
-    from fricjax.sampled_model import default_box
 
     d = json.loads((resources.files("fricjax") / "data" / "synthesized.json").read_text())
     g = gains_from_dict(d["controller"])

@@ -24,8 +24,8 @@ from fricjax.tune.tuner import (
 )
 
 from fricjax.controllers import table2_proposed
+from fricjax.design.lmi import verify
 from fricjax.errors import CheckpointError, ParameterError, SpecError
-from fricjax.lmi import verify
 from fricjax.plant import paper_joint
 from fricjax.reference import paper_reference
 from fricjax.sensor import Sensor
@@ -106,7 +106,7 @@ def test_accepted_iterates_certified_and_cost_decreases(problem):
     P = r.P
     assert np.linalg.eigvalsh(P)[0] > 0
     # tuned.json holds the gains in the controller_from_json format
-    from fricjax.synthesize import controller_from_json
+    from fricjax.design.synthesize import controller_from_json
 
     d = json.loads(json.dumps(tuned_to_json(res, problem)))
     g = controller_from_json(d)
@@ -122,9 +122,9 @@ def test_default_certificate_is_the_sampled_loop(problem, ref):
     radius < 1."""
     from fricjax.tune.tuner import SampledCertificate
 
-    from fricjax.sampled_certificate import _CACHE
-    from fricjax.sampled_model import KINDS, default_box
-    from fricjax.sampled_vertices import _PLANTS, build_vertices, spectral_radii
+    from fricjax.design.sampled_certificate import _CACHE
+    from fricjax.design.sampled_model import KINDS, default_box
+    from fricjax.design.sampled_vertices import _PLANTS, build_vertices, spectral_radii
 
     prob = build_problem(reference=ref, settings=TuneSettings(steps=2))
     cert = prob.certifier[0]

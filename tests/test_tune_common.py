@@ -10,11 +10,11 @@ from fricjax.tune.certificate import CommonCertificate
 from fricjax.tune.tuner import TuneSettings, build_problem, run_problem, tuned_to_json
 
 from fricjax.controllers import TABLE2_PD
+from fricjax.design.lmi_sampled import certify_sampled, synthesize_search
+from fricjax.design.sampled_certificate import require_certificate
 from fricjax.errors import DataError
-from fricjax.lmi_sampled import certify_sampled, synthesize_search
 from fricjax.plant import paper_joint, total_inertia
 from fricjax.reference import paper_reference
-from fricjax.sampled_certificate import require_certificate
 
 NODES = (-0.5, -0.1, 0.1, 0.5)  # sliding nodes: a common P exists there (v = 0 breaks it)
 BOX = {"inertia": 0.1, "sigma0": 0.1}

@@ -2,7 +2,8 @@
 with ``restore(x)`` for a start outside the certified set (:mod:`fricjax.tune.optimizer`).
 
 * :class:`SampledCertificate` (the default, every controller kind): the sampled-loop check of
-  :func:`fricjax.lmi_sampled.certify_sampled`. Every frozen node model of the loop the simulator
+  :func:`fricjax.design.lmi_sampled.certify_sampled`. Every frozen node model of the loop the
+  simulator
   runs (1 kHz zero-order hold, delay, velocity filter, current lag, resonance, the controller's
   own discrete states) at every corner of the mismatch box (default +-20 % on every mechanical
   and friction parameter) has spectral radius below 1. The nodes whose frozen model no
@@ -31,7 +32,7 @@ from fricjax.errors import FricjaxTypeError, ParameterError, message
 
 class Certificate(NamedTuple):
     """Settings of the LMI certificate (module docstring): the loop model (``friction`` of
-    :func:`fricjax.loop_model.loop_vertices`), the mismatch box [N m/rad, N m s/rad], the
+    :func:`fricjax.design.loop_model.loop_vertices`), the mismatch box [N m/rad, N m s/rad], the
     prescribed level ``gamma`` [rad/(N m)], the pole disk [rad/s] (None: none) and the
     controller reading."""
 
@@ -45,7 +46,7 @@ class Certificate(NamedTuple):
 
 class CertStatus(NamedTuple):
     """One candidate's certificate: ``feasible`` (checker found a verified ``P``),
-    ``verified`` (independent :func:`fricjax.lmi.verify` on vertices rebuilt from the gains),
+    ``verified`` (independent :func:`fricjax.design.lmi.verify` on vertices rebuilt from the gains),
     the level, the checker's status, the largest LMI eigenvalue and the largest real part of
     the closed-loop vertex eigenvalues [1/s], and a reason."""
 
@@ -62,11 +63,12 @@ class CertStatus(NamedTuple):
 def closed_loop_vertices(gains: ProposedGains, inertia: float, cert: Certificate):
     """Analysis vertices of the candidate: ``A = A_i + B2_i K``, ``B2 = 0``, ``C1 + D2 K``.
 
-    ``inertia``: the nominal joint inertia [kg m^2]; returns :class:`fricjax.lmi.Vertices` with
+    ``inertia``: the nominal joint inertia [kg m^2]; returns :class:`fricjax.design.lmi.Vertices`
+    with
     ``A`` of shape ``(m, 3, 3)`` (m = nodes x box corners).
     """
-    from fricjax.lmi import make_vertices
-    from fricjax.loop_model import loop_vertices, state_feedback_gain
+    from fricjax.design.lmi import make_vertices
+    from fricjax.design.loop_model import loop_vertices, state_feedback_gain
 
     V = loop_vertices(
         gains, inertia, cert.dsigma0, cert.dd0, reading=cert.reading, friction=cert.friction
@@ -79,7 +81,7 @@ class Certifier:
     """LMI certificates of candidate gains, checked in batches (:meth:`check_many`)."""
 
     def __init__(self, template: ProposedGains, inertia: float, cert: Certificate):
-        from fricjax.lmi import FeasibilityChecker
+        from fricjax.design.lmi import FeasibilityChecker
 
         if not isinstance(template, ProposedGains):
             raise FricjaxTypeError(
@@ -102,7 +104,7 @@ class Certifier:
 
     def check_many(self, gains_list) -> list[CertStatus]:
         """The certificate of each gain set (one LMI solve each, run together)."""
-        from fricjax.lmi import verify
+        from fricjax.design.lmi import verify
 
         Vs = [closed_loop_vertices(g, self.inertia, self.cert) for g in gains_list]
         self.n_checks += len(Vs)
@@ -147,7 +149,7 @@ def restore(
     nodes = np.asarray(start.fuzzy.nodes)
 
     def acl(x):
-        from fricjax.loop_model import loop_rhs
+        from fricjax.design.loop_model import loop_rhs
 
         g = unpack(start, lay, x)
         mats = []
@@ -211,7 +213,8 @@ class SampledCertificate:
     ``restore(x)`` moves a start outside the certified set by re-synthesizing its feedback gains
     (:meth:`restore`).
 
-    ``template`` the start's gains (any kind of :data:`fricjax.sampled_model.KINDS`), ``joint``
+    ``template`` the start's gains (any kind of :data:`fricjax.design.sampled_model.KINDS`),
+    ``joint``
     the nominal joint, ``box`` name -> relative half-width (default +-20 % on every parameter of
     the sampled model the joint has), ``dt`` [s], ``lay`` the tuned coordinates (for
     ``restore``), ``chatter_bound`` [N m] the restoration's synthesis bound.
@@ -221,9 +224,9 @@ class SampledCertificate:
     common_synthesis = False
 
     def __init__(self, template, joint, box=None, *, dt=1e-3, lay=None, chatter_bound=None):
-        from fricjax.sampled_certificate import certify_sampled
-        from fricjax.sampled_model import default_box, kind_of
-        from fricjax.sampled_vertices import default_nodes
+        from fricjax.design.sampled_certificate import certify_sampled
+        from fricjax.design.sampled_model import default_box, kind_of
+        from fricjax.design.sampled_vertices import default_nodes
 
         self.kind = kind_of(template)
         self.template, self.joint, self.lay, self.dt = template, joint, lay, float(dt)
@@ -250,7 +253,7 @@ class SampledCertificate:
         }
 
     def __call__(self, gains_list) -> list:
-        from fricjax.sampled_certificate import _cache_key, certify_sampled
+        from fricjax.design.sampled_certificate import _cache_key, certify_sampled
 
         gl = list(gains_list)
         out = [None] * len(gl)
@@ -285,14 +288,16 @@ class SampledCertificate:
         """``(X, steps, status, reason)``: certified points ``X (k, P)`` (the search starts
         from the one of least cost), or ``(None, ...)`` with the reason: ``x`` with its feedback
         gains re-synthesized on the certificate's vertices. The synthesis
-        (:func:`fricjax.lmi_sampled.synthesize_best`) holds every other gain but ``k_z`` / the
+        (:func:`fricjax.design.lmi_sampled.synthesize_best`) holds every other gain but ``k_z`` /
+        the
         DOB cut-off when those are tuned (its outer grid); if no ``K`` meets the chatter bound
         (the objective's penalty, not the certificate), the most stable certified ``K``
-        (:func:`fricjax.lmi_sampled.most_stable_gain`) is the start instead. ``X`` holds the best
+        (:func:`fricjax.design.lmi_sampled.most_stable_gain`) is the start instead. ``X`` holds the
+        best
         synthesis first, then every other certified one of the outer grid (``status`` is the
         first's)."""
-        from fricjax.lmi_sampled import most_stable_gain, outer_grid, synthesize_best
-        from fricjax.sampled_model import KINDS
+        from fricjax.design.lmi_sampled import most_stable_gain, outer_grid, synthesize_best
+        from fricjax.design.sampled_model import KINDS
 
         g = concrete_gains(self.template, self.lay, x)
         names = {"pd": ("kp", "kd"), "dob": ("kp", "kd"), "proposed": ("k_p", "k_d")}[self.kind]
@@ -342,12 +347,13 @@ class CommonCertificate(SampledCertificate):
     """The common-P certificate as a tuner function (``--certificate common``): a candidate
     passes when its frozen vertices are stable (:class:`SampledCertificate`, one batched
     ``eigvals``) and one Lyapunov matrix ``P`` satisfies ``A_i' P A_i - (1 - eps) P < 0`` at
-    every vertex of the same polytope (:mod:`fricjax.common_lyapunov`: every blend and switching
+    every vertex of the same polytope (:mod:`fricjax.design.common_lyapunov`: every blend and
+    switching
     sequence of the nodes, every plant in the corners' hull; not quantization or saturation).
 
     Fast path: the last accepted ``P`` is kept and a candidate is checked against it by one
     batched Cholesky factorization of ``(1 - eps) P - A_i' P A_i`` less its rounding floor
-    (:func:`fricjax.common_lyapunov.decrease_holds`; no solve); the SDP (cvxpy + Clarabel,
+    (:func:`fricjax.design.common_lyapunov.decrease_holds`; no solve); the SDP (cvxpy + Clarabel,
     which has no warm start: the kept ``P`` is the warm start) is solved only when that fails.
     The vertices are expressed in the start's coordinates (``T``, ``s`` fixed at
     construction), so a kept ``P`` stays meaningful when the controller's own gains move.
@@ -361,9 +367,9 @@ class CommonCertificate(SampledCertificate):
     common_synthesis = True  # restore: the gain search under the common-P constraint
 
     def __init__(self, template, joint, box=None, *, margin=None, nodes=None, **kw):
-        from fricjax.common_lyapunov import DEFAULT_MARGIN, common_lyapunov
-        from fricjax.sampled_certificate import balanced_closed_loops
-        from fricjax.sampled_vertices import default_nodes
+        from fricjax.design.common_lyapunov import DEFAULT_MARGIN, common_lyapunov
+        from fricjax.design.sampled_certificate import balanced_closed_loops
+        from fricjax.design.sampled_vertices import default_nodes
 
         super().__init__(template, joint, box, **kw)
         if nodes is not None:  # a node set of its own (e.g. a common_next_best's)
@@ -375,7 +381,7 @@ class CommonCertificate(SampledCertificate):
         self.margin = DEFAULT_MARGIN if margin is None else float(margin)
         self._vs: dict = {}
         vs = self._vertices(template)
-        from fricjax.sampled_model import KINDS
+        from fricjax.design.sampled_model import KINDS
 
         A, self.T, self.s = balanced_closed_loops(vs, KINDS[self.kind].to_K(template))
         self.Ti = np.linalg.inv(self.T)
@@ -391,8 +397,8 @@ class CommonCertificate(SampledCertificate):
         }
 
     def _vertices(self, g):
-        from fricjax.sampled_certificate import _cache_key
-        from fricjax.sampled_vertices import build_vertices
+        from fricjax.design.sampled_certificate import _cache_key
+        from fricjax.design.sampled_vertices import build_vertices
 
         key = repr(_cache_key(self.kind, g, None, None, 0))
         vs = self._vs.get(key)
@@ -406,14 +412,14 @@ class CommonCertificate(SampledCertificate):
 
     def closed_loops(self, g) -> np.ndarray:
         """The candidate's closed-loop vertices ``(m, n, n)`` in the start's coordinates."""
-        from fricjax.sampled_model import KINDS
-        from fricjax.sampled_vertices import closed_loops
+        from fricjax.design.sampled_model import KINDS
+        from fricjax.design.sampled_vertices import closed_loops
 
         A = closed_loops(self._vertices(g), KINDS[self.kind].to_K(g))
         return (1.0 / self.s)[:, None] * (self.T @ A @ self.Ti) * self.s[None, :]
 
     def __call__(self, gains_list) -> list:
-        from fricjax.common_lyapunov import common_lyapunov, decrease_holds
+        from fricjax.design.common_lyapunov import common_lyapunov, decrease_holds
 
         gl = list(gains_list)
         frozen = super().__call__(gl)

@@ -308,7 +308,8 @@ def build_problem(
 
     ``certificate``: ``"default"`` or ``"sampled"`` (:class:`SampledCertificate`, every
     controller kind: the sampled loop at every node x every corner of ``box``, name ->
-    relative half-width, default :func:`fricjax.sampled_model.default_box`, +-20 %: frozen-vertex
+    relative half-width, default :func:`fricjax.design.sampled_model.default_box`, +-20 %:
+    frozen-vertex
     stability), ``"common"`` (:class:`CommonCertificate`: one Lyapunov matrix for all those
     vertices, every blend and switching of the nodes; fast check against the last ``P``, an SDP
     solve only when it fails), ``"continuous"`` (the paper's LMI, :class:`LMICertificate`,
@@ -511,7 +512,7 @@ def run_problem(problem: Problem, **kw) -> TuneResult:
 
 def tuned_to_json(result: TuneResult, problem: Problem) -> dict:
     """``tuned.json``: ``controller`` (the :func:`fricjax.controllers.gains_to_dict` form that
-    :func:`fricjax.synthesize.controller_from_json` reads), ``rms_initial``, ``rms_final``,
+    :func:`fricjax.design.synthesize.controller_from_json` reads), ``rms_initial``, ``rms_final``,
     ``history`` (one entry per accepted iterate) and the settings."""
     from fricjax.controllers.serialize import gains_to_dict
     from fricjax.formats import tag

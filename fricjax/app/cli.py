@@ -34,7 +34,7 @@ from fricjax.errors import FricjaxError
 SUBCOMMANDS = (
     "fricjax.app.demo",
     "fricjax.app.identify_cli",
-    "fricjax.identify.experiment",
+    "fricjax.app.experiment_cli",
     "fricjax.app.synthesize_cli",
     "fricjax.app.tune_cli",
     "fricjax.app.sweep_cli",
@@ -256,7 +256,7 @@ def _main(argv: list[str]) -> int:
             return EXIT_BAD_INPUT
         prog = f"fricjax {args.command}"
         if getattr(args, "no_certificate_check", False):
-            from fricjax.sampled_certificate import unchecked
+            from fricjax.design.sampled_certificate import unchecked
 
             print(
                 f"{prog}: --no-certificate-check: the controller file's certificate is NOT "

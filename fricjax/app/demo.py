@@ -13,7 +13,7 @@ append a step. Steps, in order:
    ``fricjax/data/tuned_v2.json`` (or recomputed into the output folder with ``--retune``, tens of
    minutes on 2 cores), scored on the nominal joint over several noise seeds; writes
    ``controllers.json`` (every robust-tuned controller, the format ``fricjax sweep`` reads);
-4. ``synthesized``: the proposed controller with the LMI's ``K`` (:mod:`fricjax.synthesize`);
+4. ``synthesized``: the proposed controller with the LMI's ``K`` (:mod:`fricjax.design.synthesize`);
 5. ``plots``: Fig. 6, Fig. 7, friction estimates, Stribeck vs fuzzy, memberships.
 
 Over 500 lines: the demo is one list of steps (Table I, the figures, the fair comparison, the
@@ -204,7 +204,7 @@ def step_tuned(ctx: Context) -> None:
 
 def step_synthesized(ctx: Context) -> None:
     """Demo step 4: the proposed controller with the sampled-data synthesis's ``K``
-    (:func:`fricjax.synthesize.synthesize_sampled_controller`, the +-20 % box).
+    (:func:`fricjax.design.synthesize.synthesize_sampled_controller`, the +-20 % box).
 
     The synthesis takes minutes, so the demo re-simulates the shipped result
     (``fricjax/data/synthesized.json``: ``fricjax synthesize`` on the built-in joint, without the
@@ -215,11 +215,11 @@ def step_synthesized(ctx: Context) -> None:
     from fricjax import formats
     from fricjax.controllers.presets import table2_proposed
     from fricjax.controllers.serialize import gains_from_dict
-    from fricjax.loop_model import state_feedback_gain
+    from fricjax.design.loop_model import state_feedback_gain
 
     if ctx.retune:
-        from fricjax.sampled_model import default_box
-        from fricjax.synthesize import sampled_to_json, synthesize_sampled_controller
+        from fricjax.design.sampled_model import default_box
+        from fricjax.design.synthesize import sampled_to_json, synthesize_sampled_controller
 
         box = default_box()
         res, gs, report = synthesize_sampled_controller(

@@ -100,7 +100,7 @@ def common_args(p) -> None:
         default=1e-3,
         help="control period [s] the DOB cut-off is checked against (default 1e-3)",
     )
-    from fricjax.sampled_certificate import add_certificate_flag
+    from fricjax.design.sampled_certificate import add_certificate_flag
 
     add_certificate_flag(p)
 

@@ -115,7 +115,7 @@ def _stage_sweep1000(out: Path, quick: bool, progress: bool, state: dict) -> dic
     from fricjax import sweep as sw
     from fricjax.app.tuning_demo import GRADIENT_TUNED_PATH
     from fricjax.controllers.serialize import controller_for
-    from fricjax.synthesize import controller_from_json
+    from fricjax.design.synthesize import controller_from_json
 
     path = GRADIENT_TUNED_PATH if quick else out / "demo" / "gradient_tuned.json"
     gains = controller_from_json(formats.read("tuned", path))

@@ -5,7 +5,8 @@ parameter of the built-in joint uniform within +-20 %) and writes ``samples.csv`
 ``summary.json`` and ``sweep.png`` into ``--out`` (``docs/sweep.md``).
 
 CONTROLLER.json is the file written by ``fricjax synthesize`` or ``fricjax tune``; its proposed
-gains are rebuilt by ``fricjax.synthesize.controller_from_json``. ``"pd"`` / ``"dob"`` entries
+gains are rebuilt by ``fricjax.design.synthesize.controller_from_json``. ``"pd"`` / ``"dob"``
+entries
 (gain fields by name), when present, replace the baselines' defaults (Table II's PD; the DOB on
 Table II's PD with the joint's nominal inertia and viscous coefficient, a 20 Hz Q-filter and the
 joint's delay). The file's own controller may be of any kind the formats allow
@@ -79,7 +80,7 @@ def register(subparsers) -> None:
         help="samples per compiled batch (default: ~64 runs per device)",
     )
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
-    from fricjax.sampled_certificate import add_certificate_flag
+    from fricjax.design.sampled_certificate import add_certificate_flag
 
     add_certificate_flag(p)
     from fricjax.app.drive_cli import add_drive_args
@@ -157,7 +158,7 @@ def controllers_from_json(d: dict, joint=None) -> dict:
         )
     else:
         out["dob"] = (dob(), table2_dob(joint))
-    from fricjax.synthesize import controller_from_json
+    from fricjax.design.synthesize import controller_from_json
 
     got = controller_from_json(d)
     kind = d.get("controller", d).get("kind", "proposed") if isinstance(d, dict) else None
@@ -261,8 +262,8 @@ def _plant(args, d):
 def _baseline_file(path) -> dict:
     """``{kind: (controller, gains)}`` of a ``--baseline`` file (its own controller's kind)."""
     from fricjax.controllers.serialize import controller_for
+    from fricjax.design.synthesize import controller_from_json
     from fricjax.io import reading
-    from fricjax.synthesize import controller_from_json
 
     d = _read_json(path, "--baseline")
     with reading("--baseline", d):
@@ -291,9 +292,9 @@ def _user_joint(args, d, plant):
         scaled_proposed,
     )
     from fricjax.controllers.fuzzy_observer import proposed
+    from fricjax.design.synthesize import params_from_json
     from fricjax.drivespec import units
     from fricjax.io import reading
-    from fricjax.synthesize import params_from_json
 
     with reading("PARAMS", plant):
         dspec, _ = resolve_drive(args, plant)

@@ -1,5 +1,5 @@
 """``fricjax synthesize [PARAMS.json] --out controller.json``: the command over
-:mod:`fricjax.synthesize`.
+:mod:`fricjax.design.synthesize`.
 """
 
 from __future__ import annotations
@@ -8,7 +8,7 @@ import sys
 
 import numpy as np
 
-from fricjax.synthesize import (
+from fricjax.design.synthesize import (
     builtin_params,
     controller_to_json,
     load_params_file,
@@ -185,10 +185,10 @@ def _run_sampled(args) -> int:
     from fricjax import formats
     from fricjax.app.cliargs import refuse_flags
     from fricjax.app.drive_cli import kind_of, resolve_drive, resolve_reference
+    from fricjax.design.sampled_model import default_box
+    from fricjax.design.synthesize import sampled_to_json, synthesize_sampled_controller
     from fricjax.drivespec import apply_drive, units
     from fricjax.plant import paper_joint
-    from fricjax.sampled_model import default_box
-    from fricjax.synthesize import sampled_to_json, synthesize_sampled_controller
 
     refuse_flags(
         [
@@ -233,8 +233,8 @@ def _run_sampled(args) -> int:
     out = sampled_to_json(res, gs, report, kind=args.kind, joint_name=name, box=box, joint=joint)
     near = None
     if res.status != "optimal":  # the nearest request that has an answer (docs/lmi.md)
-        from fricjax.lmi_sampled import nearest_feasible
-        from fricjax.synthesize import sampled_template
+        from fricjax.design.lmi_sampled import nearest_feasible
+        from fricjax.design.synthesize import sampled_template
 
         g0 = template if template is not None else sampled_template(args.kind, joint)
         near = nearest_feasible(

@@ -172,7 +172,7 @@ def register(subparsers) -> None:
     from fricjax.app.drive_cli import add_drive_args
 
     add_drive_args(p)
-    from fricjax.sampled_certificate import add_certificate_flag
+    from fricjax.design.sampled_certificate import add_certificate_flag
 
     add_certificate_flag(p)
     p.set_defaults(func=run)
@@ -265,7 +265,7 @@ def run(args) -> int:
         joints = [paper_joint()]
         start = None
         if args.kind != "proposed":  # Table II's PD / DOB with the feed-forward of J
-            from fricjax.synthesize import sampled_template
+            from fricjax.design.synthesize import sampled_template
 
             start = sampled_template(args.kind, joints[0])
         pdicts = [None]
@@ -372,8 +372,8 @@ _CERT_NAMES = {"sampled": "frozen-vertex stability", "common": "common P (every 
 def _start_file(path, args):
     """The gains of ``--start`` (a controller or tuned file); sets ``args.kind`` to their kind."""
     from fricjax import formats
+    from fricjax.design.synthesize import controller_from_json
     from fricjax.io import reading
-    from fricjax.synthesize import controller_from_json
 
     d = formats.read(("controller", "tuned"), path, what="--start")
     with reading("--start", d):
@@ -404,7 +404,7 @@ def _certificate(args):
     """``(certificate, box)`` for :func:`fricjax.tune.tuner.build_problem` from the flags; a
     continuous-LMI flag without ``--certificate continuous`` is refused in one line."""
     from fricjax.app.cliargs import refuse_flags
-    from fricjax.sampled_model import default_box
+    from fricjax.design.sampled_model import default_box
     from fricjax.tune.tuner import Certificate
 
     if args.certificate != "continuous":

@@ -59,8 +59,8 @@ def demo_step(ctx) -> None:
     """
     import matplotlib.pyplot as plt
 
+    from fricjax.design.synthesize import controller_from_json
     from fricjax.io import save_figure_atomic
-    from fricjax.synthesize import controller_from_json
 
     if ctx.retune:
         prob = build_problem(ctx.joint, reference=ctx.reference)

@@ -108,9 +108,9 @@ def load_joint(src, args=None):
     ``args``: ``--drive``, else the file's, else the built-in joint's) and the identified fuzzy
     model the controller runs (its nodes and ``alpha_i``)."""
     from fricjax.app.drive_cli import builtin_spec, resolve_drive
+    from fricjax.design.synthesize import params_from_json
     from fricjax.identify.params import load_params
     from fricjax.io import reading
-    from fricjax.synthesize import params_from_json
 
     d = load_params(src, "PARAMS")  # the params schema: every defect one line
     spec = builtin_spec() if args is None else resolve_drive(args, d)[0]
@@ -132,7 +132,8 @@ def design_template(kind: str, joint, fuzzy=None):
     """The gains the sampled synthesis holds (all but ``K``) for ``kind`` on a user's ``joint``:
     :func:`proposed_start` on its identified ``fuzzy`` model, or :func:`scaled_baselines`,
     each with the acceleration feed-forward of the joint's total inertia (as the built-in
-    joint's :func:`fricjax.synthesize.sampled_template`); the PD and DOB also with the viscous
+    joint's :func:`fricjax.design.synthesize.sampled_template`); the PD and DOB also with the
+    viscous
     feed-forward ``ff_viscous`` of the identified viscous term (the fair comparison's
     structure: ``J qdd_ref + f_v qd_ref``, docs/design.md point 13)."""
     from fricjax.plant import total_inertia

@@ -93,7 +93,7 @@ def _signed_phi1(x):
 
 def observer_terms(gains: ProposedGains, reading: Reading, z_hat, e, e_dot, v, v_sched=None):
     """The observer and control law of eq. 10 to 12 at one instant (used by the simulated
-    controller and by the linear model in :mod:`fricjax.loop_model`, so both are one code).
+    controller and by the linear model in :mod:`fricjax.design.loop_model`, so both are one code).
 
     ``v`` is the velocity in the friction terms, ``v_sched`` the one the memberships see
     (default ``v``; the linear model freezes it at a node). Returns

@@ -7,8 +7,8 @@ from __future__ import annotations
 from collections.abc import Mapping
 from typing import Any, NamedTuple
 
+from fricjax.design.sampled_model import BOX_PARAMETERS
 from fricjax.errors import SpecError, message
-from fricjax.sampled_model import BOX_PARAMETERS
 
 # --------------------------------------------------------------------------------------------
 # Parameters and distributions

@@ -33,7 +33,7 @@ multiply: ``u = K y``.
 
 A controller kind is one function ``lti(gains, node, dt, joint) -> ControllerLTI`` (discrete
 ``x_c+ = Ac x_c + Bcy y + Bcu u``, ``tau_cmd = Cc x_c + Dcy y + Dcu u``) plus the map between
-its gains and ``K``: :data:`KINDS`. :func:`fricjax.sampled_model.period_map` is one period of
+its gains and ``K``: :data:`KINDS`. :func:`fricjax.design.sampled_model.period_map` is one period of
 the simulator's own code (tests check it against :func:`fricjax.simulate.simulate` and its
 ``jax.jacfwd`` against these matrices).
 

@@ -8,8 +8,7 @@ import math
 
 import numpy as np
 
-from fricjax.errors import ParameterError, ShapeError, message
-from fricjax.lmi.blocks import (
+from fricjax.design.lmi.blocks import (
     _EPS,
     HinfResult,
     VerifyReport,
@@ -17,7 +16,8 @@ from fricjax.lmi.blocks import (
     _pole_blocks,
     _settings_of,
 )
-from fricjax.lmi.vertices import Vertices, _check_vertices
+from fricjax.design.lmi.vertices import Vertices, _check_vertices
+from fricjax.errors import ParameterError, ShapeError, message
 
 __all__ = ["verify", "hinf_norm"]
 

@@ -1,7 +1,7 @@
 """One Lyapunov matrix for every vertex of a polytope of sampled closed loops (quadratic stability).
 
 Given the frozen closed-loop matrices ``A_i (m, n, n)`` of the sampled polytope (every operating
-node times every corner of the mismatch box, :mod:`fricjax.sampled_vertices`, in its balanced
+node times every corner of the mismatch box, :mod:`fricjax.design.sampled_vertices`, in its balanced
 coordinates), :func:`common_lyapunov` looks for one ``P (n, n)`` with
 
     P > 0   and   A_i' P A_i - (1 - eps) P < 0   for every vertex i,

@@ -9,10 +9,10 @@ import math
 import numpy as np
 
 from fricjax import formats
+from fricjax.design.lmi.blocks import HinfResult, VerifyReport, _Settings
+from fricjax.design.lmi.verification import _verify_arrays
+from fricjax.design.lmi.vertices import Vertices, _check_vertices
 from fricjax.errors import ShapeError, message
-from fricjax.lmi.blocks import HinfResult, VerifyReport, _Settings
-from fricjax.lmi.verification import _verify_arrays
-from fricjax.lmi.vertices import Vertices, _check_vertices
 
 __all__ = ["controller_json", "verify_json"]
 

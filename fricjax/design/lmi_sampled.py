@@ -1,8 +1,10 @@
 """Sampled-data synthesis and certificates on the polytope of the loop the simulator runs.
 
-Vertices (:mod:`fricjax.sampled_vertices`): every operating node (the fuzzy nodes) times every
-corner of a mismatch box over the sweep's parameters (:func:`fricjax.sampled_model.default_box`:
-+-20 %), each the exact sampled model of :mod:`fricjax.sampled_model` (``x+ = A x + B u + Bw
+Vertices (:mod:`fricjax.design.sampled_vertices`): every operating node (the fuzzy nodes) times
+every
+corner of a mismatch box over the sweep's parameters
+(:func:`fricjax.design.sampled_model.default_box`:
++-20 %), each the exact sampled model of :mod:`fricjax.design.sampled_model` (``x+ = A x + B u + Bw
 w``, ``y = C x``, ``u = K y``), duplicates merged. This module synthesizes ``K`` on them: by the
 exact search (:func:`synthesize_search`, the default) or by LMIs (:func:`synthesize_sampled`),
 and writes the certificate's JSON block (:func:`sampled_json`).
@@ -28,7 +30,7 @@ vertices of largest spectral radius), and ``K`` is accepted only when every vert
 spectral radius below 1. Nonlinear parameters (``k_z``, the DOB cut-off) are searched in an outer
 loop (:func:`synthesize_best`).
 
-:func:`fricjax.sampled_certificate.certify_sampled` is the fast per-candidate check (cached
+:func:`fricjax.design.sampled_certificate.certify_sampled` is the fast per-candidate check (cached
 open-loop vertices, one batched eigenvalue call). It certifies: every *frozen* node model at
 every corner of the box is stable (spectral radius < 1). It does not certify: switching
 between nodes (the memberships' motion), the quantization's nonlinearity (modelled as white
@@ -46,13 +48,13 @@ from typing import Any, NamedTuple
 
 import numpy as np
 
-from fricjax.sampled_certificate import (  # noqa: F401 (re-exported)
+from fricjax.design.sampled_certificate import (  # noqa: F401 (re-exported)
     _CACHE,  # noqa: F401
     CertResult,
     certify_sampled,
 )
-from fricjax.sampled_model import KINDS, node_weights
-from fricjax.sampled_vertices import (  # noqa: F401 (re-exported: the sampled design's names)
+from fricjax.design.sampled_model import KINDS, node_weights
+from fricjax.design.sampled_vertices import (  # noqa: F401 (re-exported: the sampled design's names)
     _PLANTS,
     Transformed,
     VertexSet,
@@ -214,7 +216,7 @@ def synthesize_sampled(
 
     ``gains`` fixes everything but ``K`` (e.g. ``k_z``, the DOB cut-off and nominal model);
     ``chatter_bound`` [N m] defaults to :func:`fricjax.metrics.default_chatter_bound`;
-    ``weights`` (one per node) to :func:`fricjax.sampled_model.node_weights`.
+    ``weights`` (one per node) to :func:`fricjax.design.sampled_model.node_weights`.
     """
     from fricjax.metrics import default_chatter_bound
 
@@ -400,10 +402,10 @@ COMMON_CANDIDATES = 12
 
 def _first_common(tv: Transformed, nom, Ks, limit: int = COMMON_CANDIDATES):
     """``(index, reason)``: the first ``K`` of ``Ks (k, 1, 2)`` (at most ``limit`` tried) whose
-    closed loops share one Lyapunov matrix (:func:`fricjax.common_lyapunov.common_lyapunov`):
+    closed loops share one Lyapunov matrix (:func:`fricjax.design.common_lyapunov.common_lyapunov`):
     first on the nominal node models ``nom`` alone (a few small solves), then, stable at every
     vertex, on the whole polytope. ``(None, reason)`` if none does."""
-    from fricjax.common_lyapunov import DEFAULT_MARGIN, common_lyapunov
+    from fricjax.design.common_lyapunov import DEFAULT_MARGIN, common_lyapunov
 
     def balanced(A, idx):
         d = _scales(A, idx)
@@ -478,7 +480,7 @@ def conflicting_nodes(vs, tv, kp_range, kd_range, points=25, skip=()):
     return {float(vs.node[v]): float(r[:, k].min()) for k, v in enumerate(ix) if not st[best, k]}
 
 
-#: Engineer's words for the states of the sampled loop (:mod:`fricjax.sampled_model`).
+#: Engineer's words for the states of the sampled loop (:mod:`fricjax.design.sampled_model`).
 _STATE_WORDS = {
     "q": "the position",
     "qd": "the velocity",
@@ -767,7 +769,7 @@ def nearest_feasible(
     none was found; no box width when ``binding`` is not the box corners: the chatter bound and
     the nominal nodes' stability bind on the nominal models, which no narrower box changes).
     Each figure costs a synthesis or a few; called on a failure only."""
-    from fricjax.sampled_model import default_box
+    from fricjax.design.sampled_model import default_box
 
     out = {"chatter_bound": None, "box_width": None, "left_out": {}}
     loose = synthesize_search(kind, gains, joint, box, dt=dt, chatter_bound=math.inf)
@@ -830,7 +832,8 @@ def sampled_json(
     ``x_hat = diag(s)^-1 T x`` of ``coordinates`` (``T``, ``s``; ``state`` names ``x``). Two
     certificates there:
 
-    * ``P.common`` (with ``common``; :func:`fricjax.common_lyapunov.common_lyapunov`): one ``P``
+    * ``P.common`` (with ``common``; :func:`fricjax.design.common_lyapunov.common_lyapunov`): one
+      ``P``
       with ``P > 0`` and ``A_cl,k' P A_cl,k - (1 - margin) P < 0`` at every vertex, which proves
       stability for every blend and switching sequence of the nodes and every plant in the
       corners' hull (quadratic stability); ``null`` with ``P.common_status`` "infeasible" where
@@ -838,7 +841,7 @@ def sampled_json(
     * ``P.per_vertex[k]`` (frozen-vertex stability): ``P_k > 0`` and ``P_k - A_cl,k P_k
       A_cl,k^T > 0``, which proves only that each frozen vertex has spectral radius < 1.
     """
-    from fricjax.common_lyapunov import DEFAULT_MARGIN, common_lyapunov
+    from fricjax.design.common_lyapunov import DEFAULT_MARGIN, common_lyapunov
 
     margin = DEFAULT_MARGIN if margin is None else float(margin)
     vs = res.vertices

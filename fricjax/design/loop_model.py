@@ -160,14 +160,14 @@ def loop_vertices(
     observer_disturbance: bool = False,
     friction: str = "estimate",
 ):
-    """:class:`fricjax.lmi.Vertices` of the loop: every node times every corner of the box.
+    """:class:`fricjax.design.lmi.Vertices` of the loop: every node times every corner of the box.
 
     ``dsigma0`` [N m/rad], ``dd0`` [N m s/rad] are the half-widths of the mismatch box. Vertex
     ``k`` is node ``k // 4`` at corner ``k % 4`` (``(-ds,-dd), (-ds,+dd), (+ds,-dd), (+ds,+dd)``).
     ``control_weight`` ``rho > 0`` adds the output ``rho tau*`` (``C1 = [[0,1,0],[0,0,0]]``,
     ``D2 = [[0],[rho]]``), which prices control so that minimizing gamma stays finite.
     """
-    from fricjax.lmi import box_vertices
+    from fricjax.design.lmi import box_vertices
 
     for name, val in (("dsigma0", dsigma0), ("dd0", dd0), ("control_weight", control_weight)):
         if not (np.isfinite(val) and val >= 0):

@@ -10,9 +10,8 @@ from typing import Any, NamedTuple
 
 import numpy as np
 
-from fricjax.errors import message
-from fricjax.sampled_model import KINDS, default_box
-from fricjax.sampled_vertices import (
+from fricjax.design.sampled_model import KINDS, default_box
+from fricjax.design.sampled_vertices import (
     VertexSet,
     build_vertices,
     default_nodes,
@@ -21,6 +20,7 @@ from fricjax.sampled_vertices import (
     subset,
     unstabilizable_nodes,
 )
+from fricjax.errors import message
 
 
 class CertResult(NamedTuple):
@@ -66,7 +66,7 @@ def certify_sampled(
 ) -> CertResult:
     """Certify candidate gains over the sampled polytope (frozen nodes x box corners).
 
-    ``kind`` a :data:`fricjax.sampled_model.KINDS` name ("pd", "dob", "proposed"); ``gains``
+    ``kind`` a :data:`fricjax.design.sampled_model.KINDS` name ("pd", "dob", "proposed"); ``gains``
     one gains NamedTuple, or a list of them that differ only in the gains ``K`` multiplies
     (``kp, kd`` / ``k_p, k_d``): one eigenvalue call for the whole batch. ``joint`` the nominal
     joint, ``box`` name -> relative half-width (default ``default_box()``: +-20 % on every
@@ -111,15 +111,15 @@ def certify_sampled(
     return CertResult(bool(m[0] > 0), float(m[0]), rho[0], bad)
 
 
-# --- one Lyapunov matrix for the whole polytope (fricjax.common_lyapunov) -----------------
+# --- one Lyapunov matrix for the whole polytope (fricjax.design.common_lyapunov) -----------------
 
 
 def balanced_closed_loops(vs: VertexSet, K):
     """``(A_hat (m, n, n), T (n, n), s (n,))``: the closed loops ``A + B K C`` of ``vs`` in the
     coordinates the certificate is stored in, ``x_hat = diag(s)^-1 T x`` (the open-loop
-    balancing of :func:`fricjax.sampled_vertices.transform`, then the closed loop balanced
+    balancing of :func:`fricjax.design.sampled_vertices.transform`, then the closed loop balanced
     again, so that the Lyapunov inequalities are well conditioned)."""
-    from fricjax.sampled_vertices import _hat_closed, _scales, transform
+    from fricjax.design.sampled_vertices import _hat_closed, _scales, transform
 
     tv = transform(vs)
     Acl = _hat_closed(tv, np.asarray(K, float).reshape(1, 1, 2))[0]
@@ -143,7 +143,7 @@ def common_next_best(
     "tried": [[t, feasible], ...], "seconds"}``."""
     import time
 
-    from fricjax.common_lyapunov import DEFAULT_MARGIN, common_lyapunov, largest_width
+    from fricjax.design.common_lyapunov import DEFAULT_MARGIN, common_lyapunov, largest_width
 
     t0 = time.perf_counter()
     margin = DEFAULT_MARGIN if margin is None else float(margin)
@@ -208,7 +208,7 @@ def unchecked():
 def require_certificate(d: dict, where: str = "controller file") -> None:
     """Refuse a controller or tuned file whose certificate does not hold or is not bound to its
     gains; the one check every command that runs a controller file makes
-    (:func:`fricjax.runner.load_gains`, :func:`fricjax.synthesize.controller_from_json`).
+    (:func:`fricjax.runner.load_gains`, :func:`fricjax.design.synthesize.controller_from_json`).
 
     A file with a ``"sampled"`` block is checked by :func:`fricjax.plainjson.verify_sampled`
     (numpy: the spectral radii, the common ``P`` and the frozen-vertex ``P_k`` by ``eigvalsh``)
@@ -248,7 +248,7 @@ def require_certificate(d: dict, where: str = "controller file") -> None:
 
 
 def add_certificate_flag(p) -> None:
-    """``--no-certificate-check`` (:func:`fricjax.sampled_certificate.require_certificate`;
+    """``--no-certificate-check`` (:func:`fricjax.design.sampled_certificate.require_certificate`;
     handled once in :func:`fricjax.app.cli.main`)."""
     p.add_argument(
         "--no-certificate-check",
@@ -264,8 +264,8 @@ def tuned_common_reasons(d: dict, joint=None) -> list:
     (:func:`fricjax.plainjson.tuned_digest`), ``P.common`` positive definite, and, rebuilt from
     the file's gains on ``joint`` (default: the built-in joint, for a file without a ``"plant"``
     block; with one, the rebuild is skipped), every vertex's ``(1 - eps) P - A_i' P A_i > 0``
-    in the stored coordinates (:func:`fricjax.common_lyapunov.decrease_eigs`)."""
-    from fricjax.common_lyapunov import check
+    in the stored coordinates (:func:`fricjax.design.common_lyapunov.decrease_eigs`)."""
+    from fricjax.design.common_lyapunov import check
     from fricjax.plainjson import tuned_digest
 
     c = d["certificate"]
@@ -284,8 +284,8 @@ def tuned_common_reasons(d: dict, joint=None) -> list:
         ok, _ = check(P, np.zeros((1,) + P.shape), margin)
         return [] if ok else ["certificate: P.common is not positive definite"]
     from fricjax.controllers.serialize import gains_from_dict
+    from fricjax.design.sampled_vertices import closed_loops
     from fricjax.plant import paper_joint
-    from fricjax.sampled_vertices import closed_loops
 
     g = gains_from_dict(d["controller"])
     vs = build_vertices(

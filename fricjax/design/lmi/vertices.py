@@ -123,7 +123,9 @@ def make_vertices(A, B1, B2, C1, D2=None, D1=None) -> Vertices:
 def _check_vertices(v) -> Vertices:
     if not isinstance(v, Vertices):
         raise ShapeError(
-            message("vertices", "a fricjax.lmi.Vertices", type(v).__name__, "use make_vertices")
+            message(
+                "vertices", "a fricjax.design.lmi.Vertices", type(v).__name__, "use make_vertices"
+            )
         )
     return make_vertices(*v)
 

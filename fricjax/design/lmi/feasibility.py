@@ -10,10 +10,16 @@ from typing import NamedTuple
 
 import numpy as np
 
-from fricjax.errors import ShapeError, SolverError, message
-from fricjax.lmi.blocks import _EPS, HinfResult, _check_settings, _nan_result, _result, _Settings
-from fricjax.lmi.conic import _basis, _Conic, _lmi_groups, _unpack
-from fricjax.lmi.synthesis import (
+from fricjax.design.lmi.blocks import (
+    _EPS,
+    HinfResult,
+    _check_settings,
+    _nan_result,
+    _result,
+    _Settings,
+)
+from fricjax.design.lmi.conic import _basis, _Conic, _lmi_groups, _unpack
+from fricjax.design.lmi.synthesis import (
     _binding_from_duals,
     _check_K,
     _check_solver,
@@ -23,7 +29,8 @@ from fricjax.lmi.synthesis import (
     _solve_cvxpy,
     _synthesize,
 )
-from fricjax.lmi.vertices import Vertices, _check_vertices
+from fricjax.design.lmi.vertices import Vertices, _check_vertices
+from fricjax.errors import ShapeError, SolverError, message
 
 __all__ = ["FeasibilityChecker"]
 

@@ -9,8 +9,8 @@ from typing import NamedTuple
 
 import numpy as np
 
-from fricjax.lmi.blocks import _brl_blocks, _gain_blocks, _pole_blocks, _Settings
-from fricjax.lmi.vertices import Vertices
+from fricjax.design.lmi.blocks import _brl_blocks, _gain_blocks, _pole_blocks, _Settings
+from fricjax.design.lmi.vertices import Vertices
 
 # ----------------------------------------------------------------------------------------------
 # Direct conic form (fast path): numpy builds the data, clarabel solves it

@@ -1,9 +1,10 @@
 """``fricjax synthesize [PARAMS.json] --out controller.json``: the paper's outer loop by LMIs.
 
-Builds the vertices of the loop the code runs (:mod:`fricjax.loop_model`, docs/lmi_model.md)
+Builds the vertices of the loop the code runs (:mod:`fricjax.design.loop_model`, docs/lmi_model.md)
 from identified parameters (as written by ``fricjax identify``) or the built-in joint, solves
-the polytopic H-infinity problem (:func:`fricjax.lmi.synthesize`) and writes ``controller.json``:
-the certificate of :func:`fricjax.lmi.controller_json` (``K``, ``P``, ``gamma``, ``status``,
+the polytopic H-infinity problem (:func:`fricjax.design.lmi.synthesize`) and writes
+``controller.json``:
+the certificate of :func:`fricjax.design.lmi.controller_json` (``K``, ``P``, ``gamma``, ``status``,
 ``vertices``) plus ``"controller"``, the gains of the proposed controller with the synthesized
 ``K`` (``k_z, k_p, k_d``), so that other commands rebuild it with :func:`controller_from_json`.
 """
@@ -94,8 +95,8 @@ def synthesize_controller(
     observer's own stiff poles, which no bounded gain moves.
     """
     from fricjax.controllers.presets import table2_proposed
-    from fricjax.lmi import synthesize
-    from fricjax.loop_model import gains_from_state_feedback, loop_vertices
+    from fricjax.design.lmi import synthesize
+    from fricjax.design.loop_model import gains_from_state_feedback, loop_vertices
 
     g = table2_proposed(fuzzy) if template is None else template._replace(fuzzy=fuzzy)
     amax = float(np.max(np.abs(np.asarray(fuzzy.alpha))))
@@ -115,9 +116,9 @@ def synthesize_controller(
 
 
 def controller_to_json(result, vertices, gains, **settings) -> dict:
-    """``controller.json``: :func:`fricjax.lmi.controller_json` plus ``"controller"``."""
+    """``controller.json``: :func:`fricjax.design.lmi.controller_json` plus ``"controller"``."""
     from fricjax.controllers.serialize import gains_to_dict
-    from fricjax.lmi import controller_json
+    from fricjax.design.lmi import controller_json
 
     d = controller_json(result, vertices)
     d["controller"] = None if gains is None else gains_to_dict(gains)
@@ -135,7 +136,7 @@ def controller_from_json(d: dict):
     block, checked by their schemas (:func:`fricjax.formats.read`); raises
     :class:`fricjax.errors.DataError` if the file has none."""
     from fricjax.controllers.serialize import gains_from_dict
-    from fricjax.sampled_certificate import require_certificate
+    from fricjax.design.sampled_certificate import require_certificate
 
     d = formats.read(("controller", "tuned", "gains"), d, what="controller")
     require_certificate(d, "controller")
@@ -182,17 +183,17 @@ def synthesize_sampled_controller(
     dt: float = 1e-3,
     common: bool = False,
 ):
-    """The sampled-data synthesis (:mod:`fricjax.lmi_sampled`) on ``joint`` (default
+    """The sampled-data synthesis (:mod:`fricjax.design.lmi_sampled`) on ``joint`` (default
     :func:`fricjax.plant.paper_joint`): the outer loop over ``k_z`` / the DOB cut-off, then
     ``calibrate`` rounds that simulate the nominal joint on ``reference`` (default the paper's)
     and re-synthesize with the synthesis bound moved (secant in log) until the simulated chatter
     is within 3 % of the bound (the prediction holds the noise part only; the reference adds a
     little). The result is the round of least simulated RMS whose chatter is at or under the
     bound. With ``common``, every candidate must carry one Lyapunov matrix for the whole
-    polytope (:func:`fricjax.lmi_sampled.synthesize_search`). Returns ``(result, gains,
+    polytope (:func:`fricjax.design.lmi_sampled.synthesize_search`). Returns ``(result, gains,
     report)``; ``report`` has every round's figures."""
     from fricjax.controllers.serialize import controller_for
-    from fricjax.lmi_sampled import synthesize_best, synthesize_search
+    from fricjax.design.lmi_sampled import synthesize_best, synthesize_search
     from fricjax.metrics import default_chatter_bound, score
     from fricjax.plant import paper_joint
     from fricjax.reference import paper_reference
@@ -251,18 +252,18 @@ def sampled_to_json(
     result, gains, report, *, kind: str, joint_name: str, box, joint=None, common: bool = True
 ) -> dict:
     """``controller.json`` of the sampled synthesis: ``controller`` (gains), ``model``,
-    ``sampled`` (:func:`fricjax.lmi_sampled.sampled_json`, with the common ``P`` where one
+    ``sampled`` (:func:`fricjax.design.lmi_sampled.sampled_json`, with the common ``P`` where one
     exists), ``simulated`` (the rounds); bound to the gains by ``sampled.digest``
     (:func:`fricjax.plainjson.bind`). Where no common ``P`` exists and ``joint`` is given,
     ``sampled.common_next_best`` holds the largest node set and box fraction for which one
-    does (:func:`fricjax.sampled_certificate.common_next_best`)."""
+    does (:func:`fricjax.design.sampled_certificate.common_next_best`)."""
     from fricjax.controllers.serialize import gains_to_dict
-    from fricjax.lmi_sampled import sampled_json
+    from fricjax.design.lmi_sampled import sampled_json
     from fricjax.plainjson import bind
 
     smp = sampled_json(result, kind=kind, common=common)
     if common and joint is not None and gains is not None and smp["P"]["common"] is None:
-        from fricjax.sampled_certificate import common_next_best
+        from fricjax.design.sampled_certificate import common_next_best
 
         nodes = sorted(set(result.vertices.node.tolist()))
         smp["common_next_best"] = common_next_best(

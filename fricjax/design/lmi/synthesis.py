@@ -7,8 +7,7 @@ import warnings
 
 import numpy as np
 
-from fricjax.errors import ShapeError, SolverError, message
-from fricjax.lmi.blocks import (
+from fricjax.design.lmi.blocks import (
     _SOLVERS,
     HinfResult,
     _check_settings,
@@ -16,9 +15,10 @@ from fricjax.lmi.blocks import (
     _result,
     _Settings,
 )
-from fricjax.lmi.conic import _Conic
-from fricjax.lmi.verification import _verify_arrays
-from fricjax.lmi.vertices import Vertices, _check_vertices, _finite_array
+from fricjax.design.lmi.conic import _Conic
+from fricjax.design.lmi.verification import _verify_arrays
+from fricjax.design.lmi.vertices import Vertices, _check_vertices, _finite_array
+from fricjax.errors import ShapeError, SolverError, message
 
 __all__ = ["synthesize"]
 

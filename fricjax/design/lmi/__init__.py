@@ -28,12 +28,12 @@ matrices use (the paper's ``X = (z_hat, e, e_dot)``: rad, rad, rad/s).
 
 from __future__ import annotations
 
-from fricjax.lmi.blocks import HinfResult, VerifyReport
-from fricjax.lmi.certificate import controller_json, verify_json
-from fricjax.lmi.feasibility import FeasibilityChecker
-from fricjax.lmi.synthesis import synthesize
-from fricjax.lmi.verification import hinf_norm, verify
-from fricjax.lmi.vertices import Vertices, box_vertices, make_vertices, paper_vertices
+from fricjax.design.lmi.blocks import HinfResult, VerifyReport
+from fricjax.design.lmi.certificate import controller_json, verify_json
+from fricjax.design.lmi.feasibility import FeasibilityChecker
+from fricjax.design.lmi.synthesis import synthesize
+from fricjax.design.lmi.verification import hinf_norm, verify
+from fricjax.design.lmi.vertices import Vertices, box_vertices, make_vertices, paper_vertices
 
 __all__ = [
     "Vertices",

@@ -1,7 +1,7 @@
 """The vertices of the sampled polytope: every operating node times every corner of a mismatch
-box, each the exact sampled model of :mod:`fricjax.sampled_model` (``x+ = A x + B u + Bw w``,
+box, each the exact sampled model of :mod:`fricjax.design.sampled_model` (``x+ = A x + B u + Bw w``,
 ``y = C x``, ``u = K y``), duplicates merged; their closed loops, spectral radii and the balanced
-coordinates the synthesis works in (:mod:`fricjax.lmi_sampled`).
+coordinates the synthesis works in (:mod:`fricjax.design.lmi_sampled`).
 
 The open-loop plant part of the vertices is discretized once per (joint, box, nodes, dt) and
 cached: a new controller rebuilds only its own rows, batched over the box's corners.
@@ -14,8 +14,7 @@ from typing import NamedTuple
 
 import numpy as np
 
-from fricjax.errors import ParameterError, message
-from fricjax.sampled_model import (
+from fricjax.design.sampled_model import (
     KINDS,
     SampledModel,
     box_corners,
@@ -25,6 +24,7 @@ from fricjax.sampled_model import (
     sampled_model,
     scale_joint,
 )
+from fricjax.errors import ParameterError, message
 
 
 class VertexSet(NamedTuple):
@@ -72,7 +72,7 @@ def _embed(m: SampledModel, names):
 
 
 def controller_lti(kind: str, gains, node, dt, dob_order: int = 2):
-    """The :class:`fricjax.sampled_model.ControllerLTI` of ``gains`` at ``node`` [rad/s],
+    """The :class:`fricjax.design.sampled_model.ControllerLTI` of ``gains`` at ``node`` [rad/s],
     discrete at ``dt`` [s]."""
     if kind not in KINDS:
         raise ParameterError(message("kind", f"one of {sorted(KINDS)}", kind, "pass e.g. 'pd'"))
@@ -151,7 +151,7 @@ def build_vertices(
     kind: str, gains, joint, box=None, *, dt=1e-3, nodes=None, dedupe: bool = True
 ) -> VertexSet:
     """Every node times every corner of ``box`` (name -> relative half-width [-]; default
-    :func:`fricjax.sampled_model.default_box`), duplicates merged; the nominal corners first.
+    :func:`fricjax.design.sampled_model.default_box`), duplicates merged; the nominal corners first.
     ``dt`` [s], ``nodes`` ``(n,)`` [rad/s] (default the gains' fuzzy nodes)."""
     box = default_box() if box is None else dict(box)
     for k, w in box.items():
