@@ -20,9 +20,22 @@ user set them already (a user's value is never overridden) or ``FRICJAX_XLA_FLAG
 
 If JAX's backend was started before fricjax is imported, the options cannot take effect any
 more; fricjax then warns once, naming the fix (import fricjax first).
+
+The curated API (:data:`fricjax._api.API`, imported on first use)::
+
+    import fricjax as fj
+
+    joint = fj.paper_joint()
+    traj = fj.simulate(joint, fj.pd(), fj.TABLE2_PD, fj.paper_reference())
+    params = fj.identify(fj.load_log("log.csv"))            # logs -> friction model
+    result = fj.synthesize(joint, kind="proposed")          # certified gains
+    sweep = fj.sweep(controllers, 1000)                     # Monte Carlo robustness
+
+``fj.simulate``, ``fj.identify``, ``fj.tune`` and ``fj.sweep`` are also the modules of those
+names (callable: :func:`fricjax._api.callable_module`).
 """
 
-from fricjax import _cache, _xla
+from fricjax import _api, _cache, _xla
 
 _xla.exit_on_interrupt_while_starting()
 _xla.configure()
@@ -36,3 +49,15 @@ else:
     _cache.configure(jax)
 
 __version__ = "0.1.0"
+
+__all__ = sorted(_api.API)
+
+
+def __getattr__(name):  # PEP 562: the curated API, imported on first use
+    obj = _api.resolve(name)
+    globals()[name] = obj
+    return obj
+
+
+def __dir__():
+    return sorted(set(globals()) | set(_api.API))

@@ -423,3 +423,9 @@ def rms_error(traj: Trajectory, t0: float = 0.5, t1: float | None = None):
         mask = mask & (t <= t1 + 1e-9)
     e2 = jnp.where(mask, (traj.q - traj.q_ref) ** 2, 0.0)
     return jnp.sqrt(jnp.sum(e2, axis=-1) / jnp.sum(mask, axis=-1))
+
+
+# fricjax.X(...) runs X's main function (fricjax._api, the top-level API)
+from fricjax._api import callable_module  # noqa: E402
+
+callable_module(__name__)

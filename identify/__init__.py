@@ -87,3 +87,8 @@ __all__ = [
     "simulate_fuzzy",
     "uncertainty_box",
 ]
+
+# fricjax.X(...) runs X's main function (fricjax._api, the top-level API)
+from fricjax._api import callable_module  # noqa: E402
+
+callable_module(__name__)

@@ -98,6 +98,10 @@ __all__ = [
 ]
 
 # private names that tests/benchmarks read as sweep.<name>
+# fricjax.X(...) runs X's main function (fricjax._api, the top-level API)
+from fricjax._api import callable_module  # noqa: E402
 from fricjax.sweep.runner import _paper_reference_jnp as _paper_reference_jnp
 from fricjax.sweep.sampling import _NOISE_STREAM as _NOISE_STREAM
 from fricjax.sweep.sampling import _draw_all as _draw_all
+
+callable_module(__name__)
