@@ -117,9 +117,42 @@ def test_report_warns_on_implausible_fit():
 def test_identified_spec_perturbs_only_what_the_joint_has():
     from fricjax.app.user_joint import identified_spec
 
-    s = identified_spec({"uncertainty": {"sigma0_interval": [1.0e6, 5.0e6]}})
+    unc = {"sigma0_interval": [1.0e6, 5.0e6], "sigma0_identifiable": True}
+    s = identified_spec({"fuzzy": {"sigma0": 2.0e6}, "uncertainty": unc})
     assert "link_inertia" not in s.parameters and "stiffness" not in s.parameters
-    assert s.parameters["sigma0"].kind == "uniform"
+    assert s.parameters["sigma0"] == ("uniform", 1.0e6, 5.0e6, 3.0)
+    # an interval identify could not bound (flat profile) is not drawn from: the stated width
+    unc = {"sigma0_interval": [10.0, 1e8], "sigma0_identifiable": False}
+    s = identified_spec({"fuzzy": {"sigma0": 2.0e6}, "uncertainty": unc})
+    assert s.parameters["sigma0"].kind == "relative" and s.parameters["sigma0"].b == 0.2
+
+
+def test_one_uncertainty_box_feeds_the_continuous_lmi_the_sampled_certificate_and_the_sweep():
+    """fricjax.uncertainty: the identified sigma0 interval sets the continuous LMI's dsigma0,
+    the sampled certificate's half-width (its larger side) and the sweep's draw."""
+    from examples import params_dict
+
+    from fricjax.app.user_joint import identified_spec
+    from fricjax.design.synthesize import params_from_json
+    from fricjax.uncertainty import sampled_box, uncertainty_box
+
+    d = params_dict()
+    s0 = d["fuzzy"]["sigma0"]
+    d["uncertainty"] = {"sigma0_interval": [0.9 * s0, 1.3 * s0], "sigma0_identifiable": True,
+                        "dd0": 0.25 * d["fuzzy"]["d0"]}  # fmt: skip
+    box = uncertainty_box(d)
+    assert box.source["sigma0"] == box.source["d0"] == "identified"
+    assert box.source["inertia"] == "stated +-20 %"
+    _, _, (ds, dd) = params_from_json(d)
+    assert math.isclose(ds, 0.3 * s0) and math.isclose(dd, 0.25 * d["fuzzy"]["d0"])
+    sb = sampled_box(box)
+    assert math.isclose(sb["sigma0"], 0.3) and sb["inertia"] == 0.2 and "d0" not in sb
+    lo, hi = identified_spec(d).parameters["sigma0"][1:3]
+    assert math.isclose(lo, 0.9 * s0) and math.isclose(hi, 1.3 * s0)
+    # the built-in joint: every parameter at the stated width, as the sampled default box
+    from fricjax.design.sampled_model import default_box
+
+    assert sampled_box(uncertainty_box(None)) == default_box(0.2)
 
 
 @pytest.mark.slow  # ~2 min: identify, three syntheses, three tunings, a sweep

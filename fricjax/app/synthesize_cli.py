@@ -92,14 +92,15 @@ def register(subparsers) -> None:
         "--dsigma0",
         type=number(ge=0, unit="N m/rad or N/m", example=0.0),
         default=None,
-        help="LMI box half-width of sigma0 [N m/rad or N/m] (default: the params file's "
-        "identified uncertainty, else 10%% of sigma0)",
+        help="LMI box half-width of sigma0 [N m/rad or N/m] (default: the joint's "
+        "uncertainty box, identified, else +-20 %% of sigma0)",
     )
     p.add_argument(
         "--dd0",
         type=number(ge=0, unit="N m s/rad or N s/m", example=0.01),
         default=None,
-        help="LMI box half-width of d0 [N m s/rad or N s/m] (default: identified, else 0.5 d0)",
+        help="LMI box half-width of d0 [N m s/rad or N s/m] (default: the joint's "
+        "uncertainty box, identified, else +-20 %% of d0)",
     )
     from fricjax.app.drive_cli import add_drive_args
 
@@ -185,10 +186,10 @@ def _run_sampled(args) -> int:
     from fricjax import formats
     from fricjax.app.cliargs import refuse_flags
     from fricjax.app.drive_cli import kind_of, resolve_drive, resolve_reference
-    from fricjax.design.sampled_model import default_box
     from fricjax.design.synthesize import sampled_to_json, synthesize_sampled_controller
     from fricjax.drivespec import apply_drive, units
     from fricjax.plant import paper_joint
+    from fricjax.uncertainty import sampled_box, uncertainty_box
 
     refuse_flags(
         [
@@ -202,8 +203,9 @@ def _run_sampled(args) -> int:
         "the continuous synthesis",
         "add --model continuous, or drop the flag (--box-width sizes the sampled box)",
     )
-    box = default_box(args.box_width) if args.box_width > 0 else {}
     pd_ = formats.read("params", args.params, what="PARAMS") if args.params else None
+    # the joint's one uncertainty box (fricjax.uncertainty): identified where identify bounded it
+    box = sampled_box(uncertainty_box(pd_, width=args.box_width)) if args.box_width > 0 else {}
     spec, _ = resolve_drive(args, pd_)
     u = units(kind_of(pd_, spec))
     template, name = None, "paper_joint"

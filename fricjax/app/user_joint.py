@@ -50,18 +50,25 @@ def joint_from_params(params: dict, spec):
 
 
 def identified_spec(params: dict, width: float = 0.2):
-    """A :class:`fricjax.sweep.Spec` over what was identified (module docstring)."""
+    """A :class:`fricjax.sweep.Spec` over what was identified: the inertia, the Coulomb and
+    static levels, the viscous coefficient, the Stribeck velocity and ``sigma0``, each drawn
+    uniformly over its interval of the joint's uncertainty box
+    (:func:`fricjax.uncertainty.uncertainty_box`: ``sigma0`` over identify's interval where the
+    reversals bound it, the others at the stated ``+-width``)."""
     from fricjax.sweep.specs import Spec, relative, uniform
+    from fricjax.uncertainty import uncertainty_box
 
-    p = {
-        n: relative(width) for n in ("inertia", "coulomb", "static", "viscous", "stribeck_velocity")
-    }
-    iv = (params.get("uncertainty") or {}).get("sigma0_interval")
-    if isinstance(iv, (list, tuple)) and len(iv) == 2 and 0 < iv[0] < iv[1]:
-        p["sigma0"] = uniform(float(iv[0]), float(iv[1]))
-    else:
-        p["sigma0"] = relative(width)
+    box = uncertainty_box(params, width=width)
+    p = {n: relative(width) for n in IDENTIFIED}
+    if box.source["sigma0"] == "identified":  # asymmetric: drawn over the interval itself
+        down, up = box.intervals["sigma0"]
+        s0 = float(params["fuzzy"]["sigma0"])
+        p["sigma0"] = uniform((1.0 - down) * s0, (1.0 + up) * s0)
     return Spec(p)
+
+
+#: The parameters an identified joint's sweep perturbs (the model identify fits).
+IDENTIFIED = ("inertia", "coulomb", "static", "viscous", "stribeck_velocity", "sigma0")
 
 
 def scaled_baselines(joint):

@@ -19,13 +19,7 @@ import numpy as np
 from fricjax import formats
 from fricjax.errors import DataError, ParameterError, message
 from fricjax.io import to_jsonable
-
-#: Default mismatch box relative to the model: |dsigma0| <= 10% sigma0, |dd0| <= 50% d0.
-DEFAULT_DSIGMA0 = 0.1
-
-
-DEFAULT_DD0 = 0.5
-
+from fricjax.uncertainty import continuous_box, uncertainty_box
 
 #: The outer loop's pole disk [rad/s] (half the Nyquist rate of a 1 kHz loop); the observer's
 #: own stiff poles (|alpha_i| up to sigma0 |v_i| / F_i) are integrated exactly and may exceed it.
@@ -35,8 +29,9 @@ MAX_POLE = 3000.0
 def params_from_json(d: dict):
     """``(fuzzy, inertia, box)`` from an identify PARAMS dict, checked by the params schema
     (:func:`fricjax.formats.read`: the tag, ``inertia`` [kg m^2], ``fuzzy`` {nodes [rad/s],
-    alpha [1/s], sigma0 [N m/rad], d0 [N m s/rad]}, ...); optional ``uncertainty`` {dsigma0,
-    dd0} (absolute half-widths, default 10 % of sigma0 and 50 % of d0)."""
+    alpha [1/s], sigma0 [N m/rad], d0 [N m s/rad]}, ...); ``box`` the absolute half-widths
+    ``(dsigma0, dd0)`` of the joint's uncertainty box (:func:`fricjax.uncertainty.uncertainty_box`:
+    identified where identify bounded them, else the stated +-20 %)."""
     from fricjax.controllers.fuzzy_observer import fuzzy_from_dict
 
     d = formats.read("params", d, what="PARAMS")
@@ -51,15 +46,7 @@ def params_from_json(d: dict):
             )
         )
     fz = fuzzy_from_dict(d["fuzzy"], "PARAMS.fuzzy")
-    unc = d.get("uncertainty") or {}
-    ds = float(unc.get("dsigma0", DEFAULT_DSIGMA0 * float(fz.sigma0)))
-    dd = float(unc.get("dd0", DEFAULT_DD0 * float(fz.d0)))
-    for name, x in (("dsigma0", ds), ("dd0", dd)):
-        if not (math.isfinite(x) and x >= 0):
-            raise ParameterError(
-                message(f"PARAMS.uncertainty.{name}", "a half-width >= 0", x, "fix the file")
-            )
-    return fz, inertia, (ds, dd)
+    return fz, inertia, continuous_box(uncertainty_box(d), fz)
 
 
 def builtin_params():
@@ -69,11 +56,7 @@ def builtin_params():
 
     j = paper_joint()
     fz = table2_proposed(j).fuzzy
-    return (
-        fz,
-        float(total_inertia(j)),
-        (DEFAULT_DSIGMA0 * float(fz.sigma0), DEFAULT_DD0 * float(fz.d0)),
-    )
+    return fz, float(total_inertia(j)), continuous_box(uncertainty_box(None), fz)
 
 
 def synthesize_controller(
