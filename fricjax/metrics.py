@@ -114,8 +114,7 @@ def loop_chatter(joint, dt: float = 1e-3, bandwidth: float | None = None) -> flo
     ``bandwidth`` [rad/s] (default :func:`design_bandwidth`): ``kp = J w^2``, ``kd = 2 zeta J
     w`` (``zeta`` :data:`DESIGN_DAMPING`, ``J`` the total inertia) on the sampled loop the
     simulator runs (:func:`fricjax.design.sampled_model.sampled_model`: the velocity filter, delay
-    and
-    lag) at the joint's rigid mechanics with its viscous friction only (the Coulomb, static and
+    and lag) at the joint's rigid mechanics with its viscous friction only (the Coulomb, static and
     bristle terms removed: the noise loop, not an operating point). The H2 norm of the noise
     channels to the first difference, by its discrete Lyapunov equation (Smith's doubling)."""
     from fricjax.design.sampled_model import KINDS, sampled_model

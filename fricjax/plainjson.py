@@ -19,8 +19,7 @@ infinities) become ``inf`` / ``-inf``.
 
 The certificate check (:func:`verify_controller`) is a second, independent implementation of
 :func:`fricjax.design.lmi.verify_json`: the bounded-real LMI and the pole-disk LMI are rebuilt here
-and
-their eigenvalues taken with ``numpy.linalg.eigvalsh``; the H-infinity bound is checked by the
+and their eigenvalues taken with ``numpy.linalg.eigvalsh``; the H-infinity bound is checked by the
 Hamiltonian test at ``gamma`` (no eigenvalue on the imaginary axis), not by the norm iteration
 ``fricjax.design.lmi`` uses.
 """

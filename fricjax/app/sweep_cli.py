@@ -6,9 +6,8 @@ parameter of the built-in joint uniform within +-20 %) and writes ``samples.csv`
 
 CONTROLLER.json is the file written by ``fricjax synthesize`` or ``fricjax tune``; its proposed
 gains are rebuilt by ``fricjax.design.synthesize.controller_from_json``. ``"pd"`` / ``"dob"``
-entries
-(gain fields by name), when present, replace the baselines' defaults (Table II's PD; the DOB on
-Table II's PD with the joint's nominal inertia and viscous coefficient, a 20 Hz Q-filter and the
+entries (gain fields by name), when present, replace the baselines' defaults (Table II's PD; the DOB
+on Table II's PD with the joint's nominal inertia and viscous coefficient, a 20 Hz Q-filter and the
 joint's delay). The file's own controller may be of any kind the formats allow
 (``fricjax.controllers.gains_from_dict``): it runs under its kind's name (``proposed``, ``pd``,
 ``dob``, ...), replacing that baseline.

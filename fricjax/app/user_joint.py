@@ -140,8 +140,7 @@ def design_template(kind: str, joint, fuzzy=None):
     :func:`proposed_start` on its identified ``fuzzy`` model, or :func:`scaled_baselines`,
     each with the acceleration feed-forward of the joint's total inertia (as the built-in
     joint's :func:`fricjax.design.synthesize.sampled_template`); the PD and DOB also with the
-    viscous
-    feed-forward ``ff_viscous`` of the identified viscous term (the fair comparison's
+    viscous feed-forward ``ff_viscous`` of the identified viscous term (the fair comparison's
     structure: ``J qdd_ref + f_v qd_ref``, docs/design.md point 13)."""
     from fricjax.plant import total_inertia
 

@@ -1,11 +1,10 @@
 """Sampled-data synthesis and certificates on the polytope of the loop the simulator runs.
 
 Vertices (:mod:`fricjax.design.sampled_vertices`): every operating node (the fuzzy nodes) times
-every
-corner of a mismatch box over the sweep's parameters
-(:func:`fricjax.design.sampled_model.default_box`:
-+-20 %), each the exact sampled model of :mod:`fricjax.design.sampled_model` (``x+ = A x + B u + Bw
-w``, ``y = C x``, ``u = K y``), duplicates merged. This module synthesizes ``K`` on them: by the
+every corner of a mismatch box over the sweep's parameters (the joint's uncertainty box,
+:mod:`fricjax.uncertainty`: +-20 % stated), each the exact sampled model of
+:mod:`fricjax.design.sampled_model` (``x+ = A x + B u + Bw w``, ``y = C x``, ``u = K y``),
+duplicates merged. This module synthesizes ``K`` on them: by the
 exact search (:func:`synthesize_search`, the default) or by LMIs (:func:`synthesize_sampled`),
 and writes the certificate's JSON block (:func:`sampled_json`).
 

@@ -30,8 +30,7 @@ The vertices are every node times every corner of the box ``|dsigma0| <= ds, |dd
 
 :func:`loop_rhs` evaluates the right-hand side with the controller's own code
 (:func:`fricjax.controllers.observer_terms`), so ``jax.jacfwd(loop_rhs)`` *is* the model of the
-code;
-tests check it equals ``A_i + B2_i K`` at every vertex.
+code; tests check it equals ``A_i + B2_i K`` at every vertex.
 
 :func:`fuzzy_plant_matrix` is the 4-state model with the friction's own state (the plant's
 friction is the fuzzy model with ``sigma0 + dsigma0``, ``d0 + dd0``): used to test which readings
