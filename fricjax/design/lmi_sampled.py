@@ -6,7 +6,7 @@ every corner of a mismatch box over the sweep's parameters (the joint's uncertai
 :mod:`fricjax.design.sampled_model` (``x+ = A x + B u + Bw w``, ``y = C x``, ``u = K y``),
 duplicates merged. This module synthesizes ``K`` on them: by the
 exact search (:func:`synthesize_search`, the default) or by LMIs (:func:`synthesize_sampled`),
-and writes the certificate's JSON block (:func:`sampled_json`).
+whose certificate :func:`fricjax.design.sampled_json.sampled_json` writes.
 
 Synthesis (after de Oliveira, Geromel and Bernussou's extended discrete-time LMIs): in
 coordinates where ``y`` are the first two states (error coordinates for the near-identical
@@ -47,6 +47,7 @@ from typing import Any, NamedTuple
 
 import numpy as np
 
+from fricjax.design.diagnosis import conflicting_nodes, corner_conflicts, node_reason
 from fricjax.design.sampled_certificate import (  # noqa: F401 (re-exported)
     _CACHE,  # noqa: F401
     CertResult,
@@ -447,141 +448,6 @@ def _first_stable(tv: Transformed, Ks) -> int | None:
     return None
 
 
-def _nominal_radii(vs, tv, kp_range, kd_range, points):
-    """``(Kg (k, 1, 2), nom (m,), rho (k, m))``: the log grid of gains and the spectral radius
-    of every nominal node model under each."""
-    Kg = gain_grid(log_grid(kp_range, points), log_grid(kd_range, points))
-    nom = np.flatnonzero(vs.nominal)
-    rho = np.max(np.abs(np.linalg.eigvals(_hat_closed(tv, Kg, nom))), axis=-1)
-    return Kg, nom, rho
-
-
-def conflicting_nodes(vs, tv, kp_range, kd_range, points=25, skip=()):
-    """``{node: least spectral radius}`` of the nominal nodes (not in ``skip``) left unstable
-    by the gain of the grid that stabilizes the most of them (ties: the least largest radius
-    over those it stabilizes), when no gain stabilizes them all: each such node is stable for
-    some gains, but only for gains the others cannot take (on a light joint with an undamped
-    presliding spring: v = 0 only for the least ``kd``, the moving nodes only for more).
-    ``vs`` the :class:`VertexSet` (``m`` vertices), ``tv`` its :class:`Transformed`; ``kp_range``
-    [N m/rad], ``kd_range`` [N m s/rad]; nodes [rad/s]."""
-    Kg, nom, rho = _nominal_radii(vs, tv, kp_range, kd_range, points)
-    keep = np.array([float(vs.node[v]) not in skip for v in nom])
-    if not keep.any():
-        return {}
-    r = rho[:, keep]
-    st = r < 1.0
-    if st.all(axis=1).any():
-        return {}
-    count = st.sum(axis=1)
-    worst = np.where(st, r, 0.0).max(axis=1)
-    best = np.lexsort((worst, -count))[0]
-    ix = nom[keep]
-    return {float(vs.node[v]): float(r[:, k].min()) for k, v in enumerate(ix) if not st[best, k]}
-
-
-#: Engineer's words for the states of the sampled loop (:mod:`fricjax.design.sampled_model`).
-_STATE_WORDS = {
-    "q": "the position",
-    "qd": "the velocity",
-    "z": "the friction's presliding (bristle) spring",
-    "q_link": "the gear spring",
-    "qd_link": "the gear spring",
-    "tau_m": "the current loop",
-    "tau_prev": "the one-sample delay",
-    "q_prev": "the velocity estimate",
-    "vf_prev": "the velocity filter",
-    "n_enc": "the encoder noise",
-    "c:z_hat": "the friction observer's integrator",
-    "c:vlp": "the observer's velocity low-pass",
-    "c:tau1": "the observer's torque memory",
-    "c:tau2": "the observer's torque memory",
-}
-
-
-def _mode_words(vs, v: int, K) -> str:
-    """The slowest mode of vertex ``v``'s closed loop under ``K (1, 2)``: "a mode at f Hz (or a
-    real mode) of spectral radius r in <states>" (the states of largest participation factors
-    ``|v_i w_i|``, right and left eigenvectors, natural coordinates, in words)."""
-    A = closed_loops(subset(vs, np.arange(len(vs.node)) == v), K)[0]
-    lam, R = np.linalg.eig(A)
-    L = np.linalg.inv(R)
-    j = int(np.argmax(np.abs(lam)))
-    part = np.abs(R[:, j] * L[j, :])
-    part = part / max(part.sum(), 1e-300)
-    words = []
-    for s in np.argsort(-part)[:3]:
-        nm = vs.names[s]
-        w = _STATE_WORDS.get(nm, "the DOB's disturbance filter" if nm.startswith("c:y") else nm)
-        if part[s] > 0.1 and w not in words:
-            words.append(w)
-    f = abs(float(np.angle(lam[j]))) / (2 * math.pi * vs.dt)
-    mode = "a real mode" if f < 1e-9 else f"a mode at {f:.3g} Hz"
-    return f"{mode} of spectral radius {abs(lam[j]):.5f} in {' and '.join(words) or 'the loop'}"
-
-
-def node_reason(vs, tv, node, kp_range, kd_range, points=25) -> str:
-    """Why the nominal model at ``node`` [rad/s] is left out, in words: whether any gain of
-    the grid stabilizes it alone; its unstable (or slowest) mode under the gain that is most
-    stable there (:func:`_mode_words`: frequency [Hz], spectral radius, the states in it)."""
-    Kg, nom, rho = _nominal_radii(vs, tv, kp_range, kd_range, points)
-    k = [i for i, v in enumerate(nom) if float(vs.node[v]) == float(node)][0]
-    i = int(np.argmin(rho[:, k]))
-    alone = (
-        "no gain in the search range stabilizes its frozen model"
-        if rho[:, k].min() >= 1.0
-        else "its frozen model is stable only for gains that leave another node unstable"
-    )
-    kp, kd = -Kg[i, 0, 0], -Kg[i, 0, 1]
-    return (
-        f"v = {float(node):g}: {alone}; at its most stable gain (kp {kp:.3g}, kd {kd:.3g}) "
-        f"{_mode_words(vs, int(nom[k]), Kg[i])}"
-    )
-
-
-def corner_conflicts(vs, tv, kp_range, kd_range, points=25, chunk=25) -> dict:
-    """``{node: (least largest corner radius, reason)}`` of the nodes to leave out when no gain
-    of the grid is stable at every vertex: the gain that keeps the most nodes stable at all
-    their box corners (ties: the least largest radius over those) leaves the others unstable;
-    each is named with its worst corner and the slowest mode there under the gain most stable
-    at its corners. Empty if one gain is stable everywhere. ``vs`` the :class:`VertexSet`
-    (``m`` vertices), ``tv`` its :class:`Transformed`; ``kp_range`` [N m/rad], ``kd_range``
-    [N m s/rad]; ``chunk`` gains per eigenvalue call ``(chunk, m, n, n)``."""
-    Kg = gain_grid(log_grid(kp_range, points), log_grid(kd_range, points))
-    nodes = sorted(set(vs.node.tolist()))
-    worst = np.empty((len(Kg), len(nodes)))
-    for i in range(0, len(Kg), chunk):  # (chunk, m) radii, reduced per node
-        rho = np.max(np.abs(np.linalg.eigvals(_hat_closed(tv, Kg[i : i + chunk]))), axis=-1)
-        for j, v in enumerate(nodes):
-            worst[i : i + chunk, j] = rho[:, vs.node == v].max(axis=1)
-    st = worst < 1.0
-    if st.all(axis=1).any():
-        return {}
-    best = np.lexsort((np.where(st, worst, 0.0).max(axis=1), -st.sum(axis=1)))[0]
-    out = {}
-    for j, v in enumerate(nodes):
-        if st[best, j]:
-            continue
-        i = int(np.argmin(worst[:, j]))
-        idx = np.flatnonzero(vs.node == v)
-        rho = np.max(np.abs(np.linalg.eigvals(_hat_closed(tv, Kg[i], idx)[0])), axis=-1)
-        c = int(idx[int(np.argmax(rho))])
-        corner = ", ".join(f"{k} x{f:g}" for k, f in vs.corner[c].items() if f != 1.0)
-        alone = (
-            "no gain in the search range keeps all its box corners stable"
-            if worst[:, j].min() >= 1.0
-            else "its box corners are stable only for gains that leave another node unstable"
-        )
-        out[float(v)] = (
-            float(worst[:, j].min()),
-            (
-                f"v = {float(v):g}: {alone}; at its most stable gain (kp {-Kg[i, 0, 0]:.3g}, kd "
-                f"{-Kg[i, 0, 1]:.3g}) the corner ({corner or 'nominal'}) has "
-                f"{_mode_words(vs, c, Kg[i])}"
-            ),
-        )
-    return out
-
-
 def most_stable_gain(kind: str, gains, joint, box=None, *, dt=1e-3, nodes=None, points=25):
     """``(K (1, 2) or None, margin)``: of the log grid of :func:`gain_ranges`, the ``K = (-kp,
     -kd)`` stable at every vertex of the box whose nominal nodes are the most stable (the
@@ -612,6 +478,47 @@ def _kept_weights(unodes, left_out, weights, membership):
     return np.asarray([wi for x, wi in zip(every, weights) if x not in left_out])
 
 
+def _infeasible(vs, binding: str, info: dict, chatter=math.nan, error=math.nan) -> SampledResult:
+    """The :class:`SampledResult` of a request without an answer (``binding`` says why)."""
+    nan = np.full(len(vs.node), np.nan)
+    return SampledResult(
+        np.full((1, 2), np.nan), None, "infeasible", binding, nan, [], [], chatter, error, vs, info
+    )
+
+
+class _Search(NamedTuple):
+    """What the exact search works on: the vertices ``vs`` (the kept nodes' only), their
+    balanced coordinates ``tv`` and the nominal nodes' weights ``w``."""
+
+    vs: VertexSet
+    tv: Transformed
+    w: np.ndarray
+
+
+def _leave_out(s: _Search, left: dict, weights, membership) -> _Search:
+    """``s`` without the nodes ``left`` (all those left out so far, ``{node: radius}``)."""
+    vs = subset(s.vs, ~np.isin(s.vs.node, list(left)))
+    unodes = sorted(set(vs.node.tolist()))
+    return _Search(vs, transform(vs), _kept_weights(unodes, left, weights, membership))
+
+
+def _certified(kind, gains, s: _Search, K, chat, err, info) -> SampledResult:
+    """The answer for ``K``: every vertex's spectral radius, and one Lyapunov matrix per vertex
+    in the closed loop balanced again (the feedback adds entries the open-loop balancing did
+    not see, so that ``P - A P A^T`` is well conditioned)."""
+    from scipy.linalg import solve_discrete_lyapunov
+
+    Acl = _hat_closed(s.tv, K)[0]
+    rhos = np.max(np.abs(np.linalg.eigvals(Acl)), axis=-1)
+    d = _scales(Acl, np.flatnonzero(s.vs.nominal))
+    Acl = Acl / d[None, :, None] * d[None, None, :]
+    Ps = [solve_discrete_lyapunov(A, np.eye(A.shape[0]), method="direct") for A in Acl]
+    g = KINDS[kind].from_K(gains, K)
+    info = {**info, "coordinates": {"T": s.tv.T, "s": s.tv.s * d}, "A_cl_hat": Acl}
+    idx = list(range(len(s.vs.node)))
+    return SampledResult(K.reshape(1, 2), g, "optimal", "", rhos, Ps, idx, chat, err, s.vs, info)
+
+
 def synthesize_search(
     kind: str,
     gains,
@@ -634,128 +541,77 @@ def synthesize_search(
     torque disturbance, weighted over the nominal nodes) under the predicted chatter bound,
     with every vertex of the box stable -- by exact evaluation (discrete Lyapunov equations and
     eigenvalues) on a log grid of ``points^2`` gains, refined ``refine`` times around the best.
-    A node whose frozen model no gain of the range stabilizes is dropped from the request and
-    listed in ``info["unstabilizable_nodes"]`` (``exclude=True``), or makes it infeasible.
-    No LMI conservatism: the certificate is the spectral radius of every vertex and one
-    Lyapunov matrix per vertex (:func:`sampled_json`). With ``common``, a candidate is accepted
-    only if one Lyapunov matrix holds at every vertex (:func:`_first_common`: the best
-    :data:`COMMON_CANDIDATES` by predicted error are tried), else "infeasible". ``dt`` [s],
-    ``nodes`` ``(n,)`` [rad/s],
-    ``chatter_bound`` [N m], ``kp_range`` [N m/rad], ``kd_range`` [N m s/rad] (default
-    :func:`gain_ranges` of the joint)."""
-    from scipy.linalg import solve_discrete_lyapunov
 
+    A node whose frozen model no gain of the range stabilizes, or that no gain stabilizes
+    together with the others (:mod:`fricjax.design.diagnosis`), is dropped from the request and
+    listed in ``info["unstabilizable_nodes"]`` with the reason in ``info["left_out"]``
+    (``exclude=True``), or makes it infeasible. No LMI conservatism: the certificate is the
+    spectral radius of every vertex and one Lyapunov matrix per vertex
+    (:func:`fricjax.design.sampled_json.sampled_json`). With ``common``, a candidate is
+    accepted only if one Lyapunov matrix holds at every vertex (:func:`_first_common`: the best
+    :data:`COMMON_CANDIDATES` by predicted error are tried), else "infeasible".
+
+    ``dt`` [s], ``nodes`` ``(n,)`` [rad/s], ``chatter_bound`` [N m], ``kp_range`` [N m/rad],
+    ``kd_range`` [N m s/rad] (default :func:`gain_ranges` of the joint)."""
     from fricjax.metrics import default_chatter_bound
 
     vs = (
-        build_vertices(kind, gains, joint, box, dt=dt, nodes=nodes)
-        if vertices is None
-        else vertices
+        vertices
+        if vertices is not None
+        else build_vertices(kind, gains, joint, box, dt=dt, nodes=nodes)
     )
     bound = default_chatter_bound(joint) if chatter_bound is None else float(chatter_bound)
     kp_def, kd_def = gain_ranges(joint)
     kp_range = kp_def if kp_range is None else kp_range
     kd_range = kd_def if kd_range is None else kd_range
-    unodes = sorted(set(vs.node.tolist()))
     mem = getattr(getattr(gains, "fuzzy", None), "membership", None)
+    unodes = sorted(set(vs.node.tolist()))
     w = node_weights(unodes, membership=mem) if weights is None else np.asarray(weights, float)
-    tv = transform(vs)
+    s = _Search(vs, transform(vs), w)
     info = {"n_vertices": int(len(vs.node)), "n_states": len(vs.names), "chatter_bound": bound}
-    # nodes whose frozen model no K of the grid stabilizes are excluded (``exclude=True``) or
-    # make the request infeasible
-    bad = unstabilizable_nodes(vs, tv, kp_range, kd_range, points)
+    bad = unstabilizable_nodes(vs, s.tv, kp_range, kd_range, points)
     if exclude:  # nodes each stabilizable, but not by one K together with the others
-        bad = {**bad, **conflicting_nodes(vs, tv, kp_range, kd_range, points, skip=bad)}
+        bad = {**bad, **conflicting_nodes(vs, s.tv, kp_range, kd_range, points, skip=bad)}
     info["unstabilizable_nodes"] = bad
-    info["left_out"] = {str(v): node_reason(vs, tv, v, kp_range, kd_range, points) for v in bad}
+    info["left_out"] = {str(v): node_reason(vs, s.tv, v, kp_range, kd_range, points) for v in bad}
     if bad and not exclude:
         worst = max(bad, key=bad.get)
-        return SampledResult(
-            np.full((1, 2), np.nan),
-            None,
-            "infeasible",
+        return _infeasible(
+            vs,
             f"stability of node v = {worst:g} rad/s: no K (kp, kd) in the search range makes "
             f"its frozen model stable (least spectral radius {bad[worst]:.5f})",
-            np.full(len(vs.node), np.nan),
-            [],
-            [],
-            math.nan,
-            math.nan,
-            vs,
             info,
         )
     if bad:
-        vs = subset(vs, ~np.isin(vs.node, list(bad)))
-        unodes = sorted(set(vs.node.tolist()))
-        w = _kept_weights(unodes, bad, weights, mem)
-        tv = transform(vs)
+        s = _leave_out(s, bad, weights, mem)
     lo = np.log10([kp_range[0], kd_range[0]])
     hi = np.log10([kp_range[1], kd_range[1]])
-    K = None
-    retried = not exclude
-    r = 0
+    K, retried, r = None, not exclude, 0
     while r <= refine:
         grid = [np.logspace(lo[d], hi[d], points) for d in range(2)]
-        Kr, ch, er, binding = _search(tv, vs, w, bound, grid, common)
+        Kr, ch, er, binding = _search(s.tv, s.vs, s.w, bound, grid, common)
         if Kr is None and K is None and not retried and binding.endswith("box corners"):
             # no gain is stable at every corner: leave out the nodes whose corners conflict
             # with the others' (:func:`corner_conflicts`) and search again, once
             retried = True
-            extra = corner_conflicts(vs, tv, kp_range, kd_range, points)
-            if extra and len(extra) < len(set(vs.node.tolist())):
+            extra = corner_conflicts(s.vs, s.tv, kp_range, kd_range, points)
+            if extra and len(extra) < len(set(s.vs.node.tolist())):
                 info["left_out"].update({str(v): why for v, (_, why) in extra.items()})
                 bad = {**bad, **{v: r0 for v, (r0, _) in extra.items()}}
                 info["unstabilizable_nodes"] = bad
-                vs = subset(vs, ~np.isin(vs.node, list(extra)))
-                unodes = sorted(set(vs.node.tolist()))
-                w = _kept_weights(unodes, bad, weights, mem)
-                tv = transform(vs)
+                s = _leave_out(s, bad, weights, mem)
                 continue
         r += 1
         if Kr is None:
             if K is None:
-                nanK = np.full((1, 2), np.nan)
-                return SampledResult(
-                    nanK,
-                    None,
-                    "infeasible",
-                    binding,
-                    np.full(len(vs.node), np.nan),
-                    [],
-                    [],
-                    ch,
-                    er,
-                    vs,
-                    info,
-                )
+                return _infeasible(s.vs, binding, info, ch, er)
             break
         K, chat, err = Kr, ch, er
         c = np.log10(-K.ravel())
         step = (hi - lo) / (points - 1)
         lo, hi = c - 2 * step, c + 2 * step
         info["refinements"] = r - 1
-    Acl = _hat_closed(tv, K)[0]
-    rhos = np.max(np.abs(np.linalg.eigvals(Acl)), axis=-1)
-    # the certificate's coordinates: the closed loop balanced again (the feedback K adds
-    # entries the open-loop balancing did not see), so that P - A P A^T is well conditioned
-    d = _scales(Acl, np.flatnonzero(vs.nominal))
-    Acl = Acl / d[None, :, None] * d[None, None, :]
-    Ps = [solve_discrete_lyapunov(A, np.eye(A.shape[0]), method="direct") for A in Acl]
-    g = KINDS[kind].from_K(gains, K)
-    res = SampledResult(
-        K.reshape(1, 2),
-        g,
-        "optimal",
-        "",
-        rhos,
-        Ps,
-        list(range(len(vs.node))),
-        chat,
-        err,
-        vs,
-        info,
-    )
-    return res._replace(info={**info, "coordinates": {"T": tv.T, "s": tv.s * d}, "A_cl_hat": Acl})
+    return _certified(kind, gains, s, K, chat, err, info)
 
 
 def nearest_feasible(
@@ -811,86 +667,3 @@ def nearest_feasible(
         ok = 0.0 if r0.status == "optimal" else None
     out["box_width"] = ok
     return out
-
-
-# --- JSON ----------------------------------------------------------------------------------
-
-
-def _r(x, digits=17):
-    """Nested lists of ``x`` at ``digits`` significant digits (17: exact round trip)."""
-    a = np.asarray(x, float)
-    return np.vectorize(lambda v: float(f"{v:.{digits}g}"))(a).tolist() if a.size else a.tolist()
-
-
-def sampled_json(
-    res: SampledResult, *, kind: str, common: bool = True, margin: float | None = None
-) -> dict:
-    """The ``"sampled"`` block of controller.json (numpy-checkable, docs/formats.md).
-
-    ``vertices[k].A_cl`` is the closed loop of vertex ``k`` in the balanced coordinates
-    ``x_hat = diag(s)^-1 T x`` of ``coordinates`` (``T``, ``s``; ``state`` names ``x``). Two
-    certificates there:
-
-    * ``P.common`` (with ``common``; :func:`fricjax.design.common_lyapunov.common_lyapunov`): one
-      ``P``
-      with ``P > 0`` and ``A_cl,k' P A_cl,k - (1 - margin) P < 0`` at every vertex, which proves
-      stability for every blend and switching sequence of the nodes and every plant in the
-      corners' hull (quadratic stability); ``null`` with ``P.common_status`` "infeasible" where
-      none exists (then ``certificate`` is "frozen-vertex stability", never "common");
-    * ``P.per_vertex[k]`` (frozen-vertex stability): ``P_k > 0`` and ``P_k - A_cl,k P_k
-      A_cl,k^T > 0``, which proves only that each frozen vertex has spectral radius < 1.
-    """
-    from fricjax.design.common_lyapunov import DEFAULT_MARGIN, common_lyapunov
-
-    margin = DEFAULT_MARGIN if margin is None else float(margin)
-    vs = res.vertices
-    K = np.asarray(res.K, float)
-    ok = bool(np.all(np.isfinite(K))) and res.status == "optimal"
-    coords = res.info.get("coordinates")
-    verts, Ps = [], []
-    pblock = {"per_vertex": Ps, "common": None, "margin": margin, "common_status": "not solved"}
-    if ok:
-        Acl = res.info["A_cl_hat"]
-        for k in range(len(vs.node)):
-            verts.append(
-                {
-                    "node": float(vs.node[k]),
-                    "corner": {a: float(b) for a, b in vs.corner[k].items()},
-                    "A_cl": _r(Acl[k]),
-                }
-            )
-        Ps += [_r(P) for P in res.P]
-        coords = {"T": _r(coords["T"]), "s": _r(coords["s"])}
-        if common:
-            # solved on the stored (rounded) matrices: what the file's reader checks
-            cp_ = common_lyapunov(np.stack([np.asarray(v["A_cl"]) for v in verts]), margin)
-            pblock.update(
-                common=None if cp_.P is None else _r(cp_.P),
-                common_status=cp_.status,
-                kappa=cp_.kappa,
-                solver=cp_.solver,
-                solve_seconds=cp_.seconds,
-            )
-    info = {k: v for k, v in res.info.items() if k not in ("coordinates", "A_cl_hat")}
-    have_common = pblock["common"] is not None
-    return {
-        "kind": kind,
-        "dt": vs.dt,
-        "state": list(vs.names),
-        "y": ["e", "v"],
-        "K": K.tolist(),
-        "status": res.status,
-        "binding": res.binding,
-        "rho_max": float(np.max(res.rho)) if ok else None,
-        "coordinates": None if not ok else {k: v for k, v in coords.items()},
-        "vertices": verts,
-        "certificate": "common" if have_common else ("frozen-vertex stability" if ok else None),
-        "P": pblock,
-        "lmi": (
-            "common: P > 0 and A_cl,k^T P A_cl,k - (1 - margin) P < 0 at every vertex k; "
-            "per_vertex (frozen-vertex stability): P_k > 0 and P_k - A_cl,k P_k A_cl,k^T > 0"
-        ),
-        "predicted_chatter": res.predicted_chatter,
-        "predicted_error_h2": res.predicted_error,
-        "info": info,
-    }

@@ -235,13 +235,13 @@ def sampled_to_json(
     result, gains, report, *, kind: str, joint_name: str, box, joint=None, common: bool = True
 ) -> dict:
     """``controller.json`` of the sampled synthesis: ``controller`` (gains), ``model``,
-    ``sampled`` (:func:`fricjax.design.lmi_sampled.sampled_json`, with the common ``P`` where one
+    ``sampled`` (:func:`fricjax.design.sampled_json.sampled_json`, with the common ``P`` where one
     exists), ``simulated`` (the rounds); bound to the gains by ``sampled.digest``
     (:func:`fricjax.plainjson.bind`). Where no common ``P`` exists and ``joint`` is given,
     ``sampled.common_next_best`` holds the largest node set and box fraction for which one
     does (:func:`fricjax.design.sampled_certificate.common_next_best`)."""
     from fricjax.controllers.serialize import gains_to_dict
-    from fricjax.design.lmi_sampled import sampled_json
+    from fricjax.design.sampled_json import sampled_json
     from fricjax.plainjson import bind
 
     smp = sampled_json(result, kind=kind, common=common)
