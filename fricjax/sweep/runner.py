@@ -265,6 +265,66 @@ def run_sweep(
     exception). Bad input raises a :class:`fricjax.errors.FricjaxError` before anything runs.
     """
     joint = paper_joint() if joint is None else joint
+    seed = _check_counts(n_samples, seed, chunk)
+    names, ctrls, gains = _controller_set(controllers)
+    paper = reference is None
+    if paper:
+        reference = paper_reference(dt, duration=duration)
+    paper_args = (0.1, 0.5) if paper else None  # paper_reference's default f and t0
+    spec = default_spec() if spec is None else spec
+    vspec = validate_spec(spec, joint, paper=paper)
+    # simulate's own checks (dt, substeps, reference, nominal joint) before anything runs:
+    validate_joint(joint, dt_sub=dt / substeps)
+    reference = jax.tree_util.tree_map(lambda x: np.asarray(x, dtype=float), reference)
+    from fricjax.simulate import _check_inputs
+
+    _check_inputs(joint, fused(ctrls), reference, dt, substeps, None)
+    pcount, start, stop = _process_block(n_samples, process_index, process_count)
+    n_local = stop - start
+    values, keys = _draw_checked(vspec, joint, seed, start, n_local, dt / substeps)
+
+    devices = list(jax.local_devices() if devices is None else devices)
+    K = len(names)
+    if fuse is None:
+        fuse = n_local * K <= FUSE_BELOW_RUNS
+    groups = [tuple(range(K))] if fuse else [(k,) for k in range(K)]
+    chunk = _run_chunk(chunk, len(groups[0]), len(devices), n_local)
+    feed = _feed(joint, reference, values, keys, n_local, chunk, len(groups[0]), devices)
+    t0 = time.perf_counter()
+    setups = [
+        _Setup(vspec, tuple(ctrls[k] for k in g), float(dt), int(substeps), paper_args,
+               feed.static_joint)
+        for g in groups
+    ] if n_local else []  # fmt: skip
+    programs = _compile(feed, setups, groups, gains)
+    t_compile = time.perf_counter() - t0
+    t0 = time.perf_counter()
+    metrics = _run_chunks(feed, programs, n_local, chunk, K, progress)
+    t_run = time.perf_counter() - t0
+    if pcount > 1:
+        metrics, values = _gather(metrics, values, n_samples, pcount)
+    timing = {
+        "compile_s": t_compile,
+        "run_s": t_run,
+        "n_devices": len(devices),
+        "chunk": chunk,
+        "n_processes": pcount,
+        "fused": bool(fuse),
+        "substeps_per_s": n_local * K * len(reference.t) * substeps / max(t_run, 1e-12),
+    }
+    return SweepResult(
+        names,
+        vspec.names,
+        values,
+        metrics,
+        seed,
+        spec_to_json(spec if isinstance(spec, Spec) else spec_from_json(spec)),
+        timing,
+    )
+
+
+def _check_counts(n_samples, seed, chunk) -> int:
+    """Check ``n_samples`` (an integer >= 1) and ``chunk``; returns the checked seed."""
     if not isinstance(n_samples, (int, np.integer)) or isinstance(n_samples, bool) or n_samples < 1:
         raise SpecError(
             message(
@@ -274,25 +334,13 @@ def run_sweep(
                 "pass the number of samples, e.g. --samples 1000",
             )
         )
-    seed = _check_seed(seed)
     if chunk is not None and (not isinstance(chunk, (int, np.integer)) or chunk < 1):
         raise SpecError(message("chunk", "an integer >= 1", chunk, "pass e.g. --chunk 64"))
-    names, ctrls, gains = _controller_set(controllers)
-    paper = reference is None
-    if paper:
-        reference = paper_reference(dt, duration=duration)
-        paper_args = (0.1, 0.5)  # paper_reference's default f and t0
-    else:
-        paper_args = None
-    spec = default_spec() if spec is None else spec
-    vspec = validate_spec(spec, joint, paper=paper)
-    # simulate's own checks (dt, substeps, reference, nominal joint) before anything runs:
-    validate_joint(joint, dt_sub=dt / substeps)
-    reference = jax.tree_util.tree_map(lambda x: np.asarray(x, dtype=float), reference)
-    from fricjax.simulate import _check_inputs
+    return _check_seed(seed)
 
-    _check_inputs(joint, fused(ctrls), reference, dt, substeps, None)
 
+def _process_block(n_samples: int, process_index, process_count):
+    """``(process count, start, stop)``: this host's contiguous block of the sample indices."""
     pcount = jax.process_count() if process_count is None else int(process_count)
     pindex = jax.process_index() if process_index is None else int(process_index)
     if not 0 <= pindex < pcount:
@@ -301,13 +349,14 @@ def run_sweep(
                 "process_index", f"an index in [0, {pcount})", pindex, "pass jax.process_index()"
             )
         )
-    start = (n_samples * pindex) // pcount
-    stop = (n_samples * (pindex + 1)) // pcount
+    return pcount, (n_samples * pindex) // pcount, (n_samples * (pindex + 1)) // pcount
 
-    # Every sample of this process is drawn up front (in fixed-size blocks, so one compiled
-    # sampler serves any N) and every drawn joint is checked, e.g. the plant sub-step against
-    # the stiffest combination of sigma0 and inertia, before the first simulation.
-    n_local = stop - start
+
+def _draw_checked(vspec, joint, seed: int, start: int, n_local: int, dt_sub: float):
+    """``(values (n_local, p), keys)``: every sample of this process drawn up front (in
+    fixed-size blocks, so one compiled sampler serves any N) and every drawn joint checked,
+    e.g. the plant sub-step against the stiffest combination of sigma0 and inertia, before the
+    first simulation."""
     values, keys = _draw_all(vspec, seed, start, n_local)
     for lo in range(0, n_local, _DRAW_BLOCK):
         take = min(_DRAW_BLOCK, n_local - lo)
@@ -317,24 +366,39 @@ def run_sweep(
             if n not in ("ref_amplitude", "ref_frequency")
         }
         try:
-            validate_joint(perturb(joint, plant), dt_sub=dt / substeps)
+            validate_joint(perturb(joint, plant), dt_sub=dt_sub)
         except FricjaxError as err:  # name the spec as the culprit, keep the joint's message
             raise SpecError(f"spec: a drawn joint is not valid: {err}") from None
+    return values, keys
 
-    devices = list(jax.local_devices() if devices is None else devices)
-    ndev = len(devices)
-    K = len(names)
-    if fuse is None:
-        fuse = n_local * K <= FUSE_BELOW_RUNS
-    groups = [tuple(range(K))] if fuse else [(k,) for k in range(K)]
-    G = len(groups[0])
+
+def _run_chunk(chunk, G: int, ndev: int, n_local: int) -> int:
+    """Samples per compiled call: ``chunk`` (default :func:`default_chunk`), at most the
+    samples, rounded up so the runs divide evenly over the devices in a multiple of
+    ``_LANES`` per device (XLA's CPU code rounds a run differently in a vector lane and in the
+    scalar remainder loop, 5e-14 relative in RMS measured: full lanes make every result
+    independent of chunk and devices)."""
     chunk = default_chunk(G, ndev) if chunk is None else int(chunk)
     chunk = max(1, min(chunk, n_local))
-    # The runs divide evenly over the devices, in a multiple of _LANES per device: XLA's CPU
-    # code rounds a run differently in a vector lane and in the scalar remainder loop (measured
-    # 5e-14 relative in RMS), so full lanes make every result independent of chunk and devices.
     while (chunk * G) % (ndev * _LANES):
         chunk += 1
+    return chunk
+
+
+class _Feed(NamedTuple):
+    """What every compiled call reads: the mesh, the joint (static when hashable, else data),
+    the reference (replicated) and ``inputs(lo)``, the sharded runs of chunk ``lo``."""
+
+    mesh: Any
+    replicated: Any
+    static_joint: Any
+    joint_d: Any
+    ref_d: Any
+    inputs: Any
+
+
+def _feed(joint, reference, values, keys, n_local, chunk, G, devices) -> _Feed:
+    """The :class:`_Feed` of a sweep on ``devices`` (the runs axis sharded over them)."""
     from fricjax.batch import AXIS, device_mesh
 
     mesh = device_mesh(devices)
@@ -351,7 +415,6 @@ def run_sweep(
             jax.tree_util.tree_map(lambda x: jnp.asarray(x, dtype=float), static_exponents(joint)),
             replicated,
         )
-    ref_d = jax.device_put(reference, replicated)
     cidx = np.tile(np.arange(G), chunk)
 
     def inputs(lo):
@@ -359,44 +422,40 @@ def run_sweep(
         runs = (np.repeat(values[idx], G, axis=0), np.repeat(keys[idx], G, axis=0), cidx)
         return [jax.device_put(x, sharding) for x in runs]
 
-    t_compile = time.perf_counter()
-    lowered = []
-    for group in groups if n_local else []:
-        setup = _Setup(
-            vspec,
-            tuple(ctrls[k] for k in group),
-            float(dt),
-            int(substeps),
-            paper_args,
-            static_joint,
-        )
-        gains_d = jax.device_put(tuple(gains[k] for k in group), replicated)
-        lowered.append(
-            (group, _evaluate_jit.lower(setup, joint_d, gains_d, ref_d, *inputs(0), mesh), gains_d)
-        )
-    # XLA compiles outside the GIL: the programs compile side by side on the cores.
+    ref_d = jax.device_put(reference, replicated)
+    return _Feed(mesh, replicated, static_joint, joint_d, ref_d, inputs)
+
+
+def _compile(feed: _Feed, setups, groups, gains) -> list:
+    """``[(group, compiled, gains_d)]``: one program per controller group, lowered in turn and
+    compiled side by side (XLA compiles outside the GIL, on every core)."""
     from concurrent.futures import ThreadPoolExecutor
 
+    lowered = []
+    for setup, group in zip(setups, groups):
+        gains_d = jax.device_put(tuple(gains[k] for k in group), feed.replicated)
+        low = _evaluate_jit.lower(
+            setup, feed.joint_d, gains_d, feed.ref_d, *feed.inputs(0), feed.mesh
+        )
+        lowered.append((group, low, gains_d))
     with ThreadPoolExecutor(max_workers=max(1, len(lowered))) as pool:
         done = list(pool.map(lambda t: t[1].compile(), lowered))
-    programs = [(group, compiled, gains_d) for (group, _, gains_d), compiled in zip(lowered, done)]
-    t_compile = time.perf_counter() - t_compile
+    return [(group, compiled, gains_d) for (group, _, gains_d), compiled in zip(lowered, done)]
 
+
+def _run_chunks(feed: _Feed, programs, n_local: int, chunk: int, K: int, progress: bool):
+    """The :class:`RunMetrics` ``(n_local, K)`` of every run, chunk by chunk: each chunk
+    dispatched asynchronously and the previous one fetched while it runs."""
     from tqdm.auto import tqdm
 
     bar = tqdm(
-        total=n_local,
-        unit="sample",
-        desc="sweep",
-        disable=not progress,
-        file=sys.stderr,
+        total=n_local, unit="sample", desc="sweep", disable=not progress, file=sys.stderr,
         leave=False,
-    )
+    )  # fmt: skip
     fields = RunMetrics._fields
     metrics = RunMetrics(
         *(np.zeros((n_local, K), dtype=np.int64 if f == "status" else float) for f in fields)
     )
-    t_run = time.perf_counter()
 
     def fetch(ms, lo):
         take = min(chunk, n_local - lo)
@@ -410,9 +469,9 @@ def run_sweep(
     try:
         pending = None
         for lo in range(0, n_local, chunk):
-            args = inputs(lo)
+            args = feed.inputs(lo)
             ms = [
-                (group, compiled(joint_d, gains_d, ref_d, *args))  # asynchronous dispatch
+                (group, compiled(feed.joint_d, gains_d, feed.ref_d, *args))  # asynchronous
                 for group, compiled, gains_d in programs
             ]
             if pending is not None:  # fetch the previous chunk while this one runs
@@ -422,28 +481,7 @@ def run_sweep(
             fetch(*pending)
     finally:
         bar.close()
-    t_run = time.perf_counter() - t_run
-    if pcount > 1:
-        metrics, values = _gather(metrics, values, n_samples, pcount)
-    n_periods = len(reference.t)
-    timing = {
-        "compile_s": t_compile,
-        "run_s": t_run,
-        "n_devices": ndev,
-        "chunk": chunk,
-        "n_processes": pcount,
-        "fused": bool(fuse),
-        "substeps_per_s": n_local * K * n_periods * substeps / max(t_run, 1e-12),
-    }
-    return SweepResult(
-        names,
-        vspec.names,
-        values,
-        metrics,
-        seed,
-        spec_to_json(spec if isinstance(spec, Spec) else spec_from_json(spec)),
-        timing,
-    )
+    return metrics
 
 
 def _gather(metrics: RunMetrics, values: np.ndarray, n_samples: int, pcount: int):
