@@ -32,6 +32,8 @@ def test_every_documented_figure_is_computed_by_a_stage_and_states_its_spread():
     assert set(docs) == set(computed)
     for name, d in docs.items():
         assert d["tolerance"] >= 0 and d["spread"] and d["where"], name
+        # issue 26: no tolerance wider than a quarter of its figure
+        assert d["tolerance"] <= 0.25 * abs(d["value"]), (name, d["tolerance"], d["value"])
     assert sum(d["quick"] for d in docs.values()) >= 15
 
 

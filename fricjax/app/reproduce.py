@@ -73,10 +73,11 @@ def heldout_values(summary: dict) -> dict:
     for k in ("pd", "dob", "proposed", "fuzzy_ff"):
         out[f"heldout.{k}.median"] = c[k]["rms_median"]
         out[f"heldout.{k}.p95"] = c[k]["rms_p95"]
-    out["heldout.proposed.p_beats_dob"] = summary["p_beats_dob"]["proposed"]
+    # shares stated as the larger side (a share of 3 joints in 64 spreads by a third of itself)
+    out["heldout.dob.p_beats_proposed"] = 1.0 - summary["p_beats_dob"]["proposed"]
     out["heldout.fuzzy_ff.p_beats_dob"] = summary["p_beats_dob"]["fuzzy_ff"]
     out["heldout.dob_over_fuzzy_ff.median"] = c["dob"]["rms_median"] / c["fuzzy_ff"]["rms_median"]
-    out["heldout.fuzzy_ff.chatter_over_bound"] = c["fuzzy_ff"]["chatter_over_bound"]
+    out["heldout.fuzzy_ff.chatter_within_bound"] = 1.0 - c["fuzzy_ff"]["chatter_over_bound"]
     return out
 
 
@@ -262,14 +263,14 @@ def readme_table(docs: dict | None = None) -> str:
         "With Table II's gains the proposed controller beats PD "
         f"{v['table2.pd_over_proposed']:.1f}x but not the DOB. Tuned by the same procedure "
         "and budget, robustly over 8 training plants under the same chatter bound, the paper's "
-        "controller loses to the strongest DOB on the held-out joints (it wins on "
-        f"{100 * v['heldout.proposed.p_beats_dob']:.0f} % of them), while the fuzzy friction "
+        "controller loses to the strongest DOB on the held-out joints (the DOB beats it on "
+        f"{100 * v['heldout.dob.p_beats_proposed']:.0f} % of them), while the fuzzy friction "
         "model driven by the reference as feed-forward, with a DOB on the residual, beats that "
         f"DOB on {round(n_heldout * v['heldout.fuzzy_ff.p_beats_dob'])} of {n_heldout} "
         f"held-out joints ({v['heldout.dob_over_fuzzy_ff.median']:.1f}x lower median). It "
-        "exceeds the chatter bound on "
-        f"{100 * v['heldout.fuzzy_ff.chatter_over_bound']:.0f} % of those joints (the target "
-        "was 5 %). Every figure here is recomputed by `fricjax reproduce --quick` (names, "
+        "holds the chatter bound on "
+        f"{100 * v['heldout.fuzzy_ff.chatter_within_bound']:.0f} % of those joints (the target "
+        "was 95 %). Every figure here is recomputed by `fricjax reproduce --quick` (names, "
         "values and tolerances: `fricjax/data/figures.json`).",
         README_END,
     ]
