@@ -42,7 +42,10 @@ from typing import NamedTuple
 
 import jax
 import jax.numpy as jnp
+import numpy as np
 
+from fricjax._util import concrete
+from fricjax.errors import FricjaxTypeError, ParameterError, message
 from fricjax.sensor import Sensor, filter_coefficient, quantize, velocity_filter
 
 
@@ -193,10 +196,6 @@ __all__ = [
 def validate_drive(drive: Drive) -> None:
     """Raise a one-line :class:`fricjax.errors.ParameterError` for a concrete drive no real
     drive has (checked before tracing)."""
-    import numpy as np
-
-    from fricjax._util import concrete
-    from fricjax.errors import FricjaxTypeError, ParameterError, message
 
     if not isinstance(drive, Drive):
         raise FricjaxTypeError(

@@ -18,7 +18,11 @@ from typing import NamedTuple
 import numpy as np
 
 from fricjax import formats
+from fricjax.drive import Drive
 from fricjax.errors import DataError, ParameterError, message
+from fricjax.io import NonNumeric, read_csv
+from fricjax.reference import Reference, paper_reference
+from fricjax.sensor import Sensor
 
 FORMAT = formats.tag("drive")
 KINDS = formats.DRIVE["optional"]["kind"]["enum"]
@@ -71,8 +75,6 @@ def counts_per_rev(spec: DriveSpec) -> float:
 
 def to_drive(spec: DriveSpec):
     """The :class:`fricjax.drive.Drive` stage of ``spec``."""
-    from fricjax.drive import Drive
-    from fricjax.sensor import Sensor
 
     return Drive(
         spec.effort_limit,
@@ -201,8 +203,6 @@ def reference_from_samples(t, q, dt: float, *, duration=None, smooth_hz: float =
     derivatives); cut to ``duration`` s if given. Starts at ``t = 0``."""
     from scipy.signal import butter, filtfilt
 
-    from fricjax.reference import Reference
-
     t = np.asarray(t, float) - float(t[0])
     q = np.asarray(q, float)
     T = t[-1] if duration is None else min(float(duration), t[-1])
@@ -221,8 +221,6 @@ def read_reference_csv(path, dt: float, *, duration=None):
     """The reference of a CSV with columns ``t`` [s], ``q_ref`` [rad or m][, ``qd_ref``,
     ``qdd_ref``] (header row; read by :func:`fricjax.io.read_csv`, the log reader) on the grid
     ``dt`` [s]; missing derivatives are computed as in :func:`reference_from_samples`."""
-    from fricjax.io import NonNumeric, read_csv
-    from fricjax.reference import Reference
 
     cols = read_csv(path, "t,q_ref[,qd_ref,qdd_ref]", "")
     for c in ("t", "q_ref"):
@@ -277,7 +275,6 @@ def scaled_paper_reference(motion: dict, dt: float, *, duration=None):
     travel ``(q_max - q_min) / 2`` [rad or m] about its middle, frequency ``f = speed / (2 pi
     A)`` [Hz] so that its peak speed is the log's ``speed`` (99th percentile of ``|qd|``)
     [rad/s or m/s]; ``duration`` [s] default 10. ``motion``: ``{"q_min", "q_max", "speed"}``."""
-    from fricjax.reference import Reference, paper_reference
 
     A = 0.5 * (float(motion["q_max"]) - float(motion["q_min"]))
     mid = 0.5 * (float(motion["q_max"]) + float(motion["q_min"]))

@@ -276,7 +276,6 @@ def validate_friction(p, name: str = "friction") -> None:
 
 
 def _check(name, field, x, ok, expected, fix):
-    import numpy as np
 
     a = concrete(x)
     if a is not None and not np.all(ok(a)):
@@ -304,7 +303,6 @@ def _validate_lugre(p: LuGreParams, name: str) -> None:
 
 
 def _validate_stribeck(p: StribeckParams, name: str) -> None:
-    import numpy as np
 
     for f in ("fc_pos", "fc_neg"):
         _check(

@@ -27,6 +27,9 @@ from __future__ import annotations
 
 import numpy as np
 
+from fricjax.design.loop_model import _reading, local_matrices
+from fricjax.errors import ParameterError, ShapeError, message
+
 #: The install hint of the optional dependency.
 INSTALL_HINT = "pip install fricjax[interop]"
 
@@ -45,7 +48,6 @@ def require_control():
 
 def _vertex_data(source, K):
     """``(A, B1, B2, C1, D2, D1, K)`` numpy arrays from Vertices, a controller dict or a path."""
-    from fricjax.errors import ShapeError, message
 
     if hasattr(source, "A") and hasattr(source, "B2") and not isinstance(source, dict):
         A, B1, B2, C1, D2, D1 = (np.asarray(x, float) for x in source[:6])
@@ -89,7 +91,6 @@ def vertex_systems(source, K=None, *, closed_loop: bool = True) -> list:
     inputs ``w`` then ``u``, outputs ``zp`` then the state ``X``. States ``(z_hat, e, e_dot)``
     [rad, rad, rad/s] for the proposed controller's polytope.
     """
-    from fricjax.errors import ParameterError, message
 
     ct = require_control()
     A, B1, B2, C1, D2, D1, K = _vertex_data(source, K)
@@ -199,7 +200,6 @@ def precompensated_matrices(
     with the plant's own friction state added, as in
     :func:`fricjax.design.loop_model.fuzzy_plant_matrix`.
     """
-    from fricjax.design.loop_model import _reading, local_matrices
 
     rd = _reading(reading)
     fz = gains.fuzzy

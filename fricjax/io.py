@@ -17,17 +17,20 @@ link stays. A temporary file is named ``.NAME.PID.RANDOM.tmp``; one left by a ki
 from __future__ import annotations
 
 import contextlib
+import errno
 import json
 import os
 import re
+import secrets
 import tempfile
+import time
 from collections.abc import Callable
 from pathlib import Path
 from typing import Any, NamedTuple
 
 import numpy as np
 
-from fricjax.errors import DataError, message
+from fricjax.errors import DataError, FricjaxError, message
 
 
 def to_jsonable(obj):
@@ -79,7 +82,6 @@ def _alive(pid: int) -> bool:
 def _remove_stale(path: Path) -> None:
     """Remove the temporary files of ``path`` that a writer killed mid-write left: those whose
     pid is gone, and old-style ones (no pid) older than :data:`_OLD_TMP_AGE` s."""
-    import time
 
     try:
         names = os.listdir(path.parent)
@@ -113,8 +115,6 @@ def write_all_atomic(items) -> list[Path]:
     leaves the targets as they were. Missing parent folders are created; each file gets mode
     ``0o666 & ~umask``; a symlinked target is written through (:func:`output_target`). An
     ``OSError`` names the user's path, never the temporary file."""
-    import errno
-    import secrets
 
     items = list(items)
     for path, _ in items:  # a folder in a target's place: refused before anything is written
@@ -296,7 +296,6 @@ def reading(what: str, data=None):
     ``data`` (a loaded JSON object, read from ``what``) may raise into one-line
     :class:`DataError`\\ s naming the field when it can be found (``"abc"`` where a number
     belongs: ``what.inertia``). fricjax's own errors pass through unchanged."""
-    from fricjax.errors import FricjaxError
 
     try:
         yield

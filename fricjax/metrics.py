@@ -10,6 +10,10 @@ from typing import NamedTuple
 import jax.numpy as jnp
 import numpy as np
 
+from fricjax.controllers.pd_control import PDGains
+from fricjax.design.sampled_model import KINDS, sampled_model
+from fricjax.friction import StribeckParams
+from fricjax.plant import rigid, total_inertia
 from fricjax.simulate import Trajectory, rms_error
 
 #: Default chatter bound relative to the joint's torque limit (0.2% of rated torque per
@@ -53,9 +57,6 @@ def feedforward_chatter(joint, reference, t0: float = 0.5) -> float:
     acceleration feed-forward of the joint's total inertia ``J`` on ``reference``, which every
     controller with that feed-forward commands and no feedback removes (a log's ``q_ref``
     differentiated twice, e.g. EMPS: 1.3 N against a 0.46 N fraction of its limit)."""
-    import numpy as np
-
-    from fricjax.plant import total_inertia
 
     t, qdd = np.asarray(reference.t, float), np.asarray(reference.qdd, float)
     mask = t[1:] >= t0 - 1e-9
@@ -117,9 +118,6 @@ def loop_chatter(joint, dt: float = 1e-3, bandwidth: float | None = None) -> flo
     and lag) at the joint's rigid mechanics with its viscous friction only (the Coulomb, static and
     bristle terms removed: the noise loop, not an operating point). The H2 norm of the noise
     channels to the first difference, by its discrete Lyapunov equation (Smith's doubling)."""
-    from fricjax.design.sampled_model import KINDS, sampled_model
-    from fricjax.friction import StribeckParams
-    from fricjax.plant import rigid, total_inertia
 
     J = float(total_inertia(joint))
     w = design_bandwidth(joint, dt) if bandwidth is None else float(bandwidth)
@@ -147,7 +145,6 @@ def loop_chatter(joint, dt: float = 1e-3, bandwidth: float | None = None) -> flo
 
 
 def _pd_template(J: float):
-    from fricjax.controllers.pd_control import PDGains
 
     return PDGains(0.0, 0.0, ff_inertia=J)
 

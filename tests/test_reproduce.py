@@ -13,7 +13,31 @@ ROOT = Path(__file__).resolve().parents[1]
 def test_readme_table_is_what_the_generator_writes():
     text = (ROOT / "README.md").read_text()
     i, j = text.index(rp.README_BEGIN), text.index(rp.README_END) + len(rp.README_END)
-    assert text[i:j] == rp.readme_table(), "run: python -m fricjax.app.reproduce --write-readme"
+    assert text[i:j] == rp.readme_table(), "run: python -m fricjax.app.reproduce --write-docs"
+
+
+def test_every_figure_marker_of_the_docs_says_what_figures_json_holds():
+    """README.md and docs/*.md: each ``<!--fig:NAME-->`` marker names a documented figure and
+    shows its value as :func:`render` writes it (``python -m fricjax.app.reproduce
+    --write-docs`` rewrites them)."""
+    docs = rp.documented()
+    seen = 0
+    for path in rp.doc_files(ROOT):
+        text = path.read_text()
+        for m in rp.FIG.finditer(text):
+            assert m.group(1) in docs, f"{path.name}: unknown figure {m.group(1)}"
+            seen += 1
+        assert rp.render_docs(text, docs) == text, f"{path.name}: run --write-docs"
+    assert seen >= 10
+
+
+def test_render_writes_the_docs_styles():
+    assert rp.render(2.8234e-4, None) == "2.8e-4"
+    assert rp.render(2.8234e-4, ".3g") == "2.82e-4"
+    assert rp.render(0.953, "%") == "95 %" and rp.render(0.891, "1-%") == "11 %"
+    assert rp.render(0.01262, ".4g") == "0.01262" and rp.render(1.075e-4, ".3g") == "1.07e-4"
+    text = "a <!--fig:x:.2f-->9.99<!--/fig--> b"
+    assert rp.render_docs(text, {"x": {"value": 1.234}}) == "a <!--fig:x:.2f-->1.23<!--/fig--> b"
 
 
 def test_every_documented_figure_is_computed_by_a_stage_and_states_its_spread():
@@ -21,13 +45,14 @@ def test_every_documented_figure_is_computed_by_a_stage_and_states_its_spread():
     fake = {"rms": {k: 1.0 for k in ("pd", "dob", "proposed", "pd_no_coulomb", "pd_tuned",
             "dob_tuned", "proposed_tuned", "fuzzy_ff_tuned", "proposed_synthesized",
             "proposed_gradient_tuned")}, "dob_sweep": {"chosen_cutoff_hz": 20.0}}  # fmt: skip
-    c = {k: {"rms_median": 1.0, "rms_p95": 2.0, "chatter_over_bound": 0.1}
-         for k in ("pd", "dob", "proposed", "fuzzy_ff")}  # fmt: skip
+    c = {k: {"rms_median": 1.0, "rms_p95": 2.0, "chatter_over_bound": 0.1, "chatter_median": 1.0,
+             "chatter_p95": 2.0}
+         for k in ("pd", "dob", "proposed", "fuzzy_ff", "synthesized")}  # fmt: skip
     summary = {"controllers": c, "p_beats_dob": {"proposed": 0.1, "fuzzy_ff": 1.0}}
     computed = {
         **rp.demo_figures(fake),
         **rp.heldout_values(summary),
-        **rp.sweep1000_figures({"controllers": {"proposed": c["proposed"]}}),
+        **rp.sweep1000_figures({"controllers": c}),
     }
     assert set(docs) == set(computed)
     for name, d in docs.items():

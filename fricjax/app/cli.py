@@ -25,9 +25,14 @@ import argparse
 import errno
 import importlib
 import os
+import re
+import signal
 import sys
+import threading
+import time
 import traceback
 
+from fricjax import __version__
 from fricjax.errors import FricjaxError
 
 #: Modules that register a subcommand, in the order ``--help`` lists them.
@@ -106,7 +111,6 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def _version() -> str:
-    from fricjax import __version__
 
     return f"fricjax {__version__}"
 
@@ -153,9 +157,6 @@ def _watch_interrupts():
     """Exit with code 130 within :data:`INTERRUPT_GRACE` s of Ctrl-C, even while a compiled
     computation keeps Python from raising ``KeyboardInterrupt`` (the C-level signal handler
     writes to a wake-up pipe that a thread watches). Only for the console script."""
-    import signal
-    import threading
-    import time
 
     global _WATCHING
     try:
@@ -199,7 +200,6 @@ def _join_negative_lists(argv: list[str]) -> list[str]:
     """``--nodes -0.12,0,0.12`` -> ``--nodes=-0.12,0,0.12``: argparse reads a value starting
     with ``-`` that is not a plain number as an option; a comma-separated list of numbers
     after a ``--flag`` is its value."""
-    import re
 
     pat = re.compile(r"^-[0-9.][0-9.eE+-]*(,[-+0-9.eE]*)+$")
     out: list[str] = []

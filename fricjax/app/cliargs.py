@@ -17,7 +17,8 @@ from __future__ import annotations
 import argparse
 import math
 
-from fricjax.errors import FricjaxError, plain
+from fricjax.errors import FricjaxError, ParameterError, message, plain
+from fricjax.io import check_input_file, check_output_dir, check_output_file
 
 #: No flag value in SI units comes near this magnitude.
 ABSURD = 1e12
@@ -116,7 +117,6 @@ def checked(parse):
 
 def input_file(text: str) -> str:
     """An ``argparse`` type: an existing, readable regular file (returned as given)."""
-    from fricjax.io import check_input_file
 
     _wrap(check_input_file, text, "file")
     return text
@@ -125,7 +125,6 @@ def input_file(text: str) -> str:
 def output_file(text: str) -> str:
     """An ``argparse`` type: a path where a file can be written (not a folder; its nearest
     existing parent a writable folder; missing parents are created when it is written)."""
-    from fricjax.io import check_output_file
 
     _wrap(check_output_file, text, "--out")
     return text
@@ -133,7 +132,6 @@ def output_file(text: str) -> str:
 
 def output_dir(text: str) -> str:
     """An ``argparse`` type: a folder that exists or can be created, and is writable."""
-    from fricjax.io import check_output_dir
 
     _wrap(check_output_dir, text, "--out")
     return text
@@ -143,7 +141,6 @@ def refuse_flags(flags, when: str, belongs: str, fix: str) -> None:
     """One-line :class:`fricjax.errors.ParameterError` for the first of ``flags`` (``(name,
     value, unset)`` triples) that was given although ``when`` rules it out (it belongs to
     ``belongs``)."""
-    from fricjax.errors import ParameterError, message
 
     for flag, value, unset in flags:
         if value != unset:

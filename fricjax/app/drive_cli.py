@@ -10,11 +10,21 @@ stored by ``identify``; the paper reference scaled to the speeds and travel the 
 from __future__ import annotations
 
 import math
+import re
+
+from fricjax.app.cliargs import input_file
+from fricjax.drivespec import (
+    DriveSpec,
+    drive_from_json,
+    load_drive,
+    read_reference_csv,
+    reference_from_params,
+)
+from fricjax.plant import paper_joint
 
 
 def add_drive_args(p, *, reference: bool = True) -> None:
     """Add ``--drive`` (and ``--reference``) to the parser ``p``."""
-    from fricjax.app.cliargs import input_file
 
     p.add_argument(
         "--drive",
@@ -35,8 +45,6 @@ def add_drive_args(p, *, reference: bool = True) -> None:
 
 def builtin_spec():
     """The :class:`fricjax.drivespec.DriveSpec` of :func:`fricjax.plant.paper_joint`."""
-    from fricjax.drivespec import DriveSpec
-    from fricjax.plant import paper_joint
 
     j = paper_joint()
     s = j.sensor
@@ -56,7 +64,6 @@ def builtin_spec():
 
 def resolve_drive(args, params: dict | None):
     """``(DriveSpec, source)`` for a command's parsed ``args`` and params dict (or None)."""
-    from fricjax.drivespec import drive_from_json, load_drive
 
     path = getattr(args, "drive", None)
     if path:
@@ -72,7 +79,6 @@ def resolve_drive(args, params: dict | None):
 def resolve_reference(args, params: dict | None, dt: float, duration=None):
     """``(Reference, source)``: ``--reference``, the params file's reference, or None (the
     caller's paper reference)."""
-    from fricjax.drivespec import read_reference_csv, reference_from_params
 
     path = getattr(args, "reference", None)
     if path:
@@ -102,7 +108,6 @@ def kind_of(params: dict | None, spec=None) -> str:
 def short_reason(info: str, n_vertices: int | None = None) -> str:
     """A certificate's failure reason with vertex lists shortened to counts
     (``"... at vertices [0, 1, ..., 107]"`` -> ``"... at 108 vertices"``)."""
-    import re
 
     def count(m):
         k = len([x for x in m.group(1).split(",") if x.strip()])

@@ -2,20 +2,19 @@
 
 from __future__ import annotations
 
+import argparse
 from pathlib import Path
 
 from fricjax.app.replay_cli import common_args
+from fricjax.errors import FricjaxError
 from fricjax.export_c import export_c
+from fricjax.io import check_output_dir
 from fricjax.runner import load_gains
 
 
 def _out_dir(text: str) -> str:
     """``argparse`` type of ``--out``: a folder that is or can be made writable
     (:func:`fricjax.io.check_output_dir`), checked while parsing."""
-    import argparse
-
-    from fricjax.errors import FricjaxError
-    from fricjax.io import check_output_dir
 
     try:
         check_output_dir(text, "--out")

@@ -9,12 +9,14 @@ JAX step; both compute the same efforts to rounding (tests/test_export_c.py).
 
 from __future__ import annotations
 
+import argparse
 import math
 import sys
 
 import numpy as np
 
-from fricjax.errors import DataError, message
+from fricjax.design.sampled_certificate import add_certificate_flag
+from fricjax.errors import DataError, message, plain
 from fricjax.runner import NAMES, ROW, Runner, load_gains
 
 
@@ -51,9 +53,6 @@ def register(subparsers) -> None:
 
 def _period(text: str) -> float:
     """``argparse`` type of ``--dt``: a control period in (0, 1] s."""
-    import argparse
-
-    from fricjax.errors import plain
 
     try:
         x = float(text)
@@ -100,7 +99,6 @@ def common_args(p) -> None:
         default=1e-3,
         help="control period [s] the DOB cut-off is checked against (default 1e-3)",
     )
-    from fricjax.design.sampled_certificate import add_certificate_flag
 
     add_certificate_flag(p)
 

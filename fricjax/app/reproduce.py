@@ -4,7 +4,7 @@ The documented figures (README's table "What the demo measures" and its sentence
 once, in ``fricjax/data/figures.json`` (:data:`DOCUMENTED`): each with its value, its tolerance
 (the figure's measured spread, and how it was measured), the run that computes it (``quick``:
 also in ``--quick``) and where the docs quote it. README's table is written from that file
-(:func:`readme_table`, ``python -m fricjax.app.reproduce --write-readme``; tests/test_docs.py
+(:func:`readme_table`, ``python -m fricjax.app.reproduce --write-docs``; tests/test_docs.py
 fails when README.md differs from what it writes).
 
 A run, in stages (each writes ``DIR/figures.json`` and ``DIR/figures.md`` when it ends, so an
@@ -17,7 +17,8 @@ interrupted run keeps what it finished):
    sampled synthesis, the gradient tuning; tens of minutes on 2 cores);
 2. ``heldout``: the v2 robust gains (shipped, or just retuned) on 64 held-out +-20 % joints
    (sweep seed 0) - medians, 95th percentiles, P(beats the DOB), chatter over the bound;
-3. ``sweep1000``: the gradient-tuned proposed controller on 1000 +-20 % joints.
+3. ``sweep1000``: the gradient-tuned and the synthesized proposed controllers on 1000 +-20 %
+   joints.
 
 Output: ``{"figures": [{"name", "value", "documented", "tolerance", "where", "ok"}], "quick",
 "seconds"}``; one line on stdout per figure outside its tolerance; exit 0 when the run finished,
@@ -28,6 +29,7 @@ from __future__ import annotations
 
 import json
 import math
+import re
 import sys
 import time
 from importlib import resources
@@ -82,9 +84,16 @@ def heldout_values(summary: dict) -> dict:
 
 
 def sweep1000_figures(summary: dict) -> dict:
-    """Figures of the 1000-joint sweep of the gradient-tuned proposed controller."""
-    c = summary["controllers"]["proposed"]
-    return {"sweep1000.gradient.median": c["rms_median"], "sweep1000.gradient.p95": c["rms_p95"]}
+    """Figures of the 1000-joint sweep of the gradient-tuned (``proposed``) and the synthesized
+    proposed controller: RMS [rad] and chatter [N m], medians and 95th percentiles."""
+    out = {}
+    for key, name in (("proposed", "gradient"), ("synthesized", "synthesized")):
+        c = summary["controllers"][key]
+        out[f"sweep1000.{name}.median"] = c["rms_median"]
+        out[f"sweep1000.{name}.p95"] = c["rms_p95"]
+        out[f"sweep1000.{name}.chatter_median"] = c["chatter_median"]
+        out[f"sweep1000.{name}.chatter_p95"] = c["chatter_p95"]
+    return out
 
 
 # -------------------------------------------------------------------------- the stages
@@ -118,12 +127,17 @@ def _stage_sweep1000(out: Path, quick: bool, progress: bool, state: dict) -> dic
     from fricjax.controllers.serialize import controller_for
     from fricjax.design.synthesize import controller_from_json
 
-    path = GRADIENT_TUNED_PATH if quick else out / "demo" / "gradient_tuned.json"
-    gains = controller_from_json(formats.read("tuned", path))
-    res = sw.run_sweep(
-        {"proposed": (controller_for(gains), gains)}, 1000, sw.default_spec(0.2), seed=0,
-        progress=progress,
-    )  # fmt: skip
+    grad = GRADIENT_TUNED_PATH if quick else out / "demo" / "gradient_tuned.json"
+    synth = (
+        resources.files("fricjax") / "data" / "synthesized.json"
+        if quick
+        else out / "demo" / "controller.json"
+    )
+    ctrls = {}
+    for name, path, kind in (("proposed", grad, "tuned"), ("synthesized", synth, "controller")):
+        gains = controller_from_json(formats.read(kind, path))
+        ctrls[name] = (controller_for(gains), gains)
+    res = sw.run_sweep(ctrls, 1000, sw.default_spec(0.2), seed=0, progress=progress)
     return sweep1000_figures(sw.summarize(res))
 
 
@@ -229,7 +243,7 @@ README_ROWS = (
      "loop)", "", None, "gradient.proposed.rms", "sweep1000.gradient"),
     ("fuzzy feed-forward + DOB (new)", "", None, "v2.fuzzy_ff.rms", "heldout.fuzzy_ff"),
 )  # fmt: skip
-README_BEGIN = "<!-- figures: written by `python -m fricjax.app.reproduce --write-readme` -->"
+README_BEGIN = "<!-- figures: written by `python -m fricjax.app.reproduce --write-docs` -->"
 README_END = "<!-- /figures -->"
 
 
@@ -288,6 +302,71 @@ def write_readme(path) -> None:
     write_atomic(path, lambda tmp: Path(tmp).write_text(new))
 
 
+# -------------------------------------------------------------------------- figures in the docs
+
+#: A documented figure in any Markdown file: ``<!--fig:NAME-->2.82e-4<!--/fig-->`` (README's
+#: style, :func:`_fmt`), ``<!--fig:NAME:.3g-->`` (a format spec), ``<!--fig:NAME:%-->`` (a
+#: share in percent) or ``<!--fig:NAME:1-%-->`` (its complement). The comment is invisible
+#: where the Markdown is read; the text between is what :func:`render_docs` writes from
+#: figures.json.
+FIG = re.compile(r"<!--fig:([\w.]+)(?::([^>]*?))?-->(.*?)<!--/fig-->", re.S)
+
+
+def render(value: float, spec: str | None) -> str:
+    """The text of a figure: :func:`_fmt` without ``spec``, ``"%"`` a percentage without
+    decimals (``"1-%"``: of the complement), else Python's format spec (``.3g``: below 1e-3 in
+    e-notation with as many digits, ``e-04`` written ``e-4``)."""
+    if not spec:
+        return _fmt(value)
+    if spec == "%":
+        return f"{100 * value:.0f} %"
+    if spec == "1-%":  # the complement of a share (a share within a bound, quoted as over it)
+        return f"{100 * (1 - value):.0f} %"
+    text = format(value, spec)
+    if spec.endswith("g") and 0 < abs(value) < 1e-3:  # the docs write 2.32e-4, not 0.000232
+        digits = int(spec.strip(".g") or 6)
+        text = format(value, f".{digits - 1}e")
+    if "e" in text:
+        m, e = text.split("e")
+        text = f"{m}e{int(e)}"
+    return text
+
+
+def render_docs(text: str, docs: dict | None = None) -> str:
+    """``text`` with every :data:`FIG` marker's content written from figures.json; a marker
+    naming no documented figure raises KeyError (the name)."""
+    docs = documented() if docs is None else docs
+
+    def one(m):
+        name, spec = m.group(1), m.group(2)
+        head = f"<!--fig:{name}{':' + spec if spec else ''}-->"
+        return f"{head}{render(docs[name]['value'], spec)}<!--/fig-->"
+
+    return FIG.sub(one, text)
+
+
+def doc_files(root) -> list[Path]:
+    """README.md and docs/*.md under ``root`` (the files whose figures figures.json holds)."""
+    root = Path(root)
+    return [root / "README.md", *sorted((root / "docs").glob("*.md"))]
+
+
+def write_docs(root) -> list[Path]:
+    """Rewrite README's table and every figure marker of the docs under ``root``; returns the
+    files that changed (atomic writes)."""
+    from fricjax.io import write_atomic
+
+    write_readme(Path(root) / "README.md")
+    changed = []
+    for path in doc_files(root):
+        old = path.read_text()
+        new = render_docs(old)
+        if new != old:
+            write_atomic(path, lambda tmp, new=new: Path(tmp).write_text(new))
+            changed.append(path)
+    return changed
+
+
 # -------------------------------------------------------------------------- the command
 
 
@@ -329,6 +408,7 @@ def run(args) -> int:
     return 0
 
 
-if __name__ == "__main__":  # python -m fricjax.app.reproduce --write-readme [README.md]
-    if sys.argv[1:2] == ["--write-readme"]:
-        write_readme(sys.argv[2] if len(sys.argv) > 2 else "README.md")
+if __name__ == "__main__":  # python -m fricjax.app.reproduce --write-docs [ROOT]
+    if sys.argv[1:2] == ["--write-docs"]:
+        for f in write_docs(sys.argv[2] if len(sys.argv) > 2 else "."):
+            print(f"wrote {f}")

@@ -17,12 +17,35 @@ from __future__ import annotations
 
 from pathlib import Path
 
+import numpy as np
+
+from fricjax import formats
+from fricjax import sweep as sw
+from fricjax.app.cliargs import input_file, number, output_dir
+from fricjax.app.drive_cli import add_drive_args, resolve_drive, resolve_reference
+from fricjax.app.user_joint import (
+    identified_spec,
+    joint_from_params,
+    scaled_baselines,
+    scaled_proposed,
+)
+from fricjax.controllers.dob_control import dob
+from fricjax.controllers.fuzzy_observer import proposed
+from fricjax.controllers.pd_control import pd
+from fricjax.controllers.presets import TABLE2_PD, table2_dob
+from fricjax.controllers.serialize import controller_for, controller_from_dict, gains_from_dict
+from fricjax.design.sampled_certificate import add_certificate_flag
+from fricjax.design.synthesize import controller_from_json, params_from_json
+from fricjax.drivespec import apply_drive, units
 from fricjax.errors import SpecError, message
+from fricjax.formats import kind_of, read_json
+from fricjax.io import check_outputs, reading
+from fricjax.plant import paper_joint
+from fricjax.sweep.specs import Spec
 
 
 def register(subparsers) -> None:
     """Add the ``sweep`` subcommand to ``subparsers``."""
-    from fricjax.app.cliargs import input_file, number, output_dir
 
     p = subparsers.add_parser(
         "sweep",
@@ -79,17 +102,14 @@ def register(subparsers) -> None:
         help="samples per compiled batch (default: ~64 runs per device)",
     )
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
-    from fricjax.design.sampled_certificate import add_certificate_flag
 
     add_certificate_flag(p)
-    from fricjax.app.drive_cli import add_drive_args
 
     add_drive_args(p)
     p.set_defaults(func=run)
 
 
 def _read_json(path: str, what: str):
-    from fricjax.formats import read_json
 
     return read_json(path, what)
 
@@ -102,7 +122,6 @@ CONTROLLER_KINDS = ("controller", "tuned", "controllers", "gains", "params")
 
 def _baseline(kind: str, d):
     """PD / DOB gains from a CONTROLLER.json entry (``fricjax.controllers.gains_from_dict``)."""
-    from fricjax.controllers.serialize import gains_from_dict
 
     if not isinstance(d, dict):
         raise SpecError(
@@ -120,11 +139,6 @@ def controllers_from_json(d: dict, joint=None) -> dict:
     """The sweep's controller set ``{"pd", "dob", "proposed"} -> (Controller, gains)``, or, for
     a file with a ``"controllers"`` block (``fricjax demo``'s ``controllers.json``), ``{name:
     (Controller, gains)}`` of every gains block in it (any kind, with its ``"order"``)."""
-    from fricjax.controllers.dob_control import dob
-    from fricjax.controllers.pd_control import pd
-    from fricjax.controllers.presets import TABLE2_PD, table2_dob
-    from fricjax.controllers.serialize import controller_for, controller_from_dict
-    from fricjax.plant import paper_joint
 
     if isinstance(d, dict) and isinstance(d.get("controllers"), dict):
         if not d["controllers"]:
@@ -157,7 +171,6 @@ def controllers_from_json(d: dict, joint=None) -> dict:
         )
     else:
         out["dob"] = (dob(), table2_dob(joint))
-    from fricjax.design.synthesize import controller_from_json
 
     got = controller_from_json(d)
     kind = d.get("controller", d).get("kind", "proposed") if isinstance(d, dict) else None
@@ -168,15 +181,11 @@ def controllers_from_json(d: dict, joint=None) -> dict:
 
 def run(args) -> int:
     """Run the sweep for parsed ``args`` and write its outputs; returns 0."""
-    from fricjax import sweep as sw
-    from fricjax.io import reading
 
     if args.samples is None or args.samples < 1:
         raise SpecError(
             message("--samples", "an integer >= 1", args.samples, "pass e.g. --samples 1000")
         )
-    from fricjax import formats
-    from fricjax.io import check_outputs
 
     check_outputs(args.out, OUTPUTS)  # before any work: every output can be written
     d = formats.read(CONTROLLER_KINDS, args.controller, what="CONTROLLER.json")
@@ -249,7 +258,6 @@ def _plant(args, d):
         from fricjax.identify.params import load_params
 
         return load_params(args.params, "--params")
-    from fricjax.formats import kind_of
 
     if kind_of(d) == "params":
         return d
@@ -260,9 +268,6 @@ def _plant(args, d):
 
 def _baseline_file(path) -> dict:
     """``{kind: (controller, gains)}`` of a ``--baseline`` file (its own controller's kind)."""
-    from fricjax.controllers.serialize import controller_for
-    from fricjax.design.synthesize import controller_from_json
-    from fricjax.io import reading
 
     d = _read_json(path, "--baseline")
     with reading("--baseline", d):
@@ -282,18 +287,6 @@ def _baseline_file(path) -> dict:
 
 def _user_joint(args, d, plant):
     """``(controllers, spec, run_sweep kwargs, units)`` for the identified joint ``plant``."""
-    from fricjax import sweep as sw
-    from fricjax.app.drive_cli import resolve_drive, resolve_reference
-    from fricjax.app.user_joint import (
-        identified_spec,
-        joint_from_params,
-        scaled_baselines,
-        scaled_proposed,
-    )
-    from fricjax.controllers.fuzzy_observer import proposed
-    from fricjax.design.synthesize import params_from_json
-    from fricjax.drivespec import units
-    from fricjax.io import reading
 
     with reading("PARAMS", plant):
         dspec, _ = resolve_drive(args, plant)
@@ -331,8 +324,6 @@ TRANSMISSION_PARAMETERS = ("link_inertia", "stiffness", "gear_damping")
 def _default_spec(joint):
     """:func:`fricjax.sweep.default_spec` over what ``joint`` has (no transmission parameters
     on a rigid joint)."""
-    from fricjax import sweep as sw
-    from fricjax.sweep.specs import Spec
 
     spec = sw.default_spec()
     if joint.transmission is not None:
@@ -344,9 +335,6 @@ def _builtin_joint(args):
     """``(joint, run_sweep kwargs, units)`` for the built-in joint: ``--drive`` applied to it and
     ``--reference`` read on its rate, as ``tune`` does (without them: today's joint and the
     paper reference over ``--duration``)."""
-    from fricjax.app.drive_cli import resolve_drive, resolve_reference
-    from fricjax.drivespec import apply_drive, units
-    from fricjax.plant import paper_joint
 
     dspec, _ = resolve_drive(args, None)
     joint = apply_drive(paper_joint(), dspec) if args.drive else paper_joint()
@@ -365,7 +353,6 @@ def _add_saturated_periods(result, summary: dict) -> None:
     """Add per controller the median and 95th percentile over the runs of the fraction of
     periods with ``|tau_cmd|`` above the limit (``saturated_fraction`` counts runs with any) to
     ``summary``."""
-    import numpy as np
 
     sat = np.asarray(result.metrics.saturated_fraction, float)
     for k, name in enumerate(result.controllers):

@@ -8,17 +8,30 @@ import sys
 
 import numpy as np
 
+from fricjax import formats
+from fricjax.app.cliargs import input_file, number, output_file, refuse_flags
+from fricjax.app.drive_cli import (
+    add_drive_args,
+    kind_of,
+    resolve_drive,
+    resolve_reference,
+    short_reason,
+)
 from fricjax.design.synthesize import (
     builtin_params,
     controller_to_json,
     load_params_file,
+    sampled_to_json,
     synthesize_controller,
+    synthesize_sampled_controller,
 )
+from fricjax.drivespec import apply_drive, units
+from fricjax.plant import paper_joint
+from fricjax.uncertainty import sampled_box, uncertainty_box
 
 
 def register(subparsers) -> None:
     """Add the ``synthesize`` subcommand to ``subparsers``."""
-    from fricjax.app.cliargs import input_file, number, output_file
 
     p = subparsers.add_parser("synthesize", help="H-infinity outer loop by LMIs (paper eq. 11)")
     p.add_argument(
@@ -102,7 +115,6 @@ def register(subparsers) -> None:
         help="LMI box half-width of d0 [N m s/rad or N s/m] (default: the joint's "
         "uncertainty box, identified, else +-20 %% of d0)",
     )
-    from fricjax.app.drive_cli import add_drive_args
 
     add_drive_args(p)
     p.set_defaults(func=run)
@@ -111,11 +123,9 @@ def register(subparsers) -> None:
 def run(args) -> int:
     """Synthesize for parsed ``args``; returns 0 if the certificate verified, else 3 (the file
     is written with its status and no gains)."""
-    from fricjax import formats
 
     if (getattr(args, "model", None) or "sampled") == "sampled":
         return _run_sampled(args)
-    from fricjax.app.cliargs import refuse_flags
 
     refuse_flags(
         [("--certificate", args.certificate, "frozen")],
@@ -131,8 +141,6 @@ def run(args) -> int:
         box[0] if args.dsigma0 is None else float(args.dsigma0),
         box[1] if args.dd0 is None else float(args.dd0),
     )
-    from fricjax.app.drive_cli import kind_of, resolve_drive, short_reason
-    from fricjax.drivespec import units
 
     pd_ = None
     if args.params:
@@ -183,13 +191,6 @@ def run(args) -> int:
 def _run_sampled(args) -> int:
     """``fricjax synthesize --model sampled``: the built-in joint, or the identified joint of
     PARAMS with its drive (``--drive``) and reference (the log's ``q_ref``, ``--reference``)."""
-    from fricjax import formats
-    from fricjax.app.cliargs import refuse_flags
-    from fricjax.app.drive_cli import kind_of, resolve_drive, resolve_reference
-    from fricjax.design.synthesize import sampled_to_json, synthesize_sampled_controller
-    from fricjax.drivespec import apply_drive, units
-    from fricjax.plant import paper_joint
-    from fricjax.uncertainty import sampled_box, uncertainty_box
 
     refuse_flags(
         [

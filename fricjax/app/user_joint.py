@@ -17,6 +17,18 @@ and the starts and baselines scaled to the joint (application layer).
 
 from __future__ import annotations
 
+from fricjax.app.drive_cli import builtin_spec, resolve_drive
+from fricjax.controllers.dob_control import dob
+from fricjax.controllers.pd_control import pd
+from fricjax.controllers.presets import TABLE2_DOB_CUTOFF, TABLE2_PD, dob_gains
+from fricjax.design.synthesize import params_from_json
+from fricjax.drivespec import apply_drive, drive_to_json
+from fricjax.identify.params import load_params, params_to_joint
+from fricjax.io import reading
+from fricjax.plant import paper_joint, total_inertia
+from fricjax.sweep.specs import Spec, relative, uniform
+from fricjax.uncertainty import uncertainty_box
+
 PLANT_KEYS = (
     "format",
     "kind",
@@ -34,7 +46,6 @@ PLANT_KEYS = (
 
 def plant_block(params: dict, spec) -> dict:
     """The params keys a sweep needs, with ``"drive"`` the drive actually used (``spec``)."""
-    from fricjax.drivespec import drive_to_json
 
     out = {k: params[k] for k in PLANT_KEYS if k in params}
     out["drive"] = drive_to_json(spec)
@@ -43,8 +54,6 @@ def plant_block(params: dict, spec) -> dict:
 
 def joint_from_params(params: dict, spec):
     """The rigid (LuGre) joint of a params dict with the drive ``spec``."""
-    from fricjax.drivespec import apply_drive
-    from fricjax.identify.params import params_to_joint
 
     return apply_drive(params_to_joint(params), spec)
 
@@ -55,8 +64,6 @@ def identified_spec(params: dict, width: float = 0.2):
     uniformly over its interval of the joint's uncertainty box
     (:func:`fricjax.uncertainty.uncertainty_box`: ``sigma0`` over identify's interval where the
     reversals bound it, the others at the stated ``+-width``)."""
-    from fricjax.sweep.specs import Spec, relative, uniform
-    from fricjax.uncertainty import uncertainty_box
 
     box = uncertainty_box(params, width=width)
     p = {n: relative(width) for n in IDENTIFIED}
@@ -73,10 +80,6 @@ IDENTIFIED = ("inertia", "coulomb", "static", "viscous", "stribeck_velocity", "s
 
 def scaled_baselines(joint):
     """``{"pd": (pd(), gains), "dob": (dob(), gains)}`` scaled to ``joint``'s inertia."""
-    from fricjax.controllers.dob_control import dob
-    from fricjax.controllers.pd_control import pd
-    from fricjax.controllers.presets import TABLE2_DOB_CUTOFF, TABLE2_PD, dob_gains
-    from fricjax.plant import paper_joint, total_inertia
 
     r = float(total_inertia(joint)) / float(total_inertia(paper_joint()))
     g = TABLE2_PD._replace(kp=TABLE2_PD.kp * r, kd=TABLE2_PD.kd * r)
@@ -95,7 +98,6 @@ def scaled_proposed(fuzzy, r: float):
     the friction state ``z``, whose force is ``sigma0 z``). On the built-in joint ``r = s = 1``:
     Table II. Uncertified unless a certificate says otherwise."""
     from fricjax.controllers.presets import table2_proposed
-    from fricjax.plant import paper_joint
 
     s = float(fuzzy.sigma0) / float(paper_joint().friction.sigma0)
     g = table2_proposed(fuzzy, k_p=1.8 * r, k_d=0.14 * r)
@@ -104,7 +106,6 @@ def scaled_proposed(fuzzy, r: float):
 
 def inertia_ratio(inertia: float) -> float:
     """``inertia / J_builtin`` [-] for a total ``inertia`` [kg m^2, or kg for a prismatic axis]."""
-    from fricjax.plant import paper_joint, total_inertia
 
     return float(inertia) / float(total_inertia(paper_joint()))
 
@@ -114,10 +115,6 @@ def load_joint(src, args=None):
     plant (identified mechanics and LuGre friction, :func:`joint_from_params`, with the drive of
     ``args``: ``--drive``, else the file's, else the built-in joint's) and the identified fuzzy
     model the controller runs (its nodes and ``alpha_i``)."""
-    from fricjax.app.drive_cli import builtin_spec, resolve_drive
-    from fricjax.design.synthesize import params_from_json
-    from fricjax.identify.params import load_params
-    from fricjax.io import reading
 
     d = load_params(src, "PARAMS")  # the params schema: every defect one line
     spec = builtin_spec() if args is None else resolve_drive(args, d)[0]
@@ -142,7 +139,6 @@ def design_template(kind: str, joint, fuzzy=None):
     joint's :func:`fricjax.design.synthesize.sampled_template`); the PD and DOB also with the
     viscous feed-forward ``ff_viscous`` of the identified viscous term (the fair comparison's
     structure: ``J qdd_ref + f_v qd_ref``, docs/design.md point 13)."""
-    from fricjax.plant import total_inertia
 
     J = float(total_inertia(joint))
     if kind == "proposed":

@@ -47,13 +47,14 @@ from typing import Any, NamedTuple
 
 import numpy as np
 
+from fricjax.design.common_lyapunov import DEFAULT_MARGIN, common_lyapunov
 from fricjax.design.diagnosis import conflicting_nodes, corner_conflicts, node_reason
 from fricjax.design.sampled_certificate import (  # noqa: F401 (re-exported)
     _CACHE,  # noqa: F401
     CertResult,
     certify_sampled,
 )
-from fricjax.design.sampled_model import KINDS, node_weights
+from fricjax.design.sampled_model import KINDS, default_box, node_weights
 from fricjax.design.sampled_vertices import (  # noqa: F401 (re-exported: the sampled design's names)
     _PLANTS,
     Transformed,
@@ -72,6 +73,7 @@ from fricjax.design.sampled_vertices import (  # noqa: F401 (re-exported: the sa
     transform,
     unstabilizable_nodes,
 )
+from fricjax.metrics import default_chatter_bound
 
 #: Default decay bound of the LMIs' stability condition (spectral radius).
 RHO_MAX = 0.9995
@@ -218,7 +220,6 @@ def synthesize_sampled(
     ``chatter_bound`` [N m] defaults to :func:`fricjax.metrics.default_chatter_bound`;
     ``weights`` (one per node) to :func:`fricjax.design.sampled_model.node_weights`.
     """
-    from fricjax.metrics import default_chatter_bound
 
     vs = (
         build_vertices(kind, gains, joint, box, dt=dt, nodes=nodes)
@@ -405,7 +406,6 @@ def _first_common(tv: Transformed, nom, Ks, limit: int = COMMON_CANDIDATES):
     closed loops share one Lyapunov matrix (:func:`fricjax.design.common_lyapunov.common_lyapunov`):
     first on the nominal node models ``nom`` alone (a few small solves), then, stable at every
     vertex, on the whole polytope. ``(None, reason)`` if none does."""
-    from fricjax.design.common_lyapunov import DEFAULT_MARGIN, common_lyapunov
 
     def balanced(A, idx):
         d = _scales(A, idx)
@@ -553,7 +553,6 @@ def synthesize_search(
 
     ``dt`` [s], ``nodes`` ``(n,)`` [rad/s], ``chatter_bound`` [N m], ``kp_range`` [N m/rad],
     ``kd_range`` [N m s/rad] (default :func:`gain_ranges` of the joint)."""
-    from fricjax.metrics import default_chatter_bound
 
     vs = (
         vertices
@@ -624,7 +623,6 @@ def nearest_feasible(
     none was found; no box width when ``binding`` is not the box corners: the chatter bound and
     the nominal nodes' stability bind on the nominal models, which no narrower box changes).
     Each figure costs a synthesis or a few; called on a failure only."""
-    from fricjax.design.sampled_model import default_box
 
     out = {"chatter_bound": None, "box_width": None, "left_out": {}}
     loose = synthesize_search(kind, gains, joint, box, dt=dt, chatter_bound=math.inf)

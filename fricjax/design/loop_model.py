@@ -46,6 +46,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from fricjax.controllers.fuzzy_observer import READINGS, ProposedGains, Reading, observer_terms
+from fricjax.design.lmi import box_vertices
 from fricjax.errors import ParameterError, message
 
 
@@ -166,7 +167,6 @@ def loop_vertices(
     ``control_weight`` ``rho > 0`` adds the output ``rho tau*`` (``C1 = [[0,1,0],[0,0,0]]``,
     ``D2 = [[0],[rho]]``), which prices control so that minimizing gamma stays finite.
     """
-    from fricjax.design.lmi import box_vertices
 
     for name, val in (("dsigma0", dsigma0), ("dd0", dd0), ("control_weight", control_weight)):
         if not (np.isfinite(val) and val >= 0):

@@ -6,21 +6,30 @@ from __future__ import annotations
 import contextlib
 import contextvars
 import math
+import time
 from typing import Any, NamedTuple
 
 import numpy as np
 
+from fricjax.controllers.serialize import gains_from_dict, gains_to_dict
+from fricjax.design.common_lyapunov import DEFAULT_MARGIN, check, common_lyapunov, largest_width
 from fricjax.design.sampled_model import KINDS, default_box
 from fricjax.design.sampled_vertices import (
     VertexSet,
+    _hat_closed,
+    _scales,
     build_vertices,
+    closed_loops,
     default_nodes,
     gain_ranges,
     spectral_radii,
     subset,
+    transform,
     unstabilizable_nodes,
 )
-from fricjax.errors import message
+from fricjax.errors import DataError, message
+from fricjax.plainjson import tuned_digest, verify_controller, verify_sampled
+from fricjax.plant import paper_joint
 
 
 class CertResult(NamedTuple):
@@ -38,7 +47,6 @@ _CACHE: dict = {}
 
 
 def _cache_key(kind, gains, joint, box, dt):
-    from fricjax.controllers.serialize import gains_to_dict
 
     d = gains_to_dict(gains)
     for f in ("kp", "kd", "k_p", "k_d"):
@@ -119,7 +127,6 @@ def balanced_closed_loops(vs: VertexSet, K):
     coordinates the certificate is stored in, ``x_hat = diag(s)^-1 T x`` (the open-loop
     balancing of :func:`fricjax.design.sampled_vertices.transform`, then the closed loop balanced
     again, so that the Lyapunov inequalities are well conditioned)."""
-    from fricjax.design.sampled_vertices import _hat_closed, _scales, transform
 
     tv = transform(vs)
     Acl = _hat_closed(tv, np.asarray(K, float).reshape(1, 1, 2))[0]
@@ -141,9 +148,6 @@ def common_next_best(
     [s], ``nodes`` ``(n,)`` [rad/s] (default the gains' fuzzy nodes), ``margin`` [-]. Returns
     ``{"nodes", "dropped_nodes", "box_fraction" (None: not even the nominal models), "box",
     "tried": [[t, feasible], ...], "seconds"}``."""
-    import time
-
-    from fricjax.design.common_lyapunov import DEFAULT_MARGIN, common_lyapunov, largest_width
 
     t0 = time.perf_counter()
     margin = DEFAULT_MARGIN if margin is None else float(margin)
@@ -219,8 +223,6 @@ def require_certificate(d: dict, where: str = "controller file") -> None:
     line naming the first reason and the fix."""
     if not _CHECK.get() or not isinstance(d, dict):
         return
-    from fricjax.errors import DataError
-    from fricjax.plainjson import verify_controller, verify_sampled
 
     fix = "re-run fricjax synthesize, or pass --no-certificate-check to run it uncertified"
     if isinstance(d.get("sampled"), dict):
@@ -265,8 +267,6 @@ def tuned_common_reasons(d: dict, joint=None) -> list:
     the file's gains on ``joint`` (default: the built-in joint, for a file without a ``"plant"``
     block; with one, the rebuild is skipped), every vertex's ``(1 - eps) P - A_i' P A_i > 0``
     in the stored coordinates (:func:`fricjax.design.common_lyapunov.decrease_eigs`)."""
-    from fricjax.design.common_lyapunov import check
-    from fricjax.plainjson import tuned_digest
 
     c = d["certificate"]
     if c.get("digest") != tuned_digest(d):
@@ -283,9 +283,6 @@ def tuned_common_reasons(d: dict, joint=None) -> list:
     if joint is None and "plant" in d:
         ok, _ = check(P, np.zeros((1,) + P.shape), margin)
         return [] if ok else ["certificate: P.common is not positive definite"]
-    from fricjax.controllers.serialize import gains_from_dict
-    from fricjax.design.sampled_vertices import closed_loops
-    from fricjax.plant import paper_joint
 
     g = gains_from_dict(d["controller"])
     vs = build_vertices(

@@ -17,8 +17,21 @@ import math
 import numpy as np
 
 from fricjax import formats
+from fricjax.controllers.fuzzy_observer import fuzzy_from_dict
+from fricjax.controllers.presets import TABLE2_PD, table2_dob, table2_proposed
+from fricjax.controllers.serialize import controller_for, gains_from_dict, gains_to_dict
+from fricjax.design.lmi import controller_json, synthesize
+from fricjax.design.lmi_sampled import synthesize_best, synthesize_search
+from fricjax.design.loop_model import gains_from_state_feedback, loop_vertices
+from fricjax.design.sampled_certificate import require_certificate
+from fricjax.design.sampled_json import sampled_json
 from fricjax.errors import DataError, ParameterError, message
-from fricjax.io import to_jsonable
+from fricjax.io import reading, to_jsonable
+from fricjax.metrics import default_chatter_bound, score
+from fricjax.plainjson import bind
+from fricjax.plant import paper_joint, total_inertia
+from fricjax.reference import paper_reference
+from fricjax.simulate import simulate
 from fricjax.uncertainty import continuous_box, uncertainty_box
 
 #: The outer loop's pole disk [rad/s] (half the Nyquist rate of a 1 kHz loop); the observer's
@@ -32,7 +45,6 @@ def params_from_json(d: dict):
     alpha [1/s], sigma0 [N m/rad], d0 [N m s/rad]}, ...); ``box`` the absolute half-widths
     ``(dsigma0, dd0)`` of the joint's uncertainty box (:func:`fricjax.uncertainty.uncertainty_box`:
     identified where identify bounded them, else the stated +-20 %)."""
-    from fricjax.controllers.fuzzy_observer import fuzzy_from_dict
 
     d = formats.read("params", d, what="PARAMS")
     inertia = float(d["inertia"])
@@ -51,8 +63,6 @@ def params_from_json(d: dict):
 
 def builtin_params():
     """``(fuzzy, inertia, box)`` of :func:`fricjax.plant.paper_joint` (total inertia)."""
-    from fricjax.controllers.presets import table2_proposed
-    from fricjax.plant import paper_joint, total_inertia
 
     j = paper_joint()
     fz = table2_proposed(j).fuzzy
@@ -77,9 +87,6 @@ def synthesize_controller(
     ``max_pole`` defaults to ``max(MAX_POLE, 1.5 max|alpha_i|)``: the disk must hold the
     observer's own stiff poles, which no bounded gain moves.
     """
-    from fricjax.controllers.presets import table2_proposed
-    from fricjax.design.lmi import synthesize
-    from fricjax.design.loop_model import gains_from_state_feedback, loop_vertices
 
     g = table2_proposed(fuzzy) if template is None else template._replace(fuzzy=fuzzy)
     amax = float(np.max(np.abs(np.asarray(fuzzy.alpha))))
@@ -100,8 +107,6 @@ def synthesize_controller(
 
 def controller_to_json(result, vertices, gains, **settings) -> dict:
     """``controller.json``: :func:`fricjax.design.lmi.controller_json` plus ``"controller"``."""
-    from fricjax.controllers.serialize import gains_to_dict
-    from fricjax.design.lmi import controller_json
 
     d = controller_json(result, vertices)
     d["controller"] = None if gains is None else gains_to_dict(gains)
@@ -118,8 +123,6 @@ def controller_from_json(d: dict):
     """The controller's gains from a ``controller.json`` or ``tuned.json`` dict, or a bare gains
     block, checked by their schemas (:func:`fricjax.formats.read`); raises
     :class:`fricjax.errors.DataError` if the file has none."""
-    from fricjax.controllers.serialize import gains_from_dict
-    from fricjax.design.sampled_certificate import require_certificate
 
     d = formats.read(("controller", "tuned", "gains"), d, what="controller")
     require_certificate(d, "controller")
@@ -141,8 +144,6 @@ def sampled_template(kind: str, joint):
     """The gains that fix everything but ``K`` for ``kind`` on ``joint``: Table II's observer
     (proposed), Table II's DOB (nominal model of the joint), or Table II's PD; each with the
     acceleration feed-forward of the joint's total inertia (as the fair comparison)."""
-    from fricjax.controllers.presets import TABLE2_PD, table2_dob, table2_proposed
-    from fricjax.plant import total_inertia
 
     J = float(total_inertia(joint))
     if kind == "proposed":
@@ -175,12 +176,6 @@ def synthesize_sampled_controller(
     bound. With ``common``, every candidate must carry one Lyapunov matrix for the whole
     polytope (:func:`fricjax.design.lmi_sampled.synthesize_search`). Returns ``(result, gains,
     report)``; ``report`` has every round's figures."""
-    from fricjax.controllers.serialize import controller_for
-    from fricjax.design.lmi_sampled import synthesize_best, synthesize_search
-    from fricjax.metrics import default_chatter_bound, score
-    from fricjax.plant import paper_joint
-    from fricjax.reference import paper_reference
-    from fricjax.simulate import simulate
 
     joint = paper_joint() if joint is None else joint
     ref = paper_reference() if reference is None else reference
@@ -240,9 +235,6 @@ def sampled_to_json(
     (:func:`fricjax.plainjson.bind`). Where no common ``P`` exists and ``joint`` is given,
     ``sampled.common_next_best`` holds the largest node set and box fraction for which one
     does (:func:`fricjax.design.sampled_certificate.common_next_best`)."""
-    from fricjax.controllers.serialize import gains_to_dict
-    from fricjax.design.sampled_json import sampled_json
-    from fricjax.plainjson import bind
 
     smp = sampled_json(result, kind=kind, common=common)
     if common and joint is not None and gains is not None and smp["P"]["common"] is None:
@@ -265,7 +257,6 @@ def sampled_to_json(
 def load_params_file(path: str):
     """``(fuzzy, inertia, box)`` of :func:`params_from_json` from the PARAMS file ``path``;
     every defect of the file is a one-line :class:`fricjax.errors.DataError`."""
-    from fricjax.io import reading
 
     d = formats.read("params", path, what="PARAMS")
     with reading("PARAMS", d):

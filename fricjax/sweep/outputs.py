@@ -3,7 +3,10 @@
 from __future__ import annotations
 
 import csv
+from pathlib import Path
 
+from fricjax import formats
+from fricjax.io import write_all_atomic
 from fricjax.sweep.plots import plot_sweep
 from fricjax.sweep.runner import STATUS_NAMES, SweepResult
 from fricjax.sweep.statistics import summarize
@@ -32,12 +35,8 @@ def write_outputs(
     ``sweep_summary``) and ``sweep.png`` into ``out_dir``, all or none
     (:func:`fricjax.io.write_all_atomic`); returns the summary (``chatter_bound`` as in
     :func:`summarize`; ``amend(summary)``, if given, adds to it before it is written)."""
-    from pathlib import Path
 
     import matplotlib.pyplot as plt
-
-    from fricjax import formats
-    from fricjax.io import write_all_atomic
 
     out = Path(out_dir)
     header, rows = csv_rows(result)

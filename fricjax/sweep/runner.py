@@ -8,18 +8,22 @@ import functools
 import sys
 import time
 from collections.abc import Mapping
+from concurrent.futures import ThreadPoolExecutor
 from typing import Any, NamedTuple
 
 import jax
 import jax.numpy as jnp
 import numpy as np
+from jax.experimental import multihost_utils
 from jax.sharding import NamedSharding
 from jax.sharding import PartitionSpec as P
 
+from fricjax.batch import AXIS, device_mesh, sharded_vmap
 from fricjax.errors import FricjaxError, FricjaxTypeError, SpecError, message
+from fricjax.metrics import chatter as torque_chatter
 from fricjax.plant import Joint, paper_joint, validate_joint
 from fricjax.reference import Reference, paper_reference
-from fricjax.simulate import Controller, rms_error, simulate
+from fricjax.simulate import Controller, _check_inputs, rms_error, simulate
 from fricjax.sweep.sampling import (
     _DRAW_BLOCK,
     _LANES,
@@ -81,7 +85,6 @@ class RunMetrics(NamedTuple):
 def run_metrics(traj, t0: float) -> RunMetrics:
     """Reduce a :class:`fricjax.simulate.Trajectory` to :class:`RunMetrics`. A diverged run gets
     ``inf`` for its error, torque and chatter figures (its state was frozen at divergence)."""
-    from fricjax.metrics import chatter as torque_chatter
 
     mask = traj.t >= t0 - 1e-9
     e = traj.q - traj.q_ref
@@ -143,7 +146,6 @@ def _evaluate(setup: _Setup, joint, gains, reference, values, keys, index, mesh=
     """Metrics of the runs ``(values[r], keys[r], controller index[r])``: ``vmap`` of simulate
     inside ``shard_map`` over ``mesh`` (:func:`fricjax.batch.sharded_vmap`; one device when
     None). The runs must divide evenly over the mesh's devices."""
-    from fricjax.batch import device_mesh, sharded_vmap
 
     names = setup.vspec.names
     if setup.joint is not None:  # constants fold into the compiled loop
@@ -276,7 +278,6 @@ def run_sweep(
     # simulate's own checks (dt, substeps, reference, nominal joint) before anything runs:
     validate_joint(joint, dt_sub=dt / substeps)
     reference = jax.tree_util.tree_map(lambda x: np.asarray(x, dtype=float), reference)
-    from fricjax.simulate import _check_inputs
 
     _check_inputs(joint, fused(ctrls), reference, dt, substeps, None)
     pcount, start, stop = _process_block(n_samples, process_index, process_count)
@@ -399,7 +400,6 @@ class _Feed(NamedTuple):
 
 def _feed(joint, reference, values, keys, n_local, chunk, G, devices) -> _Feed:
     """The :class:`_Feed` of a sweep on ``devices`` (the runs axis sharded over them)."""
-    from fricjax.batch import AXIS, device_mesh
 
     mesh = device_mesh(devices)
     sharding = NamedSharding(mesh, P(AXIS))
@@ -429,7 +429,6 @@ def _feed(joint, reference, values, keys, n_local, chunk, G, devices) -> _Feed:
 def _compile(feed: _Feed, setups, groups, gains) -> list:
     """``[(group, compiled, gains_d)]``: one program per controller group, lowered in turn and
     compiled side by side (XLA compiles outside the GIL, on every core)."""
-    from concurrent.futures import ThreadPoolExecutor
 
     lowered = []
     for setup, group in zip(setups, groups):
@@ -486,7 +485,6 @@ def _run_chunks(feed: _Feed, programs, n_local: int, chunk: int, K: int, progres
 
 def _gather(metrics: RunMetrics, values: np.ndarray, n_samples: int, pcount: int):
     """All-gather the per-process blocks (padded to a common length) in process order."""
-    from jax.experimental import multihost_utils
 
     width = -(-n_samples // pcount) + 1
     sizes = [(n_samples * (p + 1)) // pcount - (n_samples * p) // pcount for p in range(pcount)]

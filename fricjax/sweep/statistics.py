@@ -6,6 +6,7 @@ import math
 
 import numpy as np
 
+from fricjax.metrics import default_chatter_bound
 from fricjax.plant import paper_joint
 from fricjax.sweep.runner import DIVERGED, SATURATED, SweepResult
 
@@ -60,7 +61,6 @@ def summarize(result: SweepResult, *, chatter_bound: float | None = None, joint=
     ``{name: P}`` (with ``p_beats_dob_ci95``, the Wilson intervals) for every controller against
     the one named ``"dob"``. ``chatter_bound`` [N m] defaults to
     :func:`fricjax.metrics.default_chatter_bound` of ``joint`` (default ``paper_joint()``)."""
-    from fricjax.metrics import default_chatter_bound
 
     if chatter_bound is None:
         chatter_bound = default_chatter_bound(paper_joint() if joint is None else joint)
