@@ -359,13 +359,13 @@ def run_problem_bench(name, prob, budget, popsize, seed, load, sigmas=(0.3, 0.1,
 def held_out(prob, xs, ref, n=32, seed=2027):
     """Median and p95 RMS of each method's gains on ``n`` new plants x 2 new noise seeds."""
     from fricjax.tune.objective import make_batch_objective
-    from fricjax.tune.tuner import perturbed_joints
+    from fricjax.tune.plants import plant_joints
 
     from fricjax.metrics import default_chatter_bound
     from fricjax.plant import paper_joint
 
     j = paper_joint()
-    plants = perturbed_joints(j, n + 1, seed=seed)[1:]
+    plants = plant_joints(j, n + 1, seed=seed)[1:]
     ob = make_batch_objective(
         [prob.start],
         [plants],

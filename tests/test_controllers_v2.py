@@ -237,42 +237,11 @@ def test_fuzzy_ff_grad_through_theta_matches_finite_difference(ffg):
     assert g == pytest.approx(fd, rel=1e-4, abs=1e-12)
 
 
-# ---------------------------------------------------------------- compare_v2's batch tuner
-
-
-def test_tune_batch_budget_bound_on_every_plant():
-    """A toy evaluator: rms = |x - 1| per plant, chatter grows with the gain; the bound must
-    hold on the worst plant. The best feasible gain sits on the bound of the worst plant."""
-    from fricjax.app.compare_v2 import tune_batch
-
-    calls = []
-    scales = np.array([1.0, 1.5])  # plant 2 chatters 1.5x more
-
-    def ev(g):
-        calls.append(g.kp)
-        rms = np.abs(scales * 0 + (3.0 - g.kp)) + 1e-3
-        return rms, 0.001 * g.kp * scales, np.zeros(2, bool)
-
-    res = tune_batch(ev, PDGains(1.0, 0.1), ("kp",), budget=40, bound=0.003, starts=(0.0,))
-    assert len(calls) <= 40 and res.n_evals <= 40
-    assert res.chatter.max() <= 0.003 + 1e-15
-    assert res.gains.kp == pytest.approx(2.0, rel=2e-2)  # 0.001 * kp * 1.5 <= 0.003
-
-
-def test_training_plants_nominal_first_and_disjoint_from_heldout():
-    from fricjax import sweep as sw
-    from fricjax.app.compare_v2 import training_plants
-
-    vals, keys, names = training_plants(JOINT, 4, seed=1)
-    nom = [sw.nominal_value(JOINT, n) for n in names]
-    np.testing.assert_allclose(vals[0], nom)
-    held = sw.draw_samples(sw.default_spec(), 8, seed=0)
-    assert not any(np.allclose(v, h) for v in vals[1:] for h in held)
-    np.testing.assert_allclose(vals[1:], sw.draw_samples(sw.default_spec(), 3, seed=1))
+# ---------------------------------------------------------------- the fair comparison's data
 
 
 def test_shipped_v2_gains_load_and_cover_every_controller():
-    from fricjax.app.compare_v2 import load_v2
+    from fricjax.compare import load_v2
 
     d = load_v2()
     for name in ("pd", "dob", "proposed", "fuzzy_ff", "fuzzy_ff_adaptive"):
@@ -335,9 +304,9 @@ def test_sweep_cli_reads_a_controllers_block(ffg):
 def test_demo_tuned_step_writes_controllers_json_that_sweep_reads(tmp_path):
     """The demo's tuned step: one rms.<name>_tuned per controller (median over the noise
     seeds), and a controllers.json that `fricjax sweep` reads back to the same gains."""
-    from fricjax.app.compare_v2 import load_v2
     from fricjax.app.demo import TUNED_V2, Context, step_tuned
     from fricjax.app.sweep_cli import controllers_from_json
+    from fricjax.compare import load_v2
 
     ctx = Context(tmp_path, False, None)
     step_tuned(ctx)

@@ -93,12 +93,12 @@ def test_chatter_hinge_is_zero_up_to_the_bound():
 def test_tuner_plants_from_an_identified_spec():
     """A rigid identified joint: the sweep's default spec refuses its link inertia; its
     identified spec draws only what was identified."""
-    from fricjax.tune.tuner import perturbed_joints
+    from fricjax.tune import plant_joints
 
     from fricjax.app.user_joint import identified_spec
 
     j = _rigid_joint()._replace(friction=paper_joint().friction, transmission=None, inertia=0.005)
-    ps = perturbed_joints(j, 4, spec=identified_spec({}), seed=3)
+    ps = plant_joints(j, 4, spec=identified_spec({}), seed=3)
     assert len(ps) == 4 and ps[0] is j
     inertias = [float(p.inertia) for p in ps[1:]]
     assert all(0.8 * 0.005 <= x <= 1.2 * 0.005 for x in inertias) and len(set(inertias)) == 3

@@ -12,7 +12,8 @@ The test fails
 
 The layers (docs/architecture.md): 0 the core (friction models, plant, sensor, references,
 controllers, simulate, loop models, LMI, formats); 1 what uses the core (identification, tuning,
-sweeps); 2 the application (the ``fricjax`` command, demo, fair comparison, docs generator).
+sweeps, the fair comparison ``fricjax.compare``); 2 the application (the ``fricjax`` command,
+demo, reproduce, docs generator).
 """
 
 from __future__ import annotations
@@ -31,6 +32,9 @@ LAYERS = {
     "fricjax.identify": 1,
     "fricjax.tune": 1,
     "fricjax.sweep": 1,
+    # the fair comparison: tunes through fricjax.tune and scores through fricjax.sweep, so it
+    # sits beside them; the application (demo, reproduce) only calls it and prints
+    "fricjax.compare": 1,
     "fricjax.app": 2,
     "fricjax.__main__": 2,
 }
@@ -158,6 +162,9 @@ def test_the_walk_sees_function_local_imports_and_the_rules_catch_bad_graphs(tmp
     assert not cycles({"a": {"b"}, "b": set()})
     assert upward({"fricjax.friction": {"fricjax.tune.tuner"}})
     assert upward({"fricjax.tune.tuner": {"fricjax.app.demo"}})
+    assert upward({"fricjax.compare": {"fricjax.app.demo"}})
+    assert upward({"fricjax.friction": {"fricjax.compare"}})
+    assert not upward({"fricjax.app.demo": {"fricjax.compare"}})
     assert not upward({"fricjax.app.demo": {"fricjax.tune.tuner", "fricjax.friction"}})
     g = graph()
     assert "fricjax.friction" in g and any(m.startswith("fricjax.identify.") for m in g)

@@ -11,13 +11,13 @@ presliding spring). MuJoCo steps at the fricjax sub-step (0.1 ms). The controlle
 current lag). Target: the RMS tracking error within 0.5% of :func:`fricjax.simulate.simulate`.
 """
 
+import importlib.resources
 import math
 
 import jax
 import numpy as np
 import pytest
 
-from fricjax.app.compare import TUNED_GAINS_PATH, load_tuned
 from fricjax.controllers import TABLE2_PD, controller_for, table2_proposed
 from fricjax.controllers.presets import table2_dob
 from fricjax.drive import drive_of
@@ -36,10 +36,12 @@ FREE = paper_joint(friction=StribeckParams.symmetric(1e-12, 1e-12, 0.02, 2.0, 0.
 DT, SUBSTEPS = 1e-3, 10
 REF = paper_reference(duration=2.0)
 KEY = jax.random.PRNGKey(0)
+#: The shipped gains of the fair comparison's seeds (tuned nominally, fricjax.compare).
+TUNED_GAINS_PATH = importlib.resources.files("fricjax") / "data" / "tuned_gains.json"
 
 
 def _gains(name):
-    tuned, _ = load_tuned()
+    tuned = {k: load_gains(TUNED_GAINS_PATH, k) for k in ("pd", "dob", "proposed")}
     return {
         "pd": TABLE2_PD,
         "dob": table2_dob(JOINT),

@@ -1,6 +1,7 @@
 """The controller runner, the gains loader and the public drive stage (fricjax.runner,
 fricjax.drive), and simulate with a plant other than the built-in joint."""
 
+import importlib.resources
 import io
 import json
 import math
@@ -13,7 +14,6 @@ import pytest
 
 from fricjax import drive as dr
 from fricjax.app.cli import main
-from fricjax.app.compare import TUNED_GAINS_PATH
 from fricjax.controllers import (
     TABLE2_PD,
     DOBGains,
@@ -31,6 +31,8 @@ from fricjax.runner import Runner, SimulatedDrive, load_gains, presets_from_para
 from fricjax.sensor import Sensor
 from fricjax.simulate import Plant, rms_error, simulate
 
+#: The shipped tuned-gains file (the fair comparison's seeds, fricjax.compare).
+TUNED_GAINS_PATH = importlib.resources.files("fricjax") / "data" / "tuned_gains.json"
 JOINT = paper_joint()
 REF = paper_reference(duration=0.4)
 GAINS = {"pd": TABLE2_PD, "dob": table2_dob(JOINT), "proposed": table2_proposed(JOINT)}

@@ -13,9 +13,10 @@ Cost of one run ``m`` on the window ``t >= t0`` (``n`` samples):
 * residuals ``r_e = (q - q_ref) / sqrt(n)`` [rad] (so ``rms = |r_e|``), ``r_c = diff(tau_cmd)
   / sqrt(n - 1)`` [N m] (``chatter = |r_c|``, :func:`fricjax.metrics.chatter`) and ``r_u =
   tau_cmd / sqrt(n)`` [N m] (``effort = |r_u|``);
-* ``c_m = rms (1 + w h(chatter / bound - 1)) + effort_weight effort`` with ``w = 100`` and
-  ``h`` :func:`chatter_hinge` (``s = 0.02``): the fair comparison's ``max(0, x)`` with its kink
-  rounded above the bound, so the cost is the RMS alone at or under the bound (the tuner may go
+* ``c_m = rms (1 + w h(chatter / bound - 1)) + effort_weight effort``, the cost of
+  :mod:`fricjax.tune.cost` (``w = 100``, ``h`` :func:`chatter_hinge`, ``s = 0.02``: the fair
+  comparison's ``max(0, x)`` with its kink rounded above the bound), so the cost is the RMS
+  alone at or under the bound (the tuner may go
   up to it; the bound applies to every plant), and ``c_m = 1 rad`` if the run diverged.
 
 The task's cost: the mean of ``c`` over the seeds of each plant, then over the plants the mean
@@ -43,23 +44,15 @@ from typing import Any, NamedTuple
 import jax
 import jax.numpy as jnp
 import numpy as np
+from fricjax.tune.cost import (  # noqa: F401 (public names of fricjax.tune.objective)
+    CHATTER_SMOOTH,
+    CHATTER_WEIGHT,
+    DIVERGED_COST,
+    chatter_hinge,
+    penalized,
+)
 
 from fricjax.errors import ParameterError, SpecError, message
-
-#: Chatter penalty slope above the bound (the fair comparison's, nelder_mead.nelder_mead).
-CHATTER_WEIGHT = 100.0
-#: Width (in chatter / bound) over which the chatter penalty's kink is smoothed.
-CHATTER_SMOOTH = 0.02
-#: Cost of a diverged run [rad] (as nelder_mead.nelder_mead).
-DIVERGED_COST = 1.0
-
-
-def chatter_hinge(x, s: float = CHATTER_SMOOTH):
-    """The fair comparison's ``max(0, x)`` (``x = chatter / bound - 1``) with its kink rounded
-    above the bound: ``0`` for ``x <= 0`` (no cost at or under the bound), ``x^2 / (2 s)`` for
-    ``0 < x < s``, ``x - s / 2`` beyond (continuous with its first derivative)."""
-    xp = jnp.maximum(x, 0.0)
-    return jnp.where(xp < s, xp * xp / (2.0 * s), xp - 0.5 * s)
 
 
 class Evaluation(NamedTuple):
@@ -251,7 +244,7 @@ def make_batch_objective(
     def combine(e, c, u, div, task):
         rms = jnp.sqrt(jnp.sum(e * e, axis=-1) + 1e-300)
         ch = jnp.sqrt(jnp.sum(c * c, axis=-1) + 1e-300)
-        cm = rms * (1.0 + CHATTER_WEIGHT * chatter_hinge(ch / bounds[task] - 1.0))
+        cm = penalized(rms, ch / bounds[task])  # fricjax.tune.cost, the one cost
         if ew:
             cm = cm + ew * jnp.sqrt(jnp.sum(u * u, axis=-1) + 1e-300)
         bad = div | ~jnp.isfinite(cm)

@@ -46,7 +46,7 @@ the certificate has one (the LMI certificate does), else the run stops with
 :class:`fricjax.errors.SolverError`.
 
 Over 500 lines: one algorithm, the certified trust-region search with its checkpoint and
-restoration, whose steps share the row state.
+restoration, whose steps (the methods of ``_Search``) share the row state.
 """
 
 from __future__ import annotations
@@ -58,6 +58,7 @@ from typing import NamedTuple
 
 import jax.numpy as jnp
 import numpy as np
+from fricjax.tune.coordinates import concrete_gains
 
 from fricjax.errors import CheckpointError, ParameterError, SolverError, SpecError, message
 
@@ -216,47 +217,6 @@ class SearchResult(NamedTuple):
     seconds: float
 
 
-def _entry(
-    it,
-    row,
-    task,
-    start,
-    rho,
-    cost,
-    rms,
-    ch,
-    div,
-    cert_ok,
-    margin,
-    status,
-    x,
-    n_runs,
-    seconds,
-    gamma,
-):
-    st = status
-    return {
-        "simulations": int(n_runs),  # cumulative forward runs when this iterate was accepted
-        "time_s": float(seconds),  # cumulative wall time of the search [s]
-        "iteration": int(it),
-        "row": int(row),
-        "task": int(task),
-        "start": int(start),
-        "step": float(rho),
-        "cost": float(cost),
-        "rms": float(rms),
-        "chatter": float(ch),  # worst chatter / bound over the runs
-        "diverged_plants": int(div),
-        "certified": bool(cert_ok),
-        "margin": None if margin is None or not math.isfinite(margin) else float(margin),
-        "gamma": gamma,
-        "feasible": bool(cert_ok) if st is None else bool(st.feasible),
-        "verified": bool(cert_ok) if st is None else bool(st.verified),
-        "lmi_status": None if st is None else st.status,
-        "x": [float(v) for v in x],
-    }
-
-
 def search(
     objective,
     templates,
@@ -281,11 +241,33 @@ def search(
     refused). ``stop_after``: return after that many iterations of this call; ``stop``: a
     function called after every iteration, returning True to stop (e.g. a wall-time budget).
     """
-    from fricjax.tune.coordinates import concrete_gains
-
-    from fricjax import formats
-
     st = SearchSettings() if settings is None else settings
+    _check_settings(st)
+    X = np.array(x_starts, dtype=float, ndmin=2)
+    R, P = X.shape
+    tasks = np.asarray(tasks, int).reshape(R)
+    if P != len(lay.names):
+        raise SpecError(message("x_starts", f"(R, {len(lay.names)})", X.shape, "use pack()"))
+    certs = list(certify) if isinstance(certify, list | tuple) else [certify] * len(templates)
+    ck = Path(checkpoint) if checkpoint is not None else None
+    state = _read_checkpoint(ck, problem_id) if resume else None
+    s = _Search(objective, templates, lay, tasks, certs, st, ck)
+    if state is None:
+        state = s.initial_state(X, problem_id, restore_infeasible)
+    s.load(state)
+    calls = 0
+    while state["iteration"] < st.steps and not np.all(s.done):
+        s.iteration(state)
+        if progress is not None:
+            progress.update(1)
+            progress.set_postfix(cost=f"{float(np.min(s.cost)):.4g}", acc=int(s.accepted.sum()))
+        calls += 1
+        if (stop_after is not None and calls >= stop_after) or (stop is not None and stop()):
+            break
+    return s.result(state)
+
+
+def _check_settings(st: SearchSettings) -> None:
     if not (isinstance(st.steps, int) and st.steps >= 0):
         raise ParameterError(message("steps", "an integer >= 0", st.steps, "e.g. --steps 40"))
     if not (isinstance(st.candidates, int) and st.candidates >= 1):
@@ -294,365 +276,398 @@ def search(
         raise ParameterError(
             message("radius", "radius > 0, min_radius > 0, expand >= 1", tuple(st[1:]), "e.g. 0.5")
         )
-    X = np.array(x_starts, dtype=float, ndmin=2)
-    R, P = X.shape
-    tasks = np.asarray(tasks, int).reshape(R)
-    if P != len(lay.names):
-        raise SpecError(message("x_starts", f"(R, {len(lay.names)})", X.shape, "use pack()"))
-    n_tasks = len(templates)
-    certs = list(certify) if isinstance(certify, list | tuple) else [certify] * n_tasks
-    start_idx = np.array([int(np.sum(tasks[:r] == tasks[r])) for r in range(R)])
-    gammas = [(lambda c: None if c is None else getattr(c, "gamma", None))(c) for c in certs]
 
-    def gains_of(x, t):
-        return concrete_gains(templates[t], lay, x)
 
-    ck = Path(checkpoint) if checkpoint is not None else None
-    state = None
-    if resume:
-        if ck is None or not ck.exists():
-            raise CheckpointError(
-                message(
-                    "--resume",
-                    "an existing checkpoint file",
-                    str(ck),
-                    "run without --resume first, or pass --checkpoint PATH",
-                )
+def _read_checkpoint(ck: Path | None, problem_id: str) -> dict:
+    """The state of a checkpoint of this problem (``--resume``)."""
+    from fricjax import formats
+
+    if ck is None or not ck.exists():
+        raise CheckpointError(
+            message(
+                "--resume",
+                "an existing checkpoint file",
+                str(ck),
+                "run without --resume first, or pass --checkpoint PATH",
             )
-        state = formats.read("checkpoint", ck)  # CheckpointError naming the defect
-        if state["problem"] != problem_id:
-            raise CheckpointError(
-                message(
-                    "checkpoint",
-                    f"a checkpoint of this problem (hash {problem_id[:12]})",
-                    f"hash {str(state.get('problem'))[:12]} from {ck}",
-                    "the settings, joint, start or trajectory differ: rerun without --resume "
-                    "or with the original settings",
-                )
+        )
+    state = formats.read("checkpoint", ck)  # CheckpointError naming the defect
+    if state["problem"] != problem_id:
+        raise CheckpointError(
+            message(
+                "checkpoint",
+                f"a checkpoint of this problem (hash {problem_id[:12]})",
+                f"hash {str(state.get('problem'))[:12]} from {ck}",
+                "the settings, joint, start or trajectory differ: rerun without --resume "
+                "or with the original settings",
             )
-    t_start = time.perf_counter()
-    tj = jnp.asarray(tasks)
-    M = objective.n_plants * objective.n_seeds
+        )
+    return state
 
-    def model(Xm):
-        m = objective.model(jnp.asarray(Xm), tj)
+
+class _Search:
+    """The row state of one :func:`search` and its steps (module docstring, points 1 to 4)."""
+
+    def __init__(self, objective, templates, lay, tasks, certs, st, ck):
+        self.objective, self.templates, self.lay, self.tasks = objective, templates, lay, tasks
+        self.certs, self.st, self.ck = certs, st, ck
+        self.R = len(tasks)
+        self.start_idx = np.array([int(np.sum(tasks[:r] == tasks[r])) for r in range(self.R)])
+        self.gammas = [None if c is None else getattr(c, "gamma", None) for c in certs]
+        self.M = objective.n_plants * objective.n_seeds
+        self.tj = jnp.asarray(tasks)
+        self.groups = subspace_groups(lay) if st.subspaces else []
+        self.K0 = st.candidates
+        self.K = candidates_per_row(st, lay)  # the compiled batch is rows x K
+        self.K1 = self.K0 + len(self.groups)  # the steepest-descent steps follow
+
+    def gains_of(self, x, t):
+        return concrete_gains(self.templates[t], self.lay, x)
+
+    def check_row(self, r, x) -> CertCheck:
+        return check(self.certs[self.tasks[r]], [self.gains_of(x, self.tasks[r])])
+
+    def model(self, Xm):
+        m = self.objective.model(jnp.asarray(Xm), self.tj)
         return [np.asarray(a) for a in m]
 
-    # candidates per row of an iteration: the compiled batch is rows x n_cand
-    n_cand = candidates_per_row(st, lay)
-    if state is None:
-        notes, n_cert = [], 0
-        cc = None
-        oks, margins, stats = [], [], []
-        for r in range(R):
-            cc = check(certs[tasks[r]], [gains_of(X[r], tasks[r])])
-            n_cert += 1 if certs[tasks[r]] is not None else 0
-            if not cc.ok[0]:
-                why = f"start {start_idx[r]} of task {tasks[r]} is outside the certified set"
-                if cc.statuses[0] is not None and hasattr(cc.statuses[0], "max_real"):
-                    why += (
-                        f" ({cc.statuses[0].status}; max Re eig of the closed-loop vertices "
-                        f"{cc.statuses[0].max_real:.4g} 1/s)"
-                    )
-                rest = getattr(certs[tasks[r]], "restore", None)
-                if not restore_infeasible or rest is None:
-                    raise SolverError(
-                        message(
-                            "start",
-                            "gains that pass the certificate",
-                            why,
-                            "start from certified gains"
-                            + ("" if rest is None else " or allow restoration"),
-                        )
-                    )
-                xr, k, stat, reason = rest(X[r])
-                if xr is None:
-                    raise SolverError(
-                        message("start", "a certified start", why, f"restoration failed: {reason}")
-                    )
-                xr = _best_of(objective, np.atleast_2d(xr), tasks[r], R * n_cand)
-                notes.append(
-                    f"{why}: moved to a certified point ({k} restoration steps, "
-                    f"|dx| = {float(np.linalg.norm(xr - X[r])):.3g}, changes "
-                    + ", ".join(
-                        f"{n} {a:.4g}->{b:.4g}"
-                        for n, a, b in zip(lay.names, X[r], xr)
-                        if abs(a - b) > 1e-9
-                    )
-                    + ")"
+    def evaluate(self, C):
+        ev = self.objective.evaluate(jnp.asarray(C), jnp.asarray(np.repeat(self.tasks, self.K)))
+        return [np.asarray(a) for a in ev[:4]]
+
+    def entry(self, it, r, rho, figs, ok, margin, st, x, runs, secs) -> dict:
+        """The history entry of row ``r`` at iteration ``it``: ``figs = (cost, rms, chatter /
+        bound, diverged runs)``, the certificate's verdict ``ok``, ``margin`` and status."""
+        cost, rms, ch, div = figs
+        return {
+            "simulations": int(runs),  # cumulative forward runs when this iterate was accepted
+            "time_s": float(secs),  # cumulative wall time of the search [s]
+            "iteration": int(it),
+            "row": int(r),
+            "task": int(self.tasks[r]),
+            "start": int(self.start_idx[r]),
+            "step": float(rho),
+            "cost": float(cost),
+            "rms": float(rms),
+            "chatter": float(ch),  # worst chatter / bound over the runs
+            "diverged_plants": int(div),
+            "certified": bool(ok),
+            "margin": None if margin is None or not math.isfinite(margin) else float(margin),
+            "gamma": self.gammas[self.tasks[r]],
+            "feasible": bool(ok) if st is None else bool(st.feasible),
+            "verified": bool(ok) if st is None else bool(st.verified),
+            "lmi_status": None if st is None else st.status,
+            "x": [float(v) for v in x],
+        }
+
+    # ---------------------------------------------------------------- the starts
+    def certified_start(self, r, x, restore_infeasible, notes):
+        """``(x, CertCheck, certificate calls)`` of row ``r``'s start, restored if needed."""
+        cert = self.certs[self.tasks[r]]
+        cc = self.check_row(r, x)
+        n_cert = 1 if cert is not None else 0
+        if cc.ok[0]:
+            return x, cc, n_cert
+        why = f"start {self.start_idx[r]} of task {self.tasks[r]} is outside the certified set"
+        if cc.statuses[0] is not None and hasattr(cc.statuses[0], "max_real"):
+            why += (
+                f" ({cc.statuses[0].status}; max Re eig of the closed-loop vertices "
+                f"{cc.statuses[0].max_real:.4g} 1/s)"
+            )
+        rest = getattr(cert, "restore", None)
+        if not restore_infeasible or rest is None:
+            raise SolverError(
+                message(
+                    "start",
+                    "gains that pass the certificate",
+                    why,
+                    "start from certified gains"
+                    + ("" if rest is None else " or allow restoration"),
                 )
-                X[r] = xr
-                cc = check(certs[tasks[r]], [gains_of(X[r], tasks[r])])
-                n_cert += 1
-                if not cc.ok[0]:
-                    raise SolverError(
-                        message("start", "a certified start", why, "restored point not certified")
-                    )
-            oks.append(cc.ok[0])
-            margins.append(cc.margin[0])
-            stats.append(cc.statuses[0])
-        cost, grad, hess, rms, chat, div = model(X)
-        _check_grad(grad, lay, 0)
+            )
+        xr, k, stat, reason = rest(x)
+        if xr is None:
+            raise SolverError(
+                message("start", "a certified start", why, f"restoration failed: {reason}")
+            )
+        xr = _best_of(self.objective, np.atleast_2d(xr), self.tasks[r], self.R * self.K)
+        notes.append(
+            f"{why}: moved to a certified point ({k} restoration steps, "
+            f"|dx| = {float(np.linalg.norm(xr - x)):.3g}, changes "
+            + ", ".join(
+                f"{n} {a:.4g}->{b:.4g}"
+                for n, a, b in zip(self.lay.names, x, xr)
+                if abs(a - b) > 1e-9
+            )
+            + ")"
+        )
+        cc = self.check_row(r, xr)
+        if not cc.ok[0]:
+            raise SolverError(
+                message("start", "a certified start", why, "restored point not certified")
+            )
+        return xr, cc, n_cert + 1
+
+    def initial_state(self, X, problem_id, restore_infeasible) -> dict:
+        """The state before the first iteration: every start certified (or restored) and
+        modelled; written to the checkpoint."""
+        from fricjax import formats
+
+        t_start = time.perf_counter()
+        notes, n_cert, ccs = [], 0, []
+        for r in range(self.R):
+            X[r], cc, k = self.certified_start(r, X[r], restore_infeasible, notes)
+            n_cert += k
+            ccs.append(cc)
+        cost, grad, hess, rms, chat, div = self.model(X)
+        _check_grad(grad, self.lay, 0)
         secs = time.perf_counter() - t_start
         history = [
-            _entry(
+            self.entry(
                 0,
                 r,
-                tasks[r],
-                start_idx[r],
                 0.0,
-                cost[r],
-                rms[r],
-                chat[r],
-                div[r],
-                oks[r],
-                margins[r],
-                stats[r],
+                (cost[r], rms[r], chat[r], div[r]),
+                ccs[r].ok[0],
+                ccs[r].margin[0],
+                ccs[r].statuses[0],
                 X[r],
                 0,
                 secs,
-                gammas[tasks[r]],
-            )
-            for r in range(R)
+            )  # fmt: skip
+            for r in range(self.R)
         ]
+        R, st = self.R, self.st
         state = {
-            "problem": problem_id,
-            "iteration": 0,
-            "x": X.tolist(),
-            "cost": cost.tolist(),
-            "grad": grad.tolist(),
-            "hess": hess.tolist(),
-            "rms": rms.tolist(),
-            "radius": [float(st.radius)] * R,
-            "done": [False] * R,
-            "restarts": [int(st.restarts)] * R,
-            "history": history,
-            "cost_initial": cost.tolist(),
-            "rms_initial": rms.tolist(),
-            "notes": notes,
-            "runs": 0,
-            "model_runs": R * M,
-            "cert": n_cert,
-            "seconds": secs,
-        }
-        if ck is not None:
-            formats.write("checkpoint", ck, state)
-    X = np.array(state["x"], float)
-    cost = np.array(state["cost"], float)
-    grad = np.array(state["grad"], float)
-    hess = np.array(state["hess"], float)
-    rms = np.array(state["rms"], float)
-    radius = np.array(state["radius"], float)
-    done = np.array(state["done"], bool)
-    restarts = np.array(state.get("restarts", [0] * R), int)
-    history = state["history"]
-    n_runs, n_model, n_cert = state["runs"], state["model_runs"], state["cert"]
-    sec0 = float(state["seconds"])
-    t_start = time.perf_counter()
-    groups = subspace_groups(lay) if st.subspaces else []
-    K0 = st.candidates
-    K = candidates_per_row(st, lay)
-    K1 = K0 + len(groups)  # the steepest-descent steps follow
-    calls = 0
-    while state["iteration"] < st.steps and not np.all(done):
+            "problem": problem_id, "iteration": 0, "x": X.tolist(), "cost": cost.tolist(),
+            "grad": grad.tolist(), "hess": hess.tolist(), "rms": rms.tolist(),
+            "radius": [float(st.radius)] * R, "done": [False] * R,
+            "restarts": [int(st.restarts)] * R, "history": history,
+            "cost_initial": cost.tolist(), "rms_initial": rms.tolist(), "notes": notes,
+            "runs": 0, "model_runs": R * self.M, "cert": n_cert, "seconds": secs,
+        }  # fmt: skip
+        if self.ck is not None:
+            formats.write("checkpoint", self.ck, state)
+        return state
+
+    def load(self, state: dict) -> None:
+        """The row state from a state dict (fresh or a checkpoint's)."""
+        R = self.R
+        self.X = np.array(state["x"], float)
+        self.cost = np.array(state["cost"], float)
+        self.grad = np.array(state["grad"], float)
+        self.hess = np.array(state["hess"], float)
+        self.rms = np.array(state["rms"], float)
+        self.radius = np.array(state["radius"], float)
+        self.done = np.array(state["done"], bool)
+        self.restarts = np.array(state.get("restarts", [0] * R), int)
+        self.history = state["history"]
+        self.n_runs, self.n_model, self.n_cert = state["runs"], state["model_runs"], state["cert"]
+        self.sec0 = float(state["seconds"])
+        self.t_start = time.perf_counter()
+        self.accepted = np.zeros(R, bool)
+
+    # ---------------------------------------------------------------- one iteration
+    def iteration(self, state: dict) -> None:
+        """Points 1 to 4 of the module docstring for every active row; updates ``state``
+        (and the checkpoint)."""
         it = state["iteration"] + 1
-        C = np.repeat(X, K, axis=0)  # (R K, P); done rows evaluate x itself (fixed shape)
-        radii = np.zeros((R, K))
-        for r in np.flatnonzero(~done):
-            d, radii[r, :K0] = lm_steps(grad[r], hess[r], st.expand, radius[r], K0)
+        C, radii = self.propose()
+        evals = self.evaluate(C)
+        self.n_runs += int(np.sum(~self.done)) * self.K * self.M
+        self.accepted = np.zeros(self.R, bool)
+        blocked = self.take_measured(it, C, radii, evals)
+        self.slide(it, C, [r for r in blocked if self.st.tangent and not self.accepted[r]])
+        self.project(it, blocked)
+        self.shrink(radii)
+        if np.any(self.accepted):
+            m = self.model(self.X)
+            self.n_model += self.R * self.M
+            _check_grad(m[1][self.accepted], self.lay, it)
+            for a, new in ((self.grad, m[1]), (self.hess, m[2])):
+                a[self.accepted] = new[self.accepted]
+            # the model's cost at x is the evaluated cost (same function, same inputs)
+        self.save(state, it)
+
+    def propose(self):
+        """``(C (R K, P), radii (R, K))``: each active row's LM-path, subspace and
+        steepest-descent candidates (done rows evaluate x itself: a fixed batch shape)."""
+        st, K, K0, K1 = self.st, self.K, self.K0, self.K1
+        C = np.repeat(self.X, K, axis=0)
+        radii = np.zeros((self.R, K))
+        for r in np.flatnonzero(~self.done):
+            g, H = self.grad[r], self.hess[r]
+            d, radii[r, :K0] = lm_steps(g, H, st.expand, self.radius[r], K0)
             C[r * K : r * K + K0] += d
-            for k, S in enumerate(groups):  # the same model on a coordinate subspace
-                ds, rs = lm_steps(grad[r][S], hess[r][np.ix_(S, S)], 1.0, radius[r], 1)
+            for k, S in enumerate(self.groups):  # the same model on a coordinate subspace
+                ds, rs = lm_steps(g[S], H[np.ix_(S, S)], 1.0, self.radius[r], 1)
                 C[r * K + K0 + k, S] += ds[0]
                 radii[r, K0 + k] = rs[0]
-            gn = float(np.linalg.norm(grad[r]))
-            if gn > 0 and np.all(np.isfinite(grad[r])):  # the model's curvature can mislead:
+            gn = float(np.linalg.norm(g))
+            if gn > 0 and np.all(np.isfinite(g)):  # the model's curvature can mislead:
                 for j in range(st.descent):  # the plain gradient at the initial radius's scale
                     rho = 2.0 * st.radius * 4.0**-j
-                    C[r * K + K1 + j] -= rho * grad[r] / gn
+                    C[r * K + K1 + j] -= rho * g / gn
                     radii[r, K1 + j] = rho
-        ev = objective.evaluate(jnp.asarray(C), jnp.asarray(np.repeat(tasks, K)))
-        c_c, r_c, ch_c, dv_c = (np.asarray(a) for a in ev[:4])
-        n_runs += int(np.sum(~done)) * K * M
-        accepted = np.zeros(R, bool)
-        blocked = {}  # row -> its best improving candidate that the certificate rejected
+        return C, radii
 
-        def accept(r, x, figs, cc, runs, it=it, accepted=accepted):
-            """Row ``r`` moves to the certified ``x`` with ``figs = (cost, rms, chatter,
-            diverged)``; the history records it (``radius[r]`` is the caller's)."""
-            accepted[r] = True
-            X[r], cost[r], rms[r] = x, figs[0], figs[1]
-            secs = sec0 + time.perf_counter() - t_start
-            history.append(
-                _entry(
-                    it,
-                    r,
-                    tasks[r],
-                    start_idx[r],
-                    radius[r],
-                    *figs,
-                    True,
-                    cc.margin[0],
-                    cc.statuses[0],
-                    x,
-                    runs,
-                    secs,
-                    gammas[tasks[r]],
-                )
-            )
+    def accept(self, it, r, x, figs, cc) -> None:
+        """Row ``r`` moves to the certified ``x`` with ``figs = (cost, rms, chatter,
+        diverged)``; the history records it (``radius[r]`` is the caller's)."""
+        self.accepted[r] = True
+        self.X[r], self.cost[r], self.rms[r] = x, figs[0], figs[1]
+        secs = self.sec0 + time.perf_counter() - self.t_start
+        self.history.append(self.entry(it, r, self.radius[r], figs, True, cc.margin[0],
+                                       cc.statuses[0], x, self.n_runs, secs))  # fmt: skip
 
-        for r in np.flatnonzero(~done):
+    def take_measured(self, it, C, radii, evals) -> dict:
+        """Per active row, the measured candidates that lower its cost, certified in ascending
+        order of cost until one passes (point 3); returns ``{row: best rejected candidate}``."""
+        c_c, r_c, ch_c, dv_c = evals
+        st, K, K0, K1 = self.st, self.K, self.K0, self.K1
+        blocked = {}
+        for r in np.flatnonzero(~self.done):
             sl = slice(r * K, (r + 1) * K)
             # the model's steps by measured cost; the steepest-descent steps only for a row that
             # would otherwise stop (its radius shrunk below min_radius): the model's path is
             # followed while it works
-            last = min(radius[r], radii[r, 0] or radius[r]) / st.shrink < st.min_radius
+            last = min(self.radius[r], radii[r, 0] or self.radius[r]) / st.shrink < st.min_radius
             grps = (np.arange(K1), np.arange(K1, K)) if last else (np.arange(K1),)
             order = [i for g in grps for i in g[np.argsort(c_c[sl][g], kind="stable")]]
             rho_fail = math.inf  # shortest rejected step on the LM path
             for i in order:
-                if not (np.isfinite(c_c[sl][i]) and c_c[sl][i] < cost[r] and radii[r, i] > 0):
+                if not (np.isfinite(c_c[sl][i]) and c_c[sl][i] < self.cost[r] and radii[r, i] > 0):
                     continue
                 if i < K0 and radii[r, i] >= rho_fail:
                     continue  # a longer step on the same path as a rejected one: not checked
-                cc = check(certs[tasks[r]], [gains_of(C[sl][i], tasks[r])])
-                n_cert += 1 if certs[tasks[r]] is not None else 0
+                cc = self.check_row(r, C[sl][i])
+                self.n_cert += 1 if self.certs[self.tasks[r]] is not None else 0
                 if not cc.ok[0]:
                     blocked.setdefault(r, C[sl][i])
                     if i < K0:
                         rho_fail = min(rho_fail, radii[r, i])
                 if cc.ok[0]:
-                    radius[r] = radii[r, i]
+                    self.radius[r] = radii[r, i]
                     figs = (c_c[sl][i], r_c[sl][i], ch_c[sl][i], dv_c[sl][i])
-                    accept(r, C[sl][i], figs, cc, n_runs)
+                    self.accept(it, r, C[sl][i], figs, cc)
                     break
-        # Sliding along the certified set's boundary: a row whose improving candidates were all
-        # rejected tries its LM steps with the component that lowers the certificate's margin
-        # removed (the margin's gradient by forward differences: one certificate call per
-        # coordinate), all measured in one batched call and certified as above.
-        rows = [r for r in blocked if st.tangent and not accepted[r]]
+        return blocked
+
+    def slide(self, it, C, rows) -> None:
+        """Sliding along the certified set's boundary: each blocked row tries its LM steps with
+        the component that lowers the certificate's margin removed (the margin's gradient by
+        forward differences: one certificate call per coordinate), all measured in one
+        batched call and certified as in :meth:`take_measured`."""
+        K, K0 = self.K, self.K0
         slide = {}
         for r in rows:
+            t = self.tasks[r]
             gm, m0, k = _margin_gradient(
-                certs[tasks[r]], lambda x, t=tasks[r]: gains_of(x, t), X[r]
+                self.certs[t], lambda x, t=t: self.gains_of(x, t), self.X[r]
             )
-            n_cert += k
+            self.n_cert += k
             if gm is not None:  # linearized margin at x + d at least max(m0, SLIDE_MARGIN)
-                d = C[r * K : r * K + K0] - X[r]
+                d = C[r * K : r * K + K0] - self.X[r]
                 short = np.maximum(max(m0, SLIDE_MARGIN) - m0 - d @ gm, 0.0)
-                slide[r] = X[r] + d + short[:, None] * gm / (gm @ gm)
-        if slide:
-            Ct = np.repeat(X, K, axis=0)
-            for r, xs in slide.items():
-                Ct[r * K : r * K + K0] = xs
-            et = objective.evaluate(jnp.asarray(Ct), jnp.asarray(np.repeat(tasks, K)))
-            ct, rt, cht, dvt = (np.asarray(a) for a in et[:4])
-            n_runs += len(slide) * K0 * M
-            for r in slide:
-                sl = slice(r * K, r * K + K0)
-                for i in np.argsort(ct[sl], kind="stable"):
-                    if not (np.isfinite(ct[sl][i]) and ct[sl][i] < cost[r]):
-                        break
-                    cc = check(certs[tasks[r]], [gains_of(Ct[sl][i], tasks[r])])
-                    n_cert += 1
-                    if cc.ok[0]:
-                        radius[r] = float(np.linalg.norm(Ct[sl][i] - X[r])) or radius[r]
-                        figs = (ct[sl][i], rt[sl][i], cht[sl][i], dvt[sl][i])
-                        accept(r, Ct[sl][i], figs, cc, n_runs)
-                        break
-        # Projection onto the certified set: a row whose improving candidates were all
-        # rejected by the certificate moves to the certified point of the segment from x to
-        # its best rejected candidate found by bisection (x itself is certified).
+                slide[r] = self.X[r] + d + short[:, None] * gm / (gm @ gm)
+        if not slide:
+            return
+        Ct = np.repeat(self.X, K, axis=0)
+        for r, xs in slide.items():
+            Ct[r * K : r * K + K0] = xs
+        ct, rt, cht, dvt = self.evaluate(Ct)
+        self.n_runs += len(slide) * K0 * self.M
+        for r in slide:
+            sl = slice(r * K, r * K + K0)
+            for i in np.argsort(ct[sl], kind="stable"):
+                if not (np.isfinite(ct[sl][i]) and ct[sl][i] < self.cost[r]):
+                    break
+                cc = self.check_row(r, Ct[sl][i])
+                self.n_cert += 1
+                if cc.ok[0]:
+                    self.radius[r] = float(np.linalg.norm(Ct[sl][i] - self.X[r])) or self.radius[r]
+                    self.accept(
+                        it, r, Ct[sl][i], (ct[sl][i], rt[sl][i], cht[sl][i], dvt[sl][i]), cc
+                    )
+                    break
+
+    def project(self, it, blocked: dict) -> None:
+        """Projection onto the certified set: a row whose improving candidates were all
+        rejected moves to the certified point of the segment from x to its best rejected
+        candidate, found by bisection (x itself is certified)."""
         proj = {}
         for r in blocked:
-            if accepted[r] or st.project <= 0:
+            if self.accepted[r] or self.st.project <= 0:
                 continue
             lo, hi = 0.0, 1.0
-            for _ in range(st.project):
+            for _ in range(self.st.project):
                 mid = 0.5 * (lo + hi)
-                xm = X[r] + mid * (blocked[r] - X[r])
-                n_cert += 1
-                if check(certs[tasks[r]], [gains_of(xm, tasks[r])]).ok[0]:
+                xm = self.X[r] + mid * (blocked[r] - self.X[r])
+                self.n_cert += 1
+                if self.check_row(r, xm).ok[0]:
                     lo = mid
                 else:
                     hi = mid
             if lo > 0:
-                proj[r] = (X[r] + lo * (blocked[r] - X[r]), lo)
-        if proj:
-            Cp = np.repeat(X, K, axis=0)  # the compiled batch shape; only row starts used
-            for r, (xp, _) in proj.items():
-                Cp[r * K] = xp
-            ep = objective.evaluate(jnp.asarray(Cp), jnp.asarray(np.repeat(tasks, K)))
-            cp, rp, chp, dvp = (np.asarray(a)[::K] for a in ep[:4])
-            n_runs += len(proj) * M
-            for r, (xp, lo) in proj.items():
-                if np.isfinite(cp[r]) and cp[r] < cost[r]:
-                    cc = check(certs[tasks[r]], [gains_of(xp, tasks[r])])
-                    n_cert += 1
-                    if not cc.ok[0]:
-                        continue
-                    radius[r] = lo * float(np.linalg.norm(blocked[r] - X[r])) or radius[r]
-                    accept(r, xp, (cp[r], rp[r], chp[r], dvp[r]), cc, n_runs)
-        for r in np.flatnonzero(~done):
-            if not accepted[r]:
-                radius[r] = min(radius[r], radii[r, 0] or radius[r]) / st.shrink
-                done[r] = radius[r] < st.min_radius
-                if done[r] and restarts[r] > 0:  # the objective is flat at the count's scale:
-                    restarts[r] -= 1  # steps of the initial radius measure it again
-                    radius[r], done[r] = st.radius, False
-        if np.any(accepted):
-            m = model(X)
-            n_model += R * M
-            _check_grad(m[1][accepted], lay, it)
-            for a, new in ((grad, m[1]), (hess, m[2])):
-                a[accepted] = new[accepted]
-            # the model's cost at x is the evaluated cost (same function, same inputs)
+                proj[r] = (self.X[r] + lo * (blocked[r] - self.X[r]), lo)
+        if not proj:
+            return
+        K = self.K
+        Cp = np.repeat(self.X, K, axis=0)  # the compiled batch shape; only row starts used
+        for r, (xp, _) in proj.items():
+            Cp[r * K] = xp
+        cp, rp, chp, dvp = (a[::K] for a in self.evaluate(Cp))
+        self.n_runs += len(proj) * self.M
+        for r, (xp, lo) in proj.items():
+            if np.isfinite(cp[r]) and cp[r] < self.cost[r]:
+                cc = self.check_row(r, xp)
+                self.n_cert += 1
+                if not cc.ok[0]:
+                    continue
+                self.radius[r] = (
+                    lo * float(np.linalg.norm(blocked[r] - self.X[r])) or self.radius[r]
+                )
+                self.accept(it, r, xp, (cp[r], rp[r], chp[r], dvp[r]), cc)
+
+    def shrink(self, radii) -> None:
+        """A row without a step shrinks its radius; below ``min_radius`` it is done (or starts
+        again at ``radius``: the objective is flat at the count's scale)."""
+        st = self.st
+        for r in np.flatnonzero(~self.done):
+            if not self.accepted[r]:
+                self.radius[r] = min(self.radius[r], radii[r, 0] or self.radius[r]) / st.shrink
+                self.done[r] = self.radius[r] < st.min_radius
+                if self.done[r] and self.restarts[r] > 0:
+                    self.restarts[r] -= 1
+                    self.radius[r], self.done[r] = st.radius, False
+
+    def save(self, state: dict, it: int) -> None:
+        from fricjax import formats
+
         state.update(
-            iteration=it,
-            x=X.tolist(),
-            cost=cost.tolist(),
-            grad=grad.tolist(),
-            hess=hess.tolist(),
-            rms=rms.tolist(),
-            radius=radius.tolist(),
-            done=done.tolist(),
-            restarts=restarts.tolist(),
-            history=history,
-            runs=n_runs,
-            model_runs=n_model,
-            cert=n_cert,
-            seconds=sec0 + time.perf_counter() - t_start,
+            iteration=it, x=self.X.tolist(), cost=self.cost.tolist(), grad=self.grad.tolist(),
+            hess=self.hess.tolist(), rms=self.rms.tolist(), radius=self.radius.tolist(),
+            done=self.done.tolist(), restarts=self.restarts.tolist(), history=self.history,
+            runs=self.n_runs, model_runs=self.n_model, cert=self.n_cert,
+            seconds=self.sec0 + time.perf_counter() - self.t_start,
+        )  # fmt: skip
+        if self.ck is not None:
+            formats.write("checkpoint", self.ck, state)
+
+    def result(self, state: dict) -> SearchResult:
+        finished = state["iteration"] >= self.st.steps or bool(np.all(self.done))
+        stopped = (
+            "steps reached"
+            if state["iteration"] >= self.st.steps
+            else "converged: no certified decrease down to the minimum trust radius"
+            if finished
+            else "interrupted"
         )
-        if ck is not None:
-            formats.write("checkpoint", ck, state)
-        if progress is not None:
-            progress.update(1)
-            progress.set_postfix(cost=f"{float(np.min(cost)):.4g}", acc=int(accepted.sum()))
-        calls += 1
-        if (stop_after is not None and calls >= stop_after) or (stop is not None and stop()):
-            break
-    finished = state["iteration"] >= st.steps or bool(np.all(done))
-    stopped = (
-        "steps reached"
-        if state["iteration"] >= st.steps
-        else "converged: no certified decrease down to the minimum trust radius"
-        if finished
-        else "interrupted"
-    )
-    return SearchResult(
-        X,
-        cost,
-        rms,
-        np.array(state["cost_initial"]),
-        np.array(state["rms_initial"]),
-        history,
-        int(n_runs),
-        int(n_model),
-        int(n_cert),
-        stopped,
-        list(state["notes"]),
-        float(state["seconds"]),
-    )
+        return SearchResult(
+            self.X, self.cost, self.rms, np.array(state["cost_initial"]),
+            np.array(state["rms_initial"]), self.history, int(self.n_runs), int(self.n_model),
+            int(self.n_cert), stopped, list(state["notes"]), float(state["seconds"]),
+        )  # fmt: skip
 
 
 def _check_grad(grad, lay, it: int) -> None:

@@ -1,11 +1,12 @@
 """Gradient tuning of controller gains through the closed-loop simulation, certified.
 
-The paper tuned the observer gains ``l_i`` by hand; :func:`tune` tunes them (and optionally
-``kappa_i``, ``kappa'_i``, ``k_p``, ``k_d``, ``k_z`` of eq. 12, or the PD / DOB gains, so the
-baselines can be tuned by the same machinery) by gradient descent on a differentiable objective
-through :func:`fricjax.simulate.simulate`'s ``lax.scan``, and accepts a step only if the
-candidate passes a certificate (:mod:`fricjax.tune.certificate`: by default the sampled-loop
-check of every node at every corner of a +-20 % box, for every controller kind).
+The paper tuned the observer gains ``l_i`` by hand; :func:`fricjax.tune.tune` tunes them
+(and optionally ``kappa_i``, ``kappa'_i``, ``k_p``, ``k_d``, ``k_z`` of eq. 12, or the PD / DOB
+gains, so the baselines can be tuned by the same machinery) by gradient descent on a
+differentiable objective through :func:`fricjax.simulate.simulate`'s ``lax.scan``, and
+accepts a step only if the candidate passes a certificate (:mod:`fricjax.tune.certificate`: by
+default the sampled-loop check of every node at every corner of a +-20 % box, for every
+controller kind).
 
 Parameters (:class:`Param`). Each tuned gain entry is an unconstrained coordinate ``x``:
 ``"linear"`` fields are the gain itself (``l_i``: signed), ``"log"`` fields are
@@ -17,8 +18,8 @@ on the trajectory scored over ``[t0, end]``:
 
     c_p = rms_p (1 + w h(chatter_p / bound - 1)) + effort_weight rms(tau_cmd)_p
 
-with ``w = 100`` and ``h`` (:func:`fricjax.tune.objective.chatter_hinge`, ``s = 0.02``): the fair
-comparison's ``rms (1 + w max(0, chatter/bound - 1))`` (nelder_mead.nelder_mead) with its kink
+the cost of :mod:`fricjax.tune.cost` (``w = 100``, ``h`` :func:`fricjax.tune.cost.chatter_hinge`,
+``s = 0.02``): the fair comparison's ``rms (1 + w max(0, chatter/bound - 1))`` with its kink
 rounded over 2% of the bound *above* it, so at or under the bound the cost is the RMS alone (the
 tuner holds the bound as stated rather than stopping short of it), and ``c_p = 1 rad`` if the run
 diverged.
@@ -37,7 +38,7 @@ vertex with spectral radius < 1 (exact eigenvalues); ``certificate="continuous"`
 LMI (:class:`LMICertificate`: one ``P`` of the bounded-real LMI at level ``gamma`` over the
 continuous frozen models). docs/tune.md says what each certifies.
 
-Search (:func:`tune`, :mod:`fricjax.tune.optimizer`): a batched Gauss-Newton trust-region
+Search (:func:`trust_region`, :mod:`fricjax.tune.optimizer`): a batched Gauss-Newton trust-region
 method; per iteration every start of every joint proposes steps on its Levenberg-Marquardt
 path (and on coordinate subspaces), all measured in one vmapped forward call
 (:mod:`fricjax.tune.objective`: joints x starts x candidates x plants x noise seeds); per start
@@ -83,6 +84,8 @@ from fricjax.tune.coordinates import (  # noqa: F401 (public names of fricjax.tu
     unpack,
 )
 from fricjax.tune.optimizer import SearchSettings, _check_grad, search  # noqa: F401
+from fricjax.tune.plants import plant_joints
+from fricjax.tune.result import TuneResult  # noqa: F401 (public name of fricjax.tune.tuner)
 
 from fricjax.controllers.fuzzy_observer import ProposedGains
 from fricjax.controllers.validation import validate_gains
@@ -100,26 +103,6 @@ from fricjax.errors import (
 TuneSettings = SearchSettings
 
 
-class TuneResult(NamedTuple):
-    """Outcome of one task (joint): the best accepted gains over its starts and its figures."""
-
-    gains: Any
-    x: np.ndarray  # best tuned coordinates, shape (layout.size,)
-    rms_initial: float  # mean RMS tracking error of the start over the plants [rad]
-    rms_final: float  # mean RMS tracking error of the result over the plants [rad]
-    cost_initial: float  # objective of the start [rad]
-    cost_final: float  # objective of the result [rad]
-    history: list  # one dict per accepted iterate (this task's starts)
-    n_sims: int  # forward runs of the whole search (all tasks; candidates x plants x seeds)
-    n_lmi: int  # certificate checks (all tasks)
-    stopped: str  # why the search stopped
-    best_start: int
-    names: tuple
-    n_model_runs: int = 0  # runs with their tangents (jacfwd), all tasks
-    seconds: float = 0.0  # wall time of the search [s]
-    task: int = 0
-
-
 def problem_hash(settings: dict) -> str:
     """SHA-256 of the canonical JSON of a problem's settings."""
     from fricjax.io import to_jsonable
@@ -128,7 +111,7 @@ def problem_hash(settings: dict) -> str:
     return hashlib.sha256(txt.encode()).hexdigest()
 
 
-def tune(
+def trust_region(
     objective,
     start,
     lay: Layout,
@@ -212,8 +195,8 @@ def tune(
 
 
 class Problem(NamedTuple):
-    """Everything :func:`tune` needs, built by :func:`build_problem`. ``start`` is task 0's
-    template, ``starts_of`` all tasks' templates, ``tasks`` the task of each row of
+    """Everything :func:`fricjax.tune.tune` needs, built by :func:`build_problem`. ``start`` is
+    task 0's template, ``starts_of`` all tasks' templates, ``tasks`` the task of each row of
     ``x_starts``, ``certifier`` one certificate function per task (or None)."""
 
     start: Any
@@ -227,23 +210,8 @@ class Problem(NamedTuple):
     templates: tuple = ()
     tasks: np.ndarray | None = None
     joints: tuple = ()
-
-
-def perturbed_joints(joint, n_plants: int, *, width: float = 0.2, seed: int = 0, spec=None):
-    """The nominal joint and ``n_plants - 1`` joints drawn by the sweep's sampler
-    (:func:`fricjax.sweep.sampling.draw_samples`) from ``spec`` (a :class:`fricjax.sweep.Spec`,
-    e.g. an identified joint's: only what was identified), default
-    :func:`fricjax.sweep.default_spec` (every plant parameter uniform within +-width)."""
-    from fricjax.sweep.sampling import draw_samples, perturb, validate_spec
-    from fricjax.sweep.specs import default_spec
-
-    if not (isinstance(n_plants, int) and n_plants >= 1):
-        raise ParameterError(message("plants", "an integer >= 1", n_plants, "e.g. --plants 4"))
-    if n_plants == 1:
-        return [joint]
-    vs = validate_spec(default_spec(width) if spec is None else spec, joint)
-    vals = draw_samples(vs, n_plants - 1, seed, joint=joint)
-    return [joint] + [perturb(joint, dict(zip(vs.names, map(float, row)))) for row in vals]
+    bounds: tuple = ()  # chatter bound per task [N m]
+    box: dict | None = None  # the sampled certificates' box (None: their default)
 
 
 def start_offsets(lay: Layout, x0, n_starts: int, *, seed: int = 0) -> np.ndarray:
@@ -325,7 +293,7 @@ def build_problem(
     from fricjax.controllers.presets import table2_proposed
     from fricjax.controllers.serialize import gains_to_dict
     from fricjax.metrics import default_chatter_bound
-    from fricjax.plant import paper_joint, total_inertia
+    from fricjax.plant import paper_joint
     from fricjax.reference import paper_reference
 
     if mode != "forward":
@@ -388,7 +356,7 @@ def build_problem(
             for j in joints
         ]
     specs = plant_spec if isinstance(plant_spec, list | tuple) else [plant_spec] * len(joints)
-    plant_sets = [perturbed_joints(j, plants, seed=seed, spec=sp) for j, sp in zip(joints, specs)]
+    plant_sets = [plant_joints(j, plants, seed=seed, spec=sp) for j, sp in zip(joints, specs)]
     objective = make_batch_objective(
         templates,
         plant_sets,
@@ -401,6 +369,57 @@ def build_problem(
         robust=robust,
         cvar_alpha=cvar_alpha,
     )
+    certs, desc_c = make_certifiers(certificate, joints, templates, bounds, lay, box)
+    X0 = [start_offsets(lay, pack(g, lay), starts, seed=seed) for g in templates]
+    X = np.concatenate(X0)
+    tasks = np.repeat(np.arange(len(joints)), starts)
+    jl = lambda j: jax.tree_util.tree_map(lambda a: np.asarray(a, float).tolist(), j)  # noqa: E731
+    desc = {
+        "joint": jl(joints[0]) if len(joints) == 1 else [jl(j) for j in joints],
+        "reference_sha": hashlib.sha256(
+            np.ascontiguousarray(np.stack([np.asarray(reference.t), np.asarray(reference.q)]))
+        ).hexdigest(),
+        "start": gains_to_dict(templates[0])
+        if len(joints) == 1
+        else [gains_to_dict(g) for g in templates],
+        "params": [list(p) for p in lay.params],
+        "x_starts": X.tolist(),
+        "plants": plants,
+        "seeds": seeds,
+        "robust": robust,
+        "cvar_alpha": cvar_alpha,
+        "effort_weight": effort_weight,
+        "chatter_bound": bounds[0] if len(bounds) == 1 else bounds,
+        "certificate": desc_c,
+        "settings": {k: v for k, v in settings._asdict().items() if k != "steps"},
+        "method": "gauss-newton trust region (fricjax.tune.optimizer)",
+        "t0": t0,
+        "seed": seed,
+    }
+    if plant_spec is not None:  # (absent otherwise: the hash of a default problem is kept)
+        desc["plant_spec"] = repr(plant_spec)
+    return Problem(
+        templates[0],
+        lay,
+        X,
+        objective,
+        certs,
+        settings,
+        problem_hash(desc),
+        desc,
+        tuple(templates),
+        tasks,
+        tuple(joints),
+        tuple(bounds),
+        box,
+    )
+
+
+def make_certifiers(certificate, joints, templates, bounds, lay, box=None):
+    """``(certificates, description)``: one certificate function per joint (or None) from
+    :func:`build_problem`'s ``certificate`` argument (its docstring lists the forms)."""
+    from fricjax.plant import total_inertia
+
     if isinstance(certificate, str):
         if certificate not in ("default", "sampled", "common", "continuous"):
             raise SpecError(
@@ -446,52 +465,28 @@ def build_problem(
                 "pass certificate=None to tune without one",
             )
         )
-    X0 = [start_offsets(lay, pack(g, lay), starts, seed=seed) for g in templates]
-    X = np.concatenate(X0)
-    tasks = np.repeat(np.arange(len(joints)), starts)
-    jl = lambda j: jax.tree_util.tree_map(lambda a: np.asarray(a, float).tolist(), j)  # noqa: E731
-    desc = {
-        "joint": jl(joints[0]) if len(joints) == 1 else [jl(j) for j in joints],
-        "reference_sha": hashlib.sha256(
-            np.ascontiguousarray(np.stack([np.asarray(reference.t), np.asarray(reference.q)]))
-        ).hexdigest(),
-        "start": gains_to_dict(templates[0])
-        if len(joints) == 1
-        else [gains_to_dict(g) for g in templates],
-        "params": [list(p) for p in lay.params],
-        "x_starts": X.tolist(),
-        "plants": plants,
-        "seeds": seeds,
-        "robust": robust,
-        "cvar_alpha": cvar_alpha,
-        "effort_weight": effort_weight,
-        "chatter_bound": bounds[0] if len(bounds) == 1 else bounds,
-        "certificate": desc_c,
-        "settings": {k: v for k, v in settings._asdict().items() if k != "steps"},
-        "method": "gauss-newton trust region (fricjax.tune.optimizer)",
-        "t0": t0,
-        "seed": seed,
-    }
-    if plant_spec is not None:  # (absent otherwise: the hash of a default problem is kept)
-        desc["plant_spec"] = repr(plant_spec)
-    return Problem(
-        templates[0],
-        lay,
-        X,
-        objective,
-        certs,
-        settings,
-        problem_hash(desc),
-        desc,
-        tuple(templates),
-        tasks,
-        tuple(joints),
+    return certs, desc_c
+
+
+def with_certificate(problem: Problem, certificate) -> Problem:
+    """``problem`` under another ``certificate`` (any form :func:`build_problem` takes); its
+    description and hash name the new one."""
+    certs, desc_c = make_certifiers(
+        certificate,
+        list(problem.joints),
+        list(problem.templates),
+        list(problem.bounds),
+        problem.layout,
+        problem.box,
     )
+    desc = {**problem.description, "certificate": desc_c}
+    return problem._replace(certifier=certs, description=desc, problem_id=problem_hash(desc))
 
 
 def run_batch(problem: Problem, **kw) -> list[TuneResult]:
-    """:func:`tune` on a :class:`Problem`: one :class:`TuneResult` per joint."""
-    return tune(
+    """:func:`trust_region` on a :class:`Problem`: one :class:`TuneResult` per joint (what
+    :func:`fricjax.tune.tune` runs for ``method="trust-region"``)."""
+    return trust_region(
         problem.objective,
         list(problem.templates) or [problem.start],
         problem.layout,

@@ -19,9 +19,9 @@ from pathlib import Path
 IO: dict[str, dict[str, object]] = {
     "demo": {
         "inputs": "nothing: the built-in joint `fricjax.plant.paper_joint()` and the paper's "
-        "reference; the tuned gains shipped in `fricjax/data/tuned_gains.json` and "
-        "`fricjax/data/tuned_v2.json` (the fair comparison v2; `--retune` recomputes it into "
-        "`--out`, never into the package).",
+        "reference; the tuned gains shipped in `fricjax/data/tuned_v2.json` (the fair "
+        "comparison, `fricjax.compare`; `--retune` recomputes it, and its seeds "
+        "`tuned_gains.json`, into `--out`, never into the package).",
         "outputs": "in `--out`: `results.json` (RMS, chatter, ratios, DOB cut-off sweep, "
         "calibration, synthesis, `tuned_v2`), `controllers.json` (every tuned controller, the "
         "format `fricjax sweep` reads; with `--retune` also `tuned_v2.json`) and the figures "

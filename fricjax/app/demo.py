@@ -7,7 +7,7 @@ append a step. Steps, in order:
 1. ``table2``: PD, DOB and the proposed controller with Table II's gains; the DOB's cut-off is
    the best of a documented sweep (:data:`DOB_SWEEP_HZ`) under the same chatter bound;
 2. ``calibration``: PD on the joint without Coulomb/Stribeck friction (friction must dominate);
-3. ``tuned``: the fair comparison v2 (:mod:`fricjax.app.compare_v2`): PD and DOB with their
+3. ``tuned``: the fair comparison v2 (:mod:`fricjax.compare`): PD and DOB with their
    feed-forward, the paper's controller, the fuzzy feed-forward compensator and its adaptive
    variant, each tuned nominally and robustly by one procedure; gains from the shipped
    ``fricjax/data/tuned_v2.json`` (or recomputed into the output folder with ``--retune``, tens of
@@ -147,7 +147,7 @@ def step_tuned(ctx: Context) -> None:
     figures recorded with the gains. ``controllers.json`` holds every robust-tuned controller.
     """
     from fricjax import formats
-    from fricjax.app.compare_v2 import TUNED_V2_PATH, load_v2, retune_v2, score_seeds
+    from fricjax.compare import TUNED_V2_PATH, load_v2, retune_v2, score_seeds
     from fricjax.controllers.serialize import gains_to_dict
 
     path = TUNED_V2_PATH

@@ -67,7 +67,7 @@ def demo_figures(r: dict) -> dict:
 
 def heldout_values(summary: dict) -> dict:
     """Figures of the held-out sweep's :func:`fricjax.sweep.summarize` dict (or of the
-    ``"heldout"`` block :func:`fricjax.app.compare_v2.heldout_figures` writes from it)."""
+    ``"heldout"`` block :func:`fricjax.compare.heldout_figures` writes from it)."""
     c = summary["controllers"]
     out = {}
     for k in ("pd", "dob", "proposed", "fuzzy_ff"):
@@ -98,7 +98,7 @@ def _stage_demo(out: Path, quick: bool, progress: bool, state: dict) -> dict:
 
 
 def _stage_heldout(out: Path, quick: bool, progress: bool, state: dict) -> dict:
-    from fricjax.app.compare_v2 import load_v2, score_heldout
+    from fricjax.compare import load_v2, score_heldout
 
     d = load_v2(state.get("v2_path"))
     if not quick:  # the retuning scored its gains on the held-out joints already, in this run

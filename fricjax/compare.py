@@ -1,33 +1,41 @@
-"""The fair comparison, v2: every controller tuned by one procedure, nominally and robustly, and
-scored on held-out perturbed joints.
+"""The fair comparison: every controller tuned by one procedure, nominally and robustly, and
+scored on held-out perturbed joints (the figures behind README's table; the ``fricjax demo``
+shows them, ``fricjax demo --retune`` and ``fricjax reproduce`` recompute them).
 
 Controllers (:func:`v2_starts`): ``pd`` (PD with acceleration and viscous feed-forward), ``dob``
 (DOB with its nominal inverse model ``J_n qdd_ref + f_v qd_ref`` fed forward, Q-filter order 1
 and 2 tuned alike, the stronger on the training plants kept), ``proposed`` (the paper's
 controller, eq. 10 to 12), ``fuzzy_ff`` (the fuzzy model on the reference as feed-forward plus a
 residual DOB, :mod:`fricjax.controllers.feedforward`) and ``fuzzy_ff_adaptive`` (the same with the
-bounded
-online adaptation of the Coulomb scale).
+bounded online adaptation of the Coulomb scale).
 
-Procedure (the same for every controller, :func:`tune_batch`):
+Procedure (the same for every controller, :func:`tune_entry`: :func:`fricjax.tune.tune` with
+``method="nelder-mead"`` on a :class:`fricjax.tune.ScaleProblem`):
 
-* parameters are log-scales of named gain fields relative to a start (as in
-  :func:`fricjax.tune.nelder_mead.scale_gains`); Nelder-Mead from each start in ``starts``, initial
-  simplex
+* parameters are log-scales of named gain fields relative to a start
+  (:func:`fricjax.tune.scale_gains`); Nelder-Mead from each start in ``starts``, initial simplex
   steps of ``log 2``, ``budget`` evaluations in all, split evenly over the starts;
-* one evaluation runs the gains on every training plant at once (``vmap``): the nominal joint
-  and ``n_train - 1`` joints drawn from the sweep spec at ``train_seed`` (seeds disjoint from the
-  held-out sweep's), each with its own torque-noise key. Cost: the mean RMS over the plants; if
-  the largest chatter over the plants exceeds the bound, ``mean_rms (1 + 100 (max_chatter /
-  bound - 1))``; any diverged plant costs 1 rad. The result is the best run feasible on *every*
-  training plant. The training bound is ``train_bound`` times the scored bound (1: the shipped
-  run; < 1 leaves a margin for held-out joints, which the tuner never saw, at some cost in RMS);
+* one evaluation runs the gains on every training plant at once (``vmap``,
+  :func:`make_evaluator`): the nominal joint and ``n_train - 1`` joints drawn from the sweep
+  spec at ``train_seed`` (:func:`fricjax.tune.draw_plants`; seeds disjoint from the held-out
+  sweep's), each with its own torque-noise key. Cost (:mod:`fricjax.tune.cost`): the mean RMS
+  over the plants; if the largest chatter over the plants exceeds the bound, ``mean_rms (1 + 100
+  (max_chatter / bound - 1))``; any diverged plant costs 1 rad. The result is the best run
+  feasible on *every* training plant. The training bound is ``train_bound`` times the scored
+  bound (1: the shipped run; < 1 leaves a margin for held-out joints, which the tuner never saw,
+  at some cost in RMS);
 * "nominal" tuning is the same with the nominal joint alone (``n_train = 1``);
 * the DOB baseline gets more: orders 1 and 2, order 2 also from a 5 Hz cut-off, and the best
   of them a second round of the same budget from its first-round gains (:func:`refine_v2`,
   ``settings.refine``); the strongest on the robust training cost is the ``dob``;
-* every start is the controller's gains of the v1 comparison (``fricjax/data/tuned_gains.json``)
-  with its new parts at their natural values (feed-forward = the nominal model; ``theta = 1``).
+* the starts (:func:`seed_gains`, recomputed by every run): Table II's PD, DOB and proposed
+  gains (:func:`fair_starts`) each tuned nominally by the same Nelder-Mead (``seed_budget``
+  evaluations from the log-offsets ``seed_starts``, the paper reference, the nominal joint, noise
+  key 0); every controller starts from its family's seed with its new parts at their natural
+  values (feed-forward = the nominal model; ``theta = 1``). The shipped run's seeds are
+  ``fricjax/data/tuned_gains.json`` (:func:`load_seeds`; computed by an earlier version of this
+  stage, so today's :func:`seed_gains` gives other gains: pass ``seeds=load_seeds()`` to start
+  where the shipped run started).
 
 Scoring (:func:`score_heldout`, :func:`score_seeds`): the tuned gains on the nominal joint over
 several noise seeds (median, min, max), and on held-out joints of
@@ -35,11 +43,8 @@ several noise seeds (median, min, max), and on held-out joints of
 with :func:`fricjax.sweep.summarize`: median, p95, fraction over the chatter bound,
 P(beats the strongest DOB) with its Wilson interval.
 
-This module is application level (it drives :mod:`fricjax.sweep`); the core does not
-import it.
-
-Over 500 lines: one procedure (tune every controller alike, nominal and robust, then score them
-on held-out joints) and its file, kept together so the fairness rules sit in one place.
+Layer 1 (it drives :mod:`fricjax.tune` and :mod:`fricjax.sweep`); the application
+(``fricjax demo``, ``fricjax reproduce``) only calls it and prints.
 """
 
 from __future__ import annotations
@@ -48,7 +53,7 @@ import importlib.resources
 import math
 import time
 from collections.abc import Sequence
-from typing import Any, NamedTuple
+from typing import NamedTuple
 
 import jax
 import jax.numpy as jnp
@@ -57,14 +62,16 @@ import numpy as np
 from fricjax.errors import ParameterError, message
 from fricjax.metrics import chatter, default_chatter_bound
 from fricjax.simulate import Controller, rms_error, simulate
-from fricjax.tune.nelder_mead import scale_gains
 
-#: The shipped v2 tuned gains (``fricjax demo --retune`` writes a fresh copy to its output).
+#: The shipped tuned gains (``fricjax demo --retune`` writes a fresh copy to its output).
 TUNED_V2_PATH = importlib.resources.files("fricjax") / "data" / "tuned_v2.json"
+#: The seeds of the shipped run (:func:`load_seeds`; ``--retune`` writes fresh ones beside its
+#: ``tuned_v2.json``).
+SEEDS_PATH = importlib.resources.files("fricjax") / "data" / "tuned_gains.json"
 
 
 class V2Settings(NamedTuple):
-    """Settings of :func:`fair_comparison_v2` (recorded in the shipped data file)."""
+    """Settings of :func:`fair_comparison_v2` (recorded in the data file it writes)."""
 
     budget: int = 150  # evaluations per controller and tuning (all starts together)
     starts: tuple = (0.0, -math.log(2.0))  # log-offsets of the starts [-]
@@ -80,44 +87,19 @@ class V2Settings(NamedTuple):
     train_bound: float = 1.0  # training chatter bound as a fraction of the scored bound [-]
     refine: tuple = ("best_dob",)  # entries given a second round ("best_dob": the DOB entry
     # with the lowest robust training cost after the first round)
+    seed_budget: int = 120  # evaluations of each family's seed tuning (seed_gains)
+    seed_starts: tuple = (0.0, math.log(3.0))  # log-offsets of the seed tuning's starts [-]
 
 
-class BatchResult(NamedTuple):
-    """Outcome of :func:`tune_batch`."""
-
-    gains: Any  # best gains feasible on every plant
-    cost: float  # its cost [rad]
-    rms: np.ndarray  # (N,) its RMS per plant [rad]
-    chatter: np.ndarray  # (N,) its chatter per plant [N m]
-    x: np.ndarray  # its log-scales [-]
-    n_evals: int  # evaluations used
-
-
-def training_plants(joint, n: int, seed: int, width: float = 0.2, noise_key: int = 0):
-    """``(values (n, P), keys (n, 2), names)``: the nominal joint (row 0, noise key
-    ``PRNGKey(noise_key)``) and ``n - 1`` draws of :func:`fricjax.sweep.default_spec` at
-    ``seed`` (samples 0..n-2, their own noise keys)."""
-    from fricjax import sweep as sw
-
-    vspec = sw.validate_spec(sw.default_spec(width), joint)
-    nom = np.asarray(vspec.nominals, float)[None, :]
-    keys0 = np.asarray(jax.random.PRNGKey(noise_key))[None, :]
-    if n > 1:
-        vals, keys = sw._draw_all(vspec, seed, 0, n - 1)
-        values = np.concatenate([nom, vals])
-        keys = np.concatenate([keys0, keys.astype(keys0.dtype)])
-    else:
-        values, keys = nom, keys0
-    return values, keys, vspec.names
-
-
-def make_evaluator(joint, controller: Controller, reference, values, keys, names, t0=0.5):
+def make_evaluator(joint, controller: Controller, reference, plants, t0=0.5):
     """A jitted ``f(gains) -> (rms (N,), chatter (N,), diverged (N,))`` over the plants
-    ``perturb(joint, values[i])`` with noise ``keys[i]`` (vmap)."""
+    ``perturb(joint, plants.values[i])`` with noise ``plants.keys[i]`` (vmap);
+    ``plants``: :func:`fricjax.tune.draw_plants`."""
     from fricjax.sweep.sampling import perturb
 
-    values = jnp.asarray(values)
-    keys = jnp.asarray(keys)
+    values = jnp.asarray(plants.values)
+    keys = jnp.asarray(plants.keys)
+    names = plants.names
 
     @jax.jit
     def f(gains):
@@ -131,85 +113,114 @@ def make_evaluator(joint, controller: Controller, reference, values, keys, names
     return f
 
 
-def tune_batch(
-    evaluate,
-    start,
-    fields: Sequence[str],
-    *,
-    budget: int,
-    bound: float,
-    starts: Sequence[float],
-    progress=None,
-) -> BatchResult:
-    """Nelder-Mead on log-scales of ``fields`` with the batch cost (module docstring)."""
-    from scipy.optimize import minimize
+def tune_entry(joint, controller, reference, plants, start, fields, *, budget, bound, starts,
+               progress=None):  # fmt: skip
+    """One tuning of the procedure (module docstring): :func:`fricjax.tune.tune` by Nelder-Mead
+    of the log-scales of ``fields`` of ``start`` on ``plants``; its
+    :class:`fricjax.tune.TuneResult`."""
+    from fricjax.tune import scale_problem, tune
 
-    fields = tuple(fields)
-    for f in fields:
-        if f not in start._fields:
-            raise ParameterError(
-                message("fields", f"fields of {type(start).__name__}", f, "name a gain field")
-            )
-    history = []
-    best = [None]
-
-    def cost(x):
-        if len(history) >= budget:
-            return 1.0
-        g = scale_gains(start, fields, x)
-        rms, ch, div = (np.asarray(a) for a in evaluate(g))
-        if div.any() or not np.all(np.isfinite(rms)):
-            c = 1.0
-        else:
-            m = float(np.mean(rms))
-            worst = float(np.max(ch))
-            c = m * (1.0 + 100.0 * (worst / bound - 1.0)) if worst > bound else m
-            if worst <= bound and (best[0] is None or c < best[0][0]):
-                best[0] = (c, np.array(x, float), rms, ch)
-        history.append(c)
-        if progress is not None:
-            progress.update(1)
-        return c
-
-    n = len(fields)
-    per = budget // len(starts)
-    for off in starts:
-        x0 = np.full(n, float(off))
-        simplex = np.vstack([x0] + [x0 + math.log(2.0) * np.eye(n)[i] for i in range(n)])
-        minimize(
-            cost,
-            x0,
-            method="Nelder-Mead",
-            options={"maxfev": per, "initial_simplex": simplex, "xatol": 1e-3, "fatol": 1e-9},
-        )
-    if best[0] is None:
-        raise ParameterError(
-            message(
-                "start",
-                f"a start from which some run meets the chatter bound {bound:g} N m on every plant",
-                "none found",
-                "start from gains that run stably, or relax the bound",
-            )
-        )
-    c, x, rms, ch = best[0]
-    return BatchResult(scale_gains(start, fields, x), c, rms, ch, x, len(history))
+    ev = make_evaluator(joint, controller, reference, plants)
+    p = scale_problem(ev, start, fields, bound=bound, starts=starts, budget=budget)
+    return tune(p, method="nelder-mead", progress=progress)
 
 
-def v2_starts(joint, v1=None) -> dict:
+def fair_starts(joint, *, dob_cutoff: float | None = None) -> dict:
+    """``{name: (gains, fields)}``: Table II's gains of each family, the start of
+    :func:`seed_gains`. Every start has the acceleration feed-forward of the joint's total
+    inertia, the DOB uses the joint's inertia, viscous coefficient and delay as its nominal
+    model, the proposed controller Table II's gains on the fuzzy model of the joint's Stribeck
+    curve."""
+    from fricjax.controllers.presets import (
+        TABLE2_DOB_CUTOFF,
+        TABLE2_PD,
+        table2_dob,
+        table2_proposed,
+    )
+    from fricjax.plant import total_inertia
+
+    J = float(total_inertia(joint))
+    cutoff = TABLE2_DOB_CUTOFF if dob_cutoff is None else dob_cutoff
+    return {
+        "pd": (TABLE2_PD._replace(ff_inertia=J), ("kp", "kd")),
+        "dob": (table2_dob(joint, cutoff=cutoff, ff_inertia=J), ("kp", "kd", "cutoff")),
+        "proposed": (
+            table2_proposed(joint, ff_inertia=J),
+            ("k_p", "k_d", "k_z", "l", "kappa_prime"),
+        ),
+    }
+
+
+def seed_gains(joint, settings: V2Settings | None = None, *, progress=None, log=None) -> dict:
+    """``{pd, dob, proposed}``: each family's Table II gains (:func:`fair_starts`) tuned on the
+    nominal joint over the paper reference by :func:`tune_entry` (``seed_budget`` evaluations,
+    starts ``seed_starts``, noise key ``noise_key``, the scored chatter bound): the recomputed
+    starts of :func:`v2_starts` (about 20 s on 2 cores)."""
+    from fricjax.controllers.serialize import controller_for
+    from fricjax.reference import paper_reference
+    from fricjax.tune import draw_plants
+
+    settings = V2Settings() if settings is None else settings
+    ref = paper_reference()
+    plants = draw_plants(joint, 1, width=settings.width, noise_key=settings.noise_key)
+    out = {}
+    for name, (start, fields) in fair_starts(joint).items():
+        res = tune_entry(joint, controller_for(start), ref, plants, start, fields,
+                         budget=settings.seed_budget, bound=default_chatter_bound(joint),
+                         starts=settings.seed_starts, progress=progress)  # fmt: skip
+        out[name] = res.gains
+        if log is not None:
+            log(f"seed {name}: rms {res.rms_final:.4g} rad")
+    return out
+
+
+def save_seeds(path, seeds: dict, settings: V2Settings | None = None, joint=None) -> None:
+    """Write :func:`seed_gains`'s gains (:func:`fricjax.formats.write`, kind ``tuned_gains``)."""
+    from fricjax import formats
+    from fricjax.controllers.serialize import gains_to_dict
+    from fricjax.plant import paper_joint
+
+    st = V2Settings() if settings is None else settings
+    joint = paper_joint() if joint is None else joint
+    formats.write(
+        "tuned_gains",
+        path,
+        {
+            "about": "the seeds of fricjax.compare.fair_comparison_v2 (fricjax.compare."
+            "seed_gains: Table II's gains tuned nominally); `fricjax demo --retune` recomputes "
+            "them",
+            "settings": {"budget": st.seed_budget, "chatter_bound": default_chatter_bound(joint),
+                         "method": "Nelder-Mead on log-scales", "starts": list(st.seed_starts)},
+            "gains": {k: gains_to_dict(g) for k, g in seeds.items()},
+        },
+    )  # fmt: skip
+
+
+def load_seeds(path=None) -> dict:
+    """``{pd, dob, proposed}`` gains of a :func:`save_seeds` file (default the shipped run's
+    seeds, ``fricjax/data/tuned_gains.json``): ``fair_comparison_v2(joint, seeds=load_seeds())``
+    starts where the shipped run started."""
+    from fricjax import formats
+    from fricjax.controllers.serialize import gains_from_dict
+
+    d = formats.read("tuned_gains", SEEDS_PATH if path is None else path)
+    return {k: gains_from_dict(g) for k, g in d["gains"].items()}
+
+
+def v2_starts(joint, seeds: dict | None = None) -> dict:
     """``{name: (start gains, tuned fields, Q-filter order)}`` (module docstring).
 
-    ``v1``: the v1 tuned gains ``{pd, dob, proposed}`` (default: the shipped
-    ``fricjax/data/tuned_gains.json``) whose PD parts start every controller.
+    ``seeds``: ``{pd, dob, proposed}`` gains whose parts start every controller (default
+    :func:`seed_gains` of ``joint``, recomputed).
     """
-    from fricjax.app.compare import load_tuned
     from fricjax.controllers.feedforward import fuzzy_ff_gains
     from fricjax.plant import total_inertia
 
-    v1 = load_tuned()[0] if v1 is None else v1
+    seeds = seed_gains(joint) if seeds is None else seeds
     J = float(total_inertia(joint))
     fr = joint.friction
     fv = float(getattr(getattr(fr, "stribeck", fr), "fv", 0.0))
-    pd0, dob0, prop0 = v1["pd"], v1["dob"], v1["proposed"]
+    pd0, dob0, prop0 = seeds["pd"], seeds["dob"], seeds["proposed"]
     pd_start = pd0._replace(ff_inertia=J, ff_viscous=fv)
     dob_start = dob0._replace(ff_inertia=J, ff_viscous=fv, inertia=J, fv=fv)
     ff = fuzzy_ff_gains(joint, k_p=dob0.kp, k_d=dob0.kd, cutoff=dob0.cutoff, theta=1.0)
@@ -240,20 +251,23 @@ def _controller(gains, order):
 
 
 def fair_comparison_v2(
-    joint, settings: V2Settings | None = None, *, names=None, progress=None, log=None
+    joint, settings: V2Settings | None = None, *, names=None, seeds=None, progress=None, log=None
 ) -> dict:
     """Tune every controller of :func:`v2_starts` nominally and robustly (module docstring).
 
-    Returns ``{"settings": ..., "chatter_bound": ..., "controllers": {name: {"order", "fields",
-    "nominal": gains, "robust": gains, "train": {...}}}}``; the DOB orders are kept under
-    ``dob_o<k>`` and the strongest (lowest robust training cost) is copied to ``"dob"``.
+    ``seeds``: the starts' gains (default :func:`seed_gains`, recomputed). Returns
+    ``{"settings": ..., "chatter_bound": ..., "seeds": {name: gains}, "controllers": {name:
+    {"order", "fields", "nominal": gains, "robust": gains, "train": {...}}}}``; the DOB orders
+    are kept under ``dob_o<k>`` and the strongest (lowest robust training cost) is copied to
+    ``"dob"``.
     """
     from fricjax.reference import paper_reference
 
     settings = V2Settings() if settings is None else settings
     ref = paper_reference(duration=settings.duration)
     bound = default_chatter_bound(joint) * settings.train_bound
-    starts = v2_starts(joint)
+    seeds = seed_gains(joint, settings, log=log) if seeds is None else seeds
+    starts = v2_starts(joint, seeds)
     keep = [
         n
         for n in starts
@@ -265,48 +279,43 @@ def fair_comparison_v2(
         "chatter_bound": default_chatter_bound(joint),
         "train_chatter_bound": bound,
         "method": "Nelder-Mead on log-scales; cost mean RMS over plants, max-chatter penalty",
+        "seeds": dict(seeds),
         "controllers": {},
     }
-    plants = {
-        "nominal": training_plants(
-            joint, 1, settings.train_seed, settings.width, settings.noise_key
-        ),
-        "robust": training_plants(
-            joint, settings.n_train, settings.train_seed, settings.width, settings.noise_key
-        ),
-    }
+    plants = {"nominal": _plants(joint, 1, settings), "robust": _plants(joint, None, settings)}
     for name in keep:
         start, fields, order = starts[name]
         ctrl = _controller(start, order)
         entry = {"order": order, "fields": list(fields), "train": {}}
-        for mode, (values, keys, pnames) in plants.items():
+        for mode, pl in plants.items():
             t = time.perf_counter()
-            ev = make_evaluator(joint, ctrl, ref, values, keys, pnames)
-            res = tune_batch(
-                ev,
-                start,
-                fields,
-                budget=settings.budget,
-                bound=bound,
-                starts=settings.starts,
-                progress=progress,
-            )
+            res = tune_entry(joint, ctrl, ref, pl, start, fields, budget=settings.budget,
+                             bound=bound, starts=settings.starts, progress=progress)  # fmt: skip
             entry[mode] = res.gains
             entry["train"][mode] = _train_record(res, t)
             if log is not None:
-                log(f"{name} {mode}: cost {res.cost:.4g} ({time.perf_counter() - t:.0f} s)")
+                log(f"{name} {mode}: cost {res.cost_final:.4g} ({time.perf_counter() - t:.0f} s)")
         out["controllers"][name] = entry
     return pick_dob(out)
 
 
+def _plants(joint, n, settings: V2Settings):
+    """The training plants: the nominal joint alone (``n = 1``) or ``n_train`` plants."""
+    from fricjax.tune import draw_plants
+
+    return draw_plants(joint, settings.n_train if n is None else n, width=settings.width,
+                       seed=settings.train_seed, noise_key=settings.noise_key)  # fmt: skip
+
+
 def _train_record(res, t0: float) -> dict:
-    """The ``train`` entry of one tuning ``res`` started at ``time.perf_counter() == t0``."""
+    """The ``train`` entry of one tuning ``res`` (a :class:`fricjax.tune.TuneResult`) started
+    at ``time.perf_counter() == t0``."""
     return {
-        "cost": res.cost,
-        "rms": res.rms.tolist(),
-        "chatter": res.chatter.tolist(),
+        "cost": res.cost_final,
+        "rms": res.rms_plants.tolist(),
+        "chatter": res.chatter_plants.tolist(),
         "x": res.x.tolist(),
-        "n_evals": res.n_evals,
+        "n_evals": res.n_sims,
         "seconds": time.perf_counter() - t0,
     }
 
@@ -324,19 +333,14 @@ def refine_v2(joint, result: dict, name: str, settings: V2Settings | None = None
     e = result["controllers"][name]
     ctrl = _controller(e["robust"], e["order"])
     new = {"order": e["order"], "fields": list(e["fields"]), "train": {}, "refines": name}
-    for mode, n in (("nominal", 1), ("robust", settings.n_train)):
-        values, keys, pnames = training_plants(
-            joint, n, settings.train_seed, settings.width, settings.noise_key
-        )
+    for mode, n in (("nominal", 1), ("robust", None)):
         t = time.perf_counter()
-        ev = make_evaluator(joint, ctrl, ref, values, keys, pnames)
-        res = tune_batch(
-            ev, e[mode], e["fields"], budget=settings.budget, bound=bound, starts=(0.0,)
-        )
+        res = tune_entry(joint, ctrl, ref, _plants(joint, n, settings), e[mode], e["fields"],
+                         budget=settings.budget, bound=bound, starts=(0.0,))  # fmt: skip
         new[mode] = res.gains
         new["train"][mode] = _train_record(res, t)
         if log is not None:
-            log(f"{name}_r2 {mode}: cost {res.cost:.4g} ({time.perf_counter() - t:.0f} s)")
+            log(f"{name}_r2 {mode}: cost {res.cost_final:.4g} ({time.perf_counter() - t:.0f} s)")
     result["controllers"][f"{name}_r2"] = new
     return pick_dob(result)
 
@@ -383,7 +387,7 @@ def save_v2(path, result: dict, extra: dict | None = None) -> None:
             for k, v in e.items()
         }
     d = {
-        "about": "fricjax.app.compare_v2.fair_comparison_v2 on fricjax.plant.paper_joint(); "
+        "about": "fricjax.compare.fair_comparison_v2 on fricjax.plant.paper_joint(); "
         "regenerate with `fricjax demo --retune` (written to the demo's output folder)",
         "settings": result["settings"],
         "chatter_bound": result["chatter_bound"],
@@ -391,6 +395,8 @@ def save_v2(path, result: dict, extra: dict | None = None) -> None:
         "method": result["method"],
         "controllers": ctrls,
     }
+    if "seeds" in result:  # the recomputed starts (seed_gains)
+        d["seeds"] = {k: gains_to_dict(g) for k, g in result["seeds"].items()}
     if extra:
         d.update(extra)
     formats.write("tuned_v2", path, d)
@@ -469,15 +475,19 @@ def heldout_figures(summary: dict) -> dict:
 
 
 def retune_v2(joint, path, *, settings: V2Settings | None = None, progress=None, log=None):
-    """Tune (:func:`fair_comparison_v2`), score the robust-tuned gains on the held-out sweep
-    (:func:`score_heldout`) and write everything to ``path`` (:func:`save_v2`); returns the
-    file's dict (:func:`load_v2`)."""
+    """Tune (:func:`fair_comparison_v2`, its seeds recomputed), score the robust-tuned gains on
+    the held-out sweep (:func:`score_heldout`) and write everything to ``path``
+    (:func:`save_v2`; the seeds also to ``tuned_gains.json`` beside it, :func:`save_seeds`);
+    returns the file's dict (:func:`load_v2`)."""
+    from pathlib import Path
+
     settings = V2Settings() if settings is None else settings
     res = fair_comparison_v2(joint, settings, progress=progress, log=log)
     for name in settings.refine:
         if name == "best_dob":
             name = best_dob(res)
         res = refine_v2(joint, res, name, settings, log=log)
+    save_seeds(Path(path).with_name("tuned_gains.json"), res["seeds"], settings, joint)
     save_v2(path, res)
     return add_heldout(path, joint=joint)
 
@@ -509,11 +519,14 @@ __all__ = [
     "retune_v2",
     "add_heldout",
     "V2Settings",
-    "BatchResult",
     "TUNED_V2_PATH",
-    "training_plants",
     "make_evaluator",
-    "tune_batch",
+    "tune_entry",
+    "fair_starts",
+    "seed_gains",
+    "save_seeds",
+    "load_seeds",
+    "SEEDS_PATH",
     "v2_starts",
     "fair_comparison_v2",
     "refine_v2",

@@ -1,0 +1,208 @@
+"""The one tuning API (fricjax.tune.tune): every method on one problem returns one TuneResult
+whose cost is what the objective measures at its coordinates, within its budget, certified and
+below its start; the one cost (fricjax.tune.cost) against the formulas it replaced; the one
+plant draw (fricjax.tune.draw_plants) for the built-in and an identified spec; the fair
+comparison's tuner on a toy evaluator. Short trajectories, small budgets."""
+
+import math
+import sys
+
+import jax.numpy as jnp
+import numpy as np
+import pytest
+from fricjax.tune import (
+    TuneResult,
+    TuneSettings,
+    build_problem,
+    draw_plants,
+    plant_joints,
+    scale_problem,
+    tune,
+)
+from fricjax.tune.cost import CHATTER_SMOOTH, CHATTER_WEIGHT, chatter_hinge, penalized
+
+from fricjax.controllers import TABLE2_PD, PDGains
+from fricjax.errors import ParameterError, SpecError
+from fricjax.plant import paper_joint
+
+JOINT = paper_joint()
+START = TABLE2_PD._replace(ff_inertia=0.01)
+KP_MAX = 1.6 * float(TABLE2_PD.kp)
+
+
+def kp_certificate(gains_list):
+    """A certificate with a margin: kp below 1.6 x Table II's."""
+    m = np.array([1.0 - float(g.kp) / KP_MAX for g in gains_list])
+    return m > 0, m
+
+
+@pytest.fixture(scope="module")
+def problem():
+    from fricjax.reference import paper_reference
+
+    return build_problem(JOINT, start=START, params=["kp", "kd"], plants=2, starts=2,
+                         reference=paper_reference(duration=1.0),
+                         settings=TuneSettings(steps=3), certificate=kp_certificate)  # fmt: skip
+
+
+def _measured_cost(problem, x):
+    e = problem.objective.evaluate(jnp.asarray(np.atleast_2d(x)), jnp.zeros(1, int))
+    return float(e.cost[0])
+
+
+@pytest.mark.parametrize("method", ["trust-region", "nelder-mead", "cma"])
+def test_every_method_one_result_certified_and_below_its_start(problem, method):
+    if method == "cma":
+        pytest.importorskip("cma")
+    kw = {} if method == "trust-region" else {"budget": 24}
+    if method == "cma":
+        kw["popsize"] = 6
+    res = tune(problem, method, **kw)
+    assert isinstance(res, TuneResult) and res.method == method
+    assert res.cost_final < res.cost_initial  # better than its start
+    assert kp_certificate([res.gains])[0][0]  # the result passes the certificate
+    # the reported cost is what the objective measures at the reported coordinates
+    assert _measured_cost(problem, res.x) == pytest.approx(res.cost_final, rel=1e-12)
+    if method != "trust-region":
+        assert res.n_sims <= 24 and len(res.history) == res.n_sims
+        assert res.cost_initial == pytest.approx(_measured_cost(problem, problem.x_starts[0]))
+
+
+def test_certificate_given_to_tune_replaces_the_problems(problem):
+    res = tune(problem, "nelder-mead", budget=12, certificate=None)
+    assert res.n_lmi == 0
+    res = tune(problem, "nelder-mead", budget=12)
+    assert res.n_lmi >= 1
+
+
+def test_bad_method_and_keywords_fail_in_one_line(problem):
+    with pytest.raises(SpecError, match="^method: expected one of"):
+        tune(problem, "newton")
+    with pytest.raises(SpecError, match="^budget: expected None for the trust region"):
+        tune(problem, budget=10)
+    with pytest.raises(SpecError, match="^keywords: expected none of the trust region's"):
+        tune(problem, "nelder-mead", budget=10, checkpoint="x.json")
+    p = scale_problem(lambda g: (np.ones(1), np.zeros(1), np.zeros(1, bool)), START, ("kp",),
+                      bound=1.0)  # fmt: skip
+    with pytest.raises(SpecError, match="^method: expected 'nelder-mead' or 'cma'"):
+        tune(p)
+
+
+def test_cma_missing_names_the_extra(monkeypatch):
+    monkeypatch.setitem(sys.modules, "cma", None)  # import cma raises ImportError
+    p = scale_problem(lambda g: (np.ones(1), np.zeros(1), np.zeros(1, bool)), START, ("kp",),
+                      bound=1.0)  # fmt: skip
+    with pytest.raises(ParameterError, match=r"fricjax\[bench\]"):
+        tune(p, "cma")
+
+
+# ---------------------------------------------------------------- the fair comparison's tuner
+
+
+def test_scale_problem_bound_on_every_plant():
+    """A toy evaluator: rms = |3 - kp| per plant, chatter grows with the gain; the bound must
+    hold on the worst plant. The best feasible gain sits on the bound of the worst plant."""
+    calls = []
+    scales = np.array([1.0, 1.5])  # plant 2 chatters 1.5x more
+
+    def ev(g):
+        calls.append(g.kp)
+        rms = np.abs(scales * 0 + (3.0 - g.kp)) + 1e-3
+        return rms, 0.001 * g.kp * scales, np.zeros(2, bool)
+
+    p = scale_problem(ev, PDGains(1.0, 0.1), ("kp",), bound=0.003, starts=(0.0,), budget=40)
+    res = tune(p, "nelder-mead")
+    assert len(calls) <= 40 and res.n_sims == len(calls)
+    assert res.chatter_plants.max() <= 0.003 + 1e-15
+    assert res.gains.kp == pytest.approx(2.0, rel=2e-2)  # 0.001 * kp * 1.5 <= 0.003
+    # its cost: the mean RMS (under the bound, no penalty), the plants' figures its own
+    assert res.cost_final == pytest.approx(np.mean(res.rms_plants), rel=1e-15)
+
+
+def test_scale_problem_refuses_unknown_fields_and_a_tiny_budget():
+    ev = lambda g: (np.ones(1), np.zeros(1), np.zeros(1, bool))  # noqa: E731
+    with pytest.raises(ParameterError, match="^fields: expected fields of PDGains"):
+        scale_problem(ev, START, ("kq",), bound=1.0)
+    with pytest.raises(ParameterError, match="^budget: expected an integer >= 4"):
+        scale_problem(ev, START, ("kp",), bound=1.0, starts=(0.0, 1.0), budget=3)
+
+
+# ---------------------------------------------------------------- the one cost
+
+
+def test_one_cost_is_the_formulas_it_replaced():
+    rng = np.random.default_rng(0)
+    for rms, ch, bound in zip(rng.uniform(1e-5, 1e-3, 50), rng.uniform(0, 4e-3, 50), [2e-3] * 50):
+        old = rms * (1.0 + 100.0 * (ch / bound - 1.0)) if ch > bound else rms  # the comparison's
+        assert penalized(float(rms), float(ch) / bound, 0.0) == old  # bit for bit
+        x = ch / bound - 1.0  # the gradient tuner's: the hinge rounded over CHATTER_SMOOTH
+        smooth = 0.0 if x <= 0 else (x * x / (2 * CHATTER_SMOOTH) if x < CHATTER_SMOOTH
+                                     else x - CHATTER_SMOOTH / 2)  # fmt: skip
+        assert float(penalized(rms, ch / bound)) == pytest.approx(
+            rms * (1 + CHATTER_WEIGHT * smooth), rel=1e-14
+        )
+    assert float(chatter_hinge(-0.5)) == 0.0 and chatter_hinge(0.5, 0.0) == 0.5
+
+
+# ---------------------------------------------------------------- the one plant draw
+
+
+def test_draw_plants_nominal_first_and_disjoint_from_heldout():
+    from fricjax import sweep as sw
+
+    p = draw_plants(JOINT, 4, seed=1)
+    nom = [sw.nominal_value(JOINT, n) for n in p.names]
+    np.testing.assert_allclose(p.values[0], nom)
+    held = sw.draw_samples(sw.default_spec(), 8, seed=0)
+    assert not any(np.allclose(v, h) for v in p.values[1:] for h in held)
+    np.testing.assert_allclose(p.values[1:], sw.draw_samples(sw.default_spec(), 3, seed=1))
+    # the joints are the sweep's perturb of those rows, the nominal one the joint itself
+    js = plant_joints(JOINT, 4, seed=1)
+    assert js[0] is JOINT and len(js) == 4
+    k = p.names.index("inertia")
+    assert [float(j.inertia) for j in js[1:]] == [float(v) for v in p.values[1:, k]]
+    with pytest.raises(ParameterError, match="^plants: expected an integer >= 1"):
+        draw_plants(JOINT, 0)
+
+
+def test_draw_plants_from_an_identified_spec():
+    """A rigid joint with other inertia and encoder: the identified spec draws only what was
+    identified (the default spec's link inertia would be refused)."""
+    from fricjax.app.user_joint import identified_spec
+    from fricjax.sensor import Sensor
+
+    j = JOINT._replace(transmission=None, inertia=0.003, sensor=Sensor(4096, 150.0))
+    p = draw_plants(j, 5, spec=identified_spec({}), seed=2)
+    assert "link_inertia" not in p.names and p.values.shape[0] == 5
+    assert np.all(np.abs(p.values[1:, p.names.index("inertia")] / 0.003 - 1) <= 0.2 + 1e-12)
+    with pytest.raises(SpecError):
+        draw_plants(j, 2)  # the built-in spec perturbs a transmission this joint lacks
+    assert math.isfinite(float(plant_joints(j, 3, spec=identified_spec({}))[2].inertia))
+
+
+# ---------------------------------------------------------------- the fair comparison's starts
+
+
+def test_comparison_starts_from_seeds_and_their_file_round_trips(tmp_path):
+    """v2's starts come from seeds (recomputed by seed_gains, or the shipped run's), never
+    from a file of another procedure: every entry's fields exist, its feed-forward is the
+    joint's nominal model, and the seeds written and read back are the same gains."""
+    from fricjax.compare import SEEDS_PATH, fair_starts, load_seeds, save_seeds, v2_starts
+    from fricjax.plant import total_inertia
+
+    seeds = load_seeds()
+    assert set(seeds) == {"pd", "dob", "proposed"}
+    starts = v2_starts(JOINT, seeds)
+    J = float(total_inertia(JOINT))
+    for name, (g, fields, _order) in starts.items():
+        assert set(fields) <= set(g._fields), name
+        if hasattr(g, "ff_inertia"):
+            assert float(g.ff_inertia) == J, name
+    assert starts["pd"][0].kp == seeds["pd"].kp and starts["dob_o1"][0].inertia == J
+    save_seeds(tmp_path / "tuned_gains.json", seeds)
+    back = load_seeds(tmp_path / "tuned_gains.json")
+    from fricjax.controllers import gains_to_dict
+
+    assert all(gains_to_dict(back[k]) == gains_to_dict(seeds[k]) for k in seeds)
+    # a start of the seed stage is Table II's gains (fields tuned per family)
+    assert set(fair_starts(JOINT)) == set(seeds) and SEEDS_PATH.name == "tuned_gains.json"

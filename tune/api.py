@@ -1,0 +1,174 @@
+"""The one tuning entry point, :func:`tune`: one problem, three methods, one :class:`TuneResult`.
+
+```python
+from fricjax.tune import build_problem, tune
+
+problem = build_problem(joint, plants=4, certificate="sampled")
+result = tune(problem)                           # certified Gauss-Newton trust region
+result = tune(problem, method="nelder-mead", budget=300)
+result = tune(problem, method="cma", budget=300, certificate=None)
+```
+
+Every method minimizes the cost of :mod:`fricjax.tune.cost` on the problem's training plants
+(:mod:`fricjax.tune.plants`); ``"trust-region"`` is :func:`fricjax.tune.tuner.run_batch` (every
+accepted iterate certified), ``"nelder-mead"`` and ``"cma"`` are
+:mod:`fricjax.tune.derivative_free` (the result certified; CMA-ES needs the ``cma`` package, the
+``bench`` extra). A :class:`fricjax.tune.derivative_free.ScaleProblem` (the fair comparison's
+log-scales of gain fields) takes the derivative-free methods only.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from fricjax.tune.derivative_free import (
+    ScaleProblem,
+    problem_measure,
+    run_derivative_free,
+    scale_gains,
+    scale_measure,
+)
+from fricjax.tune.result import TuneResult
+from fricjax.tune.tuner import Problem, concrete_gains, run_batch, with_certificate
+
+from fricjax.errors import FricjaxTypeError, SpecError, message
+
+METHODS = ("trust-region", "nelder-mead", "cma")
+_PROBLEMS = object()  # ``certificate`` not given: the problem's own
+
+
+def tune(
+    problem,
+    method: str = "trust-region",
+    *,
+    certificate=_PROBLEMS,
+    budget: int | None = None,
+    step: float = math.log(2.0),
+    sigma0: float = 0.3,
+    popsize: int | None = None,
+    seed: int = 0,
+    progress=None,
+    **search,
+) -> TuneResult | list[TuneResult]:
+    """Tune ``problem`` by ``method`` (module docstring).
+
+    ``problem``: a :class:`fricjax.tune.tuner.Problem` (:func:`fricjax.tune.build_problem`) or a
+    :class:`ScaleProblem`. ``certificate``: the problem's own when not given; else any form
+    :func:`fricjax.tune.tuner.build_problem` takes (None: none). ``budget``: evaluations per
+    task of the derivative-free methods (default 150; a :class:`ScaleProblem` has its own),
+    split over the starts; the trust region counts iterations instead (``TuneSettings.steps``)
+    and takes :func:`fricjax.tune.tuner.run_batch`'s keywords (``checkpoint``, ``resume``,
+    ``stop``, ...) in ``search``. ``step`` [-]: Nelder-Mead's initial simplex step in the
+    problem's coordinates, ``sigma0`` [-] and ``popsize``: CMA-ES's, ``seed`` its random seed.
+    Returns the :class:`TuneResult` of a one-joint problem, one per joint of a problem over
+    several.
+    """
+    if method not in METHODS:
+        raise SpecError(message("method", f"one of {METHODS}", method, "e.g. 'nelder-mead'"))
+    if isinstance(problem, ScaleProblem):
+        return _tune_scaled(problem, method, certificate, budget, step, sigma0, popsize, seed,
+                            progress, search)  # fmt: skip
+    if not isinstance(problem, Problem):
+        raise FricjaxTypeError(
+            message(
+                "problem",
+                "a Problem (fricjax.tune.build_problem) or a ScaleProblem",
+                type(problem).__name__,
+                "build one with fricjax.tune.build_problem(joint, ...)",
+            )
+        )
+    if certificate is not _PROBLEMS:
+        problem = with_certificate(problem, certificate)
+    if method == "trust-region":
+        if budget is not None:
+            raise SpecError(
+                message(
+                    "budget",
+                    "None for the trust region (it counts iterations)",
+                    budget,
+                    "build the problem with settings=TuneSettings(steps=N)",
+                )
+            )
+        out = run_batch(problem, progress=progress, **search)
+    else:
+        _no_search_keywords(search, method)
+        out = [
+            _tune_task(
+                problem,
+                t,
+                method,
+                150 if budget is None else budget,
+                step,
+                sigma0,
+                popsize,
+                seed,
+                progress,
+            )  # fmt: skip
+            for t in range(len(problem.templates) or 1)
+        ]
+    return out[0] if len(out) == 1 else out
+
+
+def _no_search_keywords(search: dict, method: str) -> None:
+    if search:
+        raise SpecError(
+            message(
+                "keywords",
+                f"none of the trust region's for method={method!r}",
+                sorted(search),
+                "drop them, or use method='trust-region'",
+            )
+        )
+
+
+def _tune_task(problem: Problem, t: int, method, budget, step, sigma0, popsize, seed, progress):
+    """One task of a :class:`Problem` by a derivative-free method."""
+    templates = list(problem.templates) or [problem.start]
+    tasks = np.zeros(len(problem.x_starts), int) if problem.tasks is None else problem.tasks
+    certs = problem.certifier
+    cert = certs[t] if isinstance(certs, list | tuple) else certs
+    return run_derivative_free(
+        method,
+        problem_measure(problem.objective, t, pad=popsize if method == "cma" else None),
+        problem.x_starts[tasks == t],
+        budget=budget,
+        gains_of=lambda x: concrete_gains(templates[t], problem.layout, x),
+        names=problem.layout.names,
+        certify=cert,
+        step=step,
+        sigma0=sigma0,
+        popsize=popsize,
+        seed=seed,
+        progress=progress,
+        task=t,
+    )
+
+
+def _tune_scaled(p: ScaleProblem, method, certificate, budget, step, sigma0, popsize, seed,
+                 progress, search):  # fmt: skip
+    if method == "trust-region":
+        raise SpecError(
+            message(
+                "method",
+                "'nelder-mead' or 'cma' for a ScaleProblem (it has no gradient model)",
+                method,
+                "build a Problem with fricjax.tune.build_problem for the trust region",
+            )
+        )
+    _no_search_keywords(search, method)
+    return run_derivative_free(
+        method,
+        scale_measure(p),
+        p.x_starts,
+        budget=p.budget if budget is None else budget,
+        gains_of=lambda x: scale_gains(p.start, p.fields, x),
+        names=p.fields,
+        certify=None if certificate is _PROBLEMS else certificate,
+        step=step,
+        sigma0=sigma0,
+        popsize=popsize,
+        seed=seed,
+        progress=progress,
+        bound=p.bound,
+    )
