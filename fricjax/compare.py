@@ -251,11 +251,20 @@ def _controller(gains, order):
 
 
 def fair_comparison_v2(
-    joint, settings: V2Settings | None = None, *, names=None, seeds=None, progress=None, log=None
+    joint,
+    settings: V2Settings | None = None,
+    *,
+    names=None,
+    seeds=None,
+    spec=None,
+    progress=None,
+    log=None,
 ) -> dict:
     """Tune every controller of :func:`v2_starts` nominally and robustly (module docstring).
 
-    ``seeds``: the starts' gains (default :func:`seed_gains`, recomputed). Returns
+    ``seeds``: the starts' gains (default :func:`seed_gains`, recomputed); ``spec``: the sweep
+    spec of the training draws (default ``default_spec(settings.width)``; an identified joint's
+    :func:`fricjax.app.user_joint.identified_spec`, say). Returns
     ``{"settings": ..., "chatter_bound": ..., "seeds": {name: gains}, "controllers": {name:
     {"order", "fields", "nominal": gains, "robust": gains, "train": {...}}}}``; the DOB orders
     are kept under ``dob_o<k>`` and the strongest (lowest robust training cost) is copied to
@@ -282,7 +291,10 @@ def fair_comparison_v2(
         "seeds": dict(seeds),
         "controllers": {},
     }
-    plants = {"nominal": _plants(joint, 1, settings), "robust": _plants(joint, None, settings)}
+    plants = {
+        "nominal": _plants(joint, 1, settings, spec),
+        "robust": _plants(joint, None, settings, spec),
+    }
     for name in keep:
         start, fields, order = starts[name]
         ctrl = _controller(start, order)
@@ -299,12 +311,13 @@ def fair_comparison_v2(
     return pick_dob(out)
 
 
-def _plants(joint, n, settings: V2Settings):
+def _plants(joint, n, settings: V2Settings, spec=None):
     """The training plants: the nominal joint alone (``n = 1``) or ``n_train`` plants."""
     from fricjax.tune import draw_plants
 
-    return draw_plants(joint, settings.n_train if n is None else n, width=settings.width,
-                       seed=settings.train_seed, noise_key=settings.noise_key)  # fmt: skip
+    return draw_plants(joint, settings.n_train if n is None else n, spec=spec,
+                       width=settings.width, seed=settings.train_seed,
+                       noise_key=settings.noise_key)  # fmt: skip
 
 
 def _train_record(res, t0: float) -> dict:
@@ -320,7 +333,9 @@ def _train_record(res, t0: float) -> dict:
     }
 
 
-def refine_v2(joint, result: dict, name: str, settings: V2Settings | None = None, log=None):
+def refine_v2(
+    joint, result: dict, name: str, settings: V2Settings | None = None, log=None, spec=None
+):
     """A second round of the same procedure and budget for the entry ``name`` of ``result``,
     each tuning (nominal, robust) starting from its own first-round gains; adds the entry
     ``<name>_r2`` (used for the DOB baseline only: more effort for the baseline than for
@@ -335,7 +350,7 @@ def refine_v2(joint, result: dict, name: str, settings: V2Settings | None = None
     new = {"order": e["order"], "fields": list(e["fields"]), "train": {}, "refines": name}
     for mode, n in (("nominal", 1), ("robust", None)):
         t = time.perf_counter()
-        res = tune_entry(joint, ctrl, ref, _plants(joint, n, settings), e[mode], e["fields"],
+        res = tune_entry(joint, ctrl, ref, _plants(joint, n, settings, spec), e[mode], e["fields"],
                          budget=settings.budget, bound=bound, starts=(0.0,))  # fmt: skip
         new[mode] = res.gains
         new["train"][mode] = _train_record(res, t)

@@ -206,3 +206,31 @@ def test_comparison_starts_from_seeds_and_their_file_round_trips(tmp_path):
     assert all(gains_to_dict(back[k]) == gains_to_dict(seeds[k]) for k in seeds)
     # a start of the seed stage is Table II's gains (fields tuned per family)
     assert set(fair_starts(JOINT)) == set(seeds) and SEEDS_PATH.name == "tuned_gains.json"
+
+
+def test_comparison_tuning_scores_what_each_plant_measures_alone():
+    """The comparison's tuner (fricjax.compare.tune_entry) on 2 training plants: its per-plant
+    RMS and chatter are those of each plant simulated alone (the sweep's perturb of the joint,
+    its own noise key), and its cost is their mean RMS (feasible: under the bound)."""
+    import jax
+
+    from fricjax.compare import tune_entry
+    from fricjax.controllers import controller_for
+    from fricjax.metrics import chatter, default_chatter_bound
+    from fricjax.reference import paper_reference
+    from fricjax.simulate import rms_error, simulate
+    from fricjax.sweep.sampling import perturb
+
+    ref = paper_reference(duration=1.0)
+    pl = draw_plants(JOINT, 2, seed=1)
+    bound = default_chatter_bound(JOINT)
+    res = tune_entry(JOINT, controller_for(START), ref, pl, START, ("kp", "kd"), budget=6,
+                     bound=bound, starts=(0.0,))  # fmt: skip
+    assert res.n_sims <= 6 and res.rms_plants.shape == (2,)
+    for i in range(2):
+        j = perturb(JOINT, dict(zip(pl.names, map(float, pl.values[i]))))
+        tr = simulate(j, controller_for(START), res.gains, ref, key=jax.numpy.asarray(pl.keys[i]))
+        assert float(rms_error(tr)) == pytest.approx(res.rms_plants[i], rel=1e-9)
+        assert float(chatter(tr)) == pytest.approx(res.chatter_plants[i], rel=1e-9)
+    assert res.chatter_plants.max() <= bound
+    assert res.cost_final == pytest.approx(float(np.mean(res.rms_plants)), rel=1e-15)

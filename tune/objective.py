@@ -137,34 +137,12 @@ def stack(trees):
         ) from err
 
 
-def make_batch_objective(
-    templates: Sequence[Any],
-    plants: Sequence[Sequence[Any]],
-    lay,
-    reference,
-    *,
-    seeds: int = 1,
-    key=None,
-    t0: float = 0.5,
-    chatter_bound: float | Sequence[float],
-    effort_weight: float = 0.0,
-    robust: str = "mean",
-    cvar_alpha: float = 0.25,
-    dt: float = 1e-3,
-    substeps: int = 10,
-) -> BatchObjective:
-    """The objective of the module docstring, jitted.
-
-    ``templates``: one gains NamedTuple per task; ``plants``: per task a list of ``N``
-    :class:`fricjax.plant.Joint` (the same ``N`` for all); ``lay``: the shared layout;
-    ``seeds``: noise seeds ``K`` per plant (seed ``k`` is ``fold_in(key, k)``, the same for
-    every task and plant: common random numbers); ``chatter_bound`` [N m] one per task or one
-    for all; ``dt`` [s] the control period.
-    """
-    from fricjax.tune.coordinates import unpack
-
+def _check_tasks(templates, plants, reference, dt, substeps, seeds, robust, cvar_alpha,
+                 chatter_bound):  # fmt: skip
+    """``(controller, bounds (n_tasks,) [N m])`` of :func:`make_batch_objective`'s inputs,
+    checked before anything is traced (one-line errors naming the input)."""
     from fricjax.controllers.serialize import controller_for
-    from fricjax.simulate import _check_inputs, _simulate
+    from fricjax.simulate import _check_inputs
 
     if robust not in ("mean", "cvar"):
         raise SpecError(message("robust", "'mean' or 'cvar'", robust, "use 'mean'"))
@@ -204,6 +182,40 @@ def make_batch_objective(
     bounds = np.broadcast_to(np.asarray(chatter_bound, float), (n_tasks,)).copy()
     if not np.all(bounds > 0):
         raise ParameterError(message("chatter_bound", "> 0 [N m]", bounds.tolist(), "e.g. 2e-3"))
+    return controller, bounds
+
+
+def make_batch_objective(
+    templates: Sequence[Any],
+    plants: Sequence[Sequence[Any]],
+    lay,
+    reference,
+    *,
+    seeds: int = 1,
+    key=None,
+    t0: float = 0.5,
+    chatter_bound: float | Sequence[float],
+    effort_weight: float = 0.0,
+    robust: str = "mean",
+    cvar_alpha: float = 0.25,
+    dt: float = 1e-3,
+    substeps: int = 10,
+) -> BatchObjective:
+    """The objective of the module docstring, jitted.
+
+    ``templates``: one gains NamedTuple per task; ``plants``: per task a list of ``N``
+    :class:`fricjax.plant.Joint` (the same ``N`` for all); ``lay``: the shared layout;
+    ``seeds``: noise seeds ``K`` per plant (seed ``k`` is ``fold_in(key, k)``, the same for
+    every task and plant: common random numbers); ``chatter_bound`` [N m] one per task or one
+    for all; ``dt`` [s] the control period.
+    """
+    from fricjax.tune.coordinates import unpack
+
+    from fricjax.simulate import _simulate
+
+    controller, bounds = _check_tasks(templates, plants, reference, dt, substeps, seeds,
+                                      robust, cvar_alpha, chatter_bound)  # fmt: skip
+    n_tasks, n_plants = len(templates), len(plants[0])
     K, N = int(seeds), n_plants
     # runs m = plant * K + seed
     jb = stack([stack([p for p in ps for _ in range(K)]) for ps in plants])  # (tasks, M, ...)

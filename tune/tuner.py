@@ -241,6 +241,97 @@ def _describe_cert(c):
     return f"{getattr(c, '__module__', '')}.{getattr(c, '__qualname__', repr(c))}"
 
 
+def _joints_and_templates(joint, start):
+    """``(joints, templates)`` of :func:`build_problem`'s ``joint`` and ``start``, checked."""
+    from fricjax.controllers.presets import table2_proposed
+    from fricjax.plant import paper_joint
+
+    if isinstance(joint, list | tuple) and not hasattr(joint, "_fields"):  # a Joint is a tuple
+        joints = list(joint)
+    else:
+        joints = [paper_joint() if joint is None else joint]
+    if not joints:
+        raise SpecError(message("joint", "at least one joint", "[]", "pass a joint"))
+    if start is None:
+        templates = [table2_proposed(j) for j in joints]
+    elif callable(start) and not hasattr(start, "_fields"):
+        templates = [start(j) for j in joints]
+    elif isinstance(start, list | tuple) and not hasattr(start, "_fields"):
+        templates = list(start)
+    else:
+        templates = [start] * len(joints)
+    if len(templates) != len(joints):
+        raise SpecError(
+            message(
+                "start", f"one gains per joint ({len(joints)})", len(templates), "pass one each"
+            )
+        )
+    for g in templates:
+        validate_gains(g)
+    return joints, templates
+
+
+def _layout_of(templates, params) -> Layout:
+    """The shared layout of ``params`` (default :data:`DEFAULT_PARAMS`) over every template."""
+    params = DEFAULT_PARAMS.get(type(templates[0])) if params is None else params
+    if params is None:
+        raise FricjaxTypeError(
+            message(
+                "params",
+                f"the gain fields to tune for {type(templates[0]).__name__}",
+                None,
+                f"pass params=[...], field names of {templates[0]._fields}",
+            )
+        )
+    params = [_as_param(templates[0], p) for p in params]
+    lay = layout(templates[0], params)
+    for i, g in enumerate(templates[1:], 1):
+        if layout(g, params).names != lay.names:
+            raise SpecError(
+                message(
+                    f"joint {i}",
+                    f"the tuned entries of joint 0 {lay.names}",
+                    layout(g, params).names,
+                    "tune joints whose gains have the same non-zero entries together",
+                )
+            )
+    return lay
+
+
+def _describe_problem(joints, templates, reference, lay, X, bounds, desc_c, settings, *,
+                      plants, seeds, robust, cvar_alpha, effort_weight, t0, seed,
+                      plant_spec):  # fmt: skip
+    """The settings of a problem (what :func:`problem_hash` hashes)."""
+    from fricjax.controllers.serialize import gains_to_dict
+
+    jl = lambda j: jax.tree_util.tree_map(lambda a: np.asarray(a, float).tolist(), j)  # noqa: E731
+    desc = {
+        "joint": jl(joints[0]) if len(joints) == 1 else [jl(j) for j in joints],
+        "reference_sha": hashlib.sha256(
+            np.ascontiguousarray(np.stack([np.asarray(reference.t), np.asarray(reference.q)]))
+        ).hexdigest(),
+        "start": gains_to_dict(templates[0])
+        if len(joints) == 1
+        else [gains_to_dict(g) for g in templates],
+        "params": [list(p) for p in lay.params],
+        "x_starts": X.tolist(),
+        "plants": plants,
+        "seeds": seeds,
+        "robust": robust,
+        "cvar_alpha": cvar_alpha,
+        "effort_weight": effort_weight,
+        "chatter_bound": bounds[0] if len(bounds) == 1 else bounds,
+        "certificate": desc_c,
+        "settings": {k: v for k, v in settings._asdict().items() if k != "steps"},
+        "method": "gauss-newton trust region (fricjax.tune.optimizer)",
+        "t0": t0,
+        "seed": seed,
+    }
+    if plant_spec is not None:  # (absent otherwise: the hash of a default problem is kept)
+        desc["plant_spec"] = repr(plant_spec)
+    return desc
+
+
 def build_problem(
     joint=None,
     *,
@@ -290,10 +381,7 @@ def build_problem(
     """
     from fricjax.tune.objective import make_batch_objective
 
-    from fricjax.controllers.presets import table2_proposed
-    from fricjax.controllers.serialize import gains_to_dict
     from fricjax.metrics import default_chatter_bound
-    from fricjax.plant import paper_joint
     from fricjax.reference import paper_reference
 
     if mode != "forward":
@@ -301,51 +389,9 @@ def build_problem(
             message("mode", "'forward' (the tuner's model is forward-mode)", mode, "omit mode")
         )
     settings = TuneSettings() if settings is None else settings
-    if isinstance(joint, list | tuple) and not hasattr(joint, "_fields"):  # a Joint is a tuple
-        joints = list(joint)
-    else:
-        joints = [paper_joint() if joint is None else joint]
-    if not joints:
-        raise SpecError(message("joint", "at least one joint", "[]", "pass a joint"))
-    if start is None:
-        templates = [table2_proposed(j) for j in joints]
-    elif callable(start) and not hasattr(start, "_fields"):
-        templates = [start(j) for j in joints]
-    elif isinstance(start, list | tuple) and not hasattr(start, "_fields"):
-        templates = list(start)
-    else:
-        templates = [start] * len(joints)
-    if len(templates) != len(joints):
-        raise SpecError(
-            message(
-                "start", f"one gains per joint ({len(joints)})", len(templates), "pass one each"
-            )
-        )
-    for g in templates:
-        validate_gains(g)
+    joints, templates = _joints_and_templates(joint, start)
     reference = paper_reference() if reference is None else reference
-    params = DEFAULT_PARAMS.get(type(templates[0])) if params is None else params
-    if params is None:
-        raise FricjaxTypeError(
-            message(
-                "params",
-                f"the gain fields to tune for {type(templates[0]).__name__}",
-                None,
-                f"pass params=[...], field names of {templates[0]._fields}",
-            )
-        )
-    params = [_as_param(templates[0], p) for p in params]
-    lay = layout(templates[0], params)
-    for i, g in enumerate(templates[1:], 1):
-        if layout(g, params).names != lay.names:
-            raise SpecError(
-                message(
-                    f"joint {i}",
-                    f"the tuned entries of joint 0 {lay.names}",
-                    layout(g, params).names,
-                    "tune joints whose gains have the same non-zero entries together",
-                )
-            )
+    lay = _layout_of(templates, params)
     if isinstance(chatter_bound, list | tuple):  # one per joint
         bounds = [float(b) for b in chatter_bound]
     else:
@@ -373,31 +419,10 @@ def build_problem(
     X0 = [start_offsets(lay, pack(g, lay), starts, seed=seed) for g in templates]
     X = np.concatenate(X0)
     tasks = np.repeat(np.arange(len(joints)), starts)
-    jl = lambda j: jax.tree_util.tree_map(lambda a: np.asarray(a, float).tolist(), j)  # noqa: E731
-    desc = {
-        "joint": jl(joints[0]) if len(joints) == 1 else [jl(j) for j in joints],
-        "reference_sha": hashlib.sha256(
-            np.ascontiguousarray(np.stack([np.asarray(reference.t), np.asarray(reference.q)]))
-        ).hexdigest(),
-        "start": gains_to_dict(templates[0])
-        if len(joints) == 1
-        else [gains_to_dict(g) for g in templates],
-        "params": [list(p) for p in lay.params],
-        "x_starts": X.tolist(),
-        "plants": plants,
-        "seeds": seeds,
-        "robust": robust,
-        "cvar_alpha": cvar_alpha,
-        "effort_weight": effort_weight,
-        "chatter_bound": bounds[0] if len(bounds) == 1 else bounds,
-        "certificate": desc_c,
-        "settings": {k: v for k, v in settings._asdict().items() if k != "steps"},
-        "method": "gauss-newton trust region (fricjax.tune.optimizer)",
-        "t0": t0,
-        "seed": seed,
-    }
-    if plant_spec is not None:  # (absent otherwise: the hash of a default problem is kept)
-        desc["plant_spec"] = repr(plant_spec)
+    desc = _describe_problem(joints, templates, reference, lay, X, bounds, desc_c, settings,
+                             plants=plants, seeds=seeds, robust=robust, cvar_alpha=cvar_alpha,
+                             effort_weight=effort_weight, t0=t0, seed=seed,
+                             plant_spec=plant_spec)  # fmt: skip
     return Problem(
         templates[0],
         lay,
