@@ -25,3 +25,8 @@ __all__ = [
     "tune",
     "tuned_to_json",
 ]
+
+# fricjax.tune(...) runs tune (fricjax._api, the top-level API)
+from fricjax._api import callable_module  # noqa: E402
+
+callable_module(__name__)
