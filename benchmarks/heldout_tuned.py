@@ -2,7 +2,7 @@
 
     python benchmarks/heldout_tuned.py tuned.json N SEED
 
-Draws ``N`` joints from the file's identified spec (``fricjax.app.user_joint.identified_spec``,
+Draws ``N`` joints from the file's identified spec (``fricjax.sweep.identified_spec``,
 the sweep's sampler, ``SEED``; use a seed other than the tuner's 0 so that no training plant is
 among them), runs the file's gains on each over 10 s of the log's ``q_ref`` (one noise seed per
 joint, ``fricjax.batch.simulate_batch``) and prints the RMS median and p95, the chatter median and
@@ -18,13 +18,14 @@ import jax
 import numpy as np
 
 from fricjax.app.drive_cli import resolve_drive, resolve_reference
-from fricjax.app.user_joint import identified_spec, joint_from_params
+from fricjax.app.user_joint import joint_from_params
 from fricjax.batch import simulate_batch
 from fricjax.controllers.serialize import controller_for
 from fricjax.design.synthesize import controller_from_json
 from fricjax.metrics import chatter, drive_chatter_bound
 from fricjax.simulate import rms_error
 from fricjax.sweep.sampling import draw_samples, perturb, validate_spec
+from fricjax.sweep.specs import identified_spec
 
 f = sys.argv[1]
 n = int(sys.argv[2])

@@ -264,7 +264,7 @@ def fair_comparison_v2(
 
     ``seeds``: the starts' gains (default :func:`seed_gains`, recomputed); ``spec``: the sweep
     spec of the training draws (default ``default_spec(settings.width)``; an identified joint's
-    :func:`fricjax.app.user_joint.identified_spec`, say). Returns
+    :func:`fricjax.sweep.identified_spec`, say). Returns
     ``{"settings": ..., "chatter_bound": ..., "seeds": {name: gains}, "controllers": {name:
     {"order", "fields", "nominal": gains, "robust": gains, "train": {...}}}}``; the DOB orders
     are kept under ``dob_o<k>`` and the strongest (lowest robust training cost) is copied to

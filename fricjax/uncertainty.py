@@ -10,7 +10,7 @@ measured where it did, else a stated relative width), is what every consumer rea
   continuous``): the absolute half-widths ``(dsigma0, dd0)`` of the fuzzy model's ``sigma0``
   [N m/rad] and ``d0`` [N m s/rad] (:func:`continuous_box`);
 * the sweep and the tuner's training plants: a uniform draw over each interval
-  (:func:`fricjax.app.user_joint.identified_spec`, the built-in joint's ``default_spec``).
+  (:func:`fricjax.sweep.identified_spec`, the built-in joint's ``default_spec``).
 
 Entries are relative deviations: ``name -> (down, up)``, the value within ``nominal * [1 - down,
 1 + up]`` (kept as deviations so that a stated ``+-0.2`` stays exactly 0.2). The identified

@@ -95,7 +95,7 @@ def test_tuner_plants_from_an_identified_spec():
     identified spec draws only what was identified."""
     from fricjax.tune import plant_joints
 
-    from fricjax.app.user_joint import identified_spec
+    from fricjax.sweep.specs import identified_spec
 
     j = _rigid_joint()._replace(friction=paper_joint().friction, transmission=None, inertia=0.005)
     ps = plant_joints(j, 4, spec=identified_spec({}), seed=3)

@@ -168,8 +168,8 @@ def test_draw_plants_nominal_first_and_disjoint_from_heldout():
 def test_draw_plants_from_an_identified_spec():
     """A rigid joint with other inertia and encoder: the identified spec draws only what was
     identified (the default spec's link inertia would be refused)."""
-    from fricjax.app.user_joint import identified_spec
     from fricjax.sensor import Sensor
+    from fricjax.sweep.specs import identified_spec
 
     j = JOINT._replace(transmission=None, inertia=0.003, sensor=Sensor(4096, 150.0))
     p = draw_plants(j, 5, spec=identified_spec({}), seed=2)

@@ -115,7 +115,7 @@ def test_report_warns_on_implausible_fit():
 
 
 def test_identified_spec_perturbs_only_what_the_joint_has():
-    from fricjax.app.user_joint import identified_spec
+    from fricjax.sweep.specs import identified_spec
 
     unc = {"sigma0_interval": [1.0e6, 5.0e6], "sigma0_identifiable": True}
     s = identified_spec({"fuzzy": {"sigma0": 2.0e6}, "uncertainty": unc})
@@ -132,8 +132,8 @@ def test_one_uncertainty_box_feeds_the_continuous_lmi_the_sampled_certificate_an
     the sampled certificate's half-width (its larger side) and the sweep's draw."""
     from examples import params_dict
 
-    from fricjax.app.user_joint import identified_spec
     from fricjax.design.synthesize import params_from_json
+    from fricjax.sweep.specs import identified_spec
     from fricjax.uncertainty import sampled_box, uncertainty_box
 
     d = params_dict()

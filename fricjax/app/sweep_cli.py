@@ -24,7 +24,6 @@ from fricjax import sweep as sw
 from fricjax.app.cliargs import input_file, number, output_dir
 from fricjax.app.drive_cli import add_drive_args, resolve_drive, resolve_reference
 from fricjax.app.user_joint import (
-    identified_spec,
     joint_from_params,
     scaled_baselines,
     scaled_proposed,
@@ -41,7 +40,7 @@ from fricjax.errors import SpecError, message
 from fricjax.formats import kind_of, read_json
 from fricjax.io import check_outputs, reading
 from fricjax.plant import paper_joint
-from fricjax.sweep.specs import Spec
+from fricjax.sweep.specs import Spec, identified_spec
 
 
 def register(subparsers) -> None:

@@ -288,8 +288,8 @@ def run(args) -> int:
     cert, box = _certificate(args)
     plant_spec, bounds = None, None
     if args.params:  # robust over what was identified; the bound the drive sets
-        from fricjax.app.user_joint import identified_spec
         from fricjax.metrics import drive_chatter_bound
+        from fricjax.sweep.specs import identified_spec
 
         plant_spec = [identified_spec(d) for d in pdicts]
         bounds = [drive_chatter_bound(j, reference, dt=spec.dt) for j in joints]

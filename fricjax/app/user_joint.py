@@ -7,10 +7,6 @@ and the starts and baselines scaled to the joint (application layer).
 
 * :func:`plant_block`: the compact copy of a params file (``"plant"`` in controller.json /
   tuned.json) with the drive used, so ``sweep`` needs no other file.
-* :func:`identified_spec`: inertia, Coulomb and static levels, viscous, Stribeck velocity
-  +-``width``; ``sigma0`` uniform over its identified interval (``uncertainty.sigma0_interval``)
-  if there is one, else +-``width``. Never a link inertia, gear stiffness or damping of a rigid
-  drive, nor a ripple or ``sigma1`` the joint does not have.
 * :func:`scaled_baselines`: Table II's PD (and the DOB on it) with ``k_p``, ``k_d`` scaled by
   ``J / J_builtin``: the same closed-loop bandwidth on the user's inertia.
 """
@@ -26,8 +22,6 @@ from fricjax.drivespec import apply_drive, drive_to_json
 from fricjax.identify.params import load_params, params_to_joint
 from fricjax.io import reading
 from fricjax.plant import paper_joint, total_inertia
-from fricjax.sweep.specs import Spec, relative, uniform
-from fricjax.uncertainty import uncertainty_box
 
 PLANT_KEYS = (
     "format",
@@ -56,26 +50,6 @@ def joint_from_params(params: dict, spec):
     """The rigid (LuGre) joint of a params dict with the drive ``spec``."""
 
     return apply_drive(params_to_joint(params), spec)
-
-
-def identified_spec(params: dict, width: float = 0.2):
-    """A :class:`fricjax.sweep.Spec` over what was identified: the inertia, the Coulomb and
-    static levels, the viscous coefficient, the Stribeck velocity and ``sigma0``, each drawn
-    uniformly over its interval of the joint's uncertainty box
-    (:func:`fricjax.uncertainty.uncertainty_box`: ``sigma0`` over identify's interval where the
-    reversals bound it, the others at the stated ``+-width``)."""
-
-    box = uncertainty_box(params, width=width)
-    p = {n: relative(width) for n in IDENTIFIED}
-    if box.source["sigma0"] == "identified":  # asymmetric: drawn over the interval itself
-        down, up = box.intervals["sigma0"]
-        s0 = float(params["fuzzy"]["sigma0"])
-        p["sigma0"] = uniform((1.0 - down) * s0, (1.0 + up) * s0)
-    return Spec(p)
-
-
-#: The parameters an identified joint's sweep perturbs (the model identify fits).
-IDENTIFIED = ("inertia", "coulomb", "static", "viscous", "stribeck_velocity", "sigma0")
 
 
 def scaled_baselines(joint):

@@ -9,6 +9,7 @@ from typing import Any, NamedTuple
 
 from fricjax.design.sampled_model import BOX_PARAMETERS
 from fricjax.errors import SpecError, message
+from fricjax.uncertainty import uncertainty_box
 
 # --------------------------------------------------------------------------------------------
 # Parameters and distributions
@@ -124,6 +125,28 @@ def default_spec(width: float = 0.2) -> Spec:
     """Every plant parameter (mechanics and friction, :data:`DEFAULT_PARAMETERS`) uniform within
     ``+-width`` of its nominal value; sensor, noise and reference nominal."""
     return Spec({name: relative(width) for name in DEFAULT_PARAMETERS})
+
+
+def identified_spec(params: dict, width: float = 0.2):
+    """A :class:`Spec` over what identify measured, for an identified joint's sweep and training
+    plants (never a link inertia, gear stiffness or damping of a rigid drive, nor a ripple or
+    ``sigma1`` the joint does not have): the inertia, the Coulomb and
+    static levels, the viscous coefficient, the Stribeck velocity and ``sigma0``, each drawn
+    uniformly over its interval of the joint's uncertainty box
+    (:func:`fricjax.uncertainty.uncertainty_box`: ``sigma0`` over identify's interval where the
+    reversals bound it, the others at the stated ``+-width``)."""
+
+    box = uncertainty_box(params, width=width)
+    p = {n: relative(width) for n in IDENTIFIED}
+    if box.source["sigma0"] == "identified":  # asymmetric: drawn over the interval itself
+        down, up = box.intervals["sigma0"]
+        s0 = float(params["fuzzy"]["sigma0"])
+        p["sigma0"] = uniform((1.0 - down) * s0, (1.0 + up) * s0)
+    return Spec(p)
+
+
+#: The parameters an identified joint's sweep perturbs (the model identify fits).
+IDENTIFIED = ("inertia", "coulomb", "static", "viscous", "stribeck_velocity", "sigma0")
 
 
 def spec_from_json(d: Mapping[str, Any]) -> Spec:
