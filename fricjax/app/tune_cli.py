@@ -285,7 +285,7 @@ def run(args) -> int:
     from fricjax.drivespec import units
 
     u = units(spec.kind)
-    cert, box = _certificate(args)
+    cert, box = _certificate(args, pdicts)
     plant_spec, bounds = None, None
     if args.params:  # robust over what was identified; the bound the drive sets
         from fricjax.metrics import drive_chatter_bound
@@ -400,12 +400,14 @@ def _leave_out_as_the_start(prob, nodes) -> None:
             c.describe["excluded_nodes"] = sorted(c.excluded)
 
 
-def _certificate(args):
+def _certificate(args, pdicts):
     """``(certificate, box)`` for :func:`fricjax.tune.tuner.build_problem` from the flags; a
-    continuous-LMI flag without ``--certificate continuous`` is refused in one line."""
+    continuous-LMI flag without ``--certificate continuous`` is refused in one line. The sampled
+    box is the joints' uncertainty box (:mod:`fricjax.uncertainty`: identified where identify
+    bounded a parameter, else ``--box-width``; over several PARAMS files, the widest of each)."""
     from fricjax.app.cliargs import refuse_flags
-    from fricjax.design.sampled_model import default_box
     from fricjax.tune.tuner import Certificate
+    from fricjax.uncertainty import sampled_box, uncertainty_box
 
     if args.certificate != "continuous":
         refuse_flags(
@@ -421,7 +423,10 @@ def _certificate(args):
         )
         if args.certificate == "none":
             return None, None
-        return args.certificate, default_box(args.box_width) if args.box_width > 0 else {}
+        if args.box_width <= 0:
+            return args.certificate, {}
+        boxes = [sampled_box(uncertainty_box(d, width=args.box_width)) for d in pdicts]
+        return args.certificate, {k: max(b[k] for b in boxes) for k in boxes[0]}
     cert = Certificate(
         args.friction or "estimate",
         float(args.dsigma0 or 0.0),
