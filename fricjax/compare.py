@@ -53,15 +53,35 @@ import importlib.resources
 import math
 import time
 from collections.abc import Sequence
+from pathlib import Path
 from typing import NamedTuple
 
 import jax
 import jax.numpy as jnp
 import numpy as np
 
+from fricjax import formats
+from fricjax import sweep as sw
+from fricjax.controllers.feedforward import fuzzy_ff_gains
+from fricjax.controllers.presets import (
+    TABLE2_DOB_CUTOFF,
+    TABLE2_PD,
+    table2_dob,
+    table2_proposed,
+)
+from fricjax.controllers.serialize import (
+    controller_for,
+    controller_from_dict,
+    gains_from_dict,
+    gains_to_dict,
+)
 from fricjax.errors import ParameterError, message
 from fricjax.metrics import chatter, default_chatter_bound
+from fricjax.plant import paper_joint, total_inertia
+from fricjax.reference import paper_reference
 from fricjax.simulate import Controller, rms_error, simulate
+from fricjax.sweep.sampling import perturb
+from fricjax.tune import draw_plants, scale_problem, tune
 
 #: The shipped tuned gains (``fricjax demo --retune`` writes a fresh copy to its output).
 TUNED_V2_PATH = importlib.resources.files("fricjax") / "data" / "tuned_v2.json"
@@ -95,7 +115,6 @@ def make_evaluator(joint, controller: Controller, reference, plants, t0=0.5):
     """A jitted ``f(gains) -> (rms (N,), chatter (N,), diverged (N,))`` over the plants
     ``perturb(joint, plants.values[i])`` with noise ``plants.keys[i]`` (vmap);
     ``plants``: :func:`fricjax.tune.draw_plants`."""
-    from fricjax.sweep.sampling import perturb
 
     values = jnp.asarray(plants.values)
     keys = jnp.asarray(plants.keys)
@@ -118,7 +137,6 @@ def tune_entry(joint, controller, reference, plants, start, fields, *, budget, b
     """One tuning of the procedure (module docstring): :func:`fricjax.tune.tune` by Nelder-Mead
     of the log-scales of ``fields`` of ``start`` on ``plants``; its
     :class:`fricjax.tune.TuneResult`."""
-    from fricjax.tune import scale_problem, tune
 
     ev = make_evaluator(joint, controller, reference, plants)
     p = scale_problem(ev, start, fields, bound=bound, starts=starts, budget=budget)
@@ -131,13 +149,6 @@ def fair_starts(joint, *, dob_cutoff: float | None = None) -> dict:
     inertia, the DOB uses the joint's inertia, viscous coefficient and delay as its nominal
     model, the proposed controller Table II's gains on the fuzzy model of the joint's Stribeck
     curve."""
-    from fricjax.controllers.presets import (
-        TABLE2_DOB_CUTOFF,
-        TABLE2_PD,
-        table2_dob,
-        table2_proposed,
-    )
-    from fricjax.plant import total_inertia
 
     J = float(total_inertia(joint))
     cutoff = TABLE2_DOB_CUTOFF if dob_cutoff is None else dob_cutoff
@@ -156,9 +167,6 @@ def seed_gains(joint, settings: V2Settings | None = None, *, progress=None, log=
     nominal joint over the paper reference by :func:`tune_entry` (``seed_budget`` evaluations,
     starts ``seed_starts``, noise key ``noise_key``, the scored chatter bound): the recomputed
     starts of :func:`v2_starts` (about 20 s on 2 cores)."""
-    from fricjax.controllers.serialize import controller_for
-    from fricjax.reference import paper_reference
-    from fricjax.tune import draw_plants
 
     settings = V2Settings() if settings is None else settings
     ref = paper_reference()
@@ -176,9 +184,6 @@ def seed_gains(joint, settings: V2Settings | None = None, *, progress=None, log=
 
 def save_seeds(path, seeds: dict, settings: V2Settings | None = None, joint=None) -> None:
     """Write :func:`seed_gains`'s gains (:func:`fricjax.formats.write`, kind ``tuned_gains``)."""
-    from fricjax import formats
-    from fricjax.controllers.serialize import gains_to_dict
-    from fricjax.plant import paper_joint
 
     st = V2Settings() if settings is None else settings
     joint = paper_joint() if joint is None else joint
@@ -200,8 +205,6 @@ def load_seeds(path=None) -> dict:
     """``{pd, dob, proposed}`` gains of a :func:`save_seeds` file (default the shipped run's
     seeds, ``fricjax/data/tuned_gains.json``): ``fair_comparison_v2(joint, seeds=load_seeds())``
     starts where the shipped run started."""
-    from fricjax import formats
-    from fricjax.controllers.serialize import gains_from_dict
 
     d = formats.read("tuned_gains", SEEDS_PATH if path is None else path)
     return {k: gains_from_dict(g) for k, g in d["gains"].items()}
@@ -213,8 +216,6 @@ def v2_starts(joint, seeds: dict | None = None) -> dict:
     ``seeds``: ``{pd, dob, proposed}`` gains whose parts start every controller (default
     :func:`seed_gains` of ``joint``, recomputed).
     """
-    from fricjax.controllers.feedforward import fuzzy_ff_gains
-    from fricjax.plant import total_inertia
 
     seeds = seed_gains(joint) if seeds is None else seeds
     J = float(total_inertia(joint))
@@ -245,7 +246,6 @@ def v2_starts(joint, seeds: dict | None = None) -> dict:
 
 
 def _controller(gains, order):
-    from fricjax.controllers.serialize import controller_for
 
     return controller_for(gains, dob_order=order or 2)
 
@@ -270,7 +270,6 @@ def fair_comparison_v2(
     are kept under ``dob_o<k>`` and the strongest (lowest robust training cost) is copied to
     ``"dob"``.
     """
-    from fricjax.reference import paper_reference
 
     settings = V2Settings() if settings is None else settings
     ref = paper_reference(duration=settings.duration)
@@ -313,7 +312,6 @@ def fair_comparison_v2(
 
 def _plants(joint, n, settings: V2Settings, spec=None):
     """The training plants: the nominal joint alone (``n = 1``) or ``n_train`` plants."""
-    from fricjax.tune import draw_plants
 
     return draw_plants(joint, settings.n_train if n is None else n, spec=spec,
                        width=settings.width, seed=settings.train_seed,
@@ -340,7 +338,6 @@ def refine_v2(
     each tuning (nominal, robust) starting from its own first-round gains; adds the entry
     ``<name>_r2`` (used for the DOB baseline only: more effort for the baseline than for
     fricjax's controllers). Returns ``result``."""
-    from fricjax.reference import paper_reference
 
     settings = V2Settings() if settings is None else settings
     ref = paper_reference(duration=settings.duration)
@@ -392,8 +389,6 @@ def merge_v2(parts: Sequence[dict]) -> dict:
 
 def save_v2(path, result: dict, extra: dict | None = None) -> None:
     """Write :func:`fair_comparison_v2`'s result (gains in the ``gains_to_dict`` format)."""
-    from fricjax import formats
-    from fricjax.controllers.serialize import gains_to_dict
 
     ctrls = {}
     for name, e in result["controllers"].items():
@@ -421,8 +416,6 @@ def load_v2(path=None) -> dict:
     """The v2 data file (:func:`fricjax.formats.read`, kind ``tuned_v2``): ``{"settings",
     "chatter_bound", "controllers": {name: {"nominal": (controller, gains), "robust":
     (controller, gains), ...}}, ...}``."""
-    from fricjax import formats
-    from fricjax.controllers.serialize import controller_from_dict
 
     d = formats.read("tuned_v2", TUNED_V2_PATH if path is None else path)
     for e in d["controllers"].values():
@@ -465,7 +458,6 @@ def score_seeds(joint, controller, gains_list: Sequence, reference, seeds: Seque
 def score_heldout(controllers: dict, n_samples: int, seed: int, *, joint=None, width=0.2):
     """:func:`fricjax.sweep.run_sweep` of ``{name: (controller, gains)}`` on ``n_samples``
     held-out joints at ``seed``; returns ``(result, summary)``."""
-    from fricjax import sweep as sw
 
     res = sw.run_sweep(
         controllers, n_samples, sw.default_spec(width), seed=seed, joint=joint, progress=False
@@ -494,7 +486,6 @@ def retune_v2(joint, path, *, settings: V2Settings | None = None, progress=None,
     the held-out sweep (:func:`score_heldout`) and write everything to ``path``
     (:func:`save_v2`; the seeds also to ``tuned_gains.json`` beside it, :func:`save_seeds`);
     returns the file's dict (:func:`load_v2`)."""
-    from pathlib import Path
 
     settings = V2Settings() if settings is None else settings
     res = fair_comparison_v2(joint, settings, progress=progress, log=log)
@@ -510,7 +501,6 @@ def retune_v2(joint, path, *, settings: V2Settings | None = None, progress=None,
 def add_heldout(path, *, joint=None, names=None) -> dict:
     """Score the robust-tuned gains of the data file at ``path`` on its held-out sweep
     (settings ``heldout_samples``, ``heldout_seed``, ``width``) and add the figures to it."""
-    from fricjax import formats
 
     d = load_v2(path)
     s = d["settings"]

@@ -190,7 +190,7 @@ def test_bad_values_refused_before_any_work(tmp_path, monkeypatch, capsys, argv,
         monkeypatch.setattr(mod, "run", started)
     if argv[0] == "tune" and "--resume" in argv:
         monkeypatch.undo()  # that check runs first thing in run(), before any build
-        monkeypatch.setattr("fricjax.tune.tuner.build_problem", started)
+        monkeypatch.setattr("fricjax.app.tune_cli.build_problem", started)
 
     def sub(a):  # "FILE/x.json" -> "<tmp>/log.csv/x.json"
         head, sep, tail = a.partition("/")
@@ -318,7 +318,7 @@ def _set(path, value):
 def test_bad_params_files_one_line(tmp_path, capsys, monkeypatch, command, edit, pattern):
     import re
 
-    monkeypatch.setattr("fricjax.tune.tuner.run_problem", None)  # never reached
+    monkeypatch.setattr("fricjax.app.tune_cli.run_batch", None)  # never reached
     p = _params(tmp_path, edit)
     argv = [command, str(p), "--out", str(tmp_path / "o.json")]
     assert main(argv + (["--no-progress"] if command == "tune" else [])) == 2
@@ -467,10 +467,10 @@ def _fake_tuner(monkeypatch, fail=None):
         return [res]
 
     monkeypatch.setattr(
-        "fricjax.tune.tuner.build_problem", lambda *a, **k: SimpleNamespace(certifier=None)
+        "fricjax.app.tune_cli.build_problem", lambda *a, **k: SimpleNamespace(certifier=None)
     )
-    monkeypatch.setattr("fricjax.tune.tuner.run_batch", run_batch)
-    monkeypatch.setattr("fricjax.tune.tuner.tuned_to_json", lambda res, prob: {"ok": 1})
+    monkeypatch.setattr("fricjax.app.tune_cli.run_batch", run_batch)
+    monkeypatch.setattr("fricjax.app.tune_cli.tuned_to_json", lambda res, prob: {"ok": 1})
 
 
 def test_tune_removes_its_default_checkpoint_keeps_a_named_one(tmp_path, monkeypatch, capsys):

@@ -234,3 +234,30 @@ def test_comparison_tuning_scores_what_each_plant_measures_alone():
         assert float(chatter(tr)) == pytest.approx(res.chatter_plants[i], rel=1e-9)
     assert res.chatter_plants.max() <= bound
     assert res.cost_final == pytest.approx(float(np.mean(res.rms_plants)), rel=1e-15)
+
+
+def test_tune_cli_method_nelder_mead_restores_and_certifies(tmp_path, capsys):
+    """``fricjax tune --method nelder-mead``: Table II's start (outside the certified set) is
+    restored as the trust region restores it, the written gains pass the sampled certificate
+    (recomputed here), and the flags of the other method are refused in one line."""
+    from fricjax import formats
+    from fricjax.app.cli import main
+    from fricjax.controllers.presets import table2_proposed
+    from fricjax.design.lmi_sampled import certify_sampled
+    from fricjax.design.sampled_model import default_box
+    from fricjax.design.synthesize import controller_from_json
+
+    out = tmp_path / "t.json"
+    argv = ["tune", "--method", "nelder-mead", "--budget", "8", "--duration", "1.5",
+            "--out", str(out), "--no-progress"]  # fmt: skip
+    assert main(argv) == 0
+    text = capsys.readouterr().out
+    assert "nelder-mead, 8 evaluations, the result certified" in text
+    g = controller_from_json(formats.read("tuned", out))
+    assert certify_sampled("proposed", g, paper_joint(), default_box()).ok
+    assert not certify_sampled("proposed", table2_proposed(paper_joint()), paper_joint(),
+                               default_box()).ok  # fmt: skip
+    assert main(["tune", "--method", "cma", "--resume", "--out", str(out)]) == 2
+    assert main(["tune", "--budget", "5", "--out", str(out)]) == 2
+    err = capsys.readouterr().err
+    assert "--resume" in err and "--budget" in err and "Traceback" not in err

@@ -29,6 +29,7 @@ from fricjax.tune.derivative_free import (
     scale_gains,
     scale_measure,
 )
+from fricjax.tune.optimizer import check
 from fricjax.tune.result import TuneResult
 from fricjax.tune.tuner import Problem, concrete_gains, run_batch, with_certificate
 
@@ -128,12 +129,13 @@ def _tune_task(problem: Problem, t: int, method, budget, step, sigma0, popsize, 
     tasks = np.zeros(len(problem.x_starts), int) if problem.tasks is None else problem.tasks
     certs = problem.certifier
     cert = certs[t] if isinstance(certs, list | tuple) else certs
+    gains_of = lambda x: concrete_gains(templates[t], problem.layout, x)  # noqa: E731
     return run_derivative_free(
         method,
         problem_measure(problem.objective, t, pad=popsize if method == "cma" else None),
-        problem.x_starts[tasks == t],
+        _certified_starts(problem.x_starts[tasks == t], cert, gains_of),
         budget=budget,
-        gains_of=lambda x: concrete_gains(templates[t], problem.layout, x),
+        gains_of=gains_of,
         names=problem.layout.names,
         certify=cert,
         step=step,
@@ -143,6 +145,22 @@ def _tune_task(problem: Problem, t: int, method, budget, step, sigma0, popsize, 
         progress=progress,
         task=t,
     )
+
+
+def _certified_starts(x_starts, cert, gains_of):
+    """The starts ``(S, P)`` with each one outside the certified set moved into it as the trust
+    region does (the certificate's ``restore``: its feedback gains re-synthesized), so that
+    every method starts from the same certified points; a start that cannot be moved is kept
+    (the search's barrier then rejects it)."""
+    if cert is None or not hasattr(cert, "restore"):
+        return x_starts
+    out = []
+    for x in x_starts:
+        if not check(cert, [gains_of(x)]).ok[0]:
+            X = cert.restore(x)[0]
+            x = x if X is None else np.atleast_2d(X)[0]
+        out.append(np.asarray(x, float))
+    return np.stack(out)
 
 
 def _tune_scaled(p: ScaleProblem, method, certificate, budget, step, sigma0, popsize, seed,

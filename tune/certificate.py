@@ -3,10 +3,9 @@ with ``restore(x)`` for a start outside the certified set (:mod:`fricjax.tune.op
 
 * :class:`SampledCertificate` (the default, every controller kind): the sampled-loop check of
   :func:`fricjax.design.lmi_sampled.certify_sampled`. Every frozen node model of the loop the
-  simulator
-  runs (1 kHz zero-order hold, delay, velocity filter, current lag, resonance, the controller's
-  own discrete states) at every corner of the mismatch box (default +-20 % on every mechanical
-  and friction parameter) has spectral radius below 1. The nodes whose frozen model no
+  simulator runs (1 kHz zero-order hold, delay, velocity filter, current lag, resonance, the
+  controller's own discrete states) at every corner of the mismatch box (default +-20 % on every
+  mechanical and friction parameter) has spectral radius below 1. The nodes whose frozen model no
   ``(k_p, k_d)`` stabilizes are left out once, from the start's gains, and named; a check of one
   candidate rebuilds only the controller's rows of the cached open-loop vertices (one batched
   ``eigvals``, ~10 ms on the built-in joint's 517 vertices). It does not certify switching
@@ -24,9 +23,17 @@ from typing import NamedTuple
 import jax
 import jax.numpy as jnp
 import numpy as np
+import optax
 from fricjax.tune.coordinates import Layout, concrete_gains, coordinates_of, unpack
 
 from fricjax.controllers.fuzzy_observer import ProposedGains
+from fricjax.design.common_lyapunov import DEFAULT_MARGIN, common_lyapunov, decrease_holds
+from fricjax.design.lmi import FeasibilityChecker, make_vertices, verify
+from fricjax.design.lmi_sampled import most_stable_gain, outer_grid, synthesize_best
+from fricjax.design.loop_model import loop_rhs, loop_vertices, state_feedback_gain
+from fricjax.design.sampled_certificate import _cache_key, balanced_closed_loops, certify_sampled
+from fricjax.design.sampled_model import KINDS, default_box, kind_of
+from fricjax.design.sampled_vertices import build_vertices, closed_loops, default_nodes
 from fricjax.errors import FricjaxTypeError, ParameterError, message
 
 
@@ -64,11 +71,8 @@ def closed_loop_vertices(gains: ProposedGains, inertia: float, cert: Certificate
     """Analysis vertices of the candidate: ``A = A_i + B2_i K``, ``B2 = 0``, ``C1 + D2 K``.
 
     ``inertia``: the nominal joint inertia [kg m^2]; returns :class:`fricjax.design.lmi.Vertices`
-    with
-    ``A`` of shape ``(m, 3, 3)`` (m = nodes x box corners).
+    with ``A`` of shape ``(m, 3, 3)`` (m = nodes x box corners).
     """
-    from fricjax.design.lmi import make_vertices
-    from fricjax.design.loop_model import loop_vertices, state_feedback_gain
 
     V = loop_vertices(
         gains, inertia, cert.dsigma0, cert.dd0, reading=cert.reading, friction=cert.friction
@@ -81,7 +85,6 @@ class Certifier:
     """LMI certificates of candidate gains, checked in batches (:meth:`check_many`)."""
 
     def __init__(self, template: ProposedGains, inertia: float, cert: Certificate):
-        from fricjax.design.lmi import FeasibilityChecker
 
         if not isinstance(template, ProposedGains):
             raise FricjaxTypeError(
@@ -104,7 +107,6 @@ class Certifier:
 
     def check_many(self, gains_list) -> list[CertStatus]:
         """The certificate of each gain set (one LMI solve each, run together)."""
-        from fricjax.design.lmi import verify
 
         Vs = [closed_loop_vertices(g, self.inertia, self.cert) for g in gains_list]
         self.n_checks += len(Vs)
@@ -142,14 +144,12 @@ def restore(
     one is returned: the nearest feasible point *found along this path* (not a projection).
     Returns ``(x, n_steps, cert, reason)``.
     """
-    import optax
 
     cert = certifier.cert
     inertia = certifier.inertia
     nodes = np.asarray(start.fuzzy.nodes)
 
     def acl(x):
-        from fricjax.design.loop_model import loop_rhs
 
         g = unpack(start, lay, x)
         mats = []
@@ -224,9 +224,6 @@ class SampledCertificate:
     common_synthesis = False
 
     def __init__(self, template, joint, box=None, *, dt=1e-3, lay=None, chatter_bound=None):
-        from fricjax.design.sampled_certificate import certify_sampled
-        from fricjax.design.sampled_model import default_box, kind_of
-        from fricjax.design.sampled_vertices import default_nodes
 
         self.kind = kind_of(template)
         self.template, self.joint, self.lay, self.dt = template, joint, lay, float(dt)
@@ -253,7 +250,6 @@ class SampledCertificate:
         }
 
     def __call__(self, gains_list) -> list:
-        from fricjax.design.sampled_certificate import _cache_key, certify_sampled
 
         gl = list(gains_list)
         out = [None] * len(gl)
@@ -289,15 +285,11 @@ class SampledCertificate:
         from the one of least cost), or ``(None, ...)`` with the reason: ``x`` with its feedback
         gains re-synthesized on the certificate's vertices. The synthesis
         (:func:`fricjax.design.lmi_sampled.synthesize_best`) holds every other gain but ``k_z`` /
-        the
-        DOB cut-off when those are tuned (its outer grid); if no ``K`` meets the chatter bound
+        the DOB cut-off when those are tuned (its outer grid); if no ``K`` meets the chatter bound
         (the objective's penalty, not the certificate), the most stable certified ``K``
         (:func:`fricjax.design.lmi_sampled.most_stable_gain`) is the start instead. ``X`` holds the
-        best
-        synthesis first, then every other certified one of the outer grid (``status`` is the
+        best synthesis first, then every other certified one of the outer grid (``status`` is the
         first's)."""
-        from fricjax.design.lmi_sampled import most_stable_gain, outer_grid, synthesize_best
-        from fricjax.design.sampled_model import KINDS
 
         g = concrete_gains(self.template, self.lay, x)
         names = {"pd": ("kp", "kd"), "dob": ("kp", "kd"), "proposed": ("k_p", "k_d")}[self.kind]
@@ -348,8 +340,8 @@ class CommonCertificate(SampledCertificate):
     passes when its frozen vertices are stable (:class:`SampledCertificate`, one batched
     ``eigvals``) and one Lyapunov matrix ``P`` satisfies ``A_i' P A_i - (1 - eps) P < 0`` at
     every vertex of the same polytope (:mod:`fricjax.design.common_lyapunov`: every blend and
-    switching
-    sequence of the nodes, every plant in the corners' hull; not quantization or saturation).
+    switching sequence of the nodes, every plant in the corners' hull; not quantization or
+    saturation).
 
     Fast path: the last accepted ``P`` is kept and a candidate is checked against it by one
     batched Cholesky factorization of ``(1 - eps) P - A_i' P A_i`` less its rounding floor
@@ -367,9 +359,6 @@ class CommonCertificate(SampledCertificate):
     common_synthesis = True  # restore: the gain search under the common-P constraint
 
     def __init__(self, template, joint, box=None, *, margin=None, nodes=None, **kw):
-        from fricjax.design.common_lyapunov import DEFAULT_MARGIN, common_lyapunov
-        from fricjax.design.sampled_certificate import balanced_closed_loops
-        from fricjax.design.sampled_vertices import default_nodes
 
         super().__init__(template, joint, box, **kw)
         if nodes is not None:  # a node set of its own (e.g. a common_next_best's)
@@ -381,7 +370,6 @@ class CommonCertificate(SampledCertificate):
         self.margin = DEFAULT_MARGIN if margin is None else float(margin)
         self._vs: dict = {}
         vs = self._vertices(template)
-        from fricjax.design.sampled_model import KINDS
 
         A, self.T, self.s = balanced_closed_loops(vs, KINDS[self.kind].to_K(template))
         self.Ti = np.linalg.inv(self.T)
@@ -397,8 +385,6 @@ class CommonCertificate(SampledCertificate):
         }
 
     def _vertices(self, g):
-        from fricjax.design.sampled_certificate import _cache_key
-        from fricjax.design.sampled_vertices import build_vertices
 
         key = repr(_cache_key(self.kind, g, None, None, 0))
         vs = self._vs.get(key)
@@ -412,14 +398,11 @@ class CommonCertificate(SampledCertificate):
 
     def closed_loops(self, g) -> np.ndarray:
         """The candidate's closed-loop vertices ``(m, n, n)`` in the start's coordinates."""
-        from fricjax.design.sampled_model import KINDS
-        from fricjax.design.sampled_vertices import closed_loops
 
         A = closed_loops(self._vertices(g), KINDS[self.kind].to_K(g))
         return (1.0 / self.s)[:, None] * (self.T @ A @ self.Ti) * self.s[None, :]
 
     def __call__(self, gains_list) -> list:
-        from fricjax.design.common_lyapunov import common_lyapunov, decrease_holds
 
         gl = list(gains_list)
         frozen = super().__call__(gl)

@@ -31,6 +31,7 @@ from typing import Any, NamedTuple
 import jax.numpy as jnp
 import numpy as np
 from fricjax.tune.cost import DIVERGED_COST, penalized
+from fricjax.tune.optimizer import check
 from fricjax.tune.result import TuneResult
 
 from fricjax.errors import ParameterError, SpecError, message
@@ -127,7 +128,6 @@ class _Run:
     def _certified(self, x) -> bool:
         if self.certify is None:
             return True
-        from fricjax.tune.optimizer import check
 
         self.n_cert += 1
         return bool(check(self.certify, [self.gains_of(x)]).ok[0])

@@ -44,6 +44,7 @@ from typing import Any, NamedTuple
 import jax
 import jax.numpy as jnp
 import numpy as np
+from fricjax.tune.coordinates import unpack
 from fricjax.tune.cost import (  # noqa: F401 (public names of fricjax.tune.objective)
     CHATTER_SMOOTH,
     CHATTER_WEIGHT,
@@ -52,7 +53,9 @@ from fricjax.tune.cost import (  # noqa: F401 (public names of fricjax.tune.obje
     penalized,
 )
 
+from fricjax.controllers.serialize import controller_for
 from fricjax.errors import ParameterError, SpecError, message
+from fricjax.simulate import _check_inputs, _simulate
 
 
 class Evaluation(NamedTuple):
@@ -141,8 +144,6 @@ def _check_tasks(templates, plants, reference, dt, substeps, seeds, robust, cvar
                  chatter_bound):  # fmt: skip
     """``(controller, bounds (n_tasks,) [N m])`` of :func:`make_batch_objective`'s inputs,
     checked before anything is traced (one-line errors naming the input)."""
-    from fricjax.controllers.serialize import controller_for
-    from fricjax.simulate import _check_inputs
 
     if robust not in ("mean", "cvar"):
         raise SpecError(message("robust", "'mean' or 'cvar'", robust, "use 'mean'"))
@@ -209,9 +210,6 @@ def make_batch_objective(
     every task and plant: common random numbers); ``chatter_bound`` [N m] one per task or one
     for all; ``dt`` [s] the control period.
     """
-    from fricjax.tune.coordinates import unpack
-
-    from fricjax.simulate import _simulate
 
     controller, bounds = _check_tasks(templates, plants, reference, dt, substeps, seeds,
                                       robust, cvar_alpha, chatter_bound)  # fmt: skip

@@ -60,6 +60,7 @@ import jax.numpy as jnp
 import numpy as np
 from fricjax.tune.coordinates import concrete_gains
 
+from fricjax import formats
 from fricjax.errors import CheckpointError, ParameterError, SolverError, SpecError, message
 
 
@@ -280,7 +281,6 @@ def _check_settings(st: SearchSettings) -> None:
 
 def _read_checkpoint(ck: Path | None, problem_id: str) -> dict:
     """The state of a checkpoint of this problem (``--resume``)."""
-    from fricjax import formats
 
     if ck is None or not ck.exists():
         raise CheckpointError(
@@ -411,7 +411,6 @@ class _Search:
     def initial_state(self, X, problem_id, restore_infeasible) -> dict:
         """The state before the first iteration: every start certified (or restored) and
         modelled; written to the checkpoint."""
-        from fricjax import formats
 
         t_start = time.perf_counter()
         notes, n_cert, ccs = [], 0, []
@@ -642,8 +641,6 @@ class _Search:
                     self.radius[r], self.done[r] = st.radius, False
 
     def save(self, state: dict, it: int) -> None:
-        from fricjax import formats
-
         state.update(
             iteration=it, x=self.X.tolist(), cost=self.cost.tolist(), grad=self.grad.tolist(),
             hess=self.hess.tolist(), rms=self.rms.tolist(), radius=self.radius.tolist(),

@@ -15,6 +15,8 @@ import jax
 import numpy as np
 
 from fricjax.errors import ParameterError, message
+from fricjax.sweep.sampling import _check_seed, _draw_all, perturb, validate_spec
+from fricjax.sweep.specs import default_spec
 
 
 class Plants(NamedTuple):
@@ -34,8 +36,6 @@ def draw_plants(
     """The nominal ``joint`` and samples ``0 .. n - 2`` of ``spec`` (default
     :func:`fricjax.sweep.default_spec` ``(width)``: every plant parameter uniform within
     ``+-width``) at sweep ``seed`` (module docstring)."""
-    from fricjax.sweep.sampling import _check_seed, _draw_all, validate_spec
-    from fricjax.sweep.specs import default_spec
 
     if not (isinstance(n, int) and not isinstance(n, bool) and n >= 1):
         raise ParameterError(message("plants", "an integer >= 1", n, "e.g. --plants 4"))
@@ -54,7 +54,6 @@ def draw_plants(
 def plant_joints(joint, n: int, *, spec=None, width: float = 0.2, seed: int = 0) -> list:
     """:func:`draw_plants` as joints: ``[joint]`` and the ``n - 1`` drawn ones, each
     ``perturb(joint, row)`` (``n = 1``: ``[joint]``, no spec needed)."""
-    from fricjax.sweep.sampling import perturb
 
     if n == 1:
         return [joint]

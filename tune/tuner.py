@@ -83,11 +83,14 @@ from fricjax.tune.coordinates import (  # noqa: F401 (public names of fricjax.tu
     pack,
     unpack,
 )
+from fricjax.tune.objective import make_batch_objective
 from fricjax.tune.optimizer import SearchSettings, _check_grad, search  # noqa: F401
 from fricjax.tune.plants import plant_joints
 from fricjax.tune.result import TuneResult  # noqa: F401 (public name of fricjax.tune.tuner)
 
 from fricjax.controllers.fuzzy_observer import ProposedGains
+from fricjax.controllers.presets import table2_proposed
+from fricjax.controllers.serialize import gains_to_dict
 from fricjax.controllers.validation import validate_gains
 from fricjax.errors import (
     FricjaxTypeError,
@@ -95,6 +98,12 @@ from fricjax.errors import (
     SpecError,
     message,
 )
+from fricjax.formats import tag
+from fricjax.io import to_jsonable
+from fricjax.metrics import default_chatter_bound
+from fricjax.plainjson import tuned_digest
+from fricjax.plant import paper_joint, total_inertia
+from fricjax.reference import paper_reference
 
 # --------------------------------------------------------------------------------------------
 # The search (fricjax.tune.optimizer) on a problem
@@ -105,7 +114,6 @@ TuneSettings = SearchSettings
 
 def problem_hash(settings: dict) -> str:
     """SHA-256 of the canonical JSON of a problem's settings."""
-    from fricjax.io import to_jsonable
 
     txt = json.dumps(to_jsonable(settings), sort_keys=True, separators=(",", ":"))
     return hashlib.sha256(txt.encode()).hexdigest()
@@ -243,8 +251,6 @@ def _describe_cert(c):
 
 def _joints_and_templates(joint, start):
     """``(joints, templates)`` of :func:`build_problem`'s ``joint`` and ``start``, checked."""
-    from fricjax.controllers.presets import table2_proposed
-    from fricjax.plant import paper_joint
 
     if isinstance(joint, list | tuple) and not hasattr(joint, "_fields"):  # a Joint is a tuple
         joints = list(joint)
@@ -302,7 +308,6 @@ def _describe_problem(joints, templates, reference, lay, X, bounds, desc_c, sett
                       plants, seeds, robust, cvar_alpha, effort_weight, t0, seed,
                       plant_spec):  # fmt: skip
     """The settings of a problem (what :func:`problem_hash` hashes)."""
-    from fricjax.controllers.serialize import gains_to_dict
 
     jl = lambda j: jax.tree_util.tree_map(lambda a: np.asarray(a, float).tolist(), j)  # noqa: E731
     desc = {
@@ -368,10 +373,9 @@ def build_problem(
     ``certificate``: ``"default"`` or ``"sampled"`` (:class:`SampledCertificate`, every
     controller kind: the sampled loop at every node x every corner of ``box``, name ->
     relative half-width, default :func:`fricjax.design.sampled_model.default_box`, +-20 %:
-    frozen-vertex
-    stability), ``"common"`` (:class:`CommonCertificate`: one Lyapunov matrix for all those
-    vertices, every blend and switching of the nodes; fast check against the last ``P``, an SDP
-    solve only when it fails), ``"continuous"`` (the paper's LMI, :class:`LMICertificate`,
+    frozen-vertex stability), ``"common"`` (:class:`CommonCertificate`: one Lyapunov matrix for all
+    those vertices, every blend and switching of the nodes; fast check against the last ``P``, an
+    SDP solve only when it fails), ``"continuous"`` (the paper's LMI, :class:`LMICertificate`,
     with the :class:`Certificate` defaults ``"estimate"``, ``dsigma0 = 0``, ``dd0 = 0.5 d0``,
     ``gamma = 100``; proposed controller only), a :class:`Certificate` (the LMI with those
     settings), None, a function ``certify(gains_list) -> ok | (ok, margin)`` used for every
@@ -379,10 +383,6 @@ def build_problem(
     ``for_joint(joint, template) -> certify``).
     ``mode`` must be ``"forward"`` (the model's Jacobians are forward-mode).
     """
-    from fricjax.tune.objective import make_batch_objective
-
-    from fricjax.metrics import default_chatter_bound
-    from fricjax.reference import paper_reference
 
     if mode != "forward":
         raise SpecError(
@@ -443,7 +443,6 @@ def build_problem(
 def make_certifiers(certificate, joints, templates, bounds, lay, box=None):
     """``(certificates, description)``: one certificate function per joint (or None) from
     :func:`build_problem`'s ``certificate`` argument (its docstring lists the forms)."""
-    from fricjax.plant import total_inertia
 
     if isinstance(certificate, str):
         if certificate not in ("default", "sampled", "common", "continuous"):
@@ -534,8 +533,6 @@ def tuned_to_json(result: TuneResult, problem: Problem) -> dict:
     """``tuned.json``: ``controller`` (the :func:`fricjax.controllers.gains_to_dict` form that
     :func:`fricjax.design.synthesize.controller_from_json` reads), ``rms_initial``, ``rms_final``,
     ``history`` (one entry per accepted iterate) and the settings."""
-    from fricjax.controllers.serialize import gains_to_dict
-    from fricjax.formats import tag
 
     d = problem.description
     return {
@@ -567,8 +564,6 @@ def _certificate_block(result: TuneResult, problem: Problem) -> dict:
     ``T``, ``s`` it is expressed in, the nodes and box, ``status``), the fast checks and SDP
     solves the run used, and ``digest`` binding it to the gains
     (:func:`fricjax.plainjson.tuned_digest`); ``{}`` for any other certificate."""
-    from fricjax.controllers.serialize import gains_to_dict
-    from fricjax.plainjson import tuned_digest
 
     certs = (
         problem.certifier if isinstance(problem.certifier, list | tuple) else [problem.certifier]

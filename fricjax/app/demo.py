@@ -26,8 +26,32 @@ import json
 import sys
 import time
 from collections.abc import Callable
+from importlib import resources
 from pathlib import Path
 from typing import Any
+
+import numpy as np
+
+from fricjax import formats
+from fricjax.app.cliargs import output_dir
+from fricjax.app.drive_cli import add_drive_args
+from fricjax.app.tuning_demo import demo_step
+from fricjax.compare import TUNED_V2_PATH, load_v2, retune_v2, score_seeds
+from fricjax.controllers.dob_control import dob
+from fricjax.controllers.fuzzy_observer import proposed
+from fricjax.controllers.presets import TABLE2_PD, table2_dob, table2_proposed
+from fricjax.controllers.serialize import controller_for, gains_from_dict, gains_to_dict
+from fricjax.design.loop_model import state_feedback_gain
+from fricjax.friction import steady_state
+from fricjax.fuzzy import fuzzy_steady_state, memberships
+from fricjax.io import save_figure_atomic, to_jsonable
+from fricjax.metrics import default_chatter_bound, score
+from fricjax.plant import paper_joint, without_coulomb
+from fricjax.reference import paper_reference
+from fricjax.simulate import simulate
+from fricjax.sweep.plots import plot_sweep
+from fricjax.sweep.runner import run_sweep
+from fricjax.sweep.statistics import summarize
 
 #: Table I of the paper [rad] and its ratios.
 PAPER_TABLE1 = {"pd": 0.0125, "dob": 0.0013, "proposed": 0.0006}
@@ -40,8 +64,6 @@ class Context:
     """State shared by the demo steps."""
 
     def __init__(self, out: Path, retune: bool, progress):
-        from fricjax.plant import paper_joint
-        from fricjax.reference import paper_reference
 
         self.out = out
         self.retune = retune
@@ -60,9 +82,6 @@ class Context:
 
     def run(self, name, gains, **kw):
         """Simulate ``gains`` on the joint, record RMS and chatter under ``name``."""
-        from fricjax.controllers.serialize import controller_for
-        from fricjax.metrics import score
-        from fricjax.simulate import simulate
 
         ctrl = kw.pop("controller", None) or controller_for(gains)
         traj = simulate(kw.pop("joint", self.joint), ctrl, gains, self.reference, **kw)
@@ -78,11 +97,6 @@ class Context:
 
 def step_table2(ctx: Context) -> None:
     """Demo step 1: PD, the DOB cut-off sweep and the proposed controller with Table II's gains."""
-    from fricjax.controllers.dob_control import dob
-    from fricjax.controllers.fuzzy_observer import proposed
-    from fricjax.controllers.presets import TABLE2_PD, table2_dob, table2_proposed
-    from fricjax.metrics import default_chatter_bound, score
-    from fricjax.simulate import simulate
 
     j = ctx.joint
     ctx.run("pd", TABLE2_PD)
@@ -111,7 +125,6 @@ def step_table2(ctx: Context) -> None:
     ctx.run("dob", table2_dob(j, cutoff=best["cutoff_hz"]))
     # The literal reading of eq. 12 (tau* = +k_z z_hat): the observer diverges.
     lit = simulate(j, proposed("literal"), table2_proposed(j), ctx.reference)
-    import numpy as np
 
     ctx.results["literal_reading"] = {
         "max_abs_z_hat": float(np.max(np.abs(lit.aux.z_hat))),
@@ -121,8 +134,6 @@ def step_table2(ctx: Context) -> None:
 
 def step_calibration(ctx: Context) -> None:
     """Demo step 2: PD on the joint without Coulomb/Stribeck friction (friction must dominate)."""
-    from fricjax.controllers.presets import TABLE2_PD
-    from fricjax.plant import without_coulomb
 
     _, s = ctx.run("pd_no_coulomb", TABLE2_PD, joint=without_coulomb(ctx.joint))
     ctx.results["calibration"] = {
@@ -146,9 +157,6 @@ def step_tuned(ctx: Context) -> None:
     ones'), and ``results["tuned_v2"]`` holds every seed, the spread and the held-out sweep
     figures recorded with the gains. ``controllers.json`` holds every robust-tuned controller.
     """
-    from fricjax import formats
-    from fricjax.compare import TUNED_V2_PATH, load_v2, retune_v2, score_seeds
-    from fricjax.controllers.serialize import gains_to_dict
 
     path = TUNED_V2_PATH
     if ctx.retune:
@@ -210,12 +218,6 @@ def step_synthesized(ctx: Context) -> None:
     (``fricjax/data/synthesized.json``: ``fricjax synthesize`` on the built-in joint, without the
     per-vertex matrices); ``--retune`` recomputes it and writes ``controller.json`` (with the
     whole certificate) into the output folder."""
-    from importlib import resources
-
-    from fricjax import formats
-    from fricjax.controllers.presets import table2_proposed
-    from fricjax.controllers.serialize import gains_from_dict
-    from fricjax.design.loop_model import state_feedback_gain
 
     if ctx.retune:
         from fricjax.design.sampled_model import default_box
@@ -260,11 +262,6 @@ def step_plots(ctx: Context) -> None:
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
-    import numpy as np
-
-    from fricjax.friction import steady_state
-    from fricjax.fuzzy import fuzzy_steady_state, memberships
-    from fricjax.io import save_figure_atomic
 
     out = ctx.out
     r = ctx.reference
@@ -327,7 +324,6 @@ def step_plots(ctx: Context) -> None:
 def _gradient_tuned(ctx: Context) -> None:
     """Demo step: the proposed controller with observer gains tuned by :mod:`fricjax.tune`
     (row ``proposed_gradient_tuned``, plot ``tuning_history.png``)."""
-    from fricjax.app.tuning_demo import demo_step
 
     demo_step(ctx)
 
@@ -339,11 +335,6 @@ DEMO_SWEEP_SAMPLES = 16
 def step_sweep(ctx: Context) -> None:
     """Demo step: a small Monte Carlo sweep (default +/-20 % spec) of the tuned controllers
     (v2, robust-tuned); writes ``sweep.png`` and the summary into ``results["sweep"]``."""
-    from fricjax.controllers.serialize import controller_for
-    from fricjax.io import save_figure_atomic
-    from fricjax.sweep.plots import plot_sweep
-    from fricjax.sweep.runner import run_sweep
-    from fricjax.sweep.statistics import summarize
 
     controllers = getattr(ctx, "v2_controllers", None) or {
         n.removesuffix("_tuned"): (controller_for(ctx.gains[n]), ctx.gains[n])
@@ -406,8 +397,6 @@ def run_demo(out="fricjax-demo", *, retune=False, progress=True, drive=None) -> 
     """Run every step of :data:`STEPS`; write ``results.json`` and the plots to ``out``.
     ``drive``: a :class:`fricjax.drivespec.DriveSpec` replacing the built-in joint's drive."""
     from tqdm import tqdm
-
-    from fricjax import formats
 
     out = Path(out)
     t0 = time.perf_counter()
@@ -530,7 +519,6 @@ def format_table(res: dict) -> str:
 
 def register(subparsers) -> None:
     """Add the ``demo`` subcommand to ``subparsers``."""
-    from fricjax.app.cliargs import output_dir
 
     p = subparsers.add_parser("demo", help="run the paper's experiment on the built-in joint")
     p.add_argument(
@@ -545,7 +533,6 @@ def register(subparsers) -> None:
         action="store_true",
         help="recompute the fair comparison v2 into --out/tuned_v2.json (tens of minutes)",
     )
-    from fricjax.app.drive_cli import add_drive_args
 
     add_drive_args(p, reference=False)
     p.set_defaults(func=run)
@@ -553,7 +540,6 @@ def register(subparsers) -> None:
 
 def run(args) -> int:
     """Run the demo for parsed ``args``; print Table I; returns 0."""
-    from fricjax.io import to_jsonable
 
     drive = None
     if args.drive:

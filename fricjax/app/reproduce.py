@@ -35,6 +35,16 @@ import time
 from importlib import resources
 from pathlib import Path
 
+from fricjax import formats
+from fricjax import sweep as sw
+from fricjax.app.cliargs import output_dir
+from fricjax.app.demo import run_demo
+from fricjax.app.tuning_demo import GRADIENT_TUNED_PATH
+from fricjax.compare import load_v2, score_heldout
+from fricjax.controllers.serialize import controller_for
+from fricjax.design.synthesize import controller_from_json
+from fricjax.io import write_atomic, write_json_atomic
+
 #: The documented figures: ``{name: {"value", "tolerance", "spread", "quick", "where"}}``.
 DOCUMENTED_FILE = "figures.json"
 
@@ -100,7 +110,6 @@ def sweep1000_figures(summary: dict) -> dict:
 
 
 def _stage_demo(out: Path, quick: bool, progress: bool, state: dict) -> dict:
-    from fricjax.app.demo import run_demo
 
     r = run_demo(out / "demo", retune=not quick, progress=progress)
     state["v2_path"] = r["tuned_v2"]["source"]
@@ -108,7 +117,6 @@ def _stage_demo(out: Path, quick: bool, progress: bool, state: dict) -> dict:
 
 
 def _stage_heldout(out: Path, quick: bool, progress: bool, state: dict) -> dict:
-    from fricjax.compare import load_v2, score_heldout
 
     d = load_v2(state.get("v2_path"))
     if not quick:  # the retuning scored its gains on the held-out joints already, in this run
@@ -121,11 +129,6 @@ def _stage_heldout(out: Path, quick: bool, progress: bool, state: dict) -> dict:
 
 
 def _stage_sweep1000(out: Path, quick: bool, progress: bool, state: dict) -> dict:
-    from fricjax import formats
-    from fricjax import sweep as sw
-    from fricjax.app.tuning_demo import GRADIENT_TUNED_PATH
-    from fricjax.controllers.serialize import controller_for
-    from fricjax.design.synthesize import controller_from_json
 
     grad = GRADIENT_TUNED_PATH if quick else out / "demo" / "gradient_tuned.json"
     synth = (
@@ -186,8 +189,6 @@ def figures_md(rows: list[dict], quick: bool) -> str:
 
 
 def _write(out: Path, rows: list[dict], quick: bool, t0: float, done: list[str]) -> None:
-    from fricjax.io import write_atomic, write_json_atomic
-
     write_json_atomic(
         out / "figures.json",
         {"figures": rows, "quick": quick, "stages_done": done,
@@ -293,7 +294,6 @@ def readme_table(docs: dict | None = None) -> str:
 
 def write_readme(path) -> None:
     """Replace README's figures block (between :data:`README_BEGIN` and :data:`README_END`)."""
-    from fricjax.io import write_atomic
 
     path = Path(path)
     text = path.read_text()
@@ -354,7 +354,6 @@ def doc_files(root) -> list[Path]:
 def write_docs(root) -> list[Path]:
     """Rewrite README's table and every figure marker of the docs under ``root``; returns the
     files that changed (atomic writes)."""
-    from fricjax.io import write_atomic
 
     write_readme(Path(root) / "README.md")
     changed = []
@@ -372,7 +371,6 @@ def write_docs(root) -> list[Path]:
 
 def register(subparsers) -> None:
     """Add the ``reproduce`` subcommand to ``subparsers``."""
-    from fricjax.app.cliargs import output_dir
 
     p = subparsers.add_parser(
         "reproduce",

@@ -11,9 +11,31 @@ plant with the identified mechanics and LuGre friction.
 
 from __future__ import annotations
 
+import argparse
 import math
 import sys
 import time
+from pathlib import Path
+
+from fricjax import formats
+from fricjax.app.cliargs import input_file, number, output_file, refuse_flags
+from fricjax.app.drive_cli import add_drive_args, resolve_drive, resolve_reference
+from fricjax.design.sampled_certificate import add_certificate_flag
+from fricjax.design.synthesize import controller_from_json
+from fricjax.drivespec import units
+from fricjax.errors import NoAnswerError, ParameterError, SolverError, message
+from fricjax.io import reading
+from fricjax.plant import paper_joint
+from fricjax.reference import paper_reference
+from fricjax.tune.api import METHODS, tune
+from fricjax.tune.tuner import (
+    Certificate,
+    TuneSettings,
+    build_problem,
+    run_batch,
+    tuned_to_json,
+)
+from fricjax.uncertainty import sampled_box, uncertainty_box
 
 #: ``--plants`` on an identified joint: the nominal plant and 7 draws of its identified spec.
 IDENTIFIED_PLANTS = 8
@@ -21,7 +43,6 @@ IDENTIFIED_PLANTS = 8
 
 def register(subparsers) -> None:
     """Add the ``fricjax tune`` subcommand to the CLI's ``subparsers``."""
-    from fricjax.app.cliargs import input_file, number, output_file
 
     p = subparsers.add_parser(
         "tune", help="gradient-tune the observer gains l_i (every step LMI-certified)"
@@ -88,6 +109,22 @@ def register(subparsers) -> None:
     )
     p.add_argument(
         "--robust", choices=("mean", "cvar"), default="mean", help="batch cost over the plants"
+    )
+    p.add_argument(
+        "--method",
+        choices=METHODS,
+        default="trust-region",
+        help="search (fricjax.tune.tune, the same cost, plants and certificate): trust-region "
+        "(default: the certified Gauss-Newton trust region, every accepted iterate certified), "
+        "nelder-mead or cma (derivative-free, the result certified; cma needs the cma package, "
+        "pip install 'fricjax[bench]')",
+    )
+    p.add_argument(
+        "--budget",
+        type=number(ge=1, integer=True, example=300),
+        default=None,
+        help="evaluations per joint of nelder-mead / cma (default 150; the trust region "
+        "counts --steps instead)",
     )
     p.add_argument(
         "--kind",
@@ -169,10 +206,8 @@ def register(subparsers) -> None:
     )
     p.add_argument("--resume", action="store_true", help="continue from the checkpoint")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
-    from fricjax.app.drive_cli import add_drive_args
 
     add_drive_args(p)
-    from fricjax.design.sampled_certificate import add_certificate_flag
 
     add_certificate_flag(p)
     p.set_defaults(func=run)
@@ -189,7 +224,6 @@ TUNABLE = {
 def _field_list(text: str):
     """``--fields kp,kd,ff_viscous`` -> a tuple of names (checked against the kind in
     :func:`_check_fields`)."""
-    import argparse
 
     names = tuple(f.strip() for f in str(text).split(",") if f.strip())
     if not names:
@@ -199,7 +233,6 @@ def _field_list(text: str):
 
 def _check_fields(args) -> None:
     """One-line refusal of a ``--fields`` name the kind cannot tune."""
-    from fricjax.errors import ParameterError, message
 
     if args.fields is None:
         return
@@ -216,7 +249,6 @@ def _check_fields(args) -> None:
 
 
 def _out_paths(out, params):
-    from pathlib import Path
 
     if len(params) <= 1:
         return [out]
@@ -232,22 +264,11 @@ def run(args) -> int:
     the exit code."""
     from tqdm import tqdm
 
-    from fricjax import formats
-    from fricjax.errors import NoAnswerError, SolverError
-    from fricjax.plant import paper_joint
-    from fricjax.reference import paper_reference
-    from fricjax.tune.tuner import (
-        TuneSettings,
-        build_problem,
-        run_batch,
-        tuned_to_json,
-    )
-
+    _check_method(args)
     if args.resume:
         from fricjax.io import check_input_file
 
         check_input_file(args.checkpoint or f"{args.out}.ckpt.json", "--checkpoint")
-    from fricjax.app.drive_cli import resolve_drive, resolve_reference
 
     pdict = None
     if args.params:
@@ -282,7 +303,6 @@ def run(args) -> int:
     reference, ref_src = resolve_reference(args, pdict, spec.dt, args.duration)
     if reference is None:
         reference = paper_reference(duration=args.duration)
-    from fricjax.drivespec import units
 
     u = units(spec.kind)
     cert, box = _certificate(args, pdicts)
@@ -318,9 +338,15 @@ def run(args) -> int:
     _leave_out_as_the_start(prob, getattr(args, "start_left_out", set()))
     _check_start(prob, u)
     ck = args.checkpoint or f"{args.out}.ckpt.json"
-    bar = tqdm(total=args.steps, desc="fricjax tune", file=sys.stderr, disable=args.no_progress)
+    region = args.method == "trust-region"
+    total = args.steps if region else (args.budget or 150) * len(joints)
+    bar = tqdm(total=total, desc="fricjax tune", file=sys.stderr, disable=args.no_progress)
     try:
-        results = run_batch(prob, checkpoint=ck, resume=args.resume, progress=bar)
+        if region:
+            results = run_batch(prob, checkpoint=ck, resume=args.resume, progress=bar)
+        else:
+            results = tune(prob, args.method, budget=args.budget, progress=bar)
+            results = results if isinstance(results, list) else [results]
     except SolverError as err:
         if isinstance(err, NoAnswerError):
             raise
@@ -334,7 +360,7 @@ def run(args) -> int:
 
             out["plant"] = plant_block(pd_, resolve_drive(args, pd_)[0])
         formats.write("tuned", out_path, out)
-        ok = all(h["feasible"] and h["verified"] for h in res.history)
+        ok = _all_certified(res, cert, region)
         if args.certificate == "continuous":
             what = f"LMI gamma {cert.gamma:g} {u['gamma']}"
         else:
@@ -349,10 +375,15 @@ def run(args) -> int:
                     f"; common P {c['status']}, {c['checks']['fast_checks']} fast checks, "
                     f"{c['checks']['sdp_solves']} SDP solves"
                 )
+        steps = (
+            f"{len(res.history)} accepted iterates, {'all' if ok else 'NOT all'} certified"
+            if region
+            else f"{res.method}, {len(res.history)} evaluations, the result "
+            f"{'certified' if ok else 'NOT certified'}"
+        )
         print(
             f"RMS {res.rms_initial:.4g} -> {res.rms_final:.4g} {u['q']} "
-            f"({100 * (1 - res.rms_final / res.rms_initial):.1f}% lower), "
-            f"{len(res.history)} accepted iterates, {'all' if ok else 'NOT all'} certified "
+            f"({100 * (1 - res.rms_final / res.rms_initial):.1f}% lower), {steps} "
             f"({what}); reference: {ref_src}; "
             f"{res.n_sims} runs + {res.n_model_runs} with tangents, {res.n_lmi} certificate "
             f"checks, {res.seconds:.0f} s; {res.stopped} -> {out_path}"
@@ -365,15 +396,36 @@ def run(args) -> int:
     return 0
 
 
+def _check_method(args) -> None:
+    """The flags of one search method only: ``--budget`` belongs to the derivative-free ones,
+    ``--resume`` and ``--checkpoint`` to the trust region (one line, exit 2)."""
+    if args.method == "trust-region":
+        refuse_flags([("--budget", args.budget, None)], "--method trust-region",
+                     "nelder-mead and cma", "pass --steps for the trust region")  # fmt: skip
+    else:
+        refuse_flags(
+            [("--resume", args.resume, False), ("--checkpoint", args.checkpoint, None)],
+            f"--method {args.method}",
+            "the trust region (a derivative-free run has no checkpoint)",
+            "drop the flag, or use --method trust-region",
+        )
+
+
+def _all_certified(res, cert, region: bool) -> bool:
+    """Every accepted iterate of a trust-region result passed its certificate; a
+    derivative-free result (its history holds every evaluation) is its best certified
+    candidate (or the certified start), so certified whenever there is a certificate."""
+    if region:
+        return all(h["feasible"] and h["verified"] for h in res.history)
+    return cert is not None
+
+
 #: What each ``--certificate`` proves, in the summary line.
 _CERT_NAMES = {"sampled": "frozen-vertex stability", "common": "common P (every blend)"}
 
 
 def _start_file(path, args):
     """The gains of ``--start`` (a controller or tuned file); sets ``args.kind`` to their kind."""
-    from fricjax import formats
-    from fricjax.design.synthesize import controller_from_json
-    from fricjax.io import reading
 
     d = formats.read(("controller", "tuned"), path, what="--start")
     with reading("--start", d):
@@ -405,9 +457,6 @@ def _certificate(args, pdicts):
     continuous-LMI flag without ``--certificate continuous`` is refused in one line. The sampled
     box is the joints' uncertainty box (:mod:`fricjax.uncertainty`: identified where identify
     bounded a parameter, else ``--box-width``; over several PARAMS files, the widest of each)."""
-    from fricjax.app.cliargs import refuse_flags
-    from fricjax.tune.tuner import Certificate
-    from fricjax.uncertainty import sampled_box, uncertainty_box
 
     if args.certificate != "continuous":
         refuse_flags(
@@ -438,7 +487,6 @@ def _certificate(args, pdicts):
 
 def _check_rate(spec) -> None:
     """The tuner simulates at 1 kHz: refuse another control rate in one line."""
-    from fricjax.errors import ParameterError, message
 
     if abs(spec.dt - 1e-3) > 1e-9:
         raise ParameterError(
@@ -469,7 +517,6 @@ def _check_start(prob, u) -> None:
     instead of a restoration that cannot succeed."""
     if prob.certifier is None:
         return
-    from fricjax.errors import NoAnswerError
 
     certs = prob.certifier if isinstance(prob.certifier, list | tuple) else [prob.certifier]
     templates = prob.templates or (prob.start,)

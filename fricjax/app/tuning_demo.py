@@ -8,6 +8,8 @@ import importlib.resources
 from pathlib import Path
 
 from fricjax import formats
+from fricjax.design.synthesize import controller_from_json
+from fricjax.io import save_figure_atomic
 from fricjax.tune.tuner import build_problem, run_problem, tuned_to_json
 
 #: The shipped `fricjax tune` result on the built-in joint (package data, read through
@@ -58,9 +60,6 @@ def demo_step(ctx) -> None:
     joint) unless ``ctx.retune`` (then the CLI defaults are rerun, minutes).
     """
     import matplotlib.pyplot as plt
-
-    from fricjax.design.synthesize import controller_from_json
-    from fricjax.io import save_figure_atomic
 
     if ctx.retune:
         prob = build_problem(ctx.joint, reference=ctx.reference)
