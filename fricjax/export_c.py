@@ -20,263 +20,20 @@ compiler from contracting ``a*b + c`` into a fused multiply-add, which would cha
 :class:`CRunner` compiles the same files into a shared library and calls the step from Python
 through ``ctypes`` (the :class:`fricjax.runner.Runner` interface, about a microsecond a call).
 
-Each controller kind is one function registered with :func:`c_kind` for its gains type: it
-returns a :class:`CKind` (state fields, constants, init and step bodies). A new kind adds one such
-function and nothing else.
-
-Over 500 lines: most of it is the C text of the three controllers' steps, which must stay next
-to the Python that writes it.
+Each controller kind's C is the ``c_step`` of its :class:`fricjax.controllers.registry.Kind`
+(the built-in ones in :mod:`fricjax.controllers.c_steps`): a function of the gains that returns a
+:class:`fricjax.controllers.registry.CKind` (state fields, constants, init and step bodies).
+This module wraps it into the files; a new kind adds its ``c_step`` and nothing here.
 """
 
 from __future__ import annotations
 
-import math
-from collections.abc import Callable
 from pathlib import Path
-from typing import NamedTuple
 
 import numpy as np
 
-from fricjax.errors import FricjaxTypeError, ParameterError, message
-
-
-class CKind(NamedTuple):
-    """The C of one controller kind.
-
-    ``state``: member declarations of ``fricjax_controller_state`` (e.g. ``"double y[2];"``);
-    ``constants``: ``(name, value or sequence of values)`` pairs, emitted as ``static const
-    double``; ``init``: body of ``init(s, o)``; ``step``: body of ``step(s, o)`` that ends in
-    ``return <effort>;``; ``helpers``: extra static C functions; ``kind``: its name.
-    """
-
-    kind: str
-    state: tuple[str, ...]
-    constants: tuple[tuple[str, object], ...]
-    init: str
-    step: str
-    helpers: str = ""
-
-
-#: gains type -> function(gains, options) -> CKind
-_KINDS: dict[type, Callable[..., CKind]] = {}
-
-
-def c_kind(gains_type: type):
-    """Register the C emitter of a gains type: ``@c_kind(MyGains) def _(gains, **options)``
-    (options: ``dob_order``, ``reading``; ignore what you do not use)."""
-
-    def deco(fn):
-        _KINDS[gains_type] = fn
-        return fn
-
-    return deco
-
-
-def c_double(x: float) -> str:
-    """An exact C99 literal of the scalar ``x`` (hexadecimal, in whatever unit ``x`` has),
-    ``HUGE_VAL`` for infinities."""
-    x = float(x)
-    if math.isnan(x):
-        return "NAN"
-    if math.isinf(x):
-        return "HUGE_VAL" if x > 0 else "(-HUGE_VAL)"
-    return f"{x.hex()} /* {x!r} */" if x != 0 else ("-0.0" if math.copysign(1, x) < 0 else "0.0")
-
-
-# --------------------------------------------------------------------------------------------
-# The kinds
-
-_PD_STEP = """\
-    const double e = o->q - o->q_ref;
-    return -KP * e - KD * (o->qd - o->qd_ref) + (FF_INERTIA * o->qdd_ref + FF_VISCOUS * o->qd_ref);
-"""
-
-
-def _register_builtin():
-    from fricjax.controllers.dob_control import DOBGains
-    from fricjax.controllers.fuzzy_observer import ProposedGains
-    from fricjax.controllers.pd_control import PDGains
-
-    @c_kind(PDGains)
-    def _pd(g, **_):
-        """``tau = -kp e - kd e_dot + J_n qdd_ref + f_v qd_ref`` (:func:`controllers.pd`)."""
-        consts = (
-            ("KP", g.kp),
-            ("KD", g.kd),
-            ("FF_INERTIA", g.ff_inertia),
-            ("FF_VISCOUS", g.ff_viscous),
-        )
-        return CKind("pd", (), consts, "    (void)s;\n    (void)o;\n", "    (void)s;\n" + _PD_STEP)
-
-    @c_kind(DOBGains)
-    def _dob(g, *, dob_order=2, **_):
-        """The DOB of :func:`fricjax.controllers.dob` with a Q-filter of ``dob_order``."""
-        n = int(dob_order)
-        wc = 2.0 * math.pi * float(g.cutoff)
-        consts = (
-            ("KP", g.kp),
-            ("KD", g.kd),
-            ("FV", g.fv),
-            ("WC", wc),
-            ("J_WC", float(g.inertia) * wc),
-            ("FF_INERTIA", g.ff_inertia),
-            ("FF_VISCOUS", g.ff_viscous),
-            ("DELAY", g.delay),
-        )
-        state = (f"double y[{n}];", "double vlp;", "double tau1;", "double tau2;")
-        init = f"""\
-    int i;
-    for (i = 0; i < {n}; ++i) s->y[i] = 0.0;
-    s->vlp = o->qd;
-    s->tau1 = 0.0;
-    s->tau2 = 0.0;
-"""
-        step = f"""\
-    int i;
-    const double b = exp(-WC * o->dt);
-    const double tau_used = DELAY > 0.5 ? s->tau2 : s->tau1;
-    const double v = o->qd;
-    const double d_hat = s->y[{n - 1}];
-    const double x1 = (tau_used - FV * v) - J_WC * (v - s->vlp);
-    const double e = o->q - o->q_ref;
-    double tau;
-    for (i = {n - 1}; i > 0; --i) s->y[i] = b * s->y[i] + (1.0 - b) * s->y[i - 1];
-    s->y[0] = b * s->y[0] + (1.0 - b) * x1;
-    s->vlp = b * s->vlp + (1.0 - b) * v;
-    tau = (-KP * e - KD * (o->qd - o->qd_ref) + (FF_INERTIA * o->qdd_ref + FF_VISCOUS * o->qd_ref))
-        + d_hat;
-    s->tau2 = s->tau1;
-    s->tau1 = tau;
-    return tau;
-"""
-        return CKind(f"dob(order={n})", state, consts, init, step)
-
-    @c_kind(ProposedGains)
-    def _proposed(g, *, reading="consistent", **_):
-        """The fuzzy observer of :func:`fricjax.controllers.proposed` (any nodes, triangular or
-        Gaussian memberships, any reading)."""
-        from fricjax.controllers.fuzzy_observer import READINGS
-        from fricjax.fuzzy import Gaussian
-
-        rd = READINGS[reading]
-        fz = g.fuzzy
-        nodes = np.asarray(fz.nodes, float)
-        n = nodes.size
-        consts = [
-            ("K_P", g.k_p),
-            ("K_D", g.k_d),
-            ("S_Z_K_Z", rd.s_z * float(g.k_z)),
-            ("LAM", g.lam),
-            ("SIGMA0", fz.sigma0),
-            ("D0", fz.d0),
-            ("FF_INERTIA", g.ff_inertia),
-            ("S_Z", rd.s_z),
-            ("S_L", rd.s_l),
-            ("S_K", rd.s_k),
-            ("K_Z", g.k_z),
-            ("ALPHA", np.asarray(fz.alpha, float)),
-            ("L", np.asarray(g.l, float)),
-            ("KAPPA", np.asarray(g.kappa, float)),
-            ("KAPPA_PRIME", np.asarray(g.kappa_prime, float)),
-        ]
-        if n == 1:
-            mu = "    mu[0] = 1.0;\n    (void)v;\n"
-        elif isinstance(fz.membership, Gaussian):
-            gaps = np.diff(nodes)
-            spacing = np.concatenate([gaps[:1], (gaps[1:] + gaps[:-1]) / 2, gaps[-1:]])
-            consts += [("NODES", nodes), ("WIDTH", float(fz.membership.width) * spacing)]
-            mu = f"""\
-    int i;
-    double m = -HUGE_VAL, sum = 0.0;
-    for (i = 0; i < {n}; ++i) {{
-        const double r = (v - NODES[i]) / WIDTH[i];
-        mu[i] = -0.5 * (r * r);
-        if (mu[i] > m) m = mu[i];
-    }}
-    for (i = 0; i < {n}; ++i) {{
-        mu[i] = exp(mu[i] - m);
-        sum += mu[i];
-    }}
-    for (i = 0; i < {n}; ++i) mu[i] = mu[i] / sum;
-"""
-        else:
-            left = np.concatenate([nodes[:1] - 1.0, nodes[:-1]])
-            right = np.concatenate([nodes[1:], nodes[-1:] + 1.0])
-            consts += [
-                ("LEFT", left),
-                ("RIGHT", right),
-                ("RISE_DEN", nodes - left),
-                ("FALL_DEN", right - nodes),
-            ]
-            mu = f"""\
-    int i;
-    for (i = 0; i < {n}; ++i) {{
-        const double rise = i == 0 ? 1.0 : (v - LEFT[i]) / RISE_DEN[i];
-        const double fall = i == {n - 1} ? 1.0 : (RIGHT[i] - v) / FALL_DEN[i];
-        double x = rise < fall ? rise : fall;
-        if (x < 0.0) x = 0.0;
-        if (x > 1.0) x = 1.0;
-        mu[i] = x;
-    }}
-"""
-        helpers = f"""\
-/* Normalized memberships mu_i(v) of the {n} nodes (fricjax.fuzzy.memberships). */
-static void memberships(double v, double mu[{n}])
-{{
-{mu}}}
-
-/* sum_i mu_i w_i */
-static double blend(const double mu[{n}], const double w[{n}])
-{{
-    int i;
-    double acc = 0.0;
-    for (i = 0; i < {n}; ++i) acc += mu[i] * w[i];
-    return acc;
-}}
-
-/* (exp(x) - 1) / x, series near 0 (fricjax.controllers.fuzzy_observer._signed_phi1) */
-static double signed_phi1(double x)
-{{
-    if (fabs(x) < 1e-6) return 1.0 + x / 2.0 + x * x / 6.0;
-    return expm1(x) / x;
-}}
-"""
-        step = """\
-    double mu[NODE_COUNT];
-    const double e = o->q - o->q_ref;
-    const double e_dot = o->qd - o->qd_ref;
-    const double v = o->qd;
-    const double z = s->z_hat;
-    double alpha, l, kap, kapp, pd_part, tau_star, a, b, friction_hat, f_hat, tau;
-    memberships(v, mu);
-    alpha = blend(mu, ALPHA);
-    l = blend(mu, L);
-    kap = blend(mu, KAPPA);
-    kapp = blend(mu, KAPPA_PRIME);
-    pd_part = -(K_P * e + K_D * e_dot);
-    tau_star = pd_part + S_Z_K_Z * z;
-    a = alpha + S_L * l * S_Z * K_Z;
-    b = S_K * kap * e + v + S_L * l * pd_part;
-    friction_hat = SIGMA0 * z + D0 * v;
-    f_hat = LAM * tau_star + S_K * kapp * e + friction_hat;
-    tau = LAM * tau_star + f_hat;
-    s->z_hat = z + (a * z + b) * o->dt * signed_phi1(a * o->dt);
-    return tau + FF_INERTIA * o->qdd_ref;
-"""
-        init = "    (void)o;\n    s->z_hat = 0.0;\n"
-        consts.insert(0, ("NODE_COUNT", n))
-        return CKind(
-            f"proposed(reading={reading!r}, nodes={n})",
-            ("double z_hat;",),
-            tuple(consts),
-            init,
-            step,
-            helpers,
-        )
-
-
-_register_builtin()
-
+from fricjax.controllers.registry import CKind, c_double  # noqa: F401 (public names here too)
+from fricjax.errors import ParameterError, message
 
 # --------------------------------------------------------------------------------------------
 # The files
@@ -494,6 +251,7 @@ def _constants(consts) -> str:
 def controller_c(gains, *, dob_order: int = 2, reading: str = "consistent", source="gains"):
     """``{file name: text}`` of the three C files for ``gains``."""
     from fricjax import __version__
+    from fricjax.controllers import registry
     from fricjax.controllers.validation import validate_gains
 
     validate_gains(gains)
@@ -505,17 +263,7 @@ def controller_c(gains, *, dob_order: int = 2, reading: str = "consistent", sour
             message("reading", f"one of {sorted(READINGS)}", reading, "use consistent")
         )
     dob(dob_order)  # checks the order
-    fn = next((f for t, f in _KINDS.items() if isinstance(gains, t)), None)
-    if fn is None:
-        raise FricjaxTypeError(
-            message(
-                "gains",
-                f"gains of a kind with a C emitter ({', '.join(t.__name__ for t in _KINDS)})",
-                type(gains).__name__,
-                "register one with fricjax.export_c.c_kind",
-            )
-        )
-    k = fn(gains, dob_order=dob_order, reading=reading)
+    k = registry.kind_of(gains, "c_step").c_step(gains, order=dob_order, reading=reading)
     state = "\n".join(f"    {d}" for d in (k.state or ("char unused; /* stateless */",)))
     return {
         "fricjax_controller.h": _HEADER.format(

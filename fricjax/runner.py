@@ -28,10 +28,11 @@ import jax.numpy as jnp
 import numpy as np
 from jax.flatten_util import ravel_pytree
 
+from fricjax.controllers import registry
 from fricjax.errors import DataError, ParameterError, message
 
-#: Which controllers a file can provide, by name.
-NAMES = ("pd", "dob", "proposed")
+#: Which controllers a file can provide, by name: the registry's kinds with a preset (live).
+NAMES = registry.Names("preset")
 #: How messages name the file :func:`load_gains` reads (the ``replay``/``export-c`` argument).
 FILE = "CONTROLLER_OR_TUNED.json"
 #: The kinds of file (:mod:`fricjax.formats`) :func:`load_gains` reads besides ``params``.
@@ -52,15 +53,16 @@ def _fuzzy_of_params(f: dict):
 
 def presets_from_params(params: dict, *, delay: float = 1.0, dt: float = 1e-3) -> dict:
     """The fair comparison's starting gains on an identified joint, without a ``Joint``:
-    ``{"pd", "dob", "proposed"} -> gains``. Every preset has the acceleration feed-forward of the
-    identified inertia; PD: Table II's gains; DOB: Table II's PD with the nominal model (inertia,
-    Stribeck ``fv``) from ``params`` and Table II's cut-off, ``delay`` [samples] the delay of the
-    loop it runs in; proposed: Table II's gains on the params' fuzzy model
-    (:func:`fricjax.controllers.table2_proposed`, as ``fricjax synthesize`` starts from). Only
+    ``{kind name -> gains}``, each registered kind's preset
+    (:mod:`fricjax.controllers.registry`) on the params' nominal model. Every preset has the
+    acceleration feed-forward of the identified inertia; PD: Table II's gains; DOB: Table II's
+    PD with the nominal model (inertia, Stribeck ``fv``) from ``params`` and Table II's cut-off,
+    ``delay`` [samples] the delay of the loop it runs in; proposed: Table II's gains on the
+    params' fuzzy model (:func:`fricjax.controllers.table2_proposed`, as ``fricjax synthesize``
+    starts from); fuzzy_ff: the fuzzy model as feed-forward with a 20 Hz residual DOB. Only
     ``inertia`` and ``fuzzy`` are required (checked by the params schema's rules for them)."""
     from fricjax import formats
     from fricjax.controllers.fuzzy_observer import fuzzy_from_dict
-    from fricjax.controllers.presets import TABLE2_DOB_CUTOFF, TABLE2_PD, dob_gains, table2_proposed
 
     formats.read("params", params, what="PARAMS", only=("inertia", "fuzzy"))
     st = params.get("stribeck", {})
@@ -75,13 +77,8 @@ def presets_from_params(params: dict, *, delay: float = 1.0, dt: float = 1e-3) -
         )
     fv = float(st.get("fv", params["fuzzy"].get("d0", 0.0)))
     fz = fuzzy_from_dict(_fuzzy_of_params(params["fuzzy"]), "PARAMS.fuzzy")
-    return {
-        "pd": TABLE2_PD._replace(ff_inertia=J),
-        "dob": dob_gains(
-            TABLE2_PD.kp, TABLE2_PD.kd, J, fv, TABLE2_DOB_CUTOFF, ff_inertia=J, delay=delay, dt=dt
-        ),
-        "proposed": table2_proposed(fz, ff_inertia=J),
-    }
+    nominal = registry.Nominal(J, fv, fz, float(delay), float(dt))
+    return {k.name: k.preset(nominal) for k in registry.kinds() if k.preset}
 
 
 def load_gains(path_or_dict, controller: str | None = None, *, delay=None, dt: float = 1e-3):

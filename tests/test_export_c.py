@@ -15,6 +15,7 @@ import pytest
 
 from fricjax.app.cli import main
 from fricjax.controllers import TABLE2_PD, controller_for, dob_gains, gains_to_dict, table2_proposed
+from fricjax.controllers.feedforward import fuzzy_ff_gains
 from fricjax.controllers.presets import table2_dob
 from fricjax.export_c import controller_c, export_c
 from fricjax.fuzzy import Gaussian, fuzzy_from_stribeck
@@ -60,6 +61,23 @@ KINDS = {
     "proposed_1_node": (
         table2_proposed(fuzzy_from_stribeck(ST, (0.1,), 1e4), l=np.array([-0.5])),
         2,
+        "consistent",
+    ),
+    "fuzzy_ff": (fuzzy_ff_gains(JOINT), 2, "consistent"),
+    # adaptive, with a lead, a delay, order 3 and a clip that binds (theta_max 1.05)
+    "fuzzy_ff_adaptive_lead_order3": (
+        fuzzy_ff_gains(JOINT, gamma=40.0, theta_max=1.05, lead=0.002, delay=1.0, cutoff=35.0),
+        3,
+        "consistent",
+    ),
+    "fuzzy_ff_gaussian_nodelay": (
+        fuzzy_ff_gains(
+            fuzzy_from_stribeck(ST, (-0.3, -0.02, 0.0, 0.02, 0.3), 1e4, Gaussian(0.6)),
+            inertia=0.012,
+            delay=0.0,
+            gamma=5.0,
+        ),
+        1,
         "consistent",
     ),
 }

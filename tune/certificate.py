@@ -296,16 +296,18 @@ class SampledCertificate:
         best
         synthesis first, then every other certified one of the outer grid (``status`` is the
         first's)."""
+        from fricjax.controllers import registry
         from fricjax.design.lmi_sampled import most_stable_gain, outer_grid, synthesize_best
         from fricjax.design.sampled_model import KINDS
 
         g = concrete_gains(self.template, self.lay, x)
-        names = {"pd": ("kp", "kd"), "dob": ("kp", "kd"), "proposed": ("k_p", "k_d")}[self.kind]
+        kind = registry.get(self.kind)
+        names = kind.feedback
         tuned = {p.field for p in self.lay.params}
         if not set(names) <= tuned:
             st = self([g])[0]
             return None, 0, st, f"the feedback gains {names} are not tuned, so none can move"
-        outer = {"proposed": "k_z", "dob": "cutoff"}.get(self.kind)
+        outer = kind.outer[0] if kind.outer else None
         cands = outer_grid(self.kind, g) if outer in tuned else [g]
         kw = dict(dt=self.dt, nodes=self.nodes)
         best, results = synthesize_best(

@@ -5,15 +5,13 @@ and the tuner (:mod:`fricjax.tune.tuner`)."""
 
 from __future__ import annotations
 
-from collections.abc import Sequence
+from collections.abc import Mapping, Sequence
 from typing import NamedTuple
 
 import jax.numpy as jnp
 import numpy as np
 
-from fricjax.controllers.dob_control import DOBGains
-from fricjax.controllers.fuzzy_observer import ProposedGains
-from fricjax.controllers.pd_control import PDGains
+from fricjax.controllers import registry
 from fricjax.errors import SpecError, message
 
 
@@ -25,18 +23,47 @@ class Param(NamedTuple):
     transform: str
 
 
-#: Fields tuned by default, per gains type.
-DEFAULT_PARAMS = {
-    ProposedGains: (
-        Param("l", "linear"),
-        Param("k_p", "log"),
-        Param("k_d", "log"),
-        Param("k_z", "log"),
-        Param("kappa_prime", "log"),
-    ),
-    PDGains: (Param("kp", "log"), Param("kd", "log")),
-    DOBGains: (Param("kp", "log"), Param("kd", "log"), Param("cutoff", "log")),
-}
+def default_params(start) -> tuple[Param, ...]:
+    """The fields tuned by default on ``start``: its kind's ``tuned(start)``
+    (:mod:`fricjax.controllers.registry`; e.g. fuzzy_ff adds ``theta`` and ``gamma`` when the
+    start adapts, ``gamma > 0``)."""
+    k = registry.kind_of(start, "tuned")
+    return tuple(Param(*p) for p in k.tuned(start))
+
+
+class _ByType(Mapping):
+    """gains type -> the fields its kind tunes by default, read live from the registry (for a
+    kind whose default depends on the start, the start's preset is asked: use
+    :func:`default_params` with the start itself)."""
+
+    def _kind(self, t):
+        k = next((k for k in registry.kinds() if k.gains is t and k.tuned), None)
+        if k is None:
+            raise KeyError(t)
+        return k
+
+    def __getitem__(self, t):
+        k = self._kind(t)
+        sample = _defaults_instance(t)
+        return tuple(Param(*p) for p in k.tuned(sample))
+
+    def __iter__(self):
+        return iter(k.gains for k in registry.kinds() if k.tuned)
+
+    def __len__(self):
+        return len(tuple(iter(self)))
+
+
+def _defaults_instance(t):
+    """An instance of gains type ``t`` with its field defaults (0 where none: what a kind's
+    ``tuned`` reads of a start is which optional parts are switched on)."""
+    d = getattr(t, "_field_defaults", {})
+    return t(**{f: d.get(f, 0.0) for f in t._fields})
+
+
+#: Fields tuned by default, per gains type (:func:`default_params` on a start says it for that
+#: start).
+DEFAULT_PARAMS: Mapping = _ByType()
 
 
 class Layout(NamedTuple):

@@ -78,6 +78,7 @@ from fricjax.tune.coordinates import (  # noqa: F401 (public names of fricjax.tu
     Param,
     _as_param,
     concrete_gains,
+    default_params,
     layout,
     pack,
     unpack,
@@ -356,7 +357,7 @@ def build_problem(
     for g in templates:
         validate_gains(g)
     reference = paper_reference() if reference is None else reference
-    params = DEFAULT_PARAMS.get(type(templates[0])) if params is None else params
+    params = default_params(templates[0]) if params is None else params
     if params is None:
         raise FricjaxTypeError(
             message(

@@ -155,6 +155,40 @@ def _usage(sub: argparse.ArgumentParser) -> str:
     return fmt.format_help().strip()
 
 
+def _kinds_table() -> list[str]:
+    """The controller kinds of :mod:`fricjax.controllers.registry` as a Markdown table: what
+    each is, its gains fields with their units, what a tuner moves by default (on the kind's
+    preset) and whether it has a sampled model (synthesis, certificates) and a C export."""
+    from fricjax.controllers import registry
+    from fricjax.plant import paper_joint
+
+    rows = [
+        "## Controller kinds",
+        "",
+        'Every `--kind` choice, a `"kind"` of a gains block (docs/formats.md): the registry '
+        "`fricjax.controllers.registry` (units of a rotary joint; a prismatic axis has m, N). "
+        "Tuned by default: on the kind's Table II preset for the built-in joint.",
+        "",
+        "| kind | controller | gains [unit] | tuned by default | sampled model | C export |",
+        "| --- | --- | --- | --- | --- | --- |",
+    ]
+    from fricjax.controllers.presets import nominal_of
+
+    for k in registry.kinds():
+        fields = ", ".join(f"`{f}` [{k.units.get(f, '-')}]" for f in k.gains._fields)
+        tuned = "-"
+        if k.tuned and k.preset:
+            tuned = ", ".join(
+                f"`{f}` ({t})" for f, t in k.tuned(k.preset(nominal_of(paper_joint())))
+            )
+        yes = {True: "yes", False: "no"}
+        rows.append(
+            f"| `{k.name}` | {_cell(k.doc)} | {fields} | {tuned} "
+            f"| {yes[k.lti is not None]} | {yes[k.c_step is not None]} |"
+        )
+    return rows
+
+
 def cli_markdown(parser: argparse.ArgumentParser | None = None) -> str:
     """The text of docs/cli.md for ``parser`` (default :func:`fricjax.app.cli.build_parser`).
 
@@ -194,6 +228,8 @@ def cli_markdown(parser: argparse.ArgumentParser | None = None) -> str:
         "Output files get the permissions of the user's umask.",
         "",
         "Subcommands: " + ", ".join(f"[`{n}`](#fricjax-{n})" for n in subs) + ".",
+        "",
+        *_kinds_table(),
     ]
     for name, sub in subs.items():
         io = IO[name]

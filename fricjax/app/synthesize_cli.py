@@ -19,6 +19,7 @@ from fricjax.design.synthesize import (
 def register(subparsers) -> None:
     """Add the ``synthesize`` subcommand to ``subparsers``."""
     from fricjax.app.cliargs import input_file, number, output_file
+    from fricjax.controllers import registry
 
     p = subparsers.add_parser("synthesize", help="H-infinity outer loop by LMIs (paper eq. 11)")
     p.add_argument(
@@ -62,9 +63,10 @@ def register(subparsers) -> None:
     )
     p.add_argument(
         "--kind",
-        choices=("proposed", "dob", "pd"),
+        choices=registry.Names("lti", "preset"),
         default="proposed",
-        help="controller whose (kp, kd) the sampled synthesis designs",
+        help="controller whose (kp, kd) the sampled synthesis designs (the registry's kinds with "
+        "a sampled model, fricjax.controllers.registry)",
     )
     p.add_argument(
         "--box-width",

@@ -22,6 +22,7 @@ IDENTIFIED_PLANTS = 8
 def register(subparsers) -> None:
     """Add the ``fricjax tune`` subcommand to the CLI's ``subparsers``."""
     from fricjax.app.cliargs import input_file, number, output_file
+    from fricjax.controllers import registry
 
     p = subparsers.add_parser(
         "tune", help="gradient-tune the observer gains l_i (every step LMI-certified)"
@@ -91,20 +92,21 @@ def register(subparsers) -> None:
     )
     p.add_argument(
         "--kind",
-        choices=("proposed", "pd", "dob"),
+        choices=registry.Names("tuned", "preset"),
         default="proposed",
         help="controller to tune (default proposed: l_i, k_p, k_d, k_z, kappa'_i; pd: kp, kd; "
-        "dob: kp, kd, cutoff; more with --fields), each from Table II's gains on the joint (PD "
+        "dob: kp, kd, cutoff; fuzzy_ff: k_p, k_d, cutoff, ff_inertia, and theta, gamma when it "
+        "adapts; more with --fields), each from Table II's gains on the joint (PD "
         "and DOB with the feed-forward J qdd_ref + f_v qd_ref of the identified inertia and "
-        "viscous term, as the fair comparison)",
+        "viscous term, as the fair comparison; fuzzy_ff with the fuzzy model's feed-forward)",
     )
     p.add_argument(
         "--fields",
         type=_field_list,
         default=None,
-        help="gain fields to tune, comma-separated (default per kind as --kind says); pd: "
-        "kp, kd, ff_inertia, ff_viscous; dob: kp, kd, cutoff, ff_inertia, ff_viscous; "
-        "proposed: l, k_p, k_d, k_z, kappa_prime, ff_inertia (a field 0 in the start stays 0)",
+        help="gain fields to tune, comma-separated (default per kind as --kind says); "
+        + "; ".join(f"{k.name}: {', '.join(k.tunable)}" for k in registry.kinds() if k.tuned)
+        + " (a field 0 in the start stays 0)",
     )
     p.add_argument(
         "--start",
@@ -178,12 +180,11 @@ def register(subparsers) -> None:
     p.set_defaults(func=run)
 
 
-#: The fields ``--fields`` accepts per kind.
-TUNABLE = {
-    "pd": ("kp", "kd", "ff_inertia", "ff_viscous"),
-    "dob": ("kp", "kd", "cutoff", "ff_inertia", "ff_viscous"),
-    "proposed": ("l", "k_p", "k_d", "k_z", "kappa_prime", "ff_inertia"),
-}
+def _tunable(kind: str) -> tuple:
+    """The fields ``--fields`` accepts for ``kind``: its ``tunable`` in the registry."""
+    from fricjax.controllers import registry
+
+    return registry.get(kind).tunable
 
 
 def _field_list(text: str):
@@ -203,12 +204,12 @@ def _check_fields(args) -> None:
 
     if args.fields is None:
         return
-    bad = [f for f in args.fields if f not in TUNABLE[args.kind]]
+    bad = [f for f in args.fields if f not in _tunable(args.kind)]
     if bad:
         raise ParameterError(
             message(
                 "--fields",
-                f"fields of {args.kind} from {list(TUNABLE[args.kind])}",
+                f"fields of {args.kind} from {list(_tunable(args.kind))}",
                 ",".join(bad),
                 "drop them or change --kind",
             )

@@ -128,6 +128,22 @@ def proposed_start(fuzzy, ratio):
     return table2_proposed(fuzzy) if 0.5 <= ratio <= 2.0 else scaled_proposed(fuzzy, ratio)
 
 
+def _registry_template(kind: str, joint, fuzzy):
+    """The preset of a registered ``kind`` (:mod:`fricjax.controllers.registry`) on the joint's
+    identified model, its two feedback gains carried to the joint's scale (times the inertia
+    ratio: the same bandwidth, as :func:`scaled_baselines`)."""
+    from fricjax.controllers import registry
+    from fricjax.controllers.presets import nominal_of
+
+    k = registry.get(kind, "preset", what="--kind")
+    n = nominal_of(joint)
+    g = k.preset(n._replace(fuzzy=fuzzy) if fuzzy is not None else n)
+    if k.feedback is None:
+        return g
+    r = inertia_ratio(n.inertia)
+    return g._replace(**{f: float(getattr(g, f)) * r for f in k.feedback})
+
+
 def design_template(kind: str, joint, fuzzy=None):
     """The gains the sampled synthesis holds (all but ``K``) for ``kind`` on a user's ``joint``:
     :func:`proposed_start` on its identified ``fuzzy`` model, or :func:`scaled_baselines`,
@@ -141,6 +157,8 @@ def design_template(kind: str, joint, fuzzy=None):
     J = float(total_inertia(joint))
     if kind == "proposed":
         return proposed_start(fuzzy, inertia_ratio(J))._replace(ff_inertia=J)
+    if kind not in ("pd", "dob"):  # another registered kind: its preset, feedback scaled by J
+        return _registry_template(kind, joint, fuzzy)
     base, _ = scaled_baselines(joint)
     fr = joint.friction
     fv = float(getattr(getattr(fr, "stribeck", fr), "fv", 0.0))

@@ -16,10 +16,16 @@ error is ``e_p = q_ref - q = -e``. The friction terms of the observer (``alpha(v
 
 Bad gains are caught by :func:`validate_gains` (the ``*_gains`` constructors call it), before
 anything is traced.
+
+Every kind (pd, dob, proposed, fuzzy_ff and any other registered) is one
+:class:`fricjax.controllers.registry.Kind` in :mod:`fricjax.controllers.registry`, which the
+serialization, validation, tuner, sampled model, C export and CLI read.
 """
 
 from __future__ import annotations
 
+from fricjax.controllers import kinds as _kinds  # noqa: F401 (registers the built-in kinds)
+from fricjax.controllers import registry
 from fricjax.controllers.dob_control import DOBGains, dob, dob_cutoff_limit
 from fricjax.controllers.fuzzy_observer import (
     READINGS,
@@ -61,4 +67,5 @@ __all__ = [
     "fuzzy_from_dict",
     "controller_for",
     "controller_from_dict",
+    "registry",
 ]

@@ -5,6 +5,7 @@ observer.
 from __future__ import annotations
 
 import functools
+import math
 from typing import NamedTuple
 
 import jax
@@ -12,10 +13,11 @@ import jax.numpy as jnp
 import numpy as np
 
 from fricjax.controllers.pd_control import PDGains, _pd_torque
+from fricjax.controllers.registry import make_lti
 from fricjax.errors import ParameterError, message
 from fricjax.simulate import Controller
 
-__all__ = ["DOBGains", "dob", "dob_cutoff_limit"]
+__all__ = ["DOBGains", "dob", "dob_cutoff_limit", "dob_lti"]
 
 
 # --------------------------------------------------------------------------------------------
@@ -100,3 +102,47 @@ def _dob(order: int) -> Controller:
 def dob_cutoff_limit(dt: float) -> float:
     """The Nyquist rate ``1/(2 dt)`` [Hz] that a Q-filter cut-off must stay below."""
     return 0.5 / dt
+
+
+def dob_lti(gains, node, dt, order: int = 2, **_):
+    """:func:`dob` of ``order`` in the sampled model (:mod:`fricjax.design.sampled_model`):
+    states ``(y_1..y_m, vlp, tau1, tau2)``.
+
+    ``x1 = tau_used - f_v v - J_n w_c (v - vlp)``, ``y+ = b y + (1-b)(x1, y_1..y_{m-1})``,
+    ``vlp+ = b vlp + (1-b) v``, ``tau = u + y_m``, ``tau1+ = tau``, ``tau2+ = tau1``;
+    ``tau_used = tau2`` with a delay, else ``tau1``; ``b = exp(-2 pi cutoff dt)``; ``node``
+    [rad/s] unused (the observer has no node-dependent part), ``dt`` [s].
+    """
+    m = int(order)
+    wc = 2 * math.pi * float(gains.cutoff)
+    b = math.exp(-wc * dt)
+    Jn, fv = float(gains.inertia), float(gains.fv)
+    nc = m + 3
+    iv, i1, i2 = m, m + 1, m + 2
+    it = i2 if float(gains.delay) > 0.5 else i1
+    Ac = np.zeros((nc, nc))
+    Bcy = np.zeros((nc, 2))
+    Bcu = np.zeros((nc, 1))
+    Cc = np.zeros((1, nc))
+    # stage 1: y1+ = b y1 + (1-b) x1
+    Ac[0, 0] = b
+    Ac[0, it] += (1 - b) * 1.0
+    Ac[0, iv] += (1 - b) * Jn * wc
+    Bcy[0, 1] = (1 - b) * (-fv - Jn * wc)
+    for s in range(1, m):
+        Ac[s, s] = b
+        Ac[s, s - 1] = 1 - b
+    Ac[iv, iv] = b
+    Bcy[iv, 1] = 1 - b
+    # tau = u + y_m
+    Cc[0, m - 1] = 1.0
+    Ac[i1, m - 1] = 1.0
+    Bcu[i1, 0] = 1.0
+    Ac[i2, i1] = 1.0
+    names = tuple(f"y{s + 1}" for s in range(m)) + ("vlp", "tau1", "tau2")
+    return make_lti(Ac, Bcy, Bcu, Cc, np.zeros(2), np.ones(1), names)
+
+
+def dob_outer(gains) -> list:
+    """The synthesis' outer-loop candidates of a DOB: the Q-filter cut-off over 5..80 Hz."""
+    return [gains._replace(cutoff=c) for c in (5.0, 10.0, 20.0, 40.0, 80.0)]

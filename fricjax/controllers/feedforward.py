@@ -40,8 +40,10 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
+from fricjax.controllers.dob_control import DOBGains, dob_lti, dob_outer
 from fricjax.controllers.fuzzy_observer import _signed_phi1
 from fricjax.controllers.pd_control import PDGains, _pd_torque
+from fricjax.controllers.registry import ControllerLTI, make_lti
 from fricjax.errors import FricjaxTypeError, ParameterError, message
 from fricjax.fuzzy import PAPER_NODES, FuzzyParams, Triangular, fuzzy_from_stribeck, memberships
 from fricjax.simulate import Controller
@@ -358,6 +360,9 @@ def fuzzy_ff_from_dict(d: dict, *, dt: float = 1e-3) -> FuzzyFFGains:
 
 
 __all__ = [
+    "fuzzy_ff_lti",
+    "fuzzy_ff_outer",
+    "fuzzy_ff_tuned",
     "FuzzyFFGains",
     "FuzzyFFState",
     "FuzzyFFAux",
@@ -369,3 +374,94 @@ __all__ = [
     "fuzzy_ff_to_dict",
     "fuzzy_ff_from_dict",
 ]
+
+
+# --------------------------------------------------------------------------------------------
+# In the sampled model (fricjax.design.sampled_model) and the tuner
+
+
+def model_level(fz: FuzzyParams, v: float) -> float:
+    """``sigma0 z_ss(v)`` [N m]: the fuzzy model's steady friction (without ``d0 v``) at the
+    constant velocity ``v`` [rad/s], ``z_ss = -v / alpha(v)`` (0 at ``v = 0``)."""
+    if v == 0.0:
+        return 0.0
+    a = float(memberships(fz.nodes, jnp.asarray(float(v)), fz.membership) @ jnp.asarray(fz.alpha))
+    if not a < 0:
+        raise ParameterError(
+            message(
+                "fuzzy.alpha",
+                "alpha(v) < 0 at a moving node (a model with a steady state)",
+                a,
+                "identify the fuzzy model again",
+            )
+        )
+    return float(fz.sigma0) * (-float(v) / a)
+
+
+def fuzzy_ff_lti(gains, node, dt, order: int = 2, adaptation: bool = False, **_) -> ControllerLTI:
+    """:func:`fuzzy_ff` of ``order`` in the sampled model, linearized along the steady motion at
+    ``node`` [rad/s] (``dt`` [s]).
+
+    The feed-forward ``F_ff = theta sigma0 z + d0 v_ff`` runs on the *reference*
+    (``v_ff = qd_ref + lead qdd_ref``, ``z`` driven by ``v_ff`` only): along the node's motion it
+    is an exogenous signal, like ``J_ff qdd_ref``, so it is no part of the loop's linearization.
+    What feeds back is the residual DOB, whose nominal model has no viscous term (``d0 v_ff`` is
+    in ``F_ff``) and which pairs the motion with the command *less* its feed-forward,
+    ``r = tau - F_ff = u + d_hat``: its rows are :func:`fricjax.controllers.dob_control.dob_lti`
+    with ``f_v = 0``, the stored commands ``r1, r2`` being the residual ones (the plant still
+    gets ``tau``, whose deviation is ``u + d_hat`` too). ``K = -(k_p, k_d)``.
+
+    The adaptation (``gamma > 0``) feeds the error back into ``theta``:
+    ``theta+ = theta - gamma dt (sigma0 z_ss / f_scale) e``, ``tau += sigma0 z_ss theta``
+    (the clip inactive). With ``adaptation`` that state is added; at ``v = 0`` (``z_ss = 0``) it
+    is decoupled (no input, no output) and left out. Added, it brings one eigenvalue of exactly 1
+    into the closed loop at every moving node (a constant residual can be held by ``theta`` or
+    by the observer's estimate alike: the observer forces ``u = 0`` at DC and the plant has no
+    spring, a family of equilibria with ``e = 0`` and ``tau = 0``), and it moves the other
+    eigenvalues. So the default (``adaptation=False``) is the loop with ``theta`` frozen, at any
+    value: a certificate of an adaptive ``fuzzy_ff`` covers the loop for every frozen scale,
+    not the adaptation's own dynamics (tests/test_registry.py measures both).
+    """
+    g = DOBGains(gains.k_p, gains.k_d, gains.inertia, 0.0, gains.cutoff, 0.0, gains.delay, 0.0)
+    base = dob_lti(g, node, dt, order)
+    names = base.names[:-2] + ("r1", "r2")
+    sz = model_level(gains.fuzzy, float(node)) if adaptation else 0.0
+    if not (adaptation and float(gains.gamma) > 0 and sz != 0.0):
+        return base._replace(names=names)
+    nc = len(names) + 1
+    Ac = np.zeros((nc, nc))
+    Ac[:-1, :-1] = base.Ac
+    Ac[-1, -1] = 1.0
+    Bcy = np.vstack([base.Bcy, [[-float(gains.gamma) * dt * sz / float(gains.f_scale), 0.0]]])
+    Bcu = np.vstack([base.Bcu, [[0.0]]])
+    Cc = np.hstack([base.Cc, [[sz]]])
+    return make_lti(Ac, Bcy, Bcu, Cc, base.Dcy, base.Dcu, names + ("theta",))
+
+
+def fuzzy_ff_outer(gains) -> list:
+    """The synthesis' outer-loop candidates: the residual DOB's cut-off over 5..80 Hz."""
+    return dob_outer(gains)
+
+
+def fuzzy_ff_tuned(start: FuzzyFFGains) -> tuple:
+    """The fields a tuner moves by default: ``k_p``, ``k_d``, ``cutoff`` and the acceleration
+    feed-forward ``ff_inertia`` (where it is not 0), and of an adaptive start (``gamma > 0``)
+    the initial scale ``theta`` and ``gamma``; all ``"log"`` (positive)."""
+    out = [("k_p", "log"), ("k_d", "log"), ("cutoff", "log")]
+    if float(start.ff_inertia) > 0:
+        out.append(("ff_inertia", "log"))
+    if float(start.gamma) > 0:
+        out += [("theta", "log")] if float(start.theta) > 0 else []
+        out.append(("gamma", "log"))
+    return tuple(out)
+
+
+def fuzzy_ff_preset(nominal) -> FuzzyFFGains:
+    """The registry's preset (:class:`fricjax.controllers.registry.Nominal`): the defaults of
+    :func:`fuzzy_ff_gains` (Table II's PD gains, a 20 Hz residual DOB, ``theta = 1``, no
+    adaptation) on the joint's fuzzy model, its inertia (the DOB's and the feed-forward's) and
+    delay."""
+    src = nominal.joint if nominal.fuzzy is None else nominal.fuzzy
+    return fuzzy_ff_gains(
+        src, inertia=float(nominal.inertia), delay=float(nominal.delay), dt=float(nominal.dt)
+    )

@@ -5,17 +5,28 @@
 from __future__ import annotations
 
 import functools
+import math
 from typing import NamedTuple
 
 import jax
 import jax.numpy as jnp
+import numpy as np
 
+from fricjax.controllers.registry import make_lti
 from fricjax.errors import ParameterError, message
 from fricjax.formats import FUZZY, require
 from fricjax.fuzzy import FuzzyParams, memberships
 from fricjax.simulate import Controller
 
-__all__ = ["ProposedGains", "Reading", "READINGS", "proposed", "observer_terms", "fuzzy_from_dict"]
+__all__ = [
+    "ProposedGains",
+    "Reading",
+    "READINGS",
+    "proposed",
+    "observer_terms",
+    "fuzzy_from_dict",
+    "proposed_lti",
+]
 
 
 # --------------------------------------------------------------------------------------------
@@ -195,3 +206,51 @@ def fuzzy_from_dict(d: dict, name: str = "fuzzy") -> FuzzyParams:
     )
     validate_fuzzy(fz, name)
     return fz
+
+
+# --------------------------------------------------------------------------------------------
+# In the sampled model (fricjax.design.sampled_model)
+
+
+def node_index(nodes, node) -> int:
+    """The index of ``node`` [rad/s] among ``nodes`` (a one-line error when it is none of them)."""
+    nodes = np.asarray(nodes, float)
+    i = int(np.argmin(np.abs(nodes - node)))
+    if abs(nodes[i] - node) > 1e-12 * max(1.0, abs(node)):
+        raise ParameterError(
+            message("node", f"one of the fuzzy nodes {nodes.tolist()}", node, "pass a node")
+        )
+    return i
+
+
+def proposed_lti(gains, node, dt, order: int = 2, reading="consistent", **_):
+    """:func:`proposed` with memberships frozen at ``node``: state ``z_hat``.
+
+    ``z_hat+ = exp(a dt) z_hat + dt phi1(a dt) (s_k kappa_i e + v + s_l l_i u)``,
+    ``a = alpha_i + s_l l_i s_z k_z``, ``dt`` [s], ``node`` [rad/s];
+    ``tau = 2 lam u + (2 lam s_z k_z + sigma0) z_hat
+    + s_k kappa'_i e + d0 v`` (``u = tau*``'s PD part ``-(k_p e + k_d e_dot)``; ``order``
+    unused).
+    """
+    rd = READINGS[reading]
+    fz = gains.fuzzy
+    i = node_index(fz.nodes, node)
+    alpha = float(np.asarray(fz.alpha)[i])
+    l = float(np.asarray(gains.l)[i])
+    kap = float(np.asarray(gains.kappa)[i])
+    kapp = float(np.asarray(gains.kappa_prime)[i])
+    lam, kz = float(gains.lam), float(gains.k_z)
+    a = alpha + rd.s_l * l * rd.s_z * kz
+    x = a * dt
+    phi = 1.0 + x / 2 + x * x / 6 if abs(x) < 1e-6 else math.expm1(x) / x
+    Ac = [[math.exp(x)]]
+    Bcy = [[dt * phi * rd.s_k * kap, dt * phi]]
+    Bcu = [[dt * phi * rd.s_l * l]]
+    Cc = [[2 * lam * rd.s_z * kz + float(fz.sigma0)]]
+    Dcy = [[rd.s_k * kapp, float(fz.d0)]]
+    return make_lti(Ac, Bcy, Bcu, Cc, Dcy, [[2 * lam]], ("z_hat",))
+
+
+def proposed_outer(gains) -> list:
+    """The synthesis' outer-loop candidates of the proposed controller: ``k_z`` times 0.25..4."""
+    return [gains._replace(k_z=float(gains.k_z) * f) for f in (0.25, 0.5, 1.0, 2.0, 4.0)]

@@ -5,9 +5,12 @@ from __future__ import annotations
 import functools
 from typing import NamedTuple
 
+import numpy as np
+
+from fricjax.controllers.registry import make_lti
 from fricjax.simulate import Controller, Observation
 
-__all__ = ["PDGains", "pd"]
+__all__ = ["PDGains", "pd", "pd_lti"]
 
 
 # --------------------------------------------------------------------------------------------
@@ -47,3 +50,11 @@ def pd() -> Controller:
         return state, tau, PDAux(e)
 
     return Controller(init, step)
+
+
+def pd_lti(gains, node, dt, order: int = 2, **_):
+    """:func:`pd` in the sampled model (:mod:`fricjax.design.sampled_model`): no state,
+    ``tau_cmd = u`` (``u = K y = -kp e - kd v``; ``node`` [rad/s], ``dt`` [s], ``order``
+    unused; the feed-forward is driven by the reference alone, so it is no part of the loop)."""
+    e = np.zeros((0,))
+    return make_lti(e, e, e, e, np.zeros(2), np.ones(1), ())

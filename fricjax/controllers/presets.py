@@ -191,3 +191,51 @@ def table2_dob(joint=None, *, cutoff=TABLE2_DOB_CUTOFF, ff_inertia=0.0) -> DOBGa
         ff_inertia=ff_inertia,
         delay=float(joint.delay),
     )
+
+
+# --------------------------------------------------------------------------------------------
+# The presets of the registry (fricjax.controllers.registry.Kind.preset): Table II on a joint
+
+
+def nominal_of(joint, dt: float = 1e-3):
+    """The :class:`fricjax.controllers.registry.Nominal` of a :class:`fricjax.plant.Joint`: its
+    total inertia [kg m^2], viscous coefficient [N m s/rad] (0 for a friction model without
+    one), delay [samples], ``dt`` [s]; the fuzzy model is derived from the joint by each preset
+    (``fuzzy`` None, ``joint`` the joint)."""
+    from fricjax.controllers.registry import Nominal
+    from fricjax.plant import total_inertia
+
+    fr = joint.friction
+    fv = float(getattr(getattr(fr, "stribeck", fr), "fv", 0.0))
+    return Nominal(float(total_inertia(joint)), fv, None, float(joint.delay), float(dt), joint)
+
+
+def _fuzzy_source(nominal):
+    return nominal.joint if nominal.fuzzy is None else nominal.fuzzy
+
+
+def pd_preset(nominal) -> PDGains:
+    """Table II's PD with the acceleration feed-forward of the joint's inertia."""
+    return TABLE2_PD._replace(ff_inertia=float(nominal.inertia))
+
+
+def dob_preset(nominal) -> DOBGains:
+    """Table II's PD with a DOB on the joint's nominal model (inertia, viscous term, delay),
+    Table II's cut-off and the acceleration feed-forward of the inertia."""
+    J = float(nominal.inertia)
+    return dob_gains(
+        TABLE2_PD.kp,
+        TABLE2_PD.kd,
+        J,
+        float(nominal.fv),
+        TABLE2_DOB_CUTOFF,
+        ff_inertia=J,
+        delay=float(nominal.delay),
+        dt=float(nominal.dt),
+    )
+
+
+def proposed_preset(nominal) -> ProposedGains:
+    """Table II's observer on the joint's fuzzy model (:func:`table2_proposed`) with the
+    acceleration feed-forward of its inertia."""
+    return table2_proposed(_fuzzy_source(nominal), ff_inertia=float(nominal.inertia))

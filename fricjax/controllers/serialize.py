@@ -1,5 +1,6 @@
 """Controller gains to and from plain dicts (JSON), and ``controller_for(gains)``: the controller
-that runs given gains.
+that runs given gains. Each kind's own form is its ``to_dict``/``from_dict`` in the registry
+(:mod:`fricjax.controllers.registry`); the ones of pd, dob and proposed are here.
 """
 
 from __future__ import annotations
@@ -9,11 +10,12 @@ from typing import Any
 import jax.numpy as jnp
 import numpy as np
 
-from fricjax.controllers.dob_control import DOBGains, dob
-from fricjax.controllers.fuzzy_observer import ProposedGains, fuzzy_from_dict, proposed
-from fricjax.controllers.pd_control import PDGains, pd
+from fricjax.controllers import registry
+from fricjax.controllers.dob_control import DOBGains
+from fricjax.controllers.fuzzy_observer import ProposedGains, fuzzy_from_dict
+from fricjax.controllers.pd_control import PDGains
 from fricjax.controllers.validation import validate_gains
-from fricjax.errors import FricjaxTypeError, ParameterError, message
+from fricjax.errors import ParameterError, message
 from fricjax.formats import GAINS, require
 from fricjax.simulate import Controller
 
@@ -25,54 +27,10 @@ __all__ = ["gains_to_dict", "gains_from_dict", "controller_for", "controller_fro
 
 
 def gains_to_dict(gains, *, order: int | None = None) -> dict:
-    """Plain-JSON dict of any gains NamedTuple, with its ``"kind"`` (pd, dob, proposed,
-    fuzzy_ff). ``order``: the Q-filter order of a DOB / fuzzy_ff controller, written as
-    ``"order"`` when given (read back by :func:`controller_from_dict`; default 2)."""
-    from fricjax.controllers.feedforward import FuzzyFFGains, fuzzy_ff_to_dict
-    from fricjax.fuzzy import Gaussian
-
-    if isinstance(gains, PDGains):
-        return {"kind": "pd", **{f: float(getattr(gains, f)) for f in PDGains._fields}}
-    if isinstance(gains, DOBGains):
-        d = {"kind": "dob", **{f: float(getattr(gains, f)) for f in DOBGains._fields}}
-        if order is not None:
-            d["order"] = int(order)
-        return d
-    if isinstance(gains, FuzzyFFGains):
-        return fuzzy_ff_to_dict(gains, order)
-    if isinstance(gains, ProposedGains):
-        fz = gains.fuzzy
-        mem = (
-            {"type": "gaussian", "width": float(fz.membership.width)}
-            if isinstance(fz.membership, Gaussian)
-            else {"type": "triangular"}
-        )
-        return {
-            "kind": "proposed",
-            "k_p": float(gains.k_p),
-            "k_d": float(gains.k_d),
-            "k_z": float(gains.k_z),
-            "lambda": float(gains.lam),
-            "l": np.asarray(gains.l, float).tolist(),
-            "kappa": np.asarray(gains.kappa, float).tolist(),
-            "kappa_prime": np.asarray(gains.kappa_prime, float).tolist(),
-            "ff_inertia": float(gains.ff_inertia),
-            "fuzzy": {
-                "nodes": np.asarray(fz.nodes, float).tolist(),
-                "alpha": np.asarray(fz.alpha, float).tolist(),
-                "sigma0": float(fz.sigma0),
-                "d0": float(fz.d0),
-                "membership": mem,
-            },
-        }
-    raise FricjaxTypeError(
-        message(
-            "gains",
-            "PDGains, DOBGains, ProposedGains or FuzzyFFGains",
-            type(gains).__name__,
-            "build gains with fricjax.controllers",
-        )
-    )
+    """Plain-JSON dict of any registered gains NamedTuple, with its ``"kind"`` (pd, dob,
+    proposed, fuzzy_ff, ...). ``order``: the Q-filter order of a DOB / fuzzy_ff controller,
+    written as ``"order"`` when given (read back by :func:`controller_from_dict`; default 2)."""
+    return registry.kind_of(gains).to_dict(gains, order)
 
 
 def gains_from_dict(d: dict, *, dt: float = 1e-3):
@@ -80,76 +38,23 @@ def gains_from_dict(d: dict, *, dt: float = 1e-3):
     DOB cut-off is checked against)."""
     require(d, ("kind",), "gains", error=ParameterError)
     kind = d["kind"]
-    if isinstance(kind, str) and kind in GAINS:  # its required fields (fricjax.formats.GAINS)
-        require(d, GAINS[kind]["fields"], "gains", error=ParameterError)
-    if kind == "pd":
-        g = PDGains(
-            float(d["kp"]),
-            float(d["kd"]),
-            float(d.get("ff_inertia", 0.0)),
-            float(d.get("ff_viscous", 0.0)),
-        )
-    elif kind == "dob":
-        g = DOBGains(
-            float(d["kp"]),
-            float(d["kd"]),
-            float(d["inertia"]),
-            float(d["fv"]),
-            float(d["cutoff"]),
-            float(d.get("ff_inertia", 0.0)),
-            float(d.get("delay", 0.0)),
-            float(d.get("ff_viscous", 0.0)),
-        )
-    elif kind == "proposed":
-        g = ProposedGains(
-            float(d["k_p"]),
-            float(d["k_d"]),
-            float(d["k_z"]),
-            float(d["lambda"]),
-            jnp.asarray(d["l"], float),
-            jnp.asarray(d["kappa"], float),
-            jnp.asarray(d["kappa_prime"], float),
-            fuzzy_from_dict(d["fuzzy"]),
-            float(d.get("ff_inertia", 0.0)),
-        )
-    elif kind == "fuzzy_ff":
-        from fricjax.controllers.feedforward import fuzzy_ff_from_dict
-
-        return fuzzy_ff_from_dict(d, dt=dt)
-    else:
+    if not (isinstance(kind, str) and kind in registry.names()):
         raise ParameterError(
             message(
                 "gains.kind",
-                "'pd', 'dob', 'proposed' or 'fuzzy_ff'",
+                " or ".join(repr(n) for n in registry.names()),
                 kind,
                 "set kind to the controller the gains belong to",
             )
         )
-    validate_gains(g, dt=dt)
-    return g
+    require(d, GAINS[kind]["fields"], "gains", error=ParameterError)
+    return registry.get(kind).from_dict(d, dt=dt)
 
 
 def controller_for(gains, *, dob_order: int = 2, reading: str = "consistent") -> Controller:
-    """The cached controller that runs ``gains`` (pd(), dob(order), proposed(reading) or
-    :func:`fricjax.controllers.feedforward.fuzzy_ff` (order))."""
-    from fricjax.controllers.feedforward import FuzzyFFGains, fuzzy_ff
-
-    if isinstance(gains, PDGains):
-        return pd()
-    if isinstance(gains, DOBGains):
-        return dob(dob_order)
-    if isinstance(gains, FuzzyFFGains):
-        return fuzzy_ff(dob_order)
-    if isinstance(gains, ProposedGains):
-        return proposed(reading)
-    raise FricjaxTypeError(
-        message(
-            "gains",
-            "PDGains, DOBGains, ProposedGains or FuzzyFFGains",
-            type(gains).__name__,
-            "build gains with fricjax.controllers",
-        )
-    )
+    """The cached controller that runs ``gains`` (pd(), dob(order), proposed(reading),
+    :func:`fricjax.controllers.feedforward.fuzzy_ff` (order), or a registered kind's)."""
+    return registry.kind_of(gains).controller(order=dob_order, reading=reading)
 
 
 def controller_from_dict(d: dict, *, dt: float = 1e-3) -> tuple[Controller, Any]:
@@ -163,3 +68,100 @@ def controller_from_dict(d: dict, *, dt: float = 1e-3) -> tuple[Controller, Any]
             message("gains.order", "an integer >= 1", order, 'write e.g. "order": 2')
         )
     return controller_for(g, dob_order=order, reading=d.get("reading", "consistent")), g
+
+
+# --------------------------------------------------------------------------------------------
+# The JSON forms of pd, dob and proposed (docs/formats.md, "Gains")
+
+
+def fuzzy_to_dict(fz) -> dict:
+    """The ``"fuzzy"`` block of a gains dict (nodes, alpha, sigma0, d0, membership)."""
+    from fricjax.fuzzy import Gaussian
+
+    mem = (
+        {"type": "gaussian", "width": float(fz.membership.width)}
+        if isinstance(fz.membership, Gaussian)
+        else {"type": "triangular"}
+    )
+    return {
+        "nodes": np.asarray(fz.nodes, float).tolist(),
+        "alpha": np.asarray(fz.alpha, float).tolist(),
+        "sigma0": float(fz.sigma0),
+        "d0": float(fz.d0),
+        "membership": mem,
+    }
+
+
+def pd_to_dict(g: PDGains, order: int | None = None) -> dict:
+    """``{"kind": "pd", kp, kd, ff_inertia, ff_viscous}`` (``order`` unused)."""
+    return {"kind": "pd", **{f: float(getattr(g, f)) for f in PDGains._fields}}
+
+
+def dob_to_dict(g: DOBGains, order: int | None = None) -> dict:
+    """``{"kind": "dob", <every field>, ["order"]}``."""
+    d = {"kind": "dob", **{f: float(getattr(g, f)) for f in DOBGains._fields}}
+    if order is not None:
+        d["order"] = int(order)
+    return d
+
+
+def proposed_to_dict(g: ProposedGains, order: int | None = None) -> dict:
+    """``{"kind": "proposed", k_p, k_d, k_z, lambda, l, kappa, kappa_prime, ff_inertia,
+    fuzzy}`` (``order`` unused)."""
+    return {
+        "kind": "proposed",
+        "k_p": float(g.k_p),
+        "k_d": float(g.k_d),
+        "k_z": float(g.k_z),
+        "lambda": float(g.lam),
+        "l": np.asarray(g.l, float).tolist(),
+        "kappa": np.asarray(g.kappa, float).tolist(),
+        "kappa_prime": np.asarray(g.kappa_prime, float).tolist(),
+        "ff_inertia": float(g.ff_inertia),
+        "fuzzy": fuzzy_to_dict(g.fuzzy),
+    }
+
+
+def pd_from_dict(d: dict, *, dt: float = 1e-3) -> PDGains:
+    """The inverse of :func:`pd_to_dict` (validated)."""
+    g = PDGains(
+        float(d["kp"]),
+        float(d["kd"]),
+        float(d.get("ff_inertia", 0.0)),
+        float(d.get("ff_viscous", 0.0)),
+    )
+    validate_gains(g, dt=dt)
+    return g
+
+
+def dob_from_dict(d: dict, *, dt: float = 1e-3) -> DOBGains:
+    """The inverse of :func:`dob_to_dict` (validated; the cut-off against ``dt`` [s])."""
+    g = DOBGains(
+        float(d["kp"]),
+        float(d["kd"]),
+        float(d["inertia"]),
+        float(d["fv"]),
+        float(d["cutoff"]),
+        float(d.get("ff_inertia", 0.0)),
+        float(d.get("delay", 0.0)),
+        float(d.get("ff_viscous", 0.0)),
+    )
+    validate_gains(g, dt=dt)
+    return g
+
+
+def proposed_from_dict(d: dict, *, dt: float = 1e-3) -> ProposedGains:
+    """The inverse of :func:`proposed_to_dict` (validated)."""
+    g = ProposedGains(
+        float(d["k_p"]),
+        float(d["k_d"]),
+        float(d["k_z"]),
+        float(d["lambda"]),
+        jnp.asarray(d["l"], float),
+        jnp.asarray(d["kappa"], float),
+        jnp.asarray(d["kappa_prime"], float),
+        fuzzy_from_dict(d["fuzzy"]),
+        float(d.get("ff_inertia", 0.0)),
+    )
+    validate_gains(g, dt=dt)
+    return g

@@ -288,13 +288,13 @@ def synthesize_sampled(
 
 
 def outer_grid(kind: str, gains) -> list:
-    """The outer loop's candidates: ``k_z`` (proposed) or the cut-off (DOB) over a log grid
-    around the template's value; PD has none."""
-    if kind == "proposed":
-        return [gains._replace(k_z=float(gains.k_z) * f) for f in (0.25, 0.5, 1.0, 2.0, 4.0)]
-    if kind == "dob":
-        return [gains._replace(cutoff=c) for c in (5.0, 10.0, 20.0, 40.0, 80.0)]
-    return [gains]
+    """The outer loop's candidates: the registry's ``outer`` of ``kind``
+    (:mod:`fricjax.controllers.registry`; ``k_z`` of the proposed controller, the cut-off of a
+    DOB or fuzzy_ff over a log grid); a kind without one (PD) has none."""
+    from fricjax.controllers import registry
+
+    outer = registry.get(kind).outer
+    return [gains] if outer is None else outer[1](gains)
 
 
 def synthesize_best(kind: str, gains, joint, box=None, *, candidates=None, method="search", **kw):

@@ -31,197 +31,102 @@ controller are already discrete. ``y = (e, v)``: the encoder reading and the fil
 ``v = beta vf_prev + (1 - beta)(q_meas - q_prev) / dt``. ``u`` is what the gains ``K (1, 2)``
 multiply: ``u = K y``.
 
-A controller kind is one function ``lti(gains, node, dt, joint) -> ControllerLTI`` (discrete
-``x_c+ = Ac x_c + Bcy y + Bcu u``, ``tau_cmd = Cc x_c + Dcy y + Dcu u``) plus the map between
-its gains and ``K``: :data:`KINDS`. :func:`fricjax.design.sampled_model.period_map` is one period of
-the simulator's own code (tests check it against :func:`fricjax.simulate.simulate` and its
-``jax.jacfwd`` against these matrices).
+A controller kind brings one function ``lti(gains, node, dt, order) -> ControllerLTI`` (discrete
+``x_c+ = Ac x_c + Bcy y + Bcu u``, ``tau_cmd = Cc x_c + Dcy y + Dcu u``), written next to its
+controller, and the two gains ``K`` sets: its ``lti`` and ``feedback`` in
+:mod:`fricjax.controllers.registry`, read here as :data:`KINDS`.
+:func:`fricjax.design.sampled_model.period_map` is one period of the simulator's own code
+(tests check it against :func:`fricjax.simulate.simulate` and its ``jax.jacfwd`` against these
+matrices).
 
-Over 500 lines: the plant's and each controller kind's discrete models are written once here,
-because the tests check them against one control period of the simulator together.
+Over 500 lines: the plant's discrete model (mechanics, friction, lag, sensor, delay, noise),
+the mismatch box and one period of the simulator's own code, which the tests check together.
 """
 
 from __future__ import annotations
 
 import itertools
 import math
-from collections.abc import Callable
+from collections.abc import Callable, Mapping
+from functools import partial
 from typing import Any, NamedTuple
 
 import numpy as np
 
+from fricjax.controllers.dob_control import dob_lti
+from fricjax.controllers.feedforward import fuzzy_ff_lti
+from fricjax.controllers.fuzzy_observer import proposed_lti
+from fricjax.controllers.pd_control import pd_lti
+from fricjax.controllers.registry import ControllerLTI
 from fricjax.errors import FricjaxTypeError, ParameterError, message
+
+__all__ = [
+    "ControllerLTI",
+    "KINDS",
+    "Kind",
+    "kind_of",
+    "pd_lti",
+    "dob_lti",
+    "proposed_lti",
+    "fuzzy_ff_lti",
+    "friction_linear",
+    "plant_continuous",
+    "plant_discrete",
+    "zoh",
+    "SampledModel",
+    "sampled_model",
+    "BOX_PARAMETERS",
+    "scale_joint",
+    "box_corners",
+    "default_box",
+    "node_weights",
+    "period_map",
+]
 
 #: The friction state is eliminated (quasi-static) where its rate ``r dt`` reaches this.
 QUASI_STATIC = 5.0
 
 
-class ControllerLTI(NamedTuple):
-    """A controller at a frozen node, discrete at ``dt``: ``x_c+ = Ac x_c + Bcy y + Bcu u``,
-    ``tau_cmd = Cc x_c + Dcy y + Dcu u``; ``y = (e, v)`` (2,), ``u`` (1,) = ``K y``.
-    Shapes ``Ac (nc, nc)``, ``Bcy (nc, 2)``, ``Bcu (nc, 1)``, ``Cc (1, nc)``, ``Dcy (1, 2)``,
-    ``Dcu (1, 1)``; ``names`` the ``nc`` state names."""
-
-    Ac: np.ndarray
-    Bcy: np.ndarray
-    Bcu: np.ndarray
-    Cc: np.ndarray
-    Dcy: np.ndarray
-    Dcu: np.ndarray
-    names: tuple
-
-
 class Kind(NamedTuple):
-    """A controller kind: its frozen-node model and its gains <-> ``K`` map."""
+    """A controller kind as the sampled model sees it: its frozen-node model and its gains <-> ``K``
+    map (read from :mod:`fricjax.controllers.registry`)."""
 
-    lti: Callable[[Any, float, float], ControllerLTI]  # (gains, node velocity, dt)
+    lti: Callable[..., ControllerLTI]  # (gains, node velocity, dt, order=2)
     to_K: Callable[[Any], np.ndarray]  # gains -> K (1, 2)
     from_K: Callable[[Any, Any], Any]  # (gains, K) -> gains
 
 
-def _lti(Ac, Bcy, Bcu, Cc, Dcy, Dcu, names):
-    nc = len(names)
-    return ControllerLTI(
-        np.asarray(Ac, float).reshape(nc, nc),
-        np.asarray(Bcy, float).reshape(nc, 2),
-        np.asarray(Bcu, float).reshape(nc, 1),
-        np.asarray(Cc, float).reshape(1, nc),
-        np.asarray(Dcy, float).reshape(1, 2),
-        np.asarray(Dcu, float).reshape(1, 1),
-        tuple(names),
-    )
+class _Kinds(Mapping):
+    """name -> :class:`Kind` of every registered controller kind with a sampled model, read
+    live from :mod:`fricjax.controllers.registry` (a kind registered later is in it too)."""
+
+    def __getitem__(self, name):
+        from fricjax.controllers import registry
+
+        if name not in registry.names("lti", "feedback"):
+            raise KeyError(name)
+        k = registry.get(name)
+        return Kind(k.lti, partial(registry.to_K, k), partial(registry.from_K, k))
+
+    def __iter__(self):
+        from fricjax.controllers import registry
+
+        return iter(registry.names("lti", "feedback"))
+
+    def __len__(self):
+        return len(tuple(iter(self)))
 
 
-# --- PD: tau = u = -kp e - kd v -------------------------------------------------------------
-
-
-def pd_lti(gains, node, dt):
-    """:func:`fricjax.controllers.pd`: no state, ``tau_cmd = u`` (``node`` [rad/s], ``dt`` [s]
-    unused)."""
-    e = np.zeros((0,))
-    return _lti(e, e, e, e, np.zeros(2), np.ones(1), ())
-
-
-def _pd_K(g):
-    return np.array([[-float(g.kp), -float(g.kd)]])
-
-
-def _pd_from_K(g, K):
-    K = np.asarray(K, float).ravel()
-    return g._replace(kp=float(-K[0]), kd=float(-K[1]))
-
-
-# --- DOB: tau = u + d_hat ------------------------------------------------------------------
-
-
-def dob_lti(gains, node, dt, order: int = 2):
-    """:func:`fricjax.controllers.dob` of ``order``: states ``(y_1..y_m, vlp, tau1, tau2)``.
-
-    ``x1 = tau_used - f_v v - J_n w_c (v - vlp)``, ``y+ = b y + (1-b)(x1, y_1..y_{m-1})``,
-    ``vlp+ = b vlp + (1-b) v``, ``tau = u + y_m``, ``tau1+ = tau``, ``tau2+ = tau1``;
-    ``tau_used = tau2`` with a delay, else ``tau1``; ``b = exp(-2 pi cutoff dt)``.
-    """
-    m = int(order)
-    wc = 2 * math.pi * float(gains.cutoff)
-    b = math.exp(-wc * dt)
-    Jn, fv = float(gains.inertia), float(gains.fv)
-    nc = m + 3
-    iv, i1, i2 = m, m + 1, m + 2
-    it = i2 if float(gains.delay) > 0.5 else i1
-    Ac = np.zeros((nc, nc))
-    Bcy = np.zeros((nc, 2))
-    Bcu = np.zeros((nc, 1))
-    Cc = np.zeros((1, nc))
-    # stage 1: y1+ = b y1 + (1-b) x1
-    Ac[0, 0] = b
-    Ac[0, it] += (1 - b) * 1.0
-    Ac[0, iv] += (1 - b) * Jn * wc
-    Bcy[0, 1] = (1 - b) * (-fv - Jn * wc)
-    for s in range(1, m):
-        Ac[s, s] = b
-        Ac[s, s - 1] = 1 - b
-    Ac[iv, iv] = b
-    Bcy[iv, 1] = 1 - b
-    # tau = u + y_m
-    Cc[0, m - 1] = 1.0
-    Ac[i1, m - 1] = 1.0
-    Bcu[i1, 0] = 1.0
-    Ac[i2, i1] = 1.0
-    names = tuple(f"y{s + 1}" for s in range(m)) + ("vlp", "tau1", "tau2")
-    return _lti(Ac, Bcy, Bcu, Cc, np.zeros(2), np.ones(1), names)
-
-
-# --- the proposed controller (eq. 10 to 12) at node i ----------------------------------------
-
-
-def _node_index(nodes, node):
-    nodes = np.asarray(nodes, float)
-    i = int(np.argmin(np.abs(nodes - node)))
-    if abs(nodes[i] - node) > 1e-12 * max(1.0, abs(node)):
-        raise ParameterError(
-            message("node", f"one of the fuzzy nodes {nodes.tolist()}", node, "pass a node")
-        )
-    return i
-
-
-def proposed_lti(gains, node, dt, reading="consistent"):
-    """:func:`fricjax.controllers.proposed` with memberships frozen at ``node``: state ``z_hat``.
-
-    ``z_hat+ = exp(a dt) z_hat + dt phi1(a dt) (s_k kappa_i e + v + s_l l_i u)``,
-    ``a = alpha_i + s_l l_i s_z k_z``, ``dt`` [s], ``node`` [rad/s];
-    ``tau = 2 lam u + (2 lam s_z k_z + sigma0) z_hat
-    + s_k kappa'_i e + d0 v`` (``u = tau*``'s PD part ``-(k_p e + k_d e_dot)``).
-    """
-    from fricjax.controllers.fuzzy_observer import READINGS
-
-    rd = READINGS[reading]
-    fz = gains.fuzzy
-    i = _node_index(fz.nodes, node)
-    alpha = float(np.asarray(fz.alpha)[i])
-    l = float(np.asarray(gains.l)[i])
-    kap = float(np.asarray(gains.kappa)[i])
-    kapp = float(np.asarray(gains.kappa_prime)[i])
-    lam, kz = float(gains.lam), float(gains.k_z)
-    a = alpha + rd.s_l * l * rd.s_z * kz
-    x = a * dt
-    phi = 1.0 + x / 2 + x * x / 6 if abs(x) < 1e-6 else math.expm1(x) / x
-    Ac = [[math.exp(x)]]
-    Bcy = [[dt * phi * rd.s_k * kap, dt * phi]]
-    Bcu = [[dt * phi * rd.s_l * l]]
-    Cc = [[2 * lam * rd.s_z * kz + float(fz.sigma0)]]
-    Dcy = [[rd.s_k * kapp, float(fz.d0)]]
-    return _lti(Ac, Bcy, Bcu, Cc, Dcy, [[2 * lam]], ("z_hat",))
-
-
-def _prop_K(g):
-    return np.array([[-float(g.k_p), -float(g.k_d)]])
-
-
-def _prop_from_K(g, K):
-    K = np.asarray(K, float).ravel()
-    return g._replace(k_p=float(-K[0]), k_d=float(-K[1]))
-
-
-#: Every linear feedback of fricjax: name -> :class:`Kind`. A new controller kind is one entry.
-KINDS: dict[str, Kind] = {
-    "pd": Kind(pd_lti, _pd_K, _pd_from_K),
-    "dob": Kind(dob_lti, _pd_K, _pd_from_K),
-    "proposed": Kind(proposed_lti, _prop_K, _prop_from_K),
-}
+#: Every linear feedback of fricjax: name -> :class:`Kind`, the registry's kinds with an
+#: ``lti`` (:mod:`fricjax.controllers.registry`).
+KINDS: Mapping = _Kinds()
 
 
 def kind_of(gains) -> str:
-    """The :data:`KINDS` name of a gains NamedTuple (by type name, so new kinds plug in)."""
-    from fricjax.controllers.dob_control import DOBGains
-    from fricjax.controllers.fuzzy_observer import ProposedGains
-    from fricjax.controllers.pd_control import PDGains
+    """The :data:`KINDS` name of a gains NamedTuple (the registry's kind of its type)."""
+    from fricjax.controllers import registry
 
-    for name, cls in (("pd", PDGains), ("dob", DOBGains), ("proposed", ProposedGains)):
-        if isinstance(gains, cls):
-            return name
-    raise FricjaxTypeError(
-        message("gains", "gains of a kind in KINDS", type(gains).__name__, "see sampled_model")
-    )
+    return registry.kind_of(gains, "lti", "feedback").name
 
 
 # --- the plant at a node -------------------------------------------------------------------

@@ -72,13 +72,12 @@ def _embed(m: SampledModel, names):
 
 
 def controller_lti(kind: str, gains, node, dt, dob_order: int = 2):
-    """The :class:`fricjax.design.sampled_model.ControllerLTI` of ``gains`` at ``node`` [rad/s],
-    discrete at ``dt`` [s]."""
+    """The :class:`fricjax.controllers.registry.ControllerLTI` of ``gains`` at ``node`` [rad/s],
+    discrete at ``dt`` [s]: the registry's ``lti`` of ``kind`` (``dob_order`` the Q-filter
+    order of an observer kind)."""
     if kind not in KINDS:
         raise ParameterError(message("kind", f"one of {sorted(KINDS)}", kind, "pass e.g. 'pd'"))
-    if kind == "dob":
-        return KINDS[kind].lti(gains, node, dt, dob_order)
-    return KINDS[kind].lti(gains, node, dt)
+    return KINDS[kind].lti(gains, node, dt, dob_order)
 
 
 def default_nodes(joint, gains=None):

@@ -155,20 +155,15 @@ def controller_from_json(d: dict):
 
 
 def sampled_template(kind: str, joint):
-    """The gains that fix everything but ``K`` for ``kind`` on ``joint``: Table II's observer
-    (proposed), Table II's DOB (nominal model of the joint), or Table II's PD; each with the
-    acceleration feed-forward of the joint's total inertia (as the fair comparison)."""
-    from fricjax.controllers.presets import TABLE2_PD, table2_dob, table2_proposed
-    from fricjax.plant import total_inertia
+    """The gains that fix everything but ``K`` for ``kind`` on ``joint``: the kind's preset
+    (:mod:`fricjax.controllers.registry`: Table II's observer (proposed), Table II's DOB
+    (nominal model of the joint), Table II's PD, the fuzzy feed-forward on the joint's model);
+    each with the acceleration feed-forward of the joint's total inertia (as the fair
+    comparison)."""
+    from fricjax.controllers import registry
+    from fricjax.controllers.presets import nominal_of
 
-    J = float(total_inertia(joint))
-    if kind == "proposed":
-        return table2_proposed(joint, ff_inertia=J)
-    if kind == "dob":
-        return table2_dob(joint, ff_inertia=J)
-    if kind == "pd":
-        return TABLE2_PD._replace(ff_inertia=J)
-    raise ParameterError(message("kind", "'proposed', 'dob' or 'pd'", kind, "pass --kind proposed"))
+    return registry.get(kind, "preset", what="kind").preset(nominal_of(joint))
 
 
 def synthesize_sampled_controller(
