@@ -142,6 +142,15 @@ GAINS = {
         },
     },
 }
+#: The two gains of each kind that the sampled model's output feedback ``K = -(f_0, f_1)`` sets
+#: (pure data for :mod:`fricjax.plainjson`'s check of ``sampled.K``; the registry's
+#: ``Kind.feedback``, :mod:`fricjax.controllers.registry`).
+FEEDBACK = {
+    "pd": ("kp", "kd"),
+    "dob": ("kp", "kd"),
+    "proposed": ("k_p", "k_d"),
+    "fuzzy_ff": ("k_p", "k_d"),
+}
 DRIVE = {
     "fields": {},
     "optional": {
@@ -748,6 +757,7 @@ def write(kind: str, path, obj: dict):
 __all__ = [
     "SCHEMAS",
     "GAINS",
+    "FEEDBACK",
     "CERTIFICATE",
     "SAMPLED_CERTIFICATE",
     "JSON_ABSURD",

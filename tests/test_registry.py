@@ -93,6 +93,7 @@ def toy():
     yield TOY
     registry.unregister("toy")
     assert "toy" not in registry.names() and "toy" not in formats.GAINS
+    assert "toy" not in formats.FEEDBACK
 
 
 def test_registry_lists_the_builtin_kinds_with_every_part():
@@ -114,7 +115,7 @@ def test_json_form_names_the_fields_of_the_pure_data_schema(name):
     from fricjax.controllers.presets import nominal_of
 
     k = registry.get(name)
-    assert k.schema is formats.GAINS[name]
+    assert k.schema is formats.GAINS[name] and k.feedback is formats.FEEDBACK[name]
     d = k.to_dict(k.preset(nominal_of(paper_joint())), 2)
     keys = set(d) - {"kind"}
     assert set(k.schema["fields"]) <= keys
@@ -141,6 +142,7 @@ def test_toy_kind_is_found_everywhere(toy, tmp_path):
     assert d == {"kind": "toy", "kp": 5.0, "kd": 0.3, "offset": 0.01}
     assert gains_from_dict(d) == g
     formats.check("gains", d, "gains")
+    assert formats.FEEDBACK["toy"] == ("kp", "kd")  # plainjson's check of sampled.K takes it
     with pytest.raises(ParameterError, match="kd"):
         gains_from_dict({"kind": "toy", "kp": 1.0})
     with pytest.raises(formats.DataError, match="kd"):
