@@ -113,15 +113,18 @@ FUZZY = {
     "optional": {"levels": "vecn", "membership": "any", "width": "num"},
     "same_length": ("nodes", "alpha"),
 }
-#: The gains block of each controller ``"kind"`` (docs/formats.md, "Gains").
+#: The gains block of each controller ``"kind"`` (docs/formats.md, "Gains"); ``"feedback"``: the
+#: two gains the sampled model's ``K = -(f_0, f_1)`` sets (plainjson's check of ``sampled.K``).
 GAINS = {
     "pd": {
         "fields": {"kp": "num", "kd": "num"},
         "optional": {"ff_inertia": "num", "ff_viscous": "num"},
+        "feedback": ("kp", "kd"),
     },
     "dob": {
         "fields": {"kp": "num", "kd": "num", "inertia": "num", "fv": "num", "cutoff": "num"},
         "optional": {"ff_inertia": "num", "delay": "num", "ff_viscous": "num", "order": "int"},
+        "feedback": ("kp", "kd"),
     },
     "proposed": {
         "fields": {
@@ -130,6 +133,7 @@ GAINS = {
             "fuzzy": FUZZY,
         },
         "optional": {"ff_inertia": "num", "reading": "str", "order": "int"},
+        "feedback": ("k_p", "k_d"),
     },
     "fuzzy_ff": {
         "fields": {
@@ -140,16 +144,8 @@ GAINS = {
             **{k: "num" for k in ("ff_inertia", "delay", "gamma", "theta_min", "theta_max")},
             **{"f_scale": "num", "lead": "num", "order": "int"},
         },
+        "feedback": ("k_p", "k_d"),
     },
-}
-#: The two gains of each kind that the sampled model's output feedback ``K = -(f_0, f_1)`` sets
-#: (pure data for :mod:`fricjax.plainjson`'s check of ``sampled.K``; the registry's
-#: ``Kind.feedback``, :mod:`fricjax.controllers.registry`).
-FEEDBACK = {
-    "pd": ("kp", "kd"),
-    "dob": ("kp", "kd"),
-    "proposed": ("k_p", "k_d"),
-    "fuzzy_ff": ("k_p", "k_d"),
 }
 DRIVE = {
     "fields": {},
@@ -757,7 +753,6 @@ def write(kind: str, path, obj: dict):
 __all__ = [
     "SCHEMAS",
     "GAINS",
-    "FEEDBACK",
     "CERTIFICATE",
     "SAMPLED_CERTIFICATE",
     "JSON_ABSURD",

@@ -312,9 +312,9 @@ def bind(d: dict) -> dict:
 
 def _gains_K(c: dict):
     """``K (1, 2)`` of a gains block: ``-(f_0, f_1)`` of its kind's feedback gains
-    (:data:`fricjax.formats.FEEDBACK`: ``kp, kd`` of pd and dob, ``k_p, k_d`` of proposed and
-    fuzzy_ff); None for a kind without."""
-    names = formats.FEEDBACK.get(c.get("kind"))
+    (the ``"feedback"`` of :data:`fricjax.formats.GAINS`: ``kp, kd`` of pd and dob, ``k_p, k_d``
+    of proposed and fuzzy_ff); None for a kind without."""
+    names = formats.GAINS.get(c.get("kind"), {}).get("feedback")
     if names is None or not all(isinstance(c.get(n), (int, float)) for n in names):
         return None
     return -np.array([[float(c[names[0]]), float(c[names[1]])]])

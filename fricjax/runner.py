@@ -89,12 +89,11 @@ def load_gains(path_or_dict, controller: str | None = None, *, delay=None, dt: f
     tuned-gains preset (``"gains": {name: block}``); a bare gains block (``"kind"``); a params
     file (``"format": "fricjax.params/1"``: :func:`presets_from_params`). ``controller`` picks
     ``"pd"``, ``"dob"`` or ``"proposed"`` where the file has several (default: the file's own
-    controller, ``"proposed"`` for presets). ``delay`` [samples, 0 or 1]: overrides a DOB's
-    ``delay`` (set it to the delay of the loop the controller runs in); ``dt`` [s]: the control
-    period the DOB cut-off is checked against.
+    controller, ``"proposed"`` for presets). ``delay`` [samples, 0 or 1]: overrides the
+    ``delay`` of a DOB or fuzzy_ff (set it to the delay of the loop the controller runs in);
+    ``dt`` [s]: the control period the DOB cut-off is checked against.
     """
     from fricjax import formats
-    from fricjax.controllers.dob_control import DOBGains
     from fricjax.controllers.serialize import gains_from_dict
 
     if controller is not None and controller not in NAMES:
@@ -154,7 +153,7 @@ def load_gains(path_or_dict, controller: str | None = None, *, delay=None, dt: f
             )
         )
     g = gains_from_dict(blocks[controller], dt=dt)
-    if delay is not None and isinstance(g, DOBGains):
+    if delay is not None and "delay" in g._fields:  # a DOB's, fuzzy_ff's residual DOB's
         g = g._replace(delay=float(delay))
     return g
 

@@ -93,7 +93,6 @@ def toy():
     yield TOY
     registry.unregister("toy")
     assert "toy" not in registry.names() and "toy" not in formats.GAINS
-    assert "toy" not in formats.FEEDBACK
 
 
 def test_registry_lists_the_builtin_kinds_with_every_part():
@@ -115,7 +114,7 @@ def test_json_form_names_the_fields_of_the_pure_data_schema(name):
     from fricjax.controllers.presets import nominal_of
 
     k = registry.get(name)
-    assert k.schema is formats.GAINS[name] and k.feedback is formats.FEEDBACK[name]
+    assert k.schema is formats.GAINS[name] and k.feedback is k.schema["feedback"]
     d = k.to_dict(k.preset(nominal_of(paper_joint())), 2)
     keys = set(d) - {"kind"}
     assert set(k.schema["fields"]) <= keys
@@ -142,7 +141,7 @@ def test_toy_kind_is_found_everywhere(toy, tmp_path):
     assert d == {"kind": "toy", "kp": 5.0, "kd": 0.3, "offset": 0.01}
     assert gains_from_dict(d) == g
     formats.check("gains", d, "gains")
-    assert formats.FEEDBACK["toy"] == ("kp", "kd")  # plainjson's check of sampled.K takes it
+    assert formats.GAINS["toy"]["feedback"] == ("kp", "kd")  # plainjson's check of sampled.K
     with pytest.raises(ParameterError, match="kd"):
         gains_from_dict({"kind": "toy", "kp": 1.0})
     with pytest.raises(formats.DataError, match="kd"):
@@ -239,6 +238,12 @@ def test_fuzzy_ff_presets_and_tuned_fields():
     pre = presets_from_params(params)
     assert set(pre) == {"pd", "dob", "proposed", "fuzzy_ff"}
     assert isinstance(pre["fuzzy_ff"], FuzzyFFGains) and pre["fuzzy_ff"].inertia == 0.01
+    # replay / export-c: the file's fuzzy_ff, its residual DOB's delay set to the loop's
+    from fricjax.controllers import gains_to_dict
+    from fricjax.runner import load_gains
+
+    assert g.delay == 1.0 and load_gains(gains_to_dict(g), delay=0.0).delay == 0.0
+    assert load_gains(params, "fuzzy_ff", delay=0.0).delay == 0.0
 
 
 def test_fuzzy_ff_sampled_model_is_the_residual_dob_and_the_certificate_takes_it():

@@ -85,10 +85,12 @@ def common_args(p) -> None:
         type=float,
         choices=(0.0, 1.0),
         default=None,
-        help="the loop's computation delay [samples] for a DOB's nominal model (default: "
-        "the file's; 1 for params presets)",
+        help="the loop's computation delay [samples] for the observer of a DOB or fuzzy_ff "
+        "(default: the file's; 1 for params presets)",
     )
-    p.add_argument("--dob-order", type=int, default=2, help="Q-filter order of a DOB (default 2)")
+    p.add_argument(
+        "--dob-order", type=int, default=2, help="Q-filter order of a DOB or fuzzy_ff (default 2)"
+    )
     p.add_argument(
         "--reading",
         default="consistent",

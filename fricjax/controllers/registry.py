@@ -20,7 +20,7 @@ A kind bundles everything fricjax needs to run, store, tune, certify and deploy 
   (:mod:`fricjax.tune.coordinates`: ``"log"`` keeps a positive gain positive), and
   ``tunable``: every field ``tune --fields`` accepts;
 * ``feedback``: the two fields the sampled model's output feedback ``K = -(f_0, f_1)`` sets
-  (a built-in kind's is :data:`fricjax.formats.FEEDBACK`, pure data like its schema)
+  (a built-in kind's is its schema's ``"feedback"``, pure data)
   (``u = K y``, ``y = (e, v)``), ``lti(gains, node, dt, order=2) -> ControllerLTI``: the
   controller at a frozen node (:mod:`fricjax.design.sampled_model`), ``outer = (field,
   candidates)``: the field the synthesis' outer loop moves (one ``K`` does not hold) and
@@ -29,8 +29,9 @@ A kind bundles everything fricjax needs to run, store, tune, certify and deploy 
 * ``c_step(gains, order=2, reading="consistent") -> CKind``: the step as C99
   (:mod:`fricjax.export_c`); None where the kind has no C export.
 
-:func:`register` adds a kind (and its schema to :data:`fricjax.formats.GAINS`, its feedback to
-:data:`fricjax.formats.FEEDBACK`, when those tables do not know it yet); :func:`get`, :func:`names`, :func:`kind_of` and :func:`kinds` read it.
+:func:`register` adds a kind (and its schema, with its ``"feedback"``, to
+:data:`fricjax.formats.GAINS` when that table does not know it yet); :func:`get`, :func:`names`,
+:func:`kind_of` and :func:`kinds` read it.
 
 Why :data:`fricjax.formats.GAINS` stays a table of its own: :mod:`fricjax.formats` is numpy and
 stdlib only (:mod:`fricjax.plainjson` loads it by path without JAX), while a kind holds JAX
@@ -208,22 +209,20 @@ def register(kind: Kind, *, replace: bool = False) -> Kind:
             )
         )
     if kind.name not in formats.GAINS:
-        formats.GAINS[kind.name] = kind.schema
-        if kind.feedback is not None:
-            formats.FEEDBACK[kind.name] = tuple(kind.feedback)
+        fb = {} if kind.feedback is None else {"feedback": tuple(kind.feedback)}
+        formats.GAINS[kind.name] = {**kind.schema, **fb}
         _ADDED_SCHEMAS.add(kind.name)
     _KINDS[kind.name] = kind
     return kind
 
 
 def unregister(name: str) -> None:
-    """Remove a kind added by :func:`register` (and the schema and feedback it added)."""
+    """Remove a kind added by :func:`register` (and the schema it added)."""
     from fricjax import formats
 
     _KINDS.pop(name, None)
     if name in _ADDED_SCHEMAS:
         formats.GAINS.pop(name, None)
-        formats.FEEDBACK.pop(name, None)
         _ADDED_SCHEMAS.discard(name)
 
 
