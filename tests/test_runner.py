@@ -23,6 +23,7 @@ from fricjax.controllers import (
     gains_to_dict,
     table2_proposed,
 )
+from fricjax.controllers.feedforward import fuzzy_ff_gains
 from fricjax.controllers.presets import table2_dob
 from fricjax.errors import DataError, ParameterError
 from fricjax.plant import paper_joint, plant_substep
@@ -34,21 +35,23 @@ from fricjax.simulate import Plant, rms_error, simulate
 JOINT = paper_joint()
 REF = paper_reference(duration=0.4)
 GAINS = {"pd": TABLE2_PD, "dob": table2_dob(JOINT), "proposed": table2_proposed(JOINT)}
+#: fuzzy_ff (adaptive) for the runner's reproduction test only (the other tests index GAINS)
+FUZZY_FF = fuzzy_ff_gains(JOINT, gamma=20.0)
 
 
 @pytest.fixture(scope="module")
 def trajs():
     return {
         k: simulate(JOINT, controller_for(g), g, REF, key=jax.random.PRNGKey(2))
-        for k, g in GAINS.items()
+        for k, g in {**GAINS, "fuzzy_ff": FUZZY_FF}.items()
     }
 
 
-@pytest.mark.parametrize("name", list(GAINS))
+@pytest.mark.parametrize("name", [*GAINS, "fuzzy_ff"])
 def test_runner_reproduces_simulate(name, trajs):
     """Fed the simulator's observations, the runner gives its commands (to rounding)."""
     tr = trajs[name]
-    r = Runner(GAINS[name])
+    r = Runner({**GAINS, "fuzzy_ff": FUZZY_FF}[name])
     tau = np.array(
         [
             r.step(t, q, qd, qr, qdr, qddr)
