@@ -26,6 +26,7 @@ import numpy as np
 import optax
 from fricjax.tune.coordinates import Layout, concrete_gains, coordinates_of, unpack
 
+from fricjax.controllers import registry
 from fricjax.controllers.fuzzy_observer import ProposedGains
 from fricjax.design.common_lyapunov import DEFAULT_MARGIN, common_lyapunov, decrease_holds
 from fricjax.design.lmi import FeasibilityChecker, make_vertices, verify
@@ -292,12 +293,13 @@ class SampledCertificate:
         first's)."""
 
         g = concrete_gains(self.template, self.lay, x)
-        names = {"pd": ("kp", "kd"), "dob": ("kp", "kd"), "proposed": ("k_p", "k_d")}[self.kind]
+        kind = registry.get(self.kind)
+        names = kind.feedback
         tuned = {p.field for p in self.lay.params}
         if not set(names) <= tuned:
             st = self([g])[0]
             return None, 0, st, f"the feedback gains {names} are not tuned, so none can move"
-        outer = {"proposed": "k_z", "dob": "cutoff"}.get(self.kind)
+        outer = kind.outer[0] if kind.outer else None
         cands = outer_grid(self.kind, g) if outer in tuned else [g]
         kw = dict(dt=self.dt, nodes=self.nodes)
         best, results = synthesize_best(

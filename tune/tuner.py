@@ -79,6 +79,7 @@ from fricjax.tune.coordinates import (  # noqa: F401 (public names of fricjax.tu
     Param,
     _as_param,
     concrete_gains,
+    default_params,
     layout,
     pack,
     unpack,
@@ -278,8 +279,9 @@ def _joints_and_templates(joint, start):
 
 
 def _layout_of(templates, params) -> Layout:
-    """The shared layout of ``params`` (default :data:`DEFAULT_PARAMS`) over every template."""
-    params = DEFAULT_PARAMS.get(type(templates[0])) if params is None else params
+    """The shared layout of ``params`` (default: the kind's tuned fields,
+    :func:`fricjax.tune.coordinates.default_params`) over every template."""
+    params = default_params(templates[0]) if params is None else params
     if params is None:
         raise FricjaxTypeError(
             message(

@@ -17,6 +17,7 @@ from fricjax.app.drive_cli import (
     resolve_reference,
     short_reason,
 )
+from fricjax.controllers import registry
 from fricjax.design.synthesize import (
     builtin_params,
     controller_to_json,
@@ -75,9 +76,10 @@ def register(subparsers) -> None:
     )
     p.add_argument(
         "--kind",
-        choices=("proposed", "dob", "pd"),
+        choices=registry.Names("lti", "preset"),
         default="proposed",
-        help="controller whose (kp, kd) the sampled synthesis designs",
+        help="controller whose (kp, kd) the sampled synthesis designs (the registry's kinds with "
+        "a sampled model, fricjax.controllers.registry)",
     )
     p.add_argument(
         "--box-width",

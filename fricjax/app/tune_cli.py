@@ -20,6 +20,7 @@ from pathlib import Path
 from fricjax import formats
 from fricjax.app.cliargs import input_file, number, output_file, refuse_flags
 from fricjax.app.drive_cli import add_drive_args, resolve_drive, resolve_reference
+from fricjax.controllers import registry
 from fricjax.design.sampled_certificate import add_certificate_flag
 from fricjax.design.synthesize import controller_from_json
 from fricjax.drivespec import units
@@ -128,20 +129,21 @@ def register(subparsers) -> None:
     )
     p.add_argument(
         "--kind",
-        choices=("proposed", "pd", "dob"),
+        choices=registry.Names("tuned", "preset"),
         default="proposed",
         help="controller to tune (default proposed: l_i, k_p, k_d, k_z, kappa'_i; pd: kp, kd; "
-        "dob: kp, kd, cutoff; more with --fields), each from Table II's gains on the joint (PD "
+        "dob: kp, kd, cutoff; fuzzy_ff: k_p, k_d, cutoff, ff_inertia, and theta, gamma when it "
+        "adapts; more with --fields), each from Table II's gains on the joint (PD "
         "and DOB with the feed-forward J qdd_ref + f_v qd_ref of the identified inertia and "
-        "viscous term, as the fair comparison)",
+        "viscous term, as the fair comparison; fuzzy_ff with the fuzzy model's feed-forward)",
     )
     p.add_argument(
         "--fields",
         type=_field_list,
         default=None,
-        help="gain fields to tune, comma-separated (default per kind as --kind says); pd: "
-        "kp, kd, ff_inertia, ff_viscous; dob: kp, kd, cutoff, ff_inertia, ff_viscous; "
-        "proposed: l, k_p, k_d, k_z, kappa_prime, ff_inertia (a field 0 in the start stays 0)",
+        help="gain fields to tune, comma-separated (default per kind as --kind says); "
+        + "; ".join(f"{k.name}: {', '.join(k.tunable)}" for k in registry.kinds() if k.tuned)
+        + " (a field 0 in the start stays 0)",
     )
     p.add_argument(
         "--start",
@@ -213,12 +215,11 @@ def register(subparsers) -> None:
     p.set_defaults(func=run)
 
 
-#: The fields ``--fields`` accepts per kind.
-TUNABLE = {
-    "pd": ("kp", "kd", "ff_inertia", "ff_viscous"),
-    "dob": ("kp", "kd", "cutoff", "ff_inertia", "ff_viscous"),
-    "proposed": ("l", "k_p", "k_d", "k_z", "kappa_prime", "ff_inertia"),
-}
+def _tunable(kind: str) -> tuple:
+    """The fields ``--fields`` accepts for ``kind``: its ``tunable`` in the registry."""
+    from fricjax.controllers import registry
+
+    return registry.get(kind).tunable
 
 
 def _field_list(text: str):
@@ -236,12 +237,12 @@ def _check_fields(args) -> None:
 
     if args.fields is None:
         return
-    bad = [f for f in args.fields if f not in TUNABLE[args.kind]]
+    bad = [f for f in args.fields if f not in _tunable(args.kind)]
     if bad:
         raise ParameterError(
             message(
                 "--fields",
-                f"fields of {args.kind} from {list(TUNABLE[args.kind])}",
+                f"fields of {args.kind} from {list(_tunable(args.kind))}",
                 ",".join(bad),
                 "drop them or change --kind",
             )
