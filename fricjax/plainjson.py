@@ -4,8 +4,8 @@ This module imports nothing but the standard library and numpy, so a machine wit
 controller PC, a CI job, a colleague's laptop) can read what ``fricjax identify`` and
 ``fricjax synthesize`` wrote and check the LMI certificate independently of the code that
 solved it. ``import fricjax.plainjson`` runs the package ``__init__`` (which imports JAX to turn
-on float64); without JAX, load this one file by path (it loads ``formats.py`` and ``errors.py``
-beside it the same way, under names outside the ``fricjax`` package)::
+on float64); without JAX, load this one file by path (it loads ``formats.py``, ``schemas.py``
+and ``errors.py`` beside it the same way, under names outside the ``fricjax`` package)::
 
     import importlib.util
     spec = importlib.util.spec_from_file_location("plainjson", "fricjax/plainjson.py")

@@ -14,8 +14,9 @@ import numpy as np
 
 from fricjax.controllers.registry import make_lti
 from fricjax.errors import ParameterError, message
-from fricjax.formats import FUZZY, require
+from fricjax.formats import require
 from fricjax.fuzzy import FuzzyParams, memberships
+from fricjax.schemas import FUZZY
 from fricjax.simulate import Controller
 
 __all__ = [
