@@ -505,8 +505,6 @@ def add_heldout(path, *, joint=None, names=None) -> dict:
     d = load_v2(path)
     s = d["settings"]
     if joint is None:
-        from fricjax.plant import paper_joint
-
         joint = paper_joint()
     names = [n for n in d["controllers"] if not n.startswith("dob_o")] if names is None else names
     ctrls = {n: d["controllers"][n]["robust"] for n in names}

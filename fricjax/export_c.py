@@ -28,12 +28,22 @@ This module wraps it into the files; a new kind adds its ``c_step`` and nothing 
 
 from __future__ import annotations
 
+import ctypes
+import shutil
+import subprocess
+import tempfile
 from pathlib import Path
 
 import numpy as np
 
+from fricjax import __version__
+from fricjax.controllers import registry
+from fricjax.controllers.dob_control import dob
+from fricjax.controllers.fuzzy_observer import READINGS
 from fricjax.controllers.registry import CKind, c_double  # noqa: F401 (public names here too)
-from fricjax.errors import ParameterError, message
+from fricjax.controllers.validation import validate_gains
+from fricjax.errors import DataError, ParameterError, message
+from fricjax.io import write_all_atomic
 
 # --------------------------------------------------------------------------------------------
 # The files
@@ -250,13 +260,8 @@ def _constants(consts) -> str:
 
 def controller_c(gains, *, dob_order: int = 2, reading: str = "consistent", source="gains"):
     """``{file name: text}`` of the three C files for ``gains``."""
-    from fricjax import __version__
-    from fricjax.controllers import registry
-    from fricjax.controllers.validation import validate_gains
 
     validate_gains(gains)
-    from fricjax.controllers.dob_control import dob
-    from fricjax.controllers.fuzzy_observer import READINGS
 
     if reading not in READINGS:
         raise ParameterError(
@@ -284,7 +289,6 @@ def controller_c(gains, *, dob_order: int = 2, reading: str = "consistent", sour
 def export_c(gains, out_dir, **options) -> list[Path]:
     """Write :func:`controller_c`'s files into ``out_dir`` (created), all or none
     (:func:`fricjax.io.write_all_atomic`); returns their paths."""
-    from fricjax.io import write_all_atomic
 
     out = Path(out_dir)
 
@@ -354,12 +358,6 @@ class CRunner:
     """
 
     def __init__(self, gains, *, dt=1e-3, dob_order=2, reading="consistent", cc=None):
-        import ctypes
-        import shutil
-        import subprocess
-        import tempfile
-
-        from fricjax.errors import DataError
 
         cc = cc or shutil.which("cc")
         if cc is None:

@@ -29,6 +29,7 @@ import numpy as np
 
 from fricjax.design.loop_model import _reading, local_matrices
 from fricjax.errors import ParameterError, ShapeError, message
+from fricjax.plainjson import load_controller
 
 #: The install hint of the optional dependency.
 INSTALL_HINT = "pip install fricjax[interop]"
@@ -53,8 +54,6 @@ def _vertex_data(source, K):
         A, B1, B2, C1, D2, D1 = (np.asarray(x, float) for x in source[:6])
         Kd = None
     else:
-        from fricjax.plainjson import load_controller
-
         d = source if isinstance(source, dict) and "A" in source else load_controller(source)
         A, B1, B2, C1, D2, D1 = (
             np.asarray(d[k], float) for k in ("A", "B1", "B2", "C1", "D2", "D1")
@@ -148,8 +147,6 @@ def loop_gains(source, K=None) -> list:
     ct = require_control()
     A, _, B2, _, _, _, K = _vertex_data(source, K)
     if K is None:
-        from fricjax.errors import ParameterError, message
-
         raise ParameterError(
             message("K", "a state-feedback gain", None, "pass K or a controller.json")
         )

@@ -28,8 +28,17 @@ import jax.numpy as jnp
 import numpy as np
 from jax.flatten_util import ravel_pytree
 
+from fricjax import drive as dr
+from fricjax import formats
 from fricjax.controllers import registry
+from fricjax.controllers.fuzzy_observer import fuzzy_from_dict
+from fricjax.controllers.serialize import controller_for, gains_from_dict
+from fricjax.controllers.validation import validate_gains
+from fricjax.design.sampled_certificate import require_certificate
+from fricjax.drive import effort_noise
 from fricjax.errors import DataError, ParameterError, message
+from fricjax.export_c import CRunner
+from fricjax.simulate import Controller, Observation
 
 #: Which controllers a file can provide, by name: the registry's kinds with a preset (live).
 NAMES = registry.Names("preset")
@@ -61,8 +70,6 @@ def presets_from_params(params: dict, *, delay: float = 1.0, dt: float = 1e-3) -
     params' fuzzy model (:func:`fricjax.controllers.table2_proposed`, as ``fricjax synthesize``
     starts from); fuzzy_ff: the fuzzy model as feed-forward with a 20 Hz residual DOB. Only
     ``inertia`` and ``fuzzy`` are required (checked by the params schema's rules for them)."""
-    from fricjax import formats
-    from fricjax.controllers.fuzzy_observer import fuzzy_from_dict
 
     formats.read("params", params, what="PARAMS", only=("inertia", "fuzzy"))
     st = params.get("stribeck", {})
@@ -93,8 +100,6 @@ def load_gains(path_or_dict, controller: str | None = None, *, delay=None, dt: f
     ``delay`` of a DOB or fuzzy_ff (set it to the delay of the loop the controller runs in);
     ``dt`` [s]: the control period the DOB cut-off is checked against.
     """
-    from fricjax import formats
-    from fricjax.controllers.serialize import gains_from_dict
 
     if controller is not None and controller not in NAMES:
         raise ParameterError(
@@ -121,8 +126,6 @@ def load_gains(path_or_dict, controller: str | None = None, *, delay=None, dt: f
         )
     d = formats.read(kind, d, what=where)
     if kind in ("controller", "tuned"):
-        from fricjax.design.sampled_certificate import require_certificate
-
         require_certificate(d, where)
     if kind == "gains":
         blocks = {d["kind"]: d}
@@ -194,9 +197,6 @@ class Runner:
         reading="consistent",
         backend: str = "jax",
     ):
-        from fricjax.controllers.serialize import controller_for
-        from fricjax.controllers.validation import validate_gains
-        from fricjax.simulate import Controller, Observation
 
         if not (isinstance(dt, (int, float)) and math.isfinite(dt) and dt > 0):
             raise ParameterError(
@@ -212,7 +212,6 @@ class Runner:
                     message("controller", "None with backend='c'", controller,
                             "the C step is generated from the gains; drop controller=")
                 )  # fmt: skip
-            from fricjax.export_c import CRunner
 
             self.gains, self.controller, self.dt = gains, None, float(dt)
             self._c = CRunner(gains, dt=dt, dob_order=dob_order, reading=reading)
@@ -325,7 +324,6 @@ class SimulatedDrive:
     """
 
     def __init__(self, drive, *, dt: float = 1e-3, substeps: int = 10):
-        from fricjax import drive as dr
 
         dr.validate_drive(drive)
         self.drive, self.dt, self.substeps = drive, float(dt), int(substeps)
@@ -372,6 +370,5 @@ class SimulatedDrive:
     def noise(self, key, n: int) -> np.ndarray:
         """The amplifier noise of ``n`` periods [N m], as :func:`fricjax.simulate.simulate`
         draws it from ``key``."""
-        from fricjax.drive import effort_noise
 
         return np.asarray(effort_noise(self.drive, key, n))

@@ -15,6 +15,12 @@ import argparse
 import sys
 from pathlib import Path
 
+from fricjax.app.cli import EXIT_CODES, build_parser
+from fricjax.controllers import registry
+from fricjax.controllers.presets import nominal_of
+from fricjax.io import write_atomic
+from fricjax.plant import paper_joint
+
 #: Per subcommand: what it reads, what it writes, and exit codes beyond EXIT_CODES.
 IO: dict[str, dict[str, object]] = {
     "demo": {
@@ -159,8 +165,6 @@ def _kinds_table() -> list[str]:
     """The controller kinds of :mod:`fricjax.controllers.registry` as a Markdown table: what
     each is, its gains fields with their units, what a tuner moves by default (on the kind's
     preset) and whether it has a sampled model (synthesis, certificates) and a C export."""
-    from fricjax.controllers import registry
-    from fricjax.plant import paper_joint
 
     rows = [
         "## Controller kinds",
@@ -172,7 +176,6 @@ def _kinds_table() -> list[str]:
         "| kind | controller | gains [unit] | tuned by default | sampled model | C export |",
         "| --- | --- | --- | --- | --- | --- |",
     ]
-    from fricjax.controllers.presets import nominal_of
 
     for k in registry.kinds():
         fields = ", ".join(f"`{f}` [{k.units.get(f, '-')}]" for f in k.gains._fields)
@@ -194,7 +197,6 @@ def cli_markdown(parser: argparse.ArgumentParser | None = None) -> str:
 
     Raises ``KeyError`` naming a subcommand that :data:`IO` does not describe.
     """
-    from fricjax.app.cli import EXIT_CODES, build_parser
 
     parser = build_parser() if parser is None else parser
     subs = _subparsers(parser)
@@ -260,7 +262,6 @@ def main(argv: list[str] | None = None) -> int:
         same = out.exists() and out.read_text() == text
         print(f"{out}: {'up to date' if same else 'differs; run python -m fricjax.app._docs'}")
         return 0 if same else 1
-    from fricjax.io import write_atomic
 
     def write(tmp):
         Path(tmp).write_text(text)

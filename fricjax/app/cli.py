@@ -224,8 +224,6 @@ def main(argv: list[str] | None = None) -> int:
     interrupt left behind, which can crash (a segmentation fault instead of 130)."""
     console = argv is None
     if console:
-        import signal
-
         argv = sys.argv[1:]
         try:  # the start-up handler (fricjax._xla) gives way to KeyboardInterrupt
             signal.signal(signal.SIGINT, signal.default_int_handler)

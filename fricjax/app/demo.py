@@ -42,6 +42,10 @@ from fricjax.controllers.fuzzy_observer import proposed
 from fricjax.controllers.presets import TABLE2_PD, table2_dob, table2_proposed
 from fricjax.controllers.serialize import controller_for, gains_from_dict, gains_to_dict
 from fricjax.design.loop_model import state_feedback_gain
+from fricjax.design.sampled_model import default_box
+from fricjax.design.synthesize import sampled_to_json, synthesize_sampled_controller
+from fricjax.drivespec import apply_drive, load_drive
+from fricjax.errors import ParameterError, message
 from fricjax.friction import steady_state
 from fricjax.fuzzy import fuzzy_steady_state, memberships
 from fricjax.io import save_figure_atomic, to_jsonable
@@ -220,9 +224,6 @@ def step_synthesized(ctx: Context) -> None:
     whole certificate) into the output folder."""
 
     if ctx.retune:
-        from fricjax.design.sampled_model import default_box
-        from fricjax.design.synthesize import sampled_to_json, synthesize_sampled_controller
-
         box = default_box()
         res, gs, report = synthesize_sampled_controller(
             ctx.joint, kind="proposed", box=box, reference=ctx.reference
@@ -403,8 +404,6 @@ def run_demo(out="fricjax-demo", *, retune=False, progress=True, drive=None) -> 
     bar = tqdm(STEPS, desc="fricjax demo", file=sys.stderr, disable=not progress)
     ctx = Context(out, retune, None)
     if drive is not None:
-        from fricjax.drivespec import apply_drive
-
         ctx.joint = apply_drive(ctx.joint, drive)
         ctx.results["drive"] = drive._asdict()
     for _name, desc, step in bar:
@@ -543,9 +542,6 @@ def run(args) -> int:
 
     drive = None
     if args.drive:
-        from fricjax.drivespec import load_drive
-        from fricjax.errors import ParameterError, message
-
         drive = load_drive(args.drive)
         if drive.kind != "revolute" or abs(drive.dt - 1e-3) > 1e-9:
             raise ParameterError(

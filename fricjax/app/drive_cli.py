@@ -19,6 +19,7 @@ from fricjax.drivespec import (
     load_drive,
     read_reference_csv,
     reference_from_params,
+    scaled_paper_reference,
 )
 from fricjax.plant import paper_joint
 
@@ -88,8 +89,6 @@ def resolve_reference(args, params: dict | None, dt: float, duration=None):
         if r is not None:
             return r, "the log's q_ref"
         if isinstance(params.get("motion"), dict):
-            from fricjax.drivespec import scaled_paper_reference
-
             r = scaled_paper_reference(params["motion"], dt, duration=duration)
             if r is not None:
                 return r, "the paper reference scaled to the log's travel and speed"

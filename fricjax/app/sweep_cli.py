@@ -38,7 +38,9 @@ from fricjax.design.synthesize import controller_from_json, params_from_json
 from fricjax.drivespec import apply_drive, units
 from fricjax.errors import SpecError, message
 from fricjax.formats import kind_of, read_json
+from fricjax.identify.params import load_params
 from fricjax.io import check_outputs, reading
+from fricjax.metrics import drive_chatter_bound
 from fricjax.plant import paper_joint
 from fricjax.sweep.specs import Spec, identified_spec
 
@@ -218,8 +220,6 @@ def run(args) -> int:
     )
     bound = None
     if "joint" in extra:  # the user's joint: the bound its drive sets, as tune and synthesize
-        from fricjax.metrics import drive_chatter_bound
-
         bound = drive_chatter_bound(extra["joint"], extra.get("reference"))
     summary = sw.write_outputs(
         result,
@@ -254,8 +254,6 @@ def _plant(args, d):
     """The params dict of the joint to sweep: ``--params``, CONTROLLER.json itself if it is a
     params file, its ``"plant"`` block, or None (the built-in joint)."""
     if args.params:
-        from fricjax.identify.params import load_params
-
         return load_params(args.params, "--params")
 
     if kind_of(d) == "params":

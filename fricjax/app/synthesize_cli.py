@@ -17,16 +17,20 @@ from fricjax.app.drive_cli import (
     resolve_reference,
     short_reason,
 )
+from fricjax.app.user_joint import design_template, load_joint, plant_block
 from fricjax.controllers import registry
+from fricjax.design.lmi_sampled import nearest_feasible
 from fricjax.design.synthesize import (
     builtin_params,
     controller_to_json,
     load_params_file,
+    sampled_template,
     sampled_to_json,
     synthesize_controller,
     synthesize_sampled_controller,
 )
 from fricjax.drivespec import apply_drive, units
+from fricjax.metrics import drive_chatter_bound
 from fricjax.plant import paper_joint
 from fricjax.uncertainty import sampled_box, uncertainty_box
 
@@ -169,8 +173,6 @@ def run(args) -> int:
         control_weight=args.control_weight,
     )
     if pd_ is not None:
-        from fricjax.app.user_joint import plant_block
-
         out["plant"] = plant_block(pd_, spec)
     formats.write("controller", args.out, out)
     k = np.asarray(res.K).ravel().tolist()
@@ -213,8 +215,6 @@ def _run_sampled(args) -> int:
     u = units(kind_of(pd_, spec))
     template, name = None, "paper_joint"
     if args.params:
-        from fricjax.app.user_joint import design_template, load_joint
-
         joint, fuzzy = load_joint(pd_, args)
         template, name = design_template(args.kind, joint, fuzzy), str(args.params)
     else:
@@ -222,8 +222,6 @@ def _run_sampled(args) -> int:
     reference, ref_src = resolve_reference(args, pd_, spec.dt)
     bound = args.chatter_bound
     if bound is None and pd_ is not None:  # the user's drive sets it (docs/your_joint.md)
-        from fricjax.metrics import drive_chatter_bound
-
         bound = drive_chatter_bound(joint, reference, dt=spec.dt)
     res, gs, report = synthesize_sampled_controller(
         joint,
@@ -238,9 +236,6 @@ def _run_sampled(args) -> int:
     out = sampled_to_json(res, gs, report, kind=args.kind, joint_name=name, box=box, joint=joint)
     near = None
     if res.status != "optimal":  # the nearest request that has an answer (docs/lmi.md)
-        from fricjax.design.lmi_sampled import nearest_feasible
-        from fricjax.design.synthesize import sampled_template
-
         g0 = template if template is not None else sampled_template(args.kind, joint)
         near = nearest_feasible(
             args.kind,
@@ -254,8 +249,6 @@ def _run_sampled(args) -> int:
         )
         out["nearest_feasible"] = near
     if pd_ is not None:
-        from fricjax.app.user_joint import plant_block
-
         out["plant"] = plant_block(pd_, spec)
     formats.write("controller", args.out, out)
     k = np.asarray(res.K).ravel().tolist()

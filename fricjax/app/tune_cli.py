@@ -13,21 +13,26 @@ from __future__ import annotations
 
 import argparse
 import math
+import os
 import sys
 import time
 from pathlib import Path
 
 from fricjax import formats
 from fricjax.app.cliargs import input_file, number, output_file, refuse_flags
-from fricjax.app.drive_cli import add_drive_args, resolve_drive, resolve_reference
+from fricjax.app.drive_cli import add_drive_args, resolve_drive, resolve_reference, short_reason
+from fricjax.app.user_joint import design_template, load_joint, plant_block
 from fricjax.controllers import registry
 from fricjax.design.sampled_certificate import add_certificate_flag
-from fricjax.design.synthesize import controller_from_json
-from fricjax.drivespec import units
+from fricjax.design.synthesize import controller_from_json, sampled_template
+from fricjax.drivespec import apply_drive, units
 from fricjax.errors import NoAnswerError, ParameterError, SolverError, message
-from fricjax.io import reading
+from fricjax.identify.params import load_params
+from fricjax.io import check_input_file, reading
+from fricjax.metrics import drive_chatter_bound
 from fricjax.plant import paper_joint
 from fricjax.reference import paper_reference
+from fricjax.sweep.specs import identified_spec
 from fricjax.tune.api import METHODS, tune
 from fricjax.tune.tuner import (
     Certificate,
@@ -217,7 +222,6 @@ def register(subparsers) -> None:
 
 def _tunable(kind: str) -> tuple:
     """The fields ``--fields`` accepts for ``kind``: its ``tunable`` in the registry."""
-    from fricjax.controllers import registry
 
     return registry.get(kind).tunable
 
@@ -267,15 +271,10 @@ def run(args) -> int:
 
     _check_method(args)
     if args.resume:
-        from fricjax.io import check_input_file
-
         check_input_file(args.checkpoint or f"{args.out}.ckpt.json", "--checkpoint")
 
     pdict = None
     if args.params:
-        from fricjax.app.user_joint import design_template, load_joint
-        from fricjax.identify.params import load_params
-
         pdicts = [load_params(p, "PARAMS") for p in args.params]  # each file read once
         pdict = pdicts[0]
         joints, fuzzies = zip(*(load_joint(d, args) for d in pdicts))
@@ -287,13 +286,9 @@ def run(args) -> int:
         joints = [paper_joint()]
         start = None
         if args.kind != "proposed":  # Table II's PD / DOB with the feed-forward of J
-            from fricjax.design.synthesize import sampled_template
-
             start = sampled_template(args.kind, joints[0])
         pdicts = [None]
         if args.drive:
-            from fricjax.drivespec import apply_drive
-
             joints = [apply_drive(joints[0], resolve_drive(args, None)[0])]
     if args.start:
         start = [_start_file(args.start, args)] * len(joints)
@@ -309,9 +304,6 @@ def run(args) -> int:
     cert, box = _certificate(args, pdicts)
     plant_spec, bounds = None, None
     if args.params:  # robust over what was identified; the bound the drive sets
-        from fricjax.metrics import drive_chatter_bound
-        from fricjax.sweep.specs import identified_spec
-
         plant_spec = [identified_spec(d) for d in pdicts]
         bounds = [drive_chatter_bound(j, reference, dt=spec.dt) for j in joints]
     plants = args.plants or (IDENTIFIED_PLANTS if args.params else 1)
@@ -357,8 +349,6 @@ def run(args) -> int:
     for res, out_path, pd_ in zip(results, _out_paths(args.out, args.params), pdicts):
         out = tuned_to_json(res, prob)
         if pd_ is not None:
-            from fricjax.app.user_joint import plant_block
-
             out["plant"] = plant_block(pd_, resolve_drive(args, pd_)[0])
         formats.write("tuned", out_path, out)
         ok = _all_certified(res, cert, region)
@@ -390,8 +380,6 @@ def run(args) -> int:
             f"checks, {res.seconds:.0f} s; {res.stopped} -> {out_path}"
         )
     if args.checkpoint is None:
-        import os
-
         if os.path.exists(ck):
             os.unlink(ck)
     return 0
@@ -531,7 +519,6 @@ def _check_start(prob, u) -> None:
             continue
         if st.max_real <= RESTORABLE_MAX_REAL and one_check * RESTORE_STEPS <= RESTORE_BUDGET_S:
             continue  # the search's restoration moves it into the certified set
-        from fricjax.app.drive_cli import short_reason
 
         raise NoAnswerError(
             f"joint {i}: the start gains are not LMI-certified (status {st.status}, largest "

@@ -14,9 +14,10 @@ and the starts and baselines scaled to the joint (application layer).
 from __future__ import annotations
 
 from fricjax.app.drive_cli import builtin_spec, resolve_drive
+from fricjax.controllers import registry
 from fricjax.controllers.dob_control import dob
 from fricjax.controllers.pd_control import pd
-from fricjax.controllers.presets import TABLE2_DOB_CUTOFF, TABLE2_PD, dob_gains
+from fricjax.controllers.presets import TABLE2_DOB_CUTOFF, TABLE2_PD, dob_gains, nominal_of
 from fricjax.design.synthesize import params_from_json
 from fricjax.drivespec import apply_drive, drive_to_json
 from fricjax.identify.params import load_params, params_to_joint
@@ -110,8 +111,6 @@ def _registry_template(kind: str, joint, fuzzy):
     """The preset of a registered ``kind`` (:mod:`fricjax.controllers.registry`) on the joint's
     identified model, its two feedback gains carried to the joint's scale (times the inertia
     ratio: the same bandwidth, as :func:`scaled_baselines`)."""
-    from fricjax.controllers import registry
-    from fricjax.controllers.presets import nominal_of
 
     k = registry.get(kind, "preset", what="--kind")
     n = nominal_of(joint)

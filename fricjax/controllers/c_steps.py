@@ -14,7 +14,9 @@ import math
 
 import numpy as np
 
+from fricjax.controllers.fuzzy_observer import READINGS
 from fricjax.controllers.registry import CKind
+from fricjax.fuzzy import Gaussian
 
 __all__ = ["pd_c", "dob_c", "proposed_c", "fuzzy_ff_c"]
 
@@ -98,7 +100,6 @@ def _memberships_c(fz) -> tuple[list, str]:
     """Constants and C helpers of the normalized memberships ``mu_i(v)`` of ``fz``
     (:func:`fricjax.fuzzy.memberships`: one node, Gaussian or triangular), the blend
     ``sum_i mu_i w_i`` and ``signed_phi1`` (``(exp(x) - 1) / x``)."""
-    from fricjax.fuzzy import Gaussian
 
     nodes = np.asarray(fz.nodes, float)
     n = nodes.size
@@ -195,7 +196,6 @@ _PROPOSED_STEP = """\
 def proposed_c(g, order: int = 2, reading: str = "consistent") -> CKind:
     """The fuzzy observer of :func:`fricjax.controllers.proposed` (any nodes, triangular or
     Gaussian memberships, any reading)."""
-    from fricjax.controllers.fuzzy_observer import READINGS
 
     rd = READINGS[reading]
     fz = g.fuzzy

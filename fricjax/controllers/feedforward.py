@@ -41,11 +41,22 @@ import jax.numpy as jnp
 import numpy as np
 
 from fricjax.controllers.dob_control import DOBGains, dob_lti, dob_outer
-from fricjax.controllers.fuzzy_observer import _signed_phi1
+from fricjax.controllers.fuzzy_observer import _signed_phi1, fuzzy_from_dict
 from fricjax.controllers.pd_control import PDGains, _pd_torque
 from fricjax.controllers.registry import ControllerLTI, make_lti
 from fricjax.errors import FricjaxTypeError, ParameterError, message
-from fricjax.fuzzy import PAPER_NODES, FuzzyParams, Triangular, fuzzy_from_stribeck, memberships
+from fricjax.formats import GAINS, require
+from fricjax.friction import LuGreParams
+from fricjax.fuzzy import (
+    PAPER_NODES,
+    FuzzyParams,
+    Gaussian,
+    Triangular,
+    fuzzy_from_stribeck,
+    memberships,
+    validate_fuzzy,
+)
+from fricjax.plant import Joint, paper_joint, total_inertia
 from fricjax.simulate import Controller
 
 
@@ -193,8 +204,6 @@ def fuzzy_ff_gains(
     :func:`fricjax.plant.paper_joint`. Defaults: Table II's PD gains, a 20 Hz Q-filter,
     ``theta = 1``, no adaptation, ``f_scale`` the model's Coulomb level (:func:`coulomb_level`).
     """
-    from fricjax.friction import LuGreParams
-    from fricjax.plant import Joint, paper_joint, total_inertia
 
     joint = None
     if source is None:
@@ -264,7 +273,6 @@ def fuzzy_ff_gains(
 def validate_fuzzy_ff(g: FuzzyFFGains, *, dt: float = 1e-3) -> None:
     """One-line errors for gains :func:`fuzzy_ff` cannot run (concrete values only); ``dt`` [s]
     the control period the cut-off is checked against."""
-    from fricjax.fuzzy import validate_fuzzy
 
     validate_fuzzy(g.fuzzy, "fuzzy")
 
@@ -311,7 +319,6 @@ def validate_fuzzy_ff(g: FuzzyFFGains, *, dt: float = 1e-3) -> None:
 
 def fuzzy_ff_to_dict(g: FuzzyFFGains, order: int | None = None) -> dict:
     """Plain-JSON form (``"kind": "fuzzy_ff"``, docs/formats.md)."""
-    from fricjax.fuzzy import Gaussian
 
     fz = g.fuzzy
     mem = (
@@ -335,8 +342,6 @@ def fuzzy_ff_to_dict(g: FuzzyFFGains, order: int | None = None) -> dict:
 
 def fuzzy_ff_from_dict(d: dict, *, dt: float = 1e-3) -> FuzzyFFGains:
     """The inverse of :func:`fuzzy_ff_to_dict` (validated; ``dt`` [s] the control period)."""
-    from fricjax.controllers.fuzzy_observer import fuzzy_from_dict
-    from fricjax.formats import GAINS, require
 
     require(d, GAINS["fuzzy_ff"]["fields"], "gains", error=ParameterError)
     fz = fuzzy_from_dict(d["fuzzy"])

@@ -15,7 +15,7 @@ import numpy as np
 from fricjax.controllers.registry import make_lti
 from fricjax.errors import ParameterError, message
 from fricjax.formats import require
-from fricjax.fuzzy import FuzzyParams, memberships
+from fricjax.fuzzy import FuzzyParams, Gaussian, Triangular, memberships, validate_fuzzy
 from fricjax.schemas import FUZZY
 from fricjax.simulate import Controller
 
@@ -180,7 +180,6 @@ def _proposed(reading: str) -> Controller:
 
 def fuzzy_from_dict(d: dict, name: str = "fuzzy") -> FuzzyParams:
     """:class:`FuzzyParams` from ``{"nodes", "alpha", "sigma0", "d0", "membership"}``."""
-    from fricjax.fuzzy import Gaussian, Triangular, validate_fuzzy
 
     require(d, FUZZY["fields"], name, error=ParameterError)
     mem = d.get("membership", {"type": "triangular"})

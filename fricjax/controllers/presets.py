@@ -8,9 +8,12 @@ import numpy as np
 from fricjax.controllers.dob_control import DOBGains
 from fricjax.controllers.fuzzy_observer import ProposedGains
 from fricjax.controllers.pd_control import PDGains
+from fricjax.controllers.registry import Nominal
 from fricjax.controllers.validation import validate_gains
 from fricjax.errors import FricjaxTypeError, ShapeError, message
-from fricjax.fuzzy import PAPER_NODES, FuzzyParams, fuzzy_from_stribeck, memberships
+from fricjax.friction import LuGreParams, StribeckParams
+from fricjax.fuzzy import PAPER_NODES, FuzzyParams, Triangular, fuzzy_from_stribeck, memberships
+from fricjax.plant import Joint, paper_joint, total_inertia
 
 __all__ = ["TABLE2_PD", "dob_gains", "table2_proposed", "TABLE2_L", "KAPPA_BAND"]
 
@@ -66,9 +69,6 @@ def table2_proposed(
     other nodes than the paper's seven, Table II's ``l`` row is carried over as its schedule
     ``l(v)`` evaluated at those nodes.
     """
-    from fricjax.friction import LuGreParams, StribeckParams
-    from fricjax.fuzzy import Triangular
-    from fricjax.plant import Joint, paper_joint
 
     if source is None:
         source = paper_joint()
@@ -177,7 +177,6 @@ def table2_dob(joint=None, *, cutoff=TABLE2_DOB_CUTOFF, ff_inertia=0.0) -> DOBGa
     """Table II's PD gains with a DOB whose nominal model is the joint's: total inertia [kg m^2],
     viscous coefficient [N m s/rad] (0 for a friction model without one), its delay; Q-filter
     ``cutoff`` [Hz]. ``joint`` defaults to :func:`fricjax.plant.paper_joint`."""
-    from fricjax.plant import paper_joint, total_inertia
 
     joint = paper_joint() if joint is None else joint
     fr = joint.friction
@@ -202,8 +201,6 @@ def nominal_of(joint, dt: float = 1e-3):
     total inertia [kg m^2], viscous coefficient [N m s/rad] (0 for a friction model without
     one), delay [samples], ``dt`` [s]; the fuzzy model is derived from the joint by each preset
     (``fuzzy`` None, ``joint`` the joint)."""
-    from fricjax.controllers.registry import Nominal
-    from fricjax.plant import total_inertia
 
     fr = joint.friction
     fv = float(getattr(getattr(fr, "stribeck", fr), "fv", 0.0))

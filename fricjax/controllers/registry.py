@@ -51,6 +51,7 @@ from typing import Any, NamedTuple
 
 import numpy as np
 
+from fricjax import formats
 from fricjax.errors import FricjaxTypeError, ParameterError, message
 
 __all__ = [
@@ -175,7 +176,6 @@ def register(kind: Kind, *, replace: bool = False) -> Kind:
     """Add ``kind`` to the registry (``replace`` an existing one of the same name); its
     ``schema`` goes into :data:`fricjax.formats.GAINS` if that table has no entry of the name.
     Returns ``kind``."""
-    from fricjax import formats
 
     if not isinstance(kind, Kind):
         raise FricjaxTypeError(message("kind", "a registry.Kind", type(kind).__name__, "build one"))
@@ -218,7 +218,6 @@ def register(kind: Kind, *, replace: bool = False) -> Kind:
 
 def unregister(name: str) -> None:
     """Remove a kind added by :func:`register` (and the schema it added)."""
-    from fricjax import formats
 
     _KINDS.pop(name, None)
     if name in _ADDED_SCHEMAS:

@@ -17,6 +17,7 @@ from fricjax.controllers.pd_control import PDGains
 from fricjax.controllers.validation import validate_gains
 from fricjax.errors import ParameterError, message
 from fricjax.formats import GAINS, require
+from fricjax.fuzzy import Gaussian
 from fricjax.simulate import Controller
 
 __all__ = ["gains_to_dict", "gains_from_dict", "controller_for", "controller_from_dict"]
@@ -76,7 +77,6 @@ def controller_from_dict(d: dict, *, dt: float = 1e-3) -> tuple[Controller, Any]
 
 def fuzzy_to_dict(fz) -> dict:
     """The ``"fuzzy"`` block of a gains dict (nodes, alpha, sigma0, d0, membership)."""
-    from fricjax.fuzzy import Gaussian
 
     mem = (
         {"type": "gaussian", "width": float(fz.membership.width)}

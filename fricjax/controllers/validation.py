@@ -8,6 +8,7 @@ import numpy as np
 
 from fricjax.controllers import registry
 from fricjax.errors import ParameterError, ShapeError, message
+from fricjax.fuzzy import validate_fuzzy
 
 __all__ = ["validate_gains", "validate_pd", "validate_dob", "validate_proposed"]
 
@@ -79,7 +80,6 @@ def validate_dob(gains, *, dt: float = 1e-3) -> None:
 def validate_proposed(gains, *, dt: float = 1e-3) -> None:
     """A valid fuzzy model, ``l``/``kappa``/``kappa_prime`` one per node and finite,
     ``lambda > 0``, finite scalars (``dt`` [s] unused)."""
-    from fricjax.fuzzy import validate_fuzzy
 
     validate_fuzzy(gains.fuzzy, "fuzzy")
     nodes = _conc(gains.fuzzy.nodes)

@@ -47,6 +47,7 @@ from typing import Any, NamedTuple
 
 import numpy as np
 
+from fricjax.controllers import registry
 from fricjax.design.common_lyapunov import DEFAULT_MARGIN, common_lyapunov
 from fricjax.design.diagnosis import conflicting_nodes, corner_conflicts, node_reason
 from fricjax.design.sampled_certificate import (  # noqa: F401 (re-exported)
@@ -292,7 +293,6 @@ def outer_grid(kind: str, gains) -> list:
     """The outer loop's candidates: the registry's ``outer`` of ``kind``
     (:mod:`fricjax.controllers.registry`; ``k_z`` of the proposed controller, the cut-off of a
     DOB or fuzzy_ff over a log grid); a kind without one (PD) has none."""
-    from fricjax.controllers import registry
 
     outer = registry.get(kind).outer
     return [gains] if outer is None else outer[1](gains)

@@ -51,14 +51,23 @@ from collections.abc import Callable, Mapping
 from functools import partial
 from typing import Any, NamedTuple
 
+import jax
+import jax.numpy as jnp
 import numpy as np
 
+from fricjax.controllers import registry
 from fricjax.controllers.dob_control import dob_lti
 from fricjax.controllers.feedforward import fuzzy_ff_lti
 from fricjax.controllers.fuzzy_observer import proposed_lti
 from fricjax.controllers.pd_control import pd_lti
 from fricjax.controllers.registry import ControllerLTI
 from fricjax.errors import FricjaxTypeError, ParameterError, message
+from fricjax.friction import DahlParams, LuGreParams, StribeckParams, _rate
+from fricjax.fuzzy import FuzzyParams, Triangular, memberships
+from fricjax.plant import plant_substep
+from fricjax.reference import paper_reference
+from fricjax.sensor import filter_coefficient, quantize, velocity_filter
+from fricjax.simulate import Observation
 
 __all__ = [
     "ControllerLTI",
@@ -101,7 +110,6 @@ class _Kinds(Mapping):
     live from :mod:`fricjax.controllers.registry` (a kind registered later is in it too)."""
 
     def __getitem__(self, name):
-        from fricjax.controllers import registry
 
         if name not in registry.names("lti", "feedback"):
             raise KeyError(name)
@@ -109,7 +117,6 @@ class _Kinds(Mapping):
         return Kind(k.lti, partial(registry.to_K, k), partial(registry.from_K, k))
 
     def __iter__(self):
-        from fricjax.controllers import registry
 
         return iter(registry.names("lti", "feedback"))
 
@@ -124,7 +131,6 @@ KINDS: Mapping = _Kinds()
 
 def kind_of(gains) -> str:
     """The :data:`KINDS` name of a gains NamedTuple (the registry's kind of its type)."""
-    from fricjax.controllers import registry
 
     return registry.kind_of(gains, "lti", "feedback").name
 
@@ -167,8 +173,6 @@ def _level(st, v):
 def friction_linear(fr, v: float, dt: float, quasi_static: bool = True) -> FrictionLinear:
     """Linearize a friction model of :mod:`fricjax.friction` at the steady motion ``v``
     [rad/s]: ``r = a(v)``, ``s = d/dv (v - a(v) z)`` at ``z_ss = v / a(v)`` (0 at ``v = 0``)."""
-    from fricjax.friction import DahlParams, LuGreParams, StribeckParams
-    from fricjax.fuzzy import FuzzyParams
 
     v = float(v)
     if isinstance(fr, StribeckParams):
@@ -185,11 +189,6 @@ def friction_linear(fr, v: float, dt: float, quasi_static: bool = True) -> Frict
         r, s = float(fr.sigma0) * abs(v) / float(fr.fc), 0.0 if v != 0 else 1.0
         Fz, Fv = float(fr.sigma0), 0.0
     elif isinstance(fr, FuzzyParams):
-        import jax
-        import jax.numpy as jnp
-
-        from fricjax.friction import _rate
-
         r = float(_rate(fr, jnp.asarray(v)))
         z0 = v / r if r > 0 else 0.0
         s = float(jax.grad(lambda x: x - _rate(fr, x) * z0)(jnp.asarray(v)))
@@ -407,7 +406,6 @@ BOX_PARAMETERS = (
 def scale_joint(joint, factors: dict):
     """``joint`` with each named parameter (:data:`BOX_PARAMETERS`) multiplied by its factor
     (two-sided levels on both sides, as the sweep's ``perturb`` does for a relative draw)."""
-    from fricjax.friction import LuGreParams, StribeckParams
 
     unknown = sorted(set(factors) - set(BOX_PARAMETERS))
     if unknown:
@@ -469,10 +467,6 @@ def node_weights(nodes, reference=None, t0: float = 0.5, membership=None) -> np.
     """The time share of each node ``(n,)`` [-]: the mean membership ``mu_i(qd_ref(t))`` over
     the reference's scored window from ``t0`` [s] (default
     :func:`fricjax.reference.paper_reference`); ``nodes`` ``(n,)`` [rad/s]."""
-    import jax.numpy as jnp
-
-    from fricjax.fuzzy import Triangular, memberships
-    from fricjax.reference import paper_reference
 
     ref = paper_reference() if reference is None else reference
     t = np.asarray(ref.t)
@@ -492,12 +486,6 @@ def period_map(joint, controller, gains, *, dt: float = 1e-3, substeps: int = 10
     :func:`fricjax.simulate.simulate` runs it (same primitives, same order; no divergence
     bookkeeping). ``carry = (PlantState, q_meas_prev, qd_filt, tau_prev, tau_lag, ctrl)``,
     ``row = (t, q_ref, qd_ref, qdd_ref, noise, disturbance)``."""
-    import jax
-    import jax.numpy as jnp
-
-    from fricjax.plant import plant_substep
-    from fricjax.sensor import filter_coefficient, quantize, velocity_filter
-    from fricjax.simulate import Observation
 
     h = dt / substeps
     beta = filter_coefficient(joint.sensor.velocity_cutoff, dt)

@@ -25,6 +25,8 @@ from fricjax.design.sampled_model import (
     scale_joint,
 )
 from fricjax.errors import ParameterError, message
+from fricjax.fuzzy import PAPER_NODES
+from fricjax.plant import total_inertia
 
 
 class VertexSet(NamedTuple):
@@ -82,7 +84,6 @@ def controller_lti(kind: str, gains, node, dt, dob_order: int = 2):
 
 def default_nodes(joint, gains=None):
     """The operating nodes: the gains' fuzzy nodes, else the paper's seven."""
-    from fricjax.fuzzy import PAPER_NODES
 
     fz = getattr(gains, "fuzzy", None)
     return tuple(float(x) for x in (PAPER_NODES if fz is None else np.asarray(fz.nodes)))
@@ -311,7 +312,6 @@ def gain_ranges(joint):
     closed-loop bandwidths ``kp / J`` in ``[1e2, 1e7]`` 1/s^2 and ``kd / J`` in ``[1, 1e5]``
     1/s for its total inertia ``J`` (on the built-in joint, J = 0.01 kg m^2: kp in [1, 1e5]
     N m/rad, kd in [0.01, 1e3] N m s/rad), so that a 95 kg axis is searched as widely."""
-    from fricjax.plant import total_inertia
 
     J = float(total_inertia(joint))
     return (1e2 * J, 1e7 * J), (J, 1e5 * J)

@@ -24,7 +24,7 @@ from fricjax.controllers.serialize import controller_for, gains_from_dict, gains
 from fricjax.design.lmi import controller_json, synthesize
 from fricjax.design.lmi_sampled import synthesize_best, synthesize_search
 from fricjax.design.loop_model import gains_from_state_feedback, loop_vertices
-from fricjax.design.sampled_certificate import require_certificate
+from fricjax.design.sampled_certificate import common_next_best, require_certificate
 from fricjax.design.sampled_json import sampled_json
 from fricjax.errors import DataError, ParameterError, message
 from fricjax.io import reading, to_jsonable
@@ -234,8 +234,6 @@ def sampled_to_json(
 
     smp = sampled_json(result, kind=kind, common=common)
     if common and joint is not None and gains is not None and smp["P"]["common"] is None:
-        from fricjax.design.sampled_certificate import common_next_best
-
         nodes = sorted(set(result.vertices.node.tolist()))
         smp["common_next_best"] = common_next_best(
             kind, gains, joint, box, dt=result.vertices.dt, nodes=nodes, margin=smp["P"]["margin"]
