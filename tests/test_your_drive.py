@@ -187,7 +187,8 @@ def test_emps_chain_from_the_cli(tmp_path, capsys):
         argv += ["--plants", "2"]  # robust over what was identified (lean: 2 plants)
         assert main([*argv, "--steps", "2", "--duration", "3", "--no-progress"]) == 0
         out = capsys.readouterr().out
-        assert "all certified (frozen-vertex stability, sampled loop, the joint's uncertainty box" in out
+        certified = "all certified (frozen-vertex stability, sampled loop, the joint's uncertainty"
+        assert certified in out
         assert "reference: the log" in out
         t = json.loads(tuned[kind].read_text())
         assert t["controller"]["kind"] == kind and t["rms_final"] <= t["rms_initial"]

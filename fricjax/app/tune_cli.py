@@ -51,8 +51,37 @@ def register(subparsers) -> None:
     """Add the ``fricjax tune`` subcommand to the CLI's ``subparsers``."""
 
     p = subparsers.add_parser(
-        "tune", help="gradient-tune the observer gains l_i (every step LMI-certified)"
+        "tune",
+        help="tune a controller's gains through the closed loop (certified trust region, "
+        "Nelder-Mead or CMA-ES; every accepted candidate certified)",
     )
+    _add_problem_args(p)
+    _add_search_args(p)
+    _add_start_args(p)
+    _add_certificate_args(p)
+    p.add_argument(
+        "--duration",
+        type=number(gt=0, le=3600, unit="s", example=10),
+        default=10.0,
+        help="trajectory length [s]",
+    )
+    p.add_argument(
+        "--checkpoint",
+        type=output_file,
+        default=None,
+        help="checkpoint file, kept (default OUT.ckpt.json, removed after a successful run)",
+    )
+    p.add_argument("--resume", action="store_true", help="continue from the checkpoint")
+    p.add_argument("--no-progress", action="store_true", help="no progress bar")
+
+    add_drive_args(p)
+
+    add_certificate_flag(p)
+    p.set_defaults(func=run)
+
+
+def _add_problem_args(p) -> None:
+    """The joints, the output and the training plants."""
     p.add_argument(
         "params",
         nargs="*",
@@ -89,6 +118,10 @@ def register(subparsers) -> None:
         default=1,
         help="starts (Table II + N-1 perturbed)",
     )
+
+
+def _add_search_args(p) -> None:
+    """The search: its method, its budget and the trust region's settings."""
     p.add_argument(
         "--steps",
         type=number(ge=0, integer=True, example=40),
@@ -132,6 +165,10 @@ def register(subparsers) -> None:
         help="evaluations per joint of nelder-mead / cma (default 150; the trust region "
         "counts --steps instead)",
     )
+
+
+def _add_start_args(p) -> None:
+    """The controller kind, its tuned fields and its start."""
     p.add_argument(
         "--kind",
         choices=registry.Names("tuned", "preset"),
@@ -157,6 +194,10 @@ def register(subparsers) -> None:
         help="start from these gains (a `fricjax synthesize` or `fricjax tune` result; its kind "
         "is tuned) instead of Table II's scaled to the joint",
     )
+
+
+def _add_certificate_args(p) -> None:
+    """The certificate every accepted iterate passes, and its box."""
     p.add_argument(
         "--certificate",
         choices=("sampled", "common", "continuous", "none"),
@@ -199,25 +240,6 @@ def register(subparsers) -> None:
         default=None,
         help="loop model of the continuous certificate (default estimate; docs/lmi_model.md)",
     )
-    p.add_argument(
-        "--duration",
-        type=number(gt=0, le=3600, unit="s", example=10),
-        default=10.0,
-        help="trajectory length [s]",
-    )
-    p.add_argument(
-        "--checkpoint",
-        type=output_file,
-        default=None,
-        help="checkpoint file, kept (default OUT.ckpt.json, removed after a successful run)",
-    )
-    p.add_argument("--resume", action="store_true", help="continue from the checkpoint")
-    p.add_argument("--no-progress", action="store_true", help="no progress bar")
-
-    add_drive_args(p)
-
-    add_certificate_flag(p)
-    p.set_defaults(func=run)
 
 
 def _tunable(kind: str) -> tuple:
@@ -267,31 +289,11 @@ def _out_paths(out, params):
 def run(args) -> int:
     """Run ``fricjax tune``: build, tune (or resume), write ``tuned.json`` (one per joint);
     the exit code."""
-    from tqdm import tqdm
-
     _check_method(args)
     if args.resume:
         check_input_file(args.checkpoint or f"{args.out}.ckpt.json", "--checkpoint")
-
-    pdict = None
-    if args.params:
-        pdicts = [load_params(p, "PARAMS") for p in args.params]  # each file read once
-        pdict = pdicts[0]
-        joints, fuzzies = zip(*(load_joint(d, args) for d in pdicts))
-        joints = list(joints)
-        # each joint's identified fuzzy model, the gains carried onto its scale, with the
-        # acceleration feed-forward of its inertia (the same structure for every kind)
-        start = [design_template(args.kind, j, f) for j, f in zip(joints, fuzzies)]
-    else:
-        joints = [paper_joint()]
-        start = None
-        if args.kind != "proposed":  # Table II's PD / DOB with the feed-forward of J
-            start = sampled_template(args.kind, joints[0])
-        pdicts = [None]
-        if args.drive:
-            joints = [apply_drive(joints[0], resolve_drive(args, None)[0])]
-    if args.start:
-        start = [_start_file(args.start, args)] * len(joints)
+    joints, start, pdicts = _joints(args)
+    pdict = pdicts[0]
     _check_fields(args)
     spec, _ = resolve_drive(args, pdict)
     _check_rate(spec)
@@ -299,21 +301,62 @@ def run(args) -> int:
     reference, ref_src = resolve_reference(args, pdict, spec.dt, args.duration)
     if reference is None:
         reference = paper_reference(duration=args.duration)
-
     u = units(spec.kind)
     cert, box = _certificate(args, pdicts)
+    prob = _problem(args, joints, start, pdicts, reference, spec.dt, cert, box)
+    _leave_out_as_the_start(prob, getattr(args, "start_left_out", set()))
+    _check_start(prob, u)
+    ck = args.checkpoint or f"{args.out}.ckpt.json"
+    results = _search(args, prob, ck, len(joints))
+    what = _certificate_words(args, cert, box, u)
+    for res, out_path, pd_ in zip(results, _out_paths(args.out, args.params), pdicts):
+        out = tuned_to_json(res, prob)
+        if pd_ is not None:
+            out["plant"] = plant_block(pd_, resolve_drive(args, pd_)[0])
+        formats.write("tuned", out_path, out)
+        print(_summary(args, res, out, cert, what, u, ref_src, out_path))
+    if args.checkpoint is None and os.path.exists(ck):
+        os.unlink(ck)
+    return 0
+
+
+def _joints(args):
+    """``(joints, start, pdicts)``: the identified joints of the PARAMS files with their drives
+    (each its fuzzy model's gains carried onto its scale, with the acceleration feed-forward
+    of its inertia: the same structure for every kind), or the built-in joint (``pdicts =
+    [None]``); ``--start`` replaces the starts."""
+    if args.params:
+        pdicts = [load_params(p, "PARAMS") for p in args.params]  # each file read once
+        joints, fuzzies = zip(*(load_joint(d, args) for d in pdicts))
+        joints = list(joints)
+        start = [design_template(args.kind, j, f) for j, f in zip(joints, fuzzies)]
+    else:
+        joints, pdicts = [paper_joint()], [None]
+        # Table II's PD / DOB with the feed-forward of J; the proposed: Table II's (None)
+        start = None if args.kind == "proposed" else sampled_template(args.kind, joints[0])
+        if args.drive:
+            joints = [apply_drive(joints[0], resolve_drive(args, None)[0])]
+    if args.start:
+        start = [_start_file(args.start, args)] * len(joints)
+    return joints, start, pdicts
+
+
+def _problem(args, joints, start, pdicts, reference, dt, cert, box):
+    """The tuning problem of the flags: on identified joints robust over what was identified
+    (their spec, :data:`IDENTIFIED_PLANTS` plants) under the chatter bound each drive sets."""
     plant_spec, bounds = None, None
-    if args.params:  # robust over what was identified; the bound the drive sets
+    if args.params:
         plant_spec = [identified_spec(d) for d in pdicts]
-        bounds = [drive_chatter_bound(j, reference, dt=spec.dt) for j in joints]
-    plants = args.plants or (IDENTIFIED_PLANTS if args.params else 1)
-    box_pct = 100 * args.box_width
-    prob = build_problem(
+        bounds = [drive_chatter_bound(j, reference, dt=dt) for j in joints]
+    settings = TuneSettings(
+        steps=args.steps, radius=args.radius, candidates=args.candidates, restarts=args.restarts
+    )
+    return build_problem(
         joints,
         start=start,
         params=None if args.fields is None else list(args.fields),
         reference=reference,
-        plants=plants,
+        plants=args.plants or (IDENTIFIED_PLANTS if args.params else 1),
         plant_spec=plant_spec,
         chatter_bound=bounds,
         seeds=args.seeds,
@@ -321,68 +364,65 @@ def run(args) -> int:
         robust=args.robust,
         certificate=cert,
         box=box,
-        settings=TuneSettings(
-            steps=args.steps,
-            radius=args.radius,
-            candidates=args.candidates,
-            restarts=args.restarts,
-        ),
+        settings=settings,
     )
-    _leave_out_as_the_start(prob, getattr(args, "start_left_out", set()))
-    _check_start(prob, u)
-    ck = args.checkpoint or f"{args.out}.ckpt.json"
+
+
+def _search(args, prob, ck: str, n_joints: int) -> list:
+    """One :class:`fricjax.tune.TuneResult` per joint, by ``--method`` (the trust region with
+    its checkpoint ``ck``); a solver failure is a request without an answer (exit 3)."""
+    from tqdm import tqdm
+
     region = args.method == "trust-region"
-    total = args.steps if region else (args.budget or 150) * len(joints)
+    total = args.steps if region else (args.budget or 150) * n_joints
     bar = tqdm(total=total, desc="fricjax tune", file=sys.stderr, disable=args.no_progress)
     try:
         if region:
-            results = run_batch(prob, checkpoint=ck, resume=args.resume, progress=bar)
-        else:
-            results = tune(prob, args.method, budget=args.budget, progress=bar)
-            results = results if isinstance(results, list) else [results]
+            return run_batch(prob, checkpoint=ck, resume=args.resume, progress=bar)
+        results = tune(prob, args.method, budget=args.budget, progress=bar)
+        return results if isinstance(results, list) else [results]
     except SolverError as err:
         if isinstance(err, NoAnswerError):
             raise
         raise NoAnswerError(str(err)) from err
     finally:
         bar.close()
-    for res, out_path, pd_ in zip(results, _out_paths(args.out, args.params), pdicts):
-        out = tuned_to_json(res, prob)
-        if pd_ is not None:
-            out["plant"] = plant_block(pd_, resolve_drive(args, pd_)[0])
-        formats.write("tuned", out_path, out)
-        ok = _all_certified(res, cert, region)
-        if args.certificate == "continuous":
-            what = f"LMI gamma {cert.gamma:g} {u['gamma']}"
-        else:
-            what = (
-                "no certificate"
-                if cert is None
-                else f"{_CERT_NAMES[cert]}, sampled loop, +-{box_pct:g}% box"
-            )
-            if "certificate" in out:
-                c = out["certificate"]
-                what += (
-                    f"; common P {c['status']}, {c['checks']['fast_checks']} fast checks, "
-                    f"{c['checks']['sdp_solves']} SDP solves"
-                )
-        steps = (
-            f"{len(res.history)} accepted iterates, {'all' if ok else 'NOT all'} certified"
-            if region
-            else f"{res.method}, {len(res.history)} evaluations, the result "
-            f"{'certified' if ok else 'NOT certified'}"
+
+
+def _certificate_words(args, cert, box, u) -> str:
+    """What the certificate of ``--certificate`` covers, for the summary line."""
+    if args.certificate == "continuous":
+        return f"LMI gamma {cert.gamma:g} {u['gamma']}"
+    if cert is None:
+        return "no certificate"
+    widest = 100 * max(box.values(), default=0.0)
+    box_words = f"the joint's uncertainty box (+-{widest:.3g}% widest)"
+    return f"{_CERT_NAMES[cert]}, sampled loop, {box_words}"
+
+
+def _summary(args, res, out: dict, cert, what: str, u, ref_src, out_path) -> str:
+    """The one line ``fricjax tune`` prints per joint."""
+    region = args.method == "trust-region"
+    if "certificate" in out:
+        c = out["certificate"]
+        what += (
+            f"; common P {c['status']}, {c['checks']['fast_checks']} fast checks, "
+            f"{c['checks']['sdp_solves']} SDP solves"
         )
-        print(
-            f"RMS {res.rms_initial:.4g} -> {res.rms_final:.4g} {u['q']} "
-            f"({100 * (1 - res.rms_final / res.rms_initial):.1f}% lower), {steps} "
-            f"({what}); reference: {ref_src}; "
-            f"{res.n_sims} runs + {res.n_model_runs} with tangents, {res.n_lmi} certificate "
-            f"checks, {res.seconds:.0f} s; {res.stopped} -> {out_path}"
-        )
-    if args.checkpoint is None:
-        if os.path.exists(ck):
-            os.unlink(ck)
-    return 0
+    ok = _all_certified(res, cert, region)
+    steps = (
+        f"{len(res.history)} accepted iterates, {'all' if ok else 'NOT all'} certified"
+        if region
+        else f"{res.method}, {len(res.history)} evaluations, the result "
+        f"{'certified' if ok else 'NOT certified'}"
+    )
+    return (
+        f"RMS {res.rms_initial:.4g} -> {res.rms_final:.4g} {u['q']} "
+        f"({100 * (1 - res.rms_final / res.rms_initial):.1f}% lower), {steps} "
+        f"({what}); reference: {ref_src}; "
+        f"{res.n_sims} runs + {res.n_model_runs} with tangents, {res.n_lmi} certificate "
+        f"checks, {res.seconds:.0f} s; {res.stopped} -> {out_path}"
+    )
 
 
 def _check_method(args) -> None:
