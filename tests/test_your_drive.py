@@ -214,3 +214,17 @@ def test_scaled_paper_reference_covers_the_log_motion():
     r = scaled_paper_reference({"q_min": 0.0, "q_max": 0.2, "speed": 0.12}, 1e-3, duration=10)
     assert np.max(r.q) <= 0.2 + 1e-9 and np.min(r.q) >= -1e-9
     assert np.max(np.abs(r.qd)) == pytest.approx(0.12, rel=0.05)
+
+
+def test_sweep_of_a_params_file_runs_the_fuzzy_feedforward_too(tmp_path):
+    """``fricjax sweep PARAMS.json``: the default set on an identified joint holds the fuzzy
+    feed-forward (issue 24) beside PD, DOB and the proposed controller, each scaled to it."""
+    from fricjax.app.cli import main
+
+    params = Path(__file__).parent / "data" / "unseen" / "heavy_params.json"
+    out = tmp_path / "sweep"
+    argv = ["sweep", str(params), "--samples", "2", "--duration", "1", "--out", str(out),
+            "--no-progress"]  # fmt: skip
+    assert main(argv) == 0
+    s = json.loads((out / "summary.json").read_text())
+    assert set(s["controllers"]) == {"pd", "dob", "proposed", "fuzzy_ff"}

@@ -24,6 +24,7 @@ from fricjax import sweep as sw
 from fricjax.app.cliargs import input_file, number, output_dir
 from fricjax.app.drive_cli import add_drive_args, resolve_drive, resolve_reference
 from fricjax.app.user_joint import (
+    design_template,
     joint_from_params,
     scaled_baselines,
     scaled_proposed,
@@ -137,7 +138,7 @@ def _baseline(kind: str, d):
 
 
 def controllers_from_json(d: dict, joint=None) -> dict:
-    """The sweep's controller set ``{"pd", "dob", "proposed"} -> (Controller, gains)``, or, for
+    """The sweep's controller set ``{"pd", "dob", own kind} -> (Controller, gains)``, or, for
     a file with a ``"controllers"`` block (``fricjax demo``'s ``controllers.json``), ``{name:
     (Controller, gains)}`` of every gains block in it (any kind, with its ``"order"``)."""
 
@@ -291,7 +292,12 @@ def _user_joint(args, d, plant):
         base, r = scaled_baselines(joint)
         if d is plant:  # a params file: Table II's gains scaled to its inertia
             fuzzy = params_from_json(plant)[0]
-            controllers = {**base, "proposed": (proposed(), scaled_proposed(fuzzy, r))}
+            ff = design_template("fuzzy_ff", joint, fuzzy)  # the identified model fed forward
+            controllers = {
+                **base,
+                "proposed": (proposed(), scaled_proposed(fuzzy, r)),
+                "fuzzy_ff": (controller_for(ff), ff),
+            }
         else:
             with reading("CONTROLLER.json", d):
                 controllers = controllers_from_json(d, joint)

@@ -4,6 +4,7 @@
 
 from __future__ import annotations
 
+import math
 import sys
 
 import numpy as np
@@ -270,7 +271,7 @@ def _run_sampled(args) -> int:
     if res.status != "optimal":
         cb, bw = near["chatter_bound"], near["box_width"]
         hint = [
-            f"--chatter-bound {cb:.3g} ({u['effort']}, the least a gain stable at every "
+            f"--chatter-bound {_up(cb)} ({u['effort']}, the least a gain stable at every "
             "vertex of this box commands)"
             if cb is not None
             else "no chatter bound (no gain is stable at every vertex of this box)",
@@ -314,3 +315,12 @@ def _certificate_line(smp: dict) -> str:
         f"certificate: NO common P ({P.get('common_status')}): frozen-vertex stability only "
         f"(each frozen node x corner stable, not the blend or switching){best}"
     )
+
+
+def _up(x: float, digits: int = 3) -> str:
+    """``x`` to ``digits`` significant digits, rounded up (a suggested bound that rounds down
+    would not hold)."""
+    if not (math.isfinite(x) and x > 0):
+        return f"{x:g}"
+    e = math.floor(math.log10(x)) - digits + 1
+    return f"{math.ceil(x / 10**e - 1e-9) * 10**e:.{digits}g}"

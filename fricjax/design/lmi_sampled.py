@@ -300,18 +300,30 @@ def outer_grid(kind: str, gains) -> list:
 
 def synthesize_best(kind: str, gains, joint, box=None, *, candidates=None, method="search", **kw):
     """:func:`synthesize_search` (or ``method="lmi"``: :func:`synthesize_sampled`) for every
-    outer candidate (:func:`outer_grid`: ``k_z`` or the DOB cut-off); returns ``(best, all)``:
-    the certified result of least predicted error (or the first failure)."""
+    outer candidate (:func:`outer_grid`: ``k_z`` or the DOB cut-off); returns ``(best, all)``.
+
+    Only the candidates with the fewest nodes that no gain stabilizes even alone compete
+    (``info["unstabilizable_alone"]``): a node that one candidate can stabilize is not given up
+    at another to meet the chatter bound (a DOB whose 80 Hz cut-off destabilizes every moving
+    node would otherwise be "certified" on ``v = 0`` alone, and diverge). Among them the
+    certified result that leaves out the fewest nodes in all (conflicts included), then of least
+    predicted error; else the failure of least predicted chatter (its binding says what to
+    relax: :func:`nearest_feasible`)."""
     cands = outer_grid(kind, gains) if candidates is None else candidates
     fn = synthesize_search if method == "search" else synthesize_sampled
     results = [fn(kind, g, joint, box, **kw) for g in cands]
-    ok = [r for r in results if r.status == "optimal"]
+    alone = [len(r.info.get("unstabilizable_alone", ())) for r in results]
+    fewest = [r for r, n in zip(results, alone) if n == min(alone)]
+    ok = [r for r in fewest if r.status == "optimal"]
+    if ok:
+        left = lambda r: len(r.info.get("unstabilizable_nodes", {}))  # noqa: E731
+        return min(ok, key=lambda r: (left(r), r.predicted_error)), results
 
-    def rank(r):  # cover the most nodes first, then the least predicted error
-        return (len(r.info.get("unstabilizable_nodes", {})), r.predicted_error)
+    def closest(r):  # the failure nearest to an answer: the least predicted chatter
+        c = r.predicted_chatter
+        return c if math.isfinite(c) else math.inf
 
-    best = min(ok, key=rank) if ok else results[0]
-    return best, results
+    return min(fewest, key=closest), results
 
 
 # --- exact search over K (the default synthesis) ------------------------------------------
@@ -569,6 +581,7 @@ def synthesize_search(
     s = _Search(vs, transform(vs), w)
     info = {"n_vertices": int(len(vs.node)), "n_states": len(vs.names), "chatter_bound": bound}
     bad = unstabilizable_nodes(vs, s.tv, kp_range, kd_range, points)
+    info["unstabilizable_alone"] = sorted(bad)  # no gain stabilizes them even alone
     if exclude:  # nodes each stabilizable, but not by one K together with the others
         bad = {**bad, **conflicting_nodes(vs, s.tv, kp_range, kd_range, points, skip=bad)}
     info["unstabilizable_nodes"] = bad
@@ -613,6 +626,27 @@ def synthesize_search(
     return _certified(kind, gains, s, K, chat, err, info)
 
 
+def _quietest_candidate(kind, gains, joint, box, dt):
+    """The outer candidate of ``gains`` (:func:`outer_grid`) with the least predicted chatter
+    (the search at a bound of 0 fails, reporting its least) among those that leave out the
+    fewest nodes no gain stabilizes alone and have a certified gain at all (the search at no
+    bound succeeds), as :func:`synthesize_best` ranks them."""
+    cands = outer_grid(kind, gains)
+    if len(cands) == 1:
+        return cands[0]
+    best, key = cands[0], (math.inf, math.inf)
+    for g in cands:
+        loose = synthesize_search(kind, g, joint, box, dt=dt, chatter_bound=math.inf)
+        if loose.status != "optimal":
+            continue
+        lo = synthesize_search(kind, g, joint, box, dt=dt, chatter_bound=1e-300)
+        c = lo.predicted_chatter if math.isfinite(lo.predicted_chatter) else math.inf
+        k = (len(loose.info.get("unstabilizable_alone", ())), c)
+        if k < key:
+            best, key = g, k
+    return best
+
+
 def nearest_feasible(
     kind, gains, joint, box, *, dt=1e-3, chatter_bound=None, steps=4, binding=""
 ) -> dict:
@@ -622,9 +656,13 @@ def nearest_feasible(
     halvings) certified at ``chatter_bound``, ``"left_out": {node: why}``}`` (None where
     none was found; no box width when ``binding`` is not the box corners: the chatter bound and
     the nominal nodes' stability bind on the nominal models, which no narrower box changes).
-    Each figure costs a synthesis or a few; called on a failure only."""
+    The outer candidate (``k_z``, the DOB cut-off: :func:`outer_grid`) is the one whose least
+    predicted chatter is lowest among those leaving out the fewest nodes, as
+    :func:`synthesize_best` ranks them. Each figure costs a synthesis or a few; called on a
+    failure only."""
 
     out = {"chatter_bound": None, "box_width": None, "left_out": {}}
+    gains = _quietest_candidate(kind, gains, joint, box, dt)
     loose = synthesize_search(kind, gains, joint, box, dt=dt, chatter_bound=math.inf)
     out["left_out"] = loose.info.get("left_out", {})
     if loose.status == "optimal":

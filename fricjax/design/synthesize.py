@@ -218,6 +218,13 @@ def synthesize_sampled_controller(
     chosen = min(ok, key=lambda k: tried[k][2]) if ok else len(tried) - 1
     if tried:
         best = tried[chosen][3]
+        if not math.isfinite(tried[chosen][2]):  # every certified K diverges on the joint
+            best = best._replace(
+                status="infeasible",
+                gains=None,
+                binding="simulation: the nominal joint diverges under every certified K "
+                "(frozen-vertex stability does not cover the loop's nonlinearity)",
+            )
     report = {"chatter_bound": bound, "rounds": rounds, "chosen": chosen if tried else None}
     return best, best.gains, report
 
