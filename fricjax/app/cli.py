@@ -33,6 +33,7 @@ import time
 import traceback
 
 from fricjax import __version__
+from fricjax.design.sampled_certificate import unchecked
 from fricjax.errors import FricjaxError
 
 #: Modules that register a subcommand, in the order ``--help`` lists them.
@@ -254,8 +255,6 @@ def _main(argv: list[str]) -> int:
             return EXIT_BAD_INPUT
         prog = f"fricjax {args.command}"
         if getattr(args, "no_certificate_check", False):
-            from fricjax.design.sampled_certificate import unchecked
-
             print(
                 f"{prog}: --no-certificate-check: the controller file's certificate is NOT "
                 "checked; it runs uncertified",

@@ -17,7 +17,13 @@ from fricjax.app.drive_cli import builtin_spec, resolve_drive
 from fricjax.controllers import registry
 from fricjax.controllers.dob_control import dob
 from fricjax.controllers.pd_control import pd
-from fricjax.controllers.presets import TABLE2_DOB_CUTOFF, TABLE2_PD, dob_gains, nominal_of
+from fricjax.controllers.presets import (
+    TABLE2_DOB_CUTOFF,
+    TABLE2_PD,
+    dob_gains,
+    nominal_of,
+    table2_proposed,
+)
 from fricjax.design.synthesize import params_from_json
 from fricjax.drivespec import apply_drive, drive_to_json
 from fricjax.identify.params import load_params, params_to_joint
@@ -72,8 +78,6 @@ def scaled_proposed(fuzzy, r: float):
     ``s = sigma0 / sigma0_builtin`` and ``l_i`` divided by ``s`` (the same observer dynamics in
     the friction state ``z``, whose force is ``sigma0 z``). On the built-in joint ``r = s = 1``:
     Table II. Uncertified unless a certificate says otherwise."""
-    from fricjax.controllers.presets import table2_proposed
-
     s = float(fuzzy.sigma0) / float(paper_joint().friction.sigma0)
     g = table2_proposed(fuzzy, k_p=1.8 * r, k_d=0.14 * r)
     return g._replace(k_z=g.k_z * s, l=g.l / s, kappa_prime=g.kappa_prime * s)
@@ -102,8 +106,6 @@ def proposed_start(fuzzy, ratio):
     (:func:`fricjax.app.user_joint.scaled_proposed`) only when its inertia is far from the
     built-in joint's: near it (within 2x) Table II's own gains are the start the certificate and
     its restoration are known to handle, on a far one they saturate."""
-    from fricjax.controllers import table2_proposed
-
     return table2_proposed(fuzzy) if 0.5 <= ratio <= 2.0 else scaled_proposed(fuzzy, ratio)
 
 

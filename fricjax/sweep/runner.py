@@ -20,6 +20,7 @@ from jax.sharding import PartitionSpec as P
 
 from fricjax.batch import AXIS, device_mesh, sharded_vmap
 from fricjax.errors import FricjaxError, FricjaxTypeError, SpecError, message
+from fricjax.friction import static_exponents
 from fricjax.metrics import chatter as torque_chatter
 from fricjax.plant import Joint, paper_joint, validate_joint
 from fricjax.reference import Reference, paper_reference
@@ -409,8 +410,6 @@ def _feed(joint, reference, values, keys, n_local, chunk, G, devices) -> _Feed:
         static_joint, joint_d = joint, None
     except TypeError:  # array-valued fields: pass it as data
         static_joint = None
-        from fricjax.friction import static_exponents
-
         joint_d = jax.device_put(
             jax.tree_util.tree_map(lambda x: jnp.asarray(x, dtype=float), static_exponents(joint)),
             replicated,
