@@ -41,7 +41,7 @@ from fricjax.app.cliargs import output_dir
 from fricjax.app.demo import run_demo
 from fricjax.app.tuning_demo import GRADIENT_TUNED_PATH
 from fricjax.compare import load_v2, score_heldout
-from fricjax.controllers.serialize import controller_for
+from fricjax.controllers.serialize import controller_for, gains_from_dict
 from fricjax.design.synthesize import controller_from_json
 from fricjax.io import write_atomic, write_json_atomic
 
@@ -138,7 +138,11 @@ def _stage_sweep1000(out: Path, quick: bool, progress: bool, state: dict) -> dic
     )
     ctrls = {}
     for name, path, kind in (("proposed", grad, "tuned"), ("synthesized", synth, "controller")):
-        gains = controller_from_json(formats.read(kind, path))
+        d = formats.read(kind, path)
+        # the shipped synthesized.json is the record without its per-vertex matrices (as the
+        # demo re-simulates it); a file of this run carries them and is checked
+        shipped = quick and name == "synthesized"
+        gains = gains_from_dict(d["controller"]) if shipped else controller_from_json(d)
         ctrls[name] = (controller_for(gains), gains)
     res = sw.run_sweep(ctrls, 1000, sw.default_spec(0.2), seed=0, progress=progress)
     return sweep1000_figures(sw.summarize(res))
