@@ -4,6 +4,7 @@ drawn from what was identified, the baselines' feed-forward."""
 
 import json
 import math
+import re
 from pathlib import Path
 
 import jax
@@ -170,9 +171,12 @@ def test_infeasible_request_answers_with_the_nearest_feasible(tmp_path, capsys):
     assert main([*argv, "--chatter-bound", "1e-4", "--out", str(out)]) == 3
     err = capsys.readouterr().err
     near = json.loads(out.read_text())["nearest_feasible"]
-    assert near["chatter_bound"] > 1e-4 and f"--chatter-bound {near['chatter_bound']:.3g}" in err
-    # the bound it names is feasible
-    assert main([*argv, "--chatter-bound", repr(near["chatter_bound"]), "--out", str(out)]) == 0
+    printed = re.search(r"--chatter-bound ([0-9.e+-]+)", err).group(1)
+    # printed to 3 digits rounded up, never below the bound found (which would not hold)
+    assert near["chatter_bound"] > 1e-4 and float(printed) >= near["chatter_bound"]
+    assert float(printed) <= near["chatter_bound"] * 1.01
+    # the bound it prints is feasible
+    assert main([*argv, "--chatter-bound", printed, "--out", str(out)]) == 0
 
 
 def test_sweep_of_a_tuned_dob_file_runs_its_own_gains_and_scaled_baselines():
