@@ -13,7 +13,7 @@ optax L-BFGS (``method="lbfgs"``).
 
 from __future__ import annotations
 
-from functools import partial
+from functools import cache, partial
 from typing import NamedTuple
 
 import jax
@@ -51,14 +51,21 @@ def simulate_fuzzy(p: FuzzyParams, v, dt, z0=0.0):
     return p.sigma0 * z + p.d0 * v
 
 
-class _Masked:
-    """``u -> residual(u * free)`` (hashable by identity, for jit's static argument)."""
+def bucket(n: int) -> int:
+    """A padded length for ``n`` samples: the next multiple of a quarter of the power of two
+    below ``n`` (at least 64), so logs of similar lengths share one compiled program (at most
+    25% padding; padded samples carry zero weight)."""
+    n = max(int(n), 1)
+    if n <= 64:
+        return 64
+    step = 2 ** (int(np.floor(np.log2(n))) - 2)
+    return int(-(-n // step) * step)
 
-    def __init__(self, residual, free):
-        self.residual, self.free = residual, free
 
-    def __call__(self, u):
-        return self.residual(u * self.free)
+def _pad(x, n: int, value: float = 0.0):
+    """``x`` ``(m,)`` padded with ``value`` to ``(n,)`` (numpy, float64)."""
+    x = np.asarray(x, float)
+    return np.concatenate([x, np.full(n - len(x), value)])
 
 
 class DynamicFit(NamedTuple):
@@ -73,56 +80,170 @@ class DynamicFit(NamedTuple):
     d0_halfwidth: float = float("nan")  # 95% confidence half-width of d0 [N m s/rad]
 
 
-def _make_residual(
-    nodes,
-    levels0,
-    d00,
-    sigma0,
-    v,
-    dt,
-    target,
-    weight,
-    membership,
-    fit_d0,
-    steady=None,
-    anchor=None,
+class FuzzyProblem(NamedTuple):
+    """The data of the dynamic fit (a pytree of arrays: one compiled residual serves every
+    problem of the same padded shapes). The unknowns ``u`` are the entries ``idx`` of the full
+    vector ``[log(F_i / F_i0) for each node, log(d0 / d00)]``; the others are held at 0."""
+
+    nodes: jax.Array  # (n,) node velocities
+    nz: jax.Array  # (n,) bool: nonzero node
+    lv0: jax.Array  # (n,) start levels F_i0 (1 at the zero node)
+    anc: jax.Array  # (n,) hard steady-state anchor (1 where none / at the zero node)
+    v: jax.Array  # (M,) driving velocity, zero-padded
+    dts: jax.Array  # (M - 1,) steps [s]
+    target: jax.Array  # (M,) measured friction, zero-padded
+    sw: jax.Array  # (M,) sqrt(weight / total weight), 0 on the padding
+    z0: jax.Array  # () start of the friction state
+    sigma0: jax.Array  # ()
+    d00: jax.Array  # () start viscous term
+    vk: jax.Array  # (K,) Stribeck data velocity (K may be 0)
+    fk: jax.Array  # (K,) Stribeck data friction
+    swk: jax.Array  # (K,) sqrt(weight / total weight)
+    idx: jax.Array  # (p,) int: the free entries of the full parameter vector
+
+
+def fuzzy_problem(
+    nodes, levels0, d00, sigma0, v, dt, target, weight, membership, steady=None, anchor=None
 ):
-    nodes = jnp.asarray(nodes)
-    nz = jnp.asarray(np.abs(np.asarray(nodes)) > 0)
-    lv0 = jnp.asarray(np.where(np.asarray(nz), levels0, 1.0))
-    v = jnp.asarray(v)
-    target = jnp.asarray(target)
+    """The :class:`FuzzyProblem` of :func:`fit_fuzzy` and its static configuration
+    ``(membership, hard)`` (``hard``: the levels follow ``anchor``); ``idx`` is left empty
+    (set it with ``_replace``). Samples are zero-padded to :func:`bucket` lengths."""
+    nodes = np.asarray(nodes, float)
+    nz = np.abs(nodes) > 0
+    levels0 = np.asarray(levels0, float)
+    v = np.asarray(v, float)
+    target = np.asarray(target, float)
+    weight = np.asarray(weight, float)
+    m = len(v)
+    M = bucket(m)
     wtot = float(np.sum(weight)) + (float(np.sum(steady[2])) if steady is not None else 0.0)
-    sw = jnp.sqrt(jnp.asarray(weight) / wtot)
     # start of the friction state: the measured friction at the first sample, within the levels
-    zmax = float(np.max(levels0[np.asarray(nz)])) / sigma0
-    z0 = jnp.clip((target[0] - d00 * v[0]) / sigma0, -zmax, zmax)
+    zmax = float(np.max(levels0[nz])) / sigma0
+    z0 = float(np.clip((target[0] - d00 * v[0]) / sigma0, -zmax, zmax))
+    dts = np.broadcast_to(np.asarray(dt, float), (m - 1,))
+    if steady is None:
+        vk = fk = swk = np.zeros(0)
+    else:
+        vk, fk, wk = (np.asarray(x, float) for x in steady)
+        K = max(8, 2 ** int(np.ceil(np.log2(max(len(vk), 1)))))
+        # zero-padded (v = 0, F = 0, no weight): the model's steady state is 0 there
+        vk, fk, swk = _pad(vk, K), _pad(fk, K), _pad(np.sqrt(wk / wtot), K)
+    anc = np.ones_like(nodes) if anchor is None else np.where(nz, anchor, 1.0)
+    # numpy leaves: jit takes them as they are (jnp.asarray would compile a program per shape)
+    pr = FuzzyProblem(
+        *(
+            np.asarray(x)
+            for x in (
+                nodes,
+                nz,
+                np.where(nz, levels0, 1.0),
+                anc,
+                _pad(v, M),
+                _pad(dts, M - 1, float(dts[-1]) if len(dts) else 1.0),
+                _pad(target, M),
+                _pad(np.sqrt(weight / wtot), M),
+                z0,
+                float(sigma0),
+                float(d00),
+                vk,
+                fk,
+                swk,
+                np.zeros(0, int),
+            )
+        )
+    )
+    return pr, (membership, anchor is not None)
 
-    anc = None if anchor is None else jnp.asarray(np.where(np.asarray(nz), anchor, 1.0))
 
-    def params(u):
-        d0 = d00 * jnp.exp(u[-1])  # u[-1] is masked to 0 when d0 is held
-        if anc is None:
-            lev = lv0 * jnp.exp(u[: nodes.shape[0]])
-        else:
-            # hard steady-state constraint: sign(v_i) F_i + d0 v_i = +-anchor_i at every node,
-            # whatever d0 is (kept positive: eq. 8 needs F_i > 0)
-            lev = jnp.maximum(anc - d0 * jnp.abs(nodes), 1e-3 * anc)
-        alpha = jnp.where(nz, -sigma0 * jnp.abs(nodes) / lev, 0.0)
-        return FuzzyParams(nodes, alpha, sigma0, d0, membership), lev
+def _fuzzy_params(pr: FuzzyProblem, u, cfg, xp=jnp):
+    """``(FuzzyParams, levels (n,))`` at the free parameters ``u`` ``(p,)`` (``xp``:
+    jax.numpy inside the compiled residual, numpy for the result)."""
+    membership, hard = cfg
+    n = pr.nodes.shape[0]
+    if xp is np:
+        full = np.zeros(n + 1)
+        full[np.asarray(pr.idx)] = u
+    else:
+        full = jnp.zeros(n + 1, u.dtype).at[pr.idx].set(u)
+    d0 = pr.d00 * xp.exp(full[-1])
+    an = xp.abs(pr.nodes)
+    if hard:
+        # hard steady-state constraint: sign(v_i) F_i + d0 v_i = +-anchor_i at every node,
+        # whatever d0 is (kept positive: eq. 8 needs F_i > 0)
+        lev = xp.maximum(pr.anc - d0 * an, 1e-3 * pr.anc)
+    else:
+        lev = pr.lv0 * xp.exp(full[:n])
+    alpha = xp.where(pr.nz, -pr.sigma0 * an / lev, 0.0)
+    return FuzzyParams(pr.nodes, alpha, pr.sigma0, d0, membership), lev
 
-    def residual(u):
-        p, _ = params(u)
-        r = sw * (simulate_fuzzy(p, v, dt, z0) - target)
-        if steady is None:
-            return r
-        from fricjax.fuzzy import fuzzy_steady_state
 
-        vk, fk, wk = (jnp.asarray(x) for x in steady)
-        rs = jnp.sqrt(wk / wtot) * (fuzzy_steady_state(p, vk) - fk)
-        return jnp.concatenate([r, rs])
+def _residual(u, pr: FuzzyProblem, cfg):
+    """Weighted residual of the dynamic fit: eq. 9 simulated over the log against the measured
+    friction, then the Stribeck data against the model's steady state; ``(M + K,)``."""
+    from fricjax.fuzzy import fuzzy_steady_state
 
-    return residual, params
+    p, _ = _fuzzy_params(pr, u, cfg)
+    r = pr.sw * (simulate_fuzzy(p, pr.v, pr.dts, pr.z0) - pr.target)
+    rs = pr.swk * (fuzzy_steady_state(p, pr.vk) - pr.fk)
+    return jnp.concatenate([r, rs])
+
+
+@partial(jax.jit, static_argnames="cfg")
+def _lm_lin(u, pr, cfg):
+    """Residual, cost, Gauss-Newton matrix and gradient at ``u`` (forward-mode Jacobian: one
+    tangent per free parameter)."""
+    r = _residual(u, pr, cfg)
+    Jm = jax.jacfwd(_residual)(u, pr, cfg)
+    return r, r @ r, Jm.T @ Jm, Jm.T @ r
+
+
+@partial(jax.jit, static_argnames="cfg")
+def _lm_cost(u, pr, cfg):
+    r = _residual(u, pr, cfg)
+    return r @ r
+
+
+def _lm_solve(H, g, lam):
+    """The damped Gauss-Newton step (numpy: a few parameters, no compile)."""
+    d = np.diag(H)
+    return np.linalg.solve(H + lam * np.diag(np.maximum(d, 1e-12 * np.max(d))), -g)
+
+
+@cache
+def _fuzzy_loss(cfg):
+    """``(u, pr) -> sum of squared residuals`` for ``cfg`` (one function per configuration,
+    so the jitted optimizer is compiled once for it)."""
+
+    def loss(u, pr):
+        r = _residual(u, pr, cfg)
+        return r @ r
+
+    return loss
+
+
+@partial(jax.jit, static_argnames="membership")
+def _simulate_jit(nodes, alpha, sigma0, d0, v, dt, z0, membership):
+    return simulate_fuzzy(FuzzyParams(nodes, alpha, sigma0, d0, membership), v, dt, z0)
+
+
+def simulate_fuzzy_np(p: FuzzyParams, v, dt, z0=0.0) -> np.ndarray:
+    """:func:`simulate_fuzzy` as one compiled call (zero-padded to a :func:`bucket` length, so
+    one program serves logs of similar lengths), numpy in and out: ``F`` ``(n,)`` [N m]."""
+    v = np.asarray(v, float)
+    m = len(v)
+    M = bucket(m)
+    dts = np.broadcast_to(np.asarray(dt, float), (m - 1,))
+    f = _simulate_jit(
+        np.asarray(p.nodes, float),
+        np.asarray(p.alpha, float),
+        np.asarray(p.sigma0, float),
+        np.asarray(p.d0, float),
+        _pad(v, M),
+        _pad(dts, M - 1, float(dts[-1]) if len(dts) else 1.0),
+        np.asarray(z0, float),
+        p.membership,
+    )
+    return np.asarray(f)[:m]
 
 
 def fit_fuzzy(
@@ -161,6 +282,10 @@ def fit_fuzzy(
     :func:`effective_samples` of the residual at the optimum), for the Gauss-Newton
     confidence half-width of ``d0`` returned in ``d0_halfwidth`` (``1.96 sqrt(cov)``,
     ``cov = loss / (n_eff - p) * H^-1``).
+
+    Only the free parameters are unknowns of the compiled residual (the Jacobian has one
+    column per free parameter: with the hard constraint and ``d0`` held, none is fitted and
+    the covariance of ``d0`` takes one tangent).
     """
     if method not in ("lm", "lbfgs"):
         from fricjax.errors import ParameterError, message
@@ -169,110 +294,87 @@ def fit_fuzzy(
     membership = Triangular() if membership is None else membership
     nodes = np.asarray(nodes, float)
     levels0 = np.asarray(levels0, float)
-    weight = np.ones(len(v)) if weight is None else np.asarray(weight, float)
+    m = len(v)
+    weight = np.ones(m) if weight is None else np.asarray(weight, float)
     d00 = max(float(d0), 1e-12)
-    residual, params = _make_residual(
-        nodes,
-        levels0,
-        d00,
-        float(sigma0),
-        v,
-        dt,
-        target,
-        weight,
-        membership,
-        fit_d0,
-        steady,
-        anchor,
+    pr, cfg = fuzzy_problem(
+        nodes, levels0, d00, float(sigma0), v, dt, target, weight, membership, steady, anchor
     )
-    n_u = len(nodes) + 1
-    u0 = jnp.zeros(n_u)
+    n = len(nodes)
     mask = np.abs(nodes) > 0
-    free = jnp.asarray(np.append(mask & (anchor is None), fit_d0).astype(float))
-    loss_fn = jax.jit(lambda u: jnp.sum(residual(u * free) ** 2))
-    loss_start = float(loss_fn(u0))
-    if not np.any(np.asarray(free) > 0):  # everything held (hard constraint, d0 held)
-        u, it = u0, 0
-    elif method == "lm":
-        u, it = _levenberg_marquardt(_Masked(residual, free), u0, maxiter, progress)
-    elif method == "lbfgs":
-        from .static import minimize_lbfgs
+    levels_free = mask & (anchor is None)
+    idx_fit = np.flatnonzero(np.append(levels_free, fit_d0))
+    # Gauss-Newton covariance with d0 free even where it was held (its confidence there)
+    idx_cov = np.flatnonzero(np.append(levels_free, True))
+    u_fit = np.zeros(len(idx_fit))
+    loss_start = None
+    it = 0
+    if len(idx_fit):
+        pr_fit = pr._replace(idx=idx_fit)
+        if method == "lm":
+            u_fit, it, loss_start = _levenberg_marquardt(pr_fit, cfg, u_fit, maxiter, progress)
+        else:
+            from .static import minimize_lbfgs
 
-        u, _, it = minimize_lbfgs(loss_fn, u0, maxiter=maxiter * 10, progress=progress)
-    else:
-        from fricjax.errors import ParameterError, message
-
-        raise ParameterError(message("method", "'lm' or 'lbfgs'", method, "pass one of them"))
-    u = u * free
-    hw = float("nan")
-    # Gauss-Newton covariance of u (loss = mean squared residual): loss/(n_eff - p) H^-1,
-    # with d0 free even where it was held (its confidence at the held value)
-    free_c = jnp.asarray(np.append(mask & (anchor is None), True).astype(float))
-    c, H, _ = _lm_lin(_Masked(residual, free_c), u)
-    fr = np.flatnonzero(np.asarray(free_c) > 0)
-    Hf = np.asarray(H)[np.ix_(fr, fr)]
+            loss_start = float(_lm_cost(u_fit, pr_fit, cfg))
+            u_j, _, it = minimize_lbfgs(
+                _fuzzy_loss(cfg), u_fit, data=pr_fit, maxiter=maxiter * 10, progress=progress
+            )
+            u_fit = np.asarray(u_j)
+    full = np.zeros(n + 1)
+    full[idx_fit] = np.asarray(u_fit)
+    u_cov = full[idx_cov]
+    pr_cov = pr._replace(idx=idx_cov)
+    r, c, H, _ = _lm_lin(u_cov, pr_cov, cfg)
+    loss = float(c)
+    if loss_start is None:
+        loss_start = loss
     if n_eff is None:
-        n_eff = effective_samples(np.asarray(residual(u))[: len(v)])
+        n_eff = effective_samples(np.asarray(r)[:m])
     ne = float(n_eff)
     # pseudo-inverse: levels of nodes the log never reaches have no information (zero
     # columns); they do not widen d0's interval
-    cov = float(c) / max(ne - len(fr), 1.0) * np.linalg.pinv(Hf, rcond=1e-12, hermitian=True)
-    var_u = float(cov[-1, -1])  # d0 is the last free parameter
-    hw = 1.96 * d00 * float(np.exp(u[-1])) * np.sqrt(var_u) if var_u > 0 else float("inf")
-    p, lev = params(u)
-    lev = np.where(mask, np.asarray(lev), np.nan)
-    p = FuzzyParams(
-        jnp.asarray(nodes), jnp.asarray(p.alpha), float(sigma0), float(p.d0), membership
+    cov = (
+        loss
+        / max(ne - len(idx_cov), 1.0)
+        * np.linalg.pinv(np.asarray(H), rcond=1e-12, hermitian=True)
     )
-    return DynamicFit(p, lev, float(loss_fn(u)), loss_start, it, method, hw)
+    var_u = float(cov[-1, -1])  # d0 is the last free parameter
+    hw = 1.96 * d00 * float(np.exp(full[-1])) * np.sqrt(var_u) if var_u > 0 else float("inf")
+    p, lev = _fuzzy_params(pr_cov, u_cov, cfg, xp=np)
+    lev = np.where(mask, lev, np.nan)
+    p = FuzzyParams(nodes, np.asarray(p.alpha), float(sigma0), float(p.d0), membership)
+    return DynamicFit(p, lev, loss, float(loss_start), it, method, hw)
 
 
-@partial(jax.jit, static_argnums=0)
-def _lm_lin(residual, u):
-    r = residual(u)
-    Jm = jax.jacfwd(residual)(u)
-    return r @ r, Jm.T @ Jm, Jm.T @ r
-
-
-@partial(jax.jit, static_argnums=0)
-def _lm_cost(residual, u):
-    r = residual(u)
-    return r @ r
-
-
-@jax.jit
-def _lm_solve(H, g, lam):
-    d = jnp.diag(H)
-    return jnp.linalg.solve(H + lam * jnp.diag(jnp.maximum(d, 1e-12 * jnp.max(d))), -g)
-
-
-def _levenberg_marquardt(residual, u0, maxiter, progress, tol=1e-8):
-    """Minimize ``sum(residual(u)**2)``: damped Gauss-Newton on the ``jacfwd`` Jacobian (all
-    tangents in one forward pass, no stored residuals). Stops at convergence: when an accepted
-    step lowered the cost by less than ``tol`` (relative, as scipy's ftol), when the
-    Gauss-Newton model predicts less than that for the next step (no evaluation spent on it),
-    or when the step is below ``tol`` relative to ``u`` (scipy's xtol). ``residual`` is a
-    static jit argument: calling again with the same function object reuses the compiled
-    code."""
-    u = u0
-    c, H, g = _lm_lin(residual, u)
+def _levenberg_marquardt(pr, cfg, u0, maxiter, progress, tol=1e-8):
+    """Minimize ``sum(_residual(u, pr, cfg)**2)`` over the free parameters ``u`` ``(p,)``:
+    damped Gauss-Newton on the ``jacfwd`` Jacobian (all tangents in one forward pass, no
+    stored residuals). Stops at convergence: when an accepted step lowered the cost by less
+    than ``tol`` (relative, as scipy's ftol), when the Gauss-Newton model predicts less than
+    that for the next step (no evaluation spent on it), or when the step is below ``tol``
+    relative to ``u`` (scipy's xtol). The residual is compiled once per ``cfg`` and padded
+    shape. Returns ``(u, iterations, cost at u0)``."""
+    u = np.asarray(u0, float)
+    _, c, H, g = (np.asarray(x) for x in _lm_lin(u, pr, cfg))
+    c_start = float(c)
     lam, nu = 1e-3, 2.0
     it = 0
     for it in range(1, maxiter + 1):  # noqa: B007 (the count is returned)
         step = _lm_solve(H, g, lam)
         # predicted decrease of the linearized model for this step
         pred = -float(2 * g @ step + step @ H @ step)
-        small = float(jnp.linalg.norm(step)) <= tol * (tol + float(jnp.linalg.norm(u)))
+        small = float(np.linalg.norm(step)) <= tol * (tol + float(np.linalg.norm(u)))
         if 0 <= pred <= tol * float(c) or small:
             break
-        cn = _lm_cost(residual, u + step)
+        cn = float(_lm_cost(u + step, pr, cfg))
         if progress is not None:
             progress.update(1)
-        if np.isfinite(float(cn)) and cn < c:
+        if np.isfinite(cn) and cn < c:
             dec = float(c - cn)
             u = u + step
             c_old = c
-            c, H, g = _lm_lin(residual, u)
+            _, c, H, g = (np.asarray(x) for x in _lm_lin(u, pr, cfg))
             # Nielsen's damping update from the gain ratio (actual / predicted decrease): no
             # accept-reject oscillation of lam in a curved valley
             rho = dec / pred if pred > 0 else 1.0
@@ -285,7 +387,53 @@ def _levenberg_marquardt(residual, u0, maxiter, progress, tol=1e-8):
             nu *= 2
             if lam > 1e8:
                 break
-    return u, it
+    return np.asarray(u), it, c_start
+
+
+def _sigma0_sim(s0, nodes, lev, d0, dt, V, T):
+    """Eq. 9 with the node levels ``lev`` held, stiffness ``s0`` (scalar), over every window
+    (rows of ``V``, ``T``, ``(k, L)``): the simulated friction ``(k, L)``."""
+    alpha = jnp.where(jnp.abs(nodes) > 0, -s0 * jnp.abs(nodes) / lev, 0.0)
+    p = FuzzyParams(nodes, alpha, s0, d0, Triangular())
+    zmax = jnp.max(lev) / s0
+
+    def one(vv, tt):
+        z0 = jnp.clip((tt[0] - d0 * vv[0]) / s0, -zmax, zmax)
+        return simulate_fuzzy(p, vv, dt, z0)
+
+    return jax.vmap(one)(V, T)
+
+
+@partial(jax.jit, static_argnames="n_golden")
+def _sigma0_search(grid, nodes, lev, d0, dt, V, T, M, n_golden=20):
+    """The whole search of :func:`fit_sigma0` in one compiled program: RMS error on the grid,
+    golden section in ``log sigma0`` between the neighbours of the grid's best, the fine
+    profile around the optimum ``s``, and the simulated friction at ``s``."""
+
+    def err(s0s):  # (b,) -> (b,)
+        f = jax.vmap(lambda s: _sigma0_sim(s, nodes, lev, d0, dt, V, T))(s0s)
+        return jnp.sqrt(jnp.sum(M * (f - T) ** 2, axis=(1, 2)) / jnp.sum(M))
+
+    e_grid = err(grid)
+    i = jnp.argmin(e_grid)
+    n = grid.shape[0]
+    lo = jnp.log(grid[jnp.maximum(i - 1, 0)])
+    hi = jnp.log(grid[jnp.minimum(i + 1, n - 1)])
+    g = (np.sqrt(5) - 1) / 2
+
+    def body(_, ab):
+        a, b = ab
+        c1, c2 = b - g * (b - a), a + g * (b - a)
+        e = err(jnp.exp(jnp.stack([c1, c2])))
+        return jnp.where(e[0] < e[1], a, c1), jnp.where(e[0] < e[1], c2, b)
+
+    a, b = jax.lax.fori_loop(0, n_golden, body, (lo, hi))
+    s = jnp.exp(0.5 * (a + b))
+    # a fine profile around the optimum (1% steps over +-0.3 decade, 10% over +-1.5), so the
+    # confidence interval of profile_halfwidth is resolved; the last entry is s itself
+    steps = np.concatenate([np.linspace(-0.3, 0.3, 61), np.linspace(-1.5, 1.5, 31)])
+    fine = jnp.concatenate([s * 10.0**steps, s[None]])
+    return e_grid, fine, err(fine), _sigma0_sim(s, nodes, lev, d0, dt, V, T)
 
 
 def fit_sigma0(nodes, levels, d0, v, dt, target, windows, *, grid=None, return_residual=False):
@@ -297,65 +445,36 @@ def fit_sigma0(nodes, levels, d0, v, dt, target, windows, *, grid=None, return_r
     ``log sigma0``. Returns ``(sigma0, rmse, curve)``; ``curve`` the (grid, rmse) pairs, so a
     flat curve (sigma0 not identifiable at the log's resolution) can be seen. With
     ``return_residual`` also the list of per-window residuals at the optimum (for
-    :func:`effective_samples`).
+    :func:`effective_samples`). One compiled program (the windows zero-padded to
+    :func:`bucket` sizes, padding masked out) does the whole search.
     """
-    nodes = jnp.asarray(nodes, float)
-    lev = np.where(np.abs(np.asarray(nodes)) > 0, levels, 1.0)
+    nodes = np.asarray(nodes, float)
+    lev = np.where(np.abs(nodes) > 0, levels, 1.0)
     if grid is None:
         grid = np.geomspace(1e1, 1e8, 36)
-    L = max(b - a for a, b in windows)
+    grid = np.asarray(grid, float)
+    L = bucket(max(b - a for a, b in windows))
     k = len(windows)
-    V = np.zeros((k, L))
-    T = np.zeros((k, L))
-    M = np.zeros((k, L))
+    K = max(2 ** int(np.ceil(np.log2(k))), 1)
+    V = np.zeros((K, L))
+    T = np.zeros((K, L))
+    M = np.zeros((K, L))
     for i, (a, b) in enumerate(windows):
         V[i, : b - a] = v[a:b]
         T[i, : b - a] = target[a:b]
         M[i, : b - a] = 1.0
-    V, T, M = jnp.asarray(V), jnp.asarray(T), jnp.asarray(M)
-    lev_j = jnp.asarray(lev)
-
-    def sim(s0):
-        alpha = jnp.where(jnp.abs(nodes) > 0, -s0 * jnp.abs(nodes) / lev_j, 0.0)
-        p = FuzzyParams(nodes, alpha, s0, d0, Triangular())
-        zmax = jnp.max(lev_j) / s0
-
-        def one(vv, tt):
-            z0 = jnp.clip((tt[0] - d0 * vv[0]) / s0, -zmax, zmax)
-            return simulate_fuzzy(p, vv, dt, z0)
-
-        return jax.vmap(one)(V, T)
-
-    @jax.jit
-    def err_j(s0):
-        f = sim(s0)
-        return jnp.sqrt(jnp.sum(M * (f - T) ** 2) / jnp.sum(M))
-
-    def err(s0):
-        return float(err_j(jnp.asarray(s0, float)))
-
-    curve = [(float(s), err(float(s))) for s in grid]
-    i = int(np.argmin([c[1] for c in curve]))
-    lo = np.log(grid[max(i - 1, 0)])
-    hi = np.log(grid[min(i + 1, len(grid) - 1)])
-    g = (np.sqrt(5) - 1) / 2
-    a, b = lo, hi
-    for _ in range(20):
-        c1, c2 = b - g * (b - a), a + g * (b - a)
-        if err(np.exp(c1)) < err(np.exp(c2)):
-            b = c2
-        else:
-            a = c1
-    s = float(np.exp(0.5 * (a + b)))
-    # a fine profile around the optimum (1% steps over +-0.3 decade, 10% over +-1.5), so the
-    # confidence interval of profile_halfwidth is resolved
-    fine = s * 10.0 ** np.concatenate([np.linspace(-0.3, 0.3, 61), np.linspace(-1.5, 1.5, 31)])
-    curve = sorted(curve + [(float(x), err(float(x))) for x in fine] + [(s, err(s))])
+    e_grid, fine, e_fine, F = _sigma0_search(
+        *(np.asarray(x, float) for x in (grid, nodes, lev, d0, dt, V, T, M))
+    )
+    e_grid, fine, e_fine = (np.asarray(x) for x in (e_grid, fine, e_fine))
+    s, e_s = float(fine[-1]), float(e_fine[-1])
+    curve = [(float(x), float(e)) for x, e in zip(grid, e_grid)]
+    curve = sorted(curve + [(float(x), float(e)) for x, e in zip(fine, e_fine)])
     if not return_residual:
-        return s, err(s), curve
-    R = np.asarray(jax.jit(sim)(jnp.asarray(s, float)) - T)
+        return s, e_s, curve
+    R = np.asarray(F) - T
     res = [R[i, : bb - aa] for i, (aa, bb) in enumerate(windows)]
-    return s, err(s), curve, res
+    return s, e_s, curve, res
 
 
 def effective_samples(residuals) -> float:

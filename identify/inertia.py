@@ -228,6 +228,50 @@ def _fit(X, y, noise_diag, robust=True, iters=30):
     return th, w
 
 
+def _fit_subsets(X, y, masks, noise_diag, iters=30):
+    """:func:`_fit` (robust) on each row subset ``masks[f]`` (``(F, n)`` bool) at once: the
+    cross-validation folds and the full-data fit of one candidate in one batch of normal
+    equations (``X' W X`` for every subset as one product of the weights with the rows' outer
+    products). Each subset's IRLS stops at its own convergence, as :func:`_fit` does. Returns
+    ``(theta (F, p), weights (F, n))`` (weights 0 outside the subset)."""
+    M = np.asarray(masks, bool)
+    n, p = X.shape
+    iu, ju = np.triu_indices(p)
+    P = X[:, iu] * X[:, ju]  # (n, p (p + 1) / 2): the rows' outer products, upper triangle
+    Xy = X * y[:, None]
+    XT = np.ascontiguousarray(X.T)
+    D = np.diag(noise_diag)
+
+    def solve(W, Ms):  # the subsets with weights W (k, n) on rows Ms (k, n)
+        A = np.zeros((len(W), p, p))
+        A[:, iu, ju] = W @ P
+        A[:, ju, iu] = A[:, iu, ju]
+        b = W @ Xy
+        Ac = A - np.sum(W, axis=1)[:, None, None] * D[None]
+        try:
+            np.linalg.cholesky(Ac)
+            return np.linalg.solve(Ac, b[..., None])[..., 0]
+        except np.linalg.LinAlgError:  # a subset is not positive definite: each on its own
+            return np.stack([_solve(X[m], y[m], w[m], noise_diag) for w, m in zip(W, Ms)])
+
+    w = M.astype(float)
+    active = np.ones(len(M), bool)
+    th = solve(w, M)
+    for _ in range(iters):
+        ia = np.flatnonzero(active)
+        R = y[None, :] - th[ia] @ XT
+        wn = np.zeros((len(ia), n))
+        for j, f in enumerate(ia):
+            wn[j, M[f]] = huber_weights(R[j, M[f]])
+        th[ia] = solve(wn, M[ia])
+        conv = np.max(np.abs(wn - w[ia]), axis=1) < 1e-3
+        w[ia] = wn
+        active[ia[conv]] = False
+        if not np.any(active):
+            break
+    return th, w
+
+
 def _noise_diag(r: _Rows, ncol):
     d = np.zeros(ncol)
     d[0], d[1] = r.var_a, r.var_v
@@ -235,17 +279,27 @@ def _noise_diag(r: _Rows, ncol):
 
 
 def _best_shape(r: _Rows):
+    """The Stribeck shape ``(vs, delta)`` of the grid (15 log-spaced ``vs`` over the rows'
+    speeds x ``delta`` in {0.5, 1, 2}) whose linear least-squares fit of ``tau`` on
+    ``[qdd, v, sign v, 1, e+, e-]`` leaves the least squared residual. All shapes at once: the
+    residual of the two Stribeck columns after projecting out the four others (their QR), a
+    2 x 2 solve per shape (the same least-squares residual as a fit of all six columns)."""
     av = np.abs(r.v)
     lo, hi = np.percentile(av, 1), np.percentile(av, 99)
-    best = None
-    for vs in np.geomspace(max(lo / 3, 1e-9), hi, 15):
-        for delta in (0.5, 1.0, 2.0):
-            X = _design(r, "stribeck", (vs, delta))
-            th, *_ = np.linalg.lstsq(X, r.tau, rcond=None)
-            c = float(np.sum((X @ th - r.tau) ** 2))
-            if best is None or c < best[0]:
-                best = (c, (vs, delta))
-    return best[1]
+    shapes = [(vs, d) for vs in np.geomspace(max(lo / 3, 1e-9), hi, 15) for d in (0.5, 1.0, 2.0)]
+    vs = np.array([x[0] for x in shapes])[:, None]
+    de = np.array([x[1] for x in shapes])[:, None]
+    Q, _ = np.linalg.qr(_design(r, "coulomb-viscous"))
+    y = r.tau - Q @ (Q.T @ r.tau)
+    e = np.exp(-((av[None, :] / vs) ** de))  # (shapes, n)
+    E = np.stack([(r.v > 0) * e, -1.0 * (r.v < 0) * e], axis=-1)  # (shapes, n, 2)
+    E = E - Q[None] @ (Q.T[None] @ E)
+    A = np.swapaxes(E, 1, 2) @ E
+    b = np.swapaxes(E, 1, 2) @ y
+    coef = np.linalg.pinv(A, hermitian=True) @ b[..., None]
+    res = y[None, :] - (E @ coef)[..., 0]
+    cost = np.sum(res * res, axis=1)
+    return shapes[int(np.argmin(cost))]
 
 
 def _trimmed_rms(res, trim=0.01):
@@ -338,29 +392,34 @@ def fit_inertia(
     shapes = {c: _best_shape(rows[c]) for c in ok}
 
     def cv(c, model, order):
+        """Held-out criterion of one candidate and its full-data fit ``(theta, weights)``:
+        the folds and the full fit as one batch (:func:`_fit_subsets`)."""
         r = rows[c]
         X = _design(r, model, shapes.get(c), order)
         b_tr = block(log.t[r.idx])
         Xv = _design(rv, model, shapes.get(c), order)
-        res = []
-        for f in range(folds):
-            tr, va = b_tr != f, b_val == f
-            if np.sum(tr) < X.shape[1] + 5 or not np.any(va):
-                continue
-            th, _ = _fit(X[tr], r.tau[tr], _noise_diag(r, X.shape[1]))
-            res.append(rv.tau[va] - Xv[va] @ th)
-        return _trimmed_rms(np.concatenate(res)) if res else np.inf
+        folds_ok = [
+            f for f in range(folds) if np.sum(b_tr != f) >= X.shape[1] + 5 and np.any(b_val == f)
+        ]
+        masks = [b_tr != f for f in folds_ok] + [np.ones(len(r.tau), bool)]
+        th, w = _fit_subsets(X, r.tau, masks, _noise_diag(r, X.shape[1]))
+        res = [rv.tau[b_val == f] - Xv[b_val == f] @ th[i] for i, f in enumerate(folds_ok)]
+        score = _trimmed_rms(np.concatenate(res)) if res else np.inf
+        return score, (th[-1], w[-1])
 
     cands = []
+    full_fits = []
     for c in ok:
         for order in orders:
             for model in ("coulomb-viscous", "stribeck"):
+                score, fit = cv(c, model, order)
+                full_fits.append(fit)
                 cands.append(
                     {
                         "cutoff": c,
                         "model": model,
                         "load_order": order,
-                        "validation_rmse": cv(c, model, order),
+                        "validation_rmse": score,
                         "attenuation": float(atten[c]),
                     }
                 )
@@ -395,14 +454,9 @@ def fit_inertia(
             "attenuation": float(atten[c_val]),
         }
     )
-    for d in cands:  # every candidate's full-data estimate, for the report
-        if d["model"] == "idim-ls":
-            d["inertia"] = idim.inertia
-            continue
-        r = rows[d["cutoff"]]
-        X = _design(r, d["model"], shapes.get(d["cutoff"]), d["load_order"])
-        th, _ = _fit(X, r.tau, _noise_diag(r, X.shape[1]))
+    for d, (th, _) in zip(cands, full_fits):  # every candidate's full-data estimate
         d["inertia"] = float(th[0])
+    cands[-1]["inertia"] = idim.inertia
     order, best, scores = _choose(cands, orders)
     comp = None
     if detect_compliance and max_cutoff is None and best["model"] != "idim-ls":
@@ -419,7 +473,7 @@ def fit_inertia(
     else:
         r = rows[best["cutoff"]]
         X = _design(r, best["model"], shapes.get(best["cutoff"]), order)
-        th, w = _fit(X, r.tau, _noise_diag(r, X.shape[1]))
+        th, w = full_fits[next(i for i, d in enumerate(cands) if d is best)]
         J, fv, fc, b = (float(x) for x in th[:4])
     ident = _identifiability(X, r.tau - X @ th, w, J, effective_samples)
     load_d = None

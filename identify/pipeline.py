@@ -22,7 +22,7 @@ from .dynamic import (
     fit_sigma0,
     profile_halfwidth,
     refine_nodes,
-    simulate_fuzzy,
+    simulate_fuzzy_np,
 )
 from .inertia import InertiaFit, fit_inertia
 from .log import Log, check_effort, load_log
@@ -37,7 +37,7 @@ from .prepare import (
     prepare,
     segment_stats,
 )
-from .static import Rows, StaticFit, fit_static
+from .static import Rows, StaticFit, _stribeck_np, fit_static
 
 
 class Identification(NamedTuple):
@@ -135,20 +135,100 @@ def identify(
     friction, then subtracted from the effort before the friction fits (``params["load"]``).
     With ``inertia`` ``"joint"`` or a number, a load is fitted only when forced.
     ``progress``: tqdm bar on stderr.
+
+    Steps: :func:`_inertia_and_prepare` (J, load, filter), :func:`_static_step` (segments,
+    reversals, the static map), :func:`_dynamic_step` (nodes, sigma0, the fuzzy fit), then
+    :func:`_assemble` and :func:`_finish` (the params dict).
     """
     if not isinstance(log, Log):
         log = load_log(log, **load_kwargs)
     check_effort(log)
-    from .inertia import load_torque, parse_load
-    from .prepare import auto_cutoff
+    from .inertia import parse_load
 
     order = parse_load(load)
-    if isinstance(inertia, str) and inertia not in ("cv", "joint"):
-        from fricjax.errors import ParameterError, message
+    _check_options(inertia, steady_constraint, steady_source)
+    ifit, prep, load_block, tau_load = _inertia_and_prepare(log, cutoff, resonance, inertia, order)
+    bar = None
+    if progress:
+        from tqdm import tqdm
 
+        bar = tqdm(total=None, desc="identify", unit="it", file=sys.stderr, leave=False)
+    try:
+        st_step = _static_step(log, prep, segments, bias, inertia, ifit, bar)
+        dyn_step = _dynamic_step(
+            prep,
+            st_step,
+            nodes=nodes,
+            nodes_per_decade=nodes_per_decade,
+            node_tol=node_tol,
+            sigma0=sigma0,
+            method=method,
+            steady_weight=steady_weight,
+            steady_constraint=steady_constraint,
+            steady_source=steady_source,
+            maxiter=maxiter,
+            bar=bar,
+        )
+    finally:  # closed before any error message, so that stays one line
+        if bar is not None:
+            bar.close()
+    dyn = dyn_step.dyn
+    f_model = simulate_fuzzy_np(dyn.fuzzy, prep.qd, prep.dt, _z0(dyn, st_step.f_meas, prep))
+    parts = Assembly(
+        log,
+        prep,
+        st_step.segs,
+        st_step.revs,
+        st_step.static,
+        st_step.sdata,
+        dyn_step.s0,
+        dyn_step.s0_rmse,
+        dyn,
+        st_step.f_meas,
+        f_model,
+        dyn_step.v_lo,
+        dyn_step.v_hi,
+        dyn_step.windows,
+        method,
+        uncertainty_box(
+            dyn_step.s0, dyn_step.curve, dyn_step.n_eff_rev, float(dyn.fuzzy.d0), dyn.d0_halfwidth
+        ),
+        tau_load,
+    )
+    params = _finish(_assemble(parts), parts, st_step, ifit, load_block)
+    return Identification(
+        *(log, prep, parts.segs, parts.revs, parts.static, parts.sdata, parts.s0),
+        *(dyn_step.curve, dyn, parts.f_meas, f_model, params, ifit),
+    )
+
+
+def _check_options(inertia, steady_constraint, steady_source):
+    """Refuse an unknown ``inertia``, ``steady_constraint`` or ``steady_source`` before any
+    fit (one line naming the option, :class:`fricjax.errors.ParameterError`)."""
+    from fricjax.errors import ParameterError, message
+
+    if isinstance(inertia, str) and inertia not in ("cv", "joint"):
         raise ParameterError(
             message("inertia", "'cv', 'joint' or a number", inertia, "pass one of them")
         )
+    if steady_constraint not in ("hard", "weighted"):
+        raise ParameterError(
+            message("steady_constraint", "'hard' or 'weighted'", steady_constraint, "pass one")
+        )
+    if steady_source not in ("map", "segments"):
+        raise ParameterError(
+            message("steady_source", "'map' or 'segments'", steady_source, "pass one")
+        )
+
+
+def _inertia_and_prepare(log, cutoff, resonance, inertia, order):
+    """The inertia fit (:func:`fit_inertia`, with ``inertia="cv"`` or a load asked for), the
+    filter cutoff (given, or :func:`auto_cutoff` capped at a quarter of the resonance, the
+    compliance found and the inertia fit's validation cutoff), the prepared signals with the
+    identified load off the effort. Returns ``(ifit, prep, load_block, tau_load (n,))``."""
+    from .inertia import load_torque
+    from .prepare import auto_cutoff
+
     ifit = None
     if inertia == "cv" or order:
         ifit = fit_inertia(log, max_cutoff=resonance / 4.0 if resonance else cutoff, load=order)
@@ -169,181 +249,208 @@ def identify(
     if load_block and load_block["order"]:
         # the identified load off the effort: the friction fits see tau - load(q)
         prep = prep._replace(tau=prep.tau - tau_load, tau_raw=prep.tau_raw - tau_load)
-    bar = None
-    if progress:
-        from tqdm import tqdm
+    return ifit, prep, load_block, tau_load
 
-        bar = tqdm(total=None, desc="identify", unit="it", file=sys.stderr, leave=False)
-    try:
-        if segments is None:
-            segs = find_constant_velocity(prep)
-        else:
-            segs = []
-            for a, b in segments:
-                i0, i1 = np.searchsorted(prep.t, [a, b])
-                if i1 - i0 < 3:
-                    raise DataError(
-                        f"segments: ({a}, {b}) s holds fewer than 3 samples; pass "
-                        "segments inside the log's time range"
-                    )
-                vel = (prep.q_raw[i1 - 1] - prep.q_raw[i0]) / (prep.t[i1 - 1] - prep.t[i0])
-                segs.append(Segment(int(i0), int(i1), float(vel)))
-        revs = find_reversals(prep)
-        v_noise = _velocity_noise(prep)
-        v_min = 10 * v_noise
-        rows = _rows(prep, segs, revs, v_min)
-        if inertia == "cv":
-            J_fixed = ifit.inertia
-        elif inertia == "joint":
-            J_fixed = None
-        else:
-            J_fixed = float(inertia)
-        _, hunting = _hunting(log, prep, segs, len(rows.v) - len(segs))
-        held = None
-        if J_fixed is None:
-            static = fit_static(rows, bias=bias, robust=True, progress=bar)
-        else:
-            held = Rows(np.zeros_like(rows.qdd), rows.v, rows.tau - J_fixed * rows.qdd, rows.w)
-            st0 = fit_static(held, bias=bias, robust=True, progress=bar)
-            static = st0._replace(inertia=float(J_fixed), rows=rows)
-        srows = rows if J_fixed is None else held
-        static, static_choice = _simplest_static(static, srows, bias, J_fixed)
-        J, b, st = static.inertia, static.bias, static.stribeck
-        sdata = segment_stats(prep, segs, J, b)
-        # raw effort: the filter would smear the presliding transients the dynamic model must fit
-        f_meas = prep.tau_raw - J * prep.qdd - b
 
-        moving = np.abs(prep.qd) > v_min
-        speeds = np.abs(prep.qd[moving])
-        # node range: the slowest steady speed or the 1st percentile of the moving speeds, whichever
-        # is lower (but above the velocity noise), up to the fastest speed in the log
-        v_lo = float(max(np.percentile(speeds, 1), 3 * v_min))
-        if len(sdata.velocity):
-            v_lo = min(v_lo, float(np.min(np.abs(sdata.velocity))))
-        v_hi = float(np.percentile(speeds, 99.9))
-        v_lo = min(v_lo, v_hi / 10)
-        from fricjax.friction import stribeck_level
+class _StaticStep(NamedTuple):
+    """What :func:`_static_step` found: segments, reversals, the velocity threshold, the
+    static fit (and how its class was chosen), the Stribeck data, the measured friction
+    ``tau_raw - J qdd - bias`` ``(n,)``, the held ``J`` (None: fitted) and the hunting flags."""
 
-        if steady_constraint not in ("hard", "weighted"):
-            from fricjax.errors import ParameterError, message
+    segs: list
+    revs: list
+    v_min: float
+    static: StaticFit
+    static_choice: dict
+    sdata: StribeckData
+    f_meas: np.ndarray
+    J_fixed: float | None
+    hunting: np.ndarray
 
-            raise ParameterError(
-                message("steady_constraint", "'hard' or 'weighted'", steady_constraint, "pass one")
+
+def _explicit_segments(prep, segments):
+    """``[(t0, t1), ...]`` [s] -> :class:`Segment` list (chord velocity of the raw position)."""
+    segs = []
+    for a, b in segments:
+        i0, i1 = np.searchsorted(prep.t, [a, b])
+        if i1 - i0 < 3:
+            raise DataError(
+                f"segments: ({a}, {b}) s holds fewer than 3 samples; pass "
+                "segments inside the log's time range"
             )
+        vel = (prep.q_raw[i1 - 1] - prep.q_raw[i0]) / (prep.t[i1 - 1] - prep.t[i0])
+        segs.append(Segment(int(i0), int(i1), float(vel)))
+    return segs
 
-        def _static_mag(vv):
-            vv = np.asarray(vv, float)
-            return np.abs(np.sign(vv) * _np_level(st, vv) + st.fv * vv)
 
-        if steady_source not in ("map", "segments"):
-            from fricjax.errors import ParameterError, message
+def _static_step(log, prep, segments, bias, inertia, ifit, bar) -> _StaticStep:
+    """Segments (detected or given), reversals, the regression rows and the static map
+    (:func:`fit_static`, ``J`` held at the inertia fit's or the given value, then
+    :func:`_simplest_static`), the Stribeck data and the measured friction."""
+    segs = find_constant_velocity(prep) if segments is None else _explicit_segments(prep, segments)
+    revs = find_reversals(prep)
+    v_min = 10 * _velocity_noise(prep)
+    rows = _rows(prep, segs, revs, v_min)
+    if inertia == "cv":
+        J_fixed = ifit.inertia
+    elif inertia == "joint":
+        J_fixed = None
+    else:
+        J_fixed = float(inertia)
+    _, hunting = _hunting(log, prep, segs, len(rows.v) - len(segs))
+    held = None
+    if J_fixed is None:
+        static = fit_static(rows, bias=bias, robust=True, progress=bar)
+    else:
+        held = Rows(np.zeros_like(rows.qdd), rows.v, rows.tau - J_fixed * rows.qdd, rows.w)
+        st0 = fit_static(held, bias=bias, robust=True, progress=bar)
+        static = st0._replace(inertia=float(J_fixed), rows=rows)
+    srows = rows if J_fixed is None else held
+    static, static_choice = _simplest_static(static, srows, bias, J_fixed)
+    J, b = static.inertia, static.bias
+    sdata = segment_stats(prep, segs, J, b)
+    # raw effort: the filter would smear the presliding transients the dynamic model must fit
+    f_meas = prep.tau_raw - J * prep.qdd - b
+    return _StaticStep(segs, revs, v_min, static, static_choice, sdata, f_meas, J_fixed, hunting)
 
-            raise ParameterError(
-                message("steady_source", "'map' or 'segments'", steady_source, "pass one")
+
+class _DynamicStep(NamedTuple):
+    """What :func:`_dynamic_step` found: the node range, sigma0 (its RMS on the reversals,
+    error curve and effective sample count), the reversal windows and the fuzzy fit."""
+
+    v_lo: float
+    v_hi: float
+    s0: float
+    s0_rmse: float
+    curve: list
+    n_eff_rev: float
+    windows: list
+    dyn: DynamicFit
+
+
+def _node_range(prep, sdata, v_min):
+    """``(v_lo, v_hi)``: the slowest steady speed or the 1st percentile of the moving speeds,
+    whichever is lower (but above the velocity noise), up to the fastest speed in the log."""
+    moving = np.abs(prep.qd) > v_min
+    speeds = np.abs(prep.qd[moving])
+    v_lo = float(max(np.percentile(speeds, 1), 3 * v_min))
+    if len(sdata.velocity):
+        v_lo = min(v_lo, float(np.min(np.abs(sdata.velocity))))
+    v_hi = float(np.percentile(speeds, 99.9))
+    return min(v_lo, v_hi / 10), v_hi
+
+
+def _segment_nodes(sdata):
+    """Nodes at the hold speeds (one per speed, 2 significant digits) and the magnitude of
+    the holds' mean friction there (1 at the zero node, unused): ``(nodes, anchor)``."""
+    sv = np.round(np.asarray(sdata.velocity), 12)
+    uniq = {}
+    for vk, fk, nk in zip(sv, sdata.friction, sdata.n):
+        key = float(np.sign(vk) * float(f"{abs(vk):.2g}"))  # one node per hold speed
+        a = uniq.setdefault(key, [0.0, 0.0, 0.0])
+        a[0] += vk * nk
+        a[1] += fk * nk
+        a[2] += nk
+    pts = sorted((a[0] / a[2], a[1] / a[2]) for a in uniq.values())
+    nodes = np.array([p[0] for p in pts if p[0] < 0] + [0.0] + [p[0] for p in pts if p[0] > 0])
+    fr = {p[0]: p[1] for p in pts}
+    return nodes, np.array([abs(fr[x]) if x != 0 else 1.0 for x in nodes])
+
+
+def _dynamic_step(
+    prep,
+    ss: _StaticStep,
+    *,
+    nodes,
+    nodes_per_decade,
+    node_tol,
+    sigma0,
+    method,
+    steady_weight,
+    steady_constraint,
+    steady_source,
+    maxiter,
+    bar,
+) -> _DynamicStep:
+    """The fuzzy nodes (given, at the holds, or :func:`auto_nodes` refined on the static map),
+    ``sigma0`` on the reversals (:func:`fit_sigma0`, unless given) and the fuzzy model fitted
+    through its simulation (:func:`fit_fuzzy`)."""
+    st, sdata = ss.static.stribeck, ss.sdata
+    v_lo, v_hi = _node_range(prep, sdata, ss.v_min)
+
+    def _static_mag(vv):
+        vv = np.asarray(vv, float)
+        return np.abs(np.sign(vv) * _np_level(st, vv) + st.fv * vv)
+
+    seg_anchor = None
+    if nodes is None and steady_source == "segments" and len(sdata.velocity) >= 2:
+        nodes, seg_anchor = _segment_nodes(sdata)
+    if nodes is None:
+        nodes = auto_nodes(v_lo, v_hi, nodes_per_decade)
+        if node_tol:
+            nodes = refine_nodes(nodes, _static_mag, _steady_on_map(st), tol=node_tol)
+    nodes = np.asarray(nodes, float)
+    levels0 = _np_level(st, nodes)
+    if seg_anchor is not None:  # eq. 8 start on the segments' friction
+        lv = np.maximum(seg_anchor - st.fv * np.abs(nodes), 1e-3 * seg_anchor)
+        levels0 = np.where(nodes != 0, lv, 1.0)
+    windows = [(r.start, r.stop) for r in ss.revs]
+    if sigma0 is None:
+        if not windows:
+            raise DataError(
+                "log: no velocity reversal found to fit sigma0 (presliding "
+                "stiffness); log a motion that reverses, or pass --sigma0"
             )
-        seg_anchor = None
-        if nodes is None and steady_source == "segments" and len(sdata.velocity) >= 2:
-            sv = np.round(np.asarray(sdata.velocity), 12)
-            uniq = {}
-            for vk, fk, nk in zip(sv, sdata.friction, sdata.n):
-                key = float(np.sign(vk) * float(f"{abs(vk):.2g}"))  # one node per hold speed
-                a = uniq.setdefault(key, [0.0, 0.0, 0.0])
-                a[0] += vk * nk
-                a[1] += fk * nk
-                a[2] += nk
-            pts = sorted((a[0] / a[2], a[1] / a[2]) for a in uniq.values())
-            nodes = np.array(
-                [p[0] for p in pts if p[0] < 0] + [0.0] + [p[0] for p in pts if p[0] > 0]
-            )
-            fr = {p[0]: p[1] for p in pts}
-            # magnitude of the steady friction at each node (1 at the zero node, unused)
-            seg_anchor = np.array([abs(fr[x]) if x != 0 else 1.0 for x in nodes])
-        if nodes is None:
-            nodes = auto_nodes(v_lo, v_hi, nodes_per_decade)
-            if node_tol:
-                nodes = refine_nodes(nodes, _static_mag, _steady_on_map(st), tol=node_tol)
-        nodes = np.asarray(nodes, float)
-
-        levels0 = np.asarray(stribeck_level(st, nodes))
-        if seg_anchor is not None:  # eq. 8 start on the segments' friction
-            lv = np.maximum(seg_anchor - st.fv * np.abs(nodes), 1e-3 * seg_anchor)
-            levels0 = np.where(nodes != 0, lv, 1.0)
-        windows = [(r.start, r.stop) for r in revs]
-        if sigma0 is None:
-            if not windows:
-                raise DataError(
-                    "log: no velocity reversal found to fit sigma0 (presliding "
-                    "stiffness); log a motion that reverses, or pass --sigma0"
-                )
-            s0, s0_rmse, curve, rev_res = fit_sigma0(
-                nodes, levels0, st.fv, prep.qd, prep.dt, f_meas, windows, return_residual=True
-            )
-            n_eff_rev = effective_samples(rev_res)
-        else:
-            s0, s0_rmse, curve, n_eff_rev = float(sigma0), float("nan"), [], float("nan")
-        steady = None
-        if len(sdata.velocity):
-            steady = (sdata.velocity, sdata.friction, sdata.n * steady_weight)
-        anchor = _static_mag(nodes) if steady_constraint == "hard" else None
-        if seg_anchor is not None:
-            anchor = seg_anchor
-        dyn = fit_fuzzy(
-            nodes,
-            levels0,
-            st.fv,
-            s0,
-            prep.qd,
-            prep.dt,
-            f_meas,
-            method=method,
-            steady=steady,
-            anchor=anchor,
-            fit_d0=anchor is None,
-            maxiter=maxiter,
-            progress=bar,
+        s0, s0_rmse, curve, rev_res = fit_sigma0(
+            nodes, levels0, st.fv, prep.qd, prep.dt, ss.f_meas, windows, return_residual=True
         )
-    finally:  # closed before any error message, so that stays one line
-        if bar is not None:
-            bar.close()
-    f_model = np.asarray(simulate_fuzzy(dyn.fuzzy, prep.qd, prep.dt, _z0(dyn, f_meas, prep)))
-    params = _assemble(
-        log,
-        prep,
-        segs,
-        revs,
-        static,
-        sdata,
+        n_eff_rev = effective_samples(rev_res)
+    else:
+        s0, s0_rmse, curve, n_eff_rev = float(sigma0), float("nan"), [], float("nan")
+    steady = None
+    if len(sdata.velocity):
+        steady = (sdata.velocity, sdata.friction, sdata.n * steady_weight)
+    anchor = _static_mag(nodes) if steady_constraint == "hard" else None
+    if seg_anchor is not None:
+        anchor = seg_anchor
+    dyn = fit_fuzzy(
+        nodes,
+        levels0,
+        st.fv,
         s0,
-        s0_rmse,
-        dyn,
-        f_meas,
-        f_model,
-        v_lo,
-        v_hi,
-        windows,
-        method,
-        uncertainty_box(s0, curve, n_eff_rev, float(dyn.fuzzy.d0), dyn.d0_halfwidth),
-        tau_load,
+        prep.qd,
+        prep.dt,
+        ss.f_meas,
+        method=method,
+        steady=steady,
+        anchor=anchor,
+        fit_d0=anchor is None,
+        maxiter=maxiter,
+        progress=bar,
     )
+    return _DynamicStep(v_lo, v_hi, s0, s0_rmse, curve, n_eff_rev, windows, dyn)
+
+
+def _finish(params, parts, ss: _StaticStep, ifit, load_block) -> dict:
+    """The params dict's load, inertia-fit report, static model choice, hunting flags and
+    warnings (:func:`sanity_warnings`)."""
     params["load"] = load_block or {"model": "none", "order": 0, "sin": [], "cos": []}
-    params["inertia_fit"] = _inertia_report(ifit, J_fixed)
-    params["fit"]["static_model"] = static_choice
-    if static_choice["model"] == "coulomb-viscous":
+    params["inertia_fit"] = _inertia_report(ifit, ss.J_fixed)
+    params["fit"]["static_model"] = ss.static_choice
+    if ss.static_choice["model"] == "coulomb-viscous":
         params["stribeck"]["model"] = "coulomb-viscous"
-    for sq, fl in zip(params["quality"]["segments"], hunting):
+    for sq, fl in zip(params["quality"]["segments"], ss.hunting):
         sq["hunting"] = bool(fl)
     params["warnings"] = list(params["inertia_fit"]["warnings"])
-    if np.any(hunting):
-        hv = sorted({round(abs(float(s.velocity)), 4) for s, h in zip(segs, hunting) if h})
+    if np.any(ss.hunting):
+        hv = sorted({round(abs(float(s.velocity)), 4) for s, h in zip(ss.segs, ss.hunting) if h})
         params["warnings"].append(
             f"segments: the loop hunts at |v| = {hv} (velocity std > 10% of the mean): the "
             "mean friction there is below the friction at the mean speed; stiffen the "
             "position loop or hold longer"
         )
     params["warnings"] += sanity_warnings(params)
-    return Identification(
-        log, prep, segs, revs, static, sdata, s0, curve, dyn, f_meas, f_model, params, ifit
-    )
+    return params
 
 
 def _simplest_static(static, rows, bias, J_fixed, margin: float = 0.01):
@@ -531,6 +638,21 @@ def stribeck_decay(v, vs, delta):
     return np.where(av > 0, np.exp(-np.exp(np.minimum(z, 700.0))), 1.0)
 
 
+def fuzzy_steady_np(p, v):
+    """Steady state of eq. 9 (:func:`fricjax.fuzzy.fuzzy_steady_state`) in numpy for
+    triangular memberships: ``alpha(v)`` is the linear interpolation of ``alpha_i`` over the
+    sorted nodes, flat outside; ``F_ss = -sigma0 v / alpha(v) + d0 v``, 0 where ``alpha = 0``.
+    ``v`` ``(m,)`` [rad/s]; returns ``(m,)`` [N m]."""
+    from fricjax.fuzzy import Triangular, fuzzy_steady_state
+
+    if not isinstance(p.membership, Triangular):
+        return np.asarray(fuzzy_steady_state(p, v))
+    v = np.asarray(v, float)
+    a = np.interp(v, np.asarray(p.nodes, float), np.asarray(p.alpha, float))
+    nz = a < 0
+    return np.where(nz, -float(p.sigma0) * v / np.where(nz, a, -1.0), 0.0) + float(p.d0) * v
+
+
 def _np_level(st, v):
     """``g(v)`` of the static map (numpy: no jit compile per node count)."""
     v = np.asarray(v, float)
@@ -557,34 +679,43 @@ def _steady_on_map(st):
     return f
 
 
-def _assemble(
-    log,
-    prep,
-    segs,
-    revs,
-    static,
-    sdata,
-    s0,
-    s0_rmse,
-    dyn,
-    f_meas,
-    f_model,
-    v_lo,
-    v_hi,
-    windows,
-    method,
-    unc,
-    tau_load,
-):
-    from fricjax.fuzzy import fuzzy_steady_state
+class Assembly(NamedTuple):
+    """What :func:`_assemble` writes into the params dict: the log and its prepared signals,
+    segments, reversals, the static fit, the Stribeck data, ``sigma0`` (and its RMS on the
+    reversals), the fuzzy fit, measured and modelled friction ``(n,)``, the node range
+    ``(v_lo, v_hi)``, the reversal windows, the dynamic fit's method, the uncertainty box and
+    the load torque ``(n,)``."""
 
+    log: Log
+    prep: Prepared
+    segs: list
+    revs: list
+    static: StaticFit
+    sdata: StribeckData
+    s0: float
+    s0_rmse: float
+    dyn: DynamicFit
+    f_meas: np.ndarray
+    f_model: np.ndarray
+    v_lo: float
+    v_hi: float
+    windows: list
+    method: str
+    unc: dict
+    tau_load: np.ndarray
+
+
+def _assemble(a: Assembly) -> dict:
+    """The params dict (``"format": "fricjax.params/1"``) of one identification."""
+    log, prep, segs, revs, static, sdata = a.log, a.prep, a.segs, a.revs, a.static, a.sdata
+    s0, s0_rmse, dyn, f_meas, f_model = a.s0, a.s0_rmse, a.dyn, a.f_meas, a.f_model
+    v_lo, v_hi, method, unc, tau_load = a.v_lo, a.v_hi, a.method, a.unc, a.tau_load
     u = log.info["units"]
     J, b, st = static.inertia, static.bias, static.stribeck
     p = dyn.fuzzy
     vv = np.geomspace(v_lo, v_hi, 100)
     vel = np.concatenate([-vv[::-1], [0.0], vv])
-    ss = np.asarray(fuzzy_steady_state(p, vel))
-    from fricjax.friction import stribeck
+    ss = fuzzy_steady_np(p, vel)
 
     tau_pred = J * prep.qdd + f_model + b
     seg_q = []
@@ -597,7 +728,7 @@ def _assemble(
                 "velocity": vk,
                 "friction": fk,
                 "spread": sp,
-                "static_map": float(stribeck(st, vk)),
+                "static_map": float(_stribeck_np(st, vk)),
                 "fuzzy_model": fm,
                 "error": fm - fk,
             }

@@ -14,6 +14,7 @@ levels are fitted per side.
 
 from __future__ import annotations
 
+from functools import cache, partial
 from typing import NamedTuple
 
 import jax
@@ -282,70 +283,30 @@ def fit_static(
     J0, b0, p0 = _unpack_linear(th, vs0, d0, fit_bias, bias_value)
     # unconstrained map around the start
     scale_f = max(abs(p0.fc_pos), abs(p0.fc_neg), abs(p0.fs_pos), abs(p0.fs_neg), 1e-12)
-    pos0 = {
-        "J": max(J0, 1e-12),
-        "fcp": max(p0.fc_pos, 1e-3 * scale_f),
-        "fcn": max(p0.fc_neg, 1e-3 * scale_f),
-        "fsp": max(p0.fs_pos, 1e-3 * scale_f),
-        "fsn": max(p0.fs_neg, 1e-3 * scale_f),
-        "vs": vs0,
-        "delta": d0,
-    }
+    pos0 = [
+        max(J0, 1e-12),
+        max(p0.fc_pos, 1e-3 * scale_f),
+        max(p0.fc_neg, 1e-3 * scale_f),
+        max(p0.fs_pos, 1e-3 * scale_f),
+        max(p0.fs_neg, 1e-3 * scale_f),
+        vs0,
+        d0,
+    ]
     fv_scale = max(abs(p0.fv), scale_f / max(hi, 1e-12) * 1e-2)
     fv_u0 = float(np.log(np.expm1(max(p0.fv, 1e-6 * fv_scale) / fv_scale)))
     b_scale = max(abs(b0), scale_f, 1e-12)
-    names = list(pos0)
-    base = jnp.asarray([pos0[k] for k in names])
-    jr = Rows(*(jnp.asarray(a) for a in rows))
-    yj = jnp.asarray(rows.tau)
+    cfg = (fit_bias, with_stribeck, robust, spread is not None)
+    data = _static_data(
+        rows, spread, pos0, b0, b_scale, fv_scale, vs0, d0, bias_value, 1.345 * scale
+    )
+    u0 = np.concatenate([np.zeros(len(pos0)), [fv_u0, 0.0]])
+    # with a fitted bias fcp, fcn share one level: both start at the symmetric value (u = 0)
+    u, loss_val, it = minimize_lbfgs(
+        _static_loss(cfg), u0, data=data, maxiter=maxiter, progress=progress
+    )
+    J, b, p = _unpack_np(np.asarray(u), data, cfg)
+    pred = _effort_np(J, b, p, rows, spread)
     wsum = float(np.sum(rows.w))
-
-    def unpack(u):
-        x = base * jnp.exp(u[: len(names)])
-        J, fcp, fcn, fsp, fsn, vs, delta = (x[i] for i in range(len(names)))
-        if fit_bias:
-            fcn = fcp = jnp.sqrt(fcp * fcn)
-        if not with_stribeck:
-            fsp, fsn, vs, delta = fcp, fcn, jnp.asarray(vs0), jnp.asarray(d0)
-        fv = fv_scale * jax.nn.softplus(u[len(names)])
-        b = b0 + b_scale * u[len(names) + 1] if fit_bias else bias_value
-        return J, b, StribeckParams(fcp, fcn, fsp, fsn, vs, delta, fv)
-
-    kh = 1.345 * scale
-    n_rows = len(rows.v)
-    if spread is not None:
-        ri_j, sv_j = jnp.asarray(spread[0]), jnp.asarray(spread[1])
-        cnt = np.bincount(spread[0], minlength=n_rows)
-        has = jnp.asarray(cnt > 0)
-        cnt_j = jnp.asarray(np.maximum(cnt, 1))
-
-    def effort(J, b, p, qdd, v):
-        from fricjax.friction import stribeck
-
-        F = stribeck(p, v)
-        if spread is not None:
-            Fs = jax.ops.segment_sum(stribeck(p, sv_j), ri_j, num_segments=n_rows)
-            F = jnp.where(has, Fs / cnt_j, F)
-        return J * qdd + F + b
-
-    def loss(u):
-        J, b, p = unpack(u)
-        r = effort(J, b, p, jr.qdd, jr.v) - yj
-        if robust:  # Huber: quadratic within kh, linear beyond
-            a = jnp.abs(r)
-            rho = jnp.where(a <= kh, r * r, 2 * kh * a - kh * kh)
-            return jnp.sum(jr.w * rho) / wsum
-        return jnp.sum(jr.w * r * r) / wsum
-
-    u0 = jnp.concatenate([jnp.zeros(len(names)), jnp.asarray([fv_u0, 0.0])])
-    if fit_bias:
-        # fcp, fcn share one level: start both at the symmetric value
-        u0 = u0.at[1].set(0.0).at[2].set(0.0)
-    u, loss_val, it = minimize_lbfgs(loss, u0, maxiter=maxiter, progress=progress)
-    J, b, p = unpack(u)
-    J, b = float(J), float(b)
-    p = StribeckParams(*(float(x) for x in p))
-    pred = np.asarray(effort(J, b, p, jnp.asarray(rows.qdd), jnp.asarray(rows.v)))
     r = pred - rows.tau
     rmse = float(np.sqrt(np.sum(rows.w * r**2) / wsum))
     ym = np.sum(rows.w * rows.tau) / wsum
@@ -353,40 +314,162 @@ def fit_static(
     return StaticFit(J, b, p, rmse, r2, float(loss_val), it, rows)
 
 
-def minimize_lbfgs(loss, u0, *, maxiter=300, tol=1e-12, progress=None):
-    """Minimize a scalar jax ``loss(u)`` with optax L-BFGS (zoom line search) from ``u0``.
+class _StaticData(NamedTuple):
+    """The data of the static L-BFGS fit (a pytree of arrays, rows padded to a
+    :func:`fricjax.identify.dynamic.bucket` length with zero weight): the start ``base``
+    ``(7,)`` of ``J, fc+, fc-, fs+, fs-, vs, delta``, the scales of ``fv`` and ``bias``, the
+    Huber threshold ``kh``, the rows, and the hunting segments' velocity samples ``sv`` with
+    their row index ``ri`` (empty without)."""
 
-    The whole loop is one jit-compiled ``lax.while_loop`` (one compilation); it stops when the
-    loss decreased by less than ``tol`` (relative) over 5 iterations or after ``maxiter``.
+    base: jax.Array
+    b0: jax.Array
+    b_scale: jax.Array
+    fv_scale: jax.Array
+    vs0: jax.Array
+    d0: jax.Array
+    bias_value: jax.Array
+    kh: jax.Array
+    wsum: jax.Array
+    qdd: jax.Array
+    v: jax.Array
+    tau: jax.Array
+    w: jax.Array
+    ri: jax.Array
+    sv: jax.Array
+    has: jax.Array
+    cnt: jax.Array
+
+
+def _static_data(rows, spread, pos0, b0, b_scale, fv_scale, vs0, d0, bias_value, kh):
+    from .dynamic import bucket
+
+    n = len(rows.v)
+    N = bucket(n)
+
+    def pad(x, w=False):  # padded rows repeat the first one, with zero weight
+        x = np.asarray(x, float)
+        return np.concatenate([x, np.zeros(N - n) if w else np.full(N - n, x[0])])
+
+    if spread is None:
+        ri, sv = np.zeros(0, int), np.zeros(0)
+    else:
+        ri, sv = np.asarray(spread[0], int), np.asarray(spread[1], float)
+    cnt = np.bincount(ri, minlength=N)
+    # numpy leaves: jit takes them as they are (jnp.asarray would compile a program per shape)
+    return _StaticData(
+        *(np.asarray(x, float) for x in (pos0, b0, b_scale, fv_scale, vs0, d0, bias_value, kh)),
+        np.asarray(float(np.sum(rows.w))),
+        *(pad(x) for x in (rows.qdd, rows.v, rows.tau)),
+        pad(rows.w, w=True),
+        ri,
+        sv,
+        cnt > 0,
+        np.maximum(cnt, 1).astype(float),
+    )
+
+
+def _unpack(u, d: _StaticData, cfg, xp=jnp):
+    """``(J, bias, StribeckParams)`` at the unconstrained ``u`` (``xp``: jax.numpy or numpy)."""
+    fit_bias, with_stribeck = cfg[0], cfg[1]
+    x = d.base * xp.exp(u[:7])
+    J, fcp, fcn, fsp, fsn, vs, delta = (x[i] for i in range(7))
+    if fit_bias:
+        fcn = fcp = xp.sqrt(fcp * fcn)
+    if not with_stribeck:
+        fsp, fsn, vs, delta = fcp, fcn, d.vs0, d.d0
+    fv = d.fv_scale * xp.logaddexp(u[7], 0.0)  # softplus
+    b = d.b0 + d.b_scale * u[8] if fit_bias else d.bias_value
+    return J, b, StribeckParams(fcp, fcn, fsp, fsn, vs, delta, fv)
+
+
+@cache
+def _static_loss(cfg):
+    """``(u, data) -> loss`` of the static fit for ``cfg = (fit_bias, with_stribeck, robust,
+    spread)``: the weighted mean of squares (or Huber's rho with ``robust``) of the effort
+    residual. One function per configuration, so the optimizer is compiled once for it."""
+    from fricjax.friction import stribeck
+
+    robust, has_spread = cfg[2], cfg[3]
+
+    def loss(u, d):
+        J, b, p = _unpack(u, d, cfg)
+        F = stribeck(p, d.v)
+        if has_spread:
+            Fs = jax.ops.segment_sum(stribeck(p, d.sv), d.ri, num_segments=d.v.shape[0])
+            F = jnp.where(d.has, Fs / d.cnt, F)
+        r = J * d.qdd + F + b - d.tau
+        if robust:  # Huber: quadratic within kh, linear beyond
+            a = jnp.abs(r)
+            rho = jnp.where(a <= d.kh, r * r, 2 * d.kh * a - d.kh * d.kh)
+            return jnp.sum(d.w * rho) / d.wsum
+        return jnp.sum(d.w * r * r) / d.wsum
+
+    return loss
+
+
+def _unpack_np(u, d: _StaticData, cfg):
+    J, b, p = _unpack(u, d, cfg, xp=np)
+    return float(J), float(b), StribeckParams(*(float(x) for x in p))
+
+
+def _stribeck_np(p: StribeckParams, v):
+    """The static map ``sign(v) g(v) + fv v`` in numpy (no jit compile for a report)."""
+    v = np.asarray(v, float)
+    pos = v >= 0
+    fc = np.where(pos, p.fc_pos, p.fc_neg)
+    fs = np.where(pos, p.fs_pos, p.fs_neg)
+    return np.sign(v) * (fc + (fs - fc) * _basis(v, p.vs, p.delta)) + p.fv * v
+
+
+def _effort_np(J, b, p, rows: Rows, spread):
+    F = _stribeck_np(p, rows.v)
+    if spread is not None:
+        ri, sv = spread
+        sums = np.bincount(ri, weights=_stribeck_np(p, sv), minlength=len(F))
+        cnt = np.bincount(ri, minlength=len(F))
+        F = np.where(cnt > 0, sums / np.maximum(cnt, 1), F)
+    return J * rows.qdd + F + b
+
+
+def minimize_lbfgs(loss, u0, *, data=None, maxiter=300, tol=1e-12, progress=None):
+    """Minimize a scalar jax ``loss(u, data)`` with optax L-BFGS (zoom line search) from ``u0``.
+
+    The whole loop is one jit-compiled ``lax.while_loop``, compiled once per ``loss`` function
+    and shapes (``data`` is a traced argument, not a constant of the program); it stops when
+    the loss decreased by less than ``tol`` (relative) over 5 iterations or after ``maxiter``.
     Returns ``(u, loss, iterations)``.
     """
+    u, val, k = _lbfgs_run(np.asarray(u0, float), data, loss, int(maxiter), float(tol))
+    if progress is not None:
+        progress.update(int(k))
+    return u, float(val), int(k)
+
+
+@partial(jax.jit, static_argnames=("loss", "maxiter", "tol"))
+def _lbfgs_run(u, data, loss, maxiter, tol):
+    def lf(x):
+        return loss(x, data)
+
     opt = optax.lbfgs()
-    vg = optax.value_and_grad_from_state(loss)
+    vg = optax.value_and_grad_from_state(lf)
 
     def strong(tree):  # optax's init leaves weak types that its update makes strong
         return jax.tree_util.tree_map(lambda x: jnp.array(x, dtype=jnp.asarray(x).dtype), tree)
 
-    @jax.jit
-    def run(u):
-        state = strong(opt.init(u))
-        hist0 = jnp.full(6, jnp.inf)
+    state = strong(opt.init(u))
+    hist0 = jnp.full(6, jnp.inf)
 
-        def cond(c):
-            _, _, k, hist = c
-            stalled = hist[0] - hist[-1] <= tol * jnp.abs(hist[-1])
-            return (k < maxiter) & ~(stalled & (k > 5)) & ((k == 0) | jnp.isfinite(hist[-1]))
+    def cond(c):
+        _, _, k, hist = c
+        stalled = hist[0] - hist[-1] <= tol * jnp.abs(hist[-1])
+        return (k < maxiter) & ~(stalled & (k > 5)) & ((k == 0) | jnp.isfinite(hist[-1]))
 
-        def body(c):
-            u, state, k, hist = c
-            val, g = vg(u, state=state)
-            upd, state = opt.update(g, state, u, value=val, grad=g, value_fn=loss)
-            hist = jnp.concatenate([hist[1:], val[None]])
-            return optax.apply_updates(u, upd), strong(state), k + 1, hist
+    def body(c):
+        u, state, k, hist = c
+        val, g = vg(u, state=state)
+        upd, state = opt.update(g, state, u, value=val, grad=g, value_fn=lf)
+        hist = jnp.concatenate([hist[1:], val[None]])
+        return optax.apply_updates(u, upd), strong(state), k + 1, hist
 
-        u, _, k, _ = jax.lax.while_loop(cond, body, (u, state, 0, hist0))
-        return u, loss(u), k
-
-    u, val, k = run(jnp.asarray(u0))
-    if progress is not None:
-        progress.update(int(k))
-    return u, float(val), int(k)
+    u, _, k, _ = jax.lax.while_loop(cond, body, (u, state, 0, hist0))
+    return u, lf(u), k
