@@ -22,9 +22,8 @@ def main(argv=None):
     args = ap.parse_args(argv)
 
     import jax
-    import jax.numpy as jnp
     from fricjax.identify import identify
-    from fricjax.identify.dynamic import _levenberg_marquardt, _make_residual, _Masked
+    from fricjax.identify.dynamic import _levenberg_marquardt, _residual, fuzzy_problem
     from fricjax.identify.synthetic import identification_experiment
     from scipy.optimize import least_squares
 
@@ -40,7 +39,7 @@ def main(argv=None):
     nodes = np.asarray(res.dynamic.fuzzy.nodes)
     levels0 = np.asarray(stribeck_level(res.static.stribeck, nodes))
     steady = (sd.velocity, sd.friction, sd.n)
-    residual, _ = _make_residual(
+    pr, cfg = fuzzy_problem(
         nodes,
         levels0,
         res.static.stribeck.fv,
@@ -50,17 +49,17 @@ def main(argv=None):
         res.friction_measured,
         np.ones(len(p.qd)),
         Triangular(),
-        True,
         steady,
     )
-    free = jnp.asarray(np.append(np.abs(nodes) > 0, True).astype(float))
-    fun = _Masked(residual, free)
-    u0 = jnp.zeros(len(nodes) + 1)
-    n_par = int(free.sum())
+    # every node level (not the zero node's) and d0 free: the "weighted" fit
+    pr = pr._replace(idx=np.flatnonzero(np.append(np.abs(nodes) > 0, True)))
+    n_par = len(pr.idx)
+    u0 = np.zeros(n_par)
 
     def run_fricjax():
-        u, it = _levenberg_marquardt(fun, u0, args.maxiter, None)
-        return float(jnp.sum(fun(u) ** 2)), it
+        u, it, _ = _levenberg_marquardt(pr, cfg, u0, args.maxiter, None)
+        r = np.asarray(jax.jit(_residual, static_argnames="cfg")(u, pr, cfg))
+        return float(np.sum(r**2)), it
 
     t0 = time.perf_counter()
     run_fricjax()
@@ -72,14 +71,11 @@ def main(argv=None):
         times.append(time.perf_counter() - t0)
     t_fj = float(np.median(times))
 
-    res_np = jax.jit(fun)
+    res_np = jax.jit(lambda u: _residual(u, pr, cfg))
     res_np(u0).block_until_ready()  # warm-up: scipy gets the compiled residual too
-    mask = np.asarray(free) > 0
 
     def f_scipy(x):
-        u = np.zeros(len(mask))
-        u[mask] = x
-        return np.asarray(res_np(jnp.asarray(u)))
+        return np.asarray(res_np(x))
 
     times, loss_sp = [], None
     for _ in range(args.repeats):

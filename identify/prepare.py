@@ -15,10 +15,10 @@ from __future__ import annotations
 from typing import NamedTuple
 
 import numpy as np
-from scipy import signal
 
 from fricjax.errors import DataError, ParameterError, message
 
+from .filters import butter_sos, detrend_linear, sosfiltfilt, welch
 from .log import Log
 
 
@@ -81,9 +81,16 @@ def butter_filtfilt(x, dt: float, cutoff: float, order: int = 4):
                 "pass a lower --cutoff",
             )
         )
-    sos = signal.butter(order, cutoff / nyq, output="sos")
+    if order % 2:  # odd orders: scipy's design (the identification uses order 4)
+        from scipy import signal
+
+        sos = signal.butter(order, cutoff / nyq, output="sos")
+        padlen = min(len(x) - 1, 3 * (2 * len(sos) + 1) * 10)
+        return signal.sosfiltfilt(sos, np.asarray(x, float), padlen=padlen)
+    # numpy + BLAS (identify/filters.py): the same filter without importing scipy.signal
+    sos = butter_sos(order, cutoff / nyq)
     padlen = min(len(x) - 1, 3 * (2 * len(sos) + 1) * 10)
-    return signal.sosfiltfilt(sos, np.asarray(x, float), padlen=padlen)
+    return sosfiltfilt(sos, np.asarray(x, float), padlen)
 
 
 def auto_cutoff(q, dt: float, *, fraction: float = 0.995, factor: float = 8.0) -> float:
@@ -96,10 +103,10 @@ def auto_cutoff(q, dt: float, *, fraction: float = 0.995, factor: float = 8.0) -
     first resonance is known (keep the cutoff below it: the rigid model ``J qdd`` only holds
     there).
     """
-    v = signal.detrend(np.diff(np.asarray(q, float)) / dt)
+    v = detrend_linear(np.diff(np.asarray(q, float)) / dt)
     fs = 1.0 / dt
     nper = int(min(len(v), 4096))
-    f, p = signal.welch(v, fs=fs, nperseg=nper)
+    f, p = welch(v, fs, nper)
     if not np.all(np.isfinite(p)) or p.sum() <= 0:
         return float(min(fs / 5, 10.0))
     c = np.cumsum(p) / p.sum()

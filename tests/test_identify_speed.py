@@ -1,0 +1,148 @@
+"""The faster forms of identify's steps (issue 28 item 2) against the plain computations they
+replace: the numpy Butterworth filter against scipy.signal (and an extended-precision run of
+the same recurrence), the batched cross-validation folds against one fit per fold, the
+projected Stribeck-shape grid against a least-squares fit per shape, the padded compiled
+simulation and sigma0 search against the unpadded ones. Speed itself is measured in
+benchmarks/bench_cli.py (``--identify``), not here."""
+
+import numpy as np
+import pytest
+from fricjax.identify import filters
+from fricjax.identify.dynamic import bucket, fit_sigma0, simulate_fuzzy, simulate_fuzzy_np
+from fricjax.identify.inertia import (
+    _best_shape,
+    _design,
+    _fit,
+    _fit_subsets,
+    _noise_diag,
+    _Rows,
+)
+from scipy import signal
+
+
+@pytest.mark.parametrize("order", [2, 4, 6])
+@pytest.mark.parametrize("wn", [0.001, 0.01, 0.1, 0.4, 0.8])
+def test_butter_sos_and_sosfiltfilt_match_scipy(order, wn):
+    rng = np.random.default_rng(order)
+    x = np.cumsum(rng.standard_normal(3000)) + 0.1 * rng.standard_normal(3000)
+    ref = signal.butter(order, wn, output="sos")
+    sos = filters.butter_sos(order, wn)
+    np.testing.assert_allclose(sos, ref, rtol=1e-13, atol=1e-300)
+    pad = min(len(x) - 1, 3 * (2 * len(ref) + 1) * 10)
+    y_ref = signal.sosfiltfilt(ref, x, padlen=pad)
+    y = filters.sosfiltfilt(sos, x, pad)
+    # scipy's own rounding at wn = 0.001 is ~2e-12 (see the extended-precision test)
+    assert np.max(np.abs(y - y_ref)) <= 1e-11 * np.max(np.abs(y_ref))
+
+
+def test_sosfilt_against_extended_precision():
+    """The forward substitution against the transposed direct form II run in long double:
+    at a cutoff of 0.001 x Nyquist (poles 0.998 from the origin) within 1e-12 relative."""
+    rng = np.random.default_rng(1)
+    x = np.cumsum(rng.standard_normal(1500))
+    sos = filters.butter_sos(4, 0.001)
+    zi = filters._section_zi(sos)
+    np.testing.assert_allclose(zi, signal.sosfilt_zi(sos), rtol=1e-12)
+    L = np.longdouble
+    y = x.astype(L)
+    for (b0, b1, b2, _, a1, a2), z in zip(sos.astype(L), (zi * x[0]).astype(L)):
+        out = np.empty_like(y)
+        z0, z1 = z
+        for n, xn in enumerate(y):
+            yn = b0 * xn + z0
+            z0, z1 = b1 * xn - a1 * yn + z1, b2 * xn - a2 * yn
+            out[n] = yn
+        y = out
+    got = filters.sosfilt(sos, x, zi * x[0])
+    assert float(np.max(np.abs(got - y))) <= 1e-12 * float(np.max(np.abs(y)))
+
+
+def test_detrend_and_welch_match_scipy():
+    rng = np.random.default_rng(2)
+    v = np.sin(np.arange(9000) * 0.01) + 0.01 * np.arange(9000) + rng.standard_normal(9000)
+    np.testing.assert_allclose(
+        filters.detrend_linear(v), signal.detrend(v), rtol=0, atol=1e-12 * np.abs(v).max()
+    )
+    for n in (4096, 3001):
+        f_ref, p_ref = signal.welch(v, fs=1000.0, nperseg=n)
+        f, p = filters.welch(v, 1000.0, n)
+        np.testing.assert_allclose(f, f_ref, rtol=1e-15)
+        np.testing.assert_allclose(p, p_ref, rtol=0, atol=1e-13 * p_ref.max())
+
+
+def _rows(n=1500, seed=3):
+    rng = np.random.default_rng(seed)
+    t = np.arange(n) * 1e-3
+    v = 0.3 * np.sin(2 * np.pi * 0.7 * t) + 0.05 * np.sign(np.sin(2 * np.pi * 0.2 * t))
+    qdd = np.gradient(v, 1e-3)
+    tau = 0.02 * qdd + 0.1 * v + 0.3 * np.sign(v) + 0.05 + 0.01 * rng.standard_normal(n)
+    tau[::97] += 1.0  # spikes: the Huber weights matter
+    e = np.exp(-((np.abs(v) / 0.04) ** 2))
+    tau += 0.1 * np.sign(v) * e
+    return _Rows(np.arange(n), qdd, v, tau, 1e-8, 1e-4, 10.0, np.cumsum(v) * 1e-3)
+
+
+def test_fit_subsets_equals_one_fit_per_fold():
+    r = _rows()
+    X = _design(r, "stribeck", (0.04, 2.0))
+    nd = _noise_diag(r, X.shape[1])
+    block = np.arange(len(r.v)) * 5 // len(r.v)
+    masks = [block != f for f in range(5)] + [np.ones(len(r.v), bool)]
+    th, w = _fit_subsets(X, r.tau, masks, nd)
+    for m, th_f, w_f in zip(masks, th, w):
+        th_ref, w_ref = _fit(X[m], r.tau[m], nd)
+        np.testing.assert_allclose(th_f, th_ref, rtol=1e-9, atol=1e-12)
+        np.testing.assert_allclose(w_f[m], w_ref, rtol=1e-9, atol=1e-12)
+        assert np.all(w_f[~m] == 0)
+
+
+def test_best_shape_equals_least_squares_per_shape():
+    r = _rows(seed=4)
+    av = np.abs(r.v)
+    lo, hi = np.percentile(av, 1), np.percentile(av, 99)
+    best = None
+    for vs in np.geomspace(max(lo / 3, 1e-9), hi, 15):
+        for delta in (0.5, 1.0, 2.0):
+            X = _design(r, "stribeck", (vs, delta))
+            th = np.linalg.lstsq(X, r.tau, rcond=None)[0]
+            c = float(np.sum((X @ th - r.tau) ** 2))
+            if best is None or c < best[0]:
+                best = (c, (vs, delta))
+    vs, delta = _best_shape(r)
+    assert delta == best[1][1]
+    assert vs == pytest.approx(best[1][0], rel=1e-12)
+
+
+def test_bucket_pads_at_most_a_quarter():
+    for n in (1, 64, 65, 1000, 24841, 67901, 2**20 + 1):
+        b = bucket(n)
+        assert b >= n and (n <= 64 or b <= 1.25 * n + 1)
+
+
+def test_padded_simulation_and_sigma0_search_match_unpadded():
+    from fricjax.fuzzy import FuzzyParams, Triangular
+
+    nodes = np.array([-0.5, -0.05, 0.0, 0.05, 0.5])
+    lev = np.array([0.3, 0.4, 1.0, 0.4, 0.3])
+    s0 = 2e3
+    alpha = np.where(nodes != 0, -s0 * np.abs(nodes) / lev, 0.0)
+    p = FuzzyParams(nodes, alpha, s0, 0.05, Triangular())
+    t = np.arange(3001) * 1e-3
+    v = 0.02 * np.sin(2 * np.pi * 0.5 * t)
+    ref = np.asarray(simulate_fuzzy(p, v, 1e-3, 0.01))
+    np.testing.assert_allclose(simulate_fuzzy_np(p, v, 1e-3, 0.01), ref, rtol=0, atol=1e-12)
+    # sigma0 search: its curve at every sigma0 equals the direct simulation's RMS error
+    wins = [(400, 700), (1400, 1800), (2400, 2650)]
+    y = ref
+    s, err, curve = fit_sigma0(nodes, lev, 0.05, v, 1e-3, y, wins)
+    for sk, ek in curve[::17] + [(s, err)]:
+        ak = np.where(nodes != 0, -sk * np.abs(nodes) / lev, 0.0)
+        pk = FuzzyParams(nodes, ak, sk, 0.05, Triangular())
+        se, m = 0.0, 0
+        for a, b in wins:
+            z0 = np.clip((y[a] - 0.05 * v[a]) / sk, -lev.max() / sk, lev.max() / sk)
+            f = np.asarray(simulate_fuzzy(pk, v[a:b], 1e-3, z0))
+            se += float(np.sum((f - y[a:b]) ** 2))
+            m += b - a
+        assert ek == pytest.approx(np.sqrt(se / m), rel=1e-9, abs=1e-15)
+    assert s == pytest.approx(s0, rel=0.05)
