@@ -192,8 +192,11 @@ def _residual(u, pr: FuzzyProblem, cfg):
 def _lm_lin(u, pr, cfg):
     """Residual, cost, Gauss-Newton matrix and gradient at ``u`` (forward-mode Jacobian: one
     tangent per free parameter)."""
-    r = _residual(u, pr, cfg)
-    Jm = jax.jacfwd(_residual)(u, pr, cfg)
+
+    def push(t):  # one tangent; the primal comes with it (the residual traced once)
+        return jax.jvp(lambda x: _residual(x, pr, cfg), (u,), (t,))
+
+    r, Jm = jax.vmap(push, out_axes=(None, 1))(jnp.eye(u.shape[0], dtype=u.dtype))
     return r, r @ r, Jm.T @ Jm, Jm.T @ r
 
 
