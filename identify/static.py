@@ -170,6 +170,35 @@ def _linear_design(rows: Rows, vs, delta, fit_bias: bool, with_stribeck: bool = 
     return np.stack(cols, axis=1)
 
 
+def _grid_best(rows: Rows, fit_bias: bool, grid_vs, grid_d, y, sw):
+    """The ``(vs, delta)`` of the grid whose weighted linear least-squares fit (the columns of
+    :func:`_linear_design`, rows weighted by ``sw``) leaves the least squared residual, the
+    first in ``vs``-major order on a tie. All shapes at once: the two Stribeck columns'
+    residual after projecting out the fixed columns (their QR), a 2 x 2 solve per shape (the
+    same least-squares residual as a fit of all columns)."""
+    v = rows.v
+    pos, neg = (v > 0).astype(float), (v < 0).astype(float)
+    X = _linear_design(rows, 1.0, 1.0, fit_bias, True)
+    k = 2 if fit_bias else 3  # the Stribeck columns are k, k + 1
+    X0 = np.delete(X, [k, k + 1], axis=1) * sw[:, None]
+    Q, _ = np.linalg.qr(X0)
+    yw = y * sw
+    yp = yw - Q @ (Q.T @ yw)
+    cost = np.empty((len(grid_vs), len(grid_d)))
+    vs = np.asarray(grid_vs, float)
+    for j, delta in enumerate(grid_d):
+        e = np.stack([_basis(v, x, delta) for x in vs])  # (n_vs, n)
+        E = np.stack([pos * e * sw, -neg * e * sw], axis=-1)
+        E = E - Q[None] @ (Q.T[None] @ E)
+        A = np.swapaxes(E, 1, 2) @ E
+        b = np.swapaxes(E, 1, 2) @ yp
+        coef = np.linalg.pinv(A, hermitian=True) @ b[..., None]
+        res = yp[None, :] - (E @ coef)[..., 0]
+        cost[:, j] = np.sum(res * res, axis=1)
+    i = int(np.argmin(cost))
+    return grid_vs[i // len(grid_d)], grid_d[i % len(grid_d)]
+
+
 def _unpack_linear(th, vs, delta, fit_bias, bias_value):
     J = th[0]
     if fit_bias:
@@ -227,7 +256,6 @@ def fit_static(
         )
     sw = np.sqrt(rows.w)
     y = rows.tau if fit_bias else rows.tau - bias_value
-    best = None
     lo, hi = np.percentile(av, 1), np.percentile(av, 99)
     grid_vs = np.geomspace(max(lo / 3, 1e-12), hi, 25) if with_stribeck else [hi]
     grid_d = (0.5, 1.0, 1.5, 2.0, 3.0) if with_stribeck else (2.0,)
@@ -246,15 +274,24 @@ def fit_static(
         X[m, 1:] = sums[m, 1:] / cnt[m, None]
         return X
 
-    for vs in grid_vs:
-        for delta in grid_d:
-            X = design(vs, delta)
-            th, *_ = np.linalg.lstsq(X * sw[:, None], y * sw, rcond=None)
-            r = (X @ th - y) * sw
-            c = float(r @ r)
-            if best is None or c < best[0]:
-                best = (c, th, vs, delta)
-    _, th, vs0, d0 = best
+    def grid(swg):  # the shape of the least weighted squared residual, and its solution
+        if spread is None and with_stribeck:
+            vs, delta = _grid_best(rows, fit_bias, grid_vs, grid_d, y, swg)
+        else:
+            best = None
+            for vs in grid_vs:
+                for delta in grid_d:
+                    X = design(vs, delta)
+                    th, *_ = np.linalg.lstsq(X * swg[:, None], y * swg, rcond=None)
+                    r = (X @ th - y) * swg
+                    c = float(r @ r)
+                    if best is None or c < best[0]:
+                        best = (c, vs, delta)
+            _, vs, delta = best
+        X = design(vs, delta)
+        return np.linalg.lstsq(X * swg[:, None], y * swg, rcond=None)[0], vs, delta
+
+    th, vs0, d0 = grid(sw)
     hub = np.ones_like(sw)
     scale = 1.0
     if robust:
@@ -270,16 +307,7 @@ def fit_static(
             hub = hub_new
         r0 = X @ th - y
         scale = float(1.4826 * np.median(np.abs(r0 - np.median(r0)))) + 1e-300
-        swh = np.sqrt(rows.w * hub)
-        best = None
-        for vs in grid_vs:  # the grid again, with the robust weights
-            for delta in grid_d:
-                X = design(vs, delta)
-                th_g, *_ = np.linalg.lstsq(X * swh[:, None], y * swh, rcond=None)
-                c = float(np.sum((rows.w * hub) * (X @ th_g - y) ** 2))
-                if best is None or c < best[0]:
-                    best = (c, th_g, vs, delta)
-        _, th, vs0, d0 = best
+        th, vs0, d0 = grid(np.sqrt(rows.w * hub))  # the grid again, with the robust weights
     J0, b0, p0 = _unpack_linear(th, vs0, d0, fit_bias, bias_value)
     # unconstrained map around the start
     scale_f = max(abs(p0.fc_pos), abs(p0.fc_neg), abs(p0.fs_pos), abs(p0.fs_neg), 1e-12)

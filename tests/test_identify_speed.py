@@ -146,3 +146,27 @@ def test_padded_simulation_and_sigma0_search_match_unpadded():
             m += b - a
         assert ek == pytest.approx(np.sqrt(se / m), rel=1e-9, abs=1e-15)
     assert s == pytest.approx(s0, rel=0.05)
+
+
+@pytest.mark.parametrize("fit_bias", [True, False])
+def test_static_grid_equals_least_squares_per_shape(fit_bias):
+    from fricjax.identify.static import Rows, _grid_best, _linear_design
+
+    r = _rows(seed=5)
+    rng = np.random.default_rng(5)
+    rows = Rows(r.qdd, r.v, r.tau, rng.uniform(0.5, 2.0, len(r.v)))
+    sw = np.sqrt(rows.w)
+    y = rows.tau if fit_bias else rows.tau - 0.05
+    av = np.abs(rows.v)
+    grid_vs = np.geomspace(np.percentile(av, 1) / 3, np.percentile(av, 99), 25)
+    grid_d = (0.5, 1.0, 1.5, 2.0, 3.0)
+    best = None
+    for vs in grid_vs:
+        for delta in grid_d:
+            X = _linear_design(rows, vs, delta, fit_bias, True)
+            th = np.linalg.lstsq(X * sw[:, None], y * sw, rcond=None)[0]
+            c = float(np.sum(((X @ th - y) * sw) ** 2))
+            if best is None or c < best[0]:
+                best = (c, vs, delta)
+    vs, delta = _grid_best(rows, fit_bias, grid_vs, grid_d, y, sw)
+    assert (vs, delta) == (best[1], best[2])
