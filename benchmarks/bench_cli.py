@@ -9,7 +9,8 @@ and the warm run right after it reads the same cache. Reports the medians and th
 
 ``--identify``: issue 28's "identify in seconds" figure. ``fricjax identify`` on the EMPS log
 (``--position-unit m --effort-unit N``), one cold run into a new cache folder (the compilation,
-reported apart), then ``--repeats`` warm runs (fresh processes reading that cache), median;
+reported apart), then ``--repeats`` warm runs (fresh processes reading that cache), median
+of the wall time and of the process's CPU time (user + system);
 and, in one process, :func:`fricjax.identify.identify` called twice on the loaded log (the
 first call compiles or reads the cache, the second is the pipeline's own time with nothing
 left to compile). ``--baseline DIR``: the same on another source tree (e.g. ``git archive``
@@ -26,6 +27,7 @@ from __future__ import annotations
 import argparse
 import json
 import os
+import resource
 import statistics
 import subprocess
 import sys
@@ -62,12 +64,20 @@ def commands(out: Path) -> dict[str, list[str]]:
 
 
 def timed(cmd: list[str], env: dict, cwd=None) -> float:
+    return timed_cpu(cmd, env, cwd)[0]
+
+
+def timed_cpu(cmd: list[str], env: dict, cwd=None) -> tuple[float, float]:
+    """``(wall, cpu)`` seconds of a fresh process (cpu: its user + system time, less
+    sensitive to the other jobs on the machine than the wall time)."""
+    r0 = resource.getrusage(resource.RUSAGE_CHILDREN)
     t0 = time.perf_counter()
     done = subprocess.run(cmd, env=env, capture_output=True, text=True, cwd=cwd)
     dt = time.perf_counter() - t0
+    r1 = resource.getrusage(resource.RUSAGE_CHILDREN)
     if done.returncode != 0:
         raise SystemExit(f"{cmd[3:5]} failed (exit {done.returncode}): {done.stderr.strip()}")
-    return dt
+    return dt, (r1.ru_utime - r0.ru_utime) + (r1.ru_stime - r0.ru_stime)
 
 
 def load1() -> float:
@@ -108,13 +118,17 @@ def identify_warm(args) -> dict:
             print(f"{n:9s} cold (compiles, fills the cache) {cold:6.2f} s  load {load1():.2f}")
             res[f"{n}_cold_s"] = cold
         warm: dict[str, list[float]] = {n: [] for n in trees}
+        cpu: dict[str, list[float]] = {n: [] for n in trees}
         for r in range(args.repeats):
             for n in trees:
-                t = timed(cli(n), envs[n], tmp)
+                t, c = timed_cpu(cli(n), envs[n], tmp)
                 warm[n].append(t)
-                print(f"{n:9s} warm {r}: {t:6.2f} s  load {load1():.2f}", flush=True)
+                cpu[n].append(c)
+                line = f"{n:9s} warm {r}: {t:6.2f} s (cpu {c:5.2f} s)  load {load1():.2f}"
+                print(line, flush=True)
         for n in trees:
             res[f"{n}_warm_s"] = statistics.median(warm[n])
+            res[f"{n}_warm_cpu_s"] = statistics.median(cpu[n])
             done = subprocess.run(
                 [sys.executable, "-c", IN_PROCESS, str(EMPS)],
                 env=envs[n],
@@ -135,6 +149,7 @@ def identify_warm(args) -> dict:
             res[f"{n}_inertia"] = params["inertia"]
     if "baseline_warm_s" in res:
         res["warm_speedup"] = res["baseline_warm_s"] / res["this_warm_s"]
+        res["warm_cpu_speedup"] = res["baseline_warm_cpu_s"] / res["this_warm_cpu_s"]
     res["target_warm_s"] = 5.0
     res["load_avg_1min"] = load1()
     return res
