@@ -18,8 +18,11 @@ of an earlier commit, with ``fricjax/identify`` and ``fricjax/tune`` linked to i
 ``identify``/``tune``), each warm run of the two interleaved, so both see the same load. The
 1-minute load average is printed with every timing (the machine is shared).
 
+``--log PATH [--units rad,Nm]``: another log than EMPS (e.g. the built-in joint's
+``identification_experiment()`` written as CSV).
+
 Run: ``python benchmarks/bench_cli.py [--repeats 3]`` or
-``python benchmarks/bench_cli.py --identify [--repeats 5] [--baseline DIR]``.
+``python benchmarks/bench_cli.py --identify [--repeats 5] [--baseline DIR] [--log PATH]``.
 """
 
 from __future__ import annotations
@@ -37,14 +40,13 @@ from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
 EMPS = ROOT / "tests" / "data" / "emps" / "emps_estimation.csv"
-EMPS_UNITS = ["--position-unit", "m", "--effort-unit", "N"]
 
 IN_PROCESS = """
 import json, sys, time
 t0 = time.perf_counter()
 from fricjax.identify import identify, load_log
 t_import = time.perf_counter() - t0
-log = load_log(sys.argv[1], position_unit="m", effort_unit="N")
+log = load_log(sys.argv[1], position_unit=sys.argv[2], effort_unit=sys.argv[3])
 out = {"import_s": t_import}
 for k in ("first_s", "second_s"):
     t0 = time.perf_counter()
@@ -95,7 +97,9 @@ def identify_warm(args) -> dict:
     trees = {"this": None}
     if args.baseline:
         trees = {"baseline": Path(args.baseline).resolve(), "this": None}
-    res: dict[str, float] = {"rows": sum(1 for _ in open(EMPS)) - 1}
+    log_path = Path(args.log).resolve() if args.log else EMPS
+    pu, eu = args.units.split(",") if args.log else ("m", "N")
+    res: dict[str, float] = {"rows": sum(1 for _ in open(log_path)) - 1}
     with tempfile.TemporaryDirectory() as tmp:
         tmp = Path(tmp)
 
@@ -105,8 +109,11 @@ def identify_warm(args) -> dict:
                 "-m",
                 "fricjax.app.cli",
                 "identify",
-                str(EMPS),
-                *EMPS_UNITS,
+                str(log_path),
+                "--position-unit",
+                pu,
+                "--effort-unit",
+                eu,
                 "--no-progress",
                 "--out",
                 str(tmp / f"{name}.json"),
@@ -130,7 +137,7 @@ def identify_warm(args) -> dict:
             res[f"{n}_warm_s"] = statistics.median(warm[n])
             res[f"{n}_warm_cpu_s"] = statistics.median(cpu[n])
             done = subprocess.run(
-                [sys.executable, "-c", IN_PROCESS, str(EMPS)],
+                [sys.executable, "-c", IN_PROCESS, str(log_path), pu, eu],
                 env=envs[n],
                 cwd=tmp,
                 capture_output=True,
@@ -160,6 +167,8 @@ def main(argv=None):
     ap.add_argument("--repeats", type=int, default=3)
     ap.add_argument("--identify", action="store_true", help="identify's warm time (issue 28)")
     ap.add_argument("--baseline", metavar="DIR", help="with --identify: a tree to compare with")
+    ap.add_argument("--log", help="with --identify: another log (CSV) instead of EMPS")
+    ap.add_argument("--units", default="rad,Nm", help="with --log: position,effort units")
     args = ap.parse_args(argv)
     if args.identify:
         res = identify_warm(args)

@@ -41,6 +41,7 @@ import numpy as np
 
 from fricjax.errors import DataError
 
+from ._blas import single_threaded
 from .log import Log
 from .prepare import butter_filtfilt, huber_weights
 
@@ -193,10 +194,16 @@ def _design(r: _Rows, model: str, shape=None, order: int = 0):
     cols = [r.qdd, v, np.sign(v), np.ones_like(v)]
     if model == "stribeck":
         vs, delta = shape
-        e = np.exp(-((np.abs(v) / vs) ** delta))
+        e = _flush(np.exp(-((np.abs(v) / vs) ** delta)))
         cols += [(v > 0) * e, -1.0 * (v < 0) * e]
     X = np.stack(cols, axis=1)
     return np.concatenate([X, load_columns(r.q, order)], axis=1) if order else X
+
+
+def _flush(x):
+    """``x`` with its subnormal entries (below 2.2e-308 in magnitude) set to 0: arithmetic on
+    them is ~100x slower (a Stribeck column far beyond ``vs``), and as 0 they change no sum."""
+    return np.where(np.abs(x) < np.finfo(float).tiny, 0.0, x)
 
 
 def _solve(X, y, w, noise_diag):
@@ -236,8 +243,12 @@ def _fit_subsets(X, y, masks, noise_diag, iters=30):
     ``(theta (F, p), weights (F, n))`` (weights 0 outside the subset)."""
     M = np.asarray(masks, bool)
     n, p = X.shape
+    # subnormal numbers (a Stribeck column far beyond vs: exp(-(|v|/vs)^delta) < 1e-308, or
+    # its square) make the products below ~100x slower; as 0 they change no sum here
+    X = _flush(X)
     iu, ju = np.triu_indices(p)
-    P = X[:, iu] * X[:, ju]  # (n, p (p + 1) / 2): the rows' outer products, upper triangle
+    # (n, p (p + 1) / 2): the rows' outer products, upper triangle
+    P = _flush(X[:, iu] * X[:, ju])
     Xy = X * y[:, None]
     XT = np.ascontiguousarray(X.T)
     D = np.diag(noise_diag)
@@ -291,7 +302,7 @@ def _best_shape(r: _Rows):
     de = np.array([x[1] for x in shapes])[:, None]
     Q, _ = np.linalg.qr(_design(r, "coulomb-viscous"))
     y = r.tau - Q @ (Q.T @ r.tau)
-    e = np.exp(-((av[None, :] / vs) ** de))  # (shapes, n)
+    e = _flush(np.exp(-((av[None, :] / vs) ** de)))  # (shapes, n)
     E = np.stack([(r.v > 0) * e, -1.0 * (r.v < 0) * e], axis=-1)  # (shapes, n, 2)
     E = E - Q[None] @ (Q.T[None] @ E)
     A = np.swapaxes(E, 1, 2) @ E
@@ -308,6 +319,7 @@ def _trimmed_rms(res, trim=0.01):
     return float(np.sqrt(np.mean(keep**2)))
 
 
+@single_threaded
 def fit_inertia(
     log: Log,
     *,

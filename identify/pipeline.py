@@ -14,6 +14,7 @@ import numpy as np
 
 from fricjax.errors import DataError
 
+from ._blas import single_threaded
 from .dynamic import (
     DynamicFit,
     auto_nodes,
@@ -83,6 +84,7 @@ def _rows(prep: Prepared, segments, reversals, v_min):
     return Rows(*(np.concatenate([np.asarray(p[i], float) for p in parts]) for i in range(4)))
 
 
+@single_threaded
 def identify(
     log,
     *,

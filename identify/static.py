@@ -110,10 +110,13 @@ class StaticFit(NamedTuple):
 
 
 def _basis(v, vs, delta):
-    """``exp(-(|v|/vs)^delta)`` (without overflow at a large ``delta``)."""
+    """``exp(-(|v|/vs)^delta)`` (without overflow at a large ``delta``; values below the
+    smallest normal double as 0)."""
     av = np.abs(np.asarray(v, float)) / float(vs)
     z = float(delta) * np.log(np.maximum(av, 1e-300))
-    return np.where(av > 0, np.exp(-np.exp(np.minimum(z, 700.0))), 1.0)
+    e = np.where(av > 0, np.exp(-np.exp(np.minimum(z, 700.0))), 1.0)
+    # subnormal values (below 2.2e-308) as 0: arithmetic on them is ~100x slower
+    return np.where(e < np.finfo(float).tiny, 0.0, e)
 
 
 def degenerate_stribeck(p: StribeckParams, delta_max: float = 10.0) -> list:
