@@ -23,6 +23,8 @@ import numpy as np
 from fricjax.friction import exp_step
 from fricjax.fuzzy import FuzzyParams, Triangular, memberships
 
+from .padding import bucket, pad
+
 
 def auto_nodes(v_lo: float, v_hi: float, per_decade: int = 4, symmetric: bool = True):
     """Node velocities ``(n,)``: 0 and ``+-`` log-spaced speeds from ``v_lo`` to ``v_hi``
@@ -49,23 +51,6 @@ def simulate_fuzzy(p: FuzzyParams, v, dt, z0=0.0):
     _, zs = jax.lax.scan(body, jnp.asarray(z0, dtype=v.dtype), (vm, a, dts))
     z = jnp.concatenate([jnp.asarray(z0, dtype=v.dtype)[None], zs])
     return p.sigma0 * z + p.d0 * v
-
-
-def bucket(n: int) -> int:
-    """A padded length for ``n`` samples: the next multiple of a quarter of the power of two
-    below ``n`` (at least 64), so logs of similar lengths share one compiled program (at most
-    25% padding; padded samples carry zero weight)."""
-    n = max(int(n), 1)
-    if n <= 64:
-        return 64
-    step = 2 ** (int(np.floor(np.log2(n))) - 2)
-    return int(-(-n // step) * step)
-
-
-def _pad(x, n: int, value: float = 0.0):
-    """``x`` ``(m,)`` padded with ``value`` to ``(n,)`` (numpy, float64)."""
-    x = np.asarray(x, float)
-    return np.concatenate([x, np.full(n - len(x), value)])
 
 
 class DynamicFit(NamedTuple):
@@ -127,7 +112,7 @@ def fuzzy_problem(
         vk, fk, wk = (np.asarray(x, float) for x in steady)
         K = max(8, 2 ** int(np.ceil(np.log2(max(len(vk), 1)))))
         # zero-padded (v = 0, F = 0, no weight): the model's steady state is 0 there
-        vk, fk, swk = _pad(vk, K), _pad(fk, K), _pad(np.sqrt(wk / wtot), K)
+        vk, fk, swk = pad(vk, K), pad(fk, K), pad(np.sqrt(wk / wtot), K)
     anc = np.ones_like(nodes) if anchor is None else np.where(nz, anchor, 1.0)
     # numpy leaves: jit takes them as they are (jnp.asarray would compile a program per shape)
     pr = FuzzyProblem(
@@ -138,10 +123,10 @@ def fuzzy_problem(
                 nz,
                 np.where(nz, levels0, 1.0),
                 anc,
-                _pad(v, M),
-                _pad(dts, M - 1, float(dts[-1]) if len(dts) else 1.0),
-                _pad(target, M),
-                _pad(np.sqrt(weight / wtot), M),
+                pad(v, M),
+                pad(dts, M - 1, float(dts[-1]) if len(dts) else 1.0),
+                pad(target, M),
+                pad(np.sqrt(weight / wtot), M),
                 z0,
                 float(sigma0),
                 float(d00),
@@ -241,8 +226,8 @@ def simulate_fuzzy_np(p: FuzzyParams, v, dt, z0=0.0) -> np.ndarray:
         np.asarray(p.alpha, float),
         np.asarray(p.sigma0, float),
         np.asarray(p.d0, float),
-        _pad(v, M),
-        _pad(dts, M - 1, float(dts[-1]) if len(dts) else 1.0),
+        pad(v, M),
+        pad(dts, M - 1, float(dts[-1]) if len(dts) else 1.0),
         np.asarray(z0, float),
         p.membership,
     )

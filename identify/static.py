@@ -347,7 +347,7 @@ def fit_static(
 
 class _StaticData(NamedTuple):
     """The data of the static L-BFGS fit (a pytree of arrays, rows padded to a
-    :func:`fricjax.identify.dynamic.bucket` length with zero weight): the start ``base``
+    :func:`fricjax.identify.padding.bucket` length with zero weight): the start ``base``
     ``(7,)`` of ``J, fc+, fc-, fs+, fs-, vs, delta``, the scales of ``fv`` and ``bias``, the
     Huber threshold ``kh``, the rows, and the hunting segments' velocity samples ``sv`` with
     their row index ``ri`` (empty without)."""
@@ -372,7 +372,7 @@ class _StaticData(NamedTuple):
 
 
 def _static_data(rows, spread, pos0, b0, b_scale, fv_scale, vs0, d0, bias_value, kh):
-    from .dynamic import bucket
+    from .padding import bucket
 
     n = len(rows.v)
     N = bucket(n)
