@@ -15,6 +15,7 @@ from __future__ import annotations
 
 import contextlib
 import ctypes
+import functools
 import glob
 import os
 
@@ -68,7 +69,6 @@ def one_thread():
 
 def single_threaded(fn):
     """``fn`` run inside :func:`one_thread` (a decorator)."""
-    import functools
 
     @functools.wraps(fn)
     def wrapper(*args, **kwargs):

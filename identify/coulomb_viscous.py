@@ -6,7 +6,12 @@ Units: N m, N m s/rad (N, N s/m for a prismatic axis)."""
 
 from __future__ import annotations
 
+import jax.numpy as jnp
 import numpy as np
+
+from fricjax.errors import DataError, message
+from fricjax.friction import StribeckParams
+from fricjax.fuzzy import fuzzy_from_stribeck, stribeck_level
 
 
 def fit_coulomb_viscous(velocity, friction):
@@ -16,8 +21,6 @@ def fit_coulomb_viscous(velocity, friction):
     f = np.asarray(friction, float)
     pos, neg = v > 0, v < 0
     if not pos.any() or not neg.any():
-        from fricjax.errors import DataError, message
-
         raise DataError(
             message(
                 "--model coulomb-viscous",
@@ -33,10 +36,6 @@ def fit_coulomb_viscous(velocity, friction):
 
 def apply_coulomb_viscous(params: dict) -> dict:
     """``params`` with the Stribeck block and fuzzy levels of the Coulomb + viscous fit."""
-    import jax.numpy as jnp
-
-    from fricjax.friction import StribeckParams
-    from fricjax.fuzzy import fuzzy_from_stribeck, stribeck_level
 
     segs = (params.get("quality") or {}).get("segments") or []
     fcp, fcn, fv = fit_coulomb_viscous([g["velocity"] for g in segs], [g["friction"] for g in segs])

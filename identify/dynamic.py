@@ -20,8 +20,9 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
+from fricjax.errors import ParameterError, message
 from fricjax.friction import exp_step
-from fricjax.fuzzy import FuzzyParams, Triangular, memberships
+from fricjax.fuzzy import FuzzyParams, Triangular, fuzzy_steady_state, memberships
 
 from .padding import bucket, pad
 
@@ -165,7 +166,6 @@ def _fuzzy_params(pr: FuzzyProblem, u, cfg, xp=jnp):
 def _residual(u, pr: FuzzyProblem, cfg):
     """Weighted residual of the dynamic fit: eq. 9 simulated over the log against the measured
     friction, then the Stribeck data against the model's steady state; ``(M + K,)``."""
-    from fricjax.fuzzy import fuzzy_steady_state
 
     p, _ = _fuzzy_params(pr, u, cfg)
     r = pr.sw * (simulate_fuzzy(p, pr.v, pr.dts, pr.z0) - pr.target)
@@ -276,8 +276,6 @@ def fit_fuzzy(
     the covariance of ``d0`` takes one tangent).
     """
     if method not in ("lm", "lbfgs"):
-        from fricjax.errors import ParameterError, message
-
         raise ParameterError(message("method", "'lm' or 'lbfgs'", method, "pass one of them"))
     membership = Triangular() if membership is None else membership
     nodes = np.asarray(nodes, float)

@@ -20,11 +20,14 @@ filled file is a log for ``fricjax identify`` (which reads ``t, q, tau``).
 
 from __future__ import annotations
 
+from pathlib import Path
 from typing import NamedTuple
 
 import numpy as np
 
 from fricjax.errors import ParameterError, message, require_positive
+from fricjax.io import write_atomic
+from fricjax.reference import paper_reference
 
 
 class Experiment(NamedTuple):
@@ -121,8 +124,6 @@ def identification_experiment(
     add(q, qd, qdd, 0)
     # 2. the paper's trajectory (amplitude scaled so its excursion stays within the travel)
     if paper:
-        from fricjax.reference import paper_reference
-
         ref = paper_reference(dt)
         q1 = np.asarray(ref.q) - float(ref.q[0])
         A = min(1.0, 0.95 * travel / float(np.max(np.abs(q1))))
@@ -164,9 +165,6 @@ def identification_experiment(
 def write_reference(path, exp: Experiment) -> None:
     """Write ``exp`` as CSV (``.csv``: columns ``t,q_ref,qd_ref,qdd_ref,q,tau``, the last two
     empty) or NPZ (``.npz``: ``q``, ``tau`` NaN), atomically."""
-    from pathlib import Path
-
-    from fricjax.io import write_atomic
 
     def write(tmp):
         if Path(path).suffix.lower() == ".npz":

@@ -39,7 +39,7 @@ from typing import NamedTuple
 
 import numpy as np
 
-from fricjax.errors import DataError
+from fricjax.errors import DataError, ParameterError, message
 
 from ._blas import single_threaded
 from .log import Log
@@ -100,7 +100,6 @@ class _Rows(NamedTuple):
 def parse_load(text) -> int | None:
     """``--load``: ``"auto"`` -> None (chosen by held-out error), ``"none"`` -> 0, ``"gravity"``
     -> 1, ``"fourier:N"`` -> ``N`` (harmonics 1..N of one revolution, N in 1..36)."""
-    from fricjax.errors import ParameterError, message
 
     if text is None or text == "auto":
         return None

@@ -32,8 +32,8 @@ from typing import NamedTuple
 
 import numpy as np
 
-from fricjax.errors import DataError, message
-from fricjax.io import NonNumeric, frame_columns, read_csv
+from fricjax.errors import DataError, FricjaxTypeError, message
+from fricjax.io import MAX_ROWS, NonNumeric, frame_columns, read_csv
 
 POSITION_UNITS = {"rad": 1.0, "deg": np.pi / 180.0, "m": 1.0}
 EFFORT_UNITS = ("Nm", "N")
@@ -142,7 +142,6 @@ def _parse_columns(columns) -> dict:
 
 def _read_npz(path: Path) -> dict:
     """The 1-D real arrays of an ``.npz`` (a zip of ``.npy``); anything else is one line."""
-    from fricjax.io import MAX_ROWS
 
     with open(path, "rb") as f:
         magic = f.read(4)
@@ -260,8 +259,6 @@ def load_log(
         name = "<DataFrame>"
         raw = frame_columns(source, name)
     else:
-        from fricjax.errors import FricjaxTypeError
-
         raise FricjaxTypeError(
             message(
                 "log",

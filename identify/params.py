@@ -5,7 +5,12 @@ its fields are documented in ``docs/identify.md``.
 
 from __future__ import annotations
 
+import jax.numpy as jnp
+
 from fricjax import formats
+from fricjax.friction import LuGreParams, StribeckParams
+from fricjax.fuzzy import FuzzyParams, Gaussian, Triangular
+from fricjax.plant import Joint, PositionLoad
 
 FORMAT = formats.tag("params")
 
@@ -19,7 +24,6 @@ def load_params(path, what: str = "params") -> dict:
 
 def params_to_stribeck(params: dict):
     """:class:`fricjax.friction.StribeckParams` of the static map."""
-    from fricjax.friction import StribeckParams
 
     s = params["stribeck"]
     return StribeckParams(*(float(s[k]) for k in StribeckParams._fields))
@@ -28,16 +32,12 @@ def params_to_stribeck(params: dict):
 def params_to_lugre(params: dict, sigma1: float = 0.0):
     """:class:`fricjax.friction.LuGreParams`: the static map with the fitted ``sigma0``
     (``sigma1`` is not identified; 0 by default). Its steady state is the static map."""
-    from fricjax.friction import LuGreParams
 
     return LuGreParams(params_to_stribeck(params), float(params["sigma0"]), float(sigma1))
 
 
 def params_to_fuzzy(params: dict):
     """:class:`fricjax.fuzzy.FuzzyParams` of the fitted eq. 9 model."""
-    import jax.numpy as jnp
-
-    from fricjax.fuzzy import FuzzyParams, Gaussian, Triangular
 
     f = params["fuzzy"]
     m = f.get("membership", "triangular")
@@ -58,7 +58,6 @@ def params_to_joint(params: dict, *, model: str = "lugre", **overrides):
     ``model``: ``"lugre"`` (static map + ``sigma0``), ``"stribeck"`` (static map) or ``"fuzzy"``
     (the eq. 9 model). ``overrides`` replace any other field of ``Joint`` (limits, sensor...).
     """
-    from fricjax.plant import Joint
 
     fr = {"lugre": params_to_lugre, "stribeck": params_to_stribeck, "fuzzy": params_to_fuzzy}[
         model
@@ -74,7 +73,6 @@ def params_to_joint(params: dict, *, model: str = "lugre", **overrides):
 def params_to_load(params: dict):
     """:class:`fricjax.plant.PositionLoad` of the params ``"load"`` block, None where there is
     none (``order`` 0, or a file written before the block existed)."""
-    from fricjax.plant import PositionLoad
 
     ld = params.get("load") or {}
     if not ld.get("order"):

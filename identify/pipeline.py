@@ -12,7 +12,8 @@ from typing import NamedTuple
 
 import numpy as np
 
-from fricjax.errors import DataError
+from fricjax.errors import DataError, ParameterError, message
+from fricjax.fuzzy import Triangular, fuzzy_steady_state
 
 from ._blas import single_threaded
 from .dynamic import (
@@ -207,7 +208,6 @@ def identify(
 def _check_options(inertia, steady_constraint, steady_source):
     """Refuse an unknown ``inertia``, ``steady_constraint`` or ``steady_source`` before any
     fit (one line naming the option, :class:`fricjax.errors.ParameterError`)."""
-    from fricjax.errors import ParameterError, message
 
     if isinstance(inertia, str) and inertia not in ("cv", "joint"):
         raise ParameterError(
@@ -645,7 +645,6 @@ def fuzzy_steady_np(p, v):
     triangular memberships: ``alpha(v)`` is the linear interpolation of ``alpha_i`` over the
     sorted nodes, flat outside; ``F_ss = -sigma0 v / alpha(v) + d0 v``, 0 where ``alpha = 0``.
     ``v`` ``(m,)`` [rad/s]; returns ``(m,)`` [N m]."""
-    from fricjax.fuzzy import Triangular, fuzzy_steady_state
 
     if not isinstance(p.membership, Triangular):
         return np.asarray(fuzzy_steady_state(p, v))

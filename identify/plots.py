@@ -7,6 +7,9 @@ from pathlib import Path
 
 import numpy as np
 
+from fricjax.friction import stribeck
+from fricjax.io import save_figure_atomic
+
 
 def save_plots(res, folder) -> list[Path]:
     """Write ``stribeck.png``, ``dahl.png``, ``friction.png``, ``residuals.png`` into ``folder``
@@ -15,9 +18,6 @@ def save_plots(res, folder) -> list[Path]:
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
-
-    from fricjax.friction import stribeck
-    from fricjax.io import save_figure_atomic
 
     folder = Path(folder)
     u = res.log.info["units"]

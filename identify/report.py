@@ -6,9 +6,10 @@ from __future__ import annotations
 
 import math
 
+from fricjax.drivespec import units
+
 
 def _units(params: dict) -> dict:
-    from fricjax.drivespec import units
 
     return units(params.get("kind", "revolute"))
 

@@ -23,7 +23,7 @@ import numpy as np
 import optax
 
 from fricjax.errors import DataError
-from fricjax.friction import StribeckParams
+from fricjax.friction import StribeckParams, stribeck
 
 from .log import Log
 from .prepare import butter_filtfilt, huber_weights
@@ -217,7 +217,6 @@ def _unpack_linear(th, vs, delta, fit_bias, bias_value):
 
 def model_effort(J, b, p: StribeckParams, qdd, v):
     """``J qdd + F(v) + b`` with the Stribeck map ``p`` (jax), shape of ``v``."""
-    from fricjax.friction import stribeck
 
     return J * qdd + stribeck(p, v) + b
 
@@ -418,7 +417,6 @@ def _static_loss(cfg):
     """``(u, data) -> loss`` of the static fit for ``cfg = (fit_bias, with_stribeck, robust,
     spread)``: the weighted mean of squares (or Huber's rho with ``robust``) of the effort
     residual. One function per configuration, so the optimizer is compiled once for it."""
-    from fricjax.friction import stribeck
 
     robust, has_spread = cfg[2], cfg[3]
 

@@ -11,7 +11,13 @@ from __future__ import annotations
 
 from typing import NamedTuple
 
+import jax
+import jax.numpy as jnp
 import numpy as np
+
+from fricjax.plant import paper_joint, total_inertia
+from fricjax.reference import Reference, constant_velocity, reversals
+from fricjax.simulate import Controller, simulate
 
 
 def identification_reference(
@@ -30,7 +36,6 @@ def identification_reference(
     inertia excitation of :mod:`fricjax.identify.experiment`), holds at ``+s, -s`` for each
     speed in ``speeds`` (rad/s), then optional small reversals of ``reversal_amplitude`` rad.
     Returns a :class:`fricjax.reference.Reference`."""
-    from fricjax.reference import Reference, constant_velocity, reversals
 
     vel = []
     for s in speeds:
@@ -67,9 +72,6 @@ class PIDGains(NamedTuple):
 def pid():
     """A PID position controller in the :class:`fricjax.simulate.Controller` protocol:
     ``tau = -kp e - kd e_dot - ki int(e)``, ``e = q - q_ref``; state: the integral of ``e``."""
-    import jax.numpy as jnp
-
-    from fricjax.simulate import Controller
 
     def init(gains, obs0):
         return jnp.zeros(())
@@ -106,10 +108,6 @@ def identification_experiment(
     position [rad], commanded torque [N m]); ``truth`` a dict with the joint, its total inertia,
     the true friction parameters and the trajectory.
     """
-    import jax
-
-    from fricjax.plant import paper_joint, total_inertia
-    from fricjax.simulate import simulate
 
     if joint is None:
         joint = paper_joint()

@@ -9,12 +9,33 @@ the main entry point); outputs are written atomically, so a failure leaves no pa
 from __future__ import annotations
 
 import json
+import math
 import sys
+
+import numpy as np
+
+from fricjax import formats
+from fricjax.app.cliargs import (
+    checked,
+    input_file,
+    number,
+    number_list,
+    output_dir,
+    output_file,
+)
+from fricjax.drivespec import drive_from_log, drive_to_json, motion_of
+from fricjax.errors import DataError, SpecError, message
+from fricjax.identify.coulomb_viscous import apply_coulomb_viscous
+from fricjax.identify.inertia import parse_load
+from fricjax.identify.log import _parse_columns, load_log
+from fricjax.identify.pipeline import identify
+from fricjax.identify.plots import save_plots
+from fricjax.identify.report import summary_lines, warning_lines
+from fricjax.io import read_csv, to_jsonable
 
 
 def _inertia_arg(text: str):
     """``--inertia``: ``cv``, ``joint`` or a known inertia (a positive number)."""
-    from fricjax.app.cliargs import number
 
     t = text.strip()
     if t in ("cv", "joint"):
@@ -24,14 +45,6 @@ def _inertia_arg(text: str):
 
 def register(subparsers) -> None:
     """Add the ``identify`` subcommand to an ``argparse`` subparsers object."""
-    from fricjax.app.cliargs import (
-        checked,
-        input_file,
-        number,
-        number_list,
-        output_dir,
-        output_file,
-    )
 
     p = subparsers.add_parser(
         "identify",
@@ -146,8 +159,6 @@ def register(subparsers) -> None:
 
 def _load(text):
     """``--load``: auto, none, gravity or fourier:N (checked by ``parse_load``)."""
-    from fricjax.errors import SpecError
-    from fricjax.identify.inertia import parse_load
 
     try:
         parse_load(text)
@@ -158,9 +169,6 @@ def _load(text):
 
 def _segments(text):
     """``[(t0, t1), ...]`` [s] from ``"t0:t1,t0:t1"`` (each finite, ``t0 < t1``)."""
-    import math
-
-    from fricjax.errors import SpecError, message
 
     out = []
     for part in text.split(","):
@@ -183,11 +191,6 @@ def _segments(text):
 
 def run(args) -> int:
     """Run the identification described by parsed ``args``; returns 0."""
-    from fricjax import formats
-    from fricjax.errors import SpecError, message
-    from fricjax.identify.log import load_log
-    from fricjax.identify.pipeline import identify
-    from fricjax.io import to_jsonable
 
     segments = args.segments
     log = load_log(
@@ -228,21 +231,16 @@ def run(args) -> int:
         progress=not args.no_progress,
     )
     if args.model == "coulomb-viscous":
-        from fricjax.identify.coulomb_viscous import apply_coulomb_viscous
-
         apply_coulomb_viscous(res.params)
     _add_drive_and_reference(
         res.params, log, args.log, args.position_unit == "deg", columns=args.columns
     )
     if args.plots:
-        from fricjax.identify.plots import save_plots
-
         save_plots(res, args.plots)
     if args.out:
         formats.write("params", args.out, res.params)
     else:
         print(json.dumps(to_jsonable(res.params), indent=2))
-    from fricjax.identify.report import summary_lines, warning_lines
 
     for line in summary_lines(res.params):
         print(f"fricjax identify: {line}", file=sys.stderr)
@@ -257,18 +255,11 @@ def _add_drive_and_reference(params: dict, log, path, deg: bool = False, columns
     """Put what the log shows of its drive (``"drive"``, :func:`fricjax.drivespec.drive_from_log`)
     and its ``q_ref`` column, if any (``"reference"``: ``{"dt", "q"}`` on the log's grid), into
     ``params``."""
-    import numpy as np
-
-    from fricjax.drivespec import drive_from_log, drive_to_json
 
     spec, notes = drive_from_log(log.t, log.q, log.tau, log.kind)
     params["drive"] = drive_to_json(spec, notes)
-    from fricjax.drivespec import motion_of
 
     params["motion"] = motion_of(log.q, log.dt)
-    from fricjax.errors import DataError
-    from fricjax.identify.log import _parse_columns
-    from fricjax.io import read_csv
 
     tcol = log.info.get("columns", {}).get("t", "t")
     rcol = _parse_columns(columns).get("q_ref", "q_ref")
