@@ -7,6 +7,7 @@ uncertainty box) -> params JSON (:func:`load_params`, :func:`params_to_joint`). 
 ``docs/identify.md``.
 """
 
+from .assemble import uncertainty_box
 from .dynamic import (
     DynamicFit,
     auto_nodes,
@@ -29,7 +30,7 @@ from .params import (
     params_to_lugre,
     params_to_stribeck,
 )
-from .pipeline import Identification, identify, uncertainty_box
+from .pipeline import Identification, identify
 from .prepare import (
     Prepared,
     Reversal,

@@ -13,22 +13,20 @@ from typing import NamedTuple
 import numpy as np
 
 from fricjax.errors import DataError, ParameterError, message
-from fricjax.fuzzy import Triangular, fuzzy_steady_state
 
 from ._blas import single_threaded
+from .assemble import Assembly, assemble, uncertainty_box
 from .dynamic import (
     DynamicFit,
     auto_nodes,
     effective_samples,
     fit_fuzzy,
     fit_sigma0,
-    profile_halfwidth,
     refine_nodes,
     simulate_fuzzy_np,
 )
 from .inertia import InertiaFit, fit_inertia
 from .log import Log, check_effort, load_log
-from .params import FORMAT
 from .prepare import (
     Prepared,
     Segment,
@@ -39,7 +37,7 @@ from .prepare import (
     prepare,
     segment_stats,
 )
-from .static import Rows, StaticFit, _stribeck_np, fit_static
+from .static import Rows, StaticFit, fit_static
 
 
 class Identification(NamedTuple):
@@ -141,7 +139,7 @@ def identify(
 
     Steps: :func:`_inertia_and_prepare` (J, load, filter), :func:`_static_step` (segments,
     reversals, the static map), :func:`_dynamic_step` (nodes, sigma0, the fuzzy fit), then
-    :func:`_assemble` and :func:`_finish` (the params dict).
+    :func:`assemble` and :func:`_finish` (the params dict).
     """
     if not isinstance(log, Log):
         log = load_log(log, **load_kwargs)
@@ -198,7 +196,7 @@ def identify(
         ),
         tau_load,
     )
-    params = _finish(_assemble(parts), parts, st_step, ifit, load_block)
+    params = _finish(assemble(parts), parts, st_step, ifit, load_block)
     return Identification(
         *(log, prep, parts.segs, parts.revs, parts.static, parts.sdata, parts.s0),
         *(dyn_step.curve, dyn, parts.f_meas, f_model, params, ifit),
@@ -589,48 +587,6 @@ def _z0(dyn, f_meas, prep):
     return float(np.clip((f_meas[0] - p.d0 * prep.qd[0]) / p.sigma0, -zmax, zmax))
 
 
-def _quality(y, yhat):
-    r = y - yhat
-    return {
-        "rmse": float(np.sqrt(np.mean(r**2))),
-        "r2": float(1 - np.sum(r**2) / max(np.sum((y - np.mean(y)) ** 2), 1e-300)),
-        "samples": int(len(y)),
-    }
-
-
-def uncertainty_box(sigma0, sigma0_curve, n_eff_sigma0, d0, d0_halfwidth):
-    """The mismatch box ``(dsigma0, dd0)`` for the LMI: 95% confidence half-widths.
-
-    ``dsigma0`` [N m/rad]: profile-likelihood interval of ``sigma0`` from its error curve on
-    the reversals (:func:`profile_halfwidth`, with ``n_eff_sigma0`` independent samples), the
-    larger side; ``dd0`` [N m s/rad]: the Gauss-Newton half-width of ``d0`` from the dynamic
-    fit (``d0_halfwidth``). Both absolute (not divided by ``J``), as
-    :func:`fricjax.design.loop_model.loop_vertices` and ``fricjax synthesize`` take them, and
-    bounded
-    by the estimate itself (``sigma0 - dsigma0 >= 0``, ``d0 - dd0 >= 0``: the box keeps the
-    model physical); a curve that stays flat to the grid's end (``sigma0`` not identifiable)
-    gives the bound. Returns a dict with ``dsigma0``, ``dd0`` (``dsigma0`` absent when
-    ``sigma0`` was given, not fitted), the interval, the flags and the method.
-    """
-    out = {}
-    if sigma0_curve:
-        lo, hi, bounded = profile_halfwidth(sigma0_curve, n_eff_sigma0)
-        ds = max(sigma0 - lo, hi - sigma0)
-        out["dsigma0"] = float(min(ds, sigma0)) if bounded else float(sigma0)
-        out["sigma0_interval"] = [float(lo), float(hi)]
-        out["sigma0_identifiable"] = bool(bounded)
-        out["n_eff_reversals"] = float(n_eff_sigma0)
-    dd = float(d0_halfwidth)
-    out["dd0"] = float(min(dd, d0)) if np.isfinite(dd) else float(d0)
-    out["d0_halfwidth"] = dd if np.isfinite(dd) else None
-    out["method"] = (
-        "95% confidence half-widths, absolute (not divided by J): sigma0 by profile "
-        "likelihood on the reversals, d0 by Gauss-Newton on the dynamic fit, both with the "
-        "effective sample count of the correlated residual; each bounded by its estimate"
-    )
-    return out
-
-
 def stribeck_decay(v, vs, delta):
     """``exp(-(|v|/vs)^delta)`` in numpy without overflow: as ``exp(-exp(delta log(|v|/vs)))``
     with the exponent clipped at 700 (where the decay is 0 to double precision anyway); 1 at
@@ -638,20 +594,6 @@ def stribeck_decay(v, vs, delta):
     av = np.abs(np.asarray(v, float)) / float(vs)
     z = float(delta) * np.log(np.maximum(av, 1e-300))
     return np.where(av > 0, np.exp(-np.exp(np.minimum(z, 700.0))), 1.0)
-
-
-def fuzzy_steady_np(p, v):
-    """Steady state of eq. 9 (:func:`fricjax.fuzzy.fuzzy_steady_state`) in numpy for
-    triangular memberships: ``alpha(v)`` is the linear interpolation of ``alpha_i`` over the
-    sorted nodes, flat outside; ``F_ss = -sigma0 v / alpha(v) + d0 v``, 0 where ``alpha = 0``.
-    ``v`` ``(m,)`` [rad/s]; returns ``(m,)`` [N m]."""
-
-    if not isinstance(p.membership, Triangular):
-        return np.asarray(fuzzy_steady_state(p, v))
-    v = np.asarray(v, float)
-    a = np.interp(v, np.asarray(p.nodes, float), np.asarray(p.alpha, float))
-    nz = a < 0
-    return np.where(nz, -float(p.sigma0) * v / np.where(nz, a, -1.0), 0.0) + float(p.d0) * v
 
 
 def _np_level(st, v):
@@ -678,128 +620,3 @@ def _steady_on_map(st):
         return np.abs(ss)
 
     return f
-
-
-class Assembly(NamedTuple):
-    """What :func:`_assemble` writes into the params dict: the log and its prepared signals,
-    segments, reversals, the static fit, the Stribeck data, ``sigma0`` (and its RMS on the
-    reversals), the fuzzy fit, measured and modelled friction ``(n,)``, the node range
-    ``(v_lo, v_hi)``, the reversal windows, the dynamic fit's method, the uncertainty box and
-    the load torque ``(n,)``."""
-
-    log: Log
-    prep: Prepared
-    segs: list
-    revs: list
-    static: StaticFit
-    sdata: StribeckData
-    s0: float
-    s0_rmse: float
-    dyn: DynamicFit
-    f_meas: np.ndarray
-    f_model: np.ndarray
-    v_lo: float
-    v_hi: float
-    windows: list
-    method: str
-    unc: dict
-    tau_load: np.ndarray
-
-
-def _assemble(a: Assembly) -> dict:
-    """The params dict (``"format": "fricjax.params/1"``) of one identification."""
-    log, prep, segs, revs, static, sdata = a.log, a.prep, a.segs, a.revs, a.static, a.sdata
-    s0, s0_rmse, dyn, f_meas, f_model = a.s0, a.s0_rmse, a.dyn, a.f_meas, a.f_model
-    v_lo, v_hi, method, unc, tau_load = a.v_lo, a.v_hi, a.method, a.unc, a.tau_load
-    u = log.info["units"]
-    J, b, st = static.inertia, static.bias, static.stribeck
-    p = dyn.fuzzy
-    vv = np.geomspace(v_lo, v_hi, 100)
-    vel = np.concatenate([-vv[::-1], [0.0], vv])
-    ss = fuzzy_steady_np(p, vel)
-
-    tau_pred = J * prep.qdd + f_model + b
-    seg_q = []
-    for s, vk, fk, sp in zip(segs, sdata.velocity, sdata.friction, sdata.spread):
-        fm = float(np.mean(f_model[s.start : s.stop]))
-        seg_q.append(
-            {
-                "t0": float(prep.t[s.start]),
-                "t1": float(prep.t[s.stop - 1]),
-                "velocity": vk,
-                "friction": fk,
-                "spread": sp,
-                "static_map": float(_stribeck_np(st, vk)),
-                "fuzzy_model": fm,
-                "error": fm - fk,
-            }
-        )
-    nodes = np.asarray(p.nodes)
-    return {
-        "format": FORMAT,
-        "kind": log.kind,
-        "units": {
-            "position": u["q"],
-            "velocity": u["qd"],
-            "effort": u["tau"],
-            "inertia": u["inertia"],
-            "sigma0": u["sigma0"],
-            "viscous": u["viscous"],
-            "alpha": "1/s",
-            "time": "s",
-        },
-        "inertia": J,
-        "bias": b,
-        "stribeck": {k: float(v) for k, v in st._asdict().items()},
-        "sigma0": float(s0),
-        "fuzzy": {
-            "nodes": nodes.tolist(),
-            "alpha": np.asarray(p.alpha).tolist(),
-            "levels": [None if not np.isfinite(x) else float(x) for x in dyn.levels],
-            "sigma0": float(p.sigma0),
-            "d0": float(p.d0),
-            "membership": "triangular",
-        },
-        "uncertainty": unc,
-        "steady_state": {"velocity": vel.tolist(), "friction": ss.tolist()},
-        "quality": {
-            "effort_static": {
-                "rmse": static.rmse,
-                "r2": static.r2,
-                "rows": int(len(static.rows.v)),
-            },
-            "effort_dynamic": _quality(prep.tau + tau_load, tau_pred + tau_load),
-            "friction_dynamic": _quality(f_meas, f_model),
-            "sigma0_rmse_on_reversals": s0_rmse,
-            "dynamic_loss_start": dyn.loss_start,
-            "dynamic_loss": dyn.loss,
-            "segments": seg_q,
-        },
-        "fit": {
-            "method": method,
-            "iterations": {"static": static.iterations, "dynamic": dyn.iterations},
-            "cutoff_hz": prep.cutoff,
-            "velocity_source": prep.velocity_source,
-            "segments": len(segs),
-            "reversals": len(revs),
-        },
-        "source": {
-            k: log.info[k]
-            for k in (
-                "file",
-                "rows_read",
-                "rows_used",
-                "dropped_rows",
-                "dropped",
-                "samples",
-                "grid_points",
-                "segments",
-                "dt",
-                "rate_hz",
-                "duration",
-                "resampled",
-                "declared_units",
-                "notes",
-            )
-        },
-    }

@@ -20,7 +20,7 @@ from fricjax.app.drive_cli import (
 )
 from fricjax.app.user_joint import design_template, load_joint, plant_block
 from fricjax.controllers import registry
-from fricjax.design.lmi_sampled import nearest_feasible
+from fricjax.design.nearest import nearest_feasible
 from fricjax.design.synthesize import (
     builtin_params,
     controller_to_json,

@@ -55,7 +55,7 @@ from fricjax.design.sampled_certificate import (  # noqa: F401 (re-exported)
     CertResult,
     certify_sampled,
 )
-from fricjax.design.sampled_model import KINDS, default_box, node_weights
+from fricjax.design.sampled_model import KINDS, node_weights
 from fricjax.design.sampled_vertices import (  # noqa: F401 (re-exported: the sampled design's names)
     _PLANTS,
     Transformed,
@@ -308,7 +308,7 @@ def synthesize_best(kind: str, gains, joint, box=None, *, candidates=None, metho
     node would otherwise be "certified" on ``v = 0`` alone, and diverge). Among them the
     certified result that leaves out the fewest nodes in all (conflicts included), then of least
     predicted error; else the failure of least predicted chatter (its binding says what to
-    relax: :func:`nearest_feasible`)."""
+    relax: :func:`fricjax.design.nearest.nearest_feasible`)."""
     cands = outer_grid(kind, gains) if candidates is None else candidates
     fn = synthesize_search if method == "search" else synthesize_sampled
     results = [fn(kind, g, joint, box, **kw) for g in cands]
@@ -624,82 +624,3 @@ def synthesize_search(
         lo, hi = c - 2 * step, c + 2 * step
         info["refinements"] = r - 1
     return _certified(kind, gains, s, K, chat, err, info)
-
-
-def _quietest_candidate(kind, gains, joint, box, dt):
-    """The outer candidate of ``gains`` (:func:`outer_grid`) with the least predicted chatter
-    (the search at a bound of 0 fails, reporting its least) among those that leave out the
-    fewest nodes no gain stabilizes alone and have a certified gain at all (the search at no
-    bound succeeds), as :func:`synthesize_best` ranks them."""
-    cands = outer_grid(kind, gains)
-    if len(cands) == 1:
-        return cands[0]
-    best, key = cands[0], (math.inf, math.inf)
-    for g in cands:
-        loose = synthesize_search(kind, g, joint, box, dt=dt, chatter_bound=math.inf)
-        if loose.status != "optimal":
-            continue
-        lo = synthesize_search(kind, g, joint, box, dt=dt, chatter_bound=1e-300)
-        c = lo.predicted_chatter if math.isfinite(lo.predicted_chatter) else math.inf
-        k = (len(loose.info.get("unstabilizable_alone", ())), c)
-        if k < key:
-            best, key = g, k
-    return best
-
-
-def nearest_feasible(
-    kind, gains, joint, box, *, dt=1e-3, chatter_bound=None, steps=4, binding=""
-) -> dict:
-    """The nearest request :func:`synthesize_search` answers when ``(box, chatter_bound)`` has
-    no answer: ``{"chatter_bound": the least predicted chatter of a gain stable at every vertex
-    of ``box`` [N m], ``"box_width": the largest relative half-width (bisection, ``steps``
-    halvings) certified at ``chatter_bound``, ``"left_out": {node: why}``}`` (None where
-    none was found; no box width when ``binding`` is not the box corners: the chatter bound and
-    the nominal nodes' stability bind on the nominal models, which no narrower box changes).
-    The outer candidate (``k_z``, the DOB cut-off: :func:`outer_grid`) is the one whose least
-    predicted chatter is lowest among those leaving out the fewest nodes, as
-    :func:`synthesize_best` ranks them. Each figure costs a synthesis or a few; called on a
-    failure only."""
-
-    out = {"chatter_bound": None, "box_width": None, "left_out": {}}
-    gains = _quietest_candidate(kind, gains, joint, box, dt)
-    loose = synthesize_search(kind, gains, joint, box, dt=dt, chatter_bound=math.inf)
-    out["left_out"] = loose.info.get("left_out", {})
-    if loose.status == "optimal":
-        # the least chatter of a gain stable at every vertex: raise the bound from the least
-        # predicted on the nominal nodes until a synthesis is certified
-        lo = synthesize_search(kind, gains, joint, box, dt=dt, chatter_bound=1e-300)
-        b = lo.predicted_chatter if math.isfinite(lo.predicted_chatter) else None
-        for _ in range(steps if b else 0):
-            if synthesize_search(kind, gains, joint, box, dt=dt, chatter_bound=b).status == (
-                "optimal"
-            ):
-                out["chatter_bound"] = float(b)
-                break
-            b *= 1.25
-        if out["chatter_bound"] is None:
-            out["chatter_bound"] = float(loose.predicted_chatter)
-    width = max((float(w) for w in (box or {}).values()), default=0.0)
-    if binding and "box corners" not in binding:  # the nominal models bind: no box helps
-        return out
-    lo_w, hi_w = 0.0, width
-    ok = None
-    for _ in range(steps if width > 0 else 0):
-        mid = 0.5 * (lo_w + hi_w) if ok is not None or lo_w > 0 else 0.5 * width
-        r = synthesize_search(
-            kind,
-            gains,
-            joint,
-            default_box(mid) if mid > 0 else {},
-            dt=dt,
-            chatter_bound=chatter_bound,
-        )
-        if r.status == "optimal":
-            lo_w, ok = mid, mid
-        else:
-            hi_w = mid
-    if ok is None and width > 0:
-        r0 = synthesize_search(kind, gains, joint, {}, dt=dt, chatter_bound=chatter_bound)
-        ok = 0.0 if r0.status == "optimal" else None
-    out["box_width"] = ok
-    return out
