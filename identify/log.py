@@ -32,8 +32,9 @@ from typing import NamedTuple
 
 import numpy as np
 
+from fricjax import io as _io
 from fricjax.errors import DataError, FricjaxTypeError, message
-from fricjax.io import MAX_ROWS, NonNumeric, frame_columns, read_csv
+from fricjax.io import NonNumeric, frame_columns, read_csv
 
 POSITION_UNITS = {"rad": 1.0, "deg": np.pi / 180.0, "m": 1.0}
 EFFORT_UNITS = ("Nm", "N")
@@ -172,9 +173,9 @@ def _read_npz(path: Path) -> dict:
                 f"{path}: array {k!r} has shape {a.shape}; store one 1-D array per column "
                 "(t, q, tau [, qd]) of equal length"
             )
-        if a.size > MAX_ROWS:
+        if a.size > _io.MAX_ROWS:  # read now: the limit may be set at run time
             raise DataError(
-                f"{path}: array {k!r} has {a.size} samples, more than the {MAX_ROWS} a log "
+                f"{path}: array {k!r} has {a.size} samples, more than the {_io.MAX_ROWS} a log "
                 "may have (docs/formats.md); cut it to the part with motion or decimate it"
             )
         out[k] = np.asarray(a, dtype=float).reshape(-1)
@@ -202,6 +203,45 @@ def load_log(
     like degrees when radians were declared. ``gaps``: ``"refuse"`` a log with a time gap, or
     keep its ``"longest"`` gap-free part. Returns a :class:`Log` in SI units on a uniform grid.
     """
+    kind = _kind_of_units(position_unit, effort_unit, gaps)
+    mapping = _parse_columns(columns)
+    data, name, names = _read_columns(source, mapping)
+    n_read = len(data["t"])
+    data, rows, notes, dropped = _drop_bad_rows(data, name, names, drop_bad_rows)
+    data, segments = _split_gaps(data, rows, name, names["t"], gaps, min_rows, notes)
+    n = len(data["t"])
+    if n < min_rows:
+        raise DataError(
+            f"{name}: only {n} usable rows (need at least {min_rows}); log a longer "
+            "experiment (several seconds of motion)"
+        )
+    data, t, dt, jitter, grid = _uniform_grid(data, jitter_tol, notes)
+    q, qd, tau = _in_si(data, t, dt, name, names, kind, position_unit, check_units)
+    u = units_for(kind)
+    info = {
+        "file": name,
+        "rows_read": int(n_read),
+        "rows_used": len(rows),
+        "dropped_rows": int(n_read - len(rows)),
+        "dropped": dropped,
+        "samples": int(n),
+        "grid_points": int(grid),
+        "segments": segments,
+        "dt": dt,
+        "rate_hz": 1.0 / dt,
+        "duration": float(t[-1] - t[0]),
+        "timestamp_jitter": jitter,
+        "resampled": jitter > jitter_tol,
+        "columns": names,
+        "declared_units": {"position": position_unit, "effort": effort_unit},
+        "units": u,
+        "notes": notes,
+    }
+    return Log(t=t, q=q, tau=tau, qd=qd, dt=dt, kind=kind, info=info)
+
+
+def _kind_of_units(position_unit: str, effort_unit: str, gaps: str) -> str:
+    """``"revolute"`` or ``"prismatic"`` from the declared units, each checked (one line)."""
     if gaps not in GAP_POLICIES:
         raise DataError(message("--gaps", "'refuse' or 'longest'", gaps, "pass --gaps refuse"))
     if position_unit not in POSITION_UNITS:
@@ -238,8 +278,13 @@ def load_log(
                 "pass --effort-unit Nm, or --position-unit m for a linear axis",
             )
         )
-    mapping = _parse_columns(columns)
+    return kind
 
+
+def _read_columns(source, mapping):
+    """``(data, name, names)``: the fields ``t, q, tau`` (and ``qd`` if logged) as float64
+    ``(n,)`` from a path, a dict or a DataFrame; ``name`` the source in messages, ``names``
+    field -> the log's column."""
     if isinstance(source, (str, os.PathLike)):
         path = Path(source)
         name = str(path)
@@ -296,6 +341,14 @@ def load_log(
             )
     names = {k: mapping.get(k, k) for k in data}
 
+    return data, name, names
+
+
+def _drop_bad_rows(data, name, names, drop_bad_rows: bool):
+    """``(data, rows, notes, dropped)``: the rows without NaN/inf/absurd values and with
+    strictly increasing time (refused in one line unless ``drop_bad_rows``), ``rows`` the
+    0-based data row of each kept sample, ``dropped`` the counts per reason."""
+    n_read = len(data["t"])
     notes: list[str] = []
     keep = np.ones(n_read, bool)
     bad = np.zeros(n_read, bool)
@@ -352,20 +405,17 @@ def load_log(
             f"{dropped['backwards_time']} backwards timestamps)"
         )
     data = {k: v[keep] for k, v in data.items()}
-    rows = np.flatnonzero(keep)  # 0-based data row of each kept sample
-    data, segments = _split_gaps(data, rows, name, names["t"], gaps, min_rows, notes)
-    n = len(data["t"])
-    if n < min_rows:
-        raise DataError(
-            f"{name}: only {n} usable rows (need at least {min_rows}); log a longer "
-            "experiment (several seconds of motion)"
-        )
+    return data, np.flatnonzero(keep), notes, dropped
 
-    t = data["t"]
+
+def _uniform_grid(data, jitter_tol: float, notes: list):
+    """``(data, t, dt, jitter, grid points)``: a log whose timestamps jitter by more than
+    ``jitter_tol`` of the median step resampled onto a uniform grid (linear interpolation,
+    noted)."""
+    t, n = data["t"], len(data["t"])
     steps = np.diff(t)
     dt = float(np.median(steps))
     jitter = float(np.max(np.abs(steps - dt)) / dt)
-    resampled = False
     grid = n
     if jitter > jitter_tol:
         m = int(np.floor((t[-1] - t[0]) / dt + 1e-9)) + 1
@@ -379,9 +429,14 @@ def load_log(
             f"{dt:.6g} s): resampled by linear interpolation onto a uniform "
             f"{dt:.6g} s grid ({m} grid points from {n} rows)"
         )
-        resampled = True
         t = tg
 
+    return data, t, dt, jitter, grid
+
+
+def _in_si(data, t, dt, name, names, kind, position_unit, check_units):
+    """``(q, qd or None, tau)`` in SI units, the time and position units checked (a log that
+    looks like degrees or milliseconds is refused) and a log without motion refused."""
     if check_units:
         _check_time_unit(name, names["t"], dt)
         _check_position_unit(name, names["q"], data["q"], t, kind)
@@ -407,27 +462,7 @@ def load_log(
                 "--position-unit deg (or --no-unit-check if these are radians)"
             )
 
-    u = units_for(kind)
-    info = {
-        "file": name,
-        "rows_read": int(n_read),
-        "rows_used": int(keep.sum()),
-        "dropped_rows": n_drop,
-        "dropped": dropped,
-        "samples": int(n),
-        "grid_points": int(grid),
-        "segments": segments,
-        "dt": dt,
-        "rate_hz": 1.0 / dt,
-        "duration": float(t[-1] - t[0]),
-        "timestamp_jitter": jitter,
-        "resampled": resampled,
-        "columns": names,
-        "declared_units": {"position": position_unit, "effort": effort_unit},
-        "units": u,
-        "notes": notes,
-    }
-    return Log(t=t, q=q, tau=tau, qd=qd, dt=dt, kind=kind, info=info)
+    return q, qd, tau
 
 
 def _real_column(v, name) -> np.ndarray:
