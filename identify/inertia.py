@@ -353,7 +353,6 @@ def fit_inertia(
     higher cutoff where ``J`` leaves the plateau by more than ``drift_tol`` marks the
     compliance, and the fit is redone with the cutoffs capped below it (``compliance``)."""
     from .dynamic import effective_samples
-    from .static import idim_ls
 
     dt = log.dt
     fs = 1.0 / dt
@@ -367,30 +366,7 @@ def fit_inertia(
         orders = [0, 1, 2, 3] if log.kind == "revolute" else [0]
     else:
         orders = [int(load)]
-    sigma_q = position_noise(log.q, dt)
-    rows = {}
-    atten = {}
-    for c in cutoffs:
-        r = _rows(log, float(c), sigma_q)
-        if len(r.idx) < 20 or np.sum(r.v > 0) < 3 or np.sum(r.v < 0) < 3:
-            continue
-        var_sig = float(np.var(r.qdd)) - r.var_a
-        atten[float(c)] = r.var_a / max(var_sig, 1e-300) if var_sig > 0 else np.inf
-        rows[float(c)] = r
-    if not rows:
-        raise DataError(
-            "log: too little motion in both directions to fit the inertia (need samples "
-            "moving at positive and negative velocity); log motion in both directions"
-        )
-    ok = [c for c in rows if atten[c] <= max_attenuation]
-    warnings = []
-    if not ok:
-        ok = [min(rows, key=lambda c: atten[c])]
-        warnings.append(
-            f"inertia: the acceleration is noisy at every cutoff (noise/signal variance "
-            f"{atten[ok[0]]:.2g} at {ok[0]:.3g} Hz); J may be low. Log a faster encoder or "
-            "more acceleration"
-        )
+    rows, atten, ok, warnings = _candidate_rows(log, cutoffs, max_attenuation)
     c_val = max(ok)
     rv = rows[c_val]
     t_val = log.t[rv.idx]
@@ -401,61 +377,9 @@ def fit_inertia(
 
     b_val = block(t_val)
     shapes = {c: _best_shape(rows[c]) for c in ok}
-
-    def cv(c, model, order):
-        """Held-out criterion of one candidate and its full-data fit ``(theta, weights)``:
-        the folds and the full fit as one batch (:func:`_fit_subsets`)."""
-        r = rows[c]
-        X = _design(r, model, shapes.get(c), order)
-        b_tr = block(log.t[r.idx])
-        Xv = _design(rv, model, shapes.get(c), order)
-        folds_ok = [
-            f for f in range(folds) if np.sum(b_tr != f) >= X.shape[1] + 5 and np.any(b_val == f)
-        ]
-        masks = [b_tr != f for f in folds_ok] + [np.ones(len(r.tau), bool)]
-        th, w = _fit_subsets(X, r.tau, masks, _noise_diag(r, X.shape[1]))
-        res = [rv.tau[b_val == f] - Xv[b_val == f] @ th[i] for i, f in enumerate(folds_ok)]
-        score = _trimmed_rms(np.concatenate(res)) if res else np.inf
-        return score, (th[-1], w[-1])
-
-    cands = []
-    full_fits = []
-    for c in ok:
-        for order in orders:
-            for model in ("coulomb-viscous", "stribeck"):
-                score, fit = cv(c, model, order)
-                full_fits.append(fit)
-                cands.append(
-                    {
-                        "cutoff": c,
-                        "model": model,
-                        "load_order": order,
-                        "validation_rmse": score,
-                        "attenuation": float(atten[c]),
-                    }
-                )
-    # the IDIM-LS baseline (plain OLS on every decimated sample, no row selection) at the
-    # validation cutoff, scored on the same held-out blocks
-    idim = idim_ls(log, cutoff=c_val)
-    res = []
-    Xv = _design(rv, "coulomb-viscous")
-    for f in range(folds):
-        lg = _block_log(log, edges, f)
-        va = b_val == f
-        if lg is None or not np.any(va):
-            continue
-        r_f = idim_ls(lg, cutoff=c_val)
-        th = np.array([r_f.inertia, r_f.fv, r_f.fc, r_f.offset])
-        res.append(rv.tau[va] - Xv[va] @ th)
-    idim_val = _trimmed_rms(np.concatenate(res)) if res else np.inf
-    idim_d = {
-        "inertia": idim.inertia,
-        "fv": idim.fv,
-        "fc": idim.fc,
-        "offset": idim.offset,
-        "cutoff": float(c_val),
-        "validation_rmse": idim_val,
-    }
+    cands, full_fits = _cross_validate(log, rows, rv, ok, orders, shapes, atten, block, folds)
+    idim, idim_d = _idim_baseline(log, rv, edges, b_val, folds, c_val)
+    idim_val = idim_d["validation_rmse"]
     cands.append(
         {
             "cutoff": float(c_val),
@@ -476,16 +400,13 @@ def fit_inertia(
             kept = [d for d in cands if d["cutoff"] <= comp["cap_hz"] * (1 + 1e-9)]
             order, best, scores = _choose(kept, orders)
     if best["model"] == "idim-ls":
-        J, fv, fc, b = idim.inertia, idim.fv, idim.fc, idim.offset
-        r = rv
-        X = _design(r, "coulomb-viscous")
-        th = np.array([J, fv, fc, b])
-        w = np.ones(len(r.tau))
+        r, th = rv, np.array([idim.inertia, idim.fv, idim.fc, idim.offset])
+        X, w = _design(r, "coulomb-viscous"), np.ones(len(r.tau))
     else:
         r = rows[best["cutoff"]]
         X = _design(r, best["model"], shapes.get(best["cutoff"]), order)
         th, w = full_fits[next(i for i, d in enumerate(cands) if d is best)]
-        J, fv, fc, b = (float(x) for x in th[:4])
+    J, fv, fc, b = (float(x) for x in th[:4])
     ident = _identifiability(X, r.tau - X @ th, w, J, effective_samples)
     load_d = None
     if order or load is not None:
@@ -513,6 +434,92 @@ def fit_inertia(
         load_d,
         comp,
     )
+
+
+def _cross_validate(log: Log, rows, rv, ok, orders, shapes, atten, block, folds: int):
+    """``(candidates, full fits)``: every cutoff x load order x friction model scored by its
+    held-out criterion on the validation rows ``rv`` (the folds and the full fit as one batch,
+    :func:`_fit_subsets`), with its full-data fit ``(theta, weights)``."""
+    b_val = block(log.t[rv.idx])
+
+    def cv(c, model, order):
+        r = rows[c]
+        X = _design(r, model, shapes.get(c), order)
+        b_tr = block(log.t[r.idx])
+        Xv = _design(rv, model, shapes.get(c), order)
+        folds_ok = [
+            f for f in range(folds) if np.sum(b_tr != f) >= X.shape[1] + 5 and np.any(b_val == f)
+        ]
+        masks = [b_tr != f for f in folds_ok] + [np.ones(len(r.tau), bool)]
+        th, w = _fit_subsets(X, r.tau, masks, _noise_diag(r, X.shape[1]))
+        res = [rv.tau[b_val == f] - Xv[b_val == f] @ th[i] for i, f in enumerate(folds_ok)]
+        score = _trimmed_rms(np.concatenate(res)) if res else np.inf
+        return score, (th[-1], w[-1])
+
+    cands, full_fits = [], []
+    for c in ok:
+        for order in orders:
+            for model in ("coulomb-viscous", "stribeck"):
+                score, fit = cv(c, model, order)
+                full_fits.append(fit)
+                cands.append(
+                    {"cutoff": c, "model": model, "load_order": order,
+                     "validation_rmse": score, "attenuation": float(atten[c])}
+                )  # fmt: skip
+    return cands, full_fits
+
+
+def _candidate_rows(log: Log, cutoffs, max_attenuation: float):
+    """``(rows, atten, ok, warnings)``: the regression rows of every cutoff [Hz] with motion
+    both ways, their errors-in-variables attenuation (noise / signal variance of ``qdd``), the
+    cutoffs within ``max_attenuation`` (else the least attenuated one, with a warning)."""
+    sigma_q = position_noise(log.q, log.dt)
+    rows, atten = {}, {}
+    for c in cutoffs:
+        r = _rows(log, float(c), sigma_q)
+        if len(r.idx) < 20 or np.sum(r.v > 0) < 3 or np.sum(r.v < 0) < 3:
+            continue
+        var_sig = float(np.var(r.qdd)) - r.var_a
+        atten[float(c)] = r.var_a / max(var_sig, 1e-300) if var_sig > 0 else np.inf
+        rows[float(c)] = r
+    if not rows:
+        raise DataError(
+            "log: too little motion in both directions to fit the inertia (need samples "
+            "moving at positive and negative velocity); log motion in both directions"
+        )
+    ok = [c for c in rows if atten[c] <= max_attenuation]
+    warnings = []
+    if not ok:
+        ok = [min(rows, key=lambda c: atten[c])]
+        warnings.append(
+            f"inertia: the acceleration is noisy at every cutoff (noise/signal variance "
+            f"{atten[ok[0]]:.2g} at {ok[0]:.3g} Hz); J may be low. Log a faster encoder or "
+            "more acceleration"
+        )
+    return rows, atten, ok, warnings
+
+
+def _idim_baseline(log: Log, rv, edges, b_val, folds: int, c_val: float):
+    """``(IdimResult, dict)``: the IDIM-LS baseline (plain OLS on every decimated sample, no
+    row selection) at the validation cutoff ``c_val`` [Hz], scored on the same held-out blocks
+    as the candidates (each block's fit from the other blocks' log)."""
+    from .static import idim_ls
+
+    idim = idim_ls(log, cutoff=c_val)
+    res = []
+    Xv = _design(rv, "coulomb-viscous")
+    for f in range(folds):
+        lg = _block_log(log, edges, f)
+        va = b_val == f
+        if lg is None or not np.any(va):
+            continue
+        r_f = idim_ls(lg, cutoff=c_val)
+        th = np.array([r_f.inertia, r_f.fv, r_f.fc, r_f.offset])
+        res.append(rv.tau[va] - Xv[va] @ th)
+    idim_val = _trimmed_rms(np.concatenate(res)) if res else np.inf
+    d = {"inertia": idim.inertia, "fv": idim.fv, "fc": idim.fc, "offset": idim.offset,
+         "cutoff": float(c_val), "validation_rmse": idim_val}  # fmt: skip
+    return idim, d
 
 
 def _choose(cands, orders):
