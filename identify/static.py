@@ -247,8 +247,7 @@ def fit_static(
     of a fluctuating velocity is not the friction at the mean velocity).
     ``progress``: a tqdm bar to advance, or None.
     """
-    fit_bias = bias is None
-    bias_value = 0.0 if bias is None else float(bias)
+    fit_bias, bias_value = bias is None, 0.0 if bias is None else float(bias)
     av = np.abs(rows.v[rows.v != 0])
     if len(av) < 8 or np.sum(rows.v > 0) < 2 or np.sum(rows.v < 0) < 2:
         raise DataError(

@@ -168,3 +168,18 @@ def test_the_walk_sees_function_local_imports_and_the_rules_catch_bad_graphs(tmp
     assert not upward({"fricjax.app.demo": {"fricjax.tune.tuner", "fricjax.friction"}})
     g = graph()
     assert "fricjax.friction" in g and any(m.startswith("fricjax.identify.") for m in g)
+
+
+def test_functions_and_modules_stay_small():
+    """docs/architecture.md: no function over 120 lines, no module over 700 (issue 23)."""
+    long = []
+    for mod, path in modules().items():
+        src = path.read_text()
+        if len(src.splitlines()) > 700:
+            long.append(f"{mod}: {len(src.splitlines())} lines")
+        for node in ast.walk(ast.parse(src)):
+            if isinstance(node, (ast.FunctionDef, ast.AsyncFunctionDef)):
+                n = node.end_lineno - node.lineno + 1
+                if n > 120:
+                    long.append(f"{mod}.{node.name}: {n} lines")
+    assert not long, "split these (docs/architecture.md):\n" + "\n".join(long)
