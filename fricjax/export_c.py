@@ -347,6 +347,38 @@ double fricjax_row_step_checked(fricjax_controller_state *s, const double *x, in
 )
 
 
+def compile_c(files: dict, sources, out: Path, flags=(), *, cc=None) -> Path:
+    """Write ``files`` (name -> C text) beside ``out`` and compile ``sources`` of them into
+    ``out`` with the system C compiler (``cc``, or ``cc=``): ``-std=c99 -O2`` (no fused
+    multiply-add contraction, the last bits as the JAX step) plus ``flags``. A missing compiler
+    or a failed build is one line (:class:`fricjax.errors.DataError`)."""
+    cc = cc or shutil.which("cc")
+    if cc is None:
+        raise DataError(
+            message("cc", "a C compiler on PATH", None, "install one or use fricjax.Runner")
+        )
+    out = Path(out)
+    for name, text in files.items():
+        (out.parent / name).write_text(text)
+    r = subprocess.run(
+        [cc, "-std=c99", "-O2", *flags, "-o", str(out), *(str(out.parent / f) for f in sources),
+         "-lm"],
+        capture_output=True,
+        text=True,
+    )  # fmt: skip
+    if r.returncode != 0:
+        raise DataError(message("cc", "a compiled controller", r.stderr.strip()[:200], "check cc"))
+    return out
+
+
+def build_replay(gains, out: Path, *, cc=None, **options) -> Path:
+    """The exported ``replay`` program of ``gains`` (:func:`controller_c`'s ``replay.c``),
+    compiled into ``out``: rows on stdin, one effort per line on stdout, a bad row a fault
+    (exit 2) or held (``--on-bad-row hold``), as ``fricjax replay`` does."""
+    files = controller_c(gains, **options)
+    return compile_c(files, ("replay.c", "fricjax_controller.c"), out, cc=cc)
+
+
 class CRunner:
     """The exported C step behind :class:`fricjax.runner.Runner`'s interface, for a Python
     loop that needs microseconds: :func:`controller_c` compiled with the system C compiler
@@ -359,28 +391,12 @@ class CRunner:
 
     def __init__(self, gains, *, dt=1e-3, dob_order=2, reading="consistent", cc=None):
 
-        cc = cc or shutil.which("cc")
-        if cc is None:
-            raise DataError(
-                message("cc", "a C compiler on PATH", None, "install one or use fricjax.Runner")
-            )
         self.dt = float(dt)
         files = controller_c(gains, dob_order=dob_order, reading=reading)
         with tempfile.TemporaryDirectory(prefix="fricjax_c_") as tmp:
-            tmp = Path(tmp)
-            for name, text in {**files, "row.c": _ROW_C}.items():
-                (tmp / name).write_text(text)
-            lib = tmp / "libfricjax_controller.so"
-            r = subprocess.run(
-                [cc, "-std=c99", "-O2", "-shared", "-fPIC", "-o", str(lib)]
-                + [str(tmp / "fricjax_controller.c"), str(tmp / "row.c"), "-lm"],
-                capture_output=True,
-                text=True,
-            )
-            if r.returncode != 0:
-                raise DataError(
-                    message("cc", "a compiled controller", r.stderr.strip()[:200], "check cc")
-                )
+            lib = Path(tmp) / "libfricjax_controller.so"
+            compile_c({**files, "row.c": _ROW_C}, ("fricjax_controller.c", "row.c"), lib,
+                      ("-shared", "-fPIC"), cc=cc)  # fmt: skip
             self._lib = ctypes.CDLL(str(lib))  # loaded: the file may go
         dp = ctypes.POINTER(ctypes.c_double)
         self._lib.fricjax_state_size.restype = ctypes.c_size_t

@@ -199,6 +199,30 @@ def test_replay_backend_c_and_runner_backend_c_equal_the_jax_step(
     assert rc.state is None and rc.step_row_checked(np.full(7, np.nan)) is None
 
 
+def test_replay_backend_c_on_a_pipe_runs_the_exported_program(rows, tmp_path):
+    """``fricjax replay --backend c`` with real streams (a pipe) execs the compiled ``replay``
+    (``fricjax.export_c.build_replay``): the JAX step's efforts to rounding, and a bad row
+    exits 2 naming its line, as the Python loop does."""
+    import json
+    import sys
+
+    gains = KINDS["proposed"][0]
+    f = tmp_path / "tuned.json"
+    f.write_text(json.dumps({"format": "fricjax.tuned/1", "controller": gains_to_dict(gains)}))
+    text = "\n".join(",".join(repr(float(x)) for x in r) for r in rows[:300]) + "\n"
+    out = {}
+    for backend in ("jax", "c"):
+        argv = [sys.executable, "-m", "fricjax", "replay", str(f), "--backend", backend]
+        r = subprocess.run(argv, input=text, capture_output=True, text=True, timeout=300)
+        assert r.returncode == 0, r.stderr
+        out[backend] = np.array([float(x) for x in r.stdout.split()])
+    scale = np.max(np.abs(out["jax"]))
+    np.testing.assert_allclose(out["c"], out["jax"], rtol=1e-12, atol=1e-12 * scale)
+    bad = text.replace(text.split("\n")[4], "1,2,3", 1)
+    r = subprocess.run(argv, input=bad, capture_output=True, text=True, timeout=300)
+    assert r.returncode == 2 and "line 5" in r.stderr and len(r.stdout.split()) == 4
+
+
 def test_c_replay_rejects_a_bad_row(tmp_path):
     exe = build(tmp_path, controller_c(TABLE2_PD))
     r = subprocess.run([str(exe)], input="t,dt,q\n", capture_output=True, text=True)
