@@ -185,7 +185,7 @@ def test_toy_kind_is_found_everywhere(toy, tmp_path):
     assert any(row.startswith("| `toy` |") for row in _kinds_table())
     # export-c: compiled, equal to the JAX step
     if shutil.which("cc") is None:
-        pytest.skip("no C compiler")
+        pytest.skip("no C compiler")  # reason: the toy kind's C step needs one to compile
     from fricjax.export_c import CRunner
 
     cr = CRunner(g)

@@ -148,9 +148,10 @@ def _tune_task(problem: Problem, t: int, method, budget, step, sigma0, popsize, 
 
 
 def _certified_starts(x_starts, cert, gains_of):
-    """The starts ``(S, P)`` with each one outside the certified set moved into it as the trust
-    region does (the certificate's ``restore``: its feedback gains re-synthesized), so that
-    every method starts from the same certified points; a start that cannot be moved is kept
+    """The starts ``(S, P)`` with each one outside the certified set moved into it by the
+    certificate's ``restore`` (its feedback gains re-synthesized), as the trust region moves its
+    starts, taking the restoration's first point (its best synthesis; the trust region measures
+    the points restore returns and keeps the cheapest); a start that cannot be moved is kept
     (the search's barrier then rejects it)."""
     if cert is None or not hasattr(cert, "restore"):
         return x_starts

@@ -319,11 +319,14 @@ def synthesize_best(kind: str, gains, joint, box=None, *, candidates=None, metho
         left = lambda r: len(r.info.get("unstabilizable_nodes", {}))  # noqa: E731
         return min(ok, key=lambda r: (left(r), r.predicted_error)), results
 
-    def closest(r):  # the failure nearest to an answer: the least predicted chatter
-        c = r.predicted_chatter
-        return c if math.isfinite(c) else math.inf
+    return min(fewest, key=chatter_or_inf), results  # the failure nearest to an answer
 
-    return min(fewest, key=closest), results
+
+def chatter_or_inf(r: SampledResult) -> float:
+    """``r``'s predicted chatter [N m], ``inf`` where it has none (the sort key of how near a
+    failed search is to an answer)."""
+    c = r.predicted_chatter
+    return c if math.isfinite(c) else math.inf
 
 
 # --- exact search over K (the default synthesis) ------------------------------------------

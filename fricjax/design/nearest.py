@@ -11,29 +11,30 @@ from __future__ import annotations
 
 import math
 
-from fricjax.design.lmi_sampled import outer_grid, synthesize_search
+from fricjax.design.lmi_sampled import chatter_or_inf, outer_grid, synthesize_search
 from fricjax.design.sampled_model import default_box
 
 
 def _quietest_candidate(kind, gains, joint, box, dt):
-    """The outer candidate of ``gains`` (:func:`outer_grid`) with the least predicted chatter
-    (the search at a bound of 0 fails, reporting its least) among those that leave out the
-    fewest nodes no gain stabilizes alone and have a certified gain at all (the search at no
-    bound succeeds), as :func:`synthesize_best` ranks them."""
-    cands = outer_grid(kind, gains)
-    if len(cands) == 1:
-        return cands[0]
-    best, key = cands[0], (math.inf, math.inf)
-    for g in cands:
+    """``(candidate, loose, quiet)``: the outer candidate of ``gains`` (:func:`outer_grid`) with
+    the least predicted chatter among those that leave out the fewest nodes no gain stabilizes
+    alone and have a certified gain at all, as :func:`synthesize_best` ranks them, with its two
+    searches: ``loose`` at no chatter bound, ``quiet`` at a bound of 0 (it fails, reporting
+    the least predicted chatter; None when ``loose`` has no answer)."""
+    best = None
+    for g in outer_grid(kind, gains):
         loose = synthesize_search(kind, g, joint, box, dt=dt, chatter_bound=math.inf)
-        if loose.status != "optimal":
-            continue
-        lo = synthesize_search(kind, g, joint, box, dt=dt, chatter_bound=1e-300)
-        c = lo.predicted_chatter if math.isfinite(lo.predicted_chatter) else math.inf
-        k = (len(loose.info.get("unstabilizable_alone", ())), c)
-        if k < key:
-            best, key = g, k
-    return best
+        quiet = None
+        if loose.status == "optimal":
+            quiet = synthesize_search(kind, g, joint, box, dt=dt, chatter_bound=1e-300)
+        key = (
+            (len(loose.info.get("unstabilizable_alone", ())), chatter_or_inf(quiet))
+            if quiet is not None
+            else (math.inf, math.inf)
+        )
+        if best is None or key < best[0]:
+            best = (key, g, loose, quiet)
+    return best[1:]
 
 
 def nearest_feasible(
@@ -51,14 +52,13 @@ def nearest_feasible(
     failure only."""
 
     out = {"chatter_bound": None, "box_width": None, "left_out": {}}
-    gains = _quietest_candidate(kind, gains, joint, box, dt)
-    loose = synthesize_search(kind, gains, joint, box, dt=dt, chatter_bound=math.inf)
+    gains, loose, quiet = _quietest_candidate(kind, gains, joint, box, dt)
     out["left_out"] = loose.info.get("left_out", {})
-    if loose.status == "optimal":
+    if quiet is not None:
         # the least chatter of a gain stable at every vertex: raise the bound from the least
         # predicted on the nominal nodes until a synthesis is certified
-        lo = synthesize_search(kind, gains, joint, box, dt=dt, chatter_bound=1e-300)
-        b = lo.predicted_chatter if math.isfinite(lo.predicted_chatter) else None
+        b = chatter_or_inf(quiet)
+        b = b if math.isfinite(b) else None
         for _ in range(steps if b else 0):
             if synthesize_search(kind, gains, joint, box, dt=dt, chatter_bound=b).status == (
                 "optimal"
