@@ -179,6 +179,40 @@ def test_infeasible_request_answers_with_the_nearest_feasible(tmp_path, capsys):
     assert main([*argv, "--chatter-bound", printed, "--out", str(out)]) == 0
 
 
+def test_nearest_box_width_bisects_the_box_the_flag_gives(monkeypatch):
+    """The largest box width is searched over the box ``--box-width w`` gives on the joint
+    (``box_of``, here one identified parameter kept at its own width), never the built-in box,
+    and not solved again at the request's width that failed."""
+    import types
+
+    from fricjax.design import nearest
+
+    asked = []
+
+    def search(kind, gains, joint, box, **kw):  # certified iff every stated width <= 0.07
+        asked.append(dict(box))
+        ok = box.get("inertia", 0.0) <= 0.07 and box.get("sigma0") == 0.3 if box else True
+        return types.SimpleNamespace(status="optimal" if ok else "infeasible")
+
+    loose = types.SimpleNamespace(info={"left_out": {}})
+    monkeypatch.setattr(nearest, "synthesize_search", search)
+    monkeypatch.setattr(nearest, "_quietest_candidate", lambda *a: (None, loose, None))
+    box_of = lambda w: {"inertia": w, "sigma0": 0.3} if w > 0 else {}  # noqa: E731
+    near = nearest.nearest_feasible(
+        "pd", None, None, box_of(0.2), width=0.2, box_of=box_of, binding="box corners", steps=6
+    )
+    assert 0.07 - 0.2 / 2**6 <= near["box_width"] <= 0.07
+    assert all(b == {} or b["sigma0"] == 0.3 for b in asked)
+    assert all(b.get("inertia", 0.0) < 0.2 for b in asked)
+    # the nominal models bind: no box width is offered
+    assert (
+        nearest.nearest_feasible("pd", None, None, box_of(0.2), binding="chatter bound")[
+            "box_width"
+        ]
+        is None
+    )
+
+
 def test_sweep_of_a_tuned_dob_file_runs_its_own_gains_and_scaled_baselines():
     """A tuned DOB file on an identified joint: the sweep runs the file's DOB (not a baseline in
     its place) beside the PD scaled to the joint (not Table II's unscaled one)."""

@@ -247,6 +247,8 @@ def _run_sampled(args) -> int:
             chatter_bound=report["chatter_bound"],
             steps=3,
             binding=res.binding,
+            width=args.box_width,
+            box_of=lambda w: sampled_box(uncertainty_box(pd_, width=w)) if w > 0 else {},
         )
         out["nearest_feasible"] = near
     if pd_ is not None:

@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import math
 
+from fricjax.design.common_lyapunov import largest_width
 from fricjax.design.lmi_sampled import chatter_or_inf, outer_grid, synthesize_search
 from fricjax.design.sampled_model import default_box
 
@@ -38,14 +39,32 @@ def _quietest_candidate(kind, gains, joint, box, dt):
 
 
 def nearest_feasible(
-    kind, gains, joint, box, *, dt=1e-3, chatter_bound=None, steps=4, binding=""
+    kind,
+    gains,
+    joint,
+    box,
+    *,
+    dt=1e-3,
+    chatter_bound=None,
+    steps=4,
+    binding="",
+    width=None,
+    box_of=None,
 ) -> dict:
     """The nearest request :func:`synthesize_search` answers when ``(box, chatter_bound)`` has
-    no answer: ``{"chatter_bound": the least predicted chatter of a gain stable at every vertex
-    of ``box`` [N m], ``"box_width": the largest relative half-width (bisection, ``steps``
-    halvings) certified at ``chatter_bound``, ``"left_out": {node: why}``}`` (None where
-    none was found; no box width when ``binding`` is not the box corners: the chatter bound and
-    the nominal nodes' stability bind on the nominal models, which no narrower box changes).
+    no answer: ``{"chatter_bound", "box_width", "left_out"}``.
+
+    * ``chatter_bound`` [N m]: the least predicted chatter of a gain stable at every vertex of
+      ``box``;
+    * ``box_width`` [-]: the largest stated half-width ``w`` in ``[0, width)`` (bisection to
+      ``width / 2**steps``) whose box ``box_of(w)`` is certified at ``chatter_bound``.
+      ``width`` is the request's (default the largest of ``box``), ``box_of`` the box that
+      ``--box-width w`` gives on this joint (default :func:`default_box`; ``w = 0``: the nominal
+      models alone). None where none was found, or when ``binding`` is not the box corners (the
+      chatter bound and the nominal nodes' stability bind on the nominal models, which no
+      narrower box changes);
+    * ``left_out``: ``{node: why}``.
+
     The outer candidate (``k_z``, the DOB cut-off: :func:`outer_grid`) is the one whose least
     predicted chatter is lowest among those leaving out the fewest nodes, as
     :func:`synthesize_best` ranks them. Each figure costs a synthesis or a few; called on a
@@ -68,27 +87,17 @@ def nearest_feasible(
             b *= 1.25
         if out["chatter_bound"] is None:
             out["chatter_bound"] = float(loose.predicted_chatter)
-    width = max((float(w) for w in (box or {}).values()), default=0.0)
-    if binding and "box corners" not in binding:  # the nominal models bind: no box helps
+    if width is None:
+        width = max((float(w) for w in (box or {}).values()), default=0.0)
+    if width <= 0 or (binding and "box corners" not in binding):
         return out
-    lo_w, hi_w = 0.0, width
-    ok = None
-    for _ in range(steps if width > 0 else 0):
-        mid = 0.5 * (lo_w + hi_w) if ok is not None or lo_w > 0 else 0.5 * width
-        r = synthesize_search(
-            kind,
-            gains,
-            joint,
-            default_box(mid) if mid > 0 else {},
-            dt=dt,
-            chatter_bound=chatter_bound,
-        )
-        if r.status == "optimal":
-            lo_w, ok = mid, mid
-        else:
-            hi_w = mid
-    if ok is None and width > 0:
-        r0 = synthesize_search(kind, gains, joint, {}, dt=dt, chatter_bound=chatter_bound)
-        ok = 0.0 if r0.status == "optimal" else None
-    out["box_width"] = ok
+    box_of = box_of or (lambda w: default_box(w) if w > 0 else {})
+
+    def certified(w):  # the full width is the request that failed: not solved again
+        if w >= width:
+            return False
+        r = synthesize_search(kind, gains, joint, box_of(w), dt=dt, chatter_bound=chatter_bound)
+        return r.status == "optimal"
+
+    out["box_width"], _ = largest_width(certified, width, tol=width / 2**steps)
     return out
