@@ -138,14 +138,16 @@ UNSEEN = Path(__file__).parent / "data" / "unseen"
 def test_unseen_joint_defaults_certify_every_kind(joint, tmp_path, capsys):
     """Rigid rotary joints no part of fricjax was tuned on (tests/data/unseen: another
     simulator's logs, identified): `synthesize --kind K` with the defaults returns a
-    frozen-vertex stability certificate for every kind, re-checked with numpy alone, and names
-    each node it leaves out with a reason."""
+    frozen-vertex stability certificate for every kind, re-checked with numpy alone, on the
+    joint's identified nodes (a PD or DOB too, not the paper's seven), and names each node it
+    leaves out with a reason."""
     from fricjax.app.cli import main
     from fricjax.plainjson import verify_sampled
 
     params = UNSEEN / f"{joint}_params.json"
     assert params.exists(), f"{params} missing (tests/data/unseen/README.md says how it was made)"
-    for kind in ("pd", "dob", "proposed"):
+    identified = set(json.loads(params.read_text())["fuzzy"]["nodes"])
+    for kind in ("pd", "dob", "proposed", "fuzzy_ff"):
         out = tmp_path / f"{kind}.json"
         assert main(["synthesize", str(params), "--kind", kind, "--out", str(out)]) == 0, kind
         text = capsys.readouterr().out
@@ -157,8 +159,10 @@ def test_unseen_joint_defaults_certify_every_kind(joint, tmp_path, capsys):
             map(float, c["sampled"]["info"]["unstabilizable_nodes"])
         )
         assert all(r.startswith("v = ") and "spectral radius" in r for r in left.values())
+        covered = {v["node"] for v in c["sampled"]["vertices"]} | set(map(float, left))
+        assert covered == identified, kind
         assert c["controller"]["kind"] == kind
-        if kind != "proposed":  # the fair comparison's feed-forward
+        if kind in ("pd", "dob"):  # the fair comparison's feed-forward
             assert c["controller"]["ff_viscous"] > 0
 
 
@@ -177,6 +181,23 @@ def test_infeasible_request_answers_with_the_nearest_feasible(tmp_path, capsys):
     assert float(printed) <= near["chatter_bound"] * 1.01
     # the bound it prints is feasible
     assert main([*argv, "--chatter-bound", printed, "--out", str(out)]) == 0
+
+
+@pytest.mark.slow  # ~1.5 min on 2 cores
+def test_tune_restores_a_start_leaving_out_the_nodes_synthesize_leaves_out(tmp_path):
+    """On an unseen joint whose v = 0 node no PD stabilizes together with the moving nodes
+    (each alone is stabilizable), `tune` from the scaled template restores its start as
+    `synthesize` would, leaving that node out of the certificate, instead of refusing (exit 3)."""
+    from fricjax.app.cli import main
+
+    out = tmp_path / "tuned.json"
+    argv = ["tune", str(UNSEEN / "light_params.json"), "--kind", "pd", "--steps", "1"]
+    assert main([*argv, "--no-progress", "--out", str(out)]) == 0
+    d = json.loads(out.read_text())
+    cert = d["settings"]["certificate"][0]
+    assert 0.0 in cert["excluded_nodes"]
+    identified = json.loads((UNSEEN / "light_params.json").read_text())["fuzzy"]["nodes"]
+    assert set(cert["nodes"]) == set(identified)
 
 
 def test_nearest_box_width_bisects_the_box_the_flag_gives(monkeypatch):

@@ -218,21 +218,36 @@ class SampledCertificate:
     ``joint``
     the nominal joint, ``box`` name -> relative half-width (default +-20 % on every parameter of
     the sampled model the joint has), ``dt`` [s], ``lay`` the tuned coordinates (for
-    ``restore``), ``chatter_bound`` [N m] the restoration's synthesis bound.
+    ``restore``), ``chatter_bound`` [N m] the restoration's synthesis bound,
+    ``operating_nodes`` the nodes [rad/s] certified (default
+    :func:`fricjax.design.sampled_vertices.default_nodes`; on an identified joint its identified
+    nodes), less those no gain stabilizes.
     """
 
     #: Whether :meth:`restore`'s synthesis requires one common Lyapunov matrix.
     common_synthesis = False
 
-    def __init__(self, template, joint, box=None, *, dt=1e-3, lay=None, chatter_bound=None):
+    def __init__(
+        self,
+        template,
+        joint,
+        box=None,
+        *,
+        dt=1e-3,
+        lay=None,
+        chatter_bound=None,
+        operating_nodes=None,
+    ):
 
         self.kind = kind_of(template)
         self.template, self.joint, self.lay, self.dt = template, joint, lay, float(dt)
         self.box = default_box() if box is None else dict(box)
         self.chatter_bound = chatter_bound
-        first = certify_sampled(self.kind, template, joint, self.box, dt=dt)
+        on = default_nodes(joint, template) if operating_nodes is None else operating_nodes
+        self.operating = tuple(float(v) for v in on)
+        first = certify_sampled(self.kind, template, joint, self.box, dt=dt, nodes=self.operating)
         self.excluded = dict(first.excluded_nodes)
-        self.nodes = [v for v in default_nodes(joint, template) if v not in self.excluded]
+        self.nodes = [v for v in self.operating if v not in self.excluded]
         if not self.nodes:
             raise ParameterError(
                 message(
@@ -247,6 +262,7 @@ class SampledCertificate:
             "controller": self.kind,
             "dt": self.dt,
             "box": self.box,
+            "nodes": list(self.operating),
             "excluded_nodes": sorted(self.excluded),
         }
 
@@ -265,6 +281,7 @@ class SampledCertificate:
                 self.box,
                 dt=self.dt,
                 exclude=self.excluded,
+                nodes=self.operating,
             )
             for i, ok, m, rho in zip(idx, r.ok, r.margin, r.rho):
                 rmax = float(np.max(rho))
@@ -281,12 +298,24 @@ class SampledCertificate:
                 )
         return out
 
+    def leave_out(self, nodes) -> None:
+        """Leave ``nodes`` out of the certificate from now on: those the start's restoration
+        left out (no gain stabilizes each together with the other nodes, as ``synthesize``
+        leaves them out; called before the search, so every iterate is held to one set)."""
+        extra = [float(v) for v in nodes if float(v) in self.nodes]
+        if extra and len(extra) < len(self.nodes):
+            self.excluded.update({v: math.nan for v in extra})
+            self.nodes = [v for v in self.nodes if v not in extra]
+            self.describe["excluded_nodes"] = sorted(self.excluded)
+
     def restore(self, x):
         """``(X, steps, status, reason)``: certified points ``X (k, P)`` (the search starts
         from the one of least cost), or ``(None, ...)`` with the reason: ``x`` with its feedback
         gains re-synthesized on the certificate's vertices. The synthesis
         (:func:`fricjax.design.lmi_sampled.synthesize_best`) holds every other gain but ``k_z`` /
-        the DOB cut-off when those are tuned (its outer grid); if no ``K`` meets the chatter bound
+        the DOB cut-off when those are tuned (its outer grid) and leaves out the nodes no gain
+        stabilizes together with the others, which the certificate then leaves out too
+        (:meth:`leave_out`, as ``synthesize`` does); if no ``K`` meets the chatter bound
         (the objective's penalty, not the certificate), the most stable certified ``K``
         (:func:`fricjax.design.lmi_sampled.most_stable_gain`) is the start instead. ``X`` holds the
         best synthesis first, then every other certified one of the outer grid (``status`` is the
@@ -309,11 +338,11 @@ class SampledCertificate:
             self.box,
             candidates=cands,
             chatter_bound=self.chatter_bound,
-            exclude=False,
             common=self.common_synthesis,
             **kw,
         )
         fixed, why = best.gains, best.binding
+        self.leave_out(best.info.get("unstabilizable_nodes", {}) if fixed is not None else {})
         if fixed is None:
             found = [(most_stable_gain(self.kind, c, self.joint, self.box, **kw), c) for c in cands]
             found = [(m, K, c) for (K, m), c in found if K is not None]
@@ -365,9 +394,7 @@ class CommonCertificate(SampledCertificate):
         super().__init__(template, joint, box, **kw)
         if nodes is not None:  # a node set of its own (e.g. a common_next_best's)
             self.nodes = [float(v) for v in nodes]
-            self.excluded = {
-                v: math.nan for v in default_nodes(joint, template) if v not in self.nodes
-            }
+            self.excluded = {v: math.nan for v in self.operating if v not in self.nodes}
             self.describe["excluded_nodes"] = sorted(self.excluded)
         self.margin = DEFAULT_MARGIN if margin is None else float(margin)
         self._vs: dict = {}
@@ -385,6 +412,12 @@ class CommonCertificate(SampledCertificate):
             "margin": self.margin,
             "start_common_status": r.status,
         }
+
+    def leave_out(self, nodes) -> None:
+        """As :meth:`SampledCertificate.leave_out`; the vertices are rebuilt on the kept nodes
+        (the kept ``P`` holds on any subset of its vertices)."""
+        super().leave_out(nodes)
+        self._vs.clear()
 
     def _vertices(self, g):
 

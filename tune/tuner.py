@@ -359,6 +359,7 @@ def build_problem(
     t0: float = 0.5,
     seed: int = 0,
     plant_spec=None,
+    nodes=None,
 ) -> Problem:
     """A tuning problem over one joint or several (``joint`` a list: one task each, each with
     its own gains, plants and certificate, tuned in one vmapped run).
@@ -383,6 +384,9 @@ def build_problem(
     settings), None, a function ``certify(gains_list) -> ok | (ok, margin)`` used for every
     joint, a list of such functions (one per joint), or a factory (an object with
     ``for_joint(joint, template) -> certify``).
+    ``nodes``: the sampled certificates' operating nodes [rad/s] (one sequence, or a list per
+    joint; default the start's fuzzy nodes, else the paper's seven: pass an identified joint's
+    own nodes for a PD or DOB on it).
     ``mode`` must be ``"forward"`` (the model's Jacobians are forward-mode).
     """
 
@@ -417,7 +421,7 @@ def build_problem(
         robust=robust,
         cvar_alpha=cvar_alpha,
     )
-    certs, desc_c = make_certifiers(certificate, joints, templates, bounds, lay, box)
+    certs, desc_c = make_certifiers(certificate, joints, templates, bounds, lay, box, nodes)
     X0 = [start_offsets(lay, pack(g, lay), starts, seed=seed) for g in templates]
     X = np.concatenate(X0)
     tasks = np.repeat(np.arange(len(joints)), starts)
@@ -442,9 +446,11 @@ def build_problem(
     )
 
 
-def make_certifiers(certificate, joints, templates, bounds, lay, box=None):
+def make_certifiers(certificate, joints, templates, bounds, lay, box=None, nodes=None):
     """``(certificates, description)``: one certificate function per joint (or None) from
-    :func:`build_problem`'s ``certificate`` argument (its docstring lists the forms)."""
+    :func:`build_problem`'s ``certificate`` argument (its docstring lists the forms); ``nodes``
+    the sampled certificates' operating nodes, one sequence for all joints or a list per joint
+    (None: :func:`fricjax.design.sampled_vertices.default_nodes`)."""
 
     if isinstance(certificate, str):
         if certificate not in ("default", "sampled", "common", "continuous"):
@@ -460,8 +466,10 @@ def make_certifiers(certificate, joints, templates, bounds, lay, box=None):
             certificate = Certificate(dd0=math.nan)  # dd0 = 0.5 d0 of each joint's fuzzy model
     if isinstance(certificate, str):  # the sampled-loop check, one per joint
         cls = CommonCertificate if certificate == "common" else SampledCertificate
+        per = nodes if nodes and not isinstance(nodes[0], int | float) else [nodes] * len(joints)
         certs = [
-            cls(g, j, box, lay=lay, chatter_bound=b) for j, g, b in zip(joints, templates, bounds)
+            cls(g, j, box, lay=lay, chatter_bound=b, operating_nodes=n)
+            for j, g, b, n in zip(joints, templates, bounds, per)
         ]
         desc_c = [c.describe for c in certs]
     elif certificate is None:

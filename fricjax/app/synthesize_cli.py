@@ -18,7 +18,7 @@ from fricjax.app.drive_cli import (
     resolve_reference,
     short_reason,
 )
-from fricjax.app.user_joint import design_template, load_joint, plant_block
+from fricjax.app.user_joint import design_template, identified_nodes, load_joint, plant_block
 from fricjax.controllers import registry
 from fricjax.design.nearest import nearest_feasible
 from fricjax.design.synthesize import (
@@ -214,10 +214,11 @@ def _run_sampled(args) -> int:
     box = sampled_box(uncertainty_box(pd_, width=args.box_width)) if args.box_width > 0 else {}
     spec, _ = resolve_drive(args, pd_)
     u = units(kind_of(pd_, spec))
-    template, name = None, "paper_joint"
+    template, name, nodes = None, "paper_joint", None
     if args.params:
         joint, fuzzy = load_joint(pd_, args)
         template, name = design_template(args.kind, joint, fuzzy), str(args.params)
+        nodes = identified_nodes(pd_)  # every kind certified where the joint runs
     else:
         joint = apply_drive(paper_joint(), spec) if args.drive else paper_joint()
     reference, ref_src = resolve_reference(args, pd_, spec.dt)
@@ -233,6 +234,7 @@ def _run_sampled(args) -> int:
         template=template,
         dt=spec.dt,
         common=args.certificate == "common",
+        nodes=nodes,
     )
     out = sampled_to_json(res, gs, report, kind=args.kind, joint_name=name, box=box, joint=joint)
     near = None
@@ -248,6 +250,7 @@ def _run_sampled(args) -> int:
             steps=3,
             binding=res.binding,
             width=args.box_width,
+            nodes=nodes,
             box_of=lambda w: sampled_box(uncertainty_box(pd_, width=w)) if w > 0 else {},
         )
         out["nearest_feasible"] = near

@@ -21,7 +21,7 @@ from pathlib import Path
 from fricjax import formats
 from fricjax.app.cliargs import input_file, number, output_file, refuse_flags
 from fricjax.app.drive_cli import add_drive_args, resolve_drive, resolve_reference, short_reason
-from fricjax.app.user_joint import design_template, load_joint, plant_block
+from fricjax.app.user_joint import design_template, identified_nodes, load_joint, plant_block
 from fricjax.controllers import registry
 from fricjax.design.sampled_certificate import add_certificate_flag
 from fricjax.design.synthesize import controller_from_json, sampled_template
@@ -365,6 +365,7 @@ def _problem(args, joints, start, pdicts, reference, dt, cert, box):
         certificate=cert,
         box=box,
         settings=settings,
+        nodes=[identified_nodes(d) for d in pdicts] if args.params else None,
     )
 
 
@@ -472,13 +473,8 @@ def _leave_out_as_the_start(prob, nodes) -> None:
     same nodes as its start; the certificate's description names them."""
     certs = prob.certifier if isinstance(prob.certifier, list | tuple) else [prob.certifier]
     for c in certs:
-        if not nodes or not hasattr(c, "excluded") or not hasattr(c, "nodes"):
-            continue
-        extra = {v for v in nodes if v in c.nodes}
-        if extra and len(extra) < len(c.nodes):
-            c.excluded.update({v: math.nan for v in extra})
-            c.nodes = [v for v in c.nodes if v not in extra]
-            c.describe["excluded_nodes"] = sorted(c.excluded)
+        if nodes and hasattr(c, "leave_out"):
+            c.leave_out(nodes)
 
 
 def _certificate(args, pdicts):

@@ -5,6 +5,7 @@ and the starts and baselines scaled to the joint (application layer).
 * :func:`load_joint`: ``(joint, fuzzy)`` of a PARAMS file with its drive (or ``--drive``);
   :func:`proposed_start`, :func:`scaled_baselines`: the gains a search starts from on it.
 
+* :func:`identified_nodes`: the nodes every kind's certificate covers on the joint.
 * :func:`plant_block`: the compact copy of a params file (``"plant"`` in controller.json /
   tuned.json) with the drive used, so ``sweep`` needs no other file.
 * :func:`scaled_baselines`: Table II's PD (and the DOB on it) with ``k_p``, ``k_d`` scaled by
@@ -51,6 +52,14 @@ def plant_block(params: dict, spec) -> dict:
     out = {k: params[k] for k in PLANT_KEYS if k in params}
     out["drive"] = drive_to_json(spec)
     return out
+
+
+def identified_nodes(params: dict) -> tuple:
+    """The identified fuzzy model's nodes [rad/s] (m/s prismatic): the operating nodes every
+    kind's sampled certificate covers on this joint (a PD or DOB has no nodes of its own; the
+    paper's seven would be the built-in joint's speeds, not this one's)."""
+
+    return tuple(float(v) for v in params["fuzzy"]["nodes"])
 
 
 def joint_from_params(params: dict, spec):

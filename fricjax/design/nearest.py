@@ -16,7 +16,7 @@ from fricjax.design.lmi_sampled import chatter_or_inf, outer_grid, synthesize_se
 from fricjax.design.sampled_model import default_box
 
 
-def _quietest_candidate(kind, gains, joint, box, dt):
+def _quietest_candidate(kind, gains, joint, box, dt, nodes=None):
     """``(candidate, loose, quiet)``: the outer candidate of ``gains`` (:func:`outer_grid`) with
     the least predicted chatter among those that leave out the fewest nodes no gain stabilizes
     alone and have a certified gain at all, as :func:`synthesize_best` ranks them, with its two
@@ -24,10 +24,10 @@ def _quietest_candidate(kind, gains, joint, box, dt):
     the least predicted chatter; None when ``loose`` has no answer)."""
     best = None
     for g in outer_grid(kind, gains):
-        loose = synthesize_search(kind, g, joint, box, dt=dt, chatter_bound=math.inf)
+        loose = synthesize_search(kind, g, joint, box, dt=dt, nodes=nodes, chatter_bound=math.inf)
         quiet = None
         if loose.status == "optimal":
-            quiet = synthesize_search(kind, g, joint, box, dt=dt, chatter_bound=1e-300)
+            quiet = synthesize_search(kind, g, joint, box, dt=dt, nodes=nodes, chatter_bound=1e-300)
         key = (
             (len(loose.info.get("unstabilizable_alone", ())), chatter_or_inf(quiet))
             if quiet is not None
@@ -50,6 +50,7 @@ def nearest_feasible(
     binding="",
     width=None,
     box_of=None,
+    nodes=None,
 ) -> dict:
     """The nearest request :func:`synthesize_search` answers when ``(box, chatter_bound)`` has
     no answer: ``{"chatter_bound", "box_width", "left_out"}``.
@@ -65,13 +66,20 @@ def nearest_feasible(
       narrower box changes);
     * ``left_out``: ``{node: why}``.
 
+    ``nodes`` the operating nodes [rad/s] (default the gains' fuzzy nodes, else the paper's).
+
     The outer candidate (``k_z``, the DOB cut-off: :func:`outer_grid`) is the one whose least
     predicted chatter is lowest among those leaving out the fewest nodes, as
     :func:`synthesize_best` ranks them. Each figure costs a synthesis or a few; called on a
     failure only."""
 
     out = {"chatter_bound": None, "box_width": None, "left_out": {}}
-    gains, loose, quiet = _quietest_candidate(kind, gains, joint, box, dt)
+    gains, loose, quiet = _quietest_candidate(kind, gains, joint, box, dt, nodes)
+
+    def certified(bx, bound):
+        r = synthesize_search(kind, gains, joint, bx, dt=dt, nodes=nodes, chatter_bound=bound)
+        return r.status == "optimal"
+
     out["left_out"] = loose.info.get("left_out", {})
     if quiet is not None:
         # the least chatter of a gain stable at every vertex: raise the bound from the least
@@ -79,9 +87,7 @@ def nearest_feasible(
         b = chatter_or_inf(quiet)
         b = b if math.isfinite(b) else None
         for _ in range(steps if b else 0):
-            if synthesize_search(kind, gains, joint, box, dt=dt, chatter_bound=b).status == (
-                "optimal"
-            ):
+            if certified(box, b):
                 out["chatter_bound"] = float(b)
                 break
             b *= 1.25
@@ -93,11 +99,7 @@ def nearest_feasible(
         return out
     box_of = box_of or (lambda w: default_box(w) if w > 0 else {})
 
-    def certified(w):  # the full width is the request that failed: not solved again
-        if w >= width:
-            return False
-        r = synthesize_search(kind, gains, joint, box_of(w), dt=dt, chatter_bound=chatter_bound)
-        return r.status == "optimal"
-
-    out["box_width"], _ = largest_width(certified, width, tol=width / 2**steps)
+    # the full width is the request that failed: not solved again
+    ok = lambda w: w < width and certified(box_of(w), chatter_bound)  # noqa: E731
+    out["box_width"], _ = largest_width(ok, width, tol=width / 2**steps)
     return out

@@ -70,7 +70,7 @@ def _eig_groups(vs: VertexSet):
 
 
 def certify_sampled(
-    kind: str, gains, joint, box=None, *, dt: float = 1e-3, exclude=True
+    kind: str, gains, joint, box=None, *, dt: float = 1e-3, exclude=True, nodes=None
 ) -> CertResult:
     """Certify candidate gains over the sampled polytope (frozen nodes x box corners).
 
@@ -78,8 +78,11 @@ def certify_sampled(
     one gains NamedTuple, or a list of them that differ only in the gains ``K`` multiplies
     (``kp, kd`` / ``k_p, k_d``): one eigenvalue call for the whole batch. ``joint`` the nominal
     joint, ``box`` name -> relative half-width (default ``default_box()``: +-20 % on every
-    parameter of the sampled model), ``dt`` [s]. The open-loop vertices are cached per
-    (kind, every other gain, joint, box, dt), so a warm call costs one batched ``eigvals``.
+    parameter of the sampled model), ``dt`` [s], ``nodes`` the operating nodes [rad/s] (default
+    :func:`fricjax.design.sampled_vertices.default_nodes`: the gains' fuzzy nodes, else the
+    paper's seven; on an identified joint its identified nodes). The open-loop vertices are
+    cached per (kind, every other gain, joint, box, dt, nodes), so a warm call costs one batched
+    ``eigvals``.
 
     Certifies: each frozen node model at each box corner has spectral radius < 1. Does not
     certify: switching between nodes, quantization (as a nonlinearity), saturation, points of
@@ -93,15 +96,16 @@ def certify_sampled(
     gl = list(gains) if batch else [gains]
     fixed = not isinstance(exclude, bool)
     ex = tuple(sorted(float(v) for v in exclude)) if fixed else exclude
-    key = (_cache_key(kind, gl[0], joint, box, dt), ex)
+    nodes = tuple(float(v) for v in (default_nodes(joint, gl[0]) if nodes is None else nodes))
+    key = (_cache_key(kind, gl[0], joint, box, dt), ex, nodes)
     hit = _CACHE.get(key)
     if hit is None:
         if fixed:  # the left-out nodes are not built at all
-            nodes = [v for v in default_nodes(joint, gl[0]) if v not in ex]
-            vs = build_vertices(kind, gl[0], joint, box, dt=dt, nodes=nodes)
+            kept = [v for v in nodes if v not in ex]
+            vs = build_vertices(kind, gl[0], joint, box, dt=dt, nodes=kept)
             bad = {v: math.nan for v in ex}
         else:
-            vs = build_vertices(kind, gl[0], joint, box, dt=dt)
+            vs = build_vertices(kind, gl[0], joint, box, dt=dt, nodes=nodes)
             bad = unstabilizable_nodes(vs, None, *gain_ranges(joint)) if exclude else {}
         if bad:
             vs = subset(vs, ~np.isin(vs.node, list(bad)))

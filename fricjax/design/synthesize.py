@@ -162,6 +162,7 @@ def synthesize_sampled_controller(
     template=None,
     dt: float = 1e-3,
     common: bool = False,
+    nodes=None,
 ):
     """The sampled-data synthesis (:mod:`fricjax.design.lmi_sampled`) on ``joint`` (default
     :func:`fricjax.plant.paper_joint`): the outer loop over ``k_z`` / the DOB cut-off, then
@@ -170,14 +171,17 @@ def synthesize_sampled_controller(
     is within 3 % of the bound (the prediction holds the noise part only; the reference adds a
     little). The result is the round of least simulated RMS whose chatter is at or under the
     bound. With ``common``, every candidate must carry one Lyapunov matrix for the whole
-    polytope (:func:`fricjax.design.lmi_sampled.synthesize_search`). Returns ``(result, gains,
-    report)``; ``report`` has every round's figures."""
+    polytope (:func:`fricjax.design.lmi_sampled.synthesize_search`). ``nodes`` the operating
+    nodes [rad/s] (default the template's fuzzy nodes, else the paper's seven; on an identified
+    joint pass its identified nodes). Returns ``(result, gains, report)``; ``report`` has every
+    round's figures."""
 
     joint = paper_joint() if joint is None else joint
     ref = paper_reference() if reference is None else reference
     g0 = sampled_template(kind, joint) if template is None else template
     bound = default_chatter_bound(joint, ref) if chatter_bound is None else float(chatter_bound)
-    best, _ = synthesize_best(kind, g0, joint, box, chatter_bound=bound, dt=dt, common=common)
+    kw = dict(dt=dt, common=common, nodes=nodes)
+    best, _ = synthesize_best(kind, g0, joint, box, chatter_bound=bound, **kw)
     rounds = []
     target = bound
     tried = []  # (synthesis bound, simulated chatter, rms, result)
@@ -208,9 +212,7 @@ def synthesize_sampled_controller(
             target = t2 * math.exp((math.log(bound) - math.log(c2)) / slope)
         else:
             target = target * bound / sc.chatter
-        nxt = synthesize_search(
-            kind, best.gains, joint, box, chatter_bound=target, dt=dt, common=common
-        )
+        nxt = synthesize_search(kind, best.gains, joint, box, chatter_bound=target, **kw)
         if nxt.gains is None:
             break
         best = nxt
