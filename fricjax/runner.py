@@ -32,6 +32,7 @@ from fricjax import drive as dr
 from fricjax import formats
 from fricjax.controllers import registry
 from fricjax.controllers.fuzzy_observer import fuzzy_from_dict
+from fricjax.controllers.load_ff import params_load
 from fricjax.controllers.serialize import controller_for, gains_from_dict
 from fricjax.controllers.validation import validate_gains
 from fricjax.design.sampled_certificate import require_certificate
@@ -68,7 +69,8 @@ def presets_from_params(params: dict, *, delay: float = 1.0, dt: float = 1e-3) -
     PD with the nominal model (inertia, Stribeck ``fv``) from ``params`` and Table II's cut-off,
     ``delay`` [samples] the delay of the loop it runs in; proposed: Table II's gains on the
     params' fuzzy model (:func:`fricjax.controllers.table2_proposed`, as ``fricjax synthesize``
-    starts from); fuzzy_ff: the fuzzy model as feed-forward with a 20 Hz residual DOB. Only
+    starts from); fuzzy_ff: the fuzzy model as feed-forward with a 20 Hz residual DOB; each
+    with the feed-forward of the params' position-dependent load where it has one. Only
     ``inertia`` and ``fuzzy`` are required (checked by the params schema's rules for them)."""
 
     formats.read("params", params, what="PARAMS", only=("inertia", "fuzzy"))
@@ -84,7 +86,7 @@ def presets_from_params(params: dict, *, delay: float = 1.0, dt: float = 1e-3) -
         )
     fv = float(st.get("fv", params["fuzzy"].get("d0", 0.0)))
     fz = fuzzy_from_dict(_fuzzy_of_params(params["fuzzy"]), "PARAMS.fuzzy")
-    nominal = registry.Nominal(J, fv, fz, float(delay), float(dt))
+    nominal = registry.Nominal(J, fv, fz, float(delay), float(dt), load=params_load(params))
     return {k.name: k.preset(nominal) for k in registry.kinds() if k.preset}
 
 

@@ -22,17 +22,22 @@ FUZZY = {
     "optional": {"levels": "vecn", "membership": "any", "width": "num"},
     "same_length": ("nodes", "alpha"),
 }
+#: The load feed-forward of a gains block (``"ff_load"``, fricjax.controllers.load_ff) [N m].
+LOAD_FF = {"fields": {"sin": "vec", "cos": "vec"}, "same_length": ("sin", "cos"), "closed": True}
 #: The gains block of each controller ``"kind"`` (docs/formats.md, "Gains"); ``"feedback"``: the
 #: two gains the sampled model's ``K = -(f_0, f_1)`` sets (plainjson's check of ``sampled.K``).
 GAINS = {
     "pd": {
         "fields": {"kp": "num", "kd": "num"},
-        "optional": {"ff_inertia": "num", "ff_viscous": "num"},
+        "optional": {"ff_inertia": "num", "ff_viscous": "num", "ff_load": LOAD_FF},
         "feedback": ("kp", "kd"),
     },
     "dob": {
         "fields": {"kp": "num", "kd": "num", "inertia": "num", "fv": "num", "cutoff": "num"},
-        "optional": {"ff_inertia": "num", "delay": "num", "ff_viscous": "num", "order": "int"},
+        "optional": {
+            **{"ff_inertia": "num", "delay": "num", "ff_viscous": "num", "order": "int"},
+            "ff_load": LOAD_FF,
+        },
         "feedback": ("kp", "kd"),
     },
     "proposed": {
@@ -41,7 +46,7 @@ GAINS = {
             **{k: "vec" for k in ("l", "kappa", "kappa_prime")},
             "fuzzy": FUZZY,
         },
-        "optional": {"ff_inertia": "num", "reading": "str", "order": "int"},
+        "optional": {"ff_inertia": "num", "reading": "str", "order": "int", "ff_load": LOAD_FF},
         "feedback": ("k_p", "k_d"),
     },
     "fuzzy_ff": {
@@ -52,6 +57,7 @@ GAINS = {
         "optional": {
             **{k: "num" for k in ("ff_inertia", "delay", "gamma", "theta_min", "theta_max")},
             **{"f_scale": "num", "lead": "num", "order": "int"},
+            "ff_load": LOAD_FF,
         },
         "feedback": ("k_p", "k_d"),
     },

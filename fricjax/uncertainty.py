@@ -18,7 +18,10 @@ ones: ``sigma0`` from identify's profile-likelihood interval (``uncertainty.sigm
 where the reversals determine it (``sigma0_identifiable``), and ``d0`` from its Gauss-Newton
 half-width (``uncertainty.dd0``); every other parameter (and those two where identify could not
 bound them) at the stated ``+-width``. A parameter the joint lacks (no transmission: no
-stiffness) has no vertex: the sampled model drops it.
+stiffness) has no vertex: the sampled model drops it. The position-dependent load's magnitude
+(``"load"``: every Fourier coefficient of params.json's ``"load"`` scaled by one factor, ``m g l``
+of a gravity load) is in the box only where the params have a load, at the stated ``+-width``
+(identify's held-out fit bounds the load's shape, not its error over other joints).
 """
 
 from __future__ import annotations
@@ -26,14 +29,21 @@ from __future__ import annotations
 import math
 from typing import NamedTuple
 
-from fricjax.design.sampled_model import BOX_PARAMETERS
+from fricjax.design.sampled_model import BOX_PARAMETERS, LOAD
 from fricjax.errors import ParameterError, message
 
 #: The stated relative half-width of a parameter nothing measured (+-20 %).
 DEFAULT_WIDTH = 0.2
 
-#: The box's parameters: the sampled model's (sweep names) and the fuzzy model's ``d0``.
+#: The box's parameters: the sampled model's (sweep names) and the fuzzy model's ``d0``; the
+#: load's magnitude :data:`fricjax.design.sampled_model.LOAD` joins them where there is a load.
 PARAMETERS = (*BOX_PARAMETERS, "d0")
+
+
+def has_params_load(params: dict | None) -> bool:
+    """Whether an identify PARAMS dict has a position-dependent load (``load.order`` > 0)."""
+    ld = (params or {}).get("load") or {}
+    return bool(ld.get("order"))
 
 
 class Box(NamedTuple):
@@ -63,8 +73,9 @@ def uncertainty_box(params: dict | None = None, *, width: float = DEFAULT_WIDTH)
     params file does not bound (module docstring)."""
     w = _check_width(width)
     stated = f"stated +-{100 * w:g} %"
-    iv = dict.fromkeys(PARAMETERS, (w, w))
-    src = dict.fromkeys(PARAMETERS, stated)
+    names = (*PARAMETERS, LOAD) if has_params_load(params) else PARAMETERS
+    iv = dict.fromkeys(names, (w, w))
+    src = dict.fromkeys(names, stated)
     unc = (params or {}).get("uncertainty") or {}
     fz = (params or {}).get("fuzzy") or {}
     for name, nominal, half in (
@@ -101,8 +112,9 @@ def _identified(name, unc: dict, nominal, half: str):
 
 def sampled_box(box: Box, names=BOX_PARAMETERS) -> dict:
     """``{name: relative half-width}`` of the sampled model's parameters (the form
-    :func:`fricjax.design.sampled_vertices.build_vertices` takes); zero widths dropped (``{}``:
-    the nominal model alone)."""
+    :func:`fricjax.design.sampled_vertices.build_vertices` takes), the load's where the box has
+    one; zero widths dropped (``{}``: the nominal model alone)."""
+    names = (*names, LOAD) if LOAD in box.intervals and LOAD not in names else names
     out = {n: box.half_width(n) for n in names}
     return {n: h for n, h in out.items() if h > 0}
 

@@ -8,9 +8,10 @@ from __future__ import annotations
 import jax.numpy as jnp
 
 from fricjax import formats
+from fricjax.controllers.load_ff import params_load
 from fricjax.friction import LuGreParams, StribeckParams
 from fricjax.fuzzy import FuzzyParams, Gaussian, Triangular
-from fricjax.plant import Joint, PositionLoad
+from fricjax.plant import Joint
 
 FORMAT = formats.tag("params")
 
@@ -74,7 +75,4 @@ def params_to_load(params: dict):
     """:class:`fricjax.plant.PositionLoad` of the params ``"load"`` block, None where there is
     none (``order`` 0, or a file written before the block existed)."""
 
-    ld = params.get("load") or {}
-    if not ld.get("order"):
-        return None
-    return PositionLoad(tuple(float(x) for x in ld["sin"]), tuple(float(x) for x in ld["cos"]))
+    return params_load(params)

@@ -19,7 +19,7 @@ from fricjax.controllers.feedforward import fuzzy_ff_gains
 from fricjax.controllers.presets import table2_dob
 from fricjax.export_c import controller_c, export_c
 from fricjax.fuzzy import Gaussian, fuzzy_from_stribeck
-from fricjax.plant import paper_joint
+from fricjax.plant import PositionLoad, paper_joint
 from fricjax.reference import paper_reference
 from fricjax.simulate import Observation, simulate
 
@@ -28,6 +28,10 @@ pytestmark = pytest.mark.skipif(CC is None, reason="no C compiler")
 
 JOINT = paper_joint()
 ST = JOINT.friction.stribeck
+#: Load feed-forwards (fricjax.controllers.load_ff): gravity m g l sin(q + q0) (m g l = 1.3 N m,
+#: q0 = 0.4 rad) and a three-harmonic Fourier series.
+GRAVITY = PositionLoad((1.3 * np.cos(0.4),), (1.3 * np.sin(0.4),))
+FOURIER = PositionLoad((0.5, -0.07, 0.02), (0.2, 0.03, -0.011))
 #: Every controller kind and option the exporter handles: (gains, dob_order, reading).
 KINDS = {
     "pd": (TABLE2_PD._replace(ff_inertia=0.01), 2, "consistent"),
@@ -70,6 +74,22 @@ KINDS = {
         3,
         "consistent",
     ),
+    "pd_load_gravity": (TABLE2_PD._replace(ff_inertia=0.01, ff_load=GRAVITY), 2, "consistent"),
+    "dob2_load_fourier": (
+        table2_dob(JOINT, ff_inertia=0.01)._replace(ff_load=FOURIER),
+        2,
+        "consistent",
+    ),  # fmt: skip
+    "proposed_load_gravity": (
+        table2_proposed(JOINT, ff_inertia=0.01)._replace(ff_load=GRAVITY),
+        2,
+        "consistent",
+    ),  # fmt: skip
+    "fuzzy_ff_load_fourier": (
+        fuzzy_ff_gains(JOINT, delay=1.0)._replace(ff_load=FOURIER),
+        2,
+        "consistent",
+    ),  # fmt: skip
     "fuzzy_ff_gaussian_nodelay": (
         fuzzy_ff_gains(
             fuzzy_from_stribeck(ST, (-0.3, -0.02, 0.0, 0.02, 0.3), 1e4, Gaussian(0.6)),

@@ -228,7 +228,7 @@ class SampledCertificate:
 
         self.kind = kind_of(template)
         self.template, self.joint, self.lay, self.dt = template, joint, lay, float(dt)
-        self.box = default_box() if box is None else dict(box)
+        self.box = default_box(joint=joint) if box is None else dict(box)
         self.chatter_bound = chatter_bound
         first = certify_sampled(self.kind, template, joint, self.box, dt=dt)
         self.excluded = dict(first.excluded_nodes)

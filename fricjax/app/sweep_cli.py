@@ -31,6 +31,7 @@ from fricjax.app.user_joint import (
 )
 from fricjax.controllers.dob_control import dob
 from fricjax.controllers.fuzzy_observer import proposed
+from fricjax.controllers.load_ff import with_load
 from fricjax.controllers.pd_control import pd
 from fricjax.controllers.presets import TABLE2_PD, table2_dob
 from fricjax.controllers.serialize import controller_for, controller_from_dict, gains_from_dict
@@ -295,7 +296,7 @@ def _user_joint(args, d, plant):
             ff = design_template("fuzzy_ff", joint, fuzzy)  # the identified model fed forward
             controllers = {
                 **base,
-                "proposed": (proposed(), scaled_proposed(fuzzy, r)),
+                "proposed": (proposed(), with_load(scaled_proposed(fuzzy, r), joint.load)),
                 "fuzzy_ff": (controller_for(ff), ff),
             }
         else:

@@ -16,6 +16,7 @@ from __future__ import annotations
 from fricjax.app.drive_cli import builtin_spec, resolve_drive
 from fricjax.controllers import registry
 from fricjax.controllers.dob_control import dob
+from fricjax.controllers.load_ff import with_load
 from fricjax.controllers.pd_control import pd
 from fricjax.controllers.presets import (
     TABLE2_DOB_CUTOFF,
@@ -42,6 +43,7 @@ PLANT_KEYS = (
     "uncertainty",
     "drive",
     "reference",
+    "load",
 )
 
 
@@ -60,7 +62,9 @@ def joint_from_params(params: dict, spec):
 
 
 def scaled_baselines(joint):
-    """``{"pd": (pd(), gains), "dob": (dob(), gains)}`` scaled to ``joint``'s inertia."""
+    """``{"pd": (pd(), gains), "dob": (dob(), gains)}`` scaled to ``joint``'s inertia, each with
+    the feed-forward of the joint's position-dependent load (:mod:`fricjax.controllers.load_ff`;
+    none where it has none)."""
 
     r = float(total_inertia(joint)) / float(total_inertia(paper_joint()))
     g = TABLE2_PD._replace(kp=TABLE2_PD.kp * r, kd=TABLE2_PD.kd * r)
@@ -69,6 +73,7 @@ def scaled_baselines(joint):
     dg = dob_gains(
         g.kp, g.kd, float(total_inertia(joint)), fv, TABLE2_DOB_CUTOFF, delay=float(joint.delay)
     )
+    g, dg = with_load(g, joint.load), with_load(dg, joint.load)
     return {"pd": (pd(), g), "dob": (dob(), dg)}, r
 
 
@@ -129,13 +134,16 @@ def design_template(kind: str, joint, fuzzy=None):
     each with the acceleration feed-forward of the joint's total inertia (as the built-in
     joint's :func:`fricjax.design.synthesize.sampled_template`); the PD and DOB also with the
     viscous feed-forward ``ff_viscous`` of the identified viscous term (the fair comparison's
-    structure: ``J qdd_ref + f_v qd_ref``, docs/design.md point 13)."""
+    structure: ``J qdd_ref + f_v qd_ref``, docs/design.md point 13); every kind with a load
+    field also with the feed-forward of the joint's identified position-dependent load
+    (:mod:`fricjax.controllers.load_ff`, at the measured position; none where it has none)."""
 
     J = float(total_inertia(joint))
     if kind == "proposed":
-        return proposed_start(fuzzy, inertia_ratio(J))._replace(ff_inertia=J)
+        g = proposed_start(fuzzy, inertia_ratio(J))._replace(ff_inertia=J)
+        return with_load(g, joint.load)
     if kind not in ("pd", "dob"):  # another registered kind: its preset, feedback scaled by J
-        return _registry_template(kind, joint, fuzzy)
+        return with_load(_registry_template(kind, joint, fuzzy), joint.load)
     base, _ = scaled_baselines(joint)
     fr = joint.friction
     fv = float(getattr(getattr(fr, "stribeck", fr), "fv", 0.0))

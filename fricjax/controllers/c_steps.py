@@ -26,15 +26,39 @@ _PD_TORQUE = (
 )
 
 
+def _load_c(g) -> tuple[tuple, str, str]:
+    """The load feed-forward ``L_ff(q_meas)`` of :mod:`fricjax.controllers.load_ff` (as
+    :func:`fricjax.plant.load_torque` sums it): ``(constants, statements computing ld, " + ld")``;
+    nothing where the gains have no load (the step is then the step without it)."""
+    load = g.ff_load
+    n = len(load.sin)
+    if n == 0:
+        return (), "", ""
+    consts = (("LOAD_SIN", np.asarray(load.sin, float)), ("LOAD_COS", np.asarray(load.cos, float)))
+    code = f"""\
+    double ld = 0.0 * o->q;
+    for (int h = 0; h < {n}; ++h)
+        ld = ld + LOAD_SIN[h] * sin((double)(h + 1) * o->q)
+            + LOAD_COS[h] * cos((double)(h + 1) * o->q);
+"""
+    return consts, code, " + ld"
+
+
 def pd_c(g, order: int = 2, reading: str = "consistent") -> CKind:
-    """``tau = -kp e - kd e_dot + J_n qdd_ref + f_v qd_ref`` (:func:`fricjax.controllers.pd`)."""
+    """``tau = -kp e - kd e_dot + J_n qdd_ref + f_v qd_ref + L_ff(q)``
+    (:func:`fricjax.controllers.pd`)."""
+    lconsts, lcode, plus = _load_c(g)
     consts = (
         ("KP", g.kp),
         ("KD", g.kd),
         ("FF_INERTIA", g.ff_inertia),
         ("FF_VISCOUS", g.ff_viscous),
+        *lconsts,
     )
-    step = f"    (void)s;\n    const double e = o->q - o->q_ref;\n    return {_PD_TORQUE};\n"
+    step = (
+        f"    (void)s;\n    const double e = o->q - o->q_ref;\n{lcode}"
+        f"    return {_PD_TORQUE}{plus};\n"
+    )
     return CKind("pd", (), consts, "    (void)s;\n    (void)o;\n", step)
 
 
@@ -81,6 +105,8 @@ def dob_c(g, order: int = 2, reading: str = "consistent") -> CKind:
         ("FF_VISCOUS", g.ff_viscous),
         ("DELAY", g.delay),
     )
+    lconsts, lcode, plus = _load_c(g)
+    consts += lconsts
     state = (f"double y[{n}];", "double vlp;", "double tau1;", "double tau2;")
     update, init = _observer_c(n, residual=False)
     step = f"""\
@@ -91,7 +117,7 @@ def dob_c(g, order: int = 2, reading: str = "consistent") -> CKind:
         + d_hat;
     s->tau2 = s->tau1;
     s->tau1 = tau;
-    return tau;
+{lcode}    return tau{plus};
 """
     return CKind(f"dob(order={n})", state, consts, init, step)
 
@@ -189,7 +215,6 @@ _PROPOSED_STEP = """\
     f_hat = LAM * tau_star + S_K * kapp * e + friction_hat;
     tau = LAM * tau_star + f_hat;
     s->z_hat = z + (a * z + b) * o->dt * signed_phi1(a * o->dt);
-    return tau + FF_INERTIA * o->qdd_ref;
 """
 
 
@@ -219,10 +244,21 @@ def proposed_c(g, order: int = 2, reading: str = "consistent") -> CKind:
         ("KAPPA_PRIME", np.asarray(g.kappa_prime, float)),
         *mconsts[1:],
     ]
+    lconsts, lcode, plus = _load_c(g)
+    consts += lconsts
     n = int(np.size(fz.nodes))
     init = "    (void)o;\n    s->z_hat = 0.0;\n"
     kind = f"proposed(reading={reading!r}, nodes={n})"
-    return CKind(kind, ("double z_hat;",), tuple(consts), init, _PROPOSED_STEP, helpers)
+    step = (
+        _PROPOSED_STEP
+        + lcode
+        + (
+            f"    return (tau + FF_INERTIA * o->qdd_ref){plus};\n"
+            if plus
+            else "    return tau + FF_INERTIA * o->qdd_ref;\n"
+        )
+    )
+    return CKind(kind, ("double z_hat;",), tuple(consts), init, step, helpers)
 
 
 def fuzzy_ff_c(g, order: int = 2, reading: str = "consistent") -> CKind:
@@ -253,6 +289,8 @@ def fuzzy_ff_c(g, order: int = 2, reading: str = "consistent") -> CKind:
         ("LEAD", g.lead),
         *mconsts[1:],
     ]
+    lconsts, lcode, plus = _load_c(g)
+    consts += lconsts
     state = (
         "double z;",
         "double theta;",
@@ -287,7 +325,7 @@ def fuzzy_ff_c(g, order: int = 2, reading: str = "consistent") -> CKind:
     s->tau1 = tau;
     s->f2 = s->f1;
     s->f1 = f_ff;
-    return tau;
+{lcode}    return tau{plus};
 """
     return CKind(
         f"fuzzy_ff(order={n}, nodes={int(np.size(fz.nodes))})",

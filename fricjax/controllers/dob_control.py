@@ -12,9 +12,11 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
+from fricjax.controllers.load_ff import NO_LOAD, add_load
 from fricjax.controllers.pd_control import PDGains, _pd_torque
 from fricjax.controllers.registry import make_lti
 from fricjax.errors import ParameterError, message
+from fricjax.plant import PositionLoad
 from fricjax.simulate import Controller
 
 __all__ = ["DOBGains", "dob", "dob_cutoff_limit", "dob_lti"]
@@ -32,6 +34,9 @@ class DOBGains(NamedTuple):
     and the control adds it: ``tau = PD + J_ff qdd_ref + f_ff qd_ref + d_hat``. With
     ``ff_inertia = J_n`` and ``ff_viscous = f_v`` the nominal inverse model is fed forward and the
     observer (which subtracts ``f_v qd`` from the command) only carries the model's residual.
+    ``ff_load`` adds the load feed-forward ``L_ff(q_meas)`` (:mod:`fricjax.controllers.load_ff`),
+    which the observer's nominal model holds too: it pairs the motion with the command less
+    ``L_ff``, so it carries only the load's residual.
     """
 
     kp: float  # [N m/rad]
@@ -43,13 +48,14 @@ class DOBGains(NamedTuple):
     delay: float = 0.0  # samples between a command and its effect on the plant (0 or 1);
     # the DOB pairs the measured motion with the torque that caused it (use the joint's delay)
     ff_viscous: float = 0.0  # viscous feed-forward coefficient [N m s/rad] (0: none)
+    ff_load: PositionLoad = NO_LOAD  # load feed-forward L_ff(q) [N m]
 
 
 class DOBState(NamedTuple):
     y: jax.Array  # (order,) outputs of the cascaded first-order stages
     vlp: jax.Array  # first-order low-pass of qd, for the Q(s) s qd term [rad/s]
-    tau1: jax.Array  # last command [N m]
-    tau2: jax.Array  # command before it [N m]
+    tau1: jax.Array  # last command less its load feed-forward [N m]
+    tau2: jax.Array  # the one before it [N m]
 
 
 class DOBAux(NamedTuple):
@@ -94,7 +100,8 @@ def _dob(order: int) -> Controller:
         vlp_new = b * state.vlp + (1.0 - b) * v
         tau_pd, e = _pd_torque(PDGains(gains.kp, gains.kd, gains.ff_inertia, gains.ff_viscous), obs)
         tau = tau_pd + d_hat
-        return DOBState(y_new, vlp_new, tau, state.tau1), tau, DOBAux(e, d_hat)
+        tau_cmd = add_load(tau, gains.ff_load, obs)
+        return DOBState(y_new, vlp_new, tau, state.tau1), tau_cmd, DOBAux(e, d_hat)
 
     return Controller(init, step)
 
@@ -104,14 +111,16 @@ def dob_cutoff_limit(dt: float) -> float:
     return 0.5 / dt
 
 
-def dob_lti(gains, node, dt, order: int = 2, **_):
+def dob_lti(gains, node, dt, order: int = 2, load_gain: float = 0.0, **_):
     """:func:`dob` of ``order`` in the sampled model (:mod:`fricjax.design.sampled_model`):
     states ``(y_1..y_m, vlp, tau1, tau2)``.
 
     ``x1 = tau_used - f_v v - J_n w_c (v - vlp)``, ``y+ = b y + (1-b)(x1, y_1..y_{m-1})``,
     ``vlp+ = b vlp + (1-b) v``, ``tau = u + y_m``, ``tau1+ = tau``, ``tau2+ = tau1``;
     ``tau_used = tau2`` with a delay, else ``tau1``; ``b = exp(-2 pi cutoff dt)``; ``node``
-    [rad/s] unused (the observer has no node-dependent part), ``dt`` [s].
+    [rad/s] unused (the observer has no node-dependent part), ``dt`` [s]. The command sent is
+    ``tau + k_L e``, ``k_L = load_gain = dL_ff/dq`` [N m/rad] (the load feed-forward at the
+    measured position, linearized; the observer's stored commands exclude it).
     """
     m = int(order)
     wc = 2 * math.pi * float(gains.cutoff)
@@ -140,7 +149,7 @@ def dob_lti(gains, node, dt, order: int = 2, **_):
     Bcu[i1, 0] = 1.0
     Ac[i2, i1] = 1.0
     names = tuple(f"y{s + 1}" for s in range(m)) + ("vlp", "tau1", "tau2")
-    return make_lti(Ac, Bcy, Bcu, Cc, np.zeros(2), np.ones(1), names)
+    return make_lti(Ac, Bcy, Bcu, Cc, np.array([float(load_gain), 0.0]), np.ones(1), names)
 
 
 def dob_outer(gains) -> list:

@@ -42,6 +42,15 @@ import numpy as np
 
 from fricjax.controllers.dob_control import DOBGains, dob_lti, dob_outer
 from fricjax.controllers.fuzzy_observer import _signed_phi1, fuzzy_from_dict
+from fricjax.controllers.load_ff import (
+    NO_LOAD,
+    add_load,
+    as_load,
+    has_load,
+    load_from_dict,
+    load_to_dict,
+    validate_load,
+)
 from fricjax.controllers.pd_control import PDGains, _pd_torque
 from fricjax.controllers.registry import ControllerLTI, make_lti
 from fricjax.errors import FricjaxTypeError, ParameterError, message
@@ -56,7 +65,7 @@ from fricjax.fuzzy import (
     memberships,
     validate_fuzzy,
 )
-from fricjax.plant import Joint, paper_joint, total_inertia
+from fricjax.plant import Joint, PositionLoad, paper_joint, total_inertia
 from fricjax.simulate import Controller
 
 
@@ -76,6 +85,7 @@ class FuzzyFFGains(NamedTuple):
     theta_max: float = 2.0  # upper clip of the adapted theta [-]
     f_scale: float = 1.0  # normalization of sigma0 z in the adaptation law [N m]
     lead: float = 0.0  # the model runs on qd_ref + lead qdd_ref [s] (0: none)
+    ff_load: PositionLoad = NO_LOAD  # load feed-forward L_ff(q_meas) [N m] (load_ff.py)
 
 
 class FuzzyFFState(NamedTuple):
@@ -153,6 +163,7 @@ def _fuzzy_ff(order: int) -> Controller:
         vlp_new = b * state.vlp + (1.0 - b) * v
         tau_pd, e = _pd_torque(PDGains(gains.k_p, gains.k_d, gains.ff_inertia), obs)
         tau = tau_pd + f_ff + d_hat
+        tau_cmd = add_load(tau, gains.ff_load, obs)  # the observer pairs tau (less L_ff)
         theta_new = jnp.clip(
             state.theta - gains.gamma * dt * e * sz / gains.f_scale,
             gains.theta_min,
@@ -160,7 +171,7 @@ def _fuzzy_ff(order: int) -> Controller:
         )
         z_new = model_step(fz, state.z, v_ff, dt)
         new = FuzzyFFState(z_new, theta_new, y_new, vlp_new, tau, state.tau1, f_ff, state.f1)
-        return new, tau, FuzzyFFAux(e, d_hat, f_ff, state.theta, f_ff + d_hat)
+        return new, tau_cmd, FuzzyFFAux(e, d_hat, f_ff, state.theta, f_ff + d_hat)
 
     return Controller(init, step)
 
@@ -275,6 +286,7 @@ def validate_fuzzy_ff(g: FuzzyFFGains, *, dt: float = 1e-3) -> None:
     the control period the cut-off is checked against."""
 
     validate_fuzzy(g.fuzzy, "fuzzy")
+    validate_load(g.ff_load, "ff_load")
 
     def conc(x):
         try:
@@ -283,7 +295,7 @@ def validate_fuzzy_ff(g: FuzzyFFGains, *, dt: float = 1e-3) -> None:
             return None
 
     for f in FuzzyFFGains._fields:
-        if f == "fuzzy":
+        if f in ("fuzzy", "ff_load"):
             continue
         a = conc(getattr(g, f))
         if a is not None and not np.all(np.isfinite(a)):
@@ -327,7 +339,7 @@ def fuzzy_ff_to_dict(g: FuzzyFFGains, order: int | None = None) -> dict:
         else {"type": "triangular"}
     )
     d = {"kind": "fuzzy_ff"}
-    d.update({f: float(getattr(g, f)) for f in FuzzyFFGains._fields if f != "fuzzy"})
+    d.update({f: float(getattr(g, f)) for f in FuzzyFFGains._fields if f not in _NOT_FLOAT})
     d["fuzzy"] = {
         "nodes": np.asarray(fz.nodes, float).tolist(),
         "alpha": np.asarray(fz.alpha, float).tolist(),
@@ -335,9 +347,15 @@ def fuzzy_ff_to_dict(g: FuzzyFFGains, order: int | None = None) -> dict:
         "d0": float(fz.d0),
         "membership": mem,
     }
+    if has_load(g.ff_load):
+        d["ff_load"] = load_to_dict(g.ff_load)
     if order is not None:
         d["order"] = int(order)
     return d
+
+
+#: The fields of :class:`FuzzyFFGains` that are no plain number.
+_NOT_FLOAT = ("fuzzy", "ff_load")
 
 
 def fuzzy_ff_from_dict(d: dict, *, dt: float = 1e-3) -> FuzzyFFGains:
@@ -348,7 +366,7 @@ def fuzzy_ff_from_dict(d: dict, *, dt: float = 1e-3) -> FuzzyFFGains:
     defaults = FuzzyFFGains._field_defaults
     vals = {}
     for f in FuzzyFFGains._fields:
-        if f == "fuzzy":
+        if f in _NOT_FLOAT:
             continue
         if f == "f_scale" and f not in d:
             vals[f] = coulomb_level(fz)
@@ -359,7 +377,7 @@ def fuzzy_ff_from_dict(d: dict, *, dt: float = 1e-3) -> FuzzyFFGains:
             raise ParameterError(
                 message(f"gains.{f}", "a number", d[f], f'write e.g. "{f}": 1.0')
             ) from None
-    g = FuzzyFFGains(fuzzy=fz, **vals)
+    g = FuzzyFFGains(fuzzy=fz, ff_load=load_from_dict(d.get("ff_load")), **vals)
     validate_fuzzy_ff(g, dt=dt)
     return g
 
@@ -403,7 +421,9 @@ def model_level(fz: FuzzyParams, v: float) -> float:
     return float(fz.sigma0) * (-float(v) / a)
 
 
-def fuzzy_ff_lti(gains, node, dt, order: int = 2, adaptation: bool = False, **_) -> ControllerLTI:
+def fuzzy_ff_lti(
+    gains, node, dt, order: int = 2, adaptation: bool = False, load_gain: float = 0.0, **_
+) -> ControllerLTI:
     """:func:`fuzzy_ff` of ``order`` in the sampled model, linearized along the steady motion at
     ``node`` [rad/s] (``dt`` [s]).
 
@@ -426,9 +446,12 @@ def fuzzy_ff_lti(gains, node, dt, order: int = 2, adaptation: bool = False, **_)
     eigenvalues. So the default (``adaptation=False``) is the loop with ``theta`` frozen, at any
     value: a certificate of an adaptive ``fuzzy_ff`` covers the loop for every frozen scale,
     not the adaptation's own dynamics (tests/test_registry.py measures both).
+
+    The load feed-forward at the measured position adds ``k_L e`` to the command sent
+    (``k_L = load_gain = dL_ff/dq`` [N m/rad]); the stored commands exclude it.
     """
     g = DOBGains(gains.k_p, gains.k_d, gains.inertia, 0.0, gains.cutoff, 0.0, gains.delay, 0.0)
-    base = dob_lti(g, node, dt, order)
+    base = dob_lti(g, node, dt, order, load_gain=load_gain)
     names = base.names[:-2] + ("r1", "r2")
     sz = model_level(gains.fuzzy, float(node)) if adaptation else 0.0
     if not (adaptation and float(gains.gamma) > 0 and sz != 0.0):
@@ -467,6 +490,8 @@ def fuzzy_ff_preset(nominal) -> FuzzyFFGains:
     adaptation) on the joint's fuzzy model, its inertia (the DOB's and the feed-forward's) and
     delay."""
     src = nominal.joint if nominal.fuzzy is None else nominal.fuzzy
-    return fuzzy_ff_gains(
+    g = fuzzy_ff_gains(
         src, inertia=float(nominal.inertia), delay=float(nominal.delay), dt=float(nominal.dt)
     )
+    load = getattr(nominal, "load", None)
+    return g if load is None else g._replace(ff_load=as_load(load))

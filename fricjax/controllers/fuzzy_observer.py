@@ -12,10 +12,12 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
+from fricjax.controllers.load_ff import NO_LOAD, add_load
 from fricjax.controllers.registry import make_lti
 from fricjax.errors import ParameterError, message
 from fricjax.formats import require
 from fricjax.fuzzy import FuzzyParams, Gaussian, Triangular, memberships, validate_fuzzy
+from fricjax.plant import PositionLoad
 from fricjax.schemas import FUZZY
 from fricjax.simulate import Controller
 
@@ -50,6 +52,7 @@ class ProposedGains(NamedTuple):
     kappa_prime: jax.Array  # local compensator error gains kappa'_i (n,) [N m/rad]
     fuzzy: FuzzyParams  # nodes, alpha_i, sigma0, d0, membership (eq. 9)
     ff_inertia: float = 0.0  # acceleration feed-forward J_n qdd_ref [kg m^2] (0: paper)
+    ff_load: PositionLoad = NO_LOAD  # load feed-forward L_ff(q_meas) [N m] (load_ff.py)
 
 
 class Reading(NamedTuple):
@@ -172,7 +175,7 @@ def _proposed(reading: str) -> Controller:
             gains, rd, state.z_hat, e, e_dot, obs.qd
         )
         z_new = state.z_hat + (a * state.z_hat + b) * obs.dt * _signed_phi1(a * obs.dt)
-        tau = tau + gains.ff_inertia * obs.qdd_ref
+        tau = add_load(tau + gains.ff_inertia * obs.qdd_ref, gains.ff_load, obs)
         return ProposedState(z_new), tau, ProposedAux(e, state.z_hat, tau_star, F_hat, fr_hat)
 
     return Controller(init, step)
@@ -223,14 +226,15 @@ def node_index(nodes, node) -> int:
     return i
 
 
-def proposed_lti(gains, node, dt, order: int = 2, reading="consistent", **_):
+def proposed_lti(gains, node, dt, order: int = 2, reading="consistent", load_gain=0.0, **_):
     """:func:`proposed` with memberships frozen at ``node``: state ``z_hat``.
 
     ``z_hat+ = exp(a dt) z_hat + dt phi1(a dt) (s_k kappa_i e + v + s_l l_i u)``,
     ``a = alpha_i + s_l l_i s_z k_z``, ``dt`` [s], ``node`` [rad/s];
     ``tau = 2 lam u + (2 lam s_z k_z + sigma0) z_hat
-    + s_k kappa'_i e + d0 v`` (``u = tau*``'s PD part ``-(k_p e + k_d e_dot)``; ``order``
-    unused).
+    + s_k kappa'_i e + d0 v + k_L e`` (``u = tau*``'s PD part ``-(k_p e + k_d e_dot)``;
+    ``k_L = load_gain = dL_ff/dq`` [N m/rad], the load feed-forward at the measured position
+    linearized; ``order`` unused).
     """
     rd = READINGS[reading]
     fz = gains.fuzzy
@@ -247,7 +251,7 @@ def proposed_lti(gains, node, dt, order: int = 2, reading="consistent", **_):
     Bcy = [[dt * phi * rd.s_k * kap, dt * phi]]
     Bcu = [[dt * phi * rd.s_l * l]]
     Cc = [[2 * lam * rd.s_z * kz + float(fz.sigma0)]]
-    Dcy = [[rd.s_k * kapp, float(fz.d0)]]
+    Dcy = [[rd.s_k * kapp + float(load_gain), float(fz.d0)]]
     return make_lti(Ac, Bcy, Bcu, Cc, Dcy, [[2 * lam]], ("z_hat",))
 
 

@@ -16,7 +16,7 @@ from fricjax.controllers.registry import Kind, register
 
 __all__ = ["PD", "DOB", "PROPOSED", "FUZZY_FF"]
 
-_FF = {"ff_inertia": "kg m^2", "ff_viscous": "N m s/rad"}
+_FF = {"ff_inertia": "kg m^2", "ff_viscous": "N m s/rad", "ff_load": "N m"}
 
 PD = register(
     Kind(
@@ -35,6 +35,7 @@ PD = register(
         feedback=formats.GAINS["pd"]["feedback"],
         lti=pd_lti,
         c_step=c_steps.pd_c,
+        load="ff_load",
     )
 )
 
@@ -51,6 +52,7 @@ DOB = register(
             "ff_inertia": "kg m^2",
             "delay": "samples",
             "ff_viscous": "N m s/rad",
+            "ff_load": "N m",
         },
         doc="PD plus a disturbance observer on J_n s^2 + f_v s (Fig. 5, m = 1)",
         controller=lambda order=2, reading="consistent": dob(order),
@@ -65,6 +67,7 @@ DOB = register(
         lti=dob_lti,
         outer=("cutoff", dob_outer),
         c_step=c_steps.dob_c,
+        load="ff_load",
     )
 )
 
@@ -82,6 +85,7 @@ PROPOSED = register(
             "kappa_prime": "N m/rad",
             "fuzzy": "FuzzyParams",
             "ff_inertia": "kg m^2",
+            "ff_load": "N m",
         },
         doc="the paper's fuzzy friction observer with state feedback (eq. 10 to 12)",
         controller=lambda order=2, reading="consistent": proposed(reading),
@@ -102,6 +106,7 @@ PROPOSED = register(
         lti=proposed_lti,
         outer=("k_z", proposed_outer),
         c_step=c_steps.proposed_c,
+        load="ff_load",
     )
 )
 
@@ -123,6 +128,7 @@ FUZZY_FF = register(
             "theta_max": "-",
             "f_scale": "N m",
             "lead": "s",
+            "ff_load": "N m",
         },
         doc="the fuzzy model on the reference as feed-forward, a DOB on the residual "
         "(adaptive Coulomb scale with gamma > 0)",
@@ -138,5 +144,6 @@ FUZZY_FF = register(
         lti=feedforward.fuzzy_ff_lti,
         outer=("cutoff", feedforward.fuzzy_ff_outer),
         c_step=c_steps.fuzzy_ff_c,
+        load="ff_load",
     )
 )

@@ -7,6 +7,7 @@ import numpy as np
 
 from fricjax.controllers.dob_control import DOBGains
 from fricjax.controllers.fuzzy_observer import ProposedGains
+from fricjax.controllers.load_ff import with_load
 from fricjax.controllers.pd_control import PDGains
 from fricjax.controllers.registry import Nominal
 from fricjax.controllers.validation import validate_gains
@@ -204,7 +205,10 @@ def nominal_of(joint, dt: float = 1e-3):
 
     fr = joint.friction
     fv = float(getattr(getattr(fr, "stribeck", fr), "fv", 0.0))
-    return Nominal(float(total_inertia(joint)), fv, None, float(joint.delay), float(dt), joint)
+    load = getattr(joint, "load", None)
+    return Nominal(
+        float(total_inertia(joint)), fv, None, float(joint.delay), float(dt), joint, load
+    )
 
 
 def _fuzzy_source(nominal):
@@ -212,15 +216,16 @@ def _fuzzy_source(nominal):
 
 
 def pd_preset(nominal) -> PDGains:
-    """Table II's PD with the acceleration feed-forward of the joint's inertia."""
-    return TABLE2_PD._replace(ff_inertia=float(nominal.inertia))
+    """Table II's PD with the acceleration feed-forward of the joint's inertia (and of its load,
+    :mod:`fricjax.controllers.load_ff`, where ``nominal.load`` has one; so for every preset)."""
+    return with_load(TABLE2_PD._replace(ff_inertia=float(nominal.inertia)), nominal.load)
 
 
 def dob_preset(nominal) -> DOBGains:
     """Table II's PD with a DOB on the joint's nominal model (inertia, viscous term, delay),
     Table II's cut-off and the acceleration feed-forward of the inertia."""
     J = float(nominal.inertia)
-    return dob_gains(
+    g = dob_gains(
         TABLE2_PD.kp,
         TABLE2_PD.kd,
         J,
@@ -230,9 +235,11 @@ def dob_preset(nominal) -> DOBGains:
         delay=float(nominal.delay),
         dt=float(nominal.dt),
     )
+    return with_load(g, nominal.load)
 
 
 def proposed_preset(nominal) -> ProposedGains:
     """Table II's observer on the joint's fuzzy model (:func:`table2_proposed`) with the
     acceleration feed-forward of its inertia."""
-    return table2_proposed(_fuzzy_source(nominal), ff_inertia=float(nominal.inertia))
+    g = table2_proposed(_fuzzy_source(nominal), ff_inertia=float(nominal.inertia))
+    return with_load(g, nominal.load)

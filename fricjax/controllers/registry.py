@@ -27,7 +27,11 @@ A kind bundles everything fricjax needs to run, store, tune, certify and deploy 
   ``candidates(gains) -> [gains]``; None where the kind has no sampled model (then no
   certificate, no synthesis) or no outer loop;
 * ``c_step(gains, order=2, reading="consistent") -> CKind``: the step as C99
-  (:mod:`fricjax.export_c`); None where the kind has no C export.
+  (:mod:`fricjax.export_c`); None where the kind has no C export;
+* ``load``: the gains field that holds the kind's load feed-forward (a
+  :class:`fricjax.plant.PositionLoad`, :mod:`fricjax.controllers.load_ff`: the identified
+  position-dependent load added to the command), which presets on an identified joint set
+  and whose linearization its ``lti`` takes as ``load_gain``; None where the kind has none.
 
 :func:`register` adds a kind (and its schema, with its ``"feedback"``, to
 :data:`fricjax.formats.GAINS` when that table does not know it yet); :func:`get`, :func:`names`,
@@ -92,13 +96,16 @@ class Kind(NamedTuple):
     lti: Callable[..., Any] | None = None
     outer: tuple | None = None  # (field, candidates(gains) -> [gains])
     c_step: Callable[..., Any] | None = None
+    load: str | None = None  # the gains field of the load feed-forward
 
 
 class Nominal(NamedTuple):
     """What a preset needs of a joint: ``inertia`` the total inertia [kg m^2], ``fv`` the viscous
     coefficient [N m s/rad], ``fuzzy`` its fuzzy model (:class:`fricjax.fuzzy.FuzzyParams`, None
     where it has none), ``delay`` [samples, 0 or 1], ``dt`` [s] the control period, ``joint`` the
-    :class:`fricjax.plant.Joint` when there is one (None for a params file)."""
+    :class:`fricjax.plant.Joint` when there is one (None for a params file), ``load`` the
+    identified position-dependent load (:class:`fricjax.plant.PositionLoad`, None for none)
+    that a kind with a load field feeds forward."""
 
     inertia: float
     fv: float
@@ -106,6 +113,7 @@ class Nominal(NamedTuple):
     delay: float
     dt: float = 1e-3
     joint: Any = None
+    load: Any = None
 
 
 class ControllerLTI(NamedTuple):
@@ -206,6 +214,15 @@ def register(kind: Kind, *, replace: bool = False) -> Kind:
                 f"two fields of {kind.gains._fields}",
                 kind.feedback,
                 "name the gains K sets",
+            )
+        )
+    if kind.load is not None and kind.load not in kind.gains._fields:
+        raise ParameterError(
+            message(
+                "kind.load",
+                f"a field of {kind.gains._fields}",
+                kind.load,
+                "name the gains field that holds the load feed-forward",
             )
         )
     if kind.name not in formats.GAINS:

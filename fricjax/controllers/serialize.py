@@ -13,6 +13,7 @@ import numpy as np
 from fricjax.controllers import registry
 from fricjax.controllers.dob_control import DOBGains
 from fricjax.controllers.fuzzy_observer import ProposedGains, fuzzy_from_dict
+from fricjax.controllers.load_ff import has_load, load_from_dict, load_to_dict
 from fricjax.controllers.pd_control import PDGains
 from fricjax.controllers.validation import validate_gains
 from fricjax.errors import ParameterError, message
@@ -92,14 +93,23 @@ def fuzzy_to_dict(fz) -> dict:
     }
 
 
+def _with_load(d: dict, g) -> dict:
+    """``d`` with ``"ff_load"`` where ``g``'s load feed-forward has harmonics (else as before)."""
+    if has_load(g.ff_load):
+        d["ff_load"] = load_to_dict(g.ff_load)
+    return d
+
+
 def pd_to_dict(g: PDGains, order: int | None = None) -> dict:
-    """``{"kind": "pd", kp, kd, ff_inertia, ff_viscous}`` (``order`` unused)."""
-    return {"kind": "pd", **{f: float(getattr(g, f)) for f in PDGains._fields}}
+    """``{"kind": "pd", kp, kd, ff_inertia, ff_viscous, ["ff_load"]}`` (``order`` unused)."""
+    d = {"kind": "pd", **{f: float(getattr(g, f)) for f in PDGains._fields if f != "ff_load"}}
+    return _with_load(d, g)
 
 
 def dob_to_dict(g: DOBGains, order: int | None = None) -> dict:
-    """``{"kind": "dob", <every field>, ["order"]}``."""
-    d = {"kind": "dob", **{f: float(getattr(g, f)) for f in DOBGains._fields}}
+    """``{"kind": "dob", <every field>, ["ff_load"], ["order"]}``."""
+    d = {"kind": "dob", **{f: float(getattr(g, f)) for f in DOBGains._fields if f != "ff_load"}}
+    _with_load(d, g)
     if order is not None:
         d["order"] = int(order)
     return d
@@ -119,7 +129,7 @@ def proposed_to_dict(g: ProposedGains, order: int | None = None) -> dict:
         "kappa_prime": np.asarray(g.kappa_prime, float).tolist(),
         "ff_inertia": float(g.ff_inertia),
         "fuzzy": fuzzy_to_dict(g.fuzzy),
-    }
+    } | ({"ff_load": load_to_dict(g.ff_load)} if has_load(g.ff_load) else {})
 
 
 def pd_from_dict(d: dict, *, dt: float = 1e-3) -> PDGains:
@@ -129,6 +139,7 @@ def pd_from_dict(d: dict, *, dt: float = 1e-3) -> PDGains:
         float(d["kd"]),
         float(d.get("ff_inertia", 0.0)),
         float(d.get("ff_viscous", 0.0)),
+        load_from_dict(d.get("ff_load")),
     )
     validate_gains(g, dt=dt)
     return g
@@ -145,6 +156,7 @@ def dob_from_dict(d: dict, *, dt: float = 1e-3) -> DOBGains:
         float(d.get("ff_inertia", 0.0)),
         float(d.get("delay", 0.0)),
         float(d.get("ff_viscous", 0.0)),
+        load_from_dict(d.get("ff_load")),
     )
     validate_gains(g, dt=dt)
     return g
@@ -162,6 +174,7 @@ def proposed_from_dict(d: dict, *, dt: float = 1e-3) -> ProposedGains:
         jnp.asarray(d["kappa_prime"], float),
         fuzzy_from_dict(d["fuzzy"]),
         float(d.get("ff_inertia", 0.0)),
+        load_from_dict(d.get("ff_load")),
     )
     validate_gains(g, dt=dt)
     return g

@@ -7,6 +7,7 @@ from __future__ import annotations
 import numpy as np
 
 from fricjax.controllers import registry
+from fricjax.controllers.load_ff import validate_load
 from fricjax.errors import ParameterError, ShapeError, message
 from fricjax.fuzzy import validate_fuzzy
 
@@ -39,16 +40,20 @@ def _finite(name, x, fix="pass finite gains"):
 
 
 def validate_pd(gains, *, dt: float = 1e-3) -> None:
-    """Finite PD gains (``dt`` [s] unused)."""
+    """Finite PD gains, a valid load feed-forward (``dt`` [s] unused)."""
+    validate_load(gains.ff_load, "ff_load")
     for f in gains._fields:
-        _finite(f, getattr(gains, f))
+        if f != "ff_load":
+            _finite(f, getattr(gains, f))
 
 
 def validate_dob(gains, *, dt: float = 1e-3) -> None:
     """Finite DOB gains, a cut-off below the Nyquist rate of ``dt`` [s], ``J_n > 0``, a delay of
-    0 or 1 samples."""
+    0 or 1 samples, a valid load feed-forward."""
+    validate_load(gains.ff_load, "ff_load")
     for f in gains._fields:
-        _finite(f, getattr(gains, f))
+        if f != "ff_load":
+            _finite(f, getattr(gains, f))
     c = _conc(gains.cutoff)
     nyq = 0.5 / dt
     if c is not None and not np.all((c > 0) & (c < nyq)):
@@ -82,6 +87,7 @@ def validate_proposed(gains, *, dt: float = 1e-3) -> None:
     ``lambda > 0``, finite scalars (``dt`` [s] unused)."""
 
     validate_fuzzy(gains.fuzzy, "fuzzy")
+    validate_load(gains.ff_load, "ff_load")
     nodes = _conc(gains.fuzzy.nodes)
     for f in ("l", "kappa", "kappa_prime"):
         a = _conc(getattr(gains, f))

@@ -79,7 +79,7 @@ def nearest_feasible(
             kind,
             gains,
             joint,
-            default_box(mid) if mid > 0 else {},
+            default_box(mid, joint=joint) if mid > 0 else {},
             dt=dt,
             chatter_bound=chatter_bound,
         )

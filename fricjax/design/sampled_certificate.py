@@ -51,7 +51,7 @@ def _cache_key(kind, gains, joint, box, dt):
     d = gains_to_dict(gains)
     for f in ("kp", "kd", "k_p", "k_d"):
         d.pop(f, None)
-    return (kind, repr(d), repr(joint), repr(sorted((box or default_box()).items())), dt)
+    return (kind, repr(d), repr(joint), repr(sorted((box or default_box(joint=joint)).items())), dt)
 
 
 def _eig_groups(vs: VertexSet):
@@ -151,7 +151,7 @@ def common_next_best(
 
     t0 = time.perf_counter()
     margin = DEFAULT_MARGIN if margin is None else float(margin)
-    box = default_box() if box is None else dict(box)
+    box = default_box(joint=joint) if box is None else dict(box)
     nodes = list(default_nodes(joint, gains) if nodes is None else nodes)
     K = KINDS[kind].to_K(gains)
 

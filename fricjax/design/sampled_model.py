@@ -39,6 +39,11 @@ controller, and the two gains ``K`` sets: its ``lti`` and ``feedback`` in
 (tests check it against :func:`fricjax.simulate.simulate` and its ``jax.jacfwd`` against these
 matrices).
 
+A position-dependent load (:attr:`fricjax.plant.Joint.load`) is linearized at a given position
+(``load_q``: a stiffness ``dL/dq`` on the link; the corners of
+:mod:`fricjax.design.sampled_vertices` take :func:`load_positions`), the controller's load
+feed-forward at the measured position by its ``lti``'s ``load_gain``.
+
 Over 500 lines: the plant's discrete model (mechanics, friction, lag, sensor, delay, noise),
 the mismatch box and one period of the simulator's own code, which the tests check together.
 """
@@ -59,6 +64,7 @@ from fricjax.controllers import registry
 from fricjax.controllers.dob_control import dob_lti
 from fricjax.controllers.feedforward import fuzzy_ff_lti
 from fricjax.controllers.fuzzy_observer import proposed_lti
+from fricjax.controllers.load_ff import has_load, load_gain
 from fricjax.controllers.pd_control import pd_lti
 from fricjax.controllers.registry import ControllerLTI
 from fricjax.errors import FricjaxTypeError, ParameterError, message
@@ -85,6 +91,8 @@ __all__ = [
     "SampledModel",
     "sampled_model",
     "BOX_PARAMETERS",
+    "LOAD",
+    "load_positions",
     "scale_joint",
     "box_corners",
     "default_box",
@@ -206,9 +214,10 @@ def friction_linear(fr, v: float, dt: float, quasi_static: bool = True) -> Frict
     return FrictionLinear(True, r, s, Fz, Fv)
 
 
-def _plant_continuous(joint, fl: FrictionLinear):
+def _plant_continuous(joint, fl: FrictionLinear, load_q=None):
     """Continuous ``(Ap, Bp, names)`` of the mechanics + friction (+ lag state ``tau_m``);
-    input: the applied torque."""
+    input: the applied torque. ``load_q`` [rad]: the position the joint's load is linearized
+    at (its stiffness ``dL/dq`` on the link, where the load acts); None: no load term."""
     J = float(joint.inertia)
     tr = joint.transmission
     names = ["q", "qd"]
@@ -243,6 +252,12 @@ def _plant_continuous(joint, fl: FrictionLinear):
         A[ild, il] = -k / Jl
         A[ild, iv] = c / Jl
         A[ild, ild] = -c / Jl
+    if load_q is not None and has_load(joint.load):
+        kl = load_gain(joint.load, float(load_q))  # J qdd = ... - L(q): a stiffness dL/dq
+        if tr is None:
+            A[iv, iq] -= kl / J
+        else:
+            A[ix["qd_link"], ix["q_link"]] -= kl / float(tr.link_inertia)
     if lag > 0:
         it = ix["tau_m"]
         A[iv, it] = 1.0 / J
@@ -253,14 +268,18 @@ def _plant_continuous(joint, fl: FrictionLinear):
     return A, B, names
 
 
-def plant_continuous(joint, node: float, dt: float, quasi_static: bool = True):
-    """``(Ap, Bp, names)``: the continuous mechanics, friction and lag at ``node``."""
-    return _plant_continuous(joint, friction_linear(joint.friction, node, dt, quasi_static))
+def plant_continuous(joint, node: float, dt: float, quasi_static: bool = True, load_q=None):
+    """``(Ap, Bp, names)``: the continuous mechanics, friction and lag at ``node``, the load
+    linearized at the position ``load_q`` [rad] (None: without it)."""
+    fl = friction_linear(joint.friction, node, dt, quasi_static)
+    return _plant_continuous(joint, fl, load_q)
 
 
-def plant_discrete(joints, node: float, dt: float, quasi_static: bool = True):
-    """``[(Phi, Gamma, names)]`` of each joint at ``node``: one batched ``expm`` per shape."""
-    cont = [plant_continuous(j, node, dt, quasi_static) for j in joints]
+def plant_discrete(joints, node: float, dt: float, quasi_static: bool = True, positions=None):
+    """``[(Phi, Gamma, names)]`` of each joint at ``node``: one batched ``expm`` per shape;
+    ``positions``: per joint the position its load is linearized at (None: without it)."""
+    positions = [None] * len(joints) if positions is None else list(positions)
+    cont = [plant_continuous(j, node, dt, quasi_static, q) for j, q in zip(joints, positions)]
     out = [None] * len(cont)
     groups: dict = {}
     for k, (_, _, nm) in enumerate(cont):
@@ -403,17 +422,45 @@ BOX_PARAMETERS = (
 )
 
 
-def scale_joint(joint, factors: dict):
-    """``joint`` with each named parameter (:data:`BOX_PARAMETERS`) multiplied by its factor
-    (two-sided levels on both sides, as the sweep's ``perturb`` does for a relative draw)."""
+#: The box's name of the position-dependent load's magnitude (every Fourier coefficient scaled
+#: by one factor; in a box only where the joint has a load).
+LOAD = "load"
 
-    unknown = sorted(set(factors) - set(BOX_PARAMETERS))
+
+def load_positions(load) -> tuple:
+    """The positions [rad] where the load's stiffness ``dL/dq`` is largest and smallest (the
+    load's linearization the vertices take, :mod:`fricjax.design.sampled_vertices`): exact for
+    one harmonic (gravity: ``dL/dq = R cos(q + phi)``, extreme at ``-phi`` and ``pi - phi``),
+    the extremes over 4096 positions per revolution otherwise; ``()`` for no load."""
+    if not has_load(load):
+        return ()
+    if len(load.sin) == 1:
+        phi = math.atan2(float(load.cos[0]), float(load.sin[0]))
+        return (-phi, math.pi - phi)
+    q = np.linspace(-math.pi, math.pi, 4096, endpoint=False)
+    k = np.array([load_gain(load, x) for x in q])
+    return (float(q[np.argmax(k)]), float(q[np.argmin(k)]))
+
+
+def scale_joint(joint, factors: dict):
+    """``joint`` with each named parameter (:data:`BOX_PARAMETERS`, and :data:`LOAD`: the load's
+    coefficients) multiplied by its factor (two-sided levels on both sides, as the sweep's
+    ``perturb`` does for a relative draw)."""
+
+    unknown = sorted(set(factors) - set(BOX_PARAMETERS) - {LOAD})
     if unknown:
         raise ParameterError(
             message("box", f"names from {list(BOX_PARAMETERS)}", unknown, "remove the others")
         )
     f = {k: float(v) for k, v in factors.items()}
     j = joint._replace(inertia=float(joint.inertia) * f.get("inertia", 1.0))
+    if LOAD in f and has_load(j.load):
+        c = f[LOAD]
+        j = j._replace(
+            load=type(j.load)(
+                tuple(float(x) * c for x in j.load.sin), tuple(float(x) * c for x in j.load.cos)
+            )
+        )
     tr = j.transmission
     if tr is not None:
         j = j._replace(
@@ -457,10 +504,14 @@ def box_corners(box: dict) -> list[dict]:
     return out
 
 
-def default_box(width: float = 0.2) -> dict:
+def default_box(width: float = 0.2, joint=None) -> dict:
     """The sweep's default spec (``tune.sweep.default_spec``) restricted to the parameters of
-    the sampled model: every :data:`BOX_PARAMETERS` entry at ``+-width``."""
-    return dict.fromkeys(BOX_PARAMETERS, float(width))
+    the sampled model: every :data:`BOX_PARAMETERS` entry at ``+-width``, and the load's
+    magnitude (:data:`LOAD`) where ``joint`` has a position-dependent load."""
+    out = dict.fromkeys(BOX_PARAMETERS, float(width))
+    if joint is not None and has_load(getattr(joint, "load", None)):
+        out[LOAD] = float(width)
+    return out
 
 
 def node_weights(nodes, reference=None, t0: float = 0.5, membership=None) -> np.ndarray:

@@ -14,11 +14,14 @@ from typing import NamedTuple
 
 import numpy as np
 
+from fricjax.controllers.load_ff import has_load, load_gain, load_of
 from fricjax.design.sampled_model import (
     KINDS,
+    LOAD,
     SampledModel,
     box_corners,
     default_box,
+    load_positions,
     plant_continuous,
     plant_discrete,
     sampled_model,
@@ -73,12 +76,15 @@ def _embed(m: SampledModel, names):
     return sq(m.A), rows(m.B), rows(m.Bw), cols(m.C), cols(m.Cd), Dd, cols(m.Ce)
 
 
-def controller_lti(kind: str, gains, node, dt, dob_order: int = 2):
+def controller_lti(kind: str, gains, node, dt, dob_order: int = 2, load_gain: float = 0.0):
     """The :class:`fricjax.controllers.registry.ControllerLTI` of ``gains`` at ``node`` [rad/s],
     discrete at ``dt`` [s]: the registry's ``lti`` of ``kind`` (``dob_order`` the Q-filter
-    order of an observer kind)."""
+    order of an observer kind; ``load_gain`` [N m/rad] the load feed-forward's ``dL_ff/dq`` at
+    the linearization's position, passed only where it is not 0)."""
     if kind not in KINDS:
         raise ParameterError(message("kind", f"one of {sorted(KINDS)}", kind, "pass e.g. 'pd'"))
+    if load_gain:
+        return KINDS[kind].lti(gains, node, dt, dob_order, load_gain=float(load_gain))
     return KINDS[kind].lti(gains, node, dt, dob_order)
 
 
@@ -94,6 +100,18 @@ def default_nodes(joint, gains=None):
 _PLANTS: dict = {}
 
 
+def _corners(joint, box: dict) -> list[dict]:
+    """The box's corners (:func:`fricjax.design.sampled_model.box_corners`); for a joint with a
+    position-dependent load, each at both positions where the load's stiffness is extreme
+    (``"load_q"`` [rad], :func:`fricjax.design.sampled_model.load_positions`), the nominal
+    corner's first."""
+    corners = box_corners(box)
+    qs = load_positions(joint.load)
+    if not qs:
+        return corners
+    return [{**c, "load_q": q} for c in corners for q in qs]
+
+
 def _plant_set(joint, box: dict, nodes, dt: float, dedupe: bool):
     """Per node: ``[(corner indices, Phi (m, p, p), Gamma (m, p, 1), names)]`` grouped by the
     plant's state names (the quasi-static friction may differ between corners), the corners
@@ -102,13 +120,14 @@ def _plant_set(joint, box: dict, nodes, dt: float, dedupe: bool):
     hit = _PLANTS.get(key)
     if hit is not None:
         return hit
-    corners = box_corners(box)
-    joints = [scale_joint(joint, c) for c in corners]
+    corners = _corners(joint, box)
+    joints = [scale_joint(joint, {k: x for k, x in c.items() if k != "load_q"}) for c in corners]
+    lq = [c.get("load_q") for c in corners]
     per_node = []
     for v in nodes:
         keep, seen = [], set()
         for ci, jc in enumerate(joints):
-            Ap, _, nm = plant_continuous(jc, v, dt)
+            Ap, _, nm = plant_continuous(jc, v, dt, load_q=lq[ci])
             if dedupe:
                 k = (tuple(nm), np.round(Ap / (np.abs(Ap).max() + 1e-300), 11).tobytes())
                 if k in seen:
@@ -116,7 +135,8 @@ def _plant_set(joint, box: dict, nodes, dt: float, dedupe: bool):
                 seen.add(k)
             keep.append(ci)
         groups: dict = {}
-        for ci, pl in zip(keep, plant_discrete([joints[ci] for ci in keep], v, dt)):
+        pls = plant_discrete([joints[ci] for ci in keep], v, dt, positions=[lq[ci] for ci in keep])
+        for ci, pl in zip(keep, pls):
             groups.setdefault(tuple(pl[2]), []).append((ci, pl))
         per_node.append(
             [
@@ -152,8 +172,18 @@ def build_vertices(
 ) -> VertexSet:
     """Every node times every corner of ``box`` (name -> relative half-width [-]; default
     :func:`fricjax.design.sampled_model.default_box`), duplicates merged; the nominal corners first.
-    ``dt`` [s], ``nodes`` ``(n,)`` [rad/s] (default the gains' fuzzy nodes)."""
-    box = default_box() if box is None else dict(box)
+    ``dt`` [s], ``nodes`` ``(n,)`` [rad/s] (default the gains' fuzzy nodes).
+
+    A joint with a position-dependent load ``L(q)`` (:attr:`fricjax.plant.Joint.load`) is
+    linearized at both positions where its stiffness ``dL/dq`` is extreme (gravity: ``+-m g l``),
+    every corner at each (the box's ``"load"`` scales the load), and the controller with its
+    load feed-forward at the measured position linearized there (``load_gain = dL_ff/dq``): the
+    vertices hold the residual stiffness ``dL/dq - dL_ff/dq`` over the box, the load's
+    identification error that the feed-forward leaves, not only its nominal cancellation.
+    Without a load (the box's ``"load"`` then dropped) the vertices are those of before."""
+    box = default_box(joint=joint) if box is None else dict(box)
+    if not has_load(joint.load):
+        box.pop(LOAD, None)
     for k, w in box.items():
         if not (isinstance(w, (int, float)) and 0 <= w < 1):
             raise ParameterError(
@@ -161,12 +191,18 @@ def build_vertices(
             )
     nodes = default_nodes(joint, gains) if nodes is None else tuple(float(v) for v in nodes)
     per_node, corners = _plant_set(joint, box, nodes, dt, dedupe)
-    models, meta = [], []  # one stacked model per (node, group of state names)
+    ff = load_of(gains)
+    models, meta = [], []  # one stacked model per (node, group of state names, load position)
     for k, (v, groups) in enumerate(zip(nodes, per_node)):
-        lti = controller_lti(kind, gains, v, dt)
+        ltis: dict = {}
         for cis, Phi, Gam, nm in groups:
-            models.append(sampled_model(joint, lti, v, dt, plant=(Phi, Gam, nm)))
-            meta.append((k, cis))
+            kl = np.array([load_gain(ff, corners[c].get("load_q", 0.0)) for c in cis])
+            for g in dict.fromkeys(kl.tolist()):  # one controller per load gain (0: no load)
+                sel = np.flatnonzero(kl == g) if len(set(kl.tolist())) > 1 else slice(None)
+                if g not in ltis:
+                    ltis[g] = controller_lti(kind, gains, v, dt, load_gain=g)
+                models.append(sampled_model(joint, ltis[g], v, dt, plant=(Phi[sel], Gam[sel], nm)))
+                meta.append((k, cis[sel]))
     names = []
     for m in models:  # union of the state names, in first-seen order
         for nm in m.names:
@@ -184,11 +220,12 @@ def build_vertices(
     perm = np.lexsort((ci, at))
     node = np.asarray(nodes, float)[at]
     st = [np.concatenate([x[k] for x in mats])[perm] for k in range(7)]
+    n_nominal = max(1, len(load_positions(joint.load)))  # the nominal corner at each position
     return VertexSet(
         *st,
         node[perm],
         [corners[i] for i in ci[perm]],
-        ci[perm] == 0,
+        ci[perm] < n_nominal,
         tuple(order),
         float(dt),
     )

@@ -96,6 +96,13 @@ def nominal_value(joint: Joint, name: str, *, paper: bool = True) -> float:
         return float(joint.sensor.velocity_cutoff)
     if name == "torque_noise":
         return float(joint.torque_noise)
+    if name == "load":
+        need(
+            joint.load is not None and len(joint.load.sin) > 0,
+            "a joint with a position-dependent load",
+            "remove load for a joint without one (identify --load finds it)",
+        )
+        return load_magnitude(joint.load)
     if name == "ref_amplitude":
         return 1.0
     if name == "ref_frequency":
@@ -114,6 +121,13 @@ def nominal_value(joint: Joint, name: str, *, paper: bool = True) -> float:
     )
 
 
+def load_magnitude(load) -> float:
+    """The magnitude of a position-dependent load [N m]: ``sqrt(sum_k sin_k^2 + cos_k^2)``
+    (``m g l`` for gravity, ``m g l sin(q + q0)`` having ``sin_1 = m g l cos q0``, ``cos_1 =
+    m g l sin q0``)."""
+    return float(math.sqrt(sum(float(a) ** 2 + float(b) ** 2 for a, b in zip(load.sin, load.cos))))
+
+
 def _describe(joint):
     kind = "rigid" if joint.transmission is None else "two-mass"
     return f"a {kind} joint with {type(joint.friction).__name__} friction"
@@ -124,7 +138,8 @@ def perturb(joint: Joint, values: Mapping[str, Any]) -> Joint:
 
     Two-sided levels (``coulomb``, ``static``) are the mean of the two sides: both sides are
     scaled by ``value / nominal`` so the joint's asymmetry is kept (set to ``value`` if the
-    nominal is 0). ``payload`` is added to the link inertia (to ``inertia`` if rigid).
+    nominal is 0). ``payload`` is added to the link inertia (to ``inertia`` if rigid). ``load``
+    scales every coefficient of the joint's position-dependent load to that magnitude.
     """
     v = dict(values)
     if "sigma2" in v:
@@ -170,6 +185,11 @@ def perturb(joint: Joint, values: Mapping[str, Any]) -> Joint:
         counts_per_rev=v.get("encoder_counts", j.sensor.counts_per_rev),
         velocity_cutoff=v.get("velocity_cutoff", j.sensor.velocity_cutoff),
     )
+    if "load" in v and j.load is not None and len(j.load.sin) > 0:
+        r = v["load"] / load_magnitude(j.load)  # every coefficient scaled: the shape kept
+        j = j._replace(
+            load=type(j.load)(tuple(a * r for a in j.load.sin), tuple(b * r for b in j.load.cos))
+        )
     return j._replace(
         ripple_amplitude=v.get("ripple", j.ripple_amplitude),
         bias=v.get("bias", j.bias),

@@ -38,6 +38,7 @@ PARAMETERS = (
     "torque_noise",  # amplifier torque noise RMS [N m]
     "ref_amplitude",  # scale of the reference position (any reference) [-]
     "ref_frequency",  # scale of the paper reference's frequency (paper reference only) [-]
+    "load",  # magnitude of the position-dependent load [N m] (every coefficient scaled)
 )
 
 
@@ -62,6 +63,7 @@ _RANGE = {
     "torque_noise": (0.0, False),
     "ref_amplitude": (0.0, True),
     "ref_frequency": (0.0, True),
+    "load": (0.0, False),
 }
 
 
@@ -131,13 +133,16 @@ def identified_spec(params: dict, width: float = 0.2):
     """A :class:`Spec` over what identify measured, for an identified joint's sweep and training
     plants (never a link inertia, gear stiffness or damping of a rigid drive, nor a ripple or
     ``sigma1`` the joint does not have): the inertia, the Coulomb and
-    static levels, the viscous coefficient, the Stribeck velocity and ``sigma0``, each drawn
-    uniformly over its interval of the joint's uncertainty box
-    (:func:`fricjax.uncertainty.uncertainty_box`: ``sigma0`` over identify's interval where the
-    reversals bound it, the others at the stated ``+-width``)."""
+    static levels, the viscous coefficient, the Stribeck velocity and ``sigma0``, and the
+    position-dependent load's magnitude where identify found one (``m g l`` of gravity, every
+    Fourier coefficient scaled by one factor), each drawn uniformly over its interval of the
+    joint's uncertainty box (:func:`fricjax.uncertainty.uncertainty_box`: ``sigma0`` over
+    identify's interval where the reversals bound it, the others at the stated ``+-width``)."""
 
     box = uncertainty_box(params, width=width)
     p = {n: relative(width) for n in IDENTIFIED}
+    if "load" in box.intervals:
+        p["load"] = relative(box.half_width("load"))
     if box.source["sigma0"] == "identified":  # asymmetric: drawn over the interval itself
         down, up = box.intervals["sigma0"]
         s0 = float(params["fuzzy"]["sigma0"])
