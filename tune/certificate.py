@@ -241,7 +241,7 @@ class SampledCertificate:
 
         self.kind = kind_of(template)
         self.template, self.joint, self.lay, self.dt = template, joint, lay, float(dt)
-        self.box = default_box() if box is None else dict(box)
+        self.box = default_box(joint=joint) if box is None else dict(box)
         self.chatter_bound = chatter_bound
         on = default_nodes(joint, template) if operating_nodes is None else operating_nodes
         self.operating = tuple(float(v) for v in on)

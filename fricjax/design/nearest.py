@@ -97,7 +97,7 @@ def nearest_feasible(
         width = max((float(w) for w in (box or {}).values()), default=0.0)
     if width <= 0 or (binding and "box corners" not in binding):
         return out
-    box_of = box_of or (lambda w: default_box(w) if w > 0 else {})
+    box_of = box_of or (lambda w: default_box(w, joint=joint) if w > 0 else {})
 
     # the full width is the request that failed: not solved again
     ok = lambda w: w < width and certified(box_of(w), chatter_bound)  # noqa: E731
