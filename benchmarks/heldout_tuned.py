@@ -18,11 +18,11 @@ import jax
 import numpy as np
 
 from fricjax.app.drive_cli import resolve_drive, resolve_reference
-from fricjax.app.user_joint import joint_from_params
 from fricjax.batch import simulate_batch
 from fricjax.controllers.serialize import controller_for
 from fricjax.design.synthesize import controller_from_json
 from fricjax.metrics import chatter, drive_chatter_bound
+from fricjax.params import joint_from_params
 from fricjax.simulate import rms_error
 from fricjax.sweep.sampling import draw_samples, perturb, validate_spec
 from fricjax.sweep.specs import identified_spec

@@ -54,9 +54,9 @@ def _measure(path: Path, samples: int, at: str, soft: bool) -> None:
     if at == "reference":
         load_ff.ff_position = lambda obs: obs.q_ref
     from fricjax.app.drive_cli import resolve_drive
-    from fricjax.app.user_joint import joint_from_params
     from fricjax.controllers import controller_for
     from fricjax.design.synthesize import controller_from_json
+    from fricjax.params import joint_from_params
     from fricjax.sweep import identified_spec, run_sweep
 
     d = json.loads(path.read_text())

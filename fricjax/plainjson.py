@@ -291,12 +291,15 @@ def certificate_digest(d: dict) -> str:
 
 def tuned_digest(d: dict) -> str:
     """SHA-256 (hex) binding a tuned file's ``"certificate"`` block (without its ``"digest"``)
-    to its ``"controller"`` gains block, as :func:`certificate_digest`."""
+    to its ``"controller"`` gains block and, where it has one, its ``"plant"`` block (the joint
+    the certificate is rebuilt on), as :func:`certificate_digest`."""
     import hashlib
     import json
 
     cert = {k: v for k, v in (d.get("certificate") or {}).items() if k != "digest"}
     body = {"controller": d.get("controller"), "certificate": cert}
+    if "plant" in d:
+        body["plant"] = d["plant"]
     text = json.dumps(_canon(body), sort_keys=True, separators=(",", ":"), allow_nan=False)
     return hashlib.sha256(text.encode()).hexdigest()
 

@@ -7,6 +7,16 @@ uncertainty box) -> params JSON (:func:`load_params`, :func:`params_to_joint`). 
 ``docs/identify.md``.
 """
 
+from fricjax.params import (
+    FORMAT,
+    load_params,
+    params_to_fuzzy,
+    params_to_joint,
+    params_to_load,
+    params_to_lugre,
+    params_to_stribeck,
+)
+
 from .assemble import uncertainty_box
 from .dynamic import (
     DynamicFit,
@@ -21,15 +31,6 @@ from .dynamic import (
 from .experiment import Experiment, identification_experiment, write_reference
 from .inertia import InertiaFit, fit_inertia
 from .log import Log, load_log
-from .params import (
-    FORMAT,
-    load_params,
-    params_to_fuzzy,
-    params_to_joint,
-    params_to_load,
-    params_to_lugre,
-    params_to_stribeck,
-)
 from .pipeline import Identification, identify
 from .prepare import (
     Prepared,

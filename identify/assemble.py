@@ -9,10 +9,10 @@ from typing import NamedTuple
 import numpy as np
 
 from fricjax.fuzzy import Triangular, fuzzy_steady_state
+from fricjax.params import FORMAT
 
 from .dynamic import DynamicFit, profile_halfwidth
 from .log import Log
-from .params import FORMAT
 from .prepare import Prepared, StribeckData
 from .static import StaticFit, _stribeck_np
 

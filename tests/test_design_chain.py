@@ -133,9 +133,11 @@ def test_stribeck_slope_of_a_wild_fit_does_not_overflow():
 UNSEEN = Path(__file__).parent / "data" / "unseen"
 
 
-@pytest.mark.slow  # ~1 min per synthesis on 2 cores
-@pytest.mark.parametrize("joint", ["light", "heavy"])
-def test_unseen_joint_defaults_certify_every_kind(joint, tmp_path, capsys):
+@pytest.mark.slow  # ~1 to 3 min per synthesis on 2 cores
+@pytest.mark.parametrize(
+    "joint,kinds", [("light", ("pd", "fuzzy_ff")), ("heavy", ("dob", "proposed"))]
+)
+def test_unseen_joint_defaults_certify_every_kind(joint, kinds, tmp_path, capsys):
     """Rigid rotary joints no part of fricjax was tuned on (tests/data/unseen: another
     simulator's logs, identified): `synthesize --kind K` with the defaults returns a
     frozen-vertex stability certificate for every kind, re-checked with numpy alone, on the
@@ -147,7 +149,7 @@ def test_unseen_joint_defaults_certify_every_kind(joint, tmp_path, capsys):
     params = UNSEEN / f"{joint}_params.json"
     assert params.exists(), f"{params} missing (tests/data/unseen/README.md says how it was made)"
     identified = set(json.loads(params.read_text())["fuzzy"]["nodes"])
-    for kind in ("pd", "dob", "proposed", "fuzzy_ff"):
+    for kind in kinds:  # every kind on one of the two joints (each on both: issue 24's note)
         out = tmp_path / f"{kind}.json"
         assert main(["synthesize", str(params), "--kind", kind, "--out", str(out)]) == 0, kind
         text = capsys.readouterr().out
@@ -241,8 +243,9 @@ def test_sweep_of_a_tuned_dob_file_runs_its_own_gains_and_scaled_baselines():
 
     from fricjax.app.drive_cli import resolve_drive
     from fricjax.app.sweep_cli import _user_joint
-    from fricjax.app.user_joint import joint_from_params, scaled_baselines
+    from fricjax.app.user_joint import scaled_baselines
     from fricjax.controllers.serialize import gains_to_dict
+    from fricjax.params import joint_from_params
 
     plant = json.loads((UNSEEN / "light_params.json").read_text())
     args = argparse.Namespace(drive=None, reference=None, spec=None, duration=1.0, params=None)

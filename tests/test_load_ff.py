@@ -96,8 +96,9 @@ def test_presets_on_an_identified_joint_feed_its_load_forward():
     """Every preset made for a params file with a load (runner's presets, synthesize/tune's
     design template, the sweep's baselines) carries that load; without one, none."""
     from fricjax.app.drive_cli import builtin_spec
-    from fricjax.app.user_joint import design_template, joint_from_params, scaled_baselines
+    from fricjax.app.user_joint import design_template, scaled_baselines
     from fricjax.design.synthesize import params_from_json
+    from fricjax.params import joint_from_params
     from fricjax.runner import presets_from_params
 
     params = _params_with_load()
@@ -258,8 +259,9 @@ def _heldout(ctrl_json, n, base=None):
     from types import SimpleNamespace
 
     from fricjax.app.drive_cli import resolve_drive
-    from fricjax.app.user_joint import joint_from_params, scaled_baselines
+    from fricjax.app.user_joint import scaled_baselines
     from fricjax.design.synthesize import controller_from_json
+    from fricjax.params import joint_from_params
     from fricjax.sweep import identified_spec, run_sweep
 
     d = json.loads(ctrl_json.read_text())

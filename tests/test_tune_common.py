@@ -3,6 +3,7 @@ the kept P, the SDP solve when it fails, what the history and tuned.json record,
 loader's check of a tuned file (checked with eigvalsh, not the module's own helpers)."""
 
 import copy
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -18,6 +19,7 @@ from fricjax.reference import paper_reference
 
 NODES = (-0.5, -0.1, 0.1, 0.5)  # sliding nodes: a common P exists there (v = 0 breaks it)
 BOX = {"inertia": 0.1, "sigma0": 0.1}
+UNSEEN_LIGHT = Path(__file__).parent / "data" / "unseen" / "light_params.json"
 
 
 @pytest.fixture(scope="module")
@@ -88,3 +90,19 @@ def test_tuned_under_common_p_records_it_and_is_checked_on_load(start):
     bad["certificate"]["P"]["common"] = (-np.asarray(c["P"]["common"])).tolist()
     with pytest.raises(DataError):
         require_certificate(bad, "tuned.json")
+    # with a "plant" block the vertices are rebuilt on that joint (here another one, with the
+    # digest recomputed as an editor could): the built-in joint's P does not hold there
+    from fricjax.app.user_joint import plant_block
+    from fricjax.drivespec import drive_from_json
+    from fricjax.params import load_params
+    from fricjax.plainjson import tuned_digest
+
+    params = load_params(str(UNSEEN_LIGHT))
+    moved = copy.deepcopy(d)
+    moved["plant"] = plant_block(params, drive_from_json(params["drive"]))
+    moved["certificate"]["digest"] = tuned_digest(moved)
+    with pytest.raises(DataError, match="not positive definite|states"):
+        require_certificate(moved, "tuned.json")
+    del moved["plant"]  # the plant is bound by the digest
+    with pytest.raises(DataError, match="digest"):
+        require_certificate(moved, "tuned.json")

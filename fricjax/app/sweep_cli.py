@@ -25,7 +25,6 @@ from fricjax.app.cliargs import input_file, number, output_dir
 from fricjax.app.drive_cli import add_drive_args, resolve_drive, resolve_reference
 from fricjax.app.user_joint import (
     design_template,
-    joint_from_params,
     scaled_baselines,
     scaled_proposed,
 )
@@ -40,9 +39,9 @@ from fricjax.design.synthesize import controller_from_json, params_from_json
 from fricjax.drivespec import apply_drive, units
 from fricjax.errors import SpecError, message
 from fricjax.formats import kind_of, read_json
-from fricjax.identify.params import load_params
 from fricjax.io import check_outputs, reading
 from fricjax.metrics import drive_chatter_bound
+from fricjax.params import joint_from_params, load_params
 from fricjax.plant import paper_joint
 from fricjax.sweep.specs import Spec, identified_spec
 

@@ -27,9 +27,10 @@ from fricjax.design.sampled_certificate import add_certificate_flag
 from fricjax.design.synthesize import controller_from_json, sampled_template
 from fricjax.drivespec import apply_drive, units
 from fricjax.errors import NoAnswerError, ParameterError, SolverError, message
-from fricjax.identify.params import load_params
 from fricjax.io import check_input_file, reading
 from fricjax.metrics import drive_chatter_bound
+from fricjax.params import load_params
+from fricjax.plainjson import tuned_digest
 from fricjax.plant import paper_joint
 from fricjax.reference import paper_reference
 from fricjax.sweep.specs import identified_spec
@@ -313,6 +314,8 @@ def run(args) -> int:
         out = tuned_to_json(res, prob)
         if pd_ is not None:
             out["plant"] = plant_block(pd_, resolve_drive(args, pd_)[0])
+            if isinstance(out.get("certificate"), dict):  # the digest binds the plant too
+                out["certificate"]["digest"] = tuned_digest(out)
         formats.write("tuned", out_path, out)
         print(_summary(args, res, out, cert, what, u, ref_src, out_path))
     if args.checkpoint is None and os.path.exists(ck):

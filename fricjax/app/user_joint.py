@@ -27,9 +27,9 @@ from fricjax.controllers.presets import (
     table2_proposed,
 )
 from fricjax.design.synthesize import params_from_json
-from fricjax.drivespec import apply_drive, drive_to_json
-from fricjax.identify.params import load_params, params_to_joint
+from fricjax.drivespec import drive_to_json
 from fricjax.io import reading
+from fricjax.params import joint_from_params, load_params
 from fricjax.plant import paper_joint, total_inertia
 
 PLANT_KEYS = (
@@ -62,12 +62,6 @@ def identified_nodes(params: dict) -> tuple:
     paper's seven would be the built-in joint's speeds, not this one's)."""
 
     return tuple(float(v) for v in params["fuzzy"]["nodes"])
-
-
-def joint_from_params(params: dict, spec):
-    """The rigid (LuGre) joint of a params dict with the drive ``spec``."""
-
-    return apply_drive(params_to_joint(params), spec)
 
 
 def scaled_baselines(joint):

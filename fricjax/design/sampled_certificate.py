@@ -28,6 +28,7 @@ from fricjax.design.sampled_vertices import (
     unstabilizable_nodes,
 )
 from fricjax.errors import DataError, message
+from fricjax.params import plant_joint
 from fricjax.plainjson import tuned_digest, verify_controller, verify_sampled
 from fricjax.plant import paper_joint
 
@@ -268,9 +269,10 @@ def tuned_common_reasons(d: dict, joint=None) -> list:
     """Why the common-P certificate of a tuned file ``d`` (``fricjax tune --certificate
     common``) does not hold (empty when it does): its digest
     (:func:`fricjax.plainjson.tuned_digest`), ``P.common`` positive definite, and, rebuilt from
-    the file's gains on ``joint`` (default: the built-in joint, for a file without a ``"plant"``
-    block; with one, the rebuild is skipped), every vertex's ``(1 - eps) P - A_i' P A_i > 0``
-    in the stored coordinates (:func:`fricjax.design.common_lyapunov.decrease_eigs`)."""
+    the file's gains on ``joint`` (default: the file's ``"plant"`` block with its drive,
+    :func:`fricjax.params.plant_joint`, else the built-in joint), every vertex's
+    ``(1 - eps) P - A_i' P A_i > 0`` in the stored coordinates
+    (:func:`fricjax.design.common_lyapunov.decrease_eigs`)."""
 
     c = d["certificate"]
     if c.get("digest") != tuned_digest(d):
@@ -284,9 +286,11 @@ def tuned_common_reasons(d: dict, joint=None) -> list:
         s = np.asarray(c["coordinates"]["s"], float)
     except (KeyError, TypeError, ValueError) as err:
         return [f"certificate: unreadable P or coordinates ({err})"]
-    if joint is None and "plant" in d:
-        ok, _ = check(P, np.zeros((1,) + P.shape), margin)
-        return [] if ok else ["certificate: P.common is not positive definite"]
+    if joint is None and isinstance(d.get("plant"), dict):
+        try:
+            joint = plant_joint(d["plant"])
+        except (KeyError, TypeError, ValueError) as err:
+            return [f"plant: not a params block with its drive ({err})"]
 
     g = gains_from_dict(d["controller"])
     vs = build_vertices(
@@ -298,6 +302,9 @@ def tuned_common_reasons(d: dict, joint=None) -> list:
         nodes=c["nodes"],
     )
     A = closed_loops(vs, KINDS[c["controller"]].to_K(g))
+    if not (T.shape == P.shape == A.shape[1:] and s.shape == P.shape[:1]):
+        return [f"certificate: P is {P.shape[0]}x{P.shape[0]}, the rebuilt loop has "
+                f"{A.shape[1]} states (another joint or controller)"]  # fmt: skip
     A = (1.0 / s)[:, None] * (T @ A @ np.linalg.inv(T)) * s[None, :]
     ok, mn = check(P, A, margin)
     return [] if ok else [f"(1 - eps) P - A' P A not positive definite (least {mn:.3g})"]

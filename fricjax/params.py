@@ -1,6 +1,9 @@
-"""The params JSON (``"format": "fricjax.params/1"``), written by ``fricjax identify`` and read by
-``fricjax synthesize / tune / sweep``. Its schema is the ``params`` kind of :mod:`fricjax.formats`;
-its fields are documented in ``docs/identify.md``.
+"""The params JSON (``"format": "fricjax.params/1"``) as the core's objects: written by
+``fricjax identify`` and read by ``fricjax synthesize / tune / sweep`` and by the certificate
+checks (a controller or tuned file's ``"plant"`` block is a params dict with its drive). Its
+schema is the ``params`` kind of :mod:`fricjax.formats`; its fields are documented in
+``docs/identify.md``. Core, so that a check of a file needs no identification code; the names
+are also :mod:`fricjax.identify`'s.
 """
 
 from __future__ import annotations
@@ -9,6 +12,7 @@ import jax.numpy as jnp
 
 from fricjax import formats
 from fricjax.controllers.load_ff import params_load
+from fricjax.drivespec import apply_drive, drive_from_json
 from fricjax.friction import LuGreParams, StribeckParams
 from fricjax.fuzzy import FuzzyParams, Gaussian, Triangular
 from fricjax.plant import Joint
@@ -76,3 +80,17 @@ def params_to_load(params: dict):
     none (``order`` 0, or a file written before the block existed)."""
 
     return params_load(params)
+
+
+def joint_from_params(params: dict, spec):
+    """The rigid (LuGre) joint of a params dict with the drive ``spec``
+    (:class:`fricjax.drivespec.DriveSpec`)."""
+
+    return apply_drive(params_to_joint(params), spec)
+
+
+def plant_joint(plant: dict):
+    """The joint of a controller or tuned file's ``"plant"`` block: the params it holds with
+    the drive it was designed on (``plant["drive"]``)."""
+
+    return joint_from_params(plant, drive_from_json(plant["drive"], "plant.drive"))
