@@ -149,7 +149,9 @@ def load_drive(path) -> DriveSpec:
     return drive_from_json(d, "--drive")
 
 
-def drive_from_log(t, q, tau, kind: str = "revolute", *, margin: float = 1.5):
+def drive_from_log(
+    t, q, tau, kind: str = "revolute", *, margin: float = 1.5, compliance=None, resonance=None
+):
     """``(DriveSpec, notes)``: what the log shows of its drive, and what was assumed.
 
     * ``dt``: the median step of the time stamps [s];
@@ -158,7 +160,10 @@ def drive_from_log(t, q, tau, kind: str = "revolute", *, margin: float = 1.5):
     * ``effort_limit``: ``margin`` times the largest ``|tau|`` seen (noted: the drive's real
       limit may be larger);
     * ``delay`` 1 sample (a digital drive), velocity filter 200 Hz, no noise, no lag, rigid:
-      assumed, each noted.
+      assumed, each noted. The drive stays rigid (no stiffness or link inertia is identified)
+      also where a compliance was found (``compliance``: identify's ``inertia_fit.compliance``,
+      its ``resonance_above_hz`` the lower bound of the first resonance [Hz]) or given
+      (``resonance`` [Hz], ``--resonance``): the note then says so instead of "none visible".
     """
     t, q, tau = (np.asarray(x, float) for x in (t, q, tau))
     notes = []
@@ -188,9 +193,23 @@ def drive_from_log(t, q, tau, kind: str = "revolute", *, margin: float = 1.5):
         f"effort_limit {spec.effort_limit:.4g} {u['effort']} = {margin:g} x the largest |tau| "
         f"seen ({peak:.4g} {u['effort']}); state the drive's own limit with --drive"
     )
+    if resonance:
+        rigid = (
+            f"a rigid drive model although the joint has a {resonance:.4g} Hz resonance "
+            "(as given; its stiffness and link inertia are not identified)"
+        )
+    elif compliance:
+        bound = compliance.get("resonance_above_hz", compliance.get("cap_hz"))
+        rigid = (
+            "a rigid drive model although the log shows a compliance (J drifts with the "
+            f"filter cutoff: the first resonance lies above about {bound:.3g} Hz; its "
+            "stiffness and link inertia are not identified)"
+        )
+    else:
+        rigid = "a rigid joint (none is visible in the log)"
     notes.append(
         "assumed: a one-sample delay, a 200 Hz velocity filter, no effort noise, no current "
-        "lag, a rigid joint (none is visible in a log); override with --drive DRIVE.json"
+        f"lag, {rigid}; override with --drive DRIVE.json"
     )
     return spec, notes
 

@@ -25,8 +25,11 @@ differently through ``q`` and ``tau`` there), decimated to ``5 c`` samples per s
   the validation cutoff) is fitted on ``k - 1`` of ``k`` contiguous time blocks and predicts
   the torque of the held-out block, all at one validation cutoff (the highest admissible one:
   the richest acceleration content with negligible regressor noise); the criterion is the
-  held-out RMS error with the largest 1% of residuals trimmed. The candidate with the lowest
-  criterion is refitted on all rows. Every candidate's figures are reported.
+  held-out RMS error with the largest 1% of residuals trimmed. Among the candidates within
+  that criterion's own noise (or 1%) of the lowest, the one that determines ``J`` best is
+  chosen (:func:`fricjax.identify.choice.prefer_identified`), with the cutoffs where ``J``
+  leaves its plateau over the cutoffs excluded and a compliance found from ``J``'s drift
+  (:func:`fit_inertia`). Every candidate's figures are reported.
 * Identifiability: the standard error of ``J`` (robust sandwich-free estimate
   ``s^2 (X'WX)^-1`` with the effective sample count of the correlated residual), its 95%
   half-width, the condition number of the column-normalized regressor, and a warning when the
@@ -42,6 +45,14 @@ import numpy as np
 from fricjax.errors import DataError, ParameterError, message
 
 from ._blas import single_threaded
+from .choice import (
+    choose_order,
+    find_compliance,
+    off_plateau,
+    order_name,
+    paired_noise,
+    prefer_identified,
+)
 from .log import Log
 from .prepare import butter_filtfilt, huber_weights
 
@@ -330,6 +341,7 @@ def fit_inertia(
     load=None,
     detect_compliance: bool = True,
     drift_tol: float = 0.04,
+    tie_rel: float = 0.01,
 ) -> InertiaFit:
     """Inertia, bias, Coulomb and viscous friction of ``log`` by cross-validated robust inverse
     dynamics (see the module docstring). ``cutoffs`` [Hz]: candidate filter cutoffs (default 8
@@ -346,94 +358,112 @@ def fit_inertia(
     None to choose among 0..3 (revolute; 0 for a prismatic axis) by the held-out criterion:
     the lowest order whose best candidate is within 1% of the best of all.
 
-    ``detect_compliance``: with no ``max_cutoff``, look at ``J`` of the chosen model over the
-    cutoffs: a rigid joint's ``J`` does not depend on the cutoff once the filter passes the
-    motion; a compliant one's rises towards its antiresonance (a motor-side encoder: the link
-    lags). The plateau is the pair of adjacent cutoffs where ``J`` changes least; the first
-    higher cutoff where ``J`` leaves the plateau by more than ``drift_tol`` marks the
-    compliance, and the fit is redone with the cutoffs capped below it (``compliance``)."""
+    ``tie_rel``: candidates of that order whose criterion is within ``tie_rel`` of its best
+    are ties (:func:`prefer_identified`): on a rigid joint the one whose ``J`` the rows pin
+    down best (the smallest relative 95% half-width), on a compliant one the lowest cutoff
+    whose ``J`` half-width is at most ``drift_tol`` (its bias grows with the cutoff).
+
+    ``detect_compliance``: look at ``J`` of the chosen model over the cutoffs: a rigid
+    joint's ``J`` does not depend on the cutoff once the filter passes the motion; a
+    compliant one's rises towards its antiresonance (a motor-side encoder: the link lags). The
+    plateau is the pair of adjacent cutoffs where ``J`` changes least (:func:`plateau`).
+    Below it, cutoffs where ``J`` leaves the plateau by more than ``drift_tol`` attenuate the
+    motion (the filtered ``sign v`` of the torque is not ``sign`` of the filtered velocity
+    over a longer stretch, and the acceleration content is cut): they are not chosen. Above
+    it (with no ``max_cutoff``), the first cutoff where ``J`` leaves the plateau marks the
+    compliance (``compliance``), and the whole fit is redone with the cutoffs capped below it
+    (``max_cutoff`` = the cap: the candidates on a finer grid up to the cap, and the held-out
+    criterion at the cap; at a validation cutoff above the resonance every rigid candidate
+    misses the same resonant torque, and their criteria differ by noise)."""
+    kw = dict(folds=folds, max_attenuation=max_attenuation, warn_rel=warn_rel, load=load,
+              drift_tol=drift_tol if detect_compliance else None, tie_rel=tie_rel)  # fmt: skip
+    fit = _fit_pass(log, cutoffs, max_cutoff, **kw)
+    if not detect_compliance or max_cutoff is not None or fit.model == "idim-ls":
+        return fit
+    best = next(d for d in fit.candidates if d.get("chosen"))
+    comp = find_compliance(fit.candidates, best, drift_tol)
+    if comp is None:
+        return fit
+    fit = _fit_pass(log, cutoffs, comp["cap_hz"], compliant=True, **kw)
+    return fit._replace(compliance=comp)
+
+
+def _fit_pass(log: Log, cutoffs, max_cutoff, *, folds, max_attenuation, warn_rel, load,
+              drift_tol, tie_rel, compliant=False) -> InertiaFit:  # fmt: skip
+    """One pass of :func:`fit_inertia` over the cutoffs up to ``max_cutoff`` (no compliance
+    search; ``drift_tol`` None: no off-plateau exclusion; ``compliant``: the ties' rule of a
+    compliant joint)."""
     from .dynamic import effective_samples
 
-    dt = log.dt
-    fs = 1.0 / dt
+    fs = 1.0 / log.dt
     if cutoffs is None:
         top = fs / 5 if max_cutoff is None else min(fs / 5, float(max_cutoff))
         cutoffs = np.geomspace(min(2.0, top / 2), top, 8)
     elif max_cutoff is not None:
-        cutoffs = [c for c in cutoffs if c <= max_cutoff] or [float(max_cutoff)]
+        cutoffs = [c for c in cutoffs if c <= max_cutoff * (1 + 1e-9)] or [float(max_cutoff)]
     load = parse_load(load)
-    if load is None:
-        orders = [0, 1, 2, 3] if log.kind == "revolute" else [0]
-    else:
-        orders = [int(load)]
+    orders = ([0, 1, 2, 3] if log.kind == "revolute" else [0]) if load is None else [int(load)]
     rows, atten, ok, warnings = _candidate_rows(log, cutoffs, max_attenuation)
     c_val = max(ok)
     rv = rows[c_val]
-    t_val = log.t[rv.idx]
     edges = np.linspace(log.t[0], log.t[-1] + 1e-12, folds + 1)
 
     def block(t):
         return np.clip(np.searchsorted(edges, t, side="right") - 1, 0, folds - 1)
 
-    b_val = block(t_val)
     shapes = {c: _best_shape(rows[c]) for c in ok}
-    cands, full_fits = _cross_validate(log, rows, rv, ok, orders, shapes, atten, block, folds)
-    idim, idim_d = _idim_baseline(log, rv, edges, b_val, folds, c_val)
-    idim_val = idim_d["validation_rmse"]
-    cands.append(
-        {
-            "cutoff": float(c_val),
-            "model": "idim-ls",
-            "load_order": 0,
-            "validation_rmse": idim_val,
-            "attenuation": float(atten[c_val]),
-        }
-    )
-    for d, (th, _) in zip(cands, full_fits):  # every candidate's full-data estimate
+    cands, fits, heldout = _cross_validate(log, rows, rv, ok, orders, shapes, atten, block, folds)
+    idim, idim_d, res = _idim_baseline(log, rv, edges, block(log.t[rv.idx]), folds, c_val)
+    heldout.append(res)
+    cands.append({"cutoff": float(c_val), "model": "idim-ls", "load_order": 0,
+                  "validation_rmse": idim_d["validation_rmse"],
+                  "attenuation": float(atten[c_val])})  # fmt: skip
+    fits.append((np.array([idim.inertia, idim.fv, idim.fc, idim.offset]), np.ones(len(rv.tau))))
+    for d, (th, _) in zip(cands, fits):  # every candidate's full-data estimate
         d["inertia"] = float(th[0])
-    cands[-1]["inertia"] = idim.inertia
-    order, best, scores = _choose(cands, orders)
-    comp = None
-    if detect_compliance and max_cutoff is None and best["model"] != "idim-ls":
-        comp = _compliance(cands, best, drift_tol)
-        if comp is not None:  # the same criterion, over the cutoffs below the drift
-            kept = [d for d in cands if d["cutoff"] <= comp["cap_hz"] * (1 + 1e-9)]
-            order, best, scores = _choose(kept, orders)
-    if best["model"] == "idim-ls":
-        r, th = rv, np.array([idim.inertia, idim.fv, idim.fc, idim.offset])
-        X, w = _design(r, "coulomb-viscous"), np.ones(len(r.tau))
-    else:
-        r = rows[best["cutoff"]]
-        X = _design(r, best["model"], shapes.get(best["cutoff"]), order)
-        th, w = full_fits[next(i for i, d in enumerate(cands) if d is best)]
+
+    def design(i):  # the rows, regressor and full-data fit of candidate i
+        d = cands[i]
+        if d["model"] == "idim-ls":
+            return rv, _design(rv, "coulomb-viscous"), *fits[i]
+        r = rows[d["cutoff"]]
+        return r, _design(r, d["model"], shapes.get(d["cutoff"]), d["load_order"]), *fits[i]
+
+    def ident(i):
+        r, X, th, w = design(i)
+        return _identifiability(X, r.tau - X @ th, w, float(th[0]), effective_samples)
+
+    order, best, scores = choose_order(cands, orders)
+    off = set()
+    if drift_tol is not None and best["model"] != "idim-ls":
+        off = off_plateau(cands, best, drift_tol)
+        if off:  # cutoffs that attenuate the motion or see a compliance: not chosen
+            order, best, scores = choose_order([d for d in cands if d["cutoff"] not in off], orders)
+    hw_max = drift_tol if compliant and drift_tol is not None else None
+    ib = next(i for i, d in enumerate(cands) if d is best)
+
+    def noise(i):  # the criterion's own noise between candidate i and the best
+        return paired_noise(heldout[i], heldout[ib], effective_samples)
+
+    i = prefer_identified(cands, order, best, tie_rel, ident, noise, off, hw_max)
+    best = cands[i]
+    best["chosen"] = True
+    r, X, th, w = design(i)
     J, fv, fc, b = (float(x) for x in th[:4])
-    ident = _identifiability(X, r.tau - X @ th, w, J, effective_samples)
+    idf = ident(i)
     load_d = None
     if order or load is not None:
         how = "given (--load)" if load is not None else "lowest held-out error (within 1%)"
         coef = th[X.shape[1] - 2 * order :] if order else []
-        load_d = load_dict(order, coef, how, {_order_name(o): scores[o] for o in orders})
-    if ident["relative"] > warn_rel or not np.isfinite(ident["relative"]):
+        load_d = load_dict(order, coef, how, {order_name(o): scores[o] for o in orders})
+    if idf["relative"] > warn_rel or not np.isfinite(idf["relative"]):
         warnings.append(
-            f"inertia: the log hardly excites J (95% half-width {ident['relative']:.0%} of "
+            f"inertia: the log hardly excites J (95% half-width {idf['relative']:.0%} of "
             f"J = {J:.4g}); add accelerations (a velocity step, fast ramps, a chirp)"
         )
-    return InertiaFit(
-        float(J),
-        float(b),
-        float(fc),
-        float(fv),
-        float(best["cutoff"]),
-        best["model"],
-        float(best["validation_rmse"]),
-        float(c_val),
-        idim_d,
-        cands,
-        ident,
-        warnings,
-        load_d,
-        comp,
-    )
+    return InertiaFit(J, b, fc, fv, float(best["cutoff"]), best["model"],
+                      float(best["validation_rmse"]), float(c_val), idim_d, cands, idf,
+                      warnings, load_d, None)  # fmt: skip
 
 
 def _cross_validate(log: Log, rows, rv, ok, orders, shapes, atten, block, folds: int):
@@ -453,20 +483,22 @@ def _cross_validate(log: Log, rows, rv, ok, orders, shapes, atten, block, folds:
         masks = [b_tr != f for f in folds_ok] + [np.ones(len(r.tau), bool)]
         th, w = _fit_subsets(X, r.tau, masks, _noise_diag(r, X.shape[1]))
         res = [rv.tau[b_val == f] - Xv[b_val == f] @ th[i] for i, f in enumerate(folds_ok)]
-        score = _trimmed_rms(np.concatenate(res)) if res else np.inf
-        return score, (th[-1], w[-1])
+        res = np.concatenate(res) if res else np.zeros(0)
+        score = _trimmed_rms(res) if len(res) else np.inf
+        return score, (th[-1], w[-1]), res
 
-    cands, full_fits = [], []
+    cands, full_fits, heldout = [], [], []
     for c in ok:
         for order in orders:
             for model in ("coulomb-viscous", "stribeck"):
-                score, fit = cv(c, model, order)
+                score, fit, res = cv(c, model, order)
                 full_fits.append(fit)
+                heldout.append(res)
                 cands.append(
                     {"cutoff": c, "model": model, "load_order": order,
                      "validation_rmse": score, "attenuation": float(atten[c])}
                 )  # fmt: skip
-    return cands, full_fits
+    return cands, full_fits, heldout
 
 
 def _candidate_rows(log: Log, cutoffs, max_attenuation: float):
@@ -516,63 +548,11 @@ def _idim_baseline(log: Log, rv, edges, b_val, folds: int, c_val: float):
         r_f = idim_ls(lg, cutoff=c_val)
         th = np.array([r_f.inertia, r_f.fv, r_f.fc, r_f.offset])
         res.append(rv.tau[va] - Xv[va] @ th)
-    idim_val = _trimmed_rms(np.concatenate(res)) if res else np.inf
+    res = np.concatenate(res) if res else np.zeros(0)
+    idim_val = _trimmed_rms(res) if len(res) else np.inf
     d = {"inertia": idim.inertia, "fv": idim.fv, "fc": idim.fc, "offset": idim.offset,
          "cutoff": float(c_val), "validation_rmse": idim_val}  # fmt: skip
-    return idim, d
-
-
-def _choose(cands, orders):
-    """The chosen candidate: the simplest load the data supports (the lowest order whose best
-    held-out criterion is within 1% of the best of all), then its lowest criterion. Returns
-    ``(order, candidate, {order: best criterion})``."""
-    overall = min(d["validation_rmse"] for d in cands)
-    scores = {}
-    for o in orders:
-        sc = [d["validation_rmse"] for d in cands if d["load_order"] == o]
-        scores[o] = min(sc, default=np.inf)
-    order = next(o for o in sorted(orders) if scores[o] <= 1.01 * overall)
-    best = min((d for d in cands if d["load_order"] == order), key=lambda d: d["validation_rmse"])
-    return order, best, scores
-
-
-def _order_name(order: int) -> str:
-    return "none" if order == 0 else "gravity" if order == 1 else f"fourier:{order}"
-
-
-def _compliance(cands, best, tol):
-    """The J-versus-cutoff drift of the chosen model and load (see :func:`fit_inertia`): a dict
-    (``plateau_hz``, ``plateau_inertia``, ``drift_hz``, ``drift_inertia``, ``cap_hz``,
-    ``method``) where ``J`` leaves its plateau by more than ``tol`` above it, else None."""
-    ser = sorted(
-        (d["cutoff"], d["inertia"])
-        for d in cands
-        if d["model"] == best["model"] and d["load_order"] == best["load_order"]
-    )
-    if len(ser) < 3:
-        return None
-    c = np.array([x[0] for x in ser])
-    J = np.array([x[1] for x in ser])
-    if np.any(J <= 0):
-        return None
-    ch = np.abs(J[1:] / J[:-1] - 1)
-    p = int(np.argmin(ch))
-    ref = 0.5 * (J[p] + J[p + 1])
-    for k in range(p + 2, len(J)):
-        if abs(J[k] / ref - 1) > tol:
-            return {
-                "plateau_hz": [float(c[p]), float(c[p + 1])],
-                "plateau_inertia": float(ref),
-                "drift_hz": float(c[k]),
-                "drift_inertia": float(J[k]),
-                "cap_hz": float(c[k - 1]),
-                "method": f"J of the chosen model over the filter cutoffs: it leaves its "
-                f"plateau by more than {tol:.0%} at {c[k]:.3g} Hz (a rigid joint's J does not "
-                "depend on the cutoff; a compliant one's moves towards its antiresonance), "
-                f"so the first resonance lies above about {c[k - 1]:.3g} Hz and the cutoffs "
-                f"are capped at {c[k - 1]:.3g} Hz (the same held-out criterion below it)",
-            }
-    return None
+    return idim, d, res
 
 
 def _block_log(log: Log, edges, f):

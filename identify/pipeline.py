@@ -528,7 +528,8 @@ def _inertia_report(ifit, J_fixed):
         return {"method": how, "warnings": []}
     return {
         "method": "cross-validated robust inverse dynamics (Huber IRLS, bias-compensated "
-        "for acceleration noise), the candidate with the lowest held-out error",
+        "for acceleration noise); among the candidates within the held-out error's noise "
+        "(or 1%) of the lowest, the one that determines J best",
         "cutoff_hz": ifit.cutoff,
         "model": ifit.model,
         "validation": {

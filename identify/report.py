@@ -47,7 +47,9 @@ def summary_lines(params: dict) -> list[str]:
             f"compliance found from the log: J {comp['plateau_inertia']:.4g} at "
             f"{comp['plateau_hz'][0]:.3g}..{comp['plateau_hz'][1]:.3g} Hz, "
             f"{comp['drift_inertia']:.4g} at {comp['drift_hz']:.3g} Hz: the first resonance "
-            f"lies above about {comp['cap_hz']:.3g} Hz; cutoffs capped at {comp['cap_hz']:.3g} Hz"
+            f"lies above about {comp.get('resonance_above_hz', comp['cap_hz']):.3g} Hz; J "
+            f"refitted with the cutoffs capped at {comp['cap_hz']:.3g} Hz (the drive model "
+            "stays rigid)"
         )
     fz = params.get("fuzzy") or {}
     nodes = fz.get("nodes") or []

@@ -233,7 +233,12 @@ def run(args) -> int:
     if args.model == "coulomb-viscous":
         apply_coulomb_viscous(res.params)
     _add_drive_and_reference(
-        res.params, log, args.log, args.position_unit == "deg", columns=args.columns
+        res.params,
+        log,
+        args.log,
+        args.position_unit == "deg",
+        columns=args.columns,
+        resonance=args.resonance,
     )
     if args.plots:
         save_plots(res, args.plots)
@@ -251,12 +256,17 @@ def run(args) -> int:
     return 0
 
 
-def _add_drive_and_reference(params: dict, log, path, deg: bool = False, columns=None) -> None:
-    """Put what the log shows of its drive (``"drive"``, :func:`fricjax.drivespec.drive_from_log`)
-    and its ``q_ref`` column, if any (``"reference"``: ``{"dt", "q"}`` on the log's grid), into
-    ``params``."""
+def _add_drive_and_reference(
+    params: dict, log, path, deg: bool = False, columns=None, resonance=None
+) -> None:
+    """Put what the log shows of its drive (``"drive"``, :func:`fricjax.drivespec.drive_from_log`,
+    with the compliance identify found or the ``resonance`` given) and its ``q_ref`` column, if
+    any (``"reference"``: ``{"dt", "q"}`` on the log's grid), into ``params``."""
 
-    spec, notes = drive_from_log(log.t, log.q, log.tau, log.kind)
+    comp = (params.get("inertia_fit") or {}).get("compliance")
+    spec, notes = drive_from_log(
+        log.t, log.q, log.tau, log.kind, compliance=comp, resonance=resonance
+    )
     params["drive"] = drive_to_json(spec, notes)
 
     params["motion"] = motion_of(log.q, log.dt)
