@@ -25,11 +25,10 @@ import numpy as np
 
 import fricjax  # noqa: F401  (float64, the XLA flags)
 from fricjax.compare import load_v2
-from fricjax.controllers.registry import kind_of
+from fricjax.controllers.serialize import gains_from_dict
 from fricjax.design.sampled_certificate import certify_sampled, common_next_best
-from fricjax.design.sampled_model import default_box
+from fricjax.design.sampled_model import default_box, kind_of
 from fricjax.design.sampled_vertices import default_nodes
-from fricjax.design.synthesize import controller_from_json
 from fricjax.formats import read
 from fricjax.plant import paper_joint
 
@@ -40,7 +39,7 @@ def controllers() -> dict:
     """``{name: gains}``: the synthesized proposed controller and the robust-tuned v2 ones."""
     out = {}
     syn = read("controller", str(files("fricjax.data") / "synthesized.json"))
-    out["proposed (synthesized)"] = controller_from_json(syn)
+    out["proposed (synthesized)"] = gains_from_dict(syn["controller"])  # the gains alone
     v2 = load_v2()["controllers"]
     for name in ("pd", "dob", "proposed", "fuzzy_ff"):
         out[f"{name} (tuned v2, robust)"] = v2[name]["robust"][1]
