@@ -155,6 +155,68 @@ TUNED = {
 #: kind -> ``by`` (what writes it), ``tag`` (None: not tagged), ``tag_required`` (else a file
 #: without one is accepted: written before the kind had a tag), ``what`` (its name in
 #: messages), ``fix``, ``error`` (the class raised) and ``schema``.
+#: ``design.json`` of ``fricjax design`` (fricjax.design_chain): the rules, one entry per kind
+#: (its files, synthesis, tuning, certificate, held-out figures), the ranking and the limits.
+DESIGN_KIND = {
+    "fields": {
+        "status": {"enum": ("pending", "synthesized", "infeasible", "tuned", "not_certified")}
+    },
+    "optional": {
+        "controller": "str",
+        "tuned": "str",
+        "certified": "str",
+        "reason": "str",
+        "synthesis": "obj",
+        "tune": "obj",
+        "nearest_feasible": "?obj",
+        "certificate": {
+            "fields": {"kind": "?str", "largest_vertex_radius": "?num", "n_vertices": "int"},
+            "optional": {"nodes": "vec", "excluded_nodes": "vec"},
+        },
+        "heldout": {
+            "fields": {
+                k: "num"
+                for k in (
+                    "rms_median",
+                    "rms_p95",
+                    "chatter_p95",
+                    "chatter_margin",
+                    "chatter_over_bound",
+                    "saturated_fraction",
+                    "diverged_fraction",
+                )
+            },  # fmt: skip
+            "optional": {"saturated_periods_median": "?num"},
+        },
+    },
+}
+DESIGN = {
+    "fields": {
+        "joint": "str",
+        "rules": {
+            "fields": {"chatter_bound": "num", "box": {"values": "num"}, "reference": "str"},
+            "optional": {"reference_duration": "num", "dt": "num"},
+        },
+        "settings": "obj",
+        "kinds": {"values": DESIGN_KIND},
+        "stages": {"each": "str"},
+    },
+    "optional": {
+        "format": "str",
+        "kind_of_joint": "str",
+        "ranking": {"each": "str"},
+        "heldout": "obj",
+        "p_best_beats_dob": "?num",
+        "p_best_beats_dob_ci95": "?vec",
+        "p_beats_dob": {"values": "num"},
+        "p_beats_dob_ci95": {"values": "vec"},
+        "limits": {
+            "fields": {"controller": "str", "rms": "num", "switched_off": "obj", "limit": "str"}
+        },
+        "seconds": "num",
+    },
+}
+
 SCHEMAS = {
     "params": {
         "by": "fricjax identify",
@@ -263,6 +325,14 @@ SCHEMAS = {
         "what": "results",
         "fix": "re-run fricjax demo",
         "schema": {"fields": {"rms": {"values": "?num"}, "chatter": "obj", "ratios": "obj"}},
+    },
+    "design": {
+        "by": "fricjax design",
+        "tag": "fricjax.design/1",
+        "tag_required": True,
+        "what": "design",
+        "fix": "re-run fricjax design",
+        "schema": DESIGN,
     },
     "gains": {
         "by": "fricjax.controllers.gains_to_dict",

@@ -71,6 +71,13 @@ EXAMPLES = {
     },
     "drive": {"kind": "prismatic", "effort_limit": "inf", "dt": 0.001, "compliant": False},
     "demo_results": {"rms": {"pd": 0.0126}, "chatter": {}, "ratios": {}},
+    "design": {
+        "joint": "params.json",
+        "rules": {"chatter_bound": 2.9, "box": {"inertia": 0.2}, "reference": "the log's q_ref"},
+        "settings": {"budget": 360.0},
+        "kinds": {"pd": {"status": "pending"}},
+        "stages": [],
+    },
     "gains": dict(PD),
 }
 
@@ -140,6 +147,7 @@ def _set(value, *keys):
 
 #: (kind, edit, what the one-line message must hold: field, value).
 DEFECTS = [
+    ("design", _set("done", "kinds", "pd", "status"), r"^design\.kinds\.pd\.status: .*done"),
     ("params", _drop("inertia"), r"^params\.inertia: expected a value, got nothing"),
     ("params", _drop("fuzzy", "alpha"), r"^params\.fuzzy\.alpha: expected a value"),
     (

@@ -35,6 +35,11 @@ LAYERS = {
     # the fair comparison: tunes through fricjax.tune and scores through fricjax.sweep, so it
     # sits beside them; the application (demo, reproduce) only calls it and prints
     "fricjax.compare": 1,
+    # the design chain (synthesize, tune, sweep every kind under the same rules) and what it
+    # reads and writes: an identified joint's templates, the report
+    "fricjax.design_chain": 1,
+    "fricjax.design_report": 1,
+    "fricjax.user_joint": 1,
     "fricjax.app": 2,
     "fricjax.__main__": 2,
 }

@@ -509,6 +509,23 @@ def with_certificate(problem: Problem, certificate) -> Problem:
     return problem._replace(certifier=certs, description=desc, problem_id=problem_hash(desc))
 
 
+def leave_out_nodes(prob: Problem, nodes) -> None:
+    """The sampled certificate of each joint of ``prob`` leaves out ``nodes`` [rad/s] too: the
+    nodes the start's synthesis left out (its ``sampled.info.unstabilizable_nodes``: a node no
+    gain stabilizes, or none together with the others, docs/lmi.md), so that every tuned
+    iterate is certified on the same nodes as its start; the certificate's description names
+    them. A certificate without nodes (none, the continuous LMI) is left as it is."""
+    certs = prob.certifier if isinstance(prob.certifier, list | tuple) else [prob.certifier]
+    for c in certs:
+        if not nodes or not hasattr(c, "excluded") or not hasattr(c, "nodes"):
+            continue
+        extra = {v for v in nodes if v in c.nodes}
+        if extra and len(extra) < len(c.nodes):
+            c.excluded.update({v: math.nan for v in extra})
+            c.nodes = [v for v in c.nodes if v not in extra]
+            c.describe["excluded_nodes"] = sorted(c.excluded)
+
+
 def run_batch(problem: Problem, **kw) -> list[TuneResult]:
     """:func:`trust_region` on a :class:`Problem`: one :class:`TuneResult` per joint (what
     :func:`fricjax.tune.tune` runs for ``method="trust-region"``)."""

@@ -90,6 +90,15 @@ IO: dict[str, dict[str, object]] = {
         "outputs": "in `--out`: `samples.csv`, `summary.json`, `sweep.png` (docs/sweep.md, "
         "docs/formats.md); the median and p95 RMS per controller on stdout.",
     },
+    "design": {
+        "inputs": "`PARAMS.json` from `fricjax identify` (optional: the built-in joint when "
+        "omitted), with its drive and the log's `q_ref` (or `--drive`, `--reference`).",
+        "outputs": "in `--out`: `design.json` (`fricjax.design/1`, rewritten after every stage, "
+        "so Ctrl-C keeps what is done; docs/formats.md), `report.md`, `ecdf.png` and per kind "
+        "`controller-KIND.json`, `tuned-KIND.json`, `certified-KIND.json`; a progress line per "
+        "stage on stderr, the ranking on stdout (docs/your_joint.md).",
+        "exit": (("3", "no kind was synthesized, tuned and certified (design.json says why)"),),
+    },
     "replay": {
         "inputs": "`CONTROLLER_OR_TUNED.json` (a tuned, controller, tuned-gains or params file, "
         "or a gains block); on stdin CSV rows `t,dt,q,qd,q_ref,qd_ref,qdd_ref` (one per control "

@@ -44,6 +44,7 @@ SUBCOMMANDS = (
     "fricjax.app.synthesize_cli",
     "fricjax.app.tune_cli",
     "fricjax.app.sweep_cli",
+    "fricjax.app.design_cli",
     "fricjax.app.replay_cli",
     "fricjax.app.export_c_cli",
     "fricjax.app.reproduce",

@@ -18,22 +18,18 @@ from fricjax.app.drive_cli import (
     resolve_reference,
     short_reason,
 )
-from fricjax.app.user_joint import design_template, load_joint, plant_block
+from fricjax.app.user_joint import load_joint, plant_block
 from fricjax.controllers import registry
-from fricjax.design.nearest import nearest_feasible
 from fricjax.design.synthesize import (
     builtin_params,
     controller_to_json,
     load_params_file,
-    sampled_template,
-    sampled_to_json,
     synthesize_controller,
-    synthesize_sampled_controller,
 )
+from fricjax.design_chain import make_rules, synthesize_file
 from fricjax.drivespec import apply_drive, units
-from fricjax.metrics import drive_chatter_bound
 from fricjax.plant import paper_joint
-from fricjax.uncertainty import sampled_box, uncertainty_box
+from fricjax.reference import paper_reference
 
 
 def register(subparsers) -> None:
@@ -210,47 +206,24 @@ def _run_sampled(args) -> int:
         "add --model continuous, or drop the flag (--box-width sizes the sampled box)",
     )
     pd_ = formats.read("params", args.params, what="PARAMS") if args.params else None
-    # the joint's one uncertainty box (fricjax.uncertainty): identified where identify bounded it
-    box = sampled_box(uncertainty_box(pd_, width=args.box_width)) if args.box_width > 0 else {}
     spec, _ = resolve_drive(args, pd_)
     u = units(kind_of(pd_, spec))
-    template, name = None, "paper_joint"
+    fuzzy, name = None, "paper_joint"
     if args.params:
         joint, fuzzy = load_joint(pd_, args)
-        template, name = design_template(args.kind, joint, fuzzy), str(args.params)
+        name = str(args.params)
     else:
         joint = apply_drive(paper_joint(), spec) if args.drive else paper_joint()
     reference, ref_src = resolve_reference(args, pd_, spec.dt)
-    bound = args.chatter_bound
-    if bound is None and pd_ is not None:  # the user's drive sets it (docs/your_joint.md)
-        bound = drive_chatter_bound(joint, reference, dt=spec.dt)
-    res, gs, report = synthesize_sampled_controller(
-        joint,
-        kind=args.kind,
-        box=box,
-        chatter_bound=bound,
-        reference=reference,
-        template=template,
-        dt=spec.dt,
-        common=args.certificate == "common",
-    )
-    out = sampled_to_json(res, gs, report, kind=args.kind, joint_name=name, box=box, joint=joint)
-    near = None
-    if res.status != "optimal":  # the nearest request that has an answer (docs/lmi.md)
-        g0 = template if template is not None else sampled_template(args.kind, joint)
-        near = nearest_feasible(
-            args.kind,
-            g0,
-            joint,
-            box,
-            dt=spec.dt,
-            chatter_bound=report["chatter_bound"],
-            steps=3,
-            binding=res.binding,
-        )
-        out["nearest_feasible"] = near
-    if pd_ is not None:
-        out["plant"] = plant_block(pd_, spec)
+    # the rules of fricjax design: the joint's one uncertainty box (fricjax.uncertainty), the
+    # chatter bound its drive sets on the reference (docs/your_joint.md), unless stated
+    ref = paper_reference() if reference is None else reference
+    rules = make_rules(joint, fuzzy, pd_, spec, ref, ref_src, name,
+                       width=args.box_width)  # fmt: skip
+    if args.chatter_bound is not None:
+        rules = rules._replace(chatter_bound=float(args.chatter_bound))
+    out, res, report = synthesize_file(args.kind, rules, common=args.certificate == "common")
+    near = out.get("nearest_feasible")
     formats.write("controller", args.out, out)
     k = np.asarray(res.K).ravel().tolist()
     last = report["rounds"][report["chosen"]] if report["rounds"] else {}

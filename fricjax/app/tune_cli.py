@@ -38,6 +38,7 @@ from fricjax.tune.tuner import (
     Certificate,
     TuneSettings,
     build_problem,
+    leave_out_nodes,
     run_batch,
     tuned_to_json,
 )
@@ -304,7 +305,7 @@ def run(args) -> int:
     u = units(spec.kind)
     cert, box = _certificate(args, pdicts)
     prob = _problem(args, joints, start, pdicts, reference, spec.dt, cert, box)
-    _leave_out_as_the_start(prob, getattr(args, "start_left_out", set()))
+    leave_out_nodes(prob, getattr(args, "start_left_out", set()))
     _check_start(prob, u)
     ck = args.checkpoint or f"{args.out}.ckpt.json"
     results = _search(args, prob, ck, len(joints))
@@ -463,22 +464,6 @@ def _start_file(path, args):
     info = (d.get("sampled") or {}).get("info") or {}
     args.start_left_out = {float(v) for v in info.get("unstabilizable_nodes") or {}}
     return g
-
-
-def _leave_out_as_the_start(prob, nodes) -> None:
-    """The sampled certificate of each joint leaves out the nodes the ``--start`` synthesis
-    left out (its ``sampled.info.unstabilizable_nodes``: a node no gain stabilizes, or none
-    together with the others, docs/lmi.md), so that every tuned iterate is certified on the
-    same nodes as its start; the certificate's description names them."""
-    certs = prob.certifier if isinstance(prob.certifier, list | tuple) else [prob.certifier]
-    for c in certs:
-        if not nodes or not hasattr(c, "excluded") or not hasattr(c, "nodes"):
-            continue
-        extra = {v for v in nodes if v in c.nodes}
-        if extra and len(extra) < len(c.nodes):
-            c.excluded.update({v: math.nan for v in extra})
-            c.nodes = [v for v in c.nodes if v not in extra]
-            c.describe["excluded_nodes"] = sorted(c.excluded)
 
 
 def _certificate(args, pdicts):

@@ -627,3 +627,31 @@ def synthesize_search(
         lo, hi = c - 2 * step, c + 2 * step
         info["refinements"] = r - 1
     return _certified(kind, gains, s, K, chat, err, info)
+
+
+def certify_gains(
+    kind: str, gains, joint, box=None, *, dt: float = 1e-3, exclude=()
+) -> SampledResult:
+    """The sampled certificate of given ``gains`` (a tuned controller's, say), in the form of a
+    synthesis result (:func:`fricjax.design.sampled_json.sampled_json` writes it, and
+    :func:`fricjax.plainjson.verify_sampled` re-checks it with numpy): every vertex (each node
+    of the joint less ``exclude`` [rad/s] x each corner of ``box``) of the sampled loop under
+    ``K = to_K(gains)``, its spectral radius and one Lyapunov matrix per vertex, with the
+    predicted chatter [N m] and error of :func:`h2_figures`. ``status`` "optimal" when every
+    vertex has spectral radius < 1, else "not_certified" (no matrices; ``binding`` names the
+    worst vertex)."""
+    left = {float(v) for v in exclude}
+    nodes = [v for v in default_nodes(joint, gains) if float(v) not in left]
+    vs = build_vertices(kind, gains, joint, box, dt=dt, nodes=nodes)
+    mem = getattr(getattr(gains, "fuzzy", None), "membership", None)
+    s = _Search(vs, transform(vs), node_weights(sorted(set(vs.node.tolist())), membership=mem))
+    K = np.asarray(KINDS[kind].to_K(gains), float).reshape(1, 2)
+    info = {"n_vertices": int(len(vs.node)), "n_states": len(vs.names)}
+    info["unstabilizable_nodes"] = {v: math.nan for v in sorted(left)}
+    rho = spectral_radii(vs, K[None])[0]
+    if not np.all(rho < 1.0):
+        k = int(np.argmax(rho))
+        why = f"vertex {k} (node {vs.node[k]:g}) has spectral radius {rho[k]:.6g} >= 1"
+        return _infeasible(vs, why, info)._replace(status="not_certified", rho=rho)
+    ch, er = h2_figures(s.tv, vs, K[None], s.w, np.flatnonzero(vs.nominal))
+    return _certified(kind, gains, s, K, float(ch[0]), float(er[0]), info)
