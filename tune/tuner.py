@@ -517,6 +517,18 @@ def with_certificate(problem: Problem, certificate) -> Problem:
     return problem._replace(certifier=certs, description=desc, problem_id=problem_hash(desc))
 
 
+def leave_out_nodes(prob: Problem, nodes) -> None:
+    """The sampled certificate of each joint of ``prob`` leaves out ``nodes`` [rad/s] too: the
+    nodes the start's synthesis left out (its ``sampled.info.unstabilizable_nodes``: a node no
+    gain stabilizes, or none together with the others, docs/lmi.md), so that every tuned
+    iterate is certified on the same nodes as its start; the certificate's description names
+    them. A certificate without nodes (none, the continuous LMI) is left as it is."""
+    certs = prob.certifier if isinstance(prob.certifier, list | tuple) else [prob.certifier]
+    for c in certs:
+        if nodes and hasattr(c, "leave_out"):
+            c.leave_out(nodes)
+
+
 def run_batch(problem: Problem, **kw) -> list[TuneResult]:
     """:func:`trust_region` on a :class:`Problem`: one :class:`TuneResult` per joint (what
     :func:`fricjax.tune.tune` runs for ``method="trust-region"``)."""
