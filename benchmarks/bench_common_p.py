@@ -1,7 +1,8 @@
 """Where one Lyapunov matrix covers the built-in joint's controllers (docs/lmi.md, issue 25).
 
-For the synthesized controllers (``fricjax/data/synthesized.json``, the proposed one) and the
-fair comparison's robust-tuned ones (``fricjax/data/tuned_v2.json``: PD, DOB, proposed,
+For the synthesized controllers (``fricjax/data/synthesized.json``, the proposed one), the
+gradient-tuned one (``fricjax/data/gradient_tuned.json``, ``fricjax tune``) and the fair
+comparison's robust-tuned ones (``fricjax/data/tuned_v2.json``: PD, DOB, proposed,
 fuzzy_ff) on :func:`fricjax.plant.paper_joint`'s +-20 % box (``default_box()``, 1 kHz):
 
 * the frozen-vertex check (:func:`fricjax.design.sampled_certificate.certify_sampled`): the
@@ -40,6 +41,8 @@ def controllers() -> dict:
     out = {}
     syn = read("controller", str(files("fricjax.data") / "synthesized.json"))
     out["proposed (synthesized)"] = gains_from_dict(syn["controller"])  # the gains alone
+    grad = read("tuned", str(files("fricjax.data") / "gradient_tuned.json"))
+    out["proposed (fricjax tune)"] = gains_from_dict(grad["controller"])
     v2 = load_v2()["controllers"]
     for name in ("pd", "dob", "proposed", "fuzzy_ff"):
         out[f"{name} (tuned v2, robust)"] = v2[name]["robust"][1]
