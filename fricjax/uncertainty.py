@@ -5,7 +5,7 @@ measured where it did, else a stated relative width), is what every consumer rea
 
 * the sampled certificates (frozen-vertex and common-P, :mod:`fricjax.design`): the relative
   half-width of every parameter of the sampled model (:func:`sampled_box`; an asymmetric
-  interval is covered by its larger side);
+  interval as its two ends, ``[down, up]``);
 * the paper's continuous LMI (``synthesize --model continuous``, ``tune --certificate
   continuous``): the absolute half-widths ``(dsigma0, dd0)`` of the fuzzy model's ``sigma0``
   [N m/rad] and ``d0`` [N m s/rad] (:func:`continuous_box`);
@@ -29,7 +29,7 @@ from __future__ import annotations
 import math
 from typing import NamedTuple
 
-from fricjax.design.sampled_model import BOX_PARAMETERS, LOAD
+from fricjax.design.sampled_model import BOX_PARAMETERS, LOAD, box_entry
 from fricjax.errors import ParameterError, message
 
 #: The stated relative half-width of a parameter nothing measured (+-20 %).
@@ -111,12 +111,12 @@ def _identified(name, unc: dict, nominal, half: str):
 
 
 def sampled_box(box: Box, names=BOX_PARAMETERS) -> dict:
-    """``{name: relative half-width}`` of the sampled model's parameters (the form
-    :func:`fricjax.design.sampled_vertices.build_vertices` takes), the load's where the box has
-    one; zero widths dropped (``{}``: the nominal model alone)."""
+    """``{name: relative half-width, or [down, up] for an interval that is not symmetric}`` of
+    the sampled model's parameters (the form :func:`fricjax.design.sampled_vertices.build_vertices`
+    takes: its corners are the interval's ends), the load's where the box has one; zero widths
+    dropped (``{}``: the nominal model alone)."""
     names = (*names, LOAD) if LOAD in box.intervals and LOAD not in names else names
-    out = {n: box.half_width(n) for n in names}
-    return {n: h for n, h in out.items() if h > 0}
+    return {n: box_entry(*box.intervals[n]) for n in names if box.half_width(n) > 0}
 
 
 def continuous_box(box: Box, fuzzy) -> tuple[float, float]:

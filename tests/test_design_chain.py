@@ -256,3 +256,31 @@ def test_sweep_of_a_tuned_dob_file_runs_its_own_gains_and_scaled_baselines():
     controllers, *_ = _user_joint(args, d, plant)
     assert controllers["dob"][1].kp == mine.kp
     assert controllers["pd"][1].kp == base["pd"][1].kp
+
+
+def test_an_asymmetric_identified_interval_is_the_box_it_is():
+    """A profile-likelihood interval of sigma0 wider above than 100 % (an unseen compliant
+    joint's: [0.53, 2.39] x sigma0) is the sampled box's [down, up], its corners the interval's
+    ends; before, its larger side (+-139 %) was refused as a half-width."""
+    from fricjax.design.sampled_model import box_corners
+    from fricjax.design.sampled_vertices import build_vertices
+    from fricjax.drivespec import drive_from_json
+    from fricjax.errors import ParameterError
+    from fricjax.params import joint_from_params
+    from fricjax.uncertainty import sampled_box, uncertainty_box
+    from fricjax.user_joint import design_template
+
+    params = json.loads((UNSEEN / "light_params.json").read_text())
+    s0 = params["fuzzy"]["sigma0"]
+    params["uncertainty"] = {"sigma0_identifiable": True, "sigma0_interval": [0.53 * s0, 2.39 * s0]}
+    box = sampled_box(uncertainty_box(params))
+    assert box["sigma0"] == pytest.approx([0.47, 1.39]) and box["inertia"] == 0.2
+    f = sorted({c["sigma0"] for c in box_corners({"sigma0": box["sigma0"]})})
+    assert f == pytest.approx([0.53, 1.0, 2.39])
+    joint = joint_from_params(params, drive_from_json(params["drive"]))
+    g = design_template("pd", joint)
+    vs = build_vertices("pd", g, joint, {"sigma0": box["sigma0"]}, nodes=(0.0,))
+    # at v = 0 (the presliding spring, where sigma0 enters): the nominal and the two ends
+    assert sorted(c["sigma0"] for c in vs.corner) == pytest.approx([0.53, 1.0, 2.39])
+    with pytest.raises(ParameterError, match="box.sigma0"):
+        build_vertices("pd", g, joint, {"sigma0": [1.0, 0.2]}, nodes=(0.1,))

@@ -24,6 +24,7 @@ from fricjax.app.drive_cli import add_drive_args, resolve_drive, resolve_referen
 from fricjax.app.user_joint import design_template, identified_nodes, load_joint, plant_block
 from fricjax.controllers import registry
 from fricjax.design.sampled_certificate import add_certificate_flag
+from fricjax.design.sampled_model import box_entry, box_sides
 from fricjax.design.synthesize import controller_from_json, sampled_template
 from fricjax.drivespec import apply_drive, units
 from fricjax.errors import NoAnswerError, ParameterError, SolverError, message
@@ -400,7 +401,7 @@ def _certificate_words(args, cert, box, u) -> str:
         return f"LMI gamma {cert.gamma:g} {u['gamma']}"
     if cert is None:
         return "no certificate"
-    widest = 100 * max(box.values(), default=0.0)
+    widest = 100 * max((max(box_sides(w)) for w in box.values()), default=0.0)
     box_words = f"the joint's uncertainty box (+-{widest:.3g}% widest)"
     return f"{_CERT_NAMES[cert]}, sampled loop, {box_words}"
 
@@ -493,7 +494,10 @@ def _certificate(args, pdicts):
         if args.box_width <= 0:
             return args.certificate, {}
         boxes = [sampled_box(uncertainty_box(d, width=args.box_width)) for d in pdicts]
-        return args.certificate, {k: max(b[k] for b in boxes) for k in boxes[0]}
+        sides = {k: [box_sides(b[k]) for b in boxes if k in b] for k in boxes[0]}
+        return args.certificate, {
+            k: box_entry(max(d for d, _ in s), max(u for _, u in s)) for k, s in sides.items()
+        }
     cert = Certificate(
         args.friction or "estimate",
         float(args.dsigma0 or 0.0),

@@ -13,7 +13,7 @@ import math
 
 from fricjax.design.common_lyapunov import largest_width
 from fricjax.design.lmi_sampled import chatter_or_inf, outer_grid, synthesize_search
-from fricjax.design.sampled_model import default_box
+from fricjax.design.sampled_model import box_sides, default_box
 
 
 def _quietest_candidate(kind, gains, joint, box, dt, nodes=None):
@@ -94,7 +94,7 @@ def nearest_feasible(
         if out["chatter_bound"] is None:
             out["chatter_bound"] = float(loose.predicted_chatter)
     if width is None:
-        width = max((float(w) for w in (box or {}).values()), default=0.0)
+        width = max((max(box_sides(w)) for w in (box or {}).values()), default=0.0)
     if width <= 0 or (binding and "box corners" not in binding):
         return out
     box_of = box_of or (lambda w: default_box(w, joint=joint) if w > 0 else {})

@@ -13,7 +13,7 @@ import numpy as np
 
 from fricjax.controllers.serialize import gains_from_dict, gains_to_dict
 from fricjax.design.common_lyapunov import DEFAULT_MARGIN, check, common_lyapunov, largest_width
-from fricjax.design.sampled_model import KINDS, default_box
+from fricjax.design.sampled_model import KINDS, box_entry, box_sides, default_box
 from fricjax.design.sampled_vertices import (
     VertexSet,
     _hat_closed,
@@ -140,7 +140,7 @@ def balanced_closed_loops(vs: VertexSet, K):
 
 
 def _scaled_box(box: dict, t: float) -> dict:
-    return {k: t * float(w) for k, w in box.items()}
+    return {k: box_entry(*(t * x for x in box_sides(w))) for k, w in box.items()}
 
 
 def common_next_best(

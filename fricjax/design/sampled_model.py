@@ -494,13 +494,30 @@ def scale_joint(joint, factors: dict):
     return j
 
 
+def box_sides(w) -> tuple[float, float]:
+    """``(down, up)`` [-] of a box entry: a relative half-width ``w`` (the value within
+    ``nominal * [1 - w, 1 + w]``) or a pair ``[down, up]`` (within ``nominal * [1 - down, 1 +
+    up]``: an identified interval that is not symmetric, e.g. a profile likelihood's)."""
+    if isinstance(w, (list, tuple)):
+        return float(w[0]), float(w[1])
+    return float(w), float(w)
+
+
+def box_entry(down: float, up: float):
+    """The box entry of ``(down, up)``: a half-width where both sides agree, else the pair."""
+    return float(down) if down == up else [float(down), float(up)]
+
+
 def box_corners(box: dict) -> list[dict]:
-    """Every corner of ``box`` (name -> relative half-width): a list of factor dicts, the
+    """Every corner of ``box`` (name -> :func:`box_sides` entry): a list of factor dicts, the
     nominal (all 1) first."""
     names = sorted(box)
+    sides = {nm: box_sides(box[nm]) for nm in names}
     out = [dict.fromkeys(names, 1.0)]
-    for signs in itertools.product((-1.0, 1.0), repeat=len(names)):
-        out.append({nm: 1.0 + sg * float(box[nm]) for nm, sg in zip(names, signs)})
+    for signs in itertools.product((0, 1), repeat=len(names)):
+        out.append(
+            {nm: 1.0 + sides[nm][1] if s else 1.0 - sides[nm][0] for nm, s in zip(names, signs)}
+        )
     return out
 
 

@@ -20,6 +20,7 @@ from fricjax.design.sampled_model import (
     LOAD,
     SampledModel,
     box_corners,
+    box_sides,
     default_box,
     load_positions,
     plant_continuous,
@@ -185,9 +186,17 @@ def build_vertices(
     if not has_load(joint.load):
         box.pop(LOAD, None)
     for k, w in box.items():
-        if not (isinstance(w, (int, float)) and 0 <= w < 1):
+        ok = isinstance(w, (int, float)) or (isinstance(w, (list, tuple)) and len(w) == 2)
+        d, u = box_sides(w) if ok else (math.nan, math.nan)
+        if not (0 <= d < 1 and 0 <= u < math.inf):
             raise ParameterError(
-                message(f"box.{k}", "a relative half-width in [0, 1)", w, "pass e.g. 0.2")
+                message(
+                    f"box.{k}",
+                    "a relative half-width in [0, 1), or [down, up] with down in [0, 1) and "
+                    "up >= 0",
+                    w,
+                    "pass e.g. 0.2",
+                )
             )
     nodes = default_nodes(joint, gains) if nodes is None else tuple(float(v) for v in nodes)
     per_node, corners = _plant_set(joint, box, nodes, dt, dedupe)
