@@ -20,6 +20,7 @@ from fricjax.app.drive_cli import (
 )
 from fricjax.app.user_joint import load_joint, plant_block
 from fricjax.controllers import registry
+from fricjax.design.sampled_model import box_sides
 from fricjax.design.synthesize import (
     builtin_params,
     controller_to_json,
@@ -276,7 +277,7 @@ def _certificate_line(smp: dict) -> str:
         )
     nb = smp.get("common_next_best") or {}
     frac = nb.get("box_fraction")
-    widths = list((nb.get("box") or {}).values())
+    widths = [max(box_sides(w)) for w in (nb.get("box") or {}).values()]
     where = f"on {frac:.3g} of the box (+-{100 * max(widths):.3g} %)" if widths else "without a box"
     dropped = f" (dropped {nb['dropped_nodes']})" if nb.get("dropped_nodes") else ""
     best = (

@@ -302,24 +302,36 @@ def synthesize_best(kind: str, gains, joint, box=None, *, candidates=None, metho
     """:func:`synthesize_search` (or ``method="lmi"``: :func:`synthesize_sampled`) for every
     outer candidate (:func:`outer_grid`: ``k_z`` or the DOB cut-off); returns ``(best, all)``.
 
-    Only the candidates with the fewest nodes that no gain stabilizes even alone compete
-    (``info["unstabilizable_alone"]``): a node that one candidate can stabilize is not given up
-    at another to meet the chatter bound (a DOB whose 80 Hz cut-off destabilizes every moving
-    node would otherwise be "certified" on ``v = 0`` alone, and diverge). Among them the
-    certified result that leaves out the fewest nodes in all (conflicts included), then of least
-    predicted error; else the failure of least predicted chatter (its binding says what to
-    relax: :func:`fricjax.design.nearest.nearest_feasible`)."""
+    The candidates compete in groups by how many nodes no gain stabilizes even alone
+    (``info["unstabilizable_alone"]``), the fewest first: a node that one candidate can
+    stabilize is given up at another only when no candidate of the fewer is certified (an
+    unseen compliant joint's DOB: certified at no cut-off with ``v = 0`` in, at one without it;
+    the node is then printed as left out, with its reason), and never for a certificate of fewer
+    than half the nodes (a DOB whose 80 Hz cut-off destabilizes every moving node would
+    otherwise be "certified" on ``v = 0`` alone, and diverge). Within a group the certified
+    result that leaves out the fewest nodes in all (conflicts included), then of least predicted
+    error; else the failure of least predicted chatter among the fewest (its binding says what
+    to relax: :func:`fricjax.design.nearest.nearest_feasible`)."""
     cands = outer_grid(kind, gains) if candidates is None else candidates
     fn = synthesize_search if method == "search" else synthesize_sampled
     results = [fn(kind, g, joint, box, **kw) for g in cands]
     alone = [len(r.info.get("unstabilizable_alone", ())) for r in results]
-    fewest = [r for r, n in zip(results, alone) if n == min(alone)]
-    ok = [r for r in fewest if r.status == "optimal"]
-    if ok:
-        left = lambda r: len(r.info.get("unstabilizable_nodes", {}))  # noqa: E731
-        return min(ok, key=lambda r: (left(r), r.predicted_error)), results
-
+    n_nodes = max((_n_nodes(r) for r in results), default=0)
+    left = lambda r: len(r.info.get("unstabilizable_nodes", {}))  # noqa: E731
+    for n in sorted(set(alone)):  # the fewest first; never a certificate of a minority of nodes
+        if n > 0 and 2 * n > n_nodes:
+            break
+        ok = [r for r, k in zip(results, alone) if k == n and r.status == "optimal"]
+        if ok:
+            return min(ok, key=lambda r: (left(r), r.predicted_error)), results
+    fewest = [r for r, k in zip(results, alone) if k == min(alone)]
     return min(fewest, key=chatter_or_inf), results  # the failure nearest to an answer
+
+
+def _n_nodes(r: SampledResult) -> int:
+    """The number of operating nodes a search ``r`` started from (kept and left out)."""
+    kept = set(np.asarray(r.vertices.node).tolist()) if r.vertices is not None else set()
+    return len(kept | {float(v) for v in r.info.get("unstabilizable_nodes", {})})
 
 
 def chatter_or_inf(r: SampledResult) -> float:
