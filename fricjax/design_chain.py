@@ -66,6 +66,8 @@ from fricjax.user_joint import design_template, plant_block
 #: The kinds ``fricjax design`` runs by default: both baselines, the paper's controller and
 #: the fuzzy feed-forward.
 DEFAULT_KINDS = ("pd", "dob", "proposed", "fuzzy_ff")
+#: The least relative drop of the RMS [-] that names a limit (:func:`limits`).
+LIMIT_DROP = 0.05
 #: Sweep parameters of a compliant transmission (left out of the spec of a rigid joint).
 TRANSMISSION_PARAMETERS = ("link_inertia", "stiffness", "gear_damping")
 
@@ -276,7 +278,8 @@ def limits(gains, rules: Rules, key: int = 0) -> dict:
     friction removed and the controller's friction feed-forward with it,
     :func:`_without_friction_model`), the chatter sources (effort noise 0 and an exact encoder)
     and the velocity filter (infinite cut-off) switched off alone; ``ratio`` = RMS off / RMS as
-    is. ``limit`` is the switch with the smallest ratio (the largest drop)."""
+    is. ``limit`` is the switch with the smallest ratio (the largest drop), None when no switch
+    lowers the RMS by :data:`LIMIT_DROP` or more."""
     j = rules.joint
     # levels of 1e-12 (not 0: a friction model needs a positive level), no viscous term
     none = StribeckParams.symmetric(1e-12, 1e-12, 0.1, 2.0, 0.0)
@@ -302,7 +305,9 @@ def limits(gains, rules: Rules, key: int = 0) -> dict:
     for name, (joint, g) in cases.items():
         r = rms(joint, g)
         out["switched_off"][name] = {"rms": r, "ratio": r / base if base > 0 else math.nan}
-    out["limit"] = min(out["switched_off"], key=lambda n: out["switched_off"][n]["ratio"])
+    least = min(out["switched_off"], key=lambda n: out["switched_off"][n]["ratio"])
+    # a drop under LIMIT_DROP of the RMS is no limit: none of the three then limits the error
+    out["limit"] = least if out["switched_off"][least]["ratio"] < 1 - LIMIT_DROP else None
     return out
 
 

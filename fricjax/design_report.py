@@ -66,11 +66,15 @@ def _g(x, fmt=".3g") -> str:
     return format(x, fmt)
 
 
+def _pct(x) -> str:
+    return "-" if x is None else f"{100 * x:.2g} %"
+
+
 def _ranking_table(d: dict, u: str) -> list:
     lines = [
         f"| rank | controller | held-out median [{u}] | p95 [{u}] | chatter margin "
-        "(bound / p95) | over the bound | saturated runs | certificate | largest vertex "
-        "radius | file |",
+        "(bound / p95) | over the bound | saturated runs (periods, median) | certificate | "
+        "largest vertex radius | file |",
         "| --- | --- | --- | --- | --- | --- | --- | --- | --- | --- |",
     ]
     for i, k in enumerate(d.get("ranking", []), 1):
@@ -79,8 +83,9 @@ def _ranking_table(d: dict, u: str) -> list:
         lines.append(
             f"| {i} | {k} | {_g(h['rms_median'])} | {_g(h['rms_p95'])} | "
             f"{_g(h['chatter_margin'])} | {h['chatter_over_bound']:.1%} | "
-            f"{h['saturated_fraction']:.1%} | {c.get('kind') or 'none'} | "
-            f"{_g(c.get('largest_vertex_radius'), '.5f')} | {e.get('certified')} |"
+            f"{h['saturated_fraction']:.1%} ({_pct(h.get('saturated_periods_median'))}) | "
+            f"{c.get('kind') or 'none'} | "
+            f"{_g(c.get('largest_vertex_radius'), '.6f')} | {e.get('certified')} |"
         )
     return lines
 
@@ -115,13 +120,17 @@ def _limits(d: dict, u: str) -> list:
     ]
     for name, s in lim["switched_off"].items():
         lines.append(f"| {SWITCH_WORDS.get(name, name)} | {_g(s['rms'])} | {_g(s['ratio'])} |")
-    best = lim["switched_off"][lim["limit"]]
-    verdict = (
-        f"The largest drop comes with the {SWITCH_WORDS[lim['limit']]} switched off (ratio "
-        f"{_g(best['ratio'])}): that is what limits the error on this joint."
-        if best["ratio"] < 1
-        else "No switch lowers the error: none of the three limits it on this reference."
-    )
+    if lim["limit"] is not None:
+        best = lim["switched_off"][lim["limit"]]
+        verdict = (
+            f"The largest drop comes with the {SWITCH_WORDS[lim['limit']]} switched off (ratio "
+            f"{_g(best['ratio'])}): that is what limits the error on this joint."
+        )
+    else:
+        verdict = (
+            "No switch lowers the error by 5 % or more: none of the three alone limits it on "
+            "this reference (a ratio above 1: the tuned gains rely on that part)."
+        )
     return lines + ["", verdict]
 
 

@@ -211,7 +211,7 @@ DESIGN = {
         "p_beats_dob": {"values": "num"},
         "p_beats_dob_ci95": {"values": "vec"},
         "limits": {
-            "fields": {"controller": "str", "rms": "num", "switched_off": "obj", "limit": "str"}
+            "fields": {"controller": "str", "rms": "num", "switched_off": "obj", "limit": "?str"}
         },
         "seconds": "num",
     },

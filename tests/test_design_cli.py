@@ -120,7 +120,8 @@ def test_design_on_the_builtin_joint(tmp_path, capsys):
     assert dob["nearest_feasible"]["chatter_bound"] > d["rules"]["chatter_bound"]
     assert d["stages"][-2:] == ["heldout sweep", "limits"]
     lim = d["limits"]
-    assert lim["limit"] == min(lim["switched_off"], key=lambda n: lim["switched_off"][n]["ratio"])
+    least = min(lim["switched_off"], key=lambda n: lim["switched_off"][n]["ratio"])
+    assert lim["limit"] == (least if lim["switched_off"][least]["ratio"] < 0.95 else None)
     report = (out / "report.md").read_text()
     assert "| 1 | pd |" in report and "nearest feasible request" in report
     assert (out / "ecdf.png").stat().st_size > 1000

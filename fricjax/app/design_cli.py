@@ -196,6 +196,7 @@ def run(args) -> int:
             f"(95% CI {lo:.3f}..{hi:.3f})"
         )
     if d.get("limits"):
-        print(f"what limits the error: {d['limits']['limit']} (docs/your_joint.md)")
+        lim = d["limits"]["limit"]
+        print(f"what limits the error: {lim or 'none of friction, chatter sources, filter alone'}")
     print(f"wrote {args.out}/design.json, {report} in {d['seconds']:.0f} s")
     return 0 if d.get("ranking") else 3
