@@ -152,7 +152,7 @@ def run_problem_bench(name, prob, budget, popsize, seed, load, sigmas=(0.3, 0.1,
         tK.append(time.perf_counter() - t)
     load.append(os.getloadavg()[0])
     cma_names = [f"cma{sg:g}" for sg in sigmas]
-    baton = Baton(["grad", "nm", *cma_names])
+    baton = Baton(["grad", "nm", *cma_names, "best"])
     out = {}
 
     def barrier_tracker(meth):
@@ -252,7 +252,23 @@ def run_problem_bench(name, prob, budget, popsize, seed, load, sigmas=(0.3, 0.1,
         trace.insert(0, (res.history[0]["time_s"], res.history[0]["cost"]))
         out["grad"] = dict(res=res, trace=trace)
 
-    threads = [threading.Thread(target=f) for f in (run_grad, run_nm)] + [
+    def run_best_():
+        from fricjax.tune.portfolio import run_best
+
+        baton.acquire("best")
+
+        class Hook:  # pass the baton after every iteration / evaluation
+            def update(self, n):
+                baton.yield_("best")
+
+            def set_postfix(self, **kw):
+                pass
+
+        res = run_best(prob, budget, seed=seed, clock=lambda: baton.now("best"), progress=Hook())[0]
+        baton.leave("best")
+        out["best"] = dict(res=res)
+
+    threads = [threading.Thread(target=f) for f in (run_grad, run_nm, run_best_)] + [
         threading.Thread(target=run_cma, args=(nm_, sg)) for nm_, sg in zip(cma_names, sigmas)
     ]
     for th in threads:
@@ -275,6 +291,8 @@ def run_problem_bench(name, prob, budget, popsize, seed, load, sigmas=(0.3, 0.1,
         "nm": out["nm"]["best"]["c"],
         "cma": out["cma"]["best"]["c"],
     }
+    best_res = out["best"]["res"]
+    best_ok = bool(check(certify, [best_res.gains]).ok[0])
     clocks = dict(baton.clock)
     best_df = min(("nm", "cma"), key=lambda m: finals[m])
     target = finals[best_df]
@@ -324,8 +342,18 @@ def run_problem_bench(name, prob, budget, popsize, seed, load, sigmas=(0.3, 0.1,
         f"reaches it at {'never' if t_g is None else f'{t_g:.1f} s'}: time_ratio "
         f"{'n/a' if ratio is None else f'{ratio:.3f}'}"
     )
+    print(
+        f"  best: clock {clock_all['best']:6.1f} s; final {best_res.cost_final:.5g} (certified: "
+        f"{best_ok}); {best_res.stopped}"
+    )
     xs = {"grad": res.x, "nm": out["nm"]["best"]["x"], "cma": out["cma"]["best"]["x"]}
+    xs["best"] = best_res.x
+    own = {m: reach_time(out[m]["trace"], finals[m]) for m in ("nm", "cma")}
+    own["grad"] = reach_time(gtrace, finals["grad"])
     return {
+        "best_final": float(best_res.cost_final),
+        "best_certified": best_ok,
+        "time_to_own_final_s": own,
         "grad_final": finals["grad"],
         "nm_final": finals["nm"],
         "cma_final": finals["cma"],
@@ -395,24 +423,74 @@ def held_out(prob, xs, ref, n=32, seed=2027):
     return out
 
 
-def certified_start(prob):
-    """``prob`` with its start moved into the certified set (once, for every method)."""
+def certified_start(prob, seed=0):
+    """``prob`` with its start moved into the certified set (once, for every method); ``seed``
+    > 0 first perturbs the start as ``build_problem(starts=2, seed=seed)``'s second start
+    (``fricjax.tune.tuner.start_offsets``: log fields by a factor in [1/2, 2], ``l`` by
+    +-50 %)."""
     from fricjax.tune.optimizer import check
-    from fricjax.tune.tuner import concrete_gains
+    from fricjax.tune.tuner import concrete_gains, start_offsets
 
     cert, x0 = prob.certifier[0], prob.x_starts[0]
+    if seed:
+        x0 = start_offsets(prob.layout, x0, 2, seed=seed)[1]
+        prob = prob._replace(x_starts=x0[None])
     if check(cert, [concrete_gains(prob.start, prob.layout, x0)]).ok[0]:
         return prob
     t = time.perf_counter()
     xr, _, _, reason = cert.restore(x0)
     if xr is None:
         raise SystemExit(f"the start cannot be certified: {reason}")
-    from fricjax.tune.optimizer import _best_of, candidates_per_row
+    from fricjax.tune.optimizer import best_of, candidates_per_row
 
     n = candidates_per_row(prob.settings, prob.layout)
-    xr = _best_of(prob.objective, np.atleast_2d(xr), 0, n)  # as the search does
+    xr = best_of(prob.objective, np.atleast_2d(xr), 0, n)  # as the search does
     print(f"start restored into the certified set in {time.perf_counter() - t:.1f} s")
     return prob._replace(x_starts=np.asarray(xr)[None])
+
+
+def spread(runs, key):
+    """``{method: {median, min, max}}`` of ``runs[i][key][method]`` over the seeds."""
+    out = {}
+    for m in runs[0][key]:
+        v = [r[key][m] for r in runs if r[key][m] is not None]
+        out[m] = (
+            {"median": float(np.median(v)), "min": float(np.min(v)), "max": float(np.max(v))}
+            if v
+            else None
+        )
+    return out
+
+
+def summarize_seeds(name, runs):
+    """Per method (grad, nm, cma, best) the median and min/max over the seeds of the final
+    certified cost, the clock and the time each took to reach its own final cost; the wins."""
+    for r in runs:
+        r["finals"] = {m: r[f"{m}_final"] for m in ("grad", "nm", "cma", "best")}
+        r["clocks"] = {
+            "grad": r["clock_s"]["grad"],
+            "nm": r["clock_s"]["nm"],
+            "cma": r["clock_s"][f"cma{r['cma_sigma']:g}"],
+            "best": r["clock_s"]["best"],
+        }
+        r["own"] = {**r["time_to_own_final_s"], "best": r["clock_s"]["best"]}
+    wins = dict.fromkeys(runs[0]["finals"], 0)
+    for r in runs:
+        wins[min(r["finals"], key=r["finals"].get)] += 1
+    summ = {
+        "final_cost": spread(runs, "finals"),
+        "clock_s": spread(runs, "clocks"),
+        "time_to_own_final_s": spread(runs, "own"),
+        "wins": wins,
+    }
+    print(f"\n== {name} over {len(runs)} seeds: final certified cost median [min, max] ==")
+    for m, v in summ["final_cost"].items():
+        t = summ["time_to_own_final_s"][m]
+        print(
+            f"  {m:4s}: {v['median']:.5g} [{v['min']:.5g}, {v['max']:.5g}]; reached at "
+            f"{t['median']:.1f} s [{t['min']:.1f}, {t['max']:.1f}]; lowest on {wins[m]} seed(s)"
+        )
+    return summ
 
 
 def main():
@@ -422,13 +500,21 @@ def main():
     ap.add_argument("--budget-robust", type=float, default=60.0, help="s per method")
     ap.add_argument("--plants", type=int, default=8)
     ap.add_argument("--popsize", type=int, default=None, help="CMA-ES population")
-    ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument(
+        "--seeds",
+        default="0,1,2",
+        help="seeds, each a repeat of every method: the start perturbation (0: Table II's "
+        "gains; s > 0: start_offsets' seeded perturbation, restored into the certified set) and "
+        "CMA-ES's seed",
+    )
     ap.add_argument("--only", choices=("nominal", "robust"), default=None)
     ap.add_argument(
         "--cma-sigma", default="0.3,0.1,0.03", help="CMA-ES step sizes, each a run; the best counts"
     )
+    ap.add_argument("--no-held-out", action="store_true", help="skip the robust held-out score")
     args = ap.parse_args()
     sigmas = tuple(float(v) for v in args.cma_sigma.split(","))
+    seeds = [int(v) for v in args.seeds.split(",")]
 
     from fricjax.tune.tuner import TuneSettings, build_problem
 
@@ -440,32 +526,31 @@ def main():
     popsize = args.popsize or 4 + int(3 * math.log(P))
     load = [os.getloadavg()[0]]
     print(f"load average (1 min) at start: {load[0]:.2f}, cores: {os.cpu_count()}")
-    result = {"benchmark": "tune", "duration_s": args.duration, "popsize": popsize}
+    result = {"benchmark": "tune", "duration_s": args.duration, "popsize": popsize,
+              "seeds": seeds}  # fmt: skip
     steps = 10**6  # the wall-time budget stops the gradient tuner
-    if args.only in (None, "nominal"):
-        prob = certified_start(
-            build_problem(reference=ref, settings=TuneSettings(steps=steps, restarts=steps))
-        )
-        result["nominal"], _ = run_problem_bench(
-            "nominal", prob, args.budget_nominal, popsize, args.seed, load, sigmas
-        )
-    if args.only in (None, "robust"):
-        prob = certified_start(
-            build_problem(
-                reference=ref,
-                plants=args.plants,
-                robust="cvar",
-                settings=TuneSettings(steps=steps, restarts=steps),
-            )
-        )
-        result["robust"], xs = run_problem_bench(
-            "robust", prob, args.budget_robust, popsize, args.seed, load, sigmas
-        )
-        result["robust"]["held_out"] = held_out(prob, xs, ref)
-        h = result["robust"]["held_out"]
-        result["robust"]["held_out_median_grad_le_nm"] = bool(
-            h["grad"]["median"] <= h.get("nm", {"median": math.inf})["median"]
-        )
+    settings = TuneSettings(steps=steps, restarts=steps)
+    problems = {
+        "nominal": (dict(reference=ref, settings=settings), args.budget_nominal),
+        "robust": (
+            dict(reference=ref, plants=args.plants, robust="cvar", settings=settings),
+            args.budget_robust,
+        ),
+    }
+    for name, (kw, budget) in problems.items():
+        if args.only not in (None, name):
+            continue
+        base = build_problem(**kw)
+        runs = []
+        for sd in seeds:
+            print(f"\n-- {name}, seed {sd} --")
+            prob = certified_start(base, sd)
+            r, xs = run_problem_bench(name, prob, budget, popsize, sd, load, sigmas)
+            if name == "robust" and not args.no_held_out:
+                r["held_out"] = held_out(prob, xs, ref)
+            r["seed"] = sd
+            runs.append(r)
+        result[name] = {"runs": runs, "over_seeds": summarize_seeds(name, runs)}
     result["load_average"] = load
     print(f"load average (1 min) during the run: {load}")
     print(json.dumps(result))

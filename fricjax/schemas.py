@@ -32,7 +32,10 @@ GAINS = {
     },
     "dob": {
         "fields": {"kp": "num", "kd": "num", "inertia": "num", "fv": "num", "cutoff": "num"},
-        "optional": {"ff_inertia": "num", "delay": "num", "ff_viscous": "num", "order": "int"},
+        "optional": {
+            **{"ff_inertia": "num", "delay": "num", "ff_viscous": "num", "order": "int"},
+            "observer_ff": {"enum": ("measured", "reference")},
+        },
         "feedback": ("kp", "kd"),
     },
     "proposed": {

@@ -38,6 +38,27 @@ KINDS = {
         "consistent",
     ),
     "dob1_nodelay": (dob_gains(3.6, 0.21, 0.01, 0.02, 20.0, ff_inertia=0.01), 1, "consistent"),
+    # the observer's f_v on the reference velocity of the command used (observer_ff = 1)
+    "dob2_observer_reference_delay": (
+        dob_gains(
+            100.0,
+            0.5,
+            0.01,
+            0.02,
+            5.0,
+            ff_inertia=0.01,
+            ff_viscous=0.02,
+            delay=1.0,
+            observer_ff=1.0,
+        ),
+        2,
+        "consistent",
+    ),  # fmt: skip
+    "dob1_observer_reference_nodelay": (
+        dob_gains(3.6, 0.21, 0.01, 0.02, 20.0, ff_inertia=0.01, observer_ff=1.0),
+        1,
+        "consistent",
+    ),
     "dob2": (table2_dob(JOINT), 2, "consistent"),
     "dob3": (table2_dob(JOINT, cutoff=35.0, ff_inertia=0.01), 3, "consistent"),
     "proposed": (table2_proposed(JOINT), 2, "consistent"),

@@ -339,3 +339,44 @@ def test_fuzzy_ff_matrices_equal_jacfwd_of_the_simulated_period():
     scale = np.abs(Mm).max()
     Jac = _fuzzy_ff_jacobian(j, g, v, 160)[np.ix_(ic, ic)]
     assert np.abs(Jac - Mm).max() / scale < 5e-6
+
+
+def test_dob_observer_ff_json_round_trip_schema_and_refusals():
+    """The DOB's observer_ff: JSON by name, through the pure-data schema and back; a bad name
+    or value is one line naming the field; the default (absent) is the measured velocity."""
+    from fricjax.controllers import dob_gains, gains_from_dict, gains_to_dict
+
+    g = dob_gains(100.0, 0.5, 0.01, 0.02, 5.0, ff_inertia=0.01, delay=1.0, observer_ff=1.0)
+    d = gains_to_dict(g)
+    assert d["observer_ff"] == "reference"
+    formats.check("gains", d, "gains")
+    with pytest.raises(ParameterError, match="observer_ff"):
+        formats.check("gains", {**d, "observer_ff": "both"}, "gains", error=ParameterError)
+    back = gains_from_dict(d)
+    assert back == g and float(back.observer_ff) == 1.0
+    old = {k: v for k, v in d.items() if k != "observer_ff"}  # a file written before it
+    assert float(gains_from_dict(old).observer_ff) == 0.0
+    assert gains_to_dict(gains_from_dict(old))["observer_ff"] == "measured"
+    with pytest.raises(ParameterError, match="^observer_ff: expected one of"):
+        gains_from_dict({**d, "observer_ff": "both"})
+    with pytest.raises(ParameterError, match="^observer_ff: expected 0"):
+        dob_gains(100.0, 0.5, 0.01, 0.02, 5.0, observer_ff=0.5)
+
+
+def test_dob_observer_reference_lti_has_no_measured_term():
+    """observer_ff = 1: the observer's first stage takes the command used less the exogenous
+    J_n qdd_ref + f_v qd_ref, so its row has no velocity input and no vlp state; every other
+    entry is the measured observer's (tests/test_sampled.py checks it against jacfwd)."""
+    from fricjax.controllers import dob_gains
+    from fricjax.controllers.dob_control import dob_lti
+
+    g = dob_gains(100.0, 0.5, 0.01, 0.02, 5.0, delay=1.0)
+    ref = dob_lti(g._replace(observer_ff=1.0), 0.1, DT)
+    meas = dob_lti(g, 0.1, DT)
+    iv = ref.names.index("vlp")
+    assert np.all(ref.Bcy[0] == 0.0) and ref.Ac[0, iv] == 0.0
+    assert meas.Bcy[0, 1] != 0.0 and meas.Ac[0, iv] != 0.0
+    A, B = ref.Ac.copy(), ref.Bcy.copy()
+    A[0, iv], B[0] = meas.Ac[0, iv], meas.Bcy[0]
+    np.testing.assert_array_equal(A, meas.Ac)
+    np.testing.assert_array_equal(B, meas.Bcy)

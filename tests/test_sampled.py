@@ -58,6 +58,12 @@ def _cases(j):
     return {
         "pd": (pd(), TABLE2_PD, lambda i: TABLE2_PD),
         "dob": (dob(2), table2_dob(j), lambda i: table2_dob(j)),
+        # the observer's f_v on the reference velocity (observer_ff = 1), with a delay
+        "dob_reference": (
+            dob(2),
+            table2_dob(j)._replace(observer_ff=1.0, delay=1.0),
+            lambda i: table2_dob(j)._replace(observer_ff=1.0, delay=1.0),
+        ),
         "proposed": (proposed(), gp, lambda i: _frozen(gp, i)),
     }
 
@@ -120,29 +126,37 @@ _CARRY_NAMES = ["q", "qd", "z", "q_link", "qd_link", "q_prev", "vf_prev", "tau_p
 _CTRL_NAMES = {
     "pd": [],
     "dob": ["c:y1", "c:y2", "c:vlp", "c:tau1", "c:tau2"],
+    "dob_reference": ["c:y1", "c:y2", "c:vlp", "c:tau1", "c:tau2"],
     "proposed": ["c:z_hat"],
 }
 
 
 @pytest.mark.slow
-@pytest.mark.parametrize("kind", ["pd", "dob", "proposed"])
+@pytest.mark.parametrize("kind", ["pd", "dob", "dob_reference", "proposed"])
 def test_matrices_equal_jacfwd_of_the_simulated_period(kind):
     """A + B K C (exact ZOH) against jacfwd of simulate's period at every node: equal up to the
     simulator's own integration error, which falls with the sub-step (where the bristle rate
-    r h < 1, second order)."""
+    r h < 1, second order). The DOB's stored reference velocities (its carry's last two
+    entries) are driven by the reference alone (their deviations stay 0), so no model states."""
     j = paper_joint(ripple_amplitude=0.0)  # the ripple is an exogenous disturbance
     ctrl, g, at_node = _cases(j)[kind]
+    model_kind = "dob" if kind == "dob_reference" else kind
     nodes = np.asarray(table2_proposed(j).fuzzy.nodes)
+    names = _CARRY_NAMES + _CTRL_NAMES[kind]
     for i, v in enumerate(nodes):
         v = float(v)
         m = sampled_model(
-            j, controller_lti(kind, g, v, DT), v, DT, quasi_static=False, encoder_noise=False
+            j, controller_lti(model_kind, g, v, DT), v, DT, quasi_static=False, encoder_noise=False
         )
-        Acl = m.closed(KINDS[kind].to_K(g))
-        idx = [m.names.index(nm) for nm in _CARRY_NAMES + _CTRL_NAMES[kind]]
+        Acl = m.closed(KINDS[model_kind].to_K(g))
+        idx = [m.names.index(nm) for nm in names]
         M = Acl[np.ix_(idx, idx)]
         scale = np.abs(M).max()
-        errs = [np.abs(_jacobian(j, ctrl, at_node(i), v, ss) - M).max() / scale for ss in (10, 160)]
+        n = len(names)
+        errs = [
+            np.abs(_jacobian(j, ctrl, at_node(i), v, ss)[:n, :n] - M).max() / scale
+            for ss in (10, 160)
+        ]
         assert errs[0] < 2e-3, (kind, v, errs)  # 1.6e-3 measured: the v = 0 bristle spring
         assert errs[1] < min(5e-6, errs[0] / 10), (kind, v, errs)
 

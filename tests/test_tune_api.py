@@ -261,3 +261,83 @@ def test_tune_cli_method_nelder_mead_restores_and_certifies(tmp_path, capsys):
     assert main(["tune", "--budget", "5", "--out", str(out)]) == 2
     err = capsys.readouterr().err
     assert "--resume" in err and "--budget" in err and "Traceback" not in err
+
+
+# ------------------------------------------------- method="best", the restored start, >= 0 fields
+
+
+def test_best_is_certified_and_no_worse_than_the_trust_region_alone(problem):
+    """method="best" (the trust region, then CMA-ES from its result, one time budget): its
+    result passes the certificate, its cost is what the objective measures there, and it is no
+    higher than the trust region's own result on the same problem (phase 2 measures that point
+    first)."""
+    pytest.importorskip("cma")
+    alone = tune(problem)
+    res = tune(problem, "best", seconds=30.0, popsize=6)
+    assert res.method == "best (trust-region, then cma)"
+    assert kp_certificate([res.gains])[0][0]
+    assert _measured_cost(problem, res.x) == pytest.approx(res.cost_final, rel=1e-12)
+    assert res.cost_final <= alone.cost_final * (1 + 1e-12)
+    assert res.cost_final < res.cost_initial
+    with pytest.raises(SpecError, match="^seconds: expected None unless method='best'"):
+        tune(problem, "nelder-mead", budget=10, seconds=5.0)
+    with pytest.raises(SpecError, match="^budget: expected None for method='best'"):
+        tune(problem, "best", budget=10)
+
+
+class _RestoringCertificate:
+    """kp below 0.8 x Table II's (so the start fails), with a ``restore`` that returns three
+    certified points in this order: the second is the cheapest on the problem."""
+
+    def __init__(self, X):
+        self.X = X
+
+    def __call__(self, gains_list):
+        m = np.array([1.0 - float(g.kp) / (0.8 * float(TABLE2_PD.kp)) for g in gains_list])
+        return m > 0, m
+
+    def restore(self, x):
+        return self.X, 1, None, "ok"
+
+
+def test_derivative_free_and_trust_region_restore_to_the_same_cheapest_point(problem):
+    """The restored start is the cheapest of restore's points (optimizer.best_of) for the
+    derivative-free methods as for the trust region, not restore's first."""
+    from fricjax.tune.optimizer import best_of
+
+    X = np.array([[math.log(0.3), 0.0], [math.log(0.7), 0.2], [math.log(0.5), -0.3]])
+    costs = [_measured_cost(problem, x) for x in X]
+    want = X[int(np.argmin(costs))]
+    assert not np.array_equal(want, X[0])  # the first is not the cheapest: a real choice
+    np.testing.assert_array_equal(best_of(problem.objective, X, 0, 1), want)
+    np.testing.assert_array_equal(best_of(problem.objective, X, 0, 2), want)  # padded batches
+    cert = _RestoringCertificate(X)
+    nm = tune(problem, "nelder-mead", budget=4, certificate=cert)
+    np.testing.assert_array_equal(nm.history[0]["x"], want)
+    tr = tune(problem, certificate=cert)
+    assert tr.cost_initial == pytest.approx(min(costs), rel=1e-12)
+
+
+def test_zero_nonneg_field_gets_an_abs_coordinate_that_stays_nonnegative():
+    """tune --fields with a zero-valued field that must be >= 0 (ff_viscous = 0): the "abs"
+    coordinate, |x| >= 0 for every x, 0 at the start, slope 1 there; a signed field stays
+    linear."""
+    import jax
+    from fricjax.tune.coordinates import Param, layout, pack, unpack
+
+    from fricjax.controllers import dob_gains
+
+    g = dob_gains(100.0, 0.5, 0.01, 0.02, 5.0)  # ff_viscous = 0
+    lay = layout(g, ["kp", "ff_viscous"])
+    assert lay.params == (Param("kp", "log"), Param("ff_viscous", "abs"))
+    x0 = pack(g, lay)
+    assert float(unpack(g, lay, jnp.asarray(x0)).ff_viscous) == 0.0
+    for xv in (-0.3, -1e-9, 0.0, 0.4):
+        assert float(unpack(g, lay, jnp.asarray([0.0, xv])).ff_viscous) == abs(xv)
+    slope = jax.grad(lambda x: unpack(g, lay, x).ff_viscous)(jnp.asarray(x0))
+    assert float(slope[1]) == 1.0
+    # a field of no nonneg declaration keeps the linear coordinate
+    from fricjax.controllers import table2_proposed
+
+    gp = table2_proposed(JOINT)._replace(l=jnp.zeros(7))
+    assert layout(gp, ["l"]).params == (Param("l", "linear"),)

@@ -7,14 +7,17 @@ problem = build_problem(joint, plants=4, certificate="sampled")
 result = tune(problem)                           # certified Gauss-Newton trust region
 result = tune(problem, method="nelder-mead", budget=300)
 result = tune(problem, method="cma", budget=300, certificate=None)
+result = tune(problem, method="best", seconds=120)  # trust region, then CMA-ES from its result
 ```
 
 Every method minimizes the cost of :mod:`fricjax.tune.cost` on the problem's training plants
 (:mod:`fricjax.tune.plants`); ``"trust-region"`` is :func:`fricjax.tune.tuner.run_batch` (every
 accepted iterate certified), ``"nelder-mead"`` and ``"cma"`` are
 :mod:`fricjax.tune.derivative_free` (the result certified; CMA-ES needs the ``cma`` package, the
-``bench`` extra). A :class:`fricjax.tune.derivative_free.ScaleProblem` (the fair comparison's
-log-scales of gain fields) takes the derivative-free methods only.
+``bench`` extra); ``"best"`` is :mod:`fricjax.tune.portfolio` (the trust region, then CMA-ES
+from its result, in one wall-time budget ``seconds``: the lowest certified cost of the methods
+over seeds, docs/tune.md). A :class:`fricjax.tune.derivative_free.ScaleProblem` (the fair
+comparison's log-scales of gain fields) takes the derivative-free methods only.
 """
 
 from __future__ import annotations
@@ -29,13 +32,15 @@ from fricjax.tune.derivative_free import (
     scale_gains,
     scale_measure,
 )
-from fricjax.tune.optimizer import check
+from fricjax.tune.optimizer import best_of, check
 from fricjax.tune.result import TuneResult
 from fricjax.tune.tuner import Problem, concrete_gains, run_batch, with_certificate
 
 from fricjax.errors import FricjaxTypeError, SpecError, message
 
-METHODS = ("trust-region", "nelder-mead", "cma")
+METHODS = ("trust-region", "nelder-mead", "cma", "best")
+#: ``method="best"``'s wall-time budget when ``seconds`` is not given [s].
+BEST_SECONDS = 120.0
 _PROBLEMS = object()  # ``certificate`` not given: the problem's own
 
 
@@ -46,10 +51,11 @@ def tune(
     certificate=_PROBLEMS,
     budget: int | None = None,
     step: float = math.log(2.0),
-    sigma0: float = 0.3,
+    sigma0: float | None = None,
     popsize: int | None = None,
     seed: int = 0,
     progress=None,
+    seconds: float | None = None,
     **search,
 ) -> TuneResult | list[TuneResult]:
     """Tune ``problem`` by ``method`` (module docstring).
@@ -62,11 +68,19 @@ def tune(
     and takes :func:`fricjax.tune.tuner.run_batch`'s keywords (``checkpoint``, ``resume``,
     ``stop``, ...) in ``search``. ``step`` [-]: Nelder-Mead's initial simplex step in the
     problem's coordinates, ``sigma0`` [-] and ``popsize``: CMA-ES's, ``seed`` its random seed.
-    Returns the :class:`TuneResult` of a one-joint problem, one per joint of a problem over
-    several.
+    ``seconds`` [s]: ``method="best"``'s wall-time budget (default :data:`BEST_SECONDS`; its
+    CMA-ES phase takes ``sigma0`` (default 0.1 there, 0.3 for ``"cma"``), ``popsize`` and
+    ``seed``). Returns the :class:`TuneResult` of a one-joint problem, one per joint of a
+    problem over several.
     """
     if method not in METHODS:
         raise SpecError(message("method", f"one of {METHODS}", method, "e.g. 'nelder-mead'"))
+    if sigma0 is None and method != "best":
+        sigma0 = 0.3
+    if seconds is not None and method != "best":
+        raise SpecError(
+            message("seconds", "None unless method='best'", seconds, "drop it, or pass budget")
+        )
     if isinstance(problem, ScaleProblem):
         return _tune_scaled(problem, method, certificate, budget, step, sigma0, popsize, seed,
                             progress, search)  # fmt: skip
@@ -81,7 +95,9 @@ def tune(
         )
     if certificate is not _PROBLEMS:
         problem = with_certificate(problem, certificate)
-    if method == "trust-region":
+    if method == "best":
+        out = _tune_best(problem, budget, seconds, sigma0, popsize, seed, progress, search)
+    elif method == "trust-region":
         if budget is not None:
             raise SpecError(
                 message(
@@ -111,6 +127,22 @@ def tune(
     return out[0] if len(out) == 1 else out
 
 
+def _tune_best(problem, budget, seconds, sigma0, popsize, seed, progress, search):
+    from fricjax.tune.portfolio import run_best
+
+    if budget is not None:
+        raise SpecError(
+            message("budget", "None for method='best' (it has a time budget)", budget,
+                    "pass seconds=S")
+        )  # fmt: skip
+    _no_search_keywords(search, "best")
+    seconds = BEST_SECONDS if seconds is None else float(seconds)
+    if not (seconds > 0 and math.isfinite(seconds)):
+        raise SpecError(message("seconds", "a time budget > 0 [s]", seconds, "e.g. 120"))
+    sigma = 0.1 if sigma0 is None else sigma0  # a smaller step: it starts from a converged point
+    return run_best(problem, seconds, sigma0=sigma, popsize=popsize, seed=seed, progress=progress)
+
+
 def _no_search_keywords(search: dict, method: str) -> None:
     if search:
         raise SpecError(
@@ -133,7 +165,12 @@ def _tune_task(problem: Problem, t: int, method, budget, step, sigma0, popsize, 
     return run_derivative_free(
         method,
         problem_measure(problem.objective, t, pad=popsize if method == "cma" else None),
-        _certified_starts(problem.x_starts[tasks == t], cert, gains_of),
+        _certified_starts(
+            problem.x_starts[tasks == t],
+            cert,
+            gains_of,
+            lambda X: best_of(problem.objective, X, t, popsize_of(method, popsize, problem)),
+        ),
         budget=budget,
         gains_of=gains_of,
         names=problem.layout.names,
@@ -147,26 +184,36 @@ def _tune_task(problem: Problem, t: int, method, budget, step, sigma0, popsize, 
     )
 
 
-def _certified_starts(x_starts, cert, gains_of):
+def _certified_starts(x_starts, cert, gains_of, pick=None):
     """The starts ``(S, P)`` with each one outside the certified set moved into it by the
     certificate's ``restore`` (its feedback gains re-synthesized), as the trust region moves its
-    starts, taking the restoration's first point (its best synthesis; the trust region measures
-    the points restore returns and keeps the cheapest); a start that cannot be moved is kept
-    (the search's barrier then rejects it)."""
+    starts: of the points restore returns, ``pick(X (k, P)) -> x`` keeps one (the search's
+    :func:`fricjax.tune.optimizer.best_of`, the cheapest; None: the first); a start that cannot
+    be moved is kept (the search's barrier then rejects it)."""
     if cert is None or not hasattr(cert, "restore"):
         return x_starts
     out = []
     for x in x_starts:
         if not check(cert, [gains_of(x)]).ok[0]:
             X = cert.restore(x)[0]
-            x = x if X is None else np.atleast_2d(X)[0]
+            if X is not None:
+                X = np.atleast_2d(X)
+                x = X[0] if pick is None else pick(X)
         out.append(np.asarray(x, float))
     return np.stack(out)
 
 
+def popsize_of(method: str, popsize, problem) -> int:
+    """The batch a derivative-free method's objective is compiled for: CMA-ES's population
+    (its default ``4 + floor(3 ln P)`` when not given), 1 for Nelder-Mead."""
+    if method != "cma":
+        return 1
+    return int(popsize) if popsize else 4 + int(3 * math.log(len(problem.layout.names)))
+
+
 def _tune_scaled(p: ScaleProblem, method, certificate, budget, step, sigma0, popsize, seed,
                  progress, search):  # fmt: skip
-    if method == "trust-region":
+    if method in ("trust-region", "best"):
         raise SpecError(
             message(
                 "method",

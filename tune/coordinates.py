@@ -1,7 +1,9 @@
 """Tuned coordinates: which gain fields a tuner moves, and the map between a flat coordinate
 vector ``x`` ``(P,)`` and a gains NamedTuple (``"linear"`` fields are the gain itself, ``"log"``
-fields ``start * exp(x)``, so positive gains stay positive). Shared by the objective, the search
-and the tuner (:mod:`fricjax.tune.tuner`)."""
+fields ``start * exp(x)``, so positive gains stay positive, ``"abs"`` fields ``|x|``: a gain that
+must be >= 0 (its kind's ``nonneg``, :mod:`fricjax.controllers.registry`) starting at 0, where
+no log-scale exists, stays >= 0). Shared by the objective, the search and the tuner
+(:mod:`fricjax.tune.tuner`)."""
 
 from __future__ import annotations
 
@@ -14,10 +16,14 @@ import numpy as np
 from fricjax.controllers import registry
 from fricjax.errors import SpecError, message
 
+#: The coordinate transforms (:class:`Param`).
+TRANSFORMS = ("linear", "log", "abs")
+
 
 class Param(NamedTuple):
-    """One tuned gain field: ``transform`` is ``"linear"`` (``field = x``) or ``"log"``
-    (``field = start * exp(x)``, elementwise)."""
+    """One tuned gain field: ``transform`` is ``"linear"`` (``field = x``), ``"log"``
+    (``field = start * exp(x)``, elementwise) or ``"abs"`` (``field = |x|``, elementwise; its
+    derivative at ``x = 0`` taken as 1, so a gradient search can leave 0)."""
 
     field: str
     transform: str
@@ -90,9 +96,9 @@ def layout(start, params: Sequence[Param]) -> Layout:
                     "name a gain field, e.g. Param('l', 'linear')",
                 )
             )
-        if p.transform not in ("linear", "log"):
+        if p.transform not in TRANSFORMS:
             raise SpecError(
-                message(f"params.{p.field}", "'linear' or 'log'", p.transform, "pick one")
+                message(f"params.{p.field}", f"one of {TRANSFORMS}", p.transform, "pick one")
             )
         if p.field in seen:
             raise SpecError(message("params", "each field once", p.field, "remove the repeat"))
@@ -144,7 +150,7 @@ def pack(start, lay: Layout) -> np.ndarray:
     """``x`` of ``start`` itself (``log`` coordinates 0, ``linear`` the gains), ``(P,)``."""
     x = np.zeros(len(lay.names))
     for p, (lo, hi, idx) in zip(lay.params, lay.slots):
-        if p.transform == "linear":
+        if p.transform != "log":
             val = np.asarray(getattr(start, p.field), float)
             x[lo:hi] = val if idx is None else val.reshape(-1)[list(idx)]
     return x
@@ -169,10 +175,12 @@ def unpack(start, lay: Layout, x):
     for p, (lo, hi, idx) in zip(lay.params, lay.slots):
         base = jnp.asarray(getattr(start, p.field), float)
         xs = x[lo:hi]
+        if p.transform == "abs":
+            xs = jnp.where(xs >= 0, xs, -xs)  # |x| with derivative 1 at 0
         if idx is None:
-            upd[p.field] = xs[0] if p.transform == "linear" else base * jnp.exp(xs[0])
+            upd[p.field] = xs[0] if p.transform != "log" else base * jnp.exp(xs[0])
         else:
-            new = xs if p.transform == "linear" else base[jnp.asarray(idx)] * jnp.exp(xs)
+            new = xs if p.transform != "log" else base[jnp.asarray(idx)] * jnp.exp(xs)
             upd[p.field] = base.at[jnp.asarray(idx)].set(new)
     return start._replace(**upd)
 
@@ -192,7 +200,8 @@ def concrete_gains(start, lay: Layout, x):
 
 def _as_param(start, p) -> Param:
     """A :class:`Param` from a Param, a ``(field, transform)`` pair or a field name (``"log"``
-    if every entry of the start's field is >= 0 with one > 0, else ``"linear"``)."""
+    if every entry of the start's field is >= 0 with one > 0; ``"abs"`` if every entry is 0 and
+    the kind declares the field ``nonneg``; else ``"linear"``)."""
     if isinstance(p, Param):
         return p
     if isinstance(p, str):
@@ -211,5 +220,14 @@ def _as_param(start, p) -> Param:
             raise SpecError(
                 message("params", "a float field", p, "name a gain field, e.g. 'kp'")
             ) from None
-        return Param(p, "log" if np.all(v >= 0) and np.any(v > 0) else "linear")
+        if np.all(v >= 0) and np.any(v > 0):
+            return Param(p, "log")
+        return Param(p, "abs" if np.all(v == 0) and p in _nonneg(start) else "linear")
     return Param(*p)
+
+
+def _nonneg(start) -> tuple:
+    """The fields of ``start``'s kind that must be >= 0 (its registry ``nonneg``; none for gains
+    of no registered kind)."""
+    k = next((k for k in registry.kinds() if type(start) is k.gains), None)
+    return () if k is None else tuple(k.nonneg)

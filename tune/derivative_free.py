@@ -96,9 +96,9 @@ class _Run:
     """The bookkeeping of one derivative-free run: the budget, the history, the best feasible
     (and certified) candidate."""
 
-    def __init__(self, measure, certify, gains_of, budget, progress):
+    def __init__(self, measure, certify, gains_of, budget, progress, stop=None):
         self.measure, self.certify, self.gains_of = measure, certify, gains_of
-        self.budget, self.progress = budget, progress
+        self.budget, self.progress, self.stop = budget, progress, stop
         self.history: list = []
         self.best = None  # (cost, x, rms, extra, start)
         self.n_cert = 0
@@ -107,6 +107,8 @@ class _Run:
     def costs(self, X):
         """Costs of the rows of ``X`` (the search sees a rejected best as the barrier)."""
         X = np.atleast_2d(np.asarray(X, float))
+        if self.stop is not None and self.history and self.stop():
+            self.budget = len(self.history)  # the time is up: spend no more evaluations
         n = min(len(X), max(self.budget - len(self.history), 0))
         out = [DIVERGED_COST] * len(X)
         for i, (c, rms, ok, extra) in enumerate(self.measure(X[:n]) if n else []):
@@ -138,14 +140,28 @@ def _nelder_mead(run: _Run, x_starts, step):
 
     n = x_starts.shape[1]
     per = run.budget // len(x_starts)
+
+    def f(x):
+        c = run.costs(x)[0]
+        if run.stop is not None and len(run.history) >= run.budget:
+            raise _Spent  # the time is up (run.costs ended the budget)
+        return c
+
     for run.start, x0 in enumerate(x_starts):
         simplex = np.vstack([x0] + [x0 + step * np.eye(n)[i] for i in range(n)])
-        minimize(
-            lambda x: run.costs(x)[0],
-            x0,
-            method="Nelder-Mead",
-            options={"maxfev": per, "initial_simplex": simplex, "xatol": 1e-3, "fatol": 1e-9},
-        )
+        try:
+            minimize(
+                f,
+                x0,
+                method="Nelder-Mead",
+                options={"maxfev": per, "initial_simplex": simplex, "xatol": 1e-3, "fatol": 1e-9},
+            )
+        except _Spent:
+            return
+
+
+class _Spent(Exception):
+    """A derivative-free run's time budget ended inside scipy's loop."""
 
 
 def _cma(run: _Run, x_starts, sigma0, popsize, seed):
@@ -172,7 +188,7 @@ def _cma(run: _Run, x_starts, sigma0, popsize, seed):
             X = np.array(es.ask())
             X = X[: per - (len(run.history) - used)]
             c = run.costs(X)
-            if len(X) < es.popsize:  # the budget ended inside a generation
+            if len(X) < es.popsize or len(run.history) >= run.budget:  # the budget ended
                 break
             es.tell(list(X), list(c))
 
@@ -193,13 +209,15 @@ def run_derivative_free(
     progress=None,
     task: int = 0,
     bound: float | None = None,
+    stop=None,
 ) -> TuneResult:
     """``method`` ("nelder-mead" or "cma") on ``measure(X (k, P)) -> [(cost, mean rms,
     feasible, (rms (N,), chatter (N,)) or None)]`` from the rows of ``x_starts (S, P)``
-    (module docstring); ``gains_of(x)`` the gains of coordinates ``x``."""
+    (module docstring); ``gains_of(x)`` the gains of coordinates ``x``; ``stop()`` -> True ends
+    the run before its next evaluation (e.g. a wall-time budget; the first is always made)."""
     x_starts = np.atleast_2d(np.asarray(x_starts, float))
     t = time.perf_counter()
-    run = _Run(measure, certify, gains_of, int(budget), progress)
+    run = _Run(measure, certify, gains_of, int(budget), progress, stop)
     if method == "nelder-mead":
         _nelder_mead(run, x_starts, step)
     else:
@@ -227,7 +245,8 @@ def run_derivative_free(
         run.history,
         len(run.history),
         run.n_cert,
-        f"budget of {run.budget} evaluations spent" if len(run.history) >= run.budget
+        "time budget spent" if stop is not None and stop()
+        else f"budget of {run.budget} evaluations spent" if len(run.history) >= run.budget
         else "converged before the budget",
         best_start,
         tuple(names),

@@ -120,14 +120,23 @@ def check(certify, gains_list) -> CertCheck:
 SLIDE_MARGIN = 1e-3
 
 
-def _best_of(objective, Xc, task, rows: int):
-    """The row of ``Xc (k, P)`` (certified restoration candidates) of least measured cost, in
-    one batched call padded to the search's compiled batch of ``rows``."""
+def best_of(objective, Xc, task, rows: int):
+    """The row of ``Xc (k, P)`` (certified restoration candidates) of least measured cost
+    (``objective.evaluate``'s cost; a non-finite cost never wins), measured in batches of
+    ``rows`` (the caller's compiled batch: the last one padded with the first row), so no new
+    shape is compiled. The one selection of a restored start, for the trust region and the
+    derivative-free methods alike (:func:`fricjax.tune.api.tune`)."""
+    Xc = np.atleast_2d(np.asarray(Xc, float))
     if len(Xc) == 1:
         return Xc[0]
-    Xc = Xc[:rows]
-    pad = np.concatenate([Xc, np.repeat(Xc[:1], rows - len(Xc), axis=0)])
-    c = np.asarray(objective.evaluate(jnp.asarray(pad), jnp.full(rows, task))[0])[: len(Xc)]
+    rows = max(int(rows), 1)
+    costs = []
+    for lo in range(0, len(Xc), rows):
+        B = Xc[lo : lo + rows]
+        pad = np.concatenate([B, np.repeat(B[:1], rows - len(B), axis=0)])
+        c = np.asarray(objective.evaluate(jnp.asarray(pad), jnp.full(rows, task))[0])[: len(B)]
+        costs.append(c)
+    c = np.concatenate(costs)
     return Xc[int(np.argmin(np.where(np.isfinite(c), c, np.inf)))]
 
 
@@ -390,7 +399,7 @@ class _Search:
             raise SolverError(
                 message("start", "a certified start", why, f"restoration failed: {reason}")
             )
-        xr = _best_of(self.objective, np.atleast_2d(xr), self.tasks[r], self.R * self.K)
+        xr = best_of(self.objective, np.atleast_2d(xr), self.tasks[r], self.R * self.K)
         notes.append(
             f"{why}: moved to a certified point ({k} restoration steps, "
             f"|dx| = {float(np.linalg.norm(xr - x)):.3g}, changes "

@@ -225,14 +225,14 @@ class Problem(NamedTuple):
 
 def start_offsets(lay: Layout, x0, n_starts: int, *, seed: int = 0) -> np.ndarray:
     """``(n_starts, P)``: ``x0`` and ``n_starts - 1`` seeded perturbations of it (log fields
-    by a factor in [1/2, 2], linear fields by +-50% of their value)."""
+    by a factor in [1/2, 2], linear and abs fields by +-50% of their value)."""
     if not (isinstance(n_starts, int) and n_starts >= 1):
         raise ParameterError(message("starts", "an integer >= 1", n_starts, "e.g. --starts 2"))
     rng = np.random.default_rng(seed)
     X = [np.asarray(x0, float)]
     lin = np.zeros(len(x0), bool)
     for p, (lo, hi, _) in zip(lay.params, lay.slots):
-        lin[lo:hi] = p.transform == "linear"
+        lin[lo:hi] = p.transform != "log"
     for _ in range(n_starts - 1):
         u = rng.uniform(-1.0, 1.0, len(x0))
         X.append(np.where(lin, x0 * (1 + 0.5 * u), x0 + math.log(2.0) * u))

@@ -156,7 +156,14 @@ def _add_search_args(p) -> None:
         help="search (fricjax.tune.tune, the same cost, plants and certificate): trust-region "
         "(default: the certified Gauss-Newton trust region, every accepted iterate certified), "
         "nelder-mead or cma (derivative-free, the result certified; cma needs the cma package, "
-        "pip install 'fricjax[bench]')",
+        "pip install 'fricjax[bench]'), best (the trust region, then CMA-ES from its result, "
+        "in --seconds; docs/tune.md)",
+    )
+    p.add_argument(
+        "--seconds",
+        type=number(gt=0, example=120),
+        default=None,
+        help="wall-time budget of --method best [s] (default 120)",
     )
     p.add_argument(
         "--budget",
@@ -374,12 +381,16 @@ def _search(args, prob, ck: str, n_joints: int) -> list:
     from tqdm import tqdm
 
     region = args.method == "trust-region"
-    total = args.steps if region else (args.budget or 150) * n_joints
+    best = args.method == "best"
+    total = args.steps if region else None if best else (args.budget or 150) * n_joints
     bar = tqdm(total=total, desc="fricjax tune", file=sys.stderr, disable=args.no_progress)
     try:
         if region:
             return run_batch(prob, checkpoint=ck, resume=args.resume, progress=bar)
-        results = tune(prob, args.method, budget=args.budget, progress=bar)
+        if best:
+            results = tune(prob, "best", seconds=args.seconds, progress=bar)
+        else:
+            results = tune(prob, args.method, budget=args.budget, progress=bar)
         return results if isinstance(results, list) else [results]
     except SolverError as err:
         if isinstance(err, NoAnswerError):
@@ -427,11 +438,15 @@ def _summary(args, res, out: dict, cert, what: str, u, ref_src, out_path) -> str
 
 def _check_method(args) -> None:
     """The flags of one search method only: ``--budget`` belongs to the derivative-free ones,
-    ``--resume`` and ``--checkpoint`` to the trust region (one line, exit 2)."""
-    if args.method == "trust-region":
-        refuse_flags([("--budget", args.budget, None)], "--method trust-region",
-                     "nelder-mead and cma", "pass --steps for the trust region")  # fmt: skip
-    else:
+    ``--seconds`` to best, ``--resume`` and ``--checkpoint`` to the trust region (one line,
+    exit 2)."""
+    if args.method != "best":
+        refuse_flags([("--seconds", args.seconds, None)], f"--method {args.method}",
+                     "--method best", "pass --budget or --steps instead")  # fmt: skip
+    if args.method in ("trust-region", "best"):
+        refuse_flags([("--budget", args.budget, None)], f"--method {args.method}",
+                     "nelder-mead and cma", "pass --steps or --seconds")  # fmt: skip
+    if args.method != "trust-region":
         refuse_flags(
             [("--resume", args.resume, False), ("--checkpoint", args.checkpoint, None)],
             f"--method {args.method}",

@@ -38,16 +38,19 @@ def pd_c(g, order: int = 2, reading: str = "consistent") -> CKind:
     return CKind("pd", (), consts, "    (void)s;\n    (void)o;\n", step)
 
 
-def _observer_c(n: int, residual: bool) -> tuple[str, str]:
+def _observer_c(n: int, residual: bool, reference: bool = False) -> tuple[str, str]:
     """The Q-filter stages of a DOB of order ``n`` (:func:`fricjax.controllers.dob`): the state
     update and the estimate ``d_hat``. ``residual``: the observer of :func:`fuzzy_ff`, which
-    pairs the motion with the command less its feed-forward friction and has no viscous term."""
-    used = (
-        "const double x1 = ((DELAY > 0.5 ? s->tau2 : s->tau1) - (DELAY > 0.5 ? s->f2 : s->f1))"
-        " - J_WC * (v - s->vlp);"
-        if residual
-        else "const double x1 = ((DELAY > 0.5 ? s->tau2 : s->tau1) - FV * v) - J_WC * (v - s->vlp);"
-    )
+    pairs the motion with the command less its feed-forward friction and has no viscous term;
+    ``reference``: the DOB's ``observer_ff = 1``, which subtracts the nominal model on the
+    reference of the command used (``s->r1``, ``s->r2``) and no measured term."""
+    tau = "(DELAY > 0.5 ? s->tau2 : s->tau1)"
+    if residual:
+        used = f"const double x1 = ({tau} - (DELAY > 0.5 ? s->f2 : s->f1)) - J_WC * (v - s->vlp);"
+    elif reference:
+        used = f"const double x1 = {tau} - (DELAY > 0.5 ? s->r2 : s->r1);"
+    else:
+        used = f"const double x1 = ({tau} - FV * v) - J_WC * (v - s->vlp);"
     update = f"""\
     const double b = exp(-WC * o->dt);
     const double v = o->qd;
@@ -81,8 +84,14 @@ def dob_c(g, order: int = 2, reading: str = "consistent") -> CKind:
         ("FF_VISCOUS", g.ff_viscous),
         ("DELAY", g.delay),
     )
+    ref = float(g.observer_ff) > 0.5
+    if ref:  # no measured term: J_N for the reference's model instead of J_WC
+        consts = tuple(c for c in consts if c[0] != "J_WC") + (("J_N", g.inertia),)
     state = (f"double y[{n}];", "double vlp;", "double tau1;", "double tau2;")
-    update, init = _observer_c(n, residual=False)
+    state += ("double r1;", "double r2;") if ref else ()
+    update, init = _observer_c(n, residual=False, reference=ref)
+    init += "    s->r1 = 0.0;\n    s->r2 = 0.0;\n" if ref else ""
+    keep = "    s->r2 = s->r1;\n    s->r1 = J_N * o->qdd_ref + FV * o->qd_ref;\n" if ref else ""
     step = f"""\
     int i;
     const double e = o->q - o->q_ref;
@@ -91,9 +100,10 @@ def dob_c(g, order: int = 2, reading: str = "consistent") -> CKind:
         + d_hat;
     s->tau2 = s->tau1;
     s->tau1 = tau;
-    return tau;
+{keep}    return tau;
 """
-    return CKind(f"dob(order={n})", state, consts, init, step)
+    name = f"dob(order={n}, observer_ff=reference)" if ref else f"dob(order={n})"
+    return CKind(name, state, consts, init, step)
 
 
 def _memberships_c(fz) -> tuple[list, str]:

@@ -35,6 +35,7 @@ PD = register(
         feedback=formats.GAINS["pd"]["feedback"],
         lti=pd_lti,
         c_step=c_steps.pd_c,
+        nonneg=("kp", "kd", "ff_inertia", "ff_viscous"),
     )
 )
 
@@ -51,6 +52,7 @@ DOB = register(
             "ff_inertia": "kg m^2",
             "delay": "samples",
             "ff_viscous": "N m s/rad",
+            "observer_ff": "-",
         },
         doc="PD plus a disturbance observer on J_n s^2 + f_v s (Fig. 5, m = 1)",
         controller=lambda order=2, reading="consistent": dob(order),
@@ -65,6 +67,7 @@ DOB = register(
         lti=dob_lti,
         outer=("cutoff", dob_outer),
         c_step=c_steps.dob_c,
+        nonneg=("kp", "kd", "inertia", "fv", "cutoff", "ff_inertia", "ff_viscous"),
     )
 )
 
@@ -102,6 +105,7 @@ PROPOSED = register(
         lti=proposed_lti,
         outer=("k_z", proposed_outer),
         c_step=c_steps.proposed_c,
+        nonneg=("k_p", "k_d", "k_z", "lam", "kappa_prime", "ff_inertia"),
     )
 )
 
@@ -138,5 +142,16 @@ FUZZY_FF = register(
         lti=feedforward.fuzzy_ff_lti,
         outer=("cutoff", feedforward.fuzzy_ff_outer),
         c_step=c_steps.fuzzy_ff_c,
+        nonneg=(
+            "k_p",
+            "k_d",
+            "cutoff",
+            "inertia",
+            "theta",
+            "ff_inertia",
+            "gamma",
+            "f_scale",
+            "lead",
+        ),
     )
 )

@@ -146,13 +146,24 @@ def table2_proposed(
 
 
 def dob_gains(
-    kp, kd, inertia, fv, cutoff, *, ff_inertia=0.0, delay=0.0, ff_viscous=0.0, dt=1e-3
+    kp,
+    kd,
+    inertia,
+    fv,
+    cutoff,
+    *,
+    ff_inertia=0.0,
+    delay=0.0,
+    ff_viscous=0.0,
+    observer_ff=0.0,
+    dt=1e-3,
 ) -> DOBGains:
     """Checked :class:`DOBGains` (the cut-off must be below the Nyquist rate ``1/(2 dt)``).
 
     ``kp`` [N m/rad], ``kd`` [N m s/rad], nominal ``inertia`` J_n [kg m^2], ``fv`` [N m s/rad],
     ``cutoff`` [Hz], ``ff_inertia`` [kg m^2], ``delay`` [samples, 0 or 1], ``ff_viscous``
-    [N m s/rad], ``dt`` [s].
+    [N m s/rad], ``observer_ff`` 0 (the observer's ``f_v`` on the measured velocity) or 1 (on
+    the reference velocity; :class:`DOBGains`), ``dt`` [s].
     """
     g = DOBGains(
         float(kp),
@@ -163,6 +174,7 @@ def dob_gains(
         float(ff_inertia),
         float(delay),
         float(ff_viscous),
+        float(observer_ff),
     )
     validate_gains(g, dt=dt)
     return g

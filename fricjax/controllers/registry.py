@@ -18,7 +18,8 @@ A kind bundles everything fricjax needs to run, store, tune, certify and deploy 
   :func:`fricjax.runner.presets_from_params`;
 * ``tuned(start) -> ((field, transform), ...)``: the fields a tuner moves by default
   (:mod:`fricjax.tune.coordinates`: ``"log"`` keeps a positive gain positive), and
-  ``tunable``: every field ``tune --fields`` accepts;
+  ``tunable``: every field ``tune --fields`` accepts, ``nonneg``: the fields that must be >= 0
+  (a tuner keeps them so: ``"log"`` from a positive start, ``"abs"`` from 0);
 * ``feedback``: the two fields the sampled model's output feedback ``K = -(f_0, f_1)`` sets
   (a built-in kind's is its schema's ``"feedback"``, pure data)
   (``u = K y``, ``y = (e, v)``), ``lti(gains, node, dt, order=2) -> ControllerLTI``: the
@@ -92,6 +93,7 @@ class Kind(NamedTuple):
     lti: Callable[..., Any] | None = None
     outer: tuple | None = None  # (field, candidates(gains) -> [gains])
     c_step: Callable[..., Any] | None = None
+    nonneg: tuple = ()
 
 
 class Nominal(NamedTuple):

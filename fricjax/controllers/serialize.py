@@ -11,7 +11,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from fricjax.controllers import registry
-from fricjax.controllers.dob_control import DOBGains
+from fricjax.controllers.dob_control import OBSERVER_FF, DOBGains
 from fricjax.controllers.fuzzy_observer import ProposedGains, fuzzy_from_dict
 from fricjax.controllers.pd_control import PDGains
 from fricjax.controllers.validation import validate_gains
@@ -98,8 +98,10 @@ def pd_to_dict(g: PDGains, order: int | None = None) -> dict:
 
 
 def dob_to_dict(g: DOBGains, order: int | None = None) -> dict:
-    """``{"kind": "dob", <every field>, ["order"]}``."""
+    """``{"kind": "dob", <every field>, ["order"]}`` (``observer_ff`` by its name,
+    ``"measured"`` or ``"reference"``)."""
     d = {"kind": "dob", **{f: float(getattr(g, f)) for f in DOBGains._fields}}
+    d["observer_ff"] = OBSERVER_FF[int(float(g.observer_ff) > 0.5)]
     if order is not None:
         d["order"] = int(order)
     return d
@@ -145,9 +147,19 @@ def dob_from_dict(d: dict, *, dt: float = 1e-3) -> DOBGains:
         float(d.get("ff_inertia", 0.0)),
         float(d.get("delay", 0.0)),
         float(d.get("ff_viscous", 0.0)),
+        _observer_ff(d.get("observer_ff", "measured")),
     )
     validate_gains(g, dt=dt)
     return g
+
+
+def _observer_ff(name) -> float:
+    """A DOB's JSON ``observer_ff`` name -> its :attr:`DOBGains.observer_ff` value."""
+    if name not in OBSERVER_FF:
+        raise ParameterError(
+            message("observer_ff", f"one of {OBSERVER_FF}", name, "e.g. 'reference'")
+        )
+    return float(OBSERVER_FF.index(name))
 
 
 def proposed_from_dict(d: dict, *, dt: float = 1e-3) -> ProposedGains:

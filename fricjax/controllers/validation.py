@@ -46,7 +46,7 @@ def validate_pd(gains, *, dt: float = 1e-3) -> None:
 
 def validate_dob(gains, *, dt: float = 1e-3) -> None:
     """Finite DOB gains, a cut-off below the Nyquist rate of ``dt`` [s], ``J_n > 0``, a delay of
-    0 or 1 samples."""
+    0 or 1 samples, ``observer_ff`` 0 or 1."""
     for f in gains._fields:
         _finite(f, getattr(gains, f))
     c = _conc(gains.cutoff)
@@ -74,6 +74,16 @@ def validate_dob(gains, *, dt: float = 1e-3) -> None:
     if d is not None and not np.all((d == 0) | (d == 1)):
         raise ParameterError(
             message("delay", "0 or 1 samples", d.tolist(), "pass the joint's computation delay")
+        )
+    o = _conc(gains.observer_ff)
+    if o is not None and not np.all((o == 0) | (o == 1)):
+        raise ParameterError(
+            message(
+                "observer_ff",
+                "0 (the observer's f_v on the measured qd) or 1 (on qd_ref)",
+                o.tolist(),
+                "pass 0 or 1 ('measured' or 'reference' in JSON)",
+            )
         )
 
 
