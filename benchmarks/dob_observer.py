@@ -1,10 +1,11 @@
-"""The DOB's observer on the measured velocity vs on the reference (``DOBGains.observer_ff``),
+"""The DOB's observer on the measured motion vs on the reference (``DOBGains.observer_ff``),
 tuned by the fair comparison's rules on the built-in joint.
 
-    python benchmarks/dob_observer.py [--robust] [--heldout N]
+    python benchmarks/dob_observer.py [--robust] [--heldout N] [--only measured|reference]
 
 For each ``observer_ff`` (0 ``"measured"``: the observer subtracts ``J_n qdd + f_v qd`` of the
-measured motion; 1 ``"reference"``: ``J_n qdd_ref + f_v qd_ref`` of the command used) the baseline's procedure of :mod:`fricjax.compare`: the shipped seeds
+measured motion; 1 ``"reference"``: ``J_n qdd_ref + f_v qd_ref`` of the command used) the
+baseline's procedure of :mod:`fricjax.compare`: the shipped seeds
 (``load_seeds()``), the starts ``dob_o1``, ``dob_o2`` and ``dob_o2_5hz`` of ``v2_starts`` (fields
 kp, kd, cutoff, inertia, ff_viscous), Nelder-Mead ``tune_entry`` with ``V2Settings``' budget,
 starts and the scored chatter bound on the nominal joint (and with ``--robust`` on the 8 training
