@@ -27,6 +27,7 @@ import math
 import numpy as np
 from fricjax.tune.derivative_free import (
     ScaleProblem,
+    popsize_of,
     problem_measure,
     run_derivative_free,
     scale_gains,
@@ -201,14 +202,6 @@ def _certified_starts(x_starts, cert, gains_of, pick=None):
                 x = X[0] if pick is None else pick(X)
         out.append(np.asarray(x, float))
     return np.stack(out)
-
-
-def popsize_of(method: str, popsize, problem) -> int:
-    """The batch a derivative-free method's objective is compiled for: CMA-ES's population
-    (its default ``4 + floor(3 ln P)`` when not given), 1 for Nelder-Mead."""
-    if method != "cma":
-        return 1
-    return int(popsize) if popsize else 4 + int(3 * math.log(len(problem.layout.names)))
 
 
 def _tune_scaled(p: ScaleProblem, method, certificate, budget, step, sigma0, popsize, seed,

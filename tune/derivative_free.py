@@ -290,3 +290,11 @@ def problem_measure(objective, task: int, pad: int | None = None):
                 for i in range(k)]  # fmt: skip
 
     return measure
+
+
+def popsize_of(method: str, popsize, problem) -> int:
+    """The batch a derivative-free method's objective is compiled for: CMA-ES's population
+    (its default ``4 + floor(3 ln P)`` when not given), 1 for Nelder-Mead."""
+    if method != "cma":
+        return 1
+    return int(popsize) if popsize else 4 + int(3 * math.log(len(problem.layout.names)))

@@ -23,7 +23,7 @@ from __future__ import annotations
 import math
 import time
 
-from fricjax.tune.derivative_free import problem_measure, run_derivative_free
+from fricjax.tune.derivative_free import popsize_of, problem_measure, run_derivative_free
 from fricjax.tune.result import TuneResult
 from fricjax.tune.tuner import Problem, concrete_gains, run_batch
 
@@ -66,11 +66,7 @@ def run_best(
             out.append(res._replace(method=f"best (trust-region; no time left for {method})"))
             continue
         cert = certs[t] if isinstance(certs, list | tuple) else certs
-        pad = None
-        if method == "cma":
-            from fricjax.tune.api import popsize_of
-
-            pad = popsize_of("cma", popsize, problem)
+        pad = popsize_of("cma", popsize, problem) if method == "cma" else None
         # the tasks still to polish share what is left equally
         deadline = clock() + left() / (len(first) - t)
         polished = run_derivative_free(
