@@ -261,6 +261,11 @@ def test_tune_cli_method_nelder_mead_restores_and_certifies(tmp_path, capsys):
     assert main(["tune", "--budget", "5", "--out", str(out)]) == 2
     err = capsys.readouterr().err
     assert "--resume" in err and "--budget" in err and "Traceback" not in err
+    assert main(["tune", "--method", "best", "--budget", "5", "--out", str(out)]) == 2
+    assert main(["tune", "--seconds", "5", "--out", str(out)]) == 2
+    assert main(["tune", "--method", "best", "--resume", "--out", str(out)]) == 2
+    err = capsys.readouterr().err
+    assert err.count("--method best") >= 2 and "--seconds" in err and "Traceback" not in err
 
 
 # ------------------------------------------------- method="best", the restored start, >= 0 fields
