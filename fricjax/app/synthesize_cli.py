@@ -87,6 +87,14 @@ def register(subparsers) -> None:
         "a sampled model, fricjax.controllers.registry)",
     )
     p.add_argument(
+        "--observer-ff",
+        choices=("measured", "reference"),
+        default=None,
+        help="--kind dob: what its observer subtracts from the command, the nominal model on the "
+        "measured motion (default) or on the reference, J qdd_ref + f_v qd_ref (noise-free; "
+        "docs/controllers.md)",
+    )
+    p.add_argument(
         "--box-width",
         type=number(ge=0, lt=1, example=0.2),
         default=0.2,
@@ -220,6 +228,7 @@ def _run_sampled(args) -> int:
         template, name = design_template(args.kind, joint, fuzzy), str(args.params)
     else:
         joint = apply_drive(paper_joint(), spec) if args.drive else paper_joint()
+    template = _with_observer_ff(args, template, joint)
     reference, ref_src = resolve_reference(args, pd_, spec.dt)
     bound = args.chatter_bound
     if bound is None and pd_ is not None:  # the user's drive sets it (docs/your_joint.md)
@@ -290,6 +299,17 @@ def _run_sampled(args) -> int:
             print(f"  left out: {reason}", file=sys.stderr)
         return 3
     return 0
+
+
+def _with_observer_ff(args, template, joint):
+    """The template with ``--observer-ff`` (the DOB's only; one line, exit 2, for another)."""
+    if args.observer_ff is None:
+        return template
+    if args.kind != "dob":
+        refuse_flags([("--observer-ff", args.observer_ff, None)], f"--kind {args.kind}",
+                     "--kind dob", "drop the flag, or add --kind dob")  # fmt: skip
+    g = template if template is not None else sampled_template("dob", joint)
+    return g._replace(observer_ff=float(args.observer_ff == "reference"))
 
 
 def _certificate_line(smp: dict) -> str:
