@@ -444,6 +444,16 @@ def test_synthesize_sampled_refuses_continuous_flags(tmp_path, capsys):
     assert not out.exists()
 
 
+def test_synthesize_observer_ff_belongs_to_the_dob(tmp_path, capsys):
+    """--observer-ff sets the DOB's observer (docs/controllers.md); with another kind it is
+    refused in one line, before any synthesis."""
+    out = tmp_path / "c.json"
+    argv = ["synthesize", "--kind", "proposed", "--observer-ff", "reference", "--out", str(out)]
+    assert main(argv) == 2
+    assert "--observer-ff" in _one_line(capsys.readouterr().err)
+    assert not out.exists()
+
+
 def _fake_tuner(monkeypatch, fail=None):
     """``fricjax tune``'s heavy parts replaced: run_batch writes its checkpoint, as the real
     one does after every iteration, then returns one result per joint (or raises ``fail``)."""
