@@ -61,7 +61,7 @@ def test_layout_errors():
         layout(g, [Param("nodes", "linear")])
     with pytest.raises(SpecError, match="linear"):
         layout(g, [Param("l", "log")])  # l is signed: a log transform is refused
-    with pytest.raises(SpecError, match="'linear' or 'log'"):
+    with pytest.raises(SpecError, match="one of \\('linear', 'log', 'abs'\\)"):
         layout(g, [Param("k_p", "exp")])
 
 
