@@ -1,5 +1,5 @@
 """Tuning of controller gains: one entry point, :func:`tune` (``method="trust-region"``,
-``"nelder-mead"`` or ``"cma"``), one result, :class:`TuneResult`; problems from
+``"nelder-mead"``, ``"cma"`` or ``"best"``), one result, :class:`TuneResult`; problems from
 :func:`build_problem` (the gradient tuner's) or :func:`scale_problem` (log-scales of gain fields,
 the fair comparison's); training plants from :func:`draw_plants`; the cost in
 :mod:`fricjax.tune.cost`."""
