@@ -278,7 +278,7 @@ def test_best_is_certified_and_no_worse_than_the_trust_region_alone(problem):
     first)."""
     pytest.importorskip("cma")
     alone = tune(problem)
-    res = tune(problem, "best", seconds=30.0, popsize=6)
+    res = tune(problem, "best", seconds=8.0, popsize=6)
     assert res.method == "best (trust-region, then cma)"
     assert kp_certificate([res.gains])[0][0]
     assert _measured_cost(problem, res.x) == pytest.approx(res.cost_final, rel=1e-12)
