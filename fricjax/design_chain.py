@@ -99,6 +99,9 @@ class Rules(NamedTuple):
     chatter_bound: float  # [N m or N]
     width: float = 0.2  # the stated half-width the box was made with [-]
     nodes: tuple | None = None  # the certificate's nodes (identified; None: the kind's own)
+    observer_ff: str | None = (
+        None  # a DOB's observer_ff ("measured", "reference"; None: template's)
+    )
 
 
 def make_rules(joint, fuzzy, params, drive, reference, source, name, width=0.2) -> Rules:
@@ -120,9 +123,14 @@ def template(kind: str, rules: Rules):
     """The gains the synthesis holds (all but ``K``) for ``kind``, as ``fricjax synthesize``:
     :func:`fricjax.user_joint.design_template` on an identified joint, else the kind's preset
     (:func:`fricjax.design.synthesize.sampled_template`)."""
-    if rules.params is None:
-        return sampled_template(kind, rules.joint)
-    return design_template(kind, rules.joint, rules.fuzzy)
+    g = (
+        sampled_template(kind, rules.joint)
+        if rules.params is None
+        else design_template(kind, rules.joint, rules.fuzzy)
+    )
+    if kind == "dob" and rules.observer_ff is not None:
+        g = g._replace(observer_ff=float(rules.observer_ff == "reference"))
+    return g
 
 
 def synthesize_file(kind: str, rules: Rules, *, common: bool = False, steps: int = 3,

@@ -10,6 +10,7 @@ from pathlib import Path
 
 import numpy as np
 
+from fricjax.design.sampled_model import box_sides
 from fricjax.io import save_figure_atomic, write_atomic
 
 #: What each certificate proves, in words (docs/lmi.md).
@@ -134,12 +135,18 @@ def _limits(d: dict, u: str) -> list:
     return lines + ["", verdict]
 
 
+def _width_words(w) -> str:
+    """``+-20 %`` of a box entry, ``-47 % / +139 %`` of an asymmetric one."""
+    d, u = box_sides(w)
+    return f"+-{100 * d:.3g} %" if d == u else f"-{100 * d:.3g} % / +{100 * u:.3g} %"
+
+
 def render(d: dict) -> str:
     """The text of report.md."""
     u = "m" if d.get("kind_of_joint") == "prismatic" else "rad"
     eu = "N" if u == "m" else "N m"
     r = d["rules"]
-    box = ", ".join(f"{k} +-{100 * v:.3g} %" for k, v in r["box"].items()) or "none"
+    box = ", ".join(f"{k} {_width_words(v)}" for k, v in r["box"].items()) or "none"
     out = [
         f"# fricjax design: {d['joint']}",
         "",

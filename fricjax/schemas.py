@@ -37,6 +37,7 @@ GAINS = {
         "optional": {
             **{"ff_inertia": "num", "delay": "num", "ff_viscous": "num", "order": "int"},
             "ff_load": LOAD_FF,
+            "observer_ff": {"enum": ("measured", "reference")},
         },
         "feedback": ("kp", "kd"),
     },

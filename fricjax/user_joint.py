@@ -122,7 +122,9 @@ def design_template(kind: str, joint, fuzzy=None):
     viscous feed-forward ``ff_viscous`` of the identified viscous term (the fair comparison's
     structure: ``J qdd_ref + f_v qd_ref``, docs/design.md point 13); every kind with a load
     field also with the feed-forward of the joint's identified position-dependent load
-    (:mod:`fricjax.controllers.load_ff`, at the measured position; none where it has none)."""
+    (:mod:`fricjax.controllers.load_ff`, at the measured position; none where it has none); the
+    DOB with ``observer_ff = "reference"`` (docs/controllers.md: on EMPS, tuned, 1.8x below
+    the measured-motion observer; on the built-in joint the two are within their noise)."""
 
     J = float(total_inertia(joint))
     if kind == "proposed":
@@ -133,4 +135,7 @@ def design_template(kind: str, joint, fuzzy=None):
     base, _ = scaled_baselines(joint)
     fr = joint.friction
     fv = float(getattr(getattr(fr, "stribeck", fr), "fv", 0.0))
-    return base[kind][1]._replace(ff_inertia=J, ff_viscous=fv)
+    g = base[kind][1]._replace(ff_inertia=J, ff_viscous=fv)
+    # the strongest DOB known on an identified joint: its observer subtracts the reference's
+    # nominal model (EMPS, tuned: held-out median 1.10e-6 m against 1.94e-6 m measured)
+    return g._replace(observer_ff=1.0) if kind == "dob" else g

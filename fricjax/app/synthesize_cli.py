@@ -84,6 +84,15 @@ def register(subparsers) -> None:
         "a sampled model, fricjax.controllers.registry)",
     )
     p.add_argument(
+        "--observer-ff",
+        choices=("measured", "reference"),
+        default=None,
+        help="--kind dob: what its observer subtracts from the command, the nominal model on the "
+        "measured motion or on the reference, J qdd_ref + f_v qd_ref (noise-free; "
+        "docs/controllers.md); default: the reference on an identified joint, the measured "
+        "motion on the built-in one",
+    )
+    p.add_argument(
         "--box-width",
         type=number(ge=0, lt=1, example=0.2),
         default=0.2,
@@ -215,6 +224,7 @@ def _run_sampled(args) -> int:
         name = str(args.params)
     else:
         joint = apply_drive(paper_joint(), spec) if args.drive else paper_joint()
+    _check_observer_ff(args)
     reference, ref_src = resolve_reference(args, pd_, spec.dt)
     # the rules of fricjax design: the joint's one uncertainty box (fricjax.uncertainty), the
     # chatter bound its drive sets on the reference (docs/your_joint.md), unless stated
@@ -223,6 +233,7 @@ def _run_sampled(args) -> int:
                        width=args.box_width)  # fmt: skip
     if args.chatter_bound is not None:
         rules = rules._replace(chatter_bound=float(args.chatter_bound))
+    rules = rules._replace(observer_ff=args.observer_ff)
     out, res, report = synthesize_file(args.kind, rules, common=args.certificate == "common")
     near = out.get("nearest_feasible")
     formats.write("controller", args.out, out)
@@ -264,6 +275,13 @@ def _run_sampled(args) -> int:
             print(f"  left out: {reason}", file=sys.stderr)
         return 3
     return 0
+
+
+def _check_observer_ff(args) -> None:
+    """``--observer-ff`` is the DOB's only (one line, exit 2, for another kind)."""
+    if args.observer_ff is not None and args.kind != "dob":
+        refuse_flags([("--observer-ff", args.observer_ff, None)], f"--kind {args.kind}",
+                     "--kind dob", "drop the flag, or add --kind dob")  # fmt: skip
 
 
 def _certificate_line(smp: dict) -> str:

@@ -36,6 +36,7 @@ PD = register(
         lti=pd_lti,
         c_step=c_steps.pd_c,
         load="ff_load",
+        nonneg=("kp", "kd", "ff_inertia", "ff_viscous"),
     )
 )
 
@@ -53,6 +54,7 @@ DOB = register(
             "delay": "samples",
             "ff_viscous": "N m s/rad",
             "ff_load": "N m",
+            "observer_ff": "-",
         },
         doc="PD plus a disturbance observer on J_n s^2 + f_v s (Fig. 5, m = 1)",
         controller=lambda order=2, reading="consistent": dob(order),
@@ -62,12 +64,13 @@ DOB = register(
         schema=formats.GAINS["dob"],
         preset=presets.dob_preset,
         tuned=lambda g: (("kp", "log"), ("kd", "log"), ("cutoff", "log")),
-        tunable=("kp", "kd", "cutoff", "ff_inertia", "ff_viscous"),
+        tunable=("kp", "kd", "cutoff", "inertia", "ff_inertia", "ff_viscous"),
         feedback=formats.GAINS["dob"]["feedback"],
         lti=dob_lti,
         outer=("cutoff", dob_outer),
         c_step=c_steps.dob_c,
         load="ff_load",
+        nonneg=("kp", "kd", "inertia", "fv", "cutoff", "ff_inertia", "ff_viscous"),
     )
 )
 
@@ -107,6 +110,7 @@ PROPOSED = register(
         outer=("k_z", proposed_outer),
         c_step=c_steps.proposed_c,
         load="ff_load",
+        nonneg=("k_p", "k_d", "k_z", "lam", "kappa_prime", "ff_inertia"),
     )
 )
 
@@ -145,5 +149,16 @@ FUZZY_FF = register(
         outer=("cutoff", feedforward.fuzzy_ff_outer),
         c_step=c_steps.fuzzy_ff_c,
         load="ff_load",
+        nonneg=(
+            "k_p",
+            "k_d",
+            "cutoff",
+            "inertia",
+            "theta",
+            "ff_inertia",
+            "gamma",
+            "f_scale",
+            "lead",
+        ),
     )
 )

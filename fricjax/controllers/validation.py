@@ -49,7 +49,7 @@ def validate_pd(gains, *, dt: float = 1e-3) -> None:
 
 def validate_dob(gains, *, dt: float = 1e-3) -> None:
     """Finite DOB gains, a cut-off below the Nyquist rate of ``dt`` [s], ``J_n > 0``, a delay of
-    0 or 1 samples, a valid load feed-forward."""
+    0 or 1 samples, ``observer_ff`` 0 or 1, a valid load feed-forward."""
     validate_load(gains.ff_load, "ff_load")
     for f in gains._fields:
         if f != "ff_load":
@@ -79,6 +79,16 @@ def validate_dob(gains, *, dt: float = 1e-3) -> None:
     if d is not None and not np.all((d == 0) | (d == 1)):
         raise ParameterError(
             message("delay", "0 or 1 samples", d.tolist(), "pass the joint's computation delay")
+        )
+    o = _conc(gains.observer_ff)
+    if o is not None and not np.all((o == 0) | (o == 1)):
+        raise ParameterError(
+            message(
+                "observer_ff",
+                "0 (the observer's f_v on the measured qd) or 1 (on qd_ref)",
+                o.tolist(),
+                "pass 0 or 1 ('measured' or 'reference' in JSON)",
+            )
         )
 
 
