@@ -56,8 +56,8 @@ class DOBGains(NamedTuple):
     delay: float = 0.0  # samples between a command and its effect on the plant (0 or 1);
     # the DOB pairs the measured motion with the torque that caused it (use the joint's delay)
     ff_viscous: float = 0.0  # viscous feed-forward coefficient [N m s/rad] (0: none)
-    ff_load: PositionLoad = NO_LOAD  # load feed-forward L_ff(q) [N m]
     observer_ff: float = 0.0  # the observer's nominal model on: 0 the measured motion, 1 the ref
+    ff_load: PositionLoad = NO_LOAD  # load feed-forward L_ff(q) [N m]
 
 
 #: JSON names of :attr:`DOBGains.observer_ff` (its value is the index).

@@ -158,8 +158,8 @@ def dob_from_dict(d: dict, *, dt: float = 1e-3) -> DOBGains:
         float(d.get("ff_inertia", 0.0)),
         float(d.get("delay", 0.0)),
         float(d.get("ff_viscous", 0.0)),
-        load_from_dict(d.get("ff_load")),
         _observer_ff(d.get("observer_ff", "measured")),
+        load_from_dict(d.get("ff_load")),
     )
     validate_gains(g, dt=dt)
     return g
