@@ -284,3 +284,23 @@ def test_an_asymmetric_identified_interval_is_the_box_it_is():
     assert sorted(c["sigma0"] for c in vs.corner) == pytest.approx([0.53, 1.0, 2.39])
     with pytest.raises(ParameterError, match="box.sigma0"):
         build_vertices("pd", g, joint, {"sigma0": [1.0, 0.2]}, nodes=(0.1,))
+
+
+def test_the_identified_dob_observes_the_reference_unless_asked():
+    """On an identified joint the DOB template observes the reference's nominal model (the
+    strongest DOB measured on EMPS); `--observer-ff` (the rules' observer_ff) overrides it; the
+    built-in joint's DOB keeps the measured motion (the fair comparison's baseline)."""
+    from fricjax.design_chain import make_rules, template
+    from fricjax.drivespec import drive_from_json
+    from fricjax.params import joint_from_params
+    from fricjax.reference import paper_reference
+
+    params = json.loads((UNSEEN / "light_params.json").read_text())
+    spec = drive_from_json(params["drive"])
+    joint, ref = joint_from_params(params, spec), paper_reference(duration=1.0)
+    rules = make_rules(joint, None, params, spec, ref, "paper", "light")
+    assert template("dob", rules).observer_ff == 1.0
+    assert template("dob", rules._replace(observer_ff="measured")).observer_ff == 0.0
+    assert rules.nodes == tuple(params["fuzzy"]["nodes"])
+    builtin = make_rules(paper_joint(), None, None, spec, ref, "paper", "paper_joint")
+    assert template("dob", builtin).observer_ff == 0.0 and builtin.nodes is None
