@@ -129,7 +129,8 @@ def test_identified_spec_perturbs_only_what_the_joint_has():
 
 def test_one_uncertainty_box_feeds_the_continuous_lmi_the_sampled_certificate_and_the_sweep():
     """fricjax.uncertainty: the identified sigma0 interval sets the continuous LMI's dsigma0,
-    the sampled certificate's half-width (its larger side) and the sweep's draw."""
+    the sampled certificate's box entry (the interval's two ends, ``[down, up]``) and the
+    sweep's draw."""
     from examples import params_dict
 
     from fricjax.design.synthesize import params_from_json
@@ -146,7 +147,7 @@ def test_one_uncertainty_box_feeds_the_continuous_lmi_the_sampled_certificate_an
     _, _, (ds, dd) = params_from_json(d)
     assert math.isclose(ds, 0.3 * s0) and math.isclose(dd, 0.25 * d["fuzzy"]["d0"])
     sb = sampled_box(box)
-    assert math.isclose(sb["sigma0"], 0.3) and sb["inertia"] == 0.2 and "d0" not in sb
+    assert sb["sigma0"] == pytest.approx([0.1, 0.3]) and sb["inertia"] == 0.2 and "d0" not in sb
     lo, hi = identified_spec(d).parameters["sigma0"][1:3]
     assert math.isclose(lo, 0.9 * s0) and math.isclose(hi, 1.3 * s0)
     # the built-in joint: every parameter at the stated width, as the sampled default box
