@@ -28,8 +28,8 @@ import numpy as np
 from fricjax.tune.derivative_free import (
     ScaleProblem,
     popsize_of,
-    problem_measure,
     run_derivative_free,
+    run_task,
     scale_gains,
     scale_measure,
 )
@@ -157,32 +157,19 @@ def _no_search_keywords(search: dict, method: str) -> None:
 
 
 def _tune_task(problem: Problem, t: int, method, budget, step, sigma0, popsize, seed, progress):
-    """One task of a :class:`Problem` by a derivative-free method."""
+    """One task of a :class:`Problem` by a derivative-free method, from its starts moved into
+    the certified set (:func:`_certified_starts`)."""
     templates = list(problem.templates) or [problem.start]
     tasks = np.zeros(len(problem.x_starts), int) if problem.tasks is None else problem.tasks
     certs = problem.certifier
-    cert = certs[t] if isinstance(certs, list | tuple) else certs
-    gains_of = lambda x: concrete_gains(templates[t], problem.layout, x)  # noqa: E731
-    return run_derivative_free(
-        method,
-        problem_measure(problem.objective, t, pad=popsize if method == "cma" else None),
-        _certified_starts(
-            problem.x_starts[tasks == t],
-            cert,
-            gains_of,
-            lambda X: best_of(problem.objective, X, t, popsize_of(method, popsize, problem)),
-        ),
-        budget=budget,
-        gains_of=gains_of,
-        names=problem.layout.names,
-        certify=cert,
-        step=step,
-        sigma0=sigma0,
-        popsize=popsize,
-        seed=seed,
-        progress=progress,
-        task=t,
+    starts = _certified_starts(
+        problem.x_starts[tasks == t],
+        certs[t] if isinstance(certs, list | tuple) else certs,
+        lambda x: concrete_gains(templates[t], problem.layout, x),
+        lambda X: best_of(problem.objective, X, t, popsize_of(method, popsize, problem)),
     )
+    return run_task(problem, t, method, starts, budget=budget, step=step, sigma0=sigma0,
+                    popsize=popsize, seed=seed, progress=progress)  # fmt: skip
 
 
 def _certified_starts(x_starts, cert, gains_of, pick=None):

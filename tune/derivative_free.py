@@ -30,6 +30,7 @@ from typing import Any, NamedTuple
 
 import jax.numpy as jnp
 import numpy as np
+from fricjax.tune.coordinates import concrete_gains
 from fricjax.tune.cost import DIVERGED_COST, penalized
 from fricjax.tune.optimizer import check
 from fricjax.tune.result import TuneResult
@@ -298,3 +299,28 @@ def popsize_of(method: str, popsize, problem) -> int:
     if method != "cma":
         return 1
     return int(popsize) if popsize else 4 + int(3 * math.log(len(problem.layout.names)))
+
+
+def run_task(problem, t: int, method: str, x_starts, *, budget: int, step, sigma0, popsize,
+             seed: int = 0, progress=None, stop=None) -> TuneResult:  # fmt: skip
+    """Task ``t`` of a :class:`fricjax.tune.tuner.Problem` by ``method`` from ``x_starts (S, P)``
+    (:func:`run_derivative_free` on its objective, its layout and its certificate of task
+    ``t``); what :func:`fricjax.tune.tune` and the portfolio's second phase run."""
+    templates = list(problem.templates) or [problem.start]
+    certs = problem.certifier
+    return run_derivative_free(
+        method,
+        problem_measure(problem.objective, t, pad=popsize if method == "cma" else None),
+        x_starts,
+        budget=budget,
+        gains_of=lambda x: concrete_gains(templates[t], problem.layout, x),
+        names=problem.layout.names,
+        certify=certs[t] if isinstance(certs, list | tuple) else certs,
+        step=step,
+        sigma0=sigma0,
+        popsize=popsize,
+        seed=seed,
+        progress=progress,
+        task=t,
+        stop=stop,
+    )

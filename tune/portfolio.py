@@ -23,9 +23,9 @@ from __future__ import annotations
 import math
 import time
 
-from fricjax.tune.derivative_free import popsize_of, problem_measure, run_derivative_free
+from fricjax.tune.derivative_free import popsize_of, run_task
 from fricjax.tune.result import TuneResult
-from fricjax.tune.tuner import Problem, concrete_gains, run_batch
+from fricjax.tune.tuner import Problem, run_batch
 
 #: Evaluations phase 2 may spend at most (the time budget ends it first).
 _MAX_EVALS = 10**6
@@ -58,33 +58,17 @@ def run_best(
     left = lambda: seconds - (clock() - t0)  # noqa: E731
     first = run_batch(problem, progress=progress, stop=lambda: clock() - t0 > split * seconds)
     method = _polisher()
-    templates = list(problem.templates) or [problem.start]
-    certs = problem.certifier
     out = []
     for t, res in enumerate(first):
         if left() <= 0:
             out.append(res._replace(method=f"best (trust-region; no time left for {method})"))
             continue
-        cert = certs[t] if isinstance(certs, list | tuple) else certs
         pad = popsize_of("cma", popsize, problem) if method == "cma" else None
         # the tasks still to polish share what is left equally
         deadline = clock() + left() / (len(first) - t)
-        polished = run_derivative_free(
-            method,
-            problem_measure(problem.objective, t, pad=pad),
-            res.x[None],
-            budget=_MAX_EVALS,
-            gains_of=lambda x, t=t: concrete_gains(templates[t], problem.layout, x),
-            names=problem.layout.names,
-            certify=cert,
-            step=step,
-            sigma0=sigma0,
-            popsize=pad,
-            seed=seed,
-            progress=progress,
-            task=t,
-            stop=lambda d=deadline: clock() >= d,
-        )
+        polished = run_task(problem, t, method, res.x[None], budget=_MAX_EVALS, step=step,
+                            sigma0=sigma0, popsize=pad, seed=seed, progress=progress,
+                            stop=lambda d=deadline: clock() >= d)  # fmt: skip
         out.append(_joined(res, polished, method))
     return out
 
