@@ -212,20 +212,28 @@ def test_cli_export_c_and_c_replay_match_fricjax_replay(rows, tmp_path, capsys, 
     np.testing.assert_allclose(c, py, rtol=1e-12, atol=1e-12 * np.max(np.abs(py)))
 
 
+def _replay_case(rows, tmp_path):
+    """``(gains, tuned.json path, stdin text)``: the proposed controller's gains in a tuned
+    file and 300 replay rows as CSV lines."""
+    import json
+
+    gains = KINDS["proposed"][0]
+    f = tmp_path / "tuned.json"
+    f.write_text(json.dumps({"format": "fricjax.tuned/1", "controller": gains_to_dict(gains)}))
+    text = "\n".join(",".join(repr(float(x)) for x in r) for r in rows[:300]) + "\n"
+    return gains, f, text
+
+
 def test_replay_backend_c_and_runner_backend_c_equal_the_jax_step(
     rows, tmp_path, capsys, monkeypatch
 ):
     """`fricjax replay --backend c` and `Runner(backend="c")`: the exported C step through ctypes,
     the same efforts as the JAX step (to rounding) through the same interface."""
     import io
-    import json
 
     from fricjax.runner import Runner
 
-    gains = KINDS["proposed"][0]
-    f = tmp_path / "tuned.json"
-    f.write_text(json.dumps({"format": "fricjax.tuned/1", "controller": gains_to_dict(gains)}))
-    text = "\n".join(",".join(repr(float(x)) for x in r) for r in rows[:300]) + "\n"
+    gains, f, text = _replay_case(rows, tmp_path)
     got = {}
     for backend in ("jax", "c"):
         monkeypatch.setattr("sys.stdin", io.StringIO(text))
@@ -244,13 +252,9 @@ def test_replay_backend_c_on_a_pipe_runs_the_exported_program(rows, tmp_path):
     """``fricjax replay --backend c`` with real streams (a pipe) execs the compiled ``replay``
     (``fricjax.export_c.build_replay``): the JAX step's efforts to rounding, and a bad row
     exits 2 naming its line, as the Python loop does."""
-    import json
     import sys
 
-    gains = KINDS["proposed"][0]
-    f = tmp_path / "tuned.json"
-    f.write_text(json.dumps({"format": "fricjax.tuned/1", "controller": gains_to_dict(gains)}))
-    text = "\n".join(",".join(repr(float(x)) for x in r) for r in rows[:300]) + "\n"
+    gains, f, text = _replay_case(rows, tmp_path)
     out = {}
     for backend in ("jax", "c"):
         argv = [sys.executable, "-m", "fricjax", "replay", str(f), "--backend", backend]
