@@ -60,7 +60,7 @@ from fricjax.simulate import rms_error, simulate
 from fricjax.sweep.specs import Spec, identified_spec
 from fricjax.tune import TuneSettings, build_problem, tune, tuned_to_json
 from fricjax.tune.tuner import leave_out_nodes
-from fricjax.uncertainty import sampled_box, uncertainty_box
+from fricjax.uncertainty import joint_box
 from fricjax.user_joint import design_template, identified_nodes, plant_block
 
 #: The kinds ``fricjax design`` runs by default: both baselines, the paper's controller and
@@ -109,7 +109,7 @@ def make_rules(joint, fuzzy, params, drive, reference, source, name, width=0.2) 
     bounded a parameter) and its drive's chatter bound on ``reference`` (the built-in joint:
     :func:`fricjax.metrics.default_chatter_bound`); on an identified joint every kind's
     certificate covers the identified nodes (:func:`fricjax.user_joint.identified_nodes`)."""
-    box = sampled_box(uncertainty_box(params, width=width)) if width > 0 else {}
+    box = joint_box(params, width)
     if params is not None:
         bound = drive_chatter_bound(joint, reference, dt=drive.dt)
     else:
@@ -167,7 +167,7 @@ def synthesize_file(kind: str, rules: Rules, *, common: bool = False, steps: int
             binding=res.binding,
             width=rules.width,
             nodes=rules.nodes,
-            box_of=lambda w: sampled_box(uncertainty_box(rules.params, width=w)) if w > 0 else {},
+            box_of=lambda w: joint_box(rules.params, w),
         )
     if rules.params is not None:
         out["plant"] = plant_block(rules.params, rules.drive)

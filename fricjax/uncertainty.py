@@ -119,6 +119,12 @@ def sampled_box(box: Box, names=BOX_PARAMETERS) -> dict:
     return {n: box_entry(*box.intervals[n]) for n in names if box.half_width(n) > 0}
 
 
+def joint_box(params: dict | None, width: float = DEFAULT_WIDTH) -> dict:
+    """The sampled box (:func:`sampled_box`) of a joint's params at the stated ``width``, what
+    ``--box-width width`` asks for; ``width = 0``: ``{}``, the nominal models alone."""
+    return sampled_box(uncertainty_box(params, width=width)) if width > 0 else {}
+
+
 def continuous_box(box: Box, fuzzy) -> tuple[float, float]:
     """``(dsigma0, dd0)``: the continuous LMI's absolute half-widths of ``fuzzy``'s ``sigma0``
     [N m/rad] and ``d0`` [N m s/rad] (the larger side of each interval)."""

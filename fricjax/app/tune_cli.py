@@ -44,7 +44,7 @@ from fricjax.tune.tuner import (
     run_batch,
     tuned_to_json,
 )
-from fricjax.uncertainty import sampled_box, uncertainty_box
+from fricjax.uncertainty import joint_box
 
 #: ``--plants`` on an identified joint: the nominal plant and 7 draws of its identified spec.
 IDENTIFIED_PLANTS = 8
@@ -506,9 +506,7 @@ def _certificate(args, pdicts):
         )
         if args.certificate == "none":
             return None, None
-        if args.box_width <= 0:
-            return args.certificate, {}
-        boxes = [sampled_box(uncertainty_box(d, width=args.box_width)) for d in pdicts]
+        boxes = [joint_box(d, args.box_width) for d in pdicts]
         sides = {k: [box_sides(b[k]) for b in boxes if k in b] for k in boxes[0]}
         return args.certificate, {
             k: box_entry(max(d for d, _ in s), max(u for _, u in s)) for k, s in sides.items()
