@@ -78,7 +78,7 @@ class Settings(NamedTuple):
     budget: float = 240.0  # wall time of the tunings, split evenly over the kinds [s]
     plants: int = 8  # training plants per kind (the nominal one included)
     steps: int = 40  # trust-region iterations at most (the budget usually stops it first)
-    method: str = "trust-region"  # fricjax.tune.tune's method
+    method: str = "best"  # fricjax.tune.tune's method
     evaluations: int = 150  # evaluations of nelder-mead / cma per kind
     samples: int = 200  # held-out joints
     seed: int = 7  # held-out sweep seed (the training plants are drawn at seed 0)
@@ -179,8 +179,9 @@ def tune_kind(start, rules: Rules, settings: Settings, left_out=(), deadline=Non
     :func:`fricjax.tune.tune` (``settings.method``) on the nominal joint and ``plants - 1``
     draws of the identified spec (the built-in joint: every parameter +-20 %), the reference
     and chatter bound of ``rules``, every accepted iterate frozen-vertex stable on the sampled
-    loop over ``rules.box`` (the nodes ``left_out`` by the synthesis left out too). The trust
-    region stops after the iteration that passes ``deadline`` (``time.perf_counter()``)."""
+    loop over ``rules.box`` (the nodes ``left_out`` by the synthesis left out too). ``best``
+    spends the time to ``deadline`` (``time.perf_counter()``; None: the default kinds' even
+    share of ``settings.budget``), the trust region stops after the iteration that passes it."""
     spec = identified_spec(rules.params) if rules.params is not None else None
     prob = build_problem(
         [rules.joint],
@@ -198,6 +199,10 @@ def tune_kind(start, rules: Rules, settings: Settings, left_out=(), deadline=Non
     if settings.method == "trust-region":
         stop = None if deadline is None else (lambda: time.perf_counter() > deadline)
         res = tune(prob, "trust-region", stop=stop)
+    elif settings.method == "best":
+        now = time.perf_counter()
+        end = now + settings.budget / len(DEFAULT_KINDS) if deadline is None else deadline
+        res = tune(prob, "best", seconds=max(end - now, 1.0))
     else:
         res = tune(prob, settings.method, budget=settings.evaluations)
     return (res[0] if isinstance(res, list) else res), prob

@@ -132,6 +132,8 @@ def test_every_command_refuses_a_tampered_file(bound, cmd, tmp_path, capsys, mon
         ],
         "tune": [
             "tune",
+            "--method",
+            "trust-region",
             "--start",
             str(bad),
             "--steps",

@@ -32,6 +32,9 @@ from fricjax.errors import (
     plain,
 )
 
+#: ``fricjax tune`` by the trust region alone (its checkpoint; a few iterations, not a time budget)
+TR = ["tune", "--method", "trust-region"]
+
 
 def _one_line(err: str) -> str:
     lines = err.strip().splitlines()
@@ -153,7 +156,7 @@ BAD_FLAGS = [
     (["tune", "--dsigma0", "-1"], r"--dsigma0: "),
     (["tune", "--duration", "0"], r"--duration: "),
     (["tune", "--out", "FILE/t.json"], r"--out: "),
-    (["tune", "--resume", "--out", "NEWDIR/t.json"], r"--checkpoint: expected an existing file"),
+    ([*TR, "--resume", "--out", "NEWDIR/t.json"], r"--checkpoint: expected an existing file"),
     (["sweep", "DIR", "--samples", "2"], r"argument CONTROLLER.json: expected a file"),
     (["sweep", "CTRL", "--samples", "0"], r"--samples: expected an integer >= 1"),
     (["sweep", "CTRL", "--samples", "2", "--out", "FILE"], r"--out: expected a folder"),
@@ -486,17 +489,17 @@ def _fake_tuner(monkeypatch, fail=None):
 def test_tune_removes_its_default_checkpoint_keeps_a_named_one(tmp_path, monkeypatch, capsys):
     _fake_tuner(monkeypatch)
     out = tmp_path / "t.json"
-    assert main(["tune", "--out", str(out), "--no-progress"]) == 0
+    assert main([*TR, "--out", str(out), "--no-progress"]) == 0
     assert out.exists() and not Path(f"{out}.ckpt.json").exists()
     ck = tmp_path / "keep.json"
-    assert main(["tune", "--out", str(out), "--checkpoint", str(ck), "--no-progress"]) == 0
+    assert main([*TR, "--out", str(out), "--checkpoint", str(ck), "--no-progress"]) == 0
     assert ck.exists()
 
 
 def test_tune_with_no_certified_start_exits_3(tmp_path, monkeypatch, capsys):
     _fake_tuner(monkeypatch, fail=SolverError("start: expected a certified start, got ..."))
     out = tmp_path / "t.json"
-    assert main(["tune", "--out", str(out), "--no-progress"]) == 3
+    assert main([*TR, "--out", str(out), "--no-progress"]) == 3
     assert "certified start" in _one_line(capsys.readouterr().err)
     assert not out.exists()
 
@@ -582,7 +585,7 @@ def test_round_trip_identify_synthesize_tune_sweep(tmp_path, capsys):
     assert c["sampled"]["rho_max"] < 1  # (an infeasible request: tests/test_design_chain.py)
 
     tuned = tmp_path / "tuned.json"
-    argv = ["tune", str(params), "--out", str(tuned), "--steps", "1", "--duration", "1.5"]
+    argv = [*TR, str(params), "--out", str(tuned), "--steps", "1", "--duration", "1.5"]
     assert main([*argv, "--no-progress"]) == 0
     assert not (tmp_path / "tuned.json.ckpt.json").exists()  # removed after success
     tj = json.loads(tuned.read_text())

@@ -194,6 +194,7 @@ def test_tune_restores_a_start_leaving_out_the_nodes_synthesize_leaves_out(tmp_p
 
     out = tmp_path / "tuned.json"
     argv = ["tune", str(UNSEEN / "light_params.json"), "--kind", "pd", "--steps", "1"]
+    argv += ["--method", "trust-region"]
     assert main([*argv, "--no-progress", "--out", str(out)]) == 0
     d = json.loads(out.read_text())
     cert = d["settings"]["certificate"][0]

@@ -206,6 +206,8 @@ def test_cli_bad_checkpoint(tmp_path, capsys):
     rc = main(
         [
             "tune",
+            "--method",
+            "trust-region",
             "--out",
             str(tmp_path / "t.json"),
             "--duration",

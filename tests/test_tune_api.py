@@ -88,11 +88,11 @@ def test_bad_method_and_keywords_fail_in_one_line(problem):
         tune(p)
 
 
-def test_cma_missing_names_the_extra(monkeypatch):
+def test_cma_missing_names_the_fix(monkeypatch):
     monkeypatch.setitem(sys.modules, "cma", None)  # import cma raises ImportError
     p = scale_problem(lambda g: (np.ones(1), np.zeros(1), np.zeros(1, bool)), START, ("kp",),
                       bound=1.0)  # fmt: skip
-    with pytest.raises(ParameterError, match=r"fricjax\[bench\]"):
+    with pytest.raises(ParameterError, match=r"pip install cma"):
         tune(p, "cma")
 
 
@@ -236,6 +236,27 @@ def test_comparison_tuning_scores_what_each_plant_measures_alone():
     assert res.cost_final == pytest.approx(float(np.mean(res.rms_plants)), rel=1e-15)
 
 
+def test_tune_cli_default_is_best_and_certified(tmp_path, capsys):
+    """``fricjax tune`` with no --method runs ``best`` in --seconds: its summary names the race
+    and the written gains pass the sampled certificate (recomputed here); --steps bounds its
+    trust-region phases."""
+    from fricjax import formats
+    from fricjax.app.cli import main
+    from fricjax.design.lmi_sampled import certify_sampled
+    from fricjax.design.sampled_model import default_box
+    from fricjax.design.synthesize import controller_from_json
+
+    out = tmp_path / "t.json"
+    argv = ["tune", "--seconds", "6", "--steps", "2", "--duration", "1.5", "--out", str(out),
+            "--no-progress"]  # fmt: skip
+    assert main(argv) == 0
+    text = capsys.readouterr().out
+    assert "best (trust-region and cma raced" in text and "the result certified" in text
+    t = formats.read("tuned", out)
+    assert t["cost_final"] <= t["cost_initial"]
+    assert certify_sampled("proposed", controller_from_json(t), paper_joint(), default_box()).ok
+
+
 def test_tune_cli_method_nelder_mead_restores_and_certifies(tmp_path, capsys):
     """``fricjax tune --method nelder-mead``: Table II's start (outside the certified set) is
     restored as the trust region restores it, the written gains pass the sampled certificate
@@ -262,7 +283,7 @@ def test_tune_cli_method_nelder_mead_restores_and_certifies(tmp_path, capsys):
     err = capsys.readouterr().err
     assert "--resume" in err and "--budget" in err and "Traceback" not in err
     assert main(["tune", "--method", "best", "--budget", "5", "--out", str(out)]) == 2
-    assert main(["tune", "--seconds", "5", "--out", str(out)]) == 2
+    assert main(["tune", "--method", "trust-region", "--seconds", "5", "--out", str(out)]) == 2
     assert main(["tune", "--method", "best", "--resume", "--out", str(out)]) == 2
     err = capsys.readouterr().err
     assert err.count("--method best") >= 2 and "--seconds" in err and "Traceback" not in err
@@ -272,14 +293,15 @@ def test_tune_cli_method_nelder_mead_restores_and_certifies(tmp_path, capsys):
 
 
 def test_best_is_certified_and_no_worse_than_the_trust_region_alone(problem):
-    """method="best" (the trust region, then CMA-ES from its result, one time budget): its
-    result passes the certificate, its cost is what the objective measures there, and it is no
-    higher than the trust region's own result on the same problem (phase 2 measures that point
-    first)."""
-    pytest.importorskip("cma")
+    """method="best" (the trust region and CMA-ES race from the same certified start, one time
+    budget): its result passes the certificate, its cost is what the objective measures there,
+    and it is no higher than the trust region's own result on the same problem (the trust
+    region converges within its share here, on the same path as alone, and the better of the
+    two wins); each search's entries are labelled."""
     alone = tune(problem)
     res = tune(problem, "best", seconds=8.0, popsize=6)
-    assert res.method == "best (trust-region, then cma)"
+    assert res.method.startswith("best (trust-region and cma raced")
+    assert {h["phase"] for h in res.history} == {"trust-region", "cma"}
     assert kp_certificate([res.gains])[0][0]
     assert _measured_cost(problem, res.x) == pytest.approx(res.cost_final, rel=1e-12)
     assert res.cost_final <= alone.cost_final * (1 + 1e-12)
@@ -346,3 +368,41 @@ def test_zero_nonneg_field_gets_an_abs_coordinate_that_stays_nonnegative():
 
     gp = table2_proposed(JOINT)._replace(l=jnp.zeros(7))
     assert layout(gp, ["l"]).params == (Param("l", "linear"),)
+
+
+def test_race_turns_go_to_the_search_still_improving():
+    """method="best"'s turns (fricjax.tune.portfolio._Race) with a fake clock, two searches in
+    threads: each turn costs its search 1 s; "flat" stops improving after 3 s, "steady" halves
+    its cost every turn. Equal shares until both are judged (a sixth of the budget: 5 s), then
+    the flat one cedes every turn; the two clocks add up to the budget and the race then stops
+    both (the fake clock makes this exact)."""
+    import threading
+
+    from fricjax.tune.portfolio import _Race
+
+    now = [0.0]
+    race = _Race(["flat", "steady"], 30.0, lambda: now[0], 1 / 3, 0.25)
+
+    def search(name, cost_at):
+        def body():
+            race.enter(name)
+            k = 0
+            while True:
+                now[0] += 1.0  # this turn's work (one search runs at a time)
+                k += 1
+                race.report(name, cost_at(k))
+                if race.hand_over(name):
+                    break
+            race.leave(name)
+
+        return threading.Thread(target=body, daemon=True)
+
+    threads = [search("flat", lambda k: 1.0 / min(k, 3)), search("steady", lambda k: 0.5**k)]
+    for th in threads:
+        th.start()
+    for th in threads:
+        th.join(10)
+    assert not any(th.is_alive() for th in threads)
+    assert sum(race.used.values()) == pytest.approx(30.0)
+    assert race.used == {"flat": 5.0, "steady": 25.0}  # flat judged at 5 s, then cedes
+    assert race.rate("flat") == 0.0 and race.rate("steady") > 0

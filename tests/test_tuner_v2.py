@@ -180,6 +180,7 @@ def test_cli_tunes_several_joints(tmp_path, capsys):
     # the continuous LMI: on this three-node model no (k_p, k_d) stabilizes every frozen
     # sampled node at once (the sampled certificate refuses it, naming that constraint)
     argv = ["tune", *paths, "--out", str(out), "--duration", "1.0", "--steps", "1"]
+    argv += ["--method", "trust-region"]
     rc = main([*argv, "--no-progress", "--certificate", "continuous"])
     assert rc == 0, capsys.readouterr().err
     for n in ("a", "b"):

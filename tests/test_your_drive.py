@@ -185,6 +185,7 @@ def test_emps_chain_from_the_cli(tmp_path, capsys):
         assert verify_sampled(str(ctrl))["ok"]  # the certificate, with numpy alone
         tuned[kind] = tmp_path / f"tuned-{kind}.json"
         argv = ["tune", str(params), "--start", str(ctrl), "--out", str(tuned[kind])]
+        argv += ["--method", "trust-region"]  # lean: two iterations
         argv += ["--plants", "2"]  # robust over what was identified (lean: 2 plants)
         assert main([*argv, "--steps", "2", "--duration", "3", "--no-progress"]) == 0
         out = capsys.readouterr().out

@@ -7,17 +7,18 @@ problem = build_problem(joint, plants=4, certificate="sampled")
 result = tune(problem)                           # certified Gauss-Newton trust region
 result = tune(problem, method="nelder-mead", budget=300)
 result = tune(problem, method="cma", budget=300, certificate=None)
-result = tune(problem, method="best", seconds=120)  # trust region, then CMA-ES from its result
+result = tune(problem, method="best", seconds=120)  # trust region and CMA-ES race
 ```
 
 Every method minimizes the cost of :mod:`fricjax.tune.cost` on the problem's training plants
 (:mod:`fricjax.tune.plants`); ``"trust-region"`` is :func:`fricjax.tune.tuner.run_batch` (every
 accepted iterate certified), ``"nelder-mead"`` and ``"cma"`` are
-:mod:`fricjax.tune.derivative_free` (the result certified; CMA-ES needs the ``cma`` package, the
-``bench`` extra); ``"best"`` is :mod:`fricjax.tune.portfolio` (the trust region, then CMA-ES
-from its result, in one wall-time budget ``seconds``: the lowest certified cost of the methods
-over seeds, docs/tune.md). A :class:`fricjax.tune.derivative_free.ScaleProblem` (the fair
-comparison's log-scales of gain fields) takes the derivative-free methods only.
+:mod:`fricjax.tune.derivative_free` (the result certified; CMA-ES by the ``cma`` package);
+``"best"`` is :mod:`fricjax.tune.portfolio` (the trust region and CMA-ES race from
+the same certified start in one wall-time budget ``seconds``, the time going to the one still
+improving: the lowest certified cost of the methods over seeds, docs/tune.md). A
+:class:`fricjax.tune.derivative_free.ScaleProblem` (the fair comparison's log-scales of gain fields)
+takes the derivative-free methods only.
 """
 
 from __future__ import annotations
@@ -69,14 +70,13 @@ def tune(
     and takes :func:`fricjax.tune.tuner.run_batch`'s keywords (``checkpoint``, ``resume``,
     ``stop``, ...) in ``search``. ``step`` [-]: Nelder-Mead's initial simplex step in the
     problem's coordinates, ``sigma0`` [-] and ``popsize``: CMA-ES's, ``seed`` its random seed.
-    ``seconds`` [s]: ``method="best"``'s wall-time budget (default :data:`BEST_SECONDS`; its
-    CMA-ES phase takes ``sigma0`` (default 0.1 there, 0.3 for ``"cma"``), ``popsize`` and
-    ``seed``). Returns the :class:`TuneResult` of a one-joint problem, one per joint of a
-    problem over several.
+    ``seconds`` [s]: ``method="best"``'s wall-time budget (default :data:`BEST_SECONDS`; its CMA-ES
+    takes ``sigma0`` (default 0.3), ``popsize`` and ``seed``). Returns the :class:`TuneResult` of a
+    one-joint problem, one per joint of a problem over several.
     """
     if method not in METHODS:
         raise SpecError(message("method", f"one of {METHODS}", method, "e.g. 'nelder-mead'"))
-    if sigma0 is None and method != "best":
+    if sigma0 is None:
         sigma0 = 0.3
     if seconds is not None and method != "best":
         raise SpecError(
@@ -140,8 +140,7 @@ def _tune_best(problem, budget, seconds, sigma0, popsize, seed, progress, search
     seconds = BEST_SECONDS if seconds is None else float(seconds)
     if not (seconds > 0 and math.isfinite(seconds)):
         raise SpecError(message("seconds", "a time budget > 0 [s]", seconds, "e.g. 120"))
-    sigma = 0.1 if sigma0 is None else sigma0  # a smaller step: it starts from a converged point
-    return run_best(problem, seconds, sigma0=sigma, popsize=popsize, seed=seed, progress=progress)
+    return run_best(problem, seconds, sigma0=sigma0, popsize=popsize, seed=seed, progress=progress)
 
 
 def _no_search_keywords(search: dict, method: str) -> None:
@@ -158,18 +157,24 @@ def _no_search_keywords(search: dict, method: str) -> None:
 
 def _tune_task(problem: Problem, t: int, method, budget, step, sigma0, popsize, seed, progress):
     """One task of a :class:`Problem` by a derivative-free method, from its starts moved into
-    the certified set (:func:`_certified_starts`)."""
+    the certified set (:func:`task_starts`)."""
+    starts = task_starts(problem, t, popsize_of(method, popsize, problem))
+    return run_task(problem, t, method, starts, budget=budget, step=step, sigma0=sigma0,
+                    popsize=popsize, seed=seed, progress=progress)  # fmt: skip
+
+
+def task_starts(problem: Problem, t: int, rows: int) -> np.ndarray:
+    """The starts ``(S, P)`` of task ``t`` moved into the certified set
+    (:func:`_certified_starts`, the cheapest restored point measured in batches of ``rows``)."""
     templates = list(problem.templates) or [problem.start]
     tasks = np.zeros(len(problem.x_starts), int) if problem.tasks is None else problem.tasks
     certs = problem.certifier
-    starts = _certified_starts(
+    return _certified_starts(
         problem.x_starts[tasks == t],
         certs[t] if isinstance(certs, list | tuple) else certs,
         lambda x: concrete_gains(templates[t], problem.layout, x),
-        lambda X: best_of(problem.objective, X, t, popsize_of(method, popsize, problem)),
+        lambda X: best_of(problem.objective, X, t, rows),
     )
-    return run_task(problem, t, method, starts, budget=budget, step=step, sigma0=sigma0,
-                    popsize=popsize, seed=seed, progress=progress)  # fmt: skip
 
 
 def _certified_starts(x_starts, cert, gains_of, pick=None):

@@ -117,6 +117,8 @@ class _Run:
             if ok and (self.best is None or c < self.best[0]):
                 if self._certified(X[i]):
                     self.best = (c, np.array(X[i], float), rms, extra, self.start)
+                    if hasattr(self.progress, "set_postfix"):  # as the trust region reports it
+                        self.progress.set_postfix(cost=f"{c:.6g}")
                 else:
                     seen = DIVERGED_COST
             self.history.append(
@@ -174,7 +176,7 @@ def _cma(run: _Run, x_starts, sigma0, popsize, seed):
                 "method",
                 "the cma package for method='cma'",
                 "not installed",
-                "pip install 'fricjax[bench]' (or pip install cma)",
+                "pip install cma (a dependency of fricjax)",
             )
         ) from err
     per = run.budget // len(x_starts)

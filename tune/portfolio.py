@@ -1,37 +1,51 @@
-"""``method="best"`` of :func:`fricjax.tune.tune`: the certified trust region, then CMA-ES from
-its result, under one wall-time budget.
+"""``method="best"`` of :func:`fricjax.tune.tune`: the certified trust region and CMA-ES race
+from the same certified start under one wall-time budget, the time going to the one still
+improving.
 
-Why both (``benchmarks/bench_tune.py``, docs/tune.md): over seeds, the Gauss-Newton trust region
-descends fastest from the start and is the strongest on the robust (CVaR) problem, but it stalls
-where the objective is flat at the scale of an encoder count, while CMA-ES keeps improving there
-(the nominal problem). So the budget ``seconds`` is spent in two phases on the same cost, plants
-and certificate:
+Why (``benchmarks/bench_tune.py``, docs/tune.md): which method is strongest depends on the
+problem and on how many forward passes the budget buys. The Gauss-Newton trust region descends
+fastest when its iterations are cheap against the budget, but it stalls where the objective is
+flat at the scale of an encoder count; CMA-ES keeps improving there, and with few forward
+passes (many plants, a loaded machine) it gets further than a handful of trust-region
+iterations. Neither is known in advance, so both run:
 
-1. the trust region (:func:`fricjax.tune.tuner.run_batch`, every accepted iterate certified)
-   until it converges or ``split x seconds`` have passed;
-2. per task, CMA-ES (:mod:`fricjax.tune.derivative_free`, the extreme barrier of the
-   certificate) from the trust region's result with step ``sigma0`` for the rest of the budget;
-   its first evaluation is that result itself, so the answer is never worse than phase 1's.
+1. the problem's starts are moved into the certified set once (the certificate's ``restore``,
+   the cheapest restored point: :func:`fricjax.tune.api.task_starts`);
+2. the trust region (:func:`fricjax.tune.tuner.run_batch`, every task in one batch, every
+   accepted iterate certified) and CMA-ES (:func:`fricjax.tune.derivative_free.run_task` with
+   step ``sigma0``, the certificate's extreme barrier, the tasks in turn, each an even share of
+   its time) run in two threads that take turns: one runs at a time, each hands over after
+   every iteration / generation, and each search's clock counts its own turns only. The next
+   turn goes to the search with the smaller clock, unless its best cost falls less than
+   ``ratio`` times as fast as the other's (the rate ``ln(c(u - w u) / c(u)) / (w u)`` over the
+   last ``w = window`` share of its clock ``u``, judged once it has run ``window x seconds /
+   2``): a search that has stalled, or crawls, cedes its time to one still improving. A search
+   that ends (the trust region converged, CMA-ES's own stop) cedes the rest;
+3. the race ends when the two clocks add up to ``seconds``; per task the lower certified cost
+   wins.
 
-Without the ``cma`` package phase 2 is Nelder-Mead (initial simplex steps ``step``). The
-result is phase 2's best certified point, with phase 1's start as its initial cost and both
-phases' counts; ``method`` names both, ``stopped`` says why each phase ended.
+Without the ``cma`` package CMA-ES is Nelder-Mead (initial simplex steps ``step``). The result
+has the certified start's cost as its initial cost and both searches' counts; ``history`` labels
+each entry's ``phase``, ``stopped`` says why each search ended.
 """
 
 from __future__ import annotations
 
 import math
+import threading
 import time
 
+import numpy as np
 from fricjax.tune.derivative_free import popsize_of, run_task
 from fricjax.tune.result import TuneResult
 from fricjax.tune.tuner import Problem, run_batch
 
-#: Evaluations phase 2 may spend at most (the time budget ends it first).
+#: Evaluations CMA-ES may spend at most (the time budget ends it first).
 _MAX_EVALS = 10**6
+_TR = "trust-region"
 
 
-def _polisher() -> str:
+def _rival() -> str:
     try:
         import cma  # noqa: F401
     except ImportError:
@@ -39,56 +53,199 @@ def _polisher() -> str:
     return "cma"
 
 
+class _Race:
+    """The turns of the racing searches (module docstring, step 2): one runs at a time; a
+    search hands over at its stop check and gets its next turn when :meth:`_next` names it."""
+
+    def __init__(self, names, seconds: float, clock, window: float, ratio: float):
+        self.seconds, self.clock, self.window, self.ratio = seconds, clock, window, ratio
+        self.cv = threading.Condition()
+        self.used = dict.fromkeys(names, 0.0)  # each search's own clock [s]
+        self.trace = {n: [] for n in names}  # (its clock [s], its lower cost) at each fall
+        self.alive, self.turn, self.t_in = set(names), names[0], clock()
+
+    def over(self) -> bool:
+        return sum(self.used.values()) >= self.seconds
+
+    def left(self) -> float:
+        return self.seconds - sum(self.used.values())
+
+    def enter(self, name) -> None:
+        with self.cv:
+            self.cv.wait_for(lambda: self.turn == name)
+            self.t_in = self.clock()
+
+    def new_task(self, name) -> float:
+        """``name`` begins another task (its own costs); returns its clock [s]."""
+        self.trace[name] = []
+        return self.used[name]
+
+    def report(self, name, cost: float) -> None:
+        """``name``'s best cost so far (its progress reports it)."""
+        tr = self.trace[name]
+        if not tr or cost < tr[-1][1]:
+            tr.append((self.used[name] + self.clock() - self.t_in, cost))
+
+    def rate(self, name) -> float | None:
+        """How fast ``name``'s best cost falls: ``ln(c(u - w u) / c(u)) / (w u)`` [1/s] over the
+        last ``w = window`` share of its clock ``u``; None (not judged yet) before it has run
+        ``window x seconds / 2`` or when its first cost came within that share."""
+        u, tr = self.used[name], self.trace[name]
+        then = [c for t, c in tr if t <= (1 - self.window) * u]
+        if u < self.window * self.seconds / 2 or not then or not tr[-1][1] > 0:
+            return None
+        return math.log(then[-1] / tr[-1][1]) / (self.window * u)
+
+    def hand_over(self, name) -> bool:
+        """Charge ``name``'s turn, give the next one, wait for ``name``'s; True: time is up."""
+        with self.cv:
+            self.used[name] += self.clock() - self.t_in
+            if not self.over():
+                self.turn = self._next()
+                self.cv.notify_all()
+                self.cv.wait_for(lambda: self.turn == name)
+            self.t_in = self.clock()
+            return self.over()
+
+    def leave(self, name) -> None:
+        with self.cv:
+            self.used[name] += self.clock() - self.t_in
+            self.alive.discard(name)
+            self.turn = self._next() if self.alive else None
+            self.t_in = self.clock()
+            self.cv.notify_all()
+
+    def _next(self):
+        """The search with the smaller clock, unless its cost falls less than ``ratio`` times
+        as fast as the other's (it cedes the turn)."""
+        order = sorted(self.alive, key=lambda n: self.used[n])
+        if len(order) == 2:
+            mine, other = self.rate(order[0]), self.rate(order[1])
+            if mine is not None and other is not None and mine < self.ratio * other:
+                return order[1]
+        return order[0]
+
+
+class _Reporter:
+    """The progress a search reports to: its best cost to the race, everything to the user's
+    progress bar (if any)."""
+
+    def __init__(self, race: _Race, name: str, progress):
+        self.race, self.name, self.progress = race, name, progress
+
+    def update(self, n=1):
+        if self.progress is not None:
+            self.progress.update(n)
+
+    def set_postfix(self, **kw):
+        if "cost" in kw:
+            self.race.report(self.name, float(kw["cost"]))
+        if self.progress is not None:
+            self.progress.set_postfix(**kw)
+
+
 def run_best(
     problem: Problem,
     seconds: float,
     *,
-    split: float = 0.5,
-    sigma0: float = 0.1,
+    sigma0: float = 0.3,
     step: float = 0.25,
+    window: float = 1 / 3,
+    ratio: float = 0.25,
     popsize: int | None = None,
     seed: int = 0,
     clock=time.perf_counter,
     progress=None,
 ) -> list[TuneResult]:
-    """The two phases of the module docstring on ``problem`` within ``seconds`` [s] of
-    ``clock()`` (a function returning seconds; the benchmark passes its own clock); one
-    :class:`TuneResult` per task. ``split`` in (0, 1]: phase 1's share of the budget at most."""
-    t0 = clock()
-    left = lambda: seconds - (clock() - t0)  # noqa: E731
-    first = run_batch(problem, progress=progress, stop=lambda: clock() - t0 > split * seconds)
-    method = _polisher()
-    out = []
-    for t, res in enumerate(first):
-        if left() <= 0:
-            out.append(res._replace(method=f"best (trust-region; no time left for {method})"))
-            continue
-        pad = popsize_of("cma", popsize, problem) if method == "cma" else None
-        # the tasks still to polish share what is left equally
-        deadline = clock() + left() / (len(first) - t)
-        polished = run_task(problem, t, method, res.x[None], budget=_MAX_EVALS, step=step,
-                            sigma0=sigma0, popsize=pad, seed=seed, progress=progress,
-                            stop=lambda d=deadline: clock() >= d)  # fmt: skip
-        out.append(_joined(res, polished, method))
-    return out
+    """The race of the module docstring on ``problem`` within ``seconds`` [s] of ``clock()``
+    (a function returning seconds; the benchmark passes its own clock); one
+    :class:`TuneResult` per task. ``sigma0`` [-]: CMA-ES's step in the problem's coordinates;
+    ``window`` in (0, 1): the share of a search's clock its rate is measured over; ``ratio``:
+    the rate under which a search cedes its turn, relative to the other's."""
+    from fricjax.tune.api import task_starts
+
+    rival = _rival()
+    pad = popsize_of("cma", popsize, problem) if rival == "cma" else None
+    n = len(problem.templates) or 1
+    tasks = np.zeros(len(problem.x_starts), int) if problem.tasks is None else problem.tasks
+    X = np.array(problem.x_starts, float)
+    for t in range(n):
+        X[tasks == t] = task_starts(problem, t, pad or 1)
+    restored = problem._replace(x_starts=X)
+    race = _Race([_TR, rival], seconds, clock, window, ratio)
+    out: dict = {}
+
+    def trust_region():
+        out[_TR] = run_batch(restored, progress=_Reporter(race, _TR, progress),
+                             stop=lambda: race.hand_over(_TR))  # fmt: skip
+
+    def derivative_free():
+        res = []
+        for t in range(n):
+            u0 = race.new_task(rival)
+
+            def stop(t=t, u0=u0):  # the race's end, or this task's even share of CMA's time
+                if race.hand_over(rival):
+                    return True
+                ahead = race.left() / (2 if _TR in race.alive else 1)  # CMA's time to come
+                mine = race.used[rival] - u0
+                return t < n - 1 and mine >= (mine + ahead) / (n - t)
+
+            res.append(run_task(restored, t, rival, X[tasks == t], budget=_MAX_EVALS, step=step,
+                                sigma0=sigma0, popsize=pad, seed=seed,
+                                progress=_Reporter(race, rival, progress), stop=stop))  # fmt: skip
+        out[rival] = res
+
+    errors = []
+    threads = [threading.Thread(target=_raced(race, name, fn, errors), daemon=True)
+               for name, fn in ((_TR, trust_region), (rival, derivative_free))]  # fmt: skip
+    for th in threads:
+        th.start()
+    for th in threads:
+        while th.is_alive():  # a timed join: Ctrl-C reaches the main thread
+            th.join(0.2)
+    if errors:
+        raise errors[0]
+    clocks = {name: f"{u:.1f} s" for name, u in race.used.items()}
+    return [_joined([(_TR, out[_TR][t]), (rival, out[rival][t])], rival, clocks)
+            for t in range(n)]  # fmt: skip
 
 
-def _joined(first: TuneResult, second: TuneResult, method: str) -> TuneResult:
-    """Phase 2's result with phase 1's start and both phases' counts."""
-    better = second.cost_final < first.cost_final or not math.isfinite(first.cost_final)
-    best = second if better else first
+def _raced(race: _Race, name: str, fn, errors: list):
+    """``fn`` run in its turns by ``race``; an exception is kept for the caller and ends the
+    search (the other one goes on, then the caller raises)."""
+
+    def body():
+        race.enter(name)
+        try:
+            fn()
+        except BaseException as err:  # noqa: BLE001 - re-raised in the caller's thread
+            errors.append(err)
+        finally:
+            race.leave(name)
+
+    return body
+
+
+def _best(results) -> TuneResult:
+    """The result of the lowest finite cost (the first on ties)."""
+    finite = [r for r in results if math.isfinite(r.cost_final)] or list(results)
+    return min(finite, key=lambda r: r.cost_final)
+
+
+def _joined(parts, rival: str, clocks: dict) -> TuneResult:
+    """One task's result over the racing searches ``[(name, TuneResult)]``: the better one,
+    with the first's start, both searches' counts and histories, and their ``clocks``."""
+    first, best = parts[0][1], _best([r for _, r in parts])
     return best._replace(
         rms_initial=first.rms_initial,
         cost_initial=first.cost_initial,
-        history=[
-            *({"phase": "trust-region", **h} for h in first.history),
-            *({"phase": method, **h} for h in second.history),
-        ],
-        n_sims=first.n_sims + second.n_sims,
-        n_lmi=first.n_lmi + second.n_lmi,
-        stopped=f"trust region: {first.stopped}; {method}: {second.stopped}",
+        history=[{"phase": name, **h} for name, r in parts for h in r.history],
+        n_sims=sum(r.n_sims for _, r in parts),
+        n_lmi=sum(r.n_lmi for _, r in parts),
+        stopped="; ".join(f"{name}: {r.stopped} ({clocks[name]} of the race)" for name, r in parts),
         best_start=first.best_start,
-        n_model_runs=first.n_model_runs,
-        seconds=first.seconds + second.seconds,
-        method=f"best (trust-region, then {method})",
+        n_model_runs=sum(r.n_model_runs for _, r in parts),
+        seconds=sum(r.seconds for _, r in parts),
+        method=f"best (trust-region and {rival} raced, {best.method} won)",
     )

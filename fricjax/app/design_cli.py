@@ -78,9 +78,11 @@ def register(subparsers) -> None:
     p.add_argument(
         "--method",
         choices=METHODS,
-        default="trust-region",
-        help="tuning method of fricjax.tune.tune (default trust-region; nelder-mead "
-        "and cma run 150 evaluations per kind instead of the budget)",
+        default=dc.Settings().method,
+        help="tuning method of fricjax.tune.tune (default best: the trust region and CMA-ES "
+        "race in each kind's share of --budget, the lower certified cost wins; "
+        "trust-region stops at that share too; nelder-mead and cma run 150 evaluations per "
+        "kind instead of the budget)",
     )
     p.add_argument(
         "--plants",

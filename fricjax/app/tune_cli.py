@@ -155,12 +155,14 @@ def _add_search_args(p) -> None:
     p.add_argument(
         "--method",
         choices=METHODS,
-        default="trust-region",
-        help="search (fricjax.tune.tune, the same cost, plants and certificate): trust-region "
-        "(default: the certified Gauss-Newton trust region, every accepted iterate certified), "
-        "nelder-mead or cma (derivative-free, the result certified; cma needs the cma package, "
-        "pip install 'fricjax[bench]'), best (the trust region, then CMA-ES from its result, "
-        "in --seconds; docs/tune.md)",
+        default="best",
+        help="search (fricjax.tune.tune, the same cost, plants and certificate): best "
+        "(default: the trust region and CMA-ES race from the same certified start in "
+        "--seconds, the time going to the one still improving, the lower certified cost "
+        "wins; docs/tune.md; --steps, --radius, --candidates bound its trust region), "
+        "trust-region (the certified Gauss-Newton trust "
+        "region alone, every accepted iterate certified, with --checkpoint / --resume), "
+        "nelder-mead or cma (derivative-free alone, the result certified)",
     )
     p.add_argument(
         "--seconds",
