@@ -6,6 +6,7 @@ comparison's tuner on a toy evaluator. Short trajectories, small budgets."""
 
 import math
 import sys
+import time
 
 import jax.numpy as jnp
 import numpy as np
@@ -372,16 +373,17 @@ def test_zero_nonneg_field_gets_an_abs_coordinate_that_stays_nonnegative():
 
 def test_race_turns_go_to_the_search_still_improving():
     """method="best"'s turns (fricjax.tune.portfolio._Race) with a fake clock, two searches in
-    threads: each turn costs its search 1 s; "flat" stops improving after 3 s, "steady" halves
-    its cost every turn. Equal shares until both are judged (a sixth of the budget: 5 s), then
-    the flat one cedes every turn; the two clocks add up to the budget and the race then stops
-    both (the fake clock makes this exact)."""
+    threads: each turn costs its search 1 s; "flat" falls fast to 1/3 in 3 s and stops there,
+    "steady" falls by 10 % a turn (0.59 at 5 s: behind, but projected to 0.02 at the end).
+    Equal shares until both are judged (a sixth of the budget: 5 s), then the flat one cedes
+    every turn; the two clocks add up to the budget and the race then stops both (the fake
+    clock makes this exact)."""
     import threading
 
     from fricjax.tune.portfolio import _Race
 
     now = [0.0]
-    race = _Race(["flat", "steady"], 30.0, lambda: now[0], 1 / 3, 0.25)
+    race = _Race(["flat", "steady"], 30.0, lambda: now[0], 1 / 3)
 
     def search(name, cost_at):
         def body():
@@ -397,7 +399,7 @@ def test_race_turns_go_to_the_search_still_improving():
 
         return threading.Thread(target=body, daemon=True)
 
-    threads = [search("flat", lambda k: 1.0 / min(k, 3)), search("steady", lambda k: 0.5**k)]
+    threads = [search("flat", lambda k: 1.0 / min(k, 3)), search("steady", lambda k: 0.9**k)]
     for th in threads:
         th.start()
     for th in threads:
@@ -406,3 +408,29 @@ def test_race_turns_go_to_the_search_still_improving():
     assert sum(race.used.values()) == pytest.approx(30.0)
     assert race.used == {"flat": 5.0, "steady": 25.0}  # flat judged at 5 s, then cedes
     assert race.rate("flat") == 0.0 and race.rate("steady") > 0
+
+
+def test_race_ends_when_a_search_fails():
+    """A search that raises ends the race: the other stops at its next hand-over (no search
+    goes on in the background) and run_best's caller gets the error."""
+    import threading
+
+    from fricjax.tune.portfolio import _Race, _raced
+
+    race, errors, turns = _Race(["bad", "good"], 1e9, time.perf_counter, 1 / 3), [], []
+
+    def bad():
+        raise ValueError("bad search")
+
+    def good():
+        while not race.hand_over("good"):
+            turns.append(1)
+
+    threads = [threading.Thread(target=_raced(race, n, f, errors)) for n, f in
+               (("bad", bad), ("good", good))]  # fmt: skip
+    for th in threads:
+        th.start()
+    for th in threads:
+        th.join(10)
+    assert not any(th.is_alive() for th in threads)
+    assert [str(e) for e in errors] == ["bad search"] and turns == []

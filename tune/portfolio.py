@@ -1,6 +1,6 @@
 """``method="best"`` of :func:`fricjax.tune.tune`: the certified trust region and CMA-ES race
-from the same certified start under one wall-time budget, the time going to the one still
-improving.
+from the same certified start under one wall-time budget, the time going to the one projected
+to end lower.
 
 Why (``benchmarks/bench_tune.py``, docs/tune.md): which method is strongest depends on the
 problem and on how many forward passes the budget buys. The Gauss-Newton trust region descends
@@ -15,12 +15,14 @@ iterations. Neither is known in advance, so both run:
    accepted iterate certified) and CMA-ES (:func:`fricjax.tune.derivative_free.run_task` with
    step ``sigma0``, the certificate's extreme barrier, the tasks in turn, each an even share of
    its time) run in two threads that take turns: one runs at a time, each hands over after
-   every iteration / generation, and each search's clock counts its own turns only. The next
-   turn goes to the search with the smaller clock, unless its best cost falls less than
-   ``ratio`` times as fast as the other's (the rate ``ln(c(u - w u) / c(u)) / (w u)`` over the
-   last ``w = window`` share of its clock ``u``, judged once it has run ``window x seconds /
-   2``): a search that has stalled, or crawls, cedes its time to one still improving. A search
-   that ends (the trust region converged, CMA-ES's own stop) cedes the rest;
+   every iteration / generation, and each search's clock counts its own turns only. Until
+   both are judged (each has run ``window x seconds / 2``), the next turn goes to the search
+   with the smaller clock; then to the one whose best cost, carried to the end of the race at
+   its recent rate, is lower: ``c exp(-r R)``, ``r = ln(c(u - w u) / c(u)) / (w u)`` over the
+   last ``w = window`` share of its clock ``u``, ``R`` the race's time left. So a search that
+   lags and does not catch up (stalled, or crawling) cedes its time to the other, and one that
+   falls fast enough to overtake gets it back. A search that ends (the trust region converged,
+   CMA-ES's own stop) cedes the rest;
 3. the race ends when the two clocks add up to ``seconds``; per task the lower certified cost
    wins.
 
@@ -57,12 +59,16 @@ class _Race:
     """The turns of the racing searches (module docstring, step 2): one runs at a time; a
     search hands over at its stop check and gets its next turn when :meth:`_next` names it."""
 
-    def __init__(self, names, seconds: float, clock, window: float, ratio: float):
-        self.seconds, self.clock, self.window, self.ratio = seconds, clock, window, ratio
+    def __init__(self, names, seconds: float, clock, window: float):
+        self.seconds, self.clock, self.window = seconds, clock, window
         self.cv = threading.Condition()
         self.used = dict.fromkeys(names, 0.0)  # each search's own clock [s]
         self.trace = {n: [] for n in names}  # (its clock [s], its lower cost) at each fall
         self.alive, self.turn, self.t_in = set(names), names[0], clock()
+
+    def abort(self) -> None:
+        """End the race: every search stops at its next hand-over."""
+        self.seconds = -math.inf
 
     def over(self) -> bool:
         return sum(self.used.values()) >= self.seconds
@@ -115,13 +121,19 @@ class _Race:
             self.t_in = self.clock()
             self.cv.notify_all()
 
+    def projected(self, name) -> float | None:
+        """``name``'s best cost carried to the end of the race at its rate: ``c exp(-r R)``,
+        ``R`` the race's time left [s]; None while it is not judged."""
+        r = self.rate(name)
+        return None if r is None else self.trace[name][-1][1] * math.exp(-r * max(self.left(), 0))
+
     def _next(self):
-        """The search with the smaller clock, unless its cost falls less than ``ratio`` times
-        as fast as the other's (it cedes the turn)."""
+        """The search of the lower projected cost once both are judged, else (or on a tie) the
+        one with the smaller clock."""
         order = sorted(self.alive, key=lambda n: self.used[n])
         if len(order) == 2:
-            mine, other = self.rate(order[0]), self.rate(order[1])
-            if mine is not None and other is not None and mine < self.ratio * other:
+            mine, other = self.projected(order[0]), self.projected(order[1])
+            if mine is not None and other is not None and other < mine:
                 return order[1]
         return order[0]
 
@@ -151,7 +163,6 @@ def run_best(
     sigma0: float = 0.3,
     step: float = 0.25,
     window: float = 1 / 3,
-    ratio: float = 0.25,
     popsize: int | None = None,
     seed: int = 0,
     clock=time.perf_counter,
@@ -160,8 +171,7 @@ def run_best(
     """The race of the module docstring on ``problem`` within ``seconds`` [s] of ``clock()``
     (a function returning seconds; the benchmark passes its own clock); one
     :class:`TuneResult` per task. ``sigma0`` [-]: CMA-ES's step in the problem's coordinates;
-    ``window`` in (0, 1): the share of a search's clock its rate is measured over; ``ratio``:
-    the rate under which a search cedes its turn, relative to the other's."""
+    ``window`` in (0, 1): the share of a search's clock its rate is measured over."""
     from fricjax.tune.api import task_starts
 
     rival = _rival()
@@ -172,7 +182,7 @@ def run_best(
     for t in range(n):
         X[tasks == t] = task_starts(problem, t, pad or 1)
     restored = problem._replace(x_starts=X)
-    race = _Race([_TR, rival], seconds, clock, window, ratio)
+    race = _Race([_TR, rival], seconds, clock, window)
     out: dict = {}
 
     def trust_region():
@@ -201,9 +211,13 @@ def run_best(
                for name, fn in ((_TR, trust_region), (rival, derivative_free))]  # fmt: skip
     for th in threads:
         th.start()
-    for th in threads:
-        while th.is_alive():  # a timed join: Ctrl-C reaches the main thread
-            th.join(0.2)
+    try:
+        for th in threads:
+            while th.is_alive():  # a timed join: Ctrl-C reaches the main thread
+                th.join(0.2)
+    except BaseException:
+        race.abort()  # no search goes on in the background
+        raise
     if errors:
         raise errors[0]
     clocks = {name: f"{u:.1f} s" for name, u in race.used.items()}
@@ -213,7 +227,7 @@ def run_best(
 
 def _raced(race: _Race, name: str, fn, errors: list):
     """``fn`` run in its turns by ``race``; an exception is kept for the caller and ends the
-    search (the other one goes on, then the caller raises)."""
+    race (the other search stops at its next hand-over, then the caller raises)."""
 
     def body():
         race.enter(name)
@@ -221,6 +235,7 @@ def _raced(race: _Race, name: str, fn, errors: list):
             fn()
         except BaseException as err:  # noqa: BLE001 - re-raised in the caller's thread
             errors.append(err)
+            race.abort()  # the other search stops at its next hand-over
         finally:
             race.leave(name)
 
