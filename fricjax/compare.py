@@ -33,9 +33,10 @@ Procedure (the same for every controller, :func:`tune_entry`: :func:`fricjax.tun
   evaluations from the log-offsets ``seed_starts``, the paper reference, the nominal joint, noise
   key 0); every controller starts from its family's seed with its new parts at their natural
   values (feed-forward = the nominal model; ``theta = 1``). The shipped run's seeds are
-  ``fricjax/data/tuned_gains.json`` (:func:`load_seeds`; computed by an earlier version of this
-  stage, so today's :func:`seed_gains` gives other gains: pass ``seeds=load_seeds()`` to start
-  where the shipped run started).
+  ``fricjax/data/tuned_gains.json`` (:func:`load_seeds`), the shipped ``tuned_v2.json`` the run
+  from them: both what ``fricjax reproduce`` (full) recomputes with today's code (the same
+  gains on 2026-12-20, 2 CPU cores; seeds of an earlier version of this stage had led to other
+  gains, a stronger proposed controller among them).
 
 Scoring (:func:`score_heldout`, :func:`score_seeds`): the tuned gains on the nominal joint over
 several noise seeds (median, min, max), and on held-out joints of

@@ -62,14 +62,15 @@ def test_demo_results_fields(reproduced):
 
 
 #: The demo's 16-joint sweep (not a documented figure, printed by the demo) [rad]: sweep seed 0,
-#: spread over sweep seeds 0..3. The documented figures (Table II rows, the tuned rows, the
-#: held-out sweeps) are checked by test_reproduce_quick_recomputes_every_documented_figure.
+#: spread over sweep seeds 0..3 (benchmarks/figure_spreads.py, demo_sweep16.*). The documented
+#: figures (Table II rows, the tuned rows, the held-out sweeps) are checked by
+#: test_reproduce_quick_recomputes_every_documented_figure.
 HEADLINE = {
     "sweep_median": {
-        "pd": (2.36399e-4, 4.9e-6),
-        "dob": (9.41607e-5, 1.7e-6),
-        "proposed": (1.58575e-4, 3.4e-5),
-        "fuzzy_ff": (3.97320e-5, 8.2e-6),
+        "pd": (2.47099e-4, 2.9e-6),
+        "dob": (9.47380e-5, 2.7e-6),
+        "proposed": (2.05291e-4, 1.4e-5),
+        "fuzzy_ff": (4.09803e-5, 5.7e-6),
     },
 }
 
@@ -79,10 +80,10 @@ def _assert_headline_figures(saved):
         assert saved["sweep"]["rms_median"][name] == pytest.approx(value, abs=spread), name
     assert saved["dob_sweep"]["chosen_cutoff_hz"] == 20.0
     # the README's sentences: proposed beats PD 3.6x with Table II's gains, not the DOB; tuned
-    # by the same rules, the fuzzy feed-forward + DOB beats the strongest DOB 2.5x and the
+    # by the same rules, the fuzzy feed-forward + DOB beats the strongest DOB 2.4x and the
     # paper's controller loses to it
     r = saved["rms"]
     assert r["pd"] / r["proposed"] == pytest.approx(3.59, abs=0.05)
     assert r["dob"] < r["proposed"]
-    assert r["dob_tuned"] / r["fuzzy_ff_tuned"] == pytest.approx(2.46, abs=0.3)
+    assert r["dob_tuned"] / r["fuzzy_ff_tuned"] == pytest.approx(2.41, abs=0.3)
     assert r["dob_tuned"] < r["proposed_tuned"]

@@ -6,6 +6,7 @@ from pathlib import Path
 import pytest
 
 from fricjax.app import reproduce as rp
+from fricjax.metrics import Score
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -42,17 +43,19 @@ def test_render_writes_the_docs_styles():
 
 def test_every_documented_figure_is_computed_by_a_stage_and_states_its_spread():
     docs = rp.documented()
-    fake = {"rms": {k: 1.0 for k in ("pd", "dob", "proposed", "pd_no_coulomb", "pd_tuned",
-            "dob_tuned", "proposed_tuned", "fuzzy_ff_tuned", "proposed_synthesized",
-            "proposed_gradient_tuned")}, "dob_sweep": {"chosen_cutoff_hz": 20.0}}  # fmt: skip
+    tuned = [f"{k}{m}" for k in rp.HELDOUT_NAMES for m in ("_tuned", "_nominal_tuned")]
+    fake = {"rms": {k: 1.0 for k in ("pd", "dob", "proposed", "pd_no_coulomb",
+            "proposed_synthesized", "proposed_gradient_tuned", *tuned)},
+            "dob_sweep": {"chosen_cutoff_hz": 20.0}}  # fmt: skip
     c = {k: {"rms_median": 1.0, "rms_p95": 2.0, "chatter_over_bound": 0.1, "chatter_median": 1.0,
              "chatter_p95": 2.0}
-         for k in ("pd", "dob", "proposed", "fuzzy_ff", "synthesized")}  # fmt: skip
-    summary = {"controllers": c, "p_beats_dob": {"proposed": 0.1, "fuzzy_ff": 1.0}}
+         for k in (*rp.HELDOUT_NAMES, "synthesized")}  # fmt: skip
+    summary = {"controllers": c, "p_beats_dob": {k: 0.5 for k in rp.HELDOUT_NAMES if k != "dob"}}
     computed = {
         **rp.demo_figures(fake),
         **rp.heldout_values(summary),
         **rp.sweep1000_figures({"controllers": c}),
+        **rp.seeds_figures({k: Score(1.0, 1.0, False, 0.0) for k in ("pd", "dob", "proposed")}),
     }
     assert set(docs) == set(computed)
     for name, d in docs.items():

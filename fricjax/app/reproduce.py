@@ -15,9 +15,11 @@ interrupted run keeps what it finished):
    gradient-tuned proposed controller); ``--quick`` scores the shipped tuned gains, the full run
    retunes everything first (``demo --retune``: the fair comparison's Nelder-Mead tuning, the
    sampled synthesis, the gradient tuning; tens of minutes on 2 cores);
-2. ``heldout``: the v2 robust gains (shipped, or just retuned) on 64 held-out +-20 % joints
+2. ``seeds``: the fair comparison's seeds (Table II's gains tuned nominally, the starts of its
+   tuning: shipped ``tuned_gains.json``, or the ones just retuned) on the nominal joint;
+3. ``heldout``: the v2 robust gains (shipped, or just retuned) on 64 held-out +-20 % joints
    (sweep seed 0) - medians, 95th percentiles, P(beats the DOB), chatter over the bound;
-3. ``sweep1000``: the gradient-tuned and the synthesized proposed controllers on 1000 +-20 %
+4. ``sweep1000``: the gradient-tuned and the synthesized proposed controllers on 1000 +-20 %
    joints.
 
 Output: ``{"figures": [{"name", "value", "documented", "tolerance", "where", "ok"}], "quick",
@@ -40,10 +42,14 @@ from fricjax import sweep as sw
 from fricjax.app.cliargs import output_dir
 from fricjax.app.demo import run_demo
 from fricjax.app.tuning_demo import GRADIENT_TUNED_PATH
-from fricjax.compare import load_v2, score_heldout
+from fricjax.compare import load_seeds, load_v2, score_heldout
 from fricjax.controllers.serialize import controller_for, gains_from_dict
 from fricjax.design.synthesize import controller_from_json
 from fricjax.io import write_atomic, write_json_atomic
+from fricjax.metrics import score
+from fricjax.plant import paper_joint
+from fricjax.reference import paper_reference
+from fricjax.simulate import simulate
 
 #: The documented figures: ``{name: {"value", "tolerance", "spread", "quick", "where"}}``.
 DOCUMENTED_FILE = "figures.json"
@@ -56,6 +62,10 @@ def documented() -> dict:
 
 
 # -------------------------------------------------------------------------- what each stage gives
+
+
+#: The fair comparison's controllers scored on the held-out joints (robust-tuned gains).
+HELDOUT_NAMES = ("pd", "dob", "proposed", "fuzzy_ff", "fuzzy_ff_adaptive")
 
 
 def demo_figures(r: dict) -> dict:
@@ -72,6 +82,8 @@ def demo_figures(r: dict) -> dict:
         "v2.dob.rms": rms["dob_tuned"],
         "v2.proposed.rms": rms["proposed_tuned"],
         "v2.fuzzy_ff.rms": rms["fuzzy_ff_tuned"],
+        "v2.fuzzy_ff_adaptive.rms": rms["fuzzy_ff_adaptive_tuned"],
+        **{f"v2.{k}.nominal_rms": rms[f"{k}_nominal_tuned"] for k in HELDOUT_NAMES},
         "synthesized.proposed.rms": rms["proposed_synthesized"],
         "gradient.proposed.rms": rms["proposed_gradient_tuned"],
     }
@@ -82,14 +94,20 @@ def heldout_values(summary: dict) -> dict:
     ``"heldout"`` block :func:`fricjax.compare.heldout_figures` writes from it)."""
     c = summary["controllers"]
     out = {}
-    for k in ("pd", "dob", "proposed", "fuzzy_ff"):
+    for k in HELDOUT_NAMES:
         out[f"heldout.{k}.median"] = c[k]["rms_median"]
         out[f"heldout.{k}.p95"] = c[k]["rms_p95"]
-    # shares stated as the larger side (a share of 3 joints in 64 spreads by a third of itself)
-    out["heldout.dob.p_beats_proposed"] = 1.0 - summary["p_beats_dob"]["proposed"]
-    out["heldout.fuzzy_ff.p_beats_dob"] = summary["p_beats_dob"]["fuzzy_ff"]
-    out["heldout.dob_over_fuzzy_ff.median"] = c["dob"]["rms_median"] / c["fuzzy_ff"]["rms_median"]
-    out["heldout.fuzzy_ff.chatter_within_bound"] = 1.0 - c["fuzzy_ff"]["chatter_over_bound"]
+        # shares stated as the larger side (a share of 3 joints in 64 spreads by a third of
+        # itself): the joints within the chatter bound, the DOB's wins
+        out[f"heldout.{k}.chatter_within_bound"] = 1.0 - c[k]["chatter_over_bound"]
+    p = summary["p_beats_dob"]
+    out["heldout.dob.p_beats_pd"] = 1.0 - p["pd"]
+    out["heldout.dob.p_beats_proposed"] = 1.0 - p["proposed"]
+    out["heldout.fuzzy_ff.p_beats_dob"] = p["fuzzy_ff"]
+    out["heldout.fuzzy_ff_adaptive.p_beats_dob"] = p["fuzzy_ff_adaptive"]
+    for k in ("dob", "proposed"):
+        for q in ("median", "p95"):
+            out[f"heldout.{k}_over_fuzzy_ff.{q}"] = c[k][f"rms_{q}"] / c["fuzzy_ff"][f"rms_{q}"]
     return out
 
 
@@ -122,8 +140,7 @@ def _stage_heldout(out: Path, quick: bool, progress: bool, state: dict) -> dict:
     if not quick:  # the retuning scored its gains on the held-out joints already, in this run
         return heldout_values(d["heldout"])
     s = d["settings"]
-    names = ("pd", "dob", "proposed", "fuzzy_ff")
-    ctrls = {n: d["controllers"][n]["robust"] for n in names}
+    ctrls = {n: d["controllers"][n]["robust"] for n in HELDOUT_NAMES}
     _, summary = score_heldout(ctrls, s["heldout_samples"], s["heldout_seed"], width=s["width"])
     return heldout_values(summary)
 
@@ -148,9 +165,30 @@ def _stage_sweep1000(out: Path, quick: bool, progress: bool, state: dict) -> dic
     return sweep1000_figures(sw.summarize(res))
 
 
+def seeds_figures(scores: dict) -> dict:
+    """Figures of the fair comparison's seeds (:func:`fricjax.compare.seed_gains`: Table II's
+    gains tuned nominally), ``{name: Score}`` on the nominal joint at noise seed 0."""
+    out = {}
+    for k, sc in scores.items():
+        out[f"seeds.{k}.rms"] = sc.rms
+        out[f"seeds.{k}.chatter"] = sc.chatter
+    return out
+
+
+def _stage_seeds(out: Path, quick: bool, progress: bool, state: dict) -> dict:
+
+    path = None if quick else out / "demo" / "tuned_gains.json"
+    joint, ref = paper_joint(), paper_reference()
+    scores = {}
+    for k, g in load_seeds(path).items():
+        scores[k] = score(simulate(joint, controller_for(g), g, ref))
+    return seeds_figures(scores)
+
+
 #: ``(name, description, stage)`` in the order they run.
 STAGES = (
     ("demo", "the demo's figures", _stage_demo),
+    ("seeds", "the fair comparison's seeds", _stage_seeds),
     ("heldout", "64 held-out joints", _stage_heldout),
     ("sweep1000", "1000-joint sweep", _stage_sweep1000),
 )
@@ -244,8 +282,8 @@ README_ROWS = (
     ("proposed (the paper's fuzzy observer)", "0.0006", "table2.proposed.rms", "v2.proposed.rms",
      "heldout.proposed"),
     ("proposed, K from the sampled-data synthesis", "", "synthesized.proposed.rms", None, None),
-    ("proposed, `fricjax tune` (nominal joint, every step frozen-vertex stable on the sampled "
-     "loop)", "", None, "gradient.proposed.rms", "sweep1000.gradient"),
+    ("proposed, `fricjax tune --starts 4` (nominal joint, every step frozen-vertex stable on "
+     "the sampled loop)", "", None, "gradient.proposed.rms", "sweep1000.gradient"),
     ("fuzzy feed-forward + DOB (new)", "", None, "v2.fuzzy_ff.rms", "heldout.fuzzy_ff"),
 )  # fmt: skip
 README_BEGIN = "<!-- figures: written by `python -m fricjax.app.reproduce --write-docs` -->"
@@ -289,8 +327,10 @@ def readme_table(docs: dict | None = None) -> str:
         f"held-out joints ({v['heldout.dob_over_fuzzy_ff.median']:.1f}x lower median). It "
         "holds the chatter bound on "
         f"{100 * v['heldout.fuzzy_ff.chatter_within_bound']:.0f} % of those joints (the target "
-        "was 95 %). Every figure here is recomputed by `fricjax reproduce --quick` (names, "
-        "values and tolerances: `fricjax/data/figures.json`).",
+        "was 95 %). Every figure here is recomputed by `fricjax reproduce --quick` from the "
+        "shipped gains, and from scratch, every tuning rerun, by `fricjax reproduce`, whose "
+        "output the shipped gains are (names, values and tolerances: "
+        "`fricjax/data/figures.json`).",
         README_END,
     ]
     return "\n".join(lines)
