@@ -14,7 +14,7 @@ interrupted run keeps what it finished):
    comparison v2's gains on the nominal joint over 5 noise seeds, the synthesized and the
    gradient-tuned proposed controller); ``--quick`` scores the shipped tuned gains, the full run
    retunes everything first (``demo --retune``: the fair comparison's Nelder-Mead tuning, the
-   sampled synthesis, the gradient tuning; tens of minutes on 2 cores);
+   sampled synthesis, the gradient tuning; 14 to 17 minutes on 2 shared cores, measured);
 2. ``seeds``: the fair comparison's seeds (Table II's gains tuned nominally, the starts of its
    tuning: shipped ``tuned_gains.json``, or the ones just retuned) on the nominal joint;
 3. ``heldout``: the v2 robust gains (shipped, or just retuned) on 64 held-out +-20 % joints
@@ -422,8 +422,9 @@ def register(subparsers) -> None:
         description="Recompute every documented figure of the built-in joint (README's table and "
         "its sentences) from the package alone and compare each with its documented value "
         "within its tolerance (the figure's measured spread). --quick scores the shipped tuned "
-        "gains (every simulation, sweep and held-out score recomputed; about 5 minutes on 2 "
-        "cores); without it every tuning is rerun first (tens of minutes).",
+        "gains (every simulation, sweep and held-out score recomputed; 1 to 3 minutes on 2 "
+        "cores); without it every tuning is rerun first (about 15 minutes), and the shipped "
+        "gains are what that run computes.",
     )
     p.add_argument("--out", type=output_dir, default="fricjax-reproduce",
                    help="output folder: figures.json, figures.md, the demo's files (default "
