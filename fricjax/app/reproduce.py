@@ -282,8 +282,9 @@ README_ROWS = (
     ("proposed (the paper's fuzzy observer)", "0.0006", "table2.proposed.rms", "v2.proposed.rms",
      "heldout.proposed"),
     ("proposed, K from the sampled-data synthesis", "", "synthesized.proposed.rms", None, None),
-    ("proposed, `fricjax tune --starts 4` (nominal joint, every step frozen-vertex stable on "
-     "the sampled loop)", "", None, "gradient.proposed.rms", "sweep1000.gradient"),
+    ("proposed, `fricjax tune --method trust-region --starts 4` (nominal joint, every step "
+     "frozen-vertex stable on the sampled loop)", "", None, "gradient.proposed.rms",
+     "sweep1000.gradient"),
     ("fuzzy feed-forward + DOB (new)", "", None, "v2.fuzzy_ff.rms", "heldout.fuzzy_ff"),
 )  # fmt: skip
 README_BEGIN = "<!-- figures: written by `python -m fricjax.app.reproduce --write-docs` -->"

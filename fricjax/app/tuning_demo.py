@@ -15,10 +15,10 @@ from fricjax.tune.tuner import build_problem, run_problem, tuned_to_json
 #: The shipped `fricjax tune` result on the built-in joint (package data, read through
 #: importlib.resources): the demo's cached row.
 GRADIENT_TUNED_PATH = importlib.resources.files("fricjax") / "data" / "gradient_tuned.json"
-#: Starts of the demo's tuning (``fricjax tune --starts 4``: Table II's gains and three perturbed
-#: ones, the best kept). One start is path-dependent here: the current code's single start stalls
-#: at 2.41e-4 rad where the earlier code's reached 1.02e-4 from a restored start 0.1 % away in RMS;
-#: four reach 1.05e-4 (best start 3; about 3 min on 2 cores).
+#: Starts of the demo's tuning (``fricjax tune --method trust-region --starts 4``: Table II's gains
+#: and three perturbed ones, the best kept). One start is path-dependent here: the current code's
+#: single start stalls at 2.41e-4 rad where the earlier code's reached 1.02e-4 from a restored start
+#: 0.1 % away in RMS; four reach 1.05e-4 (best start 3; about 3 min on 2 cores).
 DEMO_TUNE_STARTS = 4
 
 
@@ -62,8 +62,8 @@ def demo_step(ctx) -> None:
     """Demo step: the row ``proposed_gradient_tuned`` and ``tuning_history.png``.
 
     Uses the shipped :data:`GRADIENT_TUNED_PATH` (a `fricjax tune` result on the built-in
-    joint) unless ``ctx.retune`` (then ``fricjax tune --starts 4`` is rerun, minutes:
-    :data:`DEMO_TUNE_STARTS`).
+    joint) unless ``ctx.retune`` (then ``fricjax tune --method trust-region --starts 4`` is
+    rerun, minutes: :data:`DEMO_TUNE_STARTS`).
     """
     import matplotlib.pyplot as plt
 
