@@ -486,9 +486,10 @@ def summarize_seeds(name, runs):
     print(f"\n== {name} over {len(runs)} seeds: final certified cost median [min, max] ==")
     for m, v in summ["final_cost"].items():
         t = summ["time_to_own_final_s"][m]
+        reached = "n/a" if t is None else f"{t['median']:.1f} s [{t['min']:.1f}, {t['max']:.1f}]"
         print(
             f"  {m:4s}: {v['median']:.5g} [{v['min']:.5g}, {v['max']:.5g}]; reached at "
-            f"{t['median']:.1f} s [{t['min']:.1f}, {t['max']:.1f}]; lowest on {wins[m]} seed(s)"
+            f"{reached}; lowest on {wins[m]} seed(s)"
         )
     return summ
 
