@@ -44,7 +44,7 @@ import numpy as np
 
 from fricjax.errors import DataError, ParameterError, message
 
-from ._blas import single_threaded
+from ._blas import parallel_map, single_threaded
 from .choice import (
     choose_order,
     find_compliance,
@@ -54,7 +54,7 @@ from .choice import (
     prefer_identified,
 )
 from .log import Log
-from .prepare import butter_filtfilt, huber_weights
+from .prepare import butter_filtfilt, huber_from_scale, huber_weights, robust_scale
 
 
 class InertiaFit(NamedTuple):
@@ -172,13 +172,13 @@ def _signals(log: Log, cutoff: float, sigma_q: float):
     qdd = np.gradient(qd, dt)
     tf = butter_filtfilt(log.tau, dt, cutoff)
     gv, ga = noise_gains(dt, cutoff)
-    return qd, qdd, tf, (gv * sigma_q) ** 2, (ga * sigma_q) ** 2
+    return qf, qd, qdd, tf, (gv * sigma_q) ** 2, (ga * sigma_q) ** 2
 
 
 def _rows(log: Log, cutoff: float, sigma_q: float) -> _Rows:
     dt = log.dt
     n = len(log.q)
-    qd, qdd, tf, var_v, var_a = _signals(log, cutoff, sigma_q)
+    qf, qd, qdd, tf, var_v, var_a = _signals(log, cutoff, sigma_q)
     v_min = 10 * np.sqrt(var_v)
     m = np.abs(qd) > v_min
     sg = np.sign(qd)
@@ -194,7 +194,6 @@ def _rows(log: Log, cutoff: float, sigma_q: float) -> _Rows:
     m[n - edge :] = False
     k = max(1, int(np.floor(1.0 / dt / (5 * cutoff))))
     idx = np.flatnonzero(m)[::k]
-    qf = butter_filtfilt(log.q, dt, cutoff)
     return _Rows(idx, qdd[idx], qd[idx], tf[idx], var_v, var_a, cutoff, qf[idx])
 
 
@@ -247,50 +246,65 @@ def _fit(X, y, noise_diag, robust=True, iters=30):
 
 def _fit_subsets(X, y, masks, noise_diag, iters=30):
     """:func:`_fit` (robust) on each row subset ``masks[f]`` (``(F, n)`` bool) at once: the
-    cross-validation folds and the full-data fit of one candidate in one batch of normal
-    equations (``X' W X`` for every subset as one product of the weights with the rows' outer
-    products). Each subset's IRLS stops at its own convergence, as :func:`_fit` does. Returns
-    ``(theta (F, p), weights (F, n))`` (weights 0 outside the subset)."""
+    cross-validation folds and the full-data fit of one candidate as one batch. Each subset's
+    IRLS stops at its own convergence, as :func:`_fit` does. Returns ``(theta (F, p), weights
+    (F, n))`` (weights 0 outside the subset).
+
+    The normal equations of subset ``f`` with Huber weights ``w`` are those of its unit
+    weights less the rows the weights pull down: ``X' W X = G_f - X_u' diag(1 - w_u) X_u``
+    with ``G_f = X' M_f X`` formed once and ``u`` the rows with ``w < 1`` (a fraction of the
+    rows: those beyond ``k`` robust standard deviations), so an iteration costs a product
+    over those rows, not over all of them. The results equal :func:`_fit`'s to rounding
+    (tests/test_identify_speed.py); a candidate whose regressor is ill-conditioned (a Fourier
+    load of order 3 on a short stroke: condition ~1e8) moves by ~1e-7 relative under any
+    change of the summation order, this one included."""
     M = np.asarray(masks, bool)
     n, p = X.shape
-    # subnormal numbers (a Stribeck column far beyond vs: exp(-(|v|/vs)^delta) < 1e-308, or
-    # its square) make the products below ~100x slower; as 0 they change no sum here
-    X = _flush(X)
-    iu, ju = np.triu_indices(p)
-    # (n, p (p + 1) / 2): the rows' outer products, upper triangle
-    P = _flush(X[:, iu] * X[:, ju])
-    Xy = X * y[:, None]
+    # entries below sqrt(tiny) ~ 1.5e-154 (a Stribeck column far beyond vs) as 0: their
+    # products are subnormal, ~100x slower, and as 0 they change no sum here
+    X = np.where(np.abs(X) < _SQRT_TINY, 0.0, X)
+    Mf = M.astype(float)
+    rows = [np.flatnonzero(m) for m in M]
     XT = np.ascontiguousarray(X.T)
+    G = np.stack([(XT * m) @ X for m in Mf])  # (F, p, p): the unit-weight normal equations
+    g = Mf @ (X * y[:, None])  # (F, p)
     D = np.diag(noise_diag)
 
-    def solve(W, Ms):  # the subsets with weights W (k, n) on rows Ms (k, n)
-        A = np.zeros((len(W), p, p))
-        A[:, iu, ju] = W @ P
-        A[:, ju, iu] = A[:, iu, ju]
-        b = W @ Xy
+    def solve(W, sub):  # the subsets sub with weights W (len(sub), n)
+        A, b = G[sub], g[sub]  # copies (fancy indexing)
+        for j, f in enumerate(sub):
+            u = np.flatnonzero(W[j] < Mf[f])  # the rows the weights pull down
+            if len(u):
+                Xu = X[u]
+                Xc = Xu * (Mf[f, u] - W[j, u])[:, None]
+                A[j] -= Xc.T @ Xu
+                b[j] -= Xc.T @ y[u]
         Ac = A - np.sum(W, axis=1)[:, None, None] * D[None]
         try:
             np.linalg.cholesky(Ac)
             return np.linalg.solve(Ac, b[..., None])[..., 0]
         except np.linalg.LinAlgError:  # a subset is not positive definite: each on its own
-            return np.stack([_solve(X[m], y[m], w[m], noise_diag) for w, m in zip(W, Ms)])
+            return np.stack([_solve(X[M[f]], y[M[f]], w[M[f]], noise_diag) for w, f in zip(W, sub)])
 
-    w = M.astype(float)
+    w = Mf.copy()
     active = np.ones(len(M), bool)
-    th = solve(w, M)
+    th = solve(w, np.arange(len(M)))
     for _ in range(iters):
         ia = np.flatnonzero(active)
         R = y[None, :] - th[ia] @ XT
-        wn = np.zeros((len(ia), n))
-        for j, f in enumerate(ia):
-            wn[j, M[f]] = huber_weights(R[j, M[f]])
-        th[ia] = solve(wn, M[ia])
+        # each subset's robust scale from its own rows, the weights of all rows at once
+        s = np.array([robust_scale(R[j, rows[f]]) for j, f in enumerate(ia)])
+        wn = huber_from_scale(R, s[:, None]) * Mf[ia]
+        th[ia] = solve(wn, ia)
         conv = np.max(np.abs(wn - w[ia]), axis=1) < 1e-3
         w[ia] = wn
         active[ia[conv]] = False
         if not np.any(active):
             break
     return th, w
+
+
+_SQRT_TINY = float(np.sqrt(np.finfo(float).tiny))
 
 
 def _noise_diag(r: _Rows, ncol):
@@ -487,17 +501,18 @@ def _cross_validate(log: Log, rows, rv, ok, orders, shapes, atten, block, folds:
         score = _trimmed_rms(res) if len(res) else np.inf
         return score, (th[-1], w[-1]), res
 
+    grid = [(c, m, o) for c in ok for o in orders for m in ("coulomb-viscous", "stribeck")]
     cands, full_fits, heldout = [], [], []
-    for c in ok:
-        for order in orders:
-            for model in ("coulomb-viscous", "stribeck"):
-                score, fit, res = cv(c, model, order)
-                full_fits.append(fit)
-                heldout.append(res)
-                cands.append(
-                    {"cutoff": c, "model": model, "load_order": order,
-                     "validation_rmse": score, "attenuation": float(atten[c])}
-                )  # fmt: skip
+    # the candidates are independent: on a thread pool (numpy's products, partitions and
+    # elementwise passes release the GIL), each computed as alone, so the results do not
+    # depend on the number of threads
+    for (c, model, order), (score, fit, res) in zip(grid, parallel_map(lambda a: cv(*a), grid)):
+        full_fits.append(fit)
+        heldout.append(res)
+        cands.append(
+            {"cutoff": c, "model": model, "load_order": order,
+             "validation_rmse": score, "attenuation": float(atten[c])}
+        )  # fmt: skip
     return cands, full_fits, heldout
 
 

@@ -290,6 +290,35 @@ def huber_weights(res, k=HUBER_K):
     """IRLS weights of Huber's loss for residuals ``res`` ``(n,)``: 1 within ``k`` robust
     standard deviations (1.4826 MAD; k = 1.345: 95 % efficiency at Gaussian noise), ``k s / |r|``
     beyond, so a torque spike pulls a fit linearly rather than quadratically."""
-    s = 1.4826 * np.median(np.abs(res - np.median(res))) + 1e-300
+    return huber_from_scale(res, robust_scale(res), k)
+
+
+def robust_scale(res) -> float:
+    """``1.4826 median(|res - median(res)|) + 1e-300``: the robust standard deviation of the
+    residuals ``res`` ``(n,)`` (what :func:`np.median` computes, on one copy partitioned in
+    place: the middle order statistic, or the mean of the two middle ones)."""
+    a = np.array(res, float)  # a copy: partitioned and overwritten below
+    if np.isnan(a).any():  # np.median's NaN (a partition would put NaNs last)
+        return float("nan")
+    med = _median_inplace(a)
+    np.subtract(a, med, out=a)
+    np.abs(a, out=a)
+    return 1.4826 * _median_inplace(a) + 1e-300
+
+
+def huber_from_scale(res, s, k=HUBER_K):
+    """Huber IRLS weights of residuals ``res`` given their robust scale ``s`` (a scalar, or one
+    per row of a 2-D ``res``: shape ``(rows, 1)``): ``min(1, 1 / a)``, ``a = |res| / (k s)``."""
     a = np.abs(res) / (k * s)
-    return np.where(a <= 1.0, 1.0, 1.0 / np.maximum(a, 1e-300))
+    with np.errstate(divide="ignore"):
+        return np.minimum(1.0, 1.0 / a)
+
+
+def _median_inplace(a) -> float:
+    """The median of the 1-D array ``a`` (partitioned in place)."""
+    h = len(a) // 2
+    if len(a) % 2:
+        a.partition(h)
+        return float(a[h] / 1.0)
+    a.partition([h - 1, h])
+    return float((a[h - 1] + a[h]) / 2.0)

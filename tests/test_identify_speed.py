@@ -96,6 +96,27 @@ def test_fit_subsets_equals_one_fit_per_fold():
         assert np.all(w_f[~m] == 0)
 
 
+@pytest.mark.parametrize("n", [1, 2, 7, 1000, 1001])
+def test_robust_scale_and_huber_weights_equal_the_numpy_median_forms(n):
+    from fricjax.identify.prepare import HUBER_K, huber_from_scale, huber_weights, robust_scale
+
+    rng = np.random.default_rng(n)
+    res = rng.standard_cauchy(n)
+    res[:: max(1, n // 5)] = 0.0  # zeros: a = 0, weight 1
+    keep = res.copy()
+    s_ref = 1.4826 * np.median(np.abs(res - np.median(res))) + 1e-300
+    assert robust_scale(res) == s_ref  # the same order statistics, bit for bit
+    a = np.abs(res) / (HUBER_K * s_ref)
+    w_ref = np.where(a <= 1.0, 1.0, 1.0 / np.maximum(a, 1e-300))
+    np.testing.assert_array_equal(huber_weights(res), w_ref)
+    np.testing.assert_array_equal(huber_from_scale(res[None], np.array([[s_ref]]))[0], w_ref)
+    np.testing.assert_array_equal(res, keep)  # the input is not partitioned in place
+    res[0] = np.nan
+    assert np.isnan(robust_scale(res)) and np.isnan(
+        1.4826 * np.median(np.abs(res - np.median(res)))
+    )
+
+
 def test_best_shape_equals_least_squares_per_shape():
     r = _rows(seed=4)
     av = np.abs(r.v)
