@@ -76,31 +76,3 @@ def single_threaded(fn):
             return fn(*args, **kwargs)
 
     return wrapper
-
-
-def workers() -> int:
-    """Threads for identify's independent numpy work (:func:`parallel_map`): the cores of the
-    process's affinity mask, at most 4 (numpy's Python-level steps hold the GIL, so more
-    threads gain little); ``FRICJAX_IDENTIFY_THREADS`` overrides it (1: no thread pool)."""
-    env = os.environ.get("FRICJAX_IDENTIFY_THREADS", "").strip()
-    if env.isdigit() and int(env) >= 1:
-        return int(env)
-    try:
-        n = len(os.sched_getaffinity(0))
-    except AttributeError:  # not on Linux
-        n = os.cpu_count() or 1
-    return max(1, min(4, n))
-
-
-def parallel_map(fn, items) -> list:
-    """``[fn(x) for x in items]`` on :func:`workers` threads, in order. Each thread runs with
-    one OpenBLAS thread (the count is global, set by :func:`one_thread` around identify), so
-    every ``fn(x)`` computes what it computes alone."""
-    items = list(items)
-    n = min(workers(), len(items))
-    if n <= 1:
-        return [fn(x) for x in items]
-    from concurrent.futures import ThreadPoolExecutor
-
-    with ThreadPoolExecutor(max_workers=n) as pool:
-        return list(pool.map(fn, items))

@@ -24,6 +24,7 @@ from fricjax.errors import ParameterError, message
 from fricjax.friction import exp_step
 from fricjax.fuzzy import FuzzyParams, Triangular, fuzzy_steady_state, memberships
 
+from ._programs import traced_once
 from .padding import bucket, pad
 
 
@@ -173,7 +174,7 @@ def _residual(u, pr: FuzzyProblem, cfg):
     return jnp.concatenate([r, rs])
 
 
-@partial(jax.jit, static_argnames="cfg")
+@traced_once(static_argnames="cfg")
 def _lm_lin(u, pr, cfg):
     """Residual, cost, Gauss-Newton matrix and gradient at ``u`` (forward-mode Jacobian: one
     tangent per free parameter)."""
@@ -209,7 +210,7 @@ def _fuzzy_loss(cfg):
     return loss
 
 
-@partial(jax.jit, static_argnames="membership")
+@traced_once(static_argnames="membership")
 def _simulate_jit(nodes, alpha, sigma0, d0, v, dt, z0, membership):
     return simulate_fuzzy(FuzzyParams(nodes, alpha, sigma0, d0, membership), v, dt, z0)
 
@@ -390,7 +391,7 @@ def _sigma0_sim(s0, nodes, lev, d0, dt, V, T):
     return jax.vmap(one)(V, T)
 
 
-@partial(jax.jit, static_argnames="n_golden")
+@traced_once(static_argnames="n_golden")
 def _sigma0_search(grid, nodes, lev, d0, dt, V, T, M, n_golden=20):
     """The whole search of :func:`fit_sigma0` in one compiled program: RMS error on the grid,
     golden section in ``log sigma0`` between the neighbours of the grid's best, the fine

@@ -44,7 +44,7 @@ import numpy as np
 
 from fricjax.errors import DataError, ParameterError, message
 
-from ._blas import parallel_map, single_threaded
+from ._blas import single_threaded
 from .choice import (
     choose_order,
     find_compliance,
@@ -501,18 +501,17 @@ def _cross_validate(log: Log, rows, rv, ok, orders, shapes, atten, block, folds:
         score = _trimmed_rms(res) if len(res) else np.inf
         return score, (th[-1], w[-1]), res
 
-    grid = [(c, m, o) for c in ok for o in orders for m in ("coulomb-viscous", "stribeck")]
     cands, full_fits, heldout = [], [], []
-    # the candidates are independent: on a thread pool (numpy's products, partitions and
-    # elementwise passes release the GIL), each computed as alone, so the results do not
-    # depend on the number of threads
-    for (c, model, order), (score, fit, res) in zip(grid, parallel_map(lambda a: cv(*a), grid)):
-        full_fits.append(fit)
-        heldout.append(res)
-        cands.append(
-            {"cutoff": c, "model": model, "load_order": order,
-             "validation_rmse": score, "attenuation": float(atten[c])}
-        )  # fmt: skip
+    for c in ok:
+        for order in orders:
+            for model in ("coulomb-viscous", "stribeck"):
+                score, fit, res = cv(c, model, order)
+                full_fits.append(fit)
+                heldout.append(res)
+                cands.append(
+                    {"cutoff": c, "model": model, "load_order": order,
+                     "validation_rmse": score, "attenuation": float(atten[c])}
+                )  # fmt: skip
     return cands, full_fits, heldout
 
 

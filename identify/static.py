@@ -14,7 +14,7 @@ levels are fitted per side.
 
 from __future__ import annotations
 
-from functools import cache, partial
+from functools import cache
 from typing import NamedTuple
 
 import jax
@@ -25,6 +25,7 @@ import optax
 from fricjax.errors import DataError
 from fricjax.friction import StribeckParams, stribeck
 
+from ._programs import traced_once
 from .log import Log
 from .prepare import butter_filtfilt, huber_weights
 
@@ -473,7 +474,7 @@ def minimize_lbfgs(loss, u0, *, data=None, maxiter=300, tol=1e-12, progress=None
     return u, float(val), int(k)
 
 
-@partial(jax.jit, static_argnames=("loss", "maxiter", "tol"))
+@traced_once(static_argnames=("loss", "maxiter", "tol"))
 def _lbfgs_run(u, data, loss, maxiter, tol):
     def lf(x):
         return loss(x, data)

@@ -191,3 +191,47 @@ def test_static_grid_equals_least_squares_per_shape(fit_bias):
                 best = (c, vs, delta)
     vs, delta = _grid_best(rows, fit_bias, grid_vs, grid_d, y, sw)
     assert (vs, delta) == (best[1], best[2])
+
+
+_TRACES = []
+
+
+def _traced_fn(x, y, n):  # records each trace (a Python side effect runs only when traced)
+    import jax.numpy as jnp
+
+    _TRACES.append(n)
+    return jnp.sin(x) * n + y, jnp.cumsum(x)
+
+
+def test_traced_once_keeps_the_traced_program_and_computes_what_jit_does(tmp_path, monkeypatch):
+    import jax
+    from fricjax.identify import _programs
+
+    monkeypatch.setattr(_programs, "_folder", lambda: tmp_path)
+    x, y = np.linspace(0.0, 1.0, 7), np.float64(0.3)
+    ref = jax.jit(_traced_fn, static_argnames="n")(x, y, 3)
+    _TRACES.clear()
+    out = _programs.traced_once(static_argnames="n")(_traced_fn)(x, y, 3)
+    assert _TRACES == [3] and len(list(tmp_path.glob("*.jaxexport"))) == 1
+    for a, b in zip(out, ref):
+        np.testing.assert_array_equal(np.asarray(a), np.asarray(b))
+    # a new process (a new wrapper: nothing in memory) loads the program instead of tracing it
+    again = _programs.traced_once(static_argnames="n")(_traced_fn)
+    out2 = again(x, y, 3)
+    assert _TRACES == [3]
+    for a, b in zip(out2, ref):
+        np.testing.assert_array_equal(np.asarray(a), np.asarray(b))
+    # another static value or shape is another program
+    again(x, y, 4)
+    again(np.zeros(5), y, 3)
+    assert _TRACES == [3, 4, 3] and len(list(tmp_path.glob("*.jaxexport"))) == 3
+    # an unreadable entry is traced again and rewritten, with the same result
+    for p in tmp_path.glob("*.jaxexport"):
+        p.write_bytes(b"not a program")
+    out3 = _programs.traced_once(static_argnames="n")(_traced_fn)(x, y, 3)
+    assert _TRACES == [3, 4, 3, 3]
+    np.testing.assert_array_equal(np.asarray(out3[0]), np.asarray(ref[0]))
+    # the compilation cache off: the plain jit, nothing written
+    monkeypatch.setattr(_programs, "_folder", lambda: None)
+    out4 = _programs.traced_once(static_argnames="n")(_traced_fn)(x, y, 3)
+    np.testing.assert_array_equal(np.asarray(out4[0]), np.asarray(ref[0]))
