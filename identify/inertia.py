@@ -273,7 +273,8 @@ def _fit_subsets(X, y, masks, noise_diag, iters=30):
     def solve(W, sub):  # the subsets sub with weights W (len(sub), n)
         A, b = G[sub], g[sub]  # copies (fancy indexing)
         for j, f in enumerate(sub):
-            u = np.flatnonzero(W[j] < Mf[f])  # the rows the weights pull down
+            # the rows the weights pull down (a NaN weight too: it reaches the solve as before)
+            u = np.flatnonzero(~(W[j] >= Mf[f]))
             if len(u):
                 Xu = X[u]
                 Xc = Xu * (Mf[f, u] - W[j, u])[:, None]

@@ -297,8 +297,8 @@ def robust_scale(res) -> float:
     """``1.4826 median(|res - median(res)|) + 1e-300``: the robust standard deviation of the
     residuals ``res`` ``(n,)`` (what :func:`np.median` computes, on one copy partitioned in
     place: the middle order statistic, or the mean of the two middle ones)."""
-    a = np.array(res, float)  # a copy: partitioned and overwritten below
-    if np.isnan(a).any():  # np.median's NaN (a partition would put NaNs last)
+    a = np.array(res, float).ravel()  # a copy: partitioned and overwritten below
+    if not len(a) or np.isnan(a).any():  # np.median's NaN (a partition puts NaNs last)
         return float("nan")
     med = _median_inplace(a)
     np.subtract(a, med, out=a)

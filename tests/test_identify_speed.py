@@ -115,6 +115,7 @@ def test_robust_scale_and_huber_weights_equal_the_numpy_median_forms(n):
     assert np.isnan(robust_scale(res)) and np.isnan(
         1.4826 * np.median(np.abs(res - np.median(res)))
     )
+    assert np.isnan(robust_scale(np.zeros(0)))  # np.median of nothing is NaN too
 
 
 def test_best_shape_equals_least_squares_per_shape():
