@@ -390,8 +390,11 @@ def fit_inertia(
     (``max_cutoff`` = the cap: the candidates on a finer grid up to the cap, and the held-out
     criterion at the cap; at a validation cutoff above the resonance every rigid candidate
     misses the same resonant torque, and their criteria differ by noise)."""
+    # memo: what the compliance refit's pass shares with the first (the rows, Stribeck shapes
+    # and fold fits of a cutoff both passes hold), computed once
     kw = dict(folds=folds, max_attenuation=max_attenuation, warn_rel=warn_rel, load=load,
-              drift_tol=drift_tol if detect_compliance else None, tie_rel=tie_rel)  # fmt: skip
+              drift_tol=drift_tol if detect_compliance else None, tie_rel=tie_rel,
+              memo={})  # fmt: skip
     fit = _fit_pass(log, cutoffs, max_cutoff, **kw)
     if not detect_compliance or max_cutoff is not None or fit.model == "idim-ls":
         return fit
@@ -404,10 +407,12 @@ def fit_inertia(
 
 
 def _fit_pass(log: Log, cutoffs, max_cutoff, *, folds, max_attenuation, warn_rel, load,
-              drift_tol, tie_rel, compliant=False) -> InertiaFit:  # fmt: skip
+              drift_tol, tie_rel, compliant=False, memo=None) -> InertiaFit:  # fmt: skip
     """One pass of :func:`fit_inertia` over the cutoffs up to ``max_cutoff`` (no compliance
     search; ``drift_tol`` None: no off-plateau exclusion; ``compliant``: the ties' rule of a
-    compliant joint)."""
+    compliant joint; ``memo``: a dict of the rows, shapes and fold fits already computed on
+    this log, filled in)."""
+    memo = {} if memo is None else memo
     from .dynamic import effective_samples
 
     fs = 1.0 / log.dt
@@ -418,7 +423,7 @@ def _fit_pass(log: Log, cutoffs, max_cutoff, *, folds, max_attenuation, warn_rel
         cutoffs = [c for c in cutoffs if c <= max_cutoff * (1 + 1e-9)] or [float(max_cutoff)]
     load = parse_load(load)
     orders = ([0, 1, 2, 3] if log.kind == "revolute" else [0]) if load is None else [int(load)]
-    rows, atten, ok, warnings = _candidate_rows(log, cutoffs, max_attenuation)
+    rows, atten, ok, warnings = _candidate_rows(log, cutoffs, max_attenuation, memo)
     c_val = max(ok)
     rv = rows[c_val]
     edges = np.linspace(log.t[0], log.t[-1] + 1e-12, folds + 1)
@@ -426,8 +431,13 @@ def _fit_pass(log: Log, cutoffs, max_cutoff, *, folds, max_attenuation, warn_rel
     def block(t):
         return np.clip(np.searchsorted(edges, t, side="right") - 1, 0, folds - 1)
 
-    shapes = {c: _best_shape(rows[c]) for c in ok}
-    cands, fits, heldout = _cross_validate(log, rows, rv, ok, orders, shapes, atten, block, folds)
+    for c in ok:
+        if ("shape", c) not in memo:
+            memo["shape", c] = _best_shape(rows[c])
+    shapes = {c: memo["shape", c] for c in ok}
+    cands, fits, heldout = _cross_validate(
+        log, rows, rv, ok, orders, shapes, atten, block, folds, memo
+    )
     idim, idim_d, res = _idim_baseline(log, rv, edges, block(log.t[rv.idx]), folds, c_val)
     heldout.append(res)
     cands.append({"cutoff": float(c_val), "model": "idim-ls", "load_order": 0,
@@ -481,10 +491,11 @@ def _fit_pass(log: Log, cutoffs, max_cutoff, *, folds, max_attenuation, warn_rel
                       warnings, load_d, None)  # fmt: skip
 
 
-def _cross_validate(log: Log, rows, rv, ok, orders, shapes, atten, block, folds: int):
+def _cross_validate(log: Log, rows, rv, ok, orders, shapes, atten, block, folds: int, memo):
     """``(candidates, full fits)``: every cutoff x load order x friction model scored by its
     held-out criterion on the validation rows ``rv`` (the folds and the full fit as one batch,
-    :func:`_fit_subsets`), with its full-data fit ``(theta, weights)``."""
+    :func:`_fit_subsets`, kept in ``memo`` for another pass over the same cutoff), with its
+    full-data fit ``(theta, weights)``."""
     b_val = block(log.t[rv.idx])
 
     def cv(c, model, order):
@@ -495,8 +506,11 @@ def _cross_validate(log: Log, rows, rv, ok, orders, shapes, atten, block, folds:
         folds_ok = [
             f for f in range(folds) if np.sum(b_tr != f) >= X.shape[1] + 5 and np.any(b_val == f)
         ]
-        masks = [b_tr != f for f in folds_ok] + [np.ones(len(r.tau), bool)]
-        th, w = _fit_subsets(X, r.tau, masks, _noise_diag(r, X.shape[1]))
+        key = ("fit", c, model, order, tuple(folds_ok))
+        if key not in memo:
+            masks = [b_tr != f for f in folds_ok] + [np.ones(len(r.tau), bool)]
+            memo[key] = _fit_subsets(X, r.tau, masks, _noise_diag(r, X.shape[1]))
+        th, w = memo[key]
         res = [rv.tau[b_val == f] - Xv[b_val == f] @ th[i] for i, f in enumerate(folds_ok)]
         res = np.concatenate(res) if res else np.zeros(0)
         score = _trimmed_rms(res) if len(res) else np.inf
@@ -516,14 +530,20 @@ def _cross_validate(log: Log, rows, rv, ok, orders, shapes, atten, block, folds:
     return cands, full_fits, heldout
 
 
-def _candidate_rows(log: Log, cutoffs, max_attenuation: float):
+def _candidate_rows(log: Log, cutoffs, max_attenuation: float, memo=None):
     """``(rows, atten, ok, warnings)``: the regression rows of every cutoff [Hz] with motion
     both ways, their errors-in-variables attenuation (noise / signal variance of ``qdd``), the
-    cutoffs within ``max_attenuation`` (else the least attenuated one, with a warning)."""
-    sigma_q = position_noise(log.q, log.dt)
+    cutoffs within ``max_attenuation`` (else the least attenuated one, with a warning).
+    ``memo``: a dict of rows already computed on this log (filled in)."""
+    memo = {} if memo is None else memo
+    if "sigma_q" not in memo:
+        memo["sigma_q"] = position_noise(log.q, log.dt)
+    sigma_q = memo["sigma_q"]
     rows, atten = {}, {}
     for c in cutoffs:
-        r = _rows(log, float(c), sigma_q)
+        if ("rows", float(c)) not in memo:
+            memo["rows", float(c)] = _rows(log, float(c), sigma_q)
+        r = memo["rows", float(c)]
         if len(r.idx) < 20 or np.sum(r.v > 0) < 3 or np.sum(r.v < 0) < 3:
             continue
         var_sig = float(np.var(r.qdd)) - r.var_a

@@ -236,3 +236,28 @@ def test_traced_once_keeps_the_traced_program_and_computes_what_jit_does(tmp_pat
     monkeypatch.setattr(_programs, "_folder", lambda: None)
     out4 = _programs.traced_once(static_argnames="n")(_traced_fn)(x, y, 3)
     np.testing.assert_array_equal(np.asarray(out4[0]), np.asarray(ref[0]))
+
+
+def test_inertia_passes_share_rows_shapes_and_fold_fits_exactly():
+    """The compliance refit's pass reuses the rows, Stribeck shapes and fold fits of the
+    cutoffs the first pass holds (``memo``): the same candidates, bit for bit, as computed
+    afresh."""
+    from fricjax.identify import load_log
+    from fricjax.identify.inertia import _fit_pass
+    from fricjax.identify.synthetic import identification_experiment
+
+    raw, _ = identification_experiment(speeds=np.geomspace(0.005, 0.4, 4), hold=0.8)
+    log = load_log(raw)
+    kw = dict(folds=5, max_attenuation=0.02, warn_rel=0.1, load=None, drift_tol=0.04,
+              tie_rel=0.01)  # fmt: skip
+    memo = {}
+    _fit_pass(log, None, None, memo=memo, **kw)
+    fits = sum(1 for k in memo if k[0] == "fit")
+    shared = _fit_pass(log, None, 20.0, memo=memo, **kw)  # cutoffs 2 .. 20 Hz
+    fresh = _fit_pass(log, None, 20.0, **kw)
+    assert sum(1 for k in memo if k[0] == "fit") > fits  # new cutoffs were fitted
+    assert ("rows", 2.0) in memo  # the lowest cutoff of both passes
+    assert shared.candidates == fresh.candidates
+    assert (shared.inertia, shared.bias, shared.fc, shared.fv) == (
+        fresh.inertia, fresh.bias, fresh.fc, fresh.fv
+    )  # fmt: skip
