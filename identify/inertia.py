@@ -54,7 +54,7 @@ from .choice import (
     prefer_identified,
 )
 from .log import Log
-from .prepare import butter_filtfilt, huber_weights
+from .prepare import butter_filtfilt, huber_from_scale, huber_weights, robust_scale
 
 
 class InertiaFit(NamedTuple):
@@ -172,13 +172,13 @@ def _signals(log: Log, cutoff: float, sigma_q: float):
     qdd = np.gradient(qd, dt)
     tf = butter_filtfilt(log.tau, dt, cutoff)
     gv, ga = noise_gains(dt, cutoff)
-    return qd, qdd, tf, (gv * sigma_q) ** 2, (ga * sigma_q) ** 2
+    return qf, qd, qdd, tf, (gv * sigma_q) ** 2, (ga * sigma_q) ** 2
 
 
 def _rows(log: Log, cutoff: float, sigma_q: float) -> _Rows:
     dt = log.dt
     n = len(log.q)
-    qd, qdd, tf, var_v, var_a = _signals(log, cutoff, sigma_q)
+    qf, qd, qdd, tf, var_v, var_a = _signals(log, cutoff, sigma_q)
     v_min = 10 * np.sqrt(var_v)
     m = np.abs(qd) > v_min
     sg = np.sign(qd)
@@ -194,7 +194,6 @@ def _rows(log: Log, cutoff: float, sigma_q: float) -> _Rows:
     m[n - edge :] = False
     k = max(1, int(np.floor(1.0 / dt / (5 * cutoff))))
     idx = np.flatnonzero(m)[::k]
-    qf = butter_filtfilt(log.q, dt, cutoff)
     return _Rows(idx, qdd[idx], qd[idx], tf[idx], var_v, var_a, cutoff, qf[idx])
 
 
@@ -247,50 +246,66 @@ def _fit(X, y, noise_diag, robust=True, iters=30):
 
 def _fit_subsets(X, y, masks, noise_diag, iters=30):
     """:func:`_fit` (robust) on each row subset ``masks[f]`` (``(F, n)`` bool) at once: the
-    cross-validation folds and the full-data fit of one candidate in one batch of normal
-    equations (``X' W X`` for every subset as one product of the weights with the rows' outer
-    products). Each subset's IRLS stops at its own convergence, as :func:`_fit` does. Returns
-    ``(theta (F, p), weights (F, n))`` (weights 0 outside the subset)."""
+    cross-validation folds and the full-data fit of one candidate as one batch. Each subset's
+    IRLS stops at its own convergence, as :func:`_fit` does. Returns ``(theta (F, p), weights
+    (F, n))`` (weights 0 outside the subset).
+
+    The normal equations of subset ``f`` with Huber weights ``w`` are those of its unit
+    weights less the rows the weights pull down: ``X' W X = G_f - X_u' diag(1 - w_u) X_u``
+    with ``G_f = X' M_f X`` formed once and ``u`` the rows with ``w < 1`` (a fraction of the
+    rows: those beyond ``k`` robust standard deviations), so an iteration costs a product
+    over those rows, not over all of them. The results equal :func:`_fit`'s to rounding
+    (tests/test_identify_speed.py); a candidate whose regressor is ill-conditioned (a Fourier
+    load of order 3 on a short stroke: condition ~1e8) moves by ~1e-7 relative under any
+    change of the summation order, this one included."""
     M = np.asarray(masks, bool)
     n, p = X.shape
-    # subnormal numbers (a Stribeck column far beyond vs: exp(-(|v|/vs)^delta) < 1e-308, or
-    # its square) make the products below ~100x slower; as 0 they change no sum here
-    X = _flush(X)
-    iu, ju = np.triu_indices(p)
-    # (n, p (p + 1) / 2): the rows' outer products, upper triangle
-    P = _flush(X[:, iu] * X[:, ju])
-    Xy = X * y[:, None]
+    # entries below sqrt(tiny) ~ 1.5e-154 (a Stribeck column far beyond vs) as 0: their
+    # products are subnormal, ~100x slower, and as 0 they change no sum here
+    X = np.where(np.abs(X) < _SQRT_TINY, 0.0, X)
+    Mf = M.astype(float)
+    rows = [np.flatnonzero(m) for m in M]
     XT = np.ascontiguousarray(X.T)
+    G = np.stack([(XT * m) @ X for m in Mf])  # (F, p, p): the unit-weight normal equations
+    g = Mf @ (X * y[:, None])  # (F, p)
     D = np.diag(noise_diag)
 
-    def solve(W, Ms):  # the subsets with weights W (k, n) on rows Ms (k, n)
-        A = np.zeros((len(W), p, p))
-        A[:, iu, ju] = W @ P
-        A[:, ju, iu] = A[:, iu, ju]
-        b = W @ Xy
+    def solve(W, sub):  # the subsets sub with weights W (len(sub), n)
+        A, b = G[sub], g[sub]  # copies (fancy indexing)
+        for j, f in enumerate(sub):
+            # the rows the weights pull down (a NaN weight too: it reaches the solve as before)
+            u = np.flatnonzero(~(W[j] >= Mf[f]))
+            if len(u):
+                Xu = X[u]
+                Xc = Xu * (Mf[f, u] - W[j, u])[:, None]
+                A[j] -= Xc.T @ Xu
+                b[j] -= Xc.T @ y[u]
         Ac = A - np.sum(W, axis=1)[:, None, None] * D[None]
         try:
             np.linalg.cholesky(Ac)
             return np.linalg.solve(Ac, b[..., None])[..., 0]
         except np.linalg.LinAlgError:  # a subset is not positive definite: each on its own
-            return np.stack([_solve(X[m], y[m], w[m], noise_diag) for w, m in zip(W, Ms)])
+            return np.stack([_solve(X[M[f]], y[M[f]], w[M[f]], noise_diag) for w, f in zip(W, sub)])
 
-    w = M.astype(float)
+    w = Mf.copy()
     active = np.ones(len(M), bool)
-    th = solve(w, M)
+    th = solve(w, np.arange(len(M)))
     for _ in range(iters):
         ia = np.flatnonzero(active)
         R = y[None, :] - th[ia] @ XT
-        wn = np.zeros((len(ia), n))
-        for j, f in enumerate(ia):
-            wn[j, M[f]] = huber_weights(R[j, M[f]])
-        th[ia] = solve(wn, M[ia])
+        # each subset's robust scale from its own rows, the weights of all rows at once
+        s = np.array([robust_scale(R[j, rows[f]]) for j, f in enumerate(ia)])
+        wn = huber_from_scale(R, s[:, None]) * Mf[ia]
+        th[ia] = solve(wn, ia)
         conv = np.max(np.abs(wn - w[ia]), axis=1) < 1e-3
         w[ia] = wn
         active[ia[conv]] = False
         if not np.any(active):
             break
     return th, w
+
+
+_SQRT_TINY = float(np.sqrt(np.finfo(float).tiny))
 
 
 def _noise_diag(r: _Rows, ncol):
@@ -375,8 +390,11 @@ def fit_inertia(
     (``max_cutoff`` = the cap: the candidates on a finer grid up to the cap, and the held-out
     criterion at the cap; at a validation cutoff above the resonance every rigid candidate
     misses the same resonant torque, and their criteria differ by noise)."""
+    # memo: what the compliance refit's pass shares with the first (the rows, Stribeck shapes
+    # and fold fits of a cutoff both passes hold), computed once
     kw = dict(folds=folds, max_attenuation=max_attenuation, warn_rel=warn_rel, load=load,
-              drift_tol=drift_tol if detect_compliance else None, tie_rel=tie_rel)  # fmt: skip
+              drift_tol=drift_tol if detect_compliance else None, tie_rel=tie_rel,
+              memo={})  # fmt: skip
     fit = _fit_pass(log, cutoffs, max_cutoff, **kw)
     if not detect_compliance or max_cutoff is not None or fit.model == "idim-ls":
         return fit
@@ -389,10 +407,12 @@ def fit_inertia(
 
 
 def _fit_pass(log: Log, cutoffs, max_cutoff, *, folds, max_attenuation, warn_rel, load,
-              drift_tol, tie_rel, compliant=False) -> InertiaFit:  # fmt: skip
+              drift_tol, tie_rel, compliant=False, memo=None) -> InertiaFit:  # fmt: skip
     """One pass of :func:`fit_inertia` over the cutoffs up to ``max_cutoff`` (no compliance
     search; ``drift_tol`` None: no off-plateau exclusion; ``compliant``: the ties' rule of a
-    compliant joint)."""
+    compliant joint; ``memo``: a dict of the rows, shapes and fold fits already computed on
+    this log, filled in)."""
+    memo = {} if memo is None else memo
     from .dynamic import effective_samples
 
     fs = 1.0 / log.dt
@@ -403,7 +423,7 @@ def _fit_pass(log: Log, cutoffs, max_cutoff, *, folds, max_attenuation, warn_rel
         cutoffs = [c for c in cutoffs if c <= max_cutoff * (1 + 1e-9)] or [float(max_cutoff)]
     load = parse_load(load)
     orders = ([0, 1, 2, 3] if log.kind == "revolute" else [0]) if load is None else [int(load)]
-    rows, atten, ok, warnings = _candidate_rows(log, cutoffs, max_attenuation)
+    rows, atten, ok, warnings = _candidate_rows(log, cutoffs, max_attenuation, memo)
     c_val = max(ok)
     rv = rows[c_val]
     edges = np.linspace(log.t[0], log.t[-1] + 1e-12, folds + 1)
@@ -411,8 +431,13 @@ def _fit_pass(log: Log, cutoffs, max_cutoff, *, folds, max_attenuation, warn_rel
     def block(t):
         return np.clip(np.searchsorted(edges, t, side="right") - 1, 0, folds - 1)
 
-    shapes = {c: _best_shape(rows[c]) for c in ok}
-    cands, fits, heldout = _cross_validate(log, rows, rv, ok, orders, shapes, atten, block, folds)
+    for c in ok:
+        if ("shape", c) not in memo:
+            memo["shape", c] = _best_shape(rows[c])
+    shapes = {c: memo["shape", c] for c in ok}
+    cands, fits, heldout = _cross_validate(
+        log, rows, rv, ok, orders, shapes, atten, block, folds, memo
+    )
     idim, idim_d, res = _idim_baseline(log, rv, edges, block(log.t[rv.idx]), folds, c_val)
     heldout.append(res)
     cands.append({"cutoff": float(c_val), "model": "idim-ls", "load_order": 0,
@@ -466,10 +491,11 @@ def _fit_pass(log: Log, cutoffs, max_cutoff, *, folds, max_attenuation, warn_rel
                       warnings, load_d, None)  # fmt: skip
 
 
-def _cross_validate(log: Log, rows, rv, ok, orders, shapes, atten, block, folds: int):
+def _cross_validate(log: Log, rows, rv, ok, orders, shapes, atten, block, folds: int, memo):
     """``(candidates, full fits)``: every cutoff x load order x friction model scored by its
     held-out criterion on the validation rows ``rv`` (the folds and the full fit as one batch,
-    :func:`_fit_subsets`), with its full-data fit ``(theta, weights)``."""
+    :func:`_fit_subsets`, kept in ``memo`` for another pass over the same cutoff), with its
+    full-data fit ``(theta, weights)``."""
     b_val = block(log.t[rv.idx])
 
     def cv(c, model, order):
@@ -480,8 +506,11 @@ def _cross_validate(log: Log, rows, rv, ok, orders, shapes, atten, block, folds:
         folds_ok = [
             f for f in range(folds) if np.sum(b_tr != f) >= X.shape[1] + 5 and np.any(b_val == f)
         ]
-        masks = [b_tr != f for f in folds_ok] + [np.ones(len(r.tau), bool)]
-        th, w = _fit_subsets(X, r.tau, masks, _noise_diag(r, X.shape[1]))
+        key = ("fit", c, model, order, tuple(folds_ok))
+        if key not in memo:
+            masks = [b_tr != f for f in folds_ok] + [np.ones(len(r.tau), bool)]
+            memo[key] = _fit_subsets(X, r.tau, masks, _noise_diag(r, X.shape[1]))
+        th, w = memo[key]
         res = [rv.tau[b_val == f] - Xv[b_val == f] @ th[i] for i, f in enumerate(folds_ok)]
         res = np.concatenate(res) if res else np.zeros(0)
         score = _trimmed_rms(res) if len(res) else np.inf
@@ -501,14 +530,20 @@ def _cross_validate(log: Log, rows, rv, ok, orders, shapes, atten, block, folds:
     return cands, full_fits, heldout
 
 
-def _candidate_rows(log: Log, cutoffs, max_attenuation: float):
+def _candidate_rows(log: Log, cutoffs, max_attenuation: float, memo=None):
     """``(rows, atten, ok, warnings)``: the regression rows of every cutoff [Hz] with motion
     both ways, their errors-in-variables attenuation (noise / signal variance of ``qdd``), the
-    cutoffs within ``max_attenuation`` (else the least attenuated one, with a warning)."""
-    sigma_q = position_noise(log.q, log.dt)
+    cutoffs within ``max_attenuation`` (else the least attenuated one, with a warning).
+    ``memo``: a dict of rows already computed on this log (filled in)."""
+    memo = {} if memo is None else memo
+    if "sigma_q" not in memo:
+        memo["sigma_q"] = position_noise(log.q, log.dt)
+    sigma_q = memo["sigma_q"]
     rows, atten = {}, {}
     for c in cutoffs:
-        r = _rows(log, float(c), sigma_q)
+        if ("rows", float(c)) not in memo:
+            memo["rows", float(c)] = _rows(log, float(c), sigma_q)
+        r = memo["rows", float(c)]
         if len(r.idx) < 20 or np.sum(r.v > 0) < 3 or np.sum(r.v < 0) < 3:
             continue
         var_sig = float(np.var(r.qdd)) - r.var_a

@@ -96,6 +96,28 @@ def test_fit_subsets_equals_one_fit_per_fold():
         assert np.all(w_f[~m] == 0)
 
 
+@pytest.mark.parametrize("n", [1, 2, 7, 1000, 1001])
+def test_robust_scale_and_huber_weights_equal_the_numpy_median_forms(n):
+    from fricjax.identify.prepare import HUBER_K, huber_from_scale, huber_weights, robust_scale
+
+    rng = np.random.default_rng(n)
+    res = rng.standard_cauchy(n)
+    res[:: max(1, n // 5)] = 0.0  # zeros: a = 0, weight 1
+    keep = res.copy()
+    s_ref = 1.4826 * np.median(np.abs(res - np.median(res))) + 1e-300
+    assert robust_scale(res) == s_ref  # the same order statistics, bit for bit
+    a = np.abs(res) / (HUBER_K * s_ref)
+    w_ref = np.where(a <= 1.0, 1.0, 1.0 / np.maximum(a, 1e-300))
+    np.testing.assert_array_equal(huber_weights(res), w_ref)
+    np.testing.assert_array_equal(huber_from_scale(res[None], np.array([[s_ref]]))[0], w_ref)
+    np.testing.assert_array_equal(res, keep)  # the input is not partitioned in place
+    res[0] = np.nan
+    assert np.isnan(robust_scale(res)) and np.isnan(
+        1.4826 * np.median(np.abs(res - np.median(res)))
+    )
+    assert np.isnan(robust_scale(np.zeros(0)))  # np.median of nothing is NaN too
+
+
 def test_best_shape_equals_least_squares_per_shape():
     r = _rows(seed=4)
     av = np.abs(r.v)
@@ -170,3 +192,72 @@ def test_static_grid_equals_least_squares_per_shape(fit_bias):
                 best = (c, vs, delta)
     vs, delta = _grid_best(rows, fit_bias, grid_vs, grid_d, y, sw)
     assert (vs, delta) == (best[1], best[2])
+
+
+_TRACES = []
+
+
+def _traced_fn(x, y, n):  # records each trace (a Python side effect runs only when traced)
+    import jax.numpy as jnp
+
+    _TRACES.append(n)
+    return jnp.sin(x) * n + y, jnp.cumsum(x)
+
+
+def test_traced_once_keeps_the_traced_program_and_computes_what_jit_does(tmp_path, monkeypatch):
+    import jax
+    from fricjax.identify import _programs
+
+    monkeypatch.setattr(_programs, "_folder", lambda: tmp_path)
+    x, y = np.linspace(0.0, 1.0, 7), np.float64(0.3)
+    ref = jax.jit(_traced_fn, static_argnames="n")(x, y, 3)
+    _TRACES.clear()
+    out = _programs.traced_once(static_argnames="n")(_traced_fn)(x, y, 3)
+    assert _TRACES == [3] and len(list(tmp_path.glob("*.jaxexport"))) == 1
+    for a, b in zip(out, ref):
+        np.testing.assert_array_equal(np.asarray(a), np.asarray(b))
+    # a new process (a new wrapper: nothing in memory) loads the program instead of tracing it
+    again = _programs.traced_once(static_argnames="n")(_traced_fn)
+    out2 = again(x, y, 3)
+    assert _TRACES == [3]
+    for a, b in zip(out2, ref):
+        np.testing.assert_array_equal(np.asarray(a), np.asarray(b))
+    # another static value or shape is another program
+    again(x, y, 4)
+    again(np.zeros(5), y, 3)
+    assert _TRACES == [3, 4, 3] and len(list(tmp_path.glob("*.jaxexport"))) == 3
+    # an unreadable entry is traced again and rewritten, with the same result
+    for p in tmp_path.glob("*.jaxexport"):
+        p.write_bytes(b"not a program")
+    out3 = _programs.traced_once(static_argnames="n")(_traced_fn)(x, y, 3)
+    assert _TRACES == [3, 4, 3, 3]
+    np.testing.assert_array_equal(np.asarray(out3[0]), np.asarray(ref[0]))
+    # the compilation cache off: the plain jit, nothing written
+    monkeypatch.setattr(_programs, "_folder", lambda: None)
+    out4 = _programs.traced_once(static_argnames="n")(_traced_fn)(x, y, 3)
+    np.testing.assert_array_equal(np.asarray(out4[0]), np.asarray(ref[0]))
+
+
+def test_inertia_passes_share_rows_shapes_and_fold_fits_exactly():
+    """The compliance refit's pass reuses the rows, Stribeck shapes and fold fits of the
+    cutoffs the first pass holds (``memo``): the same candidates, bit for bit, as computed
+    afresh."""
+    from fricjax.identify import load_log
+    from fricjax.identify.inertia import _fit_pass
+    from fricjax.identify.synthetic import identification_experiment
+
+    raw, _ = identification_experiment(speeds=np.geomspace(0.005, 0.4, 4), hold=0.8)
+    log = load_log(raw)
+    kw = dict(folds=5, max_attenuation=0.02, warn_rel=0.1, load=None, drift_tol=0.04,
+              tie_rel=0.01)  # fmt: skip
+    memo = {}
+    _fit_pass(log, None, None, memo=memo, **kw)
+    fits = sum(1 for k in memo if k[0] == "fit")
+    shared = _fit_pass(log, None, 20.0, memo=memo, **kw)  # cutoffs 2 .. 20 Hz
+    fresh = _fit_pass(log, None, 20.0, **kw)
+    assert sum(1 for k in memo if k[0] == "fit") > fits  # new cutoffs were fitted
+    assert ("rows", 2.0) in memo  # the lowest cutoff of both passes
+    assert shared.candidates == fresh.candidates
+    assert (shared.inertia, shared.bias, shared.fc, shared.fv) == (
+        fresh.inertia, fresh.bias, fresh.fc, fresh.fv
+    )  # fmt: skip
