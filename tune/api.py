@@ -25,7 +25,6 @@ from __future__ import annotations
 
 import math
 
-import numpy as np
 from fricjax.tune.derivative_free import (
     ScaleProblem,
     popsize_of,
@@ -33,10 +32,10 @@ from fricjax.tune.derivative_free import (
     run_task,
     scale_gains,
     scale_measure,
+    task_starts,
 )
-from fricjax.tune.optimizer import best_of, check
 from fricjax.tune.result import TuneResult
-from fricjax.tune.tuner import Problem, concrete_gains, run_batch, with_certificate
+from fricjax.tune.tuner import Problem, run_batch, with_certificate
 
 from fricjax.errors import FricjaxTypeError, SpecError, message
 
@@ -161,39 +160,6 @@ def _tune_task(problem: Problem, t: int, method, budget, step, sigma0, popsize, 
     starts = task_starts(problem, t, popsize_of(method, popsize, problem))
     return run_task(problem, t, method, starts, budget=budget, step=step, sigma0=sigma0,
                     popsize=popsize, seed=seed, progress=progress)  # fmt: skip
-
-
-def task_starts(problem: Problem, t: int, rows: int) -> np.ndarray:
-    """The starts ``(S, P)`` of task ``t`` moved into the certified set
-    (:func:`_certified_starts`, the cheapest restored point measured in batches of ``rows``)."""
-    templates = list(problem.templates) or [problem.start]
-    tasks = np.zeros(len(problem.x_starts), int) if problem.tasks is None else problem.tasks
-    certs = problem.certifier
-    return _certified_starts(
-        problem.x_starts[tasks == t],
-        certs[t] if isinstance(certs, list | tuple) else certs,
-        lambda x: concrete_gains(templates[t], problem.layout, x),
-        lambda X: best_of(problem.objective, X, t, rows),
-    )
-
-
-def _certified_starts(x_starts, cert, gains_of, pick=None):
-    """The starts ``(S, P)`` with each one outside the certified set moved into it by the
-    certificate's ``restore`` (its feedback gains re-synthesized), as the trust region moves its
-    starts: of the points restore returns, ``pick(X (k, P)) -> x`` keeps one (the search's
-    :func:`fricjax.tune.optimizer.best_of`, the cheapest; None: the first); a start that cannot
-    be moved is kept (the search's barrier then rejects it)."""
-    if cert is None or not hasattr(cert, "restore"):
-        return x_starts
-    out = []
-    for x in x_starts:
-        if not check(cert, [gains_of(x)]).ok[0]:
-            X = cert.restore(x)[0]
-            if X is not None:
-                X = np.atleast_2d(X)
-                x = X[0] if pick is None else pick(X)
-        out.append(np.asarray(x, float))
-    return np.stack(out)
 
 
 def _tune_scaled(p: ScaleProblem, method, certificate, budget, step, sigma0, popsize, seed,

@@ -32,7 +32,7 @@ import jax.numpy as jnp
 import numpy as np
 from fricjax.tune.coordinates import concrete_gains
 from fricjax.tune.cost import DIVERGED_COST, penalized
-from fricjax.tune.optimizer import check
+from fricjax.tune.optimizer import best_of, check
 from fricjax.tune.result import TuneResult
 
 from fricjax.errors import ParameterError, SpecError, message
@@ -303,21 +303,59 @@ def popsize_of(method: str, popsize, problem) -> int:
     return int(popsize) if popsize else 4 + int(3 * math.log(len(problem.layout.names)))
 
 
+def task_starts(problem, t: int, rows: int) -> np.ndarray:
+    """The starts ``(S, P)`` of task ``t`` moved into the certified set
+    (:func:`certified_starts`, the cheapest restored point measured in batches of ``rows``)."""
+    template, cert = _task_parts(problem, t)
+    tasks = np.zeros(len(problem.x_starts), int) if problem.tasks is None else problem.tasks
+    return certified_starts(
+        problem.x_starts[tasks == t],
+        cert,
+        lambda x: concrete_gains(template, problem.layout, x),
+        lambda X: best_of(problem.objective, X, t, rows),
+    )
+
+
+def _task_parts(problem, t: int):
+    """``(template, certificate)`` of task ``t`` of a :class:`fricjax.tune.tuner.Problem`."""
+    templates = list(problem.templates) or [problem.start]
+    certs = problem.certifier
+    return templates[t], certs[t] if isinstance(certs, list | tuple) else certs
+
+
+def certified_starts(x_starts, cert, gains_of, pick=None):
+    """The starts ``(S, P)`` with each one outside the certified set moved into it by the
+    certificate's ``restore`` (its feedback gains re-synthesized), as the trust region moves its
+    starts: of the points restore returns, ``pick(X (k, P)) -> x`` keeps one (the search's
+    :func:`fricjax.tune.optimizer.best_of`, the cheapest; None: the first); a start that cannot
+    be moved is kept (the search's barrier then rejects it)."""
+    if cert is None or not hasattr(cert, "restore"):
+        return x_starts
+    out = []
+    for x in x_starts:
+        if not check(cert, [gains_of(x)]).ok[0]:
+            X = cert.restore(x)[0]
+            if X is not None:
+                X = np.atleast_2d(X)
+                x = X[0] if pick is None else pick(X)
+        out.append(np.asarray(x, float))
+    return np.stack(out)
+
+
 def run_task(problem, t: int, method: str, x_starts, *, budget: int, step, sigma0, popsize,
              seed: int = 0, progress=None, stop=None) -> TuneResult:  # fmt: skip
     """Task ``t`` of a :class:`fricjax.tune.tuner.Problem` by ``method`` from ``x_starts (S, P)``
     (:func:`run_derivative_free` on its objective, its layout and its certificate of task
-    ``t``); what :func:`fricjax.tune.tune` and the portfolio's second phase run."""
-    templates = list(problem.templates) or [problem.start]
-    certs = problem.certifier
+    ``t``); what :func:`fricjax.tune.tune` and the portfolio's race run."""
+    template, cert = _task_parts(problem, t)
     return run_derivative_free(
         method,
         problem_measure(problem.objective, t, pad=popsize if method == "cma" else None),
         x_starts,
         budget=budget,
-        gains_of=lambda x: concrete_gains(templates[t], problem.layout, x),
+        gains_of=lambda x: concrete_gains(template, problem.layout, x),
         names=problem.layout.names,
-        certify=certs[t] if isinstance(certs, list | tuple) else certs,
+        certify=cert,
         step=step,
         sigma0=sigma0,
         popsize=popsize,

@@ -10,7 +10,7 @@ passes (many plants, a loaded machine) it gets further than a handful of trust-r
 iterations. Neither is known in advance, so both run:
 
 1. the problem's starts are moved into the certified set once (the certificate's ``restore``,
-   the cheapest restored point: :func:`fricjax.tune.api.task_starts`);
+   the cheapest restored point: :func:`fricjax.tune.derivative_free.task_starts`);
 2. the trust region (:func:`fricjax.tune.tuner.run_batch`, every task in one batch, every
    accepted iterate certified) and CMA-ES (:func:`fricjax.tune.derivative_free.run_task` with
    step ``sigma0``, the certificate's extreme barrier, the tasks in turn, each an even share of
@@ -38,7 +38,7 @@ import threading
 import time
 
 import numpy as np
-from fricjax.tune.derivative_free import popsize_of, run_task
+from fricjax.tune.derivative_free import popsize_of, run_task, task_starts
 from fricjax.tune.result import TuneResult
 from fricjax.tune.tuner import Problem, run_batch
 
@@ -172,8 +172,6 @@ def run_best(
     (a function returning seconds; the benchmark passes its own clock); one
     :class:`TuneResult` per task. ``sigma0`` [-]: CMA-ES's step in the problem's coordinates;
     ``window`` in (0, 1): the share of a search's clock its rate is measured over."""
-    from fricjax.tune.api import task_starts
-
     rival = _rival()
     pad = popsize_of("cma", popsize, problem) if rival == "cma" else None
     n = len(problem.templates) or 1
