@@ -38,7 +38,7 @@ import threading
 import time
 
 import numpy as np
-from fricjax.tune.derivative_free import popsize_of, run_task, task_starts
+from fricjax.tune.derivative_free import popsize_of, problem_measure, run_task, task_starts
 from fricjax.tune.result import TuneResult
 from fricjax.tune.tuner import Problem, run_batch
 
@@ -94,8 +94,8 @@ class _Race:
 
     def rate(self, name) -> float | None:
         """How fast ``name``'s best cost falls: ``ln(c(u - w u) / c(u)) / (w u)`` [1/s] over the
-        last ``w = window`` share of its clock ``u``; None (not judged yet) before it has run
-        ``window x seconds / 2`` or when its first cost came within that share."""
+        last ``w = window`` share of its clock ``u`` (``c(0)`` the start's cost); None (not
+        judged yet) before it has run ``window x seconds / 2``."""
         u, tr = self.used[name], self.trace[name]
         then = [c for t, c in tr if t <= (1 - self.window) * u]
         if u < self.window * self.seconds / 2 or not then or not tr[-1][1] > 0:
@@ -181,6 +181,11 @@ def run_best(
         X[tasks == t] = task_starts(problem, t, pad or 1)
     restored = problem._replace(x_starts=X)
     race = _Race([_TR, rival], seconds, clock, window)
+    # both searches begin at the start's cost: a search's rate is judged from there until its
+    # own costs reach back a window (a trust-region iteration may outlast the window)
+    first = min(c for c, *_ in problem_measure(problem.objective, 0, pad)(X[tasks == 0]))
+    for name in race.trace:
+        race.trace[name].append((0.0, first))
     out: dict = {}
 
     def trust_region():
@@ -190,7 +195,7 @@ def run_best(
     def derivative_free():
         res = []
         for t in range(n):
-            u0 = race.new_task(rival)
+            u0 = race.new_task(rival) if t else race.used[rival]
 
             def stop(t=t, u0=u0):  # the race's end, or this task's even share of CMA's time
                 if race.hand_over(rival):
