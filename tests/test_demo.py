@@ -7,7 +7,7 @@ import math
 import pytest
 
 from fricjax.app.cli import main
-from fricjax.app.reproduce import STAGES, documented
+from fricjax.app.reproduce import documented, stage_names
 
 
 @pytest.fixture(scope="module")
@@ -20,7 +20,7 @@ def reproduced(tmp_path_factory):
 @pytest.mark.slow
 def test_reproduce_quick_recomputes_every_documented_figure(reproduced, capsys):
     report = json.loads((reproduced / "figures.json").read_text())
-    assert report["quick"] and report["stages_done"] == [s[0] for s in STAGES]
+    assert report["quick"] and report["stages_done"] == stage_names(quick=True)
     rows = {r["name"]: r for r in report["figures"]}
     quick = {n for n, d in documented().items() if d["quick"]}
     assert quick <= set(rows) and len(quick) >= 15

@@ -36,6 +36,7 @@ def test_render_writes_the_docs_styles():
     assert rp.render(2.8234e-4, None) == "2.8e-4"
     assert rp.render(2.8234e-4, ".3g") == "2.82e-4"
     assert rp.render(0.953, "%") == "95 %" and rp.render(0.891, "1-%") == "11 %"
+    assert rp.render(0.94, "1-.3f") == "0.060"
     assert rp.render(0.01262, ".4g") == "0.01262" and rp.render(1.075e-4, ".3g") == "1.07e-4"
     text = "a <!--fig:x:.2f-->9.99<!--/fig--> b"
     assert rp.render_docs(text, {"x": {"value": 1.234}}) == "a <!--fig:x:.2f-->1.23<!--/fig--> b"
@@ -52,17 +53,53 @@ def test_every_documented_figure_is_computed_by_a_stage_and_states_its_spread():
          for k in (*rp.HELDOUT_NAMES, "synthesized")}  # fmt: skip
     summary = {"controllers": c, "p_beats_dob": {k: 0.5 for k in rp.HELDOUT_NAMES if k != "dob"}}
     computed = {
+        **rp.emps_design_figures(fake_design()),
         **rp.demo_figures(fake),
         **rp.heldout_values(summary),
         **rp.sweep1000_figures({"controllers": c}),
         **rp.seeds_figures({k: Score(1.0, 1.0, False, 0.0) for k in ("pd", "dob", "proposed")}),
     }
-    assert set(docs) == set(computed)
+    assert set(docs) <= set(computed)
+    # the EMPS stage also computes figures that spread over 25 % of themselves between runs
+    # (fuzzy_ff's tuning: docs/your_joint.md), left out of figures.json; every other is in it
+    assert {n for n in computed if not n.startswith("emps.")} <= set(docs)
     for name, d in docs.items():
         assert d["tolerance"] >= 0 and d["spread"] and d["where"], name
         # issue 26: no tolerance wider than a quarter of its figure
         assert d["tolerance"] <= 0.25 * abs(d["value"]), (name, d["tolerance"], d["value"])
     assert sum(d["quick"] for d in docs.values()) >= 15
+
+
+def fake_design() -> dict:
+    """A design.json dict as ``fricjax design`` writes it (the fields the EMPS stage reads)."""
+    h = {"rms_median": 1.0, "rms_p95": 2.0, "chatter_margin": 1.0, "chatter_over_bound": 0.1}
+    cert = {"largest_vertex_radius": 0.99, "n_vertices": 10}
+    return {"rules": {"chatter_bound": 2.9}, "ranking": ["dob", "fuzzy_ff", "pd", "proposed"],
+            "kinds": {k: {"heldout": h, "certificate": cert} for k in rp.EMPS_KINDS},
+            "p_beats_dob": {"fuzzy_ff": 0.25}, "p_beats_dob_ci95": {"fuzzy_ff": [0.2, 0.3]},
+            "limits": {"rms": 1.0, "switched_off": {"filter": {"ratio": 0.9}}}}  # fmt: skip
+
+
+def test_emps_design_stage_is_full_run_only_and_its_figures_are_in_your_joint_md(capsys):
+    """The EMPS design stage (about 10 minutes) is not in --quick, is skipped with one line
+    without --emps, reads P(dob beats fuzzy_ff) as the complement of the design's P(fuzzy_ff
+    beats dob), and every documented EMPS figure is quoted in docs/your_joint.md."""
+    assert "emps_design" not in rp.stage_names(quick=True)
+    assert rp.stage_names(quick=False)[-1] == "emps_design"
+    assert rp._stage_emps_design(Path("."), False, False, {"emps": None}) == {}
+    assert "emps_design skipped: no --emps" in capsys.readouterr().err
+    f = rp.emps_design_figures(fake_design())
+    assert f["emps.design.dob.rank"] == 1 and f["emps.design.proposed.rank"] == 4
+    assert f["emps.design.dob.p_beats_fuzzy_ff"] == 0.75
+    lo, hi = (
+        f["emps.design.dob.p_beats_fuzzy_ff.ci_low"],
+        f["emps.design.dob.p_beats_fuzzy_ff.ci_high"],
+    )
+    assert (lo, hi) == pytest.approx((0.7, 0.8))
+    emps = {n for n, d in rp.documented().items() if n.startswith("emps.")}
+    assert emps and not any(rp.documented()[n]["quick"] for n in emps)
+    quoted = {m.group(1) for m in rp.FIG.finditer((ROOT / "docs" / "your_joint.md").read_text())}
+    assert emps <= quoted, emps - quoted
 
 
 def test_compare_flags_a_figure_outside_its_tolerance():

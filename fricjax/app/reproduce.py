@@ -20,7 +20,12 @@ interrupted run keeps what it finished):
 3. ``heldout``: the v2 robust gains (shipped, or just retuned) on 64 held-out +-20 % joints
    (sweep seed 0) - medians, 95th percentiles, P(beats the DOB), chatter over the bound;
 4. ``sweep1000``: the gradient-tuned and the synthesized proposed controllers on 1000 +-20 %
-   joints.
+   joints;
+5. ``emps_design`` (full run only, about 10 minutes): ``fricjax identify`` of the EMPS log
+   given as ``--emps PATH`` (``tests/data/emps/emps_estimation.csv`` of a source checkout: a
+   third-party benchmark, not package data) and ``fricjax design`` of what it identified, the
+   defaults (docs/your_joint.md, "One command: fricjax design"); skipped, with one line saying
+   so, without ``--emps``.
 
 Output: ``{"figures": [{"name", "value", "documented", "tolerance", "where", "ok"}], "quick",
 "seconds"}``; one line on stdout per figure outside its tolerance; exit 0 when the run finished,
@@ -39,7 +44,7 @@ from pathlib import Path
 
 from fricjax import formats
 from fricjax import sweep as sw
-from fricjax.app.cliargs import output_dir
+from fricjax.app.cliargs import input_file, output_dir
 from fricjax.app.demo import run_demo
 from fricjax.app.tuning_demo import GRADIENT_TUNED_PATH
 from fricjax.compare import load_seeds, load_v2, score_heldout
@@ -185,13 +190,94 @@ def _stage_seeds(out: Path, quick: bool, progress: bool, state: dict) -> dict:
     return seeds_figures(scores)
 
 
+#: The kinds ``fricjax design`` ranks on EMPS (its defaults, ``design_chain.DEFAULT_KINDS``).
+EMPS_KINDS = ("pd", "dob", "proposed", "fuzzy_ff")
+
+
+def emps_design_figures(d: dict) -> dict:
+    """Figures of ``fricjax design``'s ``design.json`` dict ``d`` on EMPS: per kind its rank
+    (1 = the lowest held-out median), held-out median / p95 RMS [m], chatter margin (bound /
+    p95 chatter) and the share of held-out joints within the chatter bound (the larger side, as
+    :func:`heldout_values`), the largest vertex radius of its certificate; P(dob beats
+    fuzzy_ff) and its Wilson 95 % interval (the complement of the design's P(fuzzy_ff beats
+    dob), the larger side); the chatter bound [N], the certificate's vertices, and what limits
+    the best controller's error (its nominal RMS [m] and the RMS ratio with the velocity filter
+    switched off). A kind that was not ranked gives no figures."""
+    out = {"emps.design.chatter_bound": d["rules"]["chatter_bound"]}
+    ranking = d.get("ranking", [])
+    for k in EMPS_KINDS:
+        if k not in ranking:
+            continue
+        e = d["kinds"][k]
+        h = e["heldout"]
+        out[f"emps.design.{k}.rank"] = float(ranking.index(k) + 1)
+        out[f"emps.design.{k}.median"] = h["rms_median"]
+        out[f"emps.design.{k}.p95"] = h["rms_p95"]
+        out[f"emps.design.{k}.chatter_margin"] = h["chatter_margin"]
+        out[f"emps.design.{k}.chatter_within_bound"] = 1.0 - h["chatter_over_bound"]
+        out[f"emps.design.{k}.vertex_radius"] = e["certificate"]["largest_vertex_radius"]
+        out["emps.design.certificate_vertices"] = float(e["certificate"]["n_vertices"])
+    p = (d.get("p_beats_dob") or {}).get("fuzzy_ff")
+    if p is not None:
+        lo, hi = d["p_beats_dob_ci95"]["fuzzy_ff"]
+        out["emps.design.dob.p_beats_fuzzy_ff"] = 1.0 - p
+        out["emps.design.dob.p_beats_fuzzy_ff.ci_low"] = 1.0 - hi
+        out["emps.design.dob.p_beats_fuzzy_ff.ci_high"] = 1.0 - lo
+    lim = d.get("limits")
+    if lim:
+        out["emps.design.best.nominal_rms"] = lim["rms"]
+        out["emps.design.best.filter_off_ratio"] = lim["switched_off"]["filter"]["ratio"]
+    return out
+
+
+def _cli(module, argv: list[str]) -> int:
+    """Run one fricjax subcommand (``module``'s ``register`` and ``run``) as the command line
+    would, its errors raised (``reproduce`` reports them)."""
+    import argparse
+
+    parser = argparse.ArgumentParser(prog="fricjax")
+    module.register(parser.add_subparsers())
+    args = parser.parse_args(argv)
+    return args.func(args)
+
+
+def _stage_emps_design(out: Path, quick: bool, progress: bool, state: dict) -> dict:
+
+    from fricjax.app import design_cli, identify_cli
+
+    log = state.get("emps")
+    if log is None:
+        print(
+            "fricjax reproduce: emps_design skipped: no --emps PATH (the EMPS log, "
+            "tests/data/emps/emps_estimation.csv of a source checkout)",
+            file=sys.stderr,
+        )
+        return {}
+    folder = out / "emps"
+    folder.mkdir(parents=True, exist_ok=True)
+    params = folder / "emps_params.json"
+    argv = ["identify", str(log), "--position-unit", "m", "--effort-unit", "N"]
+    _cli(identify_cli, [*argv, "--out", str(params), "--no-progress"])
+    design = folder / "design"  # a rerun into the same --out overwrites its files
+    _cli(design_cli, ["design", str(params), "--out", str(design)])
+    return emps_design_figures(json.loads((design / "design.json").read_text()))
+
+
 #: ``(name, description, stage)`` in the order they run.
 STAGES = (
     ("demo", "the demo's figures", _stage_demo),
     ("seeds", "the fair comparison's seeds", _stage_seeds),
     ("heldout", "64 held-out joints", _stage_heldout),
     ("sweep1000", "1000-joint sweep", _stage_sweep1000),
+    ("emps_design", "fricjax design on EMPS", _stage_emps_design),
 )
+#: Stages of the full run only (not in ``--quick``).
+FULL_ONLY = ("emps_design",)
+
+
+def stage_names(quick: bool) -> list[str]:
+    """The stages a run does: all of :data:`STAGES`, less :data:`FULL_ONLY` with ``--quick``."""
+    return [s[0] for s in STAGES if not (quick and s[0] in FULL_ONLY)]
 
 
 # -------------------------------------------------------------------------- the report
@@ -239,9 +325,11 @@ def _write(out: Path, rows: list[dict], quick: bool, t0: float, done: list[str])
     write_atomic(out / "figures.md", lambda tmp: Path(tmp).write_text(figures_md(rows, quick)))
 
 
-def reproduce(out, *, quick: bool = False, progress: bool = True, stages=None) -> list[dict]:
-    """Run the stages (all of :data:`STAGES`, or those named in ``stages``), writing the report
-    into ``out`` after each; returns the rows of :func:`compare`."""
+def reproduce(out, *, quick: bool = False, progress: bool = True, stages=None,
+              emps=None) -> list[dict]:  # fmt: skip
+    """Run the stages (:func:`stage_names`, or those of them named in ``stages``), writing the
+    report into ``out`` after each; ``emps``: the EMPS log of stage ``emps_design`` (None:
+    that stage is skipped); returns the rows of :func:`compare`."""
     from tqdm import tqdm
 
     out = Path(out)
@@ -249,15 +337,18 @@ def reproduce(out, *, quick: bool = False, progress: bool = True, stages=None) -
     docs = documented()
     t0 = time.perf_counter()
     values: dict = {}
-    state: dict = {}
+    state: dict = {"emps": emps}
     done: list[str] = []
-    todo = [s for s in STAGES if stages is None or s[0] in stages]
+    names = stage_names(quick)
+    todo = [s for s in STAGES if s[0] in names and (stages is None or s[0] in stages)]
     bar = tqdm(todo, desc="fricjax reproduce", file=sys.stderr, disable=not progress)
     rows: list[dict] = []
     for name, desc, stage in bar:
         bar.set_postfix_str(desc)
-        values.update(stage(out, quick, progress, state))
-        done.append(name)
+        got = stage(out, quick, progress, state)
+        values.update(got)
+        if got:  # a stage skipped (emps_design without its log) gives nothing
+            done.append(name)
         rows = compare(values, docs)
         _write(out, rows, quick, t0, done)
     return rows
@@ -351,15 +442,16 @@ def write_readme(path) -> None:
 
 #: A documented figure in any Markdown file: ``<!--fig:NAME-->2.82e-4<!--/fig-->`` (README's
 #: style, :func:`_fmt`), ``<!--fig:NAME:.3g-->`` (a format spec), ``<!--fig:NAME:%-->`` (a
-#: share in percent) or ``<!--fig:NAME:1-%-->`` (its complement). The comment is invisible
-#: where the Markdown is read; the text between is what :func:`render_docs` writes from
-#: figures.json.
+#: share in percent), ``<!--fig:NAME:1-%-->`` or ``<!--fig:NAME:1-.3f-->`` (its complement).
+#: The comment is invisible where the Markdown is read; the text between is what
+#: :func:`render_docs` writes from figures.json.
 FIG = re.compile(r"<!--fig:([\w.]+)(?::([^>]*?))?-->(.*?)<!--/fig-->", re.S)
 
 
 def render(value: float, spec: str | None) -> str:
     """The text of a figure: :func:`_fmt` without ``spec``, ``"%"`` a percentage without
-    decimals (``"1-%"``: of the complement), else Python's format spec (``.3g``: below 1e-3 in
+    decimals (``"1-%"``: of the complement; ``"1-.3f"``: the complement in a format spec), else
+    Python's format spec (``.3g``: below 1e-3 in
     e-notation with as many digits, ``e-04`` written ``e-4``)."""
     if not spec:
         return _fmt(value)
@@ -367,6 +459,8 @@ def render(value: float, spec: str | None) -> str:
         return f"{100 * value:.0f} %"
     if spec == "1-%":  # the complement of a share (a share within a bound, quoted as over it)
         return f"{100 * (1 - value):.0f} %"
+    if spec.startswith("1-"):  # the complement in a format spec: P(a beats b) from P(b beats a)
+        return render(1.0 - value, spec[2:])
     text = format(value, spec)
     if spec.endswith("g") and 0 < abs(value) < 1e-3:  # the docs write 2.32e-4, not 0.000232
         digits = int(spec.strip(".g") or 6)
@@ -425,20 +519,26 @@ def register(subparsers) -> None:
         "within its tolerance (the figure's measured spread). --quick scores the shipped tuned "
         "gains (every simulation, sweep and held-out score recomputed; 1 to 3 minutes on 2 "
         "cores); without it every tuning is rerun first (about 15 minutes), and the shipped "
-        "gains are what that run computes.",
+        "gains are what that run computes; with --emps (full run only) fricjax design on the "
+        "EMPS log too (about 10 minutes more).",
     )
     p.add_argument("--out", type=output_dir, default="fricjax-reproduce",
                    help="output folder: figures.json, figures.md, the demo's files (default "
                    "fricjax-reproduce/)")  # fmt: skip
     p.add_argument("--quick", action="store_true",
                    help="score the shipped tuned gains instead of retuning")  # fmt: skip
+    p.add_argument("--emps", type=input_file, metavar="LOG.csv",
+                   help="the EMPS log (tests/data/emps/emps_estimation.csv of a source "
+                   "checkout): the full run also identifies it and runs fricjax design on it, "
+                   "the figures of docs/your_joint.md (about 10 minutes; without it that stage "
+                   "is skipped; ignored with --quick)")  # fmt: skip
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
     p.set_defaults(func=run)
 
 
 def run(args) -> int:
     """``fricjax reproduce``: run, then one line per figure outside its tolerance."""
-    rows = reproduce(args.out, quick=args.quick, progress=not args.no_progress)
+    rows = reproduce(args.out, quick=args.quick, progress=not args.no_progress, emps=args.emps)
     bad = [r for r in rows if not r["ok"]]
     for r in bad:
         print(
