@@ -15,8 +15,8 @@ Every method minimizes the cost of :mod:`fricjax.tune.cost` on the problem's tra
 accepted iterate certified), ``"nelder-mead"`` and ``"cma"`` are
 :mod:`fricjax.tune.derivative_free` (the result certified; CMA-ES by the ``cma`` package);
 ``"best"`` is :mod:`fricjax.tune.portfolio` (the trust region and CMA-ES race from
-the same certified start in one wall-time budget ``seconds``, the time going to the one still
-improving: the lowest certified cost of the methods over seeds, docs/tune.md). A
+the same certified start in one wall-time budget ``seconds``, the time going to the one projected
+to end lower, the lower certified cost winning; how it ranks over seeds: docs/tune.md). A
 :class:`fricjax.tune.derivative_free.ScaleProblem` (the fair comparison's log-scales of gain fields)
 takes the derivative-free methods only.
 """
@@ -52,7 +52,7 @@ def tune(
     certificate=_PROBLEMS,
     budget: int | None = None,
     step: float = math.log(2.0),
-    sigma0: float | None = None,
+    sigma0: float = 0.3,
     popsize: int | None = None,
     seed: int = 0,
     progress=None,
@@ -70,13 +70,11 @@ def tune(
     ``stop``, ...) in ``search``. ``step`` [-]: Nelder-Mead's initial simplex step in the
     problem's coordinates, ``sigma0`` [-] and ``popsize``: CMA-ES's, ``seed`` its random seed.
     ``seconds`` [s]: ``method="best"``'s wall-time budget (default :data:`BEST_SECONDS`; its CMA-ES
-    takes ``sigma0`` (default 0.3), ``popsize`` and ``seed``). Returns the :class:`TuneResult` of a
+    takes ``sigma0``, ``popsize`` and ``seed``). Returns the :class:`TuneResult` of a
     one-joint problem, one per joint of a problem over several.
     """
     if method not in METHODS:
         raise SpecError(message("method", f"one of {METHODS}", method, "e.g. 'nelder-mead'"))
-    if sigma0 is None:
-        sigma0 = 0.3
     if seconds is not None and method != "best":
         raise SpecError(
             message("seconds", "None unless method='best'", seconds, "drop it, or pass budget")

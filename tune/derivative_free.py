@@ -100,6 +100,7 @@ class _Run:
     def __init__(self, measure, certify, gains_of, budget, progress, stop=None):
         self.measure, self.certify, self.gains_of = measure, certify, gains_of
         self.budget, self.progress, self.stop = budget, progress, stop
+        self.timed_out = False  # stop() ended the run (asked once per evaluation batch)
         self.history: list = []
         self.best = None  # (cost, x, rms, extra, start)
         self.n_cert = 0
@@ -108,8 +109,9 @@ class _Run:
     def costs(self, X):
         """Costs of the rows of ``X`` (the search sees a rejected best as the barrier)."""
         X = np.atleast_2d(np.asarray(X, float))
-        if self.stop is not None and self.history and self.stop():
+        if self.stop is not None and self.history and not self.timed_out and self.stop():
             self.budget = len(self.history)  # the time is up: spend no more evaluations
+            self.timed_out = True
         n = min(len(X), max(self.budget - len(self.history), 0))
         out = [DIVERGED_COST] * len(X)
         for i, (c, rms, ok, extra) in enumerate(self.measure(X[:n]) if n else []):
@@ -146,7 +148,7 @@ def _nelder_mead(run: _Run, x_starts, step):
 
     def f(x):
         c = run.costs(x)[0]
-        if run.stop is not None and len(run.history) >= run.budget:
+        if run.timed_out:
             raise _Spent  # the time is up (run.costs ended the budget)
         return c
 
@@ -248,7 +250,7 @@ def run_derivative_free(
         run.history,
         len(run.history),
         run.n_cert,
-        "time budget spent" if stop is not None and stop()
+        "time budget spent" if run.timed_out
         else f"budget of {run.budget} evaluations spent" if len(run.history) >= run.budget
         else "converged before the budget",
         best_start,

@@ -59,11 +59,13 @@ class _Race:
     """The turns of the racing searches (module docstring, step 2): one runs at a time; a
     search hands over at its stop check and gets its next turn when :meth:`_next` names it."""
 
-    def __init__(self, names, seconds: float, clock, window: float):
+    def __init__(self, names, seconds: float, clock, window: float, start_cost=None):
         self.seconds, self.clock, self.window = seconds, clock, window
         self.cv = threading.Condition()
         self.used = dict.fromkeys(names, 0.0)  # each search's own clock [s]
-        self.trace = {n: [] for n in names}  # (its clock [s], its lower cost) at each fall
+        # (its clock [s], its lower cost) at each fall, from the start's cost where known
+        first = [] if start_cost is None else [(0.0, start_cost)]
+        self.trace = {n: list(first) for n in names}
         self.alive, self.turn, self.t_in = set(names), names[0], clock()
 
     def abort(self) -> None:
@@ -180,12 +182,10 @@ def run_best(
     for t in range(n):
         X[tasks == t] = task_starts(problem, t, pad or 1)
     restored = problem._replace(x_starts=X)
-    race = _Race([_TR, rival], seconds, clock, window)
     # both searches begin at the start's cost: a search's rate is judged from there until its
     # own costs reach back a window (a trust-region iteration may outlast the window)
     first = min(c for c, *_ in problem_measure(problem.objective, 0, pad)(X[tasks == 0]))
-    for name in race.trace:
-        race.trace[name].append((0.0, first))
+    race = _Race([_TR, rival], seconds, clock, window, start_cost=first)
     out: dict = {}
 
     def trust_region():

@@ -158,7 +158,7 @@ def _add_search_args(p) -> None:
         default="best",
         help="search (fricjax.tune.tune, the same cost, plants and certificate): best "
         "(default: the trust region and CMA-ES race from the same certified start in "
-        "--seconds, the time going to the one still improving, the lower certified cost "
+        "--seconds, the time going to the one projected to end lower, the lower certified cost "
         "wins; docs/tune.md; --steps, --radius, --candidates bound its trust region), "
         "trust-region (the certified Gauss-Newton trust "
         "region alone, every accepted iterate certified, with --checkpoint / --resume), "
