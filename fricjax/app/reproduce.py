@@ -50,6 +50,7 @@ from fricjax.app.tuning_demo import GRADIENT_TUNED_PATH
 from fricjax.compare import load_seeds, load_v2, score_heldout
 from fricjax.controllers.serialize import controller_for, gains_from_dict
 from fricjax.design.synthesize import controller_from_json
+from fricjax.design_chain import DEFAULT_KINDS
 from fricjax.io import write_atomic, write_json_atomic
 from fricjax.metrics import score
 from fricjax.plant import paper_joint
@@ -190,8 +191,8 @@ def _stage_seeds(out: Path, quick: bool, progress: bool, state: dict) -> dict:
     return seeds_figures(scores)
 
 
-#: The kinds ``fricjax design`` ranks on EMPS (its defaults, ``design_chain.DEFAULT_KINDS``).
-EMPS_KINDS = ("pd", "dob", "proposed", "fuzzy_ff")
+#: The kinds ``fricjax design`` ranks on EMPS (its defaults).
+EMPS_KINDS = DEFAULT_KINDS
 
 
 def emps_design_figures(d: dict) -> dict:
@@ -457,9 +458,8 @@ def render(value: float, spec: str | None) -> str:
         return _fmt(value)
     if spec == "%":
         return f"{100 * value:.0f} %"
-    if spec == "1-%":  # the complement of a share (a share within a bound, quoted as over it)
-        return f"{100 * (1 - value):.0f} %"
-    if spec.startswith("1-"):  # the complement in a format spec: P(a beats b) from P(b beats a)
+    if spec.startswith("1-"):  # the complement: a share within a bound quoted as over it, P(a
+        # beats b) from P(b beats a)
         return render(1.0 - value, spec[2:])
     text = format(value, spec)
     if spec.endswith("g") and 0 < abs(value) < 1e-3:  # the docs write 2.32e-4, not 0.000232
