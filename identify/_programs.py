@@ -46,6 +46,7 @@ def _source_hash() -> str:
     return _SOURCE[0]
 
 
+@functools.cache
 def _versions() -> str:
     import jaxlib
     import optax
@@ -131,15 +132,16 @@ def traced_once(static_argnames=()):
             static = {n: bound.arguments[n] for n in static_argnames}
             leaves, tree = jax.tree_util.tree_flatten([bound.arguments[n] for n in dynamic])
             avals = [jax.typeof(x) for x in leaves]
+            desc = _stable(static)
             key = hashlib.sha256(
                 repr(
-                    (fn.__module__, fn.__qualname__, _stable(static), str(tree),
+                    (fn.__module__, fn.__qualname__, desc, str(tree),
                      [(a.shape, str(a.dtype), a.weak_type) for a in avals],
                      _versions(), _source_hash(), jax.config.jax_enable_x64)
                 ).encode()
             ).hexdigest()[:40]  # fmt: skip
             prog = programs.get(key)
-            if prog is None and " at 0x" in _stable(static):  # no stable key: plain jit
+            if prog is None and " at 0x" in desc:  # no stable key: plain jit
                 programs[key] = prog = jitted
             if prog is None:
                 path = folder / f"{fn.__name__}-{key}.jaxexport"
