@@ -99,9 +99,8 @@ class Rules(NamedTuple):
     chatter_bound: float  # [N m or N]
     width: float = 0.2  # the stated half-width the box was made with [-]
     nodes: tuple | None = None  # the certificate's nodes (identified; None: the kind's own)
-    observer_ff: str | None = (
-        None  # a DOB's observer_ff ("measured", "reference"; None: template's)
-    )
+    # a DOB's observer_ff ("measured", "reference"; None: the template's)
+    observer_ff: str | None = None
 
 
 def make_rules(joint, fuzzy, params, drive, reference, source, name, width=0.2) -> Rules:
