@@ -252,7 +252,8 @@ def test_tune_cli_default_is_best_and_certified(tmp_path, capsys):
             "--no-progress"]  # fmt: skip
     assert main(argv) == 0
     text = capsys.readouterr().out
-    assert "best (trust-region and cma raced" in text and "the result certified" in text
+    assert "best (trust-region, cma, nelder-mead raced" in text
+    assert "the result certified" in text
     t = formats.read("tuned", out)
     assert t["cost_final"] <= t["cost_initial"]
     assert certify_sampled("proposed", controller_from_json(t), paper_joint(), default_box()).ok
@@ -294,15 +295,15 @@ def test_tune_cli_method_nelder_mead_restores_and_certifies(tmp_path, capsys):
 
 
 def test_best_is_certified_and_no_worse_than_the_trust_region_alone(problem):
-    """method="best" (the trust region and CMA-ES race from the same certified start, one time
+    """method="best" (the trust region, CMA-ES and Nelder-Mead race from one certified start, one
     budget): its result passes the certificate, its cost is what the objective measures there,
     and it is no higher than the trust region's own result on the same problem (the trust
     region converges within its share here, on the same path as alone, and the better of the
     two wins); each search's entries are labelled."""
     alone = tune(problem)
     res = tune(problem, "best", seconds=8.0, popsize=6)
-    assert res.method.startswith("best (trust-region and cma raced")
-    assert {h["phase"] for h in res.history} == {"trust-region", "cma"}
+    assert res.method.startswith("best (trust-region, cma, nelder-mead raced")
+    assert {h["phase"] for h in res.history} == {"trust-region", "cma", "nelder-mead"}
     assert kp_certificate([res.gains])[0][0]
     assert _measured_cost(problem, res.x) == pytest.approx(res.cost_final, rel=1e-12)
     assert res.cost_final <= alone.cost_final * (1 + 1e-12)
@@ -408,6 +409,40 @@ def test_race_turns_go_to_the_search_still_improving():
     assert sum(race.used.values()) == pytest.approx(30.0)
     assert race.used == {"flat": 5.0, "steady": 25.0}  # flat judged at 5 s, then cedes
     assert race.rate("flat") == 0.0 and race.rate("steady") > 0
+
+
+def test_race_of_three_gives_the_time_to_the_lowest_projection():
+    """Three searches (fake clock, 1 s a turn, budget 30 s, judged at 5 s): "flat" stops at
+    1/3, "slow" falls by 2 % a turn, "steady" by 10 %. Equal turns until all three are judged
+    (15 s), then every turn goes to the lowest projected cost: "steady" (0.59 at 5 s, projected
+    to 0.02 at the end) against "slow" (0.90, projected to 0.6) and "flat" (1/3, rate 0)."""
+    import threading
+
+    from fricjax.tune.portfolio import _Race
+
+    now = [0.0]
+    race = _Race(["flat", "slow", "steady"], 30.0, lambda: now[0], 1 / 3)
+    laws = {"flat": lambda k: 1.0 / min(k, 3), "slow": lambda k: 0.98**k,
+            "steady": lambda k: 0.9**k}  # fmt: skip
+
+    def body(name):
+        race.enter(name)
+        k = 0
+        while True:
+            now[0] += 1.0
+            k += 1
+            race.report(name, laws[name](k))
+            if race.hand_over(name):
+                break
+        race.leave(name)
+
+    threads = [threading.Thread(target=body, args=(n,), daemon=True) for n in laws]
+    for th in threads:
+        th.start()
+    for th in threads:
+        th.join(10)
+    assert not any(th.is_alive() for th in threads)
+    assert race.used == {"flat": 5.0, "slow": 5.0, "steady": 20.0}
 
 
 def test_race_ends_when_a_search_fails():

@@ -133,6 +133,26 @@ def test_restarts_continue_a_converged_search(pd_batch):
         assert all(h["certified"] for h in b.history)
 
 
+def test_a_row_that_did_not_move_does_not_restart(pd_batch):
+    """A restart at the same point with the same model would measure the same candidates
+    again: a row that converged without an accepted step since its last start is done, with
+    restarts left or not (the same runs, the same point); one that moved restarts."""
+    prob, _, _ = pd_batch
+    starts = {(float(g.kp), float(g.kd)) for g in prob.templates}
+
+    def only_the_starts(gains_list):  # no candidate passes: the rows never move
+        return [(float(g.kp), float(g.kd)) in starts for g in gains_list]
+
+    st = prob.settings._replace(steps=40, min_radius=0.1, descent=0, tangent=False, project=0)
+    stuck = prob._replace(certifier=[only_the_starts] * 2, settings=st)
+    r0 = run_batch(stuck)
+    r5 = run_batch(stuck._replace(settings=st._replace(restarts=5)))
+    for a, b in zip(r0, r5):
+        assert {h["iteration"] for h in a.history} == {0} and a.stopped.startswith("converged")
+        assert b.n_sims == a.n_sims and b.stopped.startswith("converged")
+        np.testing.assert_array_equal(a.x, b.x)
+
+
 def test_uncertified_start_without_restore_is_refused(pd_batch):
     prob, _, _ = pd_batch
     bad = prob._replace(certifier=[lambda gl: [False] * len(gl)] * 2)

@@ -70,8 +70,8 @@ def tune(
     ``stop``, ...) in ``search``. ``step`` [-]: Nelder-Mead's initial simplex step in the
     problem's coordinates, ``sigma0`` [-] and ``popsize``: CMA-ES's, ``seed`` its random seed.
     ``seconds`` [s]: ``method="best"``'s wall-time budget (default :data:`BEST_SECONDS`; its CMA-ES
-    takes ``sigma0``, ``popsize`` and ``seed``). Returns the :class:`TuneResult` of a
-    one-joint problem, one per joint of a problem over several.
+    takes ``sigma0``, ``popsize`` and ``seed``, its Nelder-Mead ``step``). Returns the
+    :class:`TuneResult` of a one-joint problem, one per joint of a problem over several.
     """
     if method not in METHODS:
         raise SpecError(message("method", f"one of {METHODS}", method, "e.g. 'nelder-mead'"))
@@ -94,7 +94,7 @@ def tune(
     if certificate is not _PROBLEMS:
         problem = with_certificate(problem, certificate)
     if method == "best":
-        out = _tune_best(problem, budget, seconds, sigma0, popsize, seed, progress, search)
+        out = _tune_best(problem, budget, seconds, step, sigma0, popsize, seed, progress, search)
     elif method == "trust-region":
         if budget is not None:
             raise SpecError(
@@ -125,7 +125,7 @@ def tune(
     return out[0] if len(out) == 1 else out
 
 
-def _tune_best(problem, budget, seconds, sigma0, popsize, seed, progress, search):
+def _tune_best(problem, budget, seconds, step, sigma0, popsize, seed, progress, search):
     from fricjax.tune.portfolio import run_best
 
     if budget is not None:
@@ -137,7 +137,8 @@ def _tune_best(problem, budget, seconds, sigma0, popsize, seed, progress, search
     seconds = BEST_SECONDS if seconds is None else float(seconds)
     if not (seconds > 0 and math.isfinite(seconds)):
         raise SpecError(message("seconds", "a time budget > 0 [s]", seconds, "e.g. 120"))
-    return run_best(problem, seconds, sigma0=sigma0, popsize=popsize, seed=seed, progress=progress)
+    return run_best(problem, seconds, step=step, sigma0=sigma0, popsize=popsize, seed=seed,
+                    progress=progress)  # fmt: skip
 
 
 def _no_search_keywords(search: dict, method: str) -> None:

@@ -141,6 +141,10 @@ class _Run:
 
 
 def _nelder_mead(run: _Run, x_starts, step):
+    """scipy's Nelder-Mead from each start with simplex steps ``step``, ``budget / S``
+    evaluations each. Under a time budget (``run.stop``) a collapsed simplex starts again
+    around the best certified point with steps ``min(step, 0.25)`` until the time is up, as
+    the benchmark's Nelder-Mead does: scipy's stop (``xatol``) is a size, not an optimum."""
     from scipy.optimize import minimize
 
     n = x_starts.shape[1]
@@ -152,17 +156,20 @@ def _nelder_mead(run: _Run, x_starts, step):
             raise _Spent  # the time is up (run.costs ended the budget)
         return c
 
-    for run.start, x0 in enumerate(x_starts):
-        simplex = np.vstack([x0] + [x0 + step * np.eye(n)[i] for i in range(n)])
-        try:
-            minimize(
-                f,
-                x0,
-                method="Nelder-Mead",
-                options={"maxfev": per, "initial_simplex": simplex, "xatol": 1e-3, "fatol": 1e-9},
-            )
-        except _Spent:
-            return
+    def simplex_from(x0, h):
+        simplex = np.vstack([x0] + [x0 + h * np.eye(n)[i] for i in range(n)])
+        minimize(f, x0, method="Nelder-Mead",
+                 options={"maxfev": per, "initial_simplex": simplex, "xatol": 1e-3,
+                          "fatol": 1e-9})  # fmt: skip
+
+    try:
+        for run.start, x0 in enumerate(x_starts):
+            simplex_from(x0, step)
+        while run.stop is not None and run.best is not None and len(run.history) < run.budget:
+            run.start = run.best[4]
+            simplex_from(run.best[1], min(step, 0.25))
+    except _Spent:
+        return
 
 
 class _Spent(Exception):

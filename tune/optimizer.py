@@ -30,7 +30,8 @@ active row with coordinates ``x``, cost ``c``, gradient ``g`` and Gauss-Newton H
 4. One ``jacfwd`` model call at the accepted points gives their new ``g, H``. A row whose
    radius falls below ``min_radius`` may start again at ``radius`` (``restarts``): the
    objective is flat at the scale of an encoder count, so a converged trust region does not
-   prove a local minimum.
+   prove a local minimum. Only a row that moved since its last start restarts: at the same
+   point with the same model it would measure the same candidates again.
 
 Why this and not a line search on the gradient: the objective is piecewise smooth at the scale
 of an encoder count (the quantizer's gradient is straight-through) and has a smoothed but steep
@@ -75,7 +76,7 @@ class SearchSettings(NamedTuple):
     shrink: float = 8.0  # the radius is divided by this after an iteration without a step [-]
     project: int = 4  # bisection steps of the projection onto the certified set (0: none) [-]
     tangent: bool = True  # blocked rows also try their steps along the certified boundary
-    restarts: int = 0  # a row that converged starts again from its point at ``radius`` [-]
+    restarts: int = 0  # a row that converged and moved starts again at ``radius`` [-]
     subspaces: bool = True  # also the model's steps without / with only each tuned field
     descent: int = 4  # steepest-descent steps (2, 1/2, 1/8, .. x radius) before a row stops [-]
 
@@ -450,7 +451,7 @@ class _Search:
             "problem": problem_id, "iteration": 0, "x": X.tolist(), "cost": cost.tolist(),
             "grad": grad.tolist(), "hess": hess.tolist(), "rms": rms.tolist(),
             "radius": [float(st.radius)] * R, "done": [False] * R,
-            "restarts": [int(st.restarts)] * R, "history": history,
+            "restarts": [int(st.restarts)] * R, "moved": [False] * R, "history": history,
             "cost_initial": cost.tolist(), "rms_initial": rms.tolist(), "notes": notes,
             "runs": 0, "model_runs": R * self.M, "cert": n_cert, "seconds": secs,
         }  # fmt: skip
@@ -469,6 +470,7 @@ class _Search:
         self.radius = np.array(state["radius"], float)
         self.done = np.array(state["done"], bool)
         self.restarts = np.array(state.get("restarts", [0] * R), int)
+        self.moved = np.array(state.get("moved", [True] * R), bool)  # since its last start
         self.history = state["history"]
         self.n_runs, self.n_model, self.n_cert = state["runs"], state["model_runs"], state["cert"]
         self.sec0 = float(state["seconds"])
@@ -522,7 +524,7 @@ class _Search:
     def accept(self, it, r, x, figs, cc) -> None:
         """Row ``r`` moves to the certified ``x`` with ``figs = (cost, rms, chatter,
         diverged)``; the history records it (``radius[r]`` is the caller's)."""
-        self.accepted[r] = True
+        self.accepted[r] = self.moved[r] = True
         self.X[r], self.cost[r], self.rms[r] = x, figs[0], figs[1]
         secs = self.sec0 + time.perf_counter() - self.t_start
         self.history.append(self.entry(it, r, self.radius[r], figs, True, cc.margin[0],
@@ -638,22 +640,24 @@ class _Search:
                 self.accept(it, r, xp, (cp[r], rp[r], chp[r], dvp[r]), cc)
 
     def shrink(self, radii) -> None:
-        """A row without a step shrinks its radius; below ``min_radius`` it is done (or starts
-        again at ``radius``: the objective is flat at the count's scale)."""
+        """A row without a step shrinks its radius; below ``min_radius`` it is done (or, if it
+        moved since its last start, starts again at ``radius``: the objective is flat at the
+        count's scale)."""
         st = self.st
         for r in np.flatnonzero(~self.done):
             if not self.accepted[r]:
                 self.radius[r] = min(self.radius[r], radii[r, 0] or self.radius[r]) / st.shrink
                 self.done[r] = self.radius[r] < st.min_radius
-                if self.done[r] and self.restarts[r] > 0:
+                if self.done[r] and self.restarts[r] > 0 and self.moved[r]:
                     self.restarts[r] -= 1
-                    self.radius[r], self.done[r] = st.radius, False
+                    self.radius[r], self.done[r], self.moved[r] = st.radius, False, False
 
     def save(self, state: dict, it: int) -> None:
         state.update(
             iteration=it, x=self.X.tolist(), cost=self.cost.tolist(), grad=self.grad.tolist(),
             hess=self.hess.tolist(), rms=self.rms.tolist(), radius=self.radius.tolist(),
-            done=self.done.tolist(), restarts=self.restarts.tolist(), history=self.history,
+            done=self.done.tolist(), restarts=self.restarts.tolist(), moved=self.moved.tolist(),
+            history=self.history,
             runs=self.n_runs, model_runs=self.n_model, cert=self.n_cert,
             seconds=self.sec0 + time.perf_counter() - self.t_start,
         )  # fmt: skip

@@ -1,34 +1,36 @@
-"""``method="best"`` of :func:`fricjax.tune.tune`: the certified trust region and CMA-ES race
-from the same certified start under one wall-time budget, the time going to the one projected
-to end lower.
+"""``method="best"`` of :func:`fricjax.tune.tune`: the certified trust region, CMA-ES and
+Nelder-Mead race from the same certified start under one wall-time budget, the time going to
+the one projected to end lowest.
 
 Why (``benchmarks/bench_tune.py``, docs/tune.md): which method is strongest depends on the
 problem and on how many forward passes the budget buys. The Gauss-Newton trust region descends
-fastest when its iterations are cheap against the budget, but it stalls where the objective is
-flat at the scale of an encoder count; CMA-ES keeps improving there, and with few forward
-passes (many plants, a loaded machine) it gets further than a handful of trust-region
-iterations. Neither is known in advance, so both run:
+fastest when its model holds, but it stalls where the objective is flat or jumpy at the scale
+of an encoder count (the chatter bound, where the optimum lies, is crossed by steps of 1e-3);
+CMA-ES keeps improving there when the budget buys many generations, and Nelder-Mead, frugal
+with evaluations, gets furthest when it buys few (many plants, a loaded machine). Neither is
+known in advance, so all three run:
 
 1. the problem's starts are moved into the certified set once (the certificate's ``restore``,
    the cheapest restored point: :func:`fricjax.tune.derivative_free.task_starts`);
 2. the trust region (:func:`fricjax.tune.tuner.run_batch`, every task in one batch, every
-   accepted iterate certified) and CMA-ES (:func:`fricjax.tune.derivative_free.run_task` with
-   step ``sigma0``, the certificate's extreme barrier, the tasks in turn, each an even share of
-   its time) run in two threads that take turns: one runs at a time, each hands over after
-   every iteration / generation, and each search's clock counts its own turns only. Until
-   both are judged (each has run ``window x seconds / 2``), the next turn goes to the search
-   with the smaller clock; then to the one whose best cost, carried to the end of the race at
-   its recent rate, is lower: ``c exp(-r R)``, ``r = ln(c(u - w u) / c(u)) / (w u)`` over the
+   accepted iterate certified), CMA-ES (step ``sigma0``) and Nelder-Mead (initial simplex
+   steps ``step``) (:func:`fricjax.tune.derivative_free.run_task`, the certificate's extreme
+   barrier, the tasks in turn, each an even share of the search's time) run in threads that
+   take turns: one runs at a time, each hands over after every iteration / generation /
+   evaluation, and each search's clock counts its own turns only. Until every search is
+   judged (each has run ``window x seconds / 2``), the next turn goes to the search with the
+   smallest clock; then to the one whose best cost, carried to the end of the race at its
+   recent rate, is lowest: ``c exp(-r R)``, ``r = ln(c(u - w u) / c(u)) / (w u)`` over the
    last ``w = window`` share of its clock ``u``, ``R`` the race's time left. So a search that
-   lags and does not catch up (stalled, or crawling) cedes its time to the other, and one that
-   falls fast enough to overtake gets it back. A search that ends (the trust region converged,
-   CMA-ES's own stop) cedes the rest;
-3. the race ends when the two clocks add up to ``seconds``; per task the lower certified cost
+   lags and does not catch up (stalled, or crawling) cedes its time, and one that falls fast
+   enough to overtake gets it back. A search that ends (the trust region converged, CMA-ES's
+   own stop) cedes the rest;
+3. the race ends when the clocks add up to ``seconds``; per task the lowest certified cost
    wins.
 
-Without the ``cma`` package CMA-ES is Nelder-Mead (initial simplex steps ``step``). The result
-has the certified start's cost as its initial cost and both searches' counts; ``history`` labels
-each entry's ``phase``, ``stopped`` says why each search ended.
+Without the ``cma`` package only the trust region and Nelder-Mead race. The result has the
+certified start's cost as its initial cost and every search's counts; ``history`` labels each
+entry's ``phase``, ``stopped`` says why each search ended and how much of the race it ran.
 """
 
 from __future__ import annotations
@@ -47,12 +49,13 @@ _MAX_EVALS = 10**6
 _TR = "trust-region"
 
 
-def _rival() -> str:
+def _rivals() -> tuple[str, ...]:
+    """The derivative-free searches of the race: CMA-ES (if installed) and Nelder-Mead."""
     try:
         import cma  # noqa: F401
     except ImportError:
-        return "nelder-mead"
-    return "cma"
+        return ("nelder-mead",)
+    return ("cma", "nelder-mead")
 
 
 class _Race:
@@ -130,14 +133,13 @@ class _Race:
         return None if r is None else self.trace[name][-1][1] * math.exp(-r * max(self.left(), 0))
 
     def _next(self):
-        """The search of the lower projected cost once both are judged, else (or on a tie) the
-        one with the smaller clock."""
+        """The search of the lowest projected cost once every search still running is judged,
+        else (and on a tie) the one with the smallest clock."""
         order = sorted(self.alive, key=lambda n: self.used[n])
-        if len(order) == 2:
-            mine, other = self.projected(order[0]), self.projected(order[1])
-            if mine is not None and other is not None and other < mine:
-                return order[1]
-        return order[0]
+        proj = [self.projected(n) for n in order]
+        if None in proj:
+            return order[0]
+        return order[int(np.argmin(proj))]  # the first of the lowest: the smaller clock
 
 
 class _Reporter:
@@ -163,7 +165,7 @@ def run_best(
     seconds: float,
     *,
     sigma0: float = 0.3,
-    step: float = 0.25,
+    step: float = math.log(2.0),
     window: float = 1 / 3,
     popsize: int | None = None,
     seed: int = 0,
@@ -172,46 +174,49 @@ def run_best(
 ) -> list[TuneResult]:
     """The race of the module docstring on ``problem`` within ``seconds`` [s] of ``clock()``
     (a function returning seconds; the benchmark passes its own clock); one
-    :class:`TuneResult` per task. ``sigma0`` [-]: CMA-ES's step in the problem's coordinates;
+    :class:`TuneResult` per task. ``sigma0`` [-]: CMA-ES's step in the problem's coordinates,
+    ``step`` [-] Nelder-Mead's initial simplex step;
     ``window`` in (0, 1): the share of a search's clock its rate is measured over."""
-    rival = _rival()
-    pad = popsize_of("cma", popsize, problem) if rival == "cma" else None
+    rivals = _rivals()
+    pad = popsize_of("cma", popsize, problem) if "cma" in rivals else None
     n = len(problem.templates) or 1
     tasks = np.zeros(len(problem.x_starts), int) if problem.tasks is None else problem.tasks
     X = np.array(problem.x_starts, float)
     for t in range(n):
         X[tasks == t] = task_starts(problem, t, pad or 1)
     restored = problem._replace(x_starts=X)
-    # both searches begin at the start's cost: a search's rate is judged from there until its
+    # every search begins at the start's cost: a search's rate is judged from there until its
     # own costs reach back a window (a trust-region iteration may outlast the window)
     first = min(c for c, *_ in problem_measure(problem.objective, 0, pad)(X[tasks == 0]))
-    race = _Race([_TR, rival], seconds, clock, window, start_cost=first)
+    race = _Race([_TR, *rivals], seconds, clock, window, start_cost=first)
     out: dict = {}
 
     def trust_region():
         out[_TR] = run_batch(restored, progress=_Reporter(race, _TR, progress),
                              stop=lambda: race.hand_over(_TR))  # fmt: skip
 
-    def derivative_free():
+    def derivative_free(method):
         res = []
         for t in range(n):
-            u0 = race.new_task(rival) if t else race.used[rival]
+            u0 = race.new_task(method) if t else race.used[method]
 
-            def stop(t=t, u0=u0):  # the race's end, or this task's even share of CMA's time
-                if race.hand_over(rival):
+            def stop(t=t, u0=u0):  # the race's end, or this task's even share of its time
+                if race.hand_over(method):
                     return True
-                ahead = race.left() / (2 if _TR in race.alive else 1)  # CMA's time to come
-                mine = race.used[rival] - u0
+                ahead = race.left() / len(race.alive)  # its time to come
+                mine = race.used[method] - u0
                 return t < n - 1 and mine >= (mine + ahead) / (n - t)
 
-            res.append(run_task(restored, t, rival, X[tasks == t], budget=_MAX_EVALS, step=step,
-                                sigma0=sigma0, popsize=pad, seed=seed,
-                                progress=_Reporter(race, rival, progress), stop=stop))  # fmt: skip
-        out[rival] = res
+            res.append(run_task(restored, t, method, X[tasks == t], budget=_MAX_EVALS,
+                                step=step, sigma0=sigma0, popsize=pad if method == "cma" else None,
+                                seed=seed, progress=_Reporter(race, method, progress),
+                                stop=stop))  # fmt: skip
+        out[method] = res
 
     errors = []
+    fns = [(_TR, trust_region)] + [(m, lambda m=m: derivative_free(m)) for m in rivals]
     threads = [threading.Thread(target=_raced(race, name, fn, errors), daemon=True)
-               for name, fn in ((_TR, trust_region), (rival, derivative_free))]  # fmt: skip
+               for name, fn in fns]  # fmt: skip
     for th in threads:
         th.start()
     try:
@@ -224,8 +229,7 @@ def run_best(
     if errors:
         raise errors[0]
     clocks = {name: f"{u:.1f} s" for name, u in race.used.items()}
-    return [_joined([(_TR, out[_TR][t]), (rival, out[rival][t])], rival, clocks)
-            for t in range(n)]  # fmt: skip
+    return [_joined([(name, out[name][t]) for name, _ in fns], clocks) for t in range(n)]
 
 
 def _raced(race: _Race, name: str, fn, errors: list):
@@ -251,9 +255,9 @@ def _best(results) -> TuneResult:
     return min(finite, key=lambda r: r.cost_final)
 
 
-def _joined(parts, rival: str, clocks: dict) -> TuneResult:
-    """One task's result over the racing searches ``[(name, TuneResult)]``: the better one,
-    with the first's start, both searches' counts and histories, and their ``clocks``."""
+def _joined(parts, clocks: dict) -> TuneResult:
+    """One task's result over the racing searches ``[(name, TuneResult)]``: the best one,
+    with the first's start, every search's counts and history, and their ``clocks``."""
     first, best = parts[0][1], _best([r for _, r in parts])
     return best._replace(
         rms_initial=first.rms_initial,
@@ -265,5 +269,5 @@ def _joined(parts, rival: str, clocks: dict) -> TuneResult:
         best_start=first.best_start,
         n_model_runs=sum(r.n_model_runs for _, r in parts),
         seconds=sum(r.seconds for _, r in parts),
-        method=f"best (trust-region and {rival} raced, {best.method} won)",
+        method=f"best ({', '.join(name for name, _ in parts)} raced, {best.method} won)",
     )
