@@ -256,6 +256,9 @@ def test_tune_cli_default_is_best_and_certified(tmp_path, capsys):
     assert "the result certified" in text
     t = formats.read("tuned", out)
     assert t["cost_final"] <= t["cost_initial"]
+    # the summary gives the cost's change beside the RMS's, each in its own direction
+    c0, c1 = t["cost_initial"], t["cost_final"]
+    assert f"cost {c0:.4g} -> {c1:.4g} ({100 * (1 - c1 / c0):.1f}% lower)" in text
     assert certify_sampled("proposed", controller_from_json(t), paper_joint(), default_box()).ok
 
 

@@ -437,11 +437,19 @@ def _summary(args, res, out: dict, cert, what: str, u, ref_src, out_path) -> str
     )
     return (
         f"RMS {res.rms_initial:.4g} -> {res.rms_final:.4g} {u['q']} "
-        f"({100 * (1 - res.rms_final / res.rms_initial):.1f}% lower), {steps} "
+        f"({_change(res.rms_initial, res.rms_final)}), cost {res.cost_initial:.4g} -> "
+        f"{res.cost_final:.4g} ({_change(res.cost_initial, res.cost_final)}), {steps} "
         f"({what}); reference: {ref_src}; "
         f"{res.n_sims} runs + {res.n_model_runs} with tangents, {res.n_lmi} certificate "
         f"checks, {res.seconds:.0f} s; {res.stopped} -> {out_path}"
     )
+
+
+def _change(before: float, after: float) -> str:
+    """``"12.3% lower"`` or ``"4.5% higher"``: the cost the search lowers is the RMS with the
+    chatter penalty and effort, so the RMS alone may rise."""
+    d = 100 * (after / before - 1)
+    return f"{abs(d):.1f}% {'higher' if d > 0 else 'lower'}"
 
 
 def _check_method(args) -> None:
