@@ -7,16 +7,17 @@ problem = build_problem(joint, plants=4, certificate="sampled")
 result = tune(problem)                           # certified Gauss-Newton trust region
 result = tune(problem, method="nelder-mead", budget=300)
 result = tune(problem, method="cma", budget=300, certificate=None)
-result = tune(problem, method="best", seconds=120)  # trust region and CMA-ES race
+result = tune(problem, method="best", seconds=120)  # the three race
 ```
 
 Every method minimizes the cost of :mod:`fricjax.tune.cost` on the problem's training plants
 (:mod:`fricjax.tune.plants`); ``"trust-region"`` is :func:`fricjax.tune.tuner.run_batch` (every
 accepted iterate certified), ``"nelder-mead"`` and ``"cma"`` are
 :mod:`fricjax.tune.derivative_free` (the result certified; CMA-ES by the ``cma`` package);
-``"best"`` is :mod:`fricjax.tune.portfolio` (the trust region and CMA-ES race from
-the same certified start in one wall-time budget ``seconds``, the time going to the one projected
-to end lower, the lower certified cost winning; how it ranks over seeds: docs/tune.md). A
+``"best"`` is :mod:`fricjax.tune.portfolio` (the trust region, CMA-ES and Nelder-Mead race
+from the same certified start in one wall-time budget ``seconds``, the time going to the one
+projected to end lowest, the lowest certified cost winning; how it ranks over seeds:
+docs/tune.md). A
 :class:`fricjax.tune.derivative_free.ScaleProblem` (the fair comparison's log-scales of gain fields)
 takes the derivative-free methods only.
 """

@@ -141,7 +141,8 @@ def _add_search_args(p) -> None:
         "--restarts",
         type=number(ge=0, integer=True, example=2),
         default=0,
-        help="restart a converged search at the initial radius up to N times (default 0)",
+        help="restart a converged search at the initial radius up to N times, each time it "
+        "moved since its last start (default 0)",
     )
     p.add_argument(
         "--candidates",
@@ -157,9 +158,9 @@ def _add_search_args(p) -> None:
         choices=METHODS,
         default="best",
         help="search (fricjax.tune.tune, the same cost, plants and certificate): best "
-        "(default: the trust region and CMA-ES race from the same certified start in "
-        "--seconds, the time going to the one projected to end lower, the lower certified cost "
-        "wins; docs/tune.md; --steps, --radius, --candidates bound its trust region), "
+        "(default: the trust region, CMA-ES and Nelder-Mead race from the same certified start "
+        "in --seconds, the time going to the one projected to end lowest, the lowest certified "
+        "cost wins; docs/tune.md; --steps, --radius, --candidates bound its trust region), "
         "trust-region (the certified Gauss-Newton trust "
         "region alone, every accepted iterate certified, with --checkpoint / --resume), "
         "nelder-mead or cma (derivative-free alone, the result certified)",
