@@ -103,6 +103,7 @@ def reach_time(trace, target):
 
 def run_problem_bench(name, prob, budget, popsize, seed, load, sigmas=(0.3, 0.1, 0.03)):
     import cma
+    from fricjax.tune.derivative_free import own_randn
     from fricjax.tune.objective import DIVERGED_COST
     from fricjax.tune.optimizer import check
     from fricjax.tune.tuner import concrete_gains, run_problem
@@ -218,7 +219,7 @@ def run_problem_bench(name, prob, budget, popsize, seed, load, sigmas=(0.3, 0.1,
             sigma,
             {
                 "popsize": popsize,
-                "seed": seed + 1,
+                "randn": own_randn(seed + 1),
                 "verbose": -9,
                 "tolx": 1e-12,
                 "tolfun": 1e-14,
@@ -381,6 +382,13 @@ def run_problem_bench(name, prob, budget, popsize, seed, load, sigmas=(0.3, 0.1,
         "nm_evals": out["nm"]["stats"]["evals"],
         "cma_evals": out["cma"]["stats"]["evals"],
         "compile_s": compile_s,
+        # (own clock [s], best certified cost) after each step of each method: what a race
+        # of any turn rule would get (benchmarks/race_rules.py replays them)
+        "traces": {
+            "grad": gtrace,
+            "nm": out["nm"]["trace"],
+            **{nm_: out[nm_]["trace"] for nm_ in cma_names},
+        },  # fmt: skip
     }, xs
 
 

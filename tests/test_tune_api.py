@@ -69,6 +69,21 @@ def test_every_method_one_result_certified_and_below_its_start(problem, method):
         assert res.cost_initial == pytest.approx(_measured_cost(problem, problem.x_starts[0]))
 
 
+def test_cma_draws_from_its_own_generator():
+    """CMA-ES's samples come from its own generator (derivative_free.own_randn), not numpy's
+    global state: the same seed gives the same population whatever else draws from numpy in
+    between (the race and the benchmark run several searches side by side)."""
+    cma = pytest.importorskip("cma")
+    from fricjax.tune.derivative_free import own_randn
+
+    def first_population():
+        es = cma.CMAEvolutionStrategy(np.zeros(4), 0.3, {"randn": own_randn(1), "verbose": -9})
+        np.random.rand(7)  # noqa: NPY002 - another user of the global state, on purpose
+        return np.array(es.ask())
+
+    np.testing.assert_array_equal(first_population(), first_population())
+
+
 def test_certificate_given_to_tune_replaces_the_problems(problem):
     res = tune(problem, "nelder-mead", budget=12, certificate=None)
     assert res.n_lmi == 0

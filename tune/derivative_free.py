@@ -176,6 +176,14 @@ class _Spent(Exception):
     """A derivative-free run's time budget ended inside scipy's loop."""
 
 
+def own_randn(seed: int):
+    """CMA-ES's sampler ``randn(lam, n)`` from its own generator: pycma's ``seed`` option
+    seeds numpy's global state, which every CMA-ES (and anything else) in the process shares,
+    so two runs side by side (the race, the benchmark) would draw each other's numbers."""
+    rng = np.random.default_rng(seed)
+    return lambda lam, n: rng.standard_normal((lam, n))
+
+
 def _cma(run: _Run, x_starts, sigma0, popsize, seed):
     try:
         import cma
@@ -192,7 +200,7 @@ def _cma(run: _Run, x_starts, sigma0, popsize, seed):
     for run.start, x0 in enumerate(x_starts):
         used = len(run.history)
         run.costs(x0)  # the start itself: the first of its evaluations
-        opts = {"seed": seed + 1, "verbose": -9, "maxfevals": per}
+        opts = {"randn": own_randn(seed + 1), "verbose": -9, "maxfevals": per}
         if popsize:
             opts["popsize"] = int(popsize)
         es = cma.CMAEvolutionStrategy(np.asarray(x0, float), float(sigma0), opts)
