@@ -17,10 +17,10 @@ active row with coordinates ``x``, cost ``c``, gradient ``g`` and Gauss-Newton H
    the first certified one is accepted and ``Delta`` becomes its length. If none decreases the
    cost or none is certified, ``Delta`` becomes a quarter of the shortest radius tried; a row
    whose ``Delta`` falls below ``min_radius`` is done.
-   Besides the model's steps, every row measures steepest-descent steps of lengths ``2, 1/2,
-   1/8, ...`` times the initial radius in the same call (``descent``), ranked with the others
-   by measured cost: on a CVaR with an active chatter penalty the Gauss-Newton curvature can
-   point every model step uphill, or far above a plain descent step. A row whose improving
+   A row that would stop (no model step accepted and ``Delta`` about to fall below
+   ``min_radius``) first tries steepest-descent steps of lengths ``2, 1/2, 1/8, ...`` times the
+   initial radius (measured in the same call, ``descent``): on a CVaR with an active chatter
+   penalty the Gauss-Newton curvature can point every model step uphill. A row whose improving
    candidates were all rejected by the certificate then tries them
    *along the certified set's boundary*: each step ``d`` with the part that would lower the
    certificate's margin ``m`` below ``max(m(x), SLIDE_MARGIN)`` removed, on the margin's
@@ -534,14 +534,16 @@ class _Search:
         """Per active row, the measured candidates that lower its cost, certified in ascending
         order of cost until one passes (point 3); returns ``{row: best rejected candidate}``."""
         c_c, r_c, ch_c, dv_c = evals
-        K, K0 = self.K, self.K0
+        st, K, K0, K1 = self.st, self.K, self.K0, self.K1
         blocked = {}
         for r in np.flatnonzero(~self.done):
             sl = slice(r * K, (r + 1) * K)
-            # every candidate by measured cost (all were measured in the same call): on a CVaR
-            # over plants with an active chatter penalty a steepest-descent step is often the
-            # lowest (bench_tune's robust problem: 6.9e-4 against the model's 3.7e-3)
-            order = np.argsort(c_c[sl], kind="stable")
+            # the model's steps by measured cost; the steepest-descent steps only for a row that
+            # would otherwise stop (its radius shrunk below min_radius): the model's path is
+            # followed while it works
+            last = min(self.radius[r], radii[r, 0] or self.radius[r]) / st.shrink < st.min_radius
+            grps = (np.arange(K1), np.arange(K1, K)) if last else (np.arange(K1),)
+            order = [i for g in grps for i in g[np.argsort(c_c[sl][g], kind="stable")]]
             rho_fail = math.inf  # shortest rejected step on the LM path
             for i in order:
                 if not (np.isfinite(c_c[sl][i]) and c_c[sl][i] < self.cost[r] and radii[r, i] > 0):
