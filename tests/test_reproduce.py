@@ -1,6 +1,7 @@
 """``fricjax reproduce``'s parts that need no long run: the documented figures file, the
 comparison, README's generated table. (The run itself: tests/test_demo.py, slow.)"""
 
+import json
 from pathlib import Path
 
 import pytest
@@ -53,6 +54,7 @@ def test_every_documented_figure_is_computed_by_a_stage_and_states_its_spread():
          for k in (*rp.HELDOUT_NAMES, "synthesized")}  # fmt: skip
     summary = {"controllers": c, "p_beats_dob": {k: 0.5 for k in rp.HELDOUT_NAMES if k != "dob"}}
     computed = {
+        **canned_bench_figures(),
         **rp.emps_design_figures(fake_design()),
         **rp.demo_figures(fake),
         **rp.heldout_values(summary),
@@ -68,6 +70,87 @@ def test_every_documented_figure_is_computed_by_a_stage_and_states_its_spread():
         # issue 26: no tolerance wider than a quarter of its figure
         assert d["tolerance"] <= 0.25 * abs(d["value"]), (name, d["tolerance"], d["value"])
     assert sum(d["quick"] for d in docs.values()) >= 15
+
+
+BENCH_DATA = ROOT / "tests" / "data" / "bench"
+
+
+def canned_bench_figures() -> dict:
+    """:func:`fricjax.app.reproduce.bench_figures` of the canned closing lines in
+    tests/data/bench/ (one run of stage ``bench``), each behind a line of other output."""
+    out = {}
+    for key, *_ in rp.BENCHES:
+        stdout = f"progress {key}\n{(BENCH_DATA / f'{key}.json').read_text()}"
+        out.update(rp.bench_figures(key, rp.bench_json(stdout)))
+    return out
+
+
+def test_bench_stage_turns_the_benchmarks_json_lines_into_figures():
+    """Stage ``bench``: only with ``--bench``; each benchmark's last JSON line (not an earlier
+    one, not a line of text) gives its named figures, ratios computed from the two timings of
+    the one process; every documented ``bench.*`` figure comes from it, is not a ``--quick``
+    figure (the slow test does not run the benchmarks) and says how its spread was measured
+    (under the load of the shared machine)."""
+    assert "bench" not in rp.stage_names(quick=True) and "bench" not in rp.stage_names(False)
+    assert rp.stage_names(quick=True, bench=True)[-1] == "bench"
+    assert rp.bench_json('{"a": 1}\ntext\n{"a": 2, "b": 3}\n') == {"a": 2, "b": 3}
+    with pytest.raises(ValueError, match="no JSON line"):
+        rp.bench_json("Traceback ...\nSystemExit\n")
+    with pytest.raises(KeyError):
+        rp.bench_figures("no-such-benchmark", {})
+    f = canned_bench_figures()
+    sweep = json.loads((BENCH_DATA / "sweep.json").read_text())
+    assert f["bench.sweep.run_share"] == pytest.approx(sweep["run_s"] / sweep["wall_s"])
+    assert 0 < f["bench.sweep.run_share"] < 1
+    assert f["bench.sweep.ratio_vs_numba"] == sweep["ratio_vs_numba"]  # as printed
+    lmi = json.loads((BENCH_DATA / "lmi.json").read_text())
+    assert f["bench.lmi.cold_over_resolve"] == pytest.approx(lmi["cold_ms"] / lmi["resolve_ms"])
+    assert f["bench.lmi.cold_over_resolve"] == pytest.approx(lmi["speedup"], abs=0.01)
+    assert f["bench.lmi.barrier_decided"] == 0.0
+    ident = json.loads((BENCH_DATA / "identify.json").read_text())
+    assert f["bench.identify.warm_cpu_s"] == ident["this_warm_cpu_s"]  # not the wall time
+    bench = {n: d for n, d in rp.documented().items() if n.startswith("bench.")}
+    assert bench and set(bench) <= set(f)
+    for n, d in bench.items():
+        assert not d["quick"] and "load" in d["spread"], n
+
+
+def test_reproduce_bench_compares_every_bench_figure(tmp_path, monkeypatch, capsys):
+    """``reproduce(..., bench=True)`` with stand-in benchmarks printing the canned lines: the
+    stage runs each of :data:`BENCHES`, and every documented ``bench.*`` figure gets a row
+    (within its tolerance: the canned run is one of those its spread was measured on); without
+    ``benchmarks/`` the stage is skipped with one line."""
+    folder = tmp_path / "benchmarks"
+    folder.mkdir()
+    for key, script, *_ in rp.BENCHES:
+        line = (BENCH_DATA / f"{key}.json").read_text().strip()
+        (folder / script).write_text(f"import sys\nprint(sys.argv[1:])\nprint({line!r})\n")
+    monkeypatch.setattr(rp, "benchmarks_dir", lambda: folder)
+    out = tmp_path / "out"
+    rows = rp.reproduce(out, quick=True, progress=False, stages=["bench"], bench=True)
+    bench = {n for n in rp.documented() if n.startswith("bench.")}
+    assert {r["name"] for r in rows} == bench and all(r["ok"] for r in rows)
+    report = json.loads((out / "figures.json").read_text())
+    assert report["stages_done"] == ["bench"]
+    assert "--samples" in (out / "bench" / "sweep.txt").read_text()  # its arguments passed
+    monkeypatch.setattr(rp, "benchmarks_dir", lambda: None)
+    assert rp._stage_bench(out, True, False, {}) == {}
+    assert "bench skipped: no benchmarks/" in capsys.readouterr().err
+
+
+def test_bench_stage_runs_a_benchmark_and_reads_its_last_line(tmp_path):
+    """:func:`run_bench` runs a script of the folder as a fresh process, keeps its output and
+    turns its last JSON line into figures; a failing script raises with its stderr."""
+    folder = tmp_path / "benchmarks"
+    folder.mkdir()
+    line = (BENCH_DATA / "sweep.json").read_text().strip()
+    (folder / "ok.py").write_text(f"print('working')\nprint({line!r})\n")
+    (folder / "bad.py").write_text("import sys\nsys.exit('it broke')\n")
+    f = rp.run_bench(folder, "sweep", "ok.py", (), {}, tmp_path)
+    assert f["bench.sweep.ratio_vs_numba"] == json.loads(line)["ratio_vs_numba"]
+    assert "working" in (tmp_path / "bench" / "sweep.txt").read_text()
+    with pytest.raises(RuntimeError, match="it broke"):
+        rp.run_bench(folder, "sweep", "bad.py", (), {}, tmp_path)
 
 
 def fake_design() -> dict:

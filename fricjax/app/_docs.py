@@ -38,11 +38,13 @@ IO: dict[str, dict[str, object]] = {
     "reproduce": {
         "inputs": "nothing: the package's documented figures (`fricjax/data/figures.json`: "
         "value, tolerance, how the tolerance was measured, where the docs quote it) and its "
-        "shipped tuned gains (`--quick`) or a retuning from scratch (without it).",
+        "shipped tuned gains (`--quick`) or a retuning from scratch (without it); with "
+        "`--bench`, the `benchmarks/` folder of the source checkout it is imported from.",
         "outputs": 'in `--out`: `figures.json` (`{"figures": [{name, value, documented, '
         'tolerance, where, ok}], "quick", "stages_done", "seconds"}`, written after '
         "each stage, so Ctrl-C keeps what is done), `figures.md` and the demo's files in "
-        "`demo/`; one line on stdout per figure outside its tolerance, then a summary line.",
+        "`demo/` (with `--bench`, each benchmark's output in `bench/`); one line on stdout "
+        "per figure outside its tolerance, then a summary line.",
     },
     "identify": {
         "inputs": "`LOG`: a CSV with a header row or an NPZ with columns `t` [s], `q` [rad or "

@@ -25,7 +25,13 @@ interrupted run keeps what it finished):
    given as ``--emps PATH`` (``tests/data/emps/emps_estimation.csv`` of a source checkout: a
    third-party benchmark, not package data) and ``fricjax design`` of what it identified, the
    defaults (docs/your_joint.md, "One command: fricjax design"); skipped, with one line saying
-   so, without ``--emps``.
+   so, without ``--emps``;
+6. ``bench`` (only with ``--bench``, full or quick run, 2.5 to 4 minutes on 2 shared cores):
+   the benchmarks the docs quote (:data:`BENCHES`), each a fresh process of ``benchmarks/`` (a
+   source checkout's; skipped with one line without it), their closing JSON lines turned into
+   named figures (:func:`bench_figures`: ratios of two timings of one process where the docs
+   can quote one; their tolerances are their spread over runs on the shared machine, so a
+   figure outside it on another machine may say that the machine differs, not the code).
 
 Output: ``{"figures": [{"name", "value", "documented", "tolerance", "where", "ok"}], "quick",
 "seconds"}``; one line on stdout per figure outside its tolerance; exit 0 when the run finished,
@@ -264,6 +270,95 @@ def _stage_emps_design(out: Path, quick: bool, progress: bool, state: dict) -> d
     return emps_design_figures(json.loads((design / "design.json").read_text()))
 
 
+# -------------------------------------------------------------------------- the benchmarks
+
+#: The benchmarks the docs quote, run by stage ``bench`` (``--bench``), each a fresh process of
+#: a source checkout's ``benchmarks/`` whose last line of output is one JSON object:
+#: ``(key, script, arguments, extra environment)``: bench_sweep as docs/performance.md quotes it
+#: (1000 samples x 3 controllers, cold: no persistent cache), bench_lmi whole, bench_cli's
+#: identify on EMPS with 3 warm runs. Not bench_simulate: none of its figures came back within a
+#: quarter of itself over six runs on the shared 2-core machine (docs/performance.md gives
+#: their range), so no tolerance would be both honest and useful.
+BENCHES = (
+    ("sweep", "bench_sweep.py", ("--samples", "1000"), {"FRICJAX_CACHE": "0"}),
+    ("lmi", "bench_lmi.py", (), {}),
+    ("identify", "bench_cli.py", ("--identify", "--repeats", "3"), {}),
+)
+
+
+def bench_json(stdout: str) -> dict:
+    """The JSON object a benchmark ends with: its last output line that starts with ``{``
+    (ValueError when there is none: the benchmark did not finish)."""
+    for line in reversed(stdout.strip().splitlines()):
+        if line.startswith("{"):
+            return json.loads(line)
+    raise ValueError("no JSON line in the benchmark's output")
+
+
+def bench_figures(key: str, r: dict) -> dict:
+    """Named figures of benchmark ``key``'s JSON line ``r`` (:data:`BENCHES`): those that came
+    back within a quarter of themselves over five runs on the shared machine. Ratios of two
+    timings of one process (they move less with the load than either timing): the sweep's
+    share of its cold wall time spent running after compile and its throughput over numba's
+    best batch loop (> 1: the sweep faster per sub-step), a cold LMI synthesis over a
+    re-solve; the candidates of 16 the LMI barrier backend decided alone (a count); identify's
+    warm CPU time [s] (user + system, less moved by the load than its wall time). Every other
+    figure of a benchmark stays in its output (``DIR/bench/KEY.txt``)."""
+    if key == "sweep":
+        return {
+            "bench.sweep.run_share": r["run_s"] / r["wall_s"],
+            "bench.sweep.ratio_vs_numba": r["ratio_vs_numba"],
+        }
+    if key == "lmi":
+        return {
+            "bench.lmi.cold_over_resolve": r["cold_ms"] / r["resolve_ms"],
+            "bench.lmi.barrier_decided": float(r["barrier_decided"]),
+        }
+    if key == "identify":
+        return {"bench.identify.warm_cpu_s": r["this_warm_cpu_s"]}
+    raise KeyError(key)
+
+
+def benchmarks_dir() -> Path | None:
+    """``benchmarks/`` of the source checkout fricjax is imported from (None: an installed
+    package, which ships no benchmarks)."""
+    d = Path(__file__).resolve().parents[2] / "benchmarks"
+    return d if (d / "bench_sweep.py").is_file() else None
+
+
+def run_bench(folder: Path, key: str, script: str, argv, env: dict, out: Path) -> dict:
+    """Run one benchmark as a fresh process (its output kept in ``out/bench/KEY.txt``) and
+    return :func:`bench_figures` of its JSON line; a failed run raises RuntimeError with the
+    end of its stderr."""
+    import os
+    import subprocess
+
+    done = subprocess.run(
+        [sys.executable, str(folder / script), *argv],
+        env={**os.environ, **env}, capture_output=True, text=True, cwd=folder.parent,
+    )  # fmt: skip
+    log = out / "bench" / f"{key}.txt"
+    log.parent.mkdir(parents=True, exist_ok=True)
+    log.write_text(done.stdout + "\n--- stderr\n" + done.stderr)
+    if done.returncode != 0:
+        raise RuntimeError(f"benchmarks/{script} failed (exit {done.returncode}): "
+                           f"{done.stderr.strip()[-500:]}")  # fmt: skip
+    return bench_figures(key, bench_json(done.stdout))
+
+
+def _stage_bench(out: Path, quick: bool, progress: bool, state: dict) -> dict:
+
+    folder = benchmarks_dir()
+    if folder is None:
+        print("fricjax reproduce: bench skipped: no benchmarks/ (a source checkout's)",
+              file=sys.stderr)  # fmt: skip
+        return {}
+    got = {}
+    for key, script, argv, env in BENCHES:
+        got.update(run_bench(folder, key, script, argv, env, out))
+    return got
+
+
 #: ``(name, description, stage)`` in the order they run.
 STAGES = (
     ("demo", "the demo's figures", _stage_demo),
@@ -271,14 +366,19 @@ STAGES = (
     ("heldout", "64 held-out joints", _stage_heldout),
     ("sweep1000", "1000-joint sweep", _stage_sweep1000),
     ("emps_design", "fricjax design on EMPS", _stage_emps_design),
+    ("bench", "the benchmarks the docs quote", _stage_bench),
 )
 #: Stages of the full run only (not in ``--quick``).
 FULL_ONLY = ("emps_design",)
+#: Stages run only when asked for (``--bench``, in a full or a quick run).
+ON_REQUEST = ("bench",)
 
 
-def stage_names(quick: bool) -> list[str]:
-    """The stages a run does: all of :data:`STAGES`, less :data:`FULL_ONLY` with ``--quick``."""
-    return [s[0] for s in STAGES if not (quick and s[0] in FULL_ONLY)]
+def stage_names(quick: bool, bench: bool = False) -> list[str]:
+    """The stages a run does: all of :data:`STAGES`, less :data:`FULL_ONLY` with ``--quick``,
+    less :data:`ON_REQUEST` without ``bench``."""
+    return [s[0] for s in STAGES
+            if not (quick and s[0] in FULL_ONLY) and (bench or s[0] not in ON_REQUEST)]  # fmt: skip
 
 
 # -------------------------------------------------------------------------- the report
@@ -327,10 +427,11 @@ def _write(out: Path, rows: list[dict], quick: bool, t0: float, done: list[str])
 
 
 def reproduce(out, *, quick: bool = False, progress: bool = True, stages=None,
-              emps=None) -> list[dict]:  # fmt: skip
+              emps=None, bench: bool = False) -> list[dict]:  # fmt: skip
     """Run the stages (:func:`stage_names`, or those of them named in ``stages``), writing the
     report into ``out`` after each; ``emps``: the EMPS log of stage ``emps_design`` (None:
-    that stage is skipped); returns the rows of :func:`compare`."""
+    that stage is skipped); ``bench``: run stage ``bench`` too (:data:`BENCHES`); returns the
+    rows of :func:`compare`."""
     from tqdm import tqdm
 
     out = Path(out)
@@ -340,7 +441,7 @@ def reproduce(out, *, quick: bool = False, progress: bool = True, stages=None,
     values: dict = {}
     state: dict = {"emps": emps}
     done: list[str] = []
-    names = stage_names(quick)
+    names = stage_names(quick, bench)
     todo = [s for s in STAGES if s[0] in names and (stages is None or s[0] in stages)]
     bar = tqdm(todo, desc="fricjax reproduce", file=sys.stderr, disable=not progress)
     rows: list[dict] = []
@@ -348,7 +449,8 @@ def reproduce(out, *, quick: bool = False, progress: bool = True, stages=None,
         bar.set_postfix_str(desc)
         got = stage(out, quick, progress, state)
         values.update(got)
-        if got:  # a stage skipped (emps_design without its log) gives nothing
+        if got:  # a stage skipped (emps_design without its log, bench without benchmarks/)
+            # gives nothing
             done.append(name)
         rows = compare(values, docs)
         _write(out, rows, quick, t0, done)
@@ -520,7 +622,8 @@ def register(subparsers) -> None:
         "gains (every simulation, sweep and held-out score recomputed; 1 to 3 minutes on 2 "
         "cores); without it every tuning is rerun first (about 15 minutes), and the shipped "
         "gains are what that run computes; with --emps (full run only) fricjax design on the "
-        "EMPS log too (about 10 minutes more).",
+        "EMPS log too (about 10 minutes more); with --bench (either run) the benchmarks the "
+        "docs quote too, their speed figures compared within their measured spread.",
     )
     p.add_argument("--out", type=output_dir, default="fricjax-reproduce",
                    help="output folder: figures.json, figures.md, the demo's files (default "
@@ -532,13 +635,20 @@ def register(subparsers) -> None:
                    "checkout): the full run also identifies it and runs fricjax design on it, "
                    "the figures of docs/your_joint.md (about 10 minutes; without it that stage "
                    "is skipped; ignored with --quick)")  # fmt: skip
+    p.add_argument("--bench", action="store_true",
+                   help="also run the benchmarks the docs quote (benchmarks/ of a source "
+                   "checkout: bench_sweep, bench_lmi, bench_cli --identify; their ratios and "
+                   "timings in docs/performance.md and docs/lmi.md; 2.5 to 4 minutes on 2 "
+                   "shared cores; skipped with one line without benchmarks/)")  # fmt: skip
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
     p.set_defaults(func=run)
 
 
 def run(args) -> int:
     """``fricjax reproduce``: run, then one line per figure outside its tolerance."""
-    rows = reproduce(args.out, quick=args.quick, progress=not args.no_progress, emps=args.emps)
+    rows = reproduce(
+        args.out, quick=args.quick, progress=not args.no_progress, emps=args.emps, bench=args.bench
+    )
     bad = [r for r in rows if not r["ok"]]
     for r in bad:
         print(
