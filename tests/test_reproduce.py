@@ -109,6 +109,8 @@ def test_bench_stage_turns_the_benchmarks_json_lines_into_figures():
     assert f["bench.lmi.barrier_decided"] == 0.0
     ident = json.loads((BENCH_DATA / "identify.json").read_text())
     assert f["bench.identify.warm_cpu_s"] == ident["this_warm_cpu_s"]  # not the wall time
+    tune = json.loads((BENCH_DATA / "tune.json").read_text())["nominal"]["runs"][0]
+    assert f["bench.tune.nominal.best_final"] == tune["best_final"] != tune["nm_final"]
     bench = {n: d for n, d in rp.documented().items() if n.startswith("bench.")}
     assert bench and set(bench) <= set(f)
     for n, d in bench.items():

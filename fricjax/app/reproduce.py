@@ -26,7 +26,7 @@ interrupted run keeps what it finished):
    third-party benchmark, not package data) and ``fricjax design`` of what it identified, the
    defaults (docs/your_joint.md, "One command: fricjax design"); skipped, with one line saying
    so, without ``--emps``;
-6. ``bench`` (only with ``--bench``, full or quick run, 2.5 to 4 minutes on 2 shared cores):
+6. ``bench`` (only with ``--bench``, full or quick run, 5 to 7 minutes on 2 shared cores):
    the benchmarks the docs quote (:data:`BENCHES`), each a fresh process of ``benchmarks/`` (a
    source checkout's; skipped with one line without it), their closing JSON lines turned into
    named figures (:func:`bench_figures`: ratios of two timings of one process where the docs
@@ -276,13 +276,16 @@ def _stage_emps_design(out: Path, quick: bool, progress: bool, state: dict) -> d
 #: a source checkout's ``benchmarks/`` whose last line of output is one JSON object:
 #: ``(key, script, arguments, extra environment)``: bench_sweep as docs/performance.md quotes it
 #: (1000 samples x 3 controllers, cold: no persistent cache), bench_lmi whole, bench_cli's
-#: identify on EMPS with 3 warm runs. Not bench_simulate: none of its figures came back within a
-#: quarter of itself over six runs on the shared 2-core machine (docs/performance.md gives
-#: their range), so no tolerance would be both honest and useful.
+#: identify on EMPS with 3 warm runs, bench_tune's nominal problem at seed 0 only (30 s of each
+#: method's clock, CMA-ES at sigma0 0.3 alone, the race's; docs/tune.md's table is 3 seeds and
+#: the robust problem too, about 25 minutes). Not bench_simulate: none of its figures came back
+#: within a quarter of itself over six runs on the shared 2-core machine (docs/performance.md
+#: gives their range), so no tolerance would be both honest and useful.
 BENCHES = (
     ("sweep", "bench_sweep.py", ("--samples", "1000"), {"FRICJAX_CACHE": "0"}),
     ("lmi", "bench_lmi.py", (), {}),
     ("identify", "bench_cli.py", ("--identify", "--repeats", "3"), {}),
+    ("tune", "bench_tune.py", ("--only", "nominal", "--seeds", "0", "--cma-sigma", "0.3"), {}),
 )
 
 
@@ -302,7 +305,9 @@ def bench_figures(key: str, r: dict) -> dict:
     share of its cold wall time spent running after compile and its throughput over numba's
     best batch loop (> 1: the sweep faster per sub-step), a cold LMI synthesis over a
     re-solve; the candidates of 16 the LMI barrier backend decided alone (a count); identify's
-    warm CPU time [s] (user + system, less moved by the load than its wall time). Every other
+    warm CPU time [s] (user + system, less moved by the load than its wall time); the final
+    certified cost [rad] of each tuner on bench_tune's nominal problem (they stop improving
+    before their 30 s, so the load moves them little, except the race ``best``). Every other
     figure of a benchmark stays in its output (``DIR/bench/KEY.txt``)."""
     if key == "sweep":
         return {
@@ -316,6 +321,10 @@ def bench_figures(key: str, r: dict) -> dict:
         }
     if key == "identify":
         return {"bench.identify.warm_cpu_s": r["this_warm_cpu_s"]}
+    if key == "tune":  # the final certified cost [rad] of each method, nominal, seed 0
+        run = r["nominal"]["runs"][0]
+        return {f"bench.tune.nominal.{m}_final": run[f"{m}_final"]
+                for m in ("grad", "nm", "cma", "best")}  # fmt: skip
     raise KeyError(key)
 
 
@@ -637,8 +646,9 @@ def register(subparsers) -> None:
                    "is skipped; ignored with --quick)")  # fmt: skip
     p.add_argument("--bench", action="store_true",
                    help="also run the benchmarks the docs quote (benchmarks/ of a source "
-                   "checkout: bench_sweep, bench_lmi, bench_cli --identify; their ratios and "
-                   "timings in docs/performance.md and docs/lmi.md; 2.5 to 4 minutes on 2 "
+                   "checkout: bench_sweep, bench_lmi, bench_cli --identify, bench_tune's "
+                   "nominal problem; their figures in docs/performance.md, docs/lmi.md and "
+                   "docs/tune.md; 5 to 7 minutes on 2 "
                    "shared cores; skipped with one line without benchmarks/)")  # fmt: skip
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
     p.set_defaults(func=run)
