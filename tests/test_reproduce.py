@@ -102,7 +102,6 @@ def test_bench_stage_turns_the_benchmarks_json_lines_into_figures():
     sweep = json.loads((BENCH_DATA / "sweep.json").read_text())
     assert f["bench.sweep.run_share"] == pytest.approx(sweep["run_s"] / sweep["wall_s"])
     assert 0 < f["bench.sweep.run_share"] < 1
-    assert f["bench.sweep.ratio_vs_numba"] == sweep["ratio_vs_numba"]  # as printed
     lmi = json.loads((BENCH_DATA / "lmi.json").read_text())
     assert f["bench.lmi.cold_over_resolve"] == pytest.approx(lmi["cold_ms"] / lmi["resolve_ms"])
     assert f["bench.lmi.cold_over_resolve"] == pytest.approx(lmi["speedup"], abs=0.01)
@@ -110,7 +109,8 @@ def test_bench_stage_turns_the_benchmarks_json_lines_into_figures():
     ident = json.loads((BENCH_DATA / "identify.json").read_text())
     assert f["bench.identify.warm_cpu_s"] == ident["this_warm_cpu_s"]  # not the wall time
     tune = json.loads((BENCH_DATA / "tune.json").read_text())["nominal"]["runs"][0]
-    assert f["bench.tune.nominal.best_final"] == tune["best_final"] != tune["nm_final"]
+    assert f["bench.tune.nominal.nm_final"] == tune["nm_final"] != tune["cma_final"]
+    assert "bench.tune.nominal.best_final" not in f  # the race's result spreads too far
     bench = {n: d for n, d in rp.documented().items() if n.startswith("bench.")}
     assert bench and set(bench) <= set(f)
     for n, d in bench.items():
@@ -149,7 +149,9 @@ def test_bench_stage_runs_a_benchmark_and_reads_its_last_line(tmp_path):
     (folder / "ok.py").write_text(f"print('working')\nprint({line!r})\n")
     (folder / "bad.py").write_text("import sys\nsys.exit('it broke')\n")
     f = rp.run_bench(folder, "sweep", "ok.py", (), {}, tmp_path)
-    assert f["bench.sweep.ratio_vs_numba"] == json.loads(line)["ratio_vs_numba"]
+    assert f["bench.sweep.run_share"] == pytest.approx(
+        json.loads(line)["run_s"] / json.loads(line)["wall_s"]
+    )
     assert "working" in (tmp_path / "bench" / "sweep.txt").read_text()
     with pytest.raises(RuntimeError, match="it broke"):
         rp.run_bench(folder, "sweep", "bad.py", (), {}, tmp_path)

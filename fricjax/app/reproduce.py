@@ -300,20 +300,18 @@ def bench_json(stdout: str) -> dict:
 
 def bench_figures(key: str, r: dict) -> dict:
     """Named figures of benchmark ``key``'s JSON line ``r`` (:data:`BENCHES`): those that came
-    back within a quarter of themselves over five runs on the shared machine. Ratios of two
-    timings of one process (they move less with the load than either timing): the sweep's
-    share of its cold wall time spent running after compile and its throughput over numba's
-    best batch loop (> 1: the sweep faster per sub-step), a cold LMI synthesis over a
-    re-solve; the candidates of 16 the LMI barrier backend decided alone (a count); identify's
-    warm CPU time [s] (user + system, less moved by the load than its wall time); the final
-    certified cost [rad] of each tuner on bench_tune's nominal problem (they stop improving
-    before their 30 s, so the load moves them little, except the race ``best``). Every other
-    figure of a benchmark stays in its output (``DIR/bench/KEY.txt``)."""
+    back within a quarter of themselves over six runs on the shared machine: the share of the
+    sweep's cold wall time spent running after compile and a cold LMI synthesis over a re-solve
+    (ratios of two timings of one process, which move less with the load than either timing);
+    the candidates of 16 the LMI barrier backend decided alone (a count); identify's warm CPU
+    time [s] (user + system, less moved by the load than its wall time); the final certified
+    cost [rad] of the trust region, Nelder-Mead and CMA-ES on bench_tune's nominal problem
+    (each stops improving before its 30 s ends, so the load moves them little). Not the race
+    ``best`` (it handed its time to the trust region in one run of four and to CMA-ES in the
+    others: 1.60e-4 to 2.27e-4 rad) nor the sweep's throughput over numba's (1.60 to 2.59).
+    Every other figure of a benchmark stays in its output (``DIR/bench/KEY.txt``)."""
     if key == "sweep":
-        return {
-            "bench.sweep.run_share": r["run_s"] / r["wall_s"],
-            "bench.sweep.ratio_vs_numba": r["ratio_vs_numba"],
-        }
+        return {"bench.sweep.run_share": r["run_s"] / r["wall_s"]}
     if key == "lmi":
         return {
             "bench.lmi.cold_over_resolve": r["cold_ms"] / r["resolve_ms"],
@@ -324,7 +322,7 @@ def bench_figures(key: str, r: dict) -> dict:
     if key == "tune":  # the final certified cost [rad] of each method, nominal, seed 0
         run = r["nominal"]["runs"][0]
         return {f"bench.tune.nominal.{m}_final": run[f"{m}_final"]
-                for m in ("grad", "nm", "cma", "best")}  # fmt: skip
+                for m in ("grad", "nm", "cma")}  # fmt: skip
     raise KeyError(key)
 
 
