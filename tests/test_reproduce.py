@@ -55,6 +55,7 @@ def test_every_documented_figure_is_computed_by_a_stage_and_states_its_spread():
     summary = {"controllers": c, "p_beats_dob": {k: 0.5 for k in rp.HELDOUT_NAMES if k != "dob"}}
     computed = {
         **canned_bench_figures(),
+        **rp.synthesis_figures(shipped_synthesis()),
         **rp.emps_design_figures(fake_design()),
         **rp.demo_figures(fake),
         **rp.heldout_values(summary),
@@ -70,6 +71,30 @@ def test_every_documented_figure_is_computed_by_a_stage_and_states_its_spread():
         # issue 26: no tolerance wider than a quarter of its figure
         assert d["tolerance"] <= 0.25 * abs(d["value"]), (name, d["tolerance"], d["value"])
     assert sum(d["quick"] for d in docs.values()) >= 15
+
+
+def shipped_synthesis() -> dict:
+    """``run_demo``'s ``r["synthesis"]`` fields the calibration figures read, from the shipped
+    synthesized.json (the demo reads the same file without ``--retune``)."""
+    d = json.loads((ROOT / "fricjax" / "data" / "synthesized.json").read_text())
+    return {"rounds": d["simulated"]["rounds"], "K": d["sampled"]["K"]}
+
+
+def test_synthesis_figures_read_every_calibration_round():
+    """Round 0's bound is the chatter bound (an input, no figure); every later round's bound,
+    each round's simulated chatter and RMS, and the written K's gains (positive: K = -(k_p,
+    k_d)) are figures of the full run; docs/lmi.md quotes them."""
+    syn = shipped_synthesis()
+    f = rp.synthesis_figures(syn)
+    n = len(syn["rounds"])
+    assert n >= 2 and "synthesis.round0.bound" not in f
+    assert f[f"synthesis.round{n - 1}.bound"] == syn["rounds"][-1]["synthesis_bound"]
+    assert f["synthesis.k_p"] > 0 and f["synthesis.k_d"] > 0
+    assert f["synthesis.k_p"] == -syn["K"][0][0]
+    assert len(f) == 4 * n - 1 + 2
+    docs = {k: d for k, d in rp.documented().items() if k.startswith("synthesis.")}
+    quoted = {m.group(1) for m in rp.FIG.finditer((ROOT / "docs" / "lmi.md").read_text())}
+    assert docs and set(docs) <= quoted and not any(d["quick"] for d in docs.values())
 
 
 BENCH_DATA = ROOT / "tests" / "data" / "bench"

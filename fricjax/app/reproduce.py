@@ -14,7 +14,8 @@ interrupted run keeps what it finished):
    comparison v2's gains on the nominal joint over 5 noise seeds, the synthesized and the
    gradient-tuned proposed controller); ``--quick`` scores the shipped tuned gains, the full run
    retunes everything first (``demo --retune``: the fair comparison's Nelder-Mead tuning, the
-   sampled synthesis, the gradient tuning; 14 to 17 minutes on 2 shared cores, measured);
+   sampled synthesis, the gradient tuning; 14 to 17 minutes on 2 shared cores, measured), and
+   then also the synthesis's calibration rounds (:func:`synthesis_figures`, docs/lmi.md);
 2. ``seeds``: the fair comparison's seeds (Table II's gains tuned nominally, the starts of its
    tuning: shipped ``tuned_gains.json``, or the ones just retuned) on the nominal joint;
 3. ``heldout``: the v2 robust gains (shipped, or just retuned) on 64 held-out +-20 % joints
@@ -101,6 +102,25 @@ def demo_figures(r: dict) -> dict:
     }
 
 
+def synthesis_figures(syn: dict) -> dict:
+    """Figures of the sampled synthesis's calibration (``run_demo``'s ``r["synthesis"]``, from
+    the ``controller.json`` the full run's retune writes): per round ``i``, in the order run,
+    the synthesis bound [N m] (round 0's is the chatter bound, an input), the chatter its
+    ``K`` was predicted to give (the noise-only prediction) and the chatter simulated on the
+    nominal joint [N m], and the RMS [rad]; the written ``K = (-k_p, -k_d)``'s ``k_p``
+    [N m/rad] and ``k_d`` [N m s/rad]."""
+    out = {}
+    for i, rd in enumerate(syn["rounds"]):
+        if i:
+            out[f"synthesis.round{i}.bound"] = rd["synthesis_bound"]
+        out[f"synthesis.round{i}.predicted_chatter"] = rd["predicted_chatter"]
+        out[f"synthesis.round{i}.chatter"] = rd["chatter"]
+        out[f"synthesis.round{i}.rms"] = rd["rms"]
+    ((kp, kd),) = syn["K"]
+    out["synthesis.k_p"], out["synthesis.k_d"] = -kp, -kd
+    return out
+
+
 def heldout_values(summary: dict) -> dict:
     """Figures of the held-out sweep's :func:`fricjax.sweep.summarize` dict (or of the
     ``"heldout"`` block :func:`fricjax.compare.heldout_figures` writes from it)."""
@@ -143,7 +163,9 @@ def _stage_demo(out: Path, quick: bool, progress: bool, state: dict) -> dict:
 
     r = run_demo(out / "demo", retune=not quick, progress=progress)
     state["v2_path"] = r["tuned_v2"]["source"]
-    return demo_figures(r)
+    # --quick re-simulates the shipped synthesis: its calibration rounds would be the shipped
+    # file's, not recomputed, so they are figures of the full run only
+    return demo_figures(r) if quick else {**demo_figures(r), **synthesis_figures(r["synthesis"])}
 
 
 def _stage_heldout(out: Path, quick: bool, progress: bool, state: dict) -> dict:
