@@ -77,7 +77,8 @@ def shipped_synthesis() -> dict:
     """``run_demo``'s ``r["synthesis"]`` fields the calibration figures read, from the shipped
     synthesized.json (the demo reads the same file without ``--retune``)."""
     d = json.loads((ROOT / "fricjax" / "data" / "synthesized.json").read_text())
-    return {"rounds": d["simulated"]["rounds"], "K": d["sampled"]["K"]}
+    return {"rounds": d["simulated"]["rounds"], "K": d["sampled"]["K"],
+            "k_z": d["controller"]["k_z"], "rho_max": d["sampled"]["rho_max"]}  # fmt: skip
 
 
 def test_synthesis_figures_read_every_calibration_round():
@@ -91,7 +92,7 @@ def test_synthesis_figures_read_every_calibration_round():
     assert f[f"synthesis.round{n - 1}.bound"] == syn["rounds"][-1]["synthesis_bound"]
     assert f["synthesis.k_p"] > 0 and f["synthesis.k_d"] > 0
     assert f["synthesis.k_p"] == -syn["K"][0][0]
-    assert len(f) == 4 * n - 1 + 2
+    assert len(f) == 4 * n - 1 + 4 and 0 < f["synthesis.rho_max"] < 1
     docs = {k: d for k, d in rp.documented().items() if k.startswith("synthesis.")}
     quoted = {m.group(1) for m in rp.FIG.finditer((ROOT / "docs" / "lmi.md").read_text())}
     assert docs and set(docs) <= quoted and not any(d["quick"] for d in docs.values())

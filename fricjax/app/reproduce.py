@@ -118,6 +118,9 @@ def synthesis_figures(syn: dict) -> dict:
         out[f"synthesis.round{i}.rms"] = rd["rms"]
     ((kp, kd),) = syn["K"]
     out["synthesis.k_p"], out["synthesis.k_d"] = -kp, -kd
+    if syn.get("k_z") is not None:  # None: the synthesis found no controller
+        out["synthesis.k_z"] = syn["k_z"]  # the outer grid's choice [N m/rad]
+        out["synthesis.rho_max"] = syn["rho_max"]  # its certificate's largest spectral radius
     return out
 
 
