@@ -92,6 +92,8 @@ def test_synthesis_figures_read_every_calibration_round():
     assert f[f"synthesis.round{n - 1}.bound"] == syn["rounds"][-1]["synthesis_bound"]
     assert f["synthesis.k_p"] > 0 and f["synthesis.k_d"] > 0
     assert f["synthesis.k_p"] == -syn["K"][0][0]
+    none = rp.synthesis_figures({**syn, "k_z": None, "K": None})  # no controller found
+    assert "synthesis.k_p" not in none and "synthesis.round2.rms" in none
     assert len(f) == 4 * n - 1 + 4 and 0 < f["synthesis.rho_max"] < 1
     docs = {k: d for k, d in rp.documented().items() if k.startswith("synthesis.")}
     quoted = {m.group(1) for m in rp.FIG.finditer((ROOT / "docs" / "lmi.md").read_text())}

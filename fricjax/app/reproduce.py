@@ -116,9 +116,9 @@ def synthesis_figures(syn: dict) -> dict:
         out[f"synthesis.round{i}.predicted_chatter"] = rd["predicted_chatter"]
         out[f"synthesis.round{i}.chatter"] = rd["chatter"]
         out[f"synthesis.round{i}.rms"] = rd["rms"]
-    ((kp, kd),) = syn["K"]
-    out["synthesis.k_p"], out["synthesis.k_d"] = -kp, -kd
     if syn.get("k_z") is not None:  # None: the synthesis found no controller
+        ((kp, kd),) = syn["K"]
+        out["synthesis.k_p"], out["synthesis.k_d"] = -kp, -kd
         out["synthesis.k_z"] = syn["k_z"]  # the outer grid's choice [N m/rad]
         out["synthesis.rho_max"] = syn["rho_max"]  # its certificate's largest spectral radius
     return out
