@@ -7,6 +7,7 @@ from pathlib import Path
 import pytest
 
 from fricjax.app import reproduce as rp
+from fricjax.errors import NoAnswerError
 from fricjax.metrics import Score
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -181,7 +182,7 @@ def test_bench_stage_runs_a_benchmark_and_reads_its_last_line(tmp_path):
         json.loads(line)["run_s"] / json.loads(line)["wall_s"]
     )
     assert "working" in (tmp_path / "bench" / "sweep.txt").read_text()
-    with pytest.raises(RuntimeError, match="it broke"):
+    with pytest.raises(NoAnswerError, match="it broke"):
         rp.run_bench(folder, "sweep", "bad.py", (), {}, tmp_path)
 
 

@@ -14,6 +14,8 @@ import subprocess
 import sys
 from pathlib import Path
 
+from fricjax.errors import NoAnswerError
+
 #: The benchmarks the docs quote, run by stage ``bench`` (``--bench``), each a fresh process of
 #: a source checkout's ``benchmarks/`` whose last line of output is one JSON object:
 #: ``(key, script, arguments, extra environment)``: bench_sweep as docs/performance.md quotes it
@@ -77,8 +79,8 @@ def benchmarks_dir() -> Path | None:
 
 def run_bench(folder: Path, key: str, script: str, argv, env: dict, out: Path) -> dict:
     """Run one benchmark as a fresh process (its output kept in ``out/bench/KEY.txt``) and
-    return :func:`bench_figures` of its JSON line; a failed run raises RuntimeError with the
-    end of its stderr."""
+    return :func:`bench_figures` of its JSON line; a failed run raises
+    :class:`fricjax.errors.NoAnswerError` (the command exits 3) with the end of its stderr."""
     done = subprocess.run(
         [sys.executable, str(folder / script), *argv],
         env={**os.environ, **env}, capture_output=True, text=True, cwd=folder.parent,
@@ -86,7 +88,9 @@ def run_bench(folder: Path, key: str, script: str, argv, env: dict, out: Path) -
     log = out / "bench" / f"{key}.txt"
     log.parent.mkdir(parents=True, exist_ok=True)
     log.write_text(done.stdout + "\n--- stderr\n" + done.stderr)
-    if done.returncode != 0:
-        raise RuntimeError(f"benchmarks/{script} failed (exit {done.returncode}): "
-                           f"{done.stderr.strip()[-500:]}")  # fmt: skip
+    if done.returncode != 0:  # the stages before it are in figures.json already
+        raise NoAnswerError(
+            f"benchmarks/{script} failed (exit {done.returncode}): {done.stderr.strip()[-300:]}; "
+            f"its output: {log}; run it alone to see why"
+        )
     return bench_figures(key, bench_json(done.stdout))
