@@ -1,11 +1,13 @@
 """``fricjax reproduce``'s parts that need no long run: the documented figures file, the
 comparison, README's generated table. (The run itself: tests/test_demo.py, slow.)"""
 
+import json
 from pathlib import Path
 
 import pytest
 
 from fricjax.app import reproduce as rp
+from fricjax.errors import NoAnswerError
 from fricjax.metrics import Score
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -53,6 +55,8 @@ def test_every_documented_figure_is_computed_by_a_stage_and_states_its_spread():
          for k in (*rp.HELDOUT_NAMES, "synthesized")}  # fmt: skip
     summary = {"controllers": c, "p_beats_dob": {k: 0.5 for k in rp.HELDOUT_NAMES if k != "dob"}}
     computed = {
+        **canned_bench_figures(),
+        **rp.synthesis_figures(shipped_synthesis()),
         **rp.emps_design_figures(fake_design()),
         **rp.demo_figures(fake),
         **rp.heldout_values(summary),
@@ -68,6 +72,118 @@ def test_every_documented_figure_is_computed_by_a_stage_and_states_its_spread():
         # issue 26: no tolerance wider than a quarter of its figure
         assert d["tolerance"] <= 0.25 * abs(d["value"]), (name, d["tolerance"], d["value"])
     assert sum(d["quick"] for d in docs.values()) >= 15
+
+
+def shipped_synthesis() -> dict:
+    """``run_demo``'s ``r["synthesis"]`` fields the calibration figures read, from the shipped
+    synthesized.json (the demo reads the same file without ``--retune``)."""
+    d = json.loads((ROOT / "fricjax" / "data" / "synthesized.json").read_text())
+    return {"rounds": d["simulated"]["rounds"], "K": d["sampled"]["K"],
+            "k_z": d["controller"]["k_z"], "rho_max": d["sampled"]["rho_max"]}  # fmt: skip
+
+
+def test_synthesis_figures_read_every_calibration_round():
+    """Round 0's bound is the chatter bound (an input, no figure); every later round's bound,
+    each round's simulated chatter and RMS, and the written K's gains (positive: K = -(k_p,
+    k_d)) are figures of the full run; docs/lmi.md quotes them."""
+    syn = shipped_synthesis()
+    f = rp.synthesis_figures(syn)
+    n = len(syn["rounds"])
+    assert n >= 2 and "synthesis.round0.bound" not in f
+    assert f[f"synthesis.round{n - 1}.bound"] == syn["rounds"][-1]["synthesis_bound"]
+    assert f["synthesis.k_p"] > 0 and f["synthesis.k_d"] > 0
+    assert f["synthesis.k_p"] == -syn["K"][0][0]
+    none = rp.synthesis_figures({**syn, "k_z": None, "K": None})  # no controller found
+    assert "synthesis.k_p" not in none and "synthesis.round2.rms" in none
+    assert len(f) == 4 * n - 1 + 4 and 0 < f["synthesis.rho_max"] < 1
+    docs = {k: d for k, d in rp.documented().items() if k.startswith("synthesis.")}
+    quoted = {m.group(1) for m in rp.FIG.finditer((ROOT / "docs" / "lmi.md").read_text())}
+    assert docs and set(docs) <= quoted and not any(d["quick"] for d in docs.values())
+
+
+BENCH_DATA = ROOT / "tests" / "data" / "bench"
+
+
+def canned_bench_figures() -> dict:
+    """:func:`fricjax.app.reproduce.bench_figures` of the canned closing lines in
+    tests/data/bench/ (one run of stage ``bench``), each behind a line of other output."""
+    out = {}
+    for key, *_ in rp.BENCHES:
+        stdout = f"progress {key}\n{(BENCH_DATA / f'{key}.json').read_text()}"
+        out.update(rp.bench_figures(key, rp.bench_json(stdout)))
+    return out
+
+
+def test_bench_stage_turns_the_benchmarks_json_lines_into_figures():
+    """Stage ``bench``: only with ``--bench``; each benchmark's last JSON line (not an earlier
+    one, not a line of text) gives its named figures, ratios computed from the two timings of
+    the one process; every documented ``bench.*`` figure comes from it, is not a ``--quick``
+    figure (the slow test does not run the benchmarks) and says how its spread was measured
+    (under the load of the shared machine)."""
+    assert "bench" not in rp.stage_names(quick=True) and "bench" not in rp.stage_names(False)
+    assert rp.stage_names(quick=True, bench=True)[-1] == "bench"
+    assert rp.bench_json('{"a": 1}\ntext\n{"a": 2, "b": 3}\n') == {"a": 2, "b": 3}
+    with pytest.raises(ValueError, match="no JSON line"):
+        rp.bench_json("Traceback ...\nSystemExit\n")
+    with pytest.raises(KeyError):
+        rp.bench_figures("no-such-benchmark", {})
+    f = canned_bench_figures()
+    sweep = json.loads((BENCH_DATA / "sweep.json").read_text())
+    assert f["bench.sweep.run_share"] == pytest.approx(sweep["run_s"] / sweep["wall_s"])
+    assert 0 < f["bench.sweep.run_share"] < 1
+    lmi = json.loads((BENCH_DATA / "lmi.json").read_text())
+    assert f["bench.lmi.cold_over_resolve"] == pytest.approx(lmi["cold_ms"] / lmi["resolve_ms"])
+    assert f["bench.lmi.cold_over_resolve"] == pytest.approx(lmi["speedup"], abs=0.01)
+    assert f["bench.lmi.barrier_decided"] == 0.0
+    ident = json.loads((BENCH_DATA / "identify.json").read_text())
+    assert f["bench.identify.warm_cpu_s"] == ident["this_warm_cpu_s"]  # not the wall time
+    tune = json.loads((BENCH_DATA / "tune.json").read_text())["nominal"]["runs"][0]
+    assert f["bench.tune.nominal.nm_final"] == tune["nm_final"] != tune["cma_final"]
+    assert "bench.tune.nominal.best_final" not in f  # the race's result spreads too far
+    bench = {n: d for n, d in rp.documented().items() if n.startswith("bench.")}
+    assert bench and set(bench) <= set(f)
+    for n, d in bench.items():
+        assert not d["quick"] and "load" in d["spread"], n
+
+
+def test_reproduce_bench_compares_every_bench_figure(tmp_path, monkeypatch, capsys):
+    """``reproduce(..., bench=True)`` with stand-in benchmarks printing the canned lines: the
+    stage runs each of :data:`BENCHES`, and every documented ``bench.*`` figure gets a row
+    (within its tolerance: the canned run is one of those its spread was measured on); without
+    ``benchmarks/`` the stage is skipped with one line."""
+    folder = tmp_path / "benchmarks"
+    folder.mkdir()
+    for key, script, *_ in rp.BENCHES:
+        line = (BENCH_DATA / f"{key}.json").read_text().strip()
+        (folder / script).write_text(f"import sys\nprint(sys.argv[1:])\nprint({line!r})\n")
+    monkeypatch.setattr(rp, "benchmarks_dir", lambda: folder)
+    out = tmp_path / "out"
+    rows = rp.reproduce(out, quick=True, progress=False, stages=["bench"], bench=True)
+    bench = {n for n in rp.documented() if n.startswith("bench.")}
+    assert {r["name"] for r in rows} == bench and all(r["ok"] for r in rows)
+    report = json.loads((out / "figures.json").read_text())
+    assert report["stages_done"] == ["bench"]
+    assert "--samples" in (out / "bench" / "sweep.txt").read_text()  # its arguments passed
+    monkeypatch.setattr(rp, "benchmarks_dir", lambda: None)
+    assert rp._stage_bench(out, True, False, {}) == {}
+    assert "bench skipped: no benchmarks/" in capsys.readouterr().err
+
+
+def test_bench_stage_runs_a_benchmark_and_reads_its_last_line(tmp_path):
+    """:func:`run_bench` runs a script of the folder as a fresh process, keeps its output and
+    turns its last JSON line into figures; a failing script raises with its stderr."""
+    folder = tmp_path / "benchmarks"
+    folder.mkdir()
+    line = (BENCH_DATA / "sweep.json").read_text().strip()
+    (folder / "ok.py").write_text(f"print('working')\nprint({line!r})\n")
+    (folder / "bad.py").write_text("import sys\nsys.exit('it broke')\n")
+    f = rp.run_bench(folder, "sweep", "ok.py", (), {}, tmp_path)
+    assert f["bench.sweep.run_share"] == pytest.approx(
+        json.loads(line)["run_s"] / json.loads(line)["wall_s"]
+    )
+    assert "working" in (tmp_path / "bench" / "sweep.txt").read_text()
+    with pytest.raises(NoAnswerError, match="it broke"):
+        rp.run_bench(folder, "sweep", "bad.py", (), {}, tmp_path)
 
 
 def fake_design() -> dict:

@@ -14,7 +14,8 @@ interrupted run keeps what it finished):
    comparison v2's gains on the nominal joint over 5 noise seeds, the synthesized and the
    gradient-tuned proposed controller); ``--quick`` scores the shipped tuned gains, the full run
    retunes everything first (``demo --retune``: the fair comparison's Nelder-Mead tuning, the
-   sampled synthesis, the gradient tuning; 14 to 17 minutes on 2 shared cores, measured);
+   sampled synthesis, the gradient tuning; 14 to 17 minutes on 2 shared cores, measured), and
+   then also the synthesis's calibration rounds (:func:`synthesis_figures`, docs/lmi.md);
 2. ``seeds``: the fair comparison's seeds (Table II's gains tuned nominally, the starts of its
    tuning: shipped ``tuned_gains.json``, or the ones just retuned) on the nominal joint;
 3. ``heldout``: the v2 robust gains (shipped, or just retuned) on 64 held-out +-20 % joints
@@ -25,7 +26,13 @@ interrupted run keeps what it finished):
    given as ``--emps PATH`` (``tests/data/emps/emps_estimation.csv`` of a source checkout: a
    third-party benchmark, not package data) and ``fricjax design`` of what it identified, the
    defaults (docs/your_joint.md, "One command: fricjax design"); skipped, with one line saying
-   so, without ``--emps``.
+   so, without ``--emps``;
+6. ``bench`` (only with ``--bench``, full or quick run, 5 to 7 minutes on 2 shared cores):
+   the benchmarks the docs quote (:data:`BENCHES`), each a fresh process of ``benchmarks/`` (a
+   source checkout's; skipped with one line without it), their closing JSON lines turned into
+   named figures (:func:`bench_figures`: ratios of two timings of one process where the docs
+   can quote one; their tolerances are their spread over runs on the shared machine, so a
+   figure outside it on another machine may say that the machine differs, not the code).
 
 Output: ``{"figures": [{"name", "value", "documented", "tolerance", "where", "ok"}], "quick",
 "seconds"}``; one line on stdout per figure outside its tolerance; exit 0 when the run finished,
@@ -46,6 +53,13 @@ from fricjax import formats
 from fricjax import sweep as sw
 from fricjax.app.cliargs import input_file, output_dir
 from fricjax.app.demo import run_demo
+from fricjax.app.reproduce_bench import (  # noqa: F401  (BENCHES, bench_json: reproduce's API)
+    BENCHES,
+    bench_figures,
+    bench_json,
+    benchmarks_dir,
+    run_bench,
+)
 from fricjax.app.tuning_demo import GRADIENT_TUNED_PATH
 from fricjax.compare import load_seeds, load_v2, score_heldout
 from fricjax.controllers.serialize import controller_for, gains_from_dict
@@ -95,6 +109,28 @@ def demo_figures(r: dict) -> dict:
     }
 
 
+def synthesis_figures(syn: dict) -> dict:
+    """Figures of the sampled synthesis's calibration (``run_demo``'s ``r["synthesis"]``, from
+    the ``controller.json`` the full run's retune writes): per round ``i``, in the order run,
+    the synthesis bound [N m] (round 0's is the chatter bound, an input), the chatter its
+    ``K`` was predicted to give (the noise-only prediction) and the chatter simulated on the
+    nominal joint [N m], and the RMS [rad]; the written ``K = (-k_p, -k_d)``'s ``k_p``
+    [N m/rad] and ``k_d`` [N m s/rad]."""
+    out = {}
+    for i, rd in enumerate(syn["rounds"]):
+        if i:
+            out[f"synthesis.round{i}.bound"] = rd["synthesis_bound"]
+        out[f"synthesis.round{i}.predicted_chatter"] = rd["predicted_chatter"]
+        out[f"synthesis.round{i}.chatter"] = rd["chatter"]
+        out[f"synthesis.round{i}.rms"] = rd["rms"]
+    if syn.get("k_z") is not None:  # None: the synthesis found no controller
+        ((kp, kd),) = syn["K"]
+        out["synthesis.k_p"], out["synthesis.k_d"] = -kp, -kd
+        out["synthesis.k_z"] = syn["k_z"]  # the outer grid's choice [N m/rad]
+        out["synthesis.rho_max"] = syn["rho_max"]  # its certificate's largest spectral radius
+    return out
+
+
 def heldout_values(summary: dict) -> dict:
     """Figures of the held-out sweep's :func:`fricjax.sweep.summarize` dict (or of the
     ``"heldout"`` block :func:`fricjax.compare.heldout_figures` writes from it)."""
@@ -137,7 +173,9 @@ def _stage_demo(out: Path, quick: bool, progress: bool, state: dict) -> dict:
 
     r = run_demo(out / "demo", retune=not quick, progress=progress)
     state["v2_path"] = r["tuned_v2"]["source"]
-    return demo_figures(r)
+    # --quick re-simulates the shipped synthesis: its calibration rounds would be the shipped
+    # file's, not recomputed, so they are figures of the full run only
+    return demo_figures(r) if quick else {**demo_figures(r), **synthesis_figures(r["synthesis"])}
 
 
 def _stage_heldout(out: Path, quick: bool, progress: bool, state: dict) -> dict:
@@ -264,6 +302,19 @@ def _stage_emps_design(out: Path, quick: bool, progress: bool, state: dict) -> d
     return emps_design_figures(json.loads((design / "design.json").read_text()))
 
 
+def _stage_bench(out: Path, quick: bool, progress: bool, state: dict) -> dict:
+
+    folder = benchmarks_dir()
+    if folder is None:
+        print("fricjax reproduce: bench skipped: no benchmarks/ (a source checkout's)",
+              file=sys.stderr)  # fmt: skip
+        return {}
+    got = {}
+    for key, script, argv, env in BENCHES:
+        got.update(run_bench(folder, key, script, argv, env, out))
+    return got
+
+
 #: ``(name, description, stage)`` in the order they run.
 STAGES = (
     ("demo", "the demo's figures", _stage_demo),
@@ -271,14 +322,19 @@ STAGES = (
     ("heldout", "64 held-out joints", _stage_heldout),
     ("sweep1000", "1000-joint sweep", _stage_sweep1000),
     ("emps_design", "fricjax design on EMPS", _stage_emps_design),
+    ("bench", "the benchmarks the docs quote", _stage_bench),
 )
 #: Stages of the full run only (not in ``--quick``).
 FULL_ONLY = ("emps_design",)
+#: Stages run only when asked for (``--bench``, in a full or a quick run).
+ON_REQUEST = ("bench",)
 
 
-def stage_names(quick: bool) -> list[str]:
-    """The stages a run does: all of :data:`STAGES`, less :data:`FULL_ONLY` with ``--quick``."""
-    return [s[0] for s in STAGES if not (quick and s[0] in FULL_ONLY)]
+def stage_names(quick: bool, bench: bool = False) -> list[str]:
+    """The stages a run does: all of :data:`STAGES`, less :data:`FULL_ONLY` with ``--quick``,
+    less :data:`ON_REQUEST` without ``bench``."""
+    return [s[0] for s in STAGES
+            if not (quick and s[0] in FULL_ONLY) and (bench or s[0] not in ON_REQUEST)]  # fmt: skip
 
 
 # -------------------------------------------------------------------------- the report
@@ -327,10 +383,11 @@ def _write(out: Path, rows: list[dict], quick: bool, t0: float, done: list[str])
 
 
 def reproduce(out, *, quick: bool = False, progress: bool = True, stages=None,
-              emps=None) -> list[dict]:  # fmt: skip
+              emps=None, bench: bool = False) -> list[dict]:  # fmt: skip
     """Run the stages (:func:`stage_names`, or those of them named in ``stages``), writing the
     report into ``out`` after each; ``emps``: the EMPS log of stage ``emps_design`` (None:
-    that stage is skipped); returns the rows of :func:`compare`."""
+    that stage is skipped); ``bench``: run stage ``bench`` too (:data:`BENCHES`); returns the
+    rows of :func:`compare`."""
     from tqdm import tqdm
 
     out = Path(out)
@@ -340,7 +397,7 @@ def reproduce(out, *, quick: bool = False, progress: bool = True, stages=None,
     values: dict = {}
     state: dict = {"emps": emps}
     done: list[str] = []
-    names = stage_names(quick)
+    names = stage_names(quick, bench)
     todo = [s for s in STAGES if s[0] in names and (stages is None or s[0] in stages)]
     bar = tqdm(todo, desc="fricjax reproduce", file=sys.stderr, disable=not progress)
     rows: list[dict] = []
@@ -348,7 +405,8 @@ def reproduce(out, *, quick: bool = False, progress: bool = True, stages=None,
         bar.set_postfix_str(desc)
         got = stage(out, quick, progress, state)
         values.update(got)
-        if got:  # a stage skipped (emps_design without its log) gives nothing
+        if got:  # a stage skipped (emps_design without its log, bench without benchmarks/)
+            # gives nothing
             done.append(name)
         rows = compare(values, docs)
         _write(out, rows, quick, t0, done)
@@ -520,7 +578,8 @@ def register(subparsers) -> None:
         "gains (every simulation, sweep and held-out score recomputed; 1 to 3 minutes on 2 "
         "cores); without it every tuning is rerun first (about 15 minutes), and the shipped "
         "gains are what that run computes; with --emps (full run only) fricjax design on the "
-        "EMPS log too (about 10 minutes more).",
+        "EMPS log too (about 10 minutes more); with --bench (either run) the benchmarks the "
+        "docs quote too, their speed figures compared within their measured spread.",
     )
     p.add_argument("--out", type=output_dir, default="fricjax-reproduce",
                    help="output folder: figures.json, figures.md, the demo's files (default "
@@ -532,13 +591,21 @@ def register(subparsers) -> None:
                    "checkout): the full run also identifies it and runs fricjax design on it, "
                    "the figures of docs/your_joint.md (about 10 minutes; without it that stage "
                    "is skipped; ignored with --quick)")  # fmt: skip
+    p.add_argument("--bench", action="store_true",
+                   help="also run the benchmarks the docs quote (benchmarks/ of a source "
+                   "checkout: bench_sweep, bench_lmi, bench_cli --identify, bench_tune's "
+                   "nominal problem; their figures in docs/performance.md, docs/lmi.md and "
+                   "docs/tune.md; 5 to 7 minutes on 2 "
+                   "shared cores; skipped with one line without benchmarks/)")  # fmt: skip
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
     p.set_defaults(func=run)
 
 
 def run(args) -> int:
     """``fricjax reproduce``: run, then one line per figure outside its tolerance."""
-    rows = reproduce(args.out, quick=args.quick, progress=not args.no_progress, emps=args.emps)
+    rows = reproduce(
+        args.out, quick=args.quick, progress=not args.no_progress, emps=args.emps, bench=args.bench
+    )
     bad = [r for r in rows if not r["ok"]]
     for r in bad:
         print(
