@@ -38,6 +38,7 @@ import jax.numpy as jnp  # noqa: E402
 import numpy as np  # noqa: E402
 
 import fricjax  # noqa: E402, F401  (float64)
+from fricjax._xla import VECTOR_WIDTH_KEY  # noqa: E402
 from fricjax.batch import simulate_batch  # noqa: E402
 from fricjax.controllers import TABLE2_PD, PDGains, pd  # noqa: E402
 from fricjax.plant import paper_joint  # noqa: E402
@@ -111,7 +112,7 @@ def main(argv=None) -> int:
         f"sub-steps per run; jax {jax.__version__}, devices {jax.devices()}, "
         f"{os.cpu_count()} CPUs"
     )
-    res = {"benchmark": "simulate"}
+    res = {"benchmark": "simulate", "load_start": os.getloadavg()[0]}
 
     # ---- one trajectory ------------------------------------------------------------------
     key = jax.random.PRNGKey(0)
@@ -161,10 +162,24 @@ def main(argv=None) -> int:
         )
         Pb = loops.joint_table(joints)
         c_v, t_v, q_v = timed(lambda J=J, keys=keys: vm(J, keys), Rb)
+        # the same vmap compiled with 512-bit vectors (fricjax._xla.batch_compiler_options)
+        t0 = time.perf_counter()
+        vm512 = vm.lower(J, keys).compile({VECTOR_WIDTH_KEY: 512})
+        c_v5 = time.perf_counter() - t0
+        _, t_v5, q_v5 = timed(lambda J=J, keys=keys, f=vm512: f(J, keys), Rb)
+        c_sv, t_sv, tr_sv = timed(
+            lambda J=J, keys=keys: (
+                simulate_batch(J, pd(), TABLE2_PD, ref, keys=keys, layout="vmap").q
+            ),
+            Rb,
+        )
         c_sh, t_sh, tr_sh = timed(
             lambda J=J, keys=keys: simulate_batch(J, pd(), TABLE2_PD, ref, keys=keys).q, Rb
         )
         q_v, q_sh = np.asarray(q_v), np.asarray(tr_sh)
+        same = bool(
+            np.array_equal(q_sh, np.asarray(tr_sv)) and np.array_equal(np.asarray(q_v5), q_v)
+        )
         if B == 256 or args.quick:  # numba compile (first call) on a tiny batch
             loops.numba_batch(Pb[:2], rq, rqd, rqdd, noise_b[:2], kp, kd, DT, SUBSTEPS, 2)
             loops.numba_batch_outer(Pb[:2], rq, rqd, rqdd, noise_b[:2], kp, kd, DT, SUBSTEPS)
@@ -189,7 +204,7 @@ def main(argv=None) -> int:
         )
         t_npb *= n / n_npb
         best_nb = min(t_nbb, t_nbo)
-        best_fx = min(t_v, t_sh)
+        best_fx = min(t_v, t_v5, t_sv, t_sh)
         tot = B * steps
         print(f"\nbatch of {B} perturbed plants ({tot:.3g} sub-steps):")
         print(
@@ -197,9 +212,23 @@ def main(argv=None) -> int:
             f"(first call {c_v:.1f} s)"
         )
         print(
-            f"  fricjax simulate_batch, {len(jax.devices())} dev: {t_sh:8.3f} s  "
+            f"  fricjax vmap, 1 device, 512-bit vectors: {t_v5:8.3f} s  {tot / t_v5:10.3g} "
+            f"sub-steps/s  (compile {c_v5:.1f} s)"
+        )
+        nd = len(jax.devices())
+        print(
+            f"  fricjax simulate_batch, {nd} dev, layout vmap: {t_sv:8.3f} s  "
+            f"{tot / t_sv:10.3g} sub-steps/s  (first call {c_sv:.1f} s)"
+        )
+        print(
+            f"  fricjax simulate_batch, {nd} dev, layout trailing (default): {t_sh:8.3f} s  "
             f"{tot / t_sh:10.3g} sub-steps/s  (first call {c_sh:.1f} s)  "
-            f"max|q - vmap| = {np.abs(q_sh - q_v).max():.2e}"
+            f"max|q - vmap| = {np.abs(q_sh - q_v).max():.2e}; layouts and vector widths "
+            f"bit-identical: {same}"
+        )
+        print(
+            f"  trailing / vmap layout time = {t_sh / t_sv:.3f}; 512 / 256-bit (1 device) = "
+            f"{t_v5 / t_v:.3f}; simulate_batch trailing over 1-device vmap = {t_sh / t_v:.3f}"
         )
         print(
             f"  numba time-outer, batch-inner, prange 2 chunks: {t_nbb:8.3f} s  "
@@ -223,6 +252,10 @@ def main(argv=None) -> int:
         res[f"ratio_vs_numba_{B}"] = best_nb / best_fx
         res[f"substeps_per_s_{B}_vmap_1dev"] = tot / t_v
         res[f"substeps_per_s_{B}_numba"] = tot / best_nb
+        res[f"trailing_over_vmap_layout_{B}"] = t_sh / t_sv
+        res[f"width512_over_256_{B}"] = t_v5 / t_v
+        res[f"ratio_vs_numba_{B}_vmap_layout"] = best_nb / t_sv
+        res[f"ratio_vs_numba_{B}_1dev_vmap_256"] = best_nb / t_v
 
     # ---- gradient over forward --------------------------------------------------------------
     # 6 parameters: the PD gains (kp, kd, feed-forward inertia) and, as a tuner of a robust
@@ -258,6 +291,7 @@ def main(argv=None) -> int:
     )
     print(f"  gradient {np.asarray(g_jf)}")
     res.update(grad_over_forward_fwd=t_jf / t_f, grad_over_forward_rev=t_rv / t_f)
+    res["load_end"] = os.getloadavg()[0]  # 1-minute load average (the machine is shared)
     print(
         json.dumps(
             {

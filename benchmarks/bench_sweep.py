@@ -37,6 +37,7 @@ def main(argv=None) -> int:
     p.add_argument("--chunk", type=int, default=None)
     p.add_argument("--devices", type=int, default=os.cpu_count() or 1)
     p.add_argument("--no-reexec", action="store_true")
+    p.add_argument("--layout", default="trailing", help="fricjax.simulate.LAYOUTS")
     args = p.parse_args(argv)
     flag = f"--xla_force_host_platform_device_count={args.devices}"
     if not args.no_reexec and flag not in os.environ.get("XLA_FLAGS", ""):
@@ -71,8 +72,11 @@ def main(argv=None) -> int:
 
     ref = paper_reference()
     n, substeps = len(ref.t), 10
+    load0 = os.getloadavg()[0]
     t0 = time.perf_counter()
-    result = sw.run_sweep(controllers, args.samples, seed=0, chunk=args.chunk, progress=True)
+    result = sw.run_sweep(
+        controllers, args.samples, seed=0, chunk=args.chunk, progress=True, layout=args.layout
+    )
     wall = time.perf_counter() - t0
     K = len(result.controllers)
     total = args.samples * K * n * substeps
@@ -171,6 +175,9 @@ def main(argv=None) -> int:
                 "numba_ran": f"PD on the first {B} samples",
                 "sweep_ran": f"{K} controllers x {args.samples} samples",
                 "target_wall_s": 15.0,
+                "layout": args.layout,
+                "load_start": load0,
+                "load_end": os.getloadavg()[0],
             }
         )
     )

@@ -15,6 +15,17 @@ starts, so this must run before any JAX computation (``import fricjax`` does it 
   ``N`` = ``FRICJAX_HOST_DEVICES`` if set, else the cores in this process's affinity mask. A
   count the user set is kept.
 
+* :func:`batch_compiler_options`: the ``compiler_options`` of fricjax's batched closed-loop
+  programs (:mod:`fricjax.batch`, the sweep, the tuner's objective): LLVM may use 512-bit
+  vectors (``xla_cpu_prefer_vector_width``; XLA's default 256 leaves half of an AVX-512 core's
+  lanes idle). A vmapped scan's loop body works on ``(batch,)`` vectors, so this runs 8
+  float64 runs per instruction instead of 4: 15 to 25 % less time per run of a batch
+  (benchmarks/bench_simulate.py, docs/performance.md), results bit-identical (elementwise IEEE
+  arithmetic, no reassociation). Harmless on a CPU without AVX-512 (LLVM caps it at the widest
+  registers the CPU has) and on other backends. Per program, not in ``XLA_FLAGS``, so that no
+  other computation (identification's reductions) changes its rounding. A value of the flag
+  the user set in ``XLA_FLAGS`` wins.
+
 ``FRICJAX_XLA_FLAGS=0`` turns all of this off. If the backend had already started when fricjax
 was imported, :func:`configure` warns once (:class:`XlaFlagsWarning`) naming the fix.
 """
@@ -31,6 +42,9 @@ WHILE_LOOP_THRESHOLD = 1_000_000_000
 WHILE_LOOP_OPTION = f"{WHILE_LOOP_KEY}={WHILE_LOOP_THRESHOLD}"
 EXTRA = "--xla_backend_extra_options"
 DEVICES = "--xla_force_host_platform_device_count"
+#: XLA CPU option (bits): the vector width LLVM prefers in fricjax's batched programs.
+VECTOR_WIDTH_KEY = "xla_cpu_prefer_vector_width"
+VECTOR_WIDTH = 512
 
 
 class XlaFlagsWarning(UserWarning):
@@ -96,7 +110,7 @@ def backend_started() -> bool:
 def configure() -> None:
     """Add fricjax's XLA options to ``os.environ["XLA_FLAGS"]`` (see the module docstring)."""
     global _warned
-    if os.environ.get("FRICJAX_XLA_FLAGS", "1").strip().lower() in ("0", "false", "no", "off"):
+    if _off():
         return
     old = os.environ.get("XLA_FLAGS", "")
     new = merged_flags(old, host_device_count())
@@ -116,6 +130,20 @@ def configure() -> None:
             )
         return
     os.environ["XLA_FLAGS"] = new
+
+
+def _off() -> bool:
+    return os.environ.get("FRICJAX_XLA_FLAGS", "1").strip().lower() in ("0", "false", "no", "off")
+
+
+def batch_compiler_options() -> dict:
+    """``jax.jit(..., compiler_options=...)`` of a batched closed-loop program: ``{}`` when
+    ``FRICJAX_XLA_FLAGS=0`` or the user set ``--xla_cpu_prefer_vector_width`` in
+    ``XLA_FLAGS`` (theirs wins), else ``{"xla_cpu_prefer_vector_width": 512}`` (module
+    docstring). Read when the program is defined (fricjax's modules: at import)."""
+    if _off() or f"--{VECTOR_WIDTH_KEY}=" in os.environ.get("XLA_FLAGS", ""):
+        return {}
+    return {VECTOR_WIDTH_KEY: VECTOR_WIDTH}
 
 
 def _is_console() -> bool:

@@ -27,11 +27,12 @@ import jax.numpy as jnp
 import numpy as np
 from jax.sharding import Mesh, NamedSharding, PartitionSpec
 
+from fricjax._xla import batch_compiler_options
 from fricjax.errors import ParameterError, ShapeError, message
 from fricjax.friction import static_exponents
 from fricjax.plant import Joint
 from fricjax.reference import Reference
-from fricjax.simulate import Controller, Trajectory, _check_inputs, _simulate
+from fricjax.simulate import LAYOUTS, Controller, Trajectory, _check_inputs, simulate_runs
 
 #: Name of the batch axis of :func:`device_mesh`.
 AXIS = "batch"
@@ -60,9 +61,16 @@ def sharded_vmap(fn, in_axes, mesh: Mesh):
     ``vmap`` with axis None, the sweep's results changed with the device count at ~4e-16
     (closed over, they are bit-identical; tests/test_sweep.py).
     """
-    vf = jax.vmap(fn, in_axes=in_axes)
+    return sharded(jax.vmap(fn, in_axes=in_axes), in_axes, mesh)
+
+
+def sharded(batched_fn, in_axes, mesh: Mesh):
+    """:func:`sharded_vmap` for a function that is already batched: ``batched_fn`` maps over
+    the leading axis of the arguments ``in_axes`` marks 0 and returns outputs batched along
+    their leading axis (e.g. :func:`fricjax.simulate.simulate_trailing`, a ``vmap`` nested
+    inside its scan). The same sharding constraints as :func:`sharded_vmap`."""
     if mesh.size == 1:  # nothing to split
-        return vf
+        return batched_fn
     split, rep = NamedSharding(mesh, PartitionSpec(AXIS)), NamedSharding(mesh, PartitionSpec())
     in_axes = tuple(in_axes) if isinstance(in_axes, list) else in_axes
 
@@ -80,7 +88,7 @@ def sharded_vmap(fn, in_axes, mesh: Mesh):
             )
             for ax_tree, arg in zip(axes, args)
         )
-        out = vf(*args)
+        out = batched_fn(*args)
         return jax.tree_util.tree_map(lambda y: jax.lax.with_sharding_constraint(y, split), out)
 
     return run
@@ -116,7 +124,10 @@ def batched(fn, devices=None):
         B = sizes.pop()
         nd = max(1, min(B, len(devs)))
         if nd not in programs:
-            programs[nd] = jax.jit(sharded_vmap(fn, 0, device_mesh(devs[:nd])))
+            programs[nd] = jax.jit(
+                sharded_vmap(fn, 0, device_mesh(devs[:nd])),
+                compiler_options=batch_compiler_options(),
+            )
         size = -(-B // nd) * nd
         out = programs[nd](*pad_batch(args, size))
         return out if size == B else jax.tree_util.tree_map(lambda x: x[:B], out)
@@ -124,8 +135,14 @@ def batched(fn, devices=None):
     return call
 
 
-@functools.partial(jax.jit, static_argnames=("controller", "dt", "substeps", "axes", "mesh"))
-def _vmapped(joint, controller, gains, reference, keys, disturbance, dt, substeps, axes, mesh):
+@functools.partial(
+    jax.jit,
+    static_argnames=("controller", "dt", "substeps", "axes", "mesh", "layout"),
+    compiler_options=batch_compiler_options(),  # 512-bit vectors (fricjax._xla)
+)
+def _vmapped(
+    joint, controller, gains, reference, keys, disturbance, dt, substeps, axes, mesh, layout
+):
     (tree_j, leaves_j), (tree_g, leaves_g), axis_d = axes
     in_axes = (
         jax.tree_util.tree_unflatten(tree_j, leaves_j),
@@ -134,10 +151,18 @@ def _vmapped(joint, controller, gains, reference, keys, disturbance, dt, substep
         axis_d,
     )
 
-    def one(j, g, k, d):
-        return _simulate(j, controller, g, reference, k, d, dt, substeps)
+    def run(j, g, k, d):  # default: the batch as the scan's trailing axis (fricjax.simulate)
+        return simulate_runs(
+            lambda j1, g1, k1, d1: (j1, g1, reference, k1, d1),
+            in_axes,
+            (j, g, k, d),
+            controller,
+            dt,
+            substeps,
+            layout,
+        )
 
-    return sharded_vmap(one, in_axes, mesh)(joint, gains, keys, disturbance)
+    return sharded(run, in_axes, mesh)(joint, gains, keys, disturbance)
 
 
 def _batch_size(tree, name):
@@ -174,6 +199,7 @@ def simulate_batch(
     substeps: int = 10,
     chunk_size: int = 1024,
     devices=None,
+    layout: str = "trailing",
 ) -> Trajectory:
     """``B`` closed-loop runs of :func:`fricjax.simulate.simulate`, sharded over ``devices``.
 
@@ -186,7 +212,10 @@ def simulate_batch(
       disturbance: ``(n,)`` shared or ``(B, n)`` per run [N m].
       chunk_size: runs per call (memory bound); rounded up to a multiple of the device count.
       devices: devices to shard over (default ``jax.local_devices()``), by
-        :func:`sharded_vmap`.
+        :func:`sharded`.
+      layout: ``"trailing"`` (default: the batch as the trailing axis of the scan's per-period
+        arrays, :func:`fricjax.simulate.simulate_trailing`) or ``"vmap"`` (``vmap`` of the
+        scan); the same results bit for bit, the first faster (docs/performance.md).
 
     Returns a :class:`~fricjax.simulate.Trajectory` whose fields have a leading ``(B,)`` axis,
     identical (to rounding) to ``jax.vmap(simulate)`` over the same inputs.
@@ -210,6 +239,8 @@ def simulate_batch(
         )
     B = b_sizes.pop()
     joint = static_exponents(joint)  # one integer Stribeck exponent: products, no pow
+    if layout not in LAYOUTS:
+        raise ParameterError(message("layout", f"one of {LAYOUTS}", layout, "pass 'trailing'"))
     if not (isinstance(chunk_size, (int, np.integer)) and chunk_size >= 1):
         raise ParameterError(message("chunk_size", "an integer >= 1", chunk_size, "pass e.g. 1024"))
     if keys is None:
@@ -265,6 +296,7 @@ def simulate_batch(
             int(substeps),
             axes,
             mesh,
+            layout,
         )
         outs.append(jax.tree_util.tree_map(lambda x, m=hi - lo: x[:m], out))
     if len(outs) == 1:

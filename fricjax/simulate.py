@@ -328,12 +328,32 @@ def _finite(state):
     return ok
 
 
+class _Loop(NamedTuple):
+    """The closed loop of one run, in pieces: ``lax.scan(period, carry0, xs)`` is the run and
+    ``finish(last, rows, rest)`` its :class:`Trajectory` (:func:`_closed_loop`)."""
+
+    carry0: Any
+    xs: Any  # (k (n,), rows (n, 6)): period index; t, q, qd, qdd of the reference, noise, dist.
+    period: Callable
+    finish: Callable
+
+
 @functools.partial(jax.jit, static_argnames=("controller", "dt", "substeps", "plant"))
 def _simulate(
     joint, controller, gains, reference, key, disturbance, dt, substeps, plant=None, drive=None
 ):
     """The scan of :func:`simulate` (``joint`` the plant's params; ``plant`` None: the built-in
     joint; ``drive`` None: the joint's own, :func:`fricjax.drive.drive_of`)."""
+    loop = _closed_loop(
+        joint, controller, gains, reference, key, disturbance, dt, substeps, plant, drive
+    )
+    last, (rows, rest) = jax.lax.scan(loop.period, loop.carry0, loop.xs, unroll=_UNROLL)
+    return loop.finish(last, rows, rest)
+
+
+def _closed_loop(joint, controller, gains, reference, key, disturbance, dt, substeps, plant, drive):
+    """The :class:`_Loop` of :func:`_simulate`: the one place of the closed loop's semantics
+    (the batched layout of :func:`simulate_trailing` scans the same ``period``)."""
     plant = joint_plant() if plant is None else plant
     drive = drive_of(joint) if drive is None else drive
     ref = jax.tree_util.tree_map(lambda x: jnp.asarray(x, dtype=float), reference)
@@ -405,11 +425,88 @@ def _simulate(
 
     # The inputs of a period as one (n, 6) array: one slice per step instead of six.
     xs = (jnp.arange(n), jnp.stack([ref.t, ref.q, ref.qd, ref.qdd, noise, disturbance], axis=1))
-    last, (rows, rest) = jax.lax.scan(period, carry0, xs, unroll=_UNROLL)
-    q, qd, ql, qm, qdm, tc, ta, fr, sat = (rows[:, i] for i in range(9))
-    aux = _unpack(aux_def, rows[:, 9:], rest)
-    status = Status(last.diverged_at >= 0, last.diverged_at, jnp.mean(sat))
-    return Trajectory(ref.t, q, qd, ql, qm, qdm, tc, ta, fr, ref.q, ref.qd, aux, status)
+
+    def finish(last, rows, rest):
+        q, qd, ql, qm, qdm, tc, ta, fr, sat = (rows[:, i] for i in range(9))
+        aux = _unpack(aux_def, rows[:, 9:], rest)
+        status = Status(last.diverged_at >= 0, last.diverged_at, jnp.mean(sat))
+        return Trajectory(ref.t, q, qd, ql, qm, qdm, tc, ta, fr, ref.q, ref.qd, aux, status)
+
+    return _Loop(carry0, xs, period, finish)
+
+
+#: Layouts of a batch of runs (:func:`simulate_runs`): ``"trailing"`` (the default,
+#: :func:`simulate_trailing`) or ``"vmap"`` (``jax.vmap`` of the scan; the batch leads every
+#: per-period array). The same arithmetic, bit for bit (tests/test_batch_trailing.py).
+LAYOUTS = ("trailing", "vmap")
+
+
+def simulate_runs(make, axes, args, controller, dt, substeps, layout: str = "trailing"):
+    """``B`` runs of the closed loop in ``layout`` (:data:`LAYOUTS`): ``make``, ``axes`` and
+    ``args`` as for :func:`simulate_trailing`; returns a :class:`Trajectory` with a leading
+    ``(B,)`` axis."""
+    if layout == "trailing":
+        return simulate_trailing(make, axes, args, controller, dt, substeps)
+    if layout != "vmap":
+        raise ParameterError(message("layout", f"one of {LAYOUTS}", layout, "pass 'trailing'"))
+
+    def one(*a):
+        j, g, r, k, d = make(*a)
+        return _simulate(j, controller, g, r, k, d, dt, substeps)
+
+    return jax.vmap(one, axes)(*args)
+
+
+def simulate_trailing(make, axes, args, controller: Controller, dt: float, substeps: int):
+    """``B`` runs of :func:`_simulate` (the built-in plant and drive) with the batch as the
+    trailing axis of every per-period array of the scan; what ``jax.vmap`` of :func:`simulate`
+    computes, bit for bit.
+
+    ``make(*run_args) -> (joint, gains, reference, key, disturbance)`` builds one run from its
+    share of ``args``, which ``vmap`` maps along ``axes`` (0 or None per argument or leaf):
+    e.g. a perturbed joint and its reference (the sweep) or the arguments themselves
+    (:func:`fricjax.batch.simulate_batch`). ``make`` runs inside every ``vmap``, so what does
+    not depend on a batched argument stays one shared (constant-folded) value.
+
+    Computation: the same ``period`` of :func:`_closed_loop`, nested the other way round.
+    ``vmap(scan(period))`` slices ``(B, 6)`` inputs and writes ``(B, m)`` rows each period;
+    here each run's start is vmapped, then one ``scan`` whose body is ``period`` vmapped over
+    the runs (carry along axis 0, the period's inputs ``(6, B)`` and outputs ``(m, B)`` along
+    the last axis: contiguous rows of the ``(n, 6, B)`` and ``(n, m, B)`` arrays), then
+    ``finish`` vmapped. The parts of ``make`` and of the loop's start that ``period`` does not
+    read are dead code in the scan's body (XLA removes them). Returns a :class:`Trajectory`
+    with a leading ``(B,)`` axis."""
+
+    def loop(*a):
+        j, g, r, k, d = make(*a)
+        return _closed_loop(j, controller, g, r, k, d, dt, substeps, None, None)
+
+    def start(*a):
+        lp = loop(*a)
+        return lp.carry0, lp.xs[1]
+
+    carry0, rows_in = jax.vmap(start, axes)(*args)
+    n = rows_in.shape[1]
+    xs = (jnp.arange(n), jnp.moveaxis(rows_in, 0, -1))  # (n, 6, B)
+
+    def step(c, x):
+        k, row = x
+
+        def one(*a):
+            *a, c1, row1 = a
+            return loop(*a).period(c1, (k, row1))
+
+        return jax.vmap(one, (*axes, 0, 1), (0, -1))(*args, c, row)
+
+    last, (rows, rest) = jax.lax.scan(step, carry0, xs, unroll=_UNROLL)  # rows (n, m, B)
+
+    def finish(*a):
+        *a, l, rw, rs, x = a
+        # the reference the scan ran on (a copy), not ``make``'s recomputed one: a traced
+        # reference (the sweep's) can round differently in another fusion
+        return loop(*a).finish(l, rw, rs)._replace(t=x[:, 0], q_ref=x[:, 1], qd_ref=x[:, 2])
+
+    return jax.vmap(finish, (*axes, 0, -1, -1, 0))(*args, last, rows, rest, rows_in)
 
 
 def rms_error(traj: Trajectory, t0: float = 0.5, t1: float | None = None):

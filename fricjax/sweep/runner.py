@@ -18,13 +18,14 @@ from jax.experimental import multihost_utils
 from jax.sharding import NamedSharding
 from jax.sharding import PartitionSpec as P
 
-from fricjax.batch import AXIS, device_mesh, sharded_vmap
+from fricjax._xla import batch_compiler_options
+from fricjax.batch import AXIS, device_mesh, sharded
 from fricjax.errors import FricjaxError, FricjaxTypeError, SpecError, message
 from fricjax.friction import static_exponents
 from fricjax.metrics import chatter as torque_chatter
 from fricjax.plant import Joint, paper_joint, validate_joint
 from fricjax.reference import Reference, paper_reference
-from fricjax.simulate import Controller, _check_inputs, rms_error, simulate
+from fricjax.simulate import LAYOUTS, Controller, _check_inputs, rms_error, simulate_runs
 from fricjax.sweep.sampling import (
     _DRAW_BLOCK,
     _LANES,
@@ -141,39 +142,48 @@ class _Setup(NamedTuple):
     substeps: int
     paper: tuple[float, float] | None  # (f, t0) of the paper reference, None: custom
     joint: Joint | None  # the nominal joint as a compile-time constant when it is hashable
+    layout: str = "trailing"  # fricjax.simulate.LAYOUTS
 
 
 def _evaluate(setup: _Setup, joint, gains, reference, values, keys, index, mesh=None):
-    """Metrics of the runs ``(values[r], keys[r], controller index[r])``: ``vmap`` of simulate
-    inside ``shard_map`` over ``mesh`` (:func:`fricjax.batch.sharded_vmap`; one device when
-    None). The runs must divide evenly over the mesh's devices."""
+    """Metrics of the runs ``(values[r], keys[r], controller index[r])``: the runs of
+    :func:`fricjax.simulate.simulate_runs` in ``setup.layout``, split over ``mesh``'s devices
+    (:func:`fricjax.batch.sharded`; one device when None). The runs must divide evenly over
+    the mesh's devices."""
 
     names = setup.vspec.names
     if setup.joint is not None:  # constants fold into the compiled loop
         joint = setup.joint
     ctrl = fused(setup.controllers)
 
-    def one(vals, key, cidx):
+    def make(vals, key, cidx):  # one run: its joint, gains and reference
         v = {n: vals[k] for k, n in enumerate(names)}
         amp = v.pop("ref_amplitude", 1.0)
         fscale = v.pop("ref_frequency", 1.0)
-        jj = perturb(joint, v)
+        jj = static_exponents(perturb(joint, v))
         if setup.paper is not None:
             f, t0 = setup.paper
             q, qd, qdd = _paper_reference_jnp(reference.t, f * fscale, amp, t0)
             ref = Reference(reference.t, q, qd, qdd)
         else:
             ref = Reference(reference.t, amp * reference.q, amp * reference.qd, amp * reference.qdd)
-        traj = simulate(jj, ctrl, (cidx, gains), ref, dt=setup.dt, substeps=setup.substeps, key=key)
-        return run_metrics(traj, setup.vspec.t0)
+        return jj, (cidx, gains), ref, key, jnp.zeros_like(jnp.asarray(reference.t, dtype=float))
+
+    def run(values, keys, index):  # the batch as the scan's trailing axis (fricjax.simulate)
+        traj = simulate_runs(
+            make, (0, 0, 0), (values, keys, index), ctrl, setup.dt, setup.substeps, setup.layout
+        )
+        return jax.vmap(lambda tr: run_metrics(tr, setup.vspec.t0))(traj)
 
     mesh = device_mesh(jax.local_devices()[:1]) if mesh is None else mesh
     # joint, gains, reference: closed over (passed through vmap as unbatched arguments, the
     # results changed with the device count at ~4e-16; closed over they are bit-identical)
-    return sharded_vmap(one, (0, 0, 0), mesh)(values, keys, index)
+    return sharded(run, (0, 0, 0), mesh)(values, keys, index)
 
 
-_evaluate_jit = jax.jit(_evaluate, static_argnums=(0, 7))
+_evaluate_jit = jax.jit(
+    _evaluate, static_argnums=(0, 7), compiler_options=batch_compiler_options()
+)  # 512-bit vectors (fricjax._xla)
 
 
 class SweepResult(NamedTuple):
@@ -242,6 +252,7 @@ def run_sweep(
     process_index: int | None = None,
     process_count: int | None = None,
     fuse: bool | None = None,
+    layout: str = "trailing",
 ) -> SweepResult:
     """Run every controller on ``n_samples`` joints drawn from ``spec``.
 
@@ -263,12 +274,17 @@ def run_sweep(
         run carries every controller's arithmetic) or one program per controller. Default:
         fused for at most :data:`FUSE_BELOW_RUNS` runs (samples x controllers), where compile
         time dominates.
+      layout: how a chunk's runs are laid out in the simulation's scan
+        (:data:`fricjax.simulate.LAYOUTS`): ``"trailing"`` (default, faster) or ``"vmap"``;
+        the results agree to rounding (~2e-13 relative in RMS, docs/performance.md).
 
     Returns a :class:`SweepResult`. A diverged run is a row with status ``DIVERGED`` (never an
     exception). Bad input raises a :class:`fricjax.errors.FricjaxError` before anything runs.
     """
     joint = paper_joint() if joint is None else joint
     seed = _check_counts(n_samples, seed, chunk)
+    if layout not in LAYOUTS:
+        raise SpecError(message("layout", f"one of {LAYOUTS}", layout, "pass 'trailing'"))
     names, ctrls, gains = _controller_set(controllers)
     paper = reference is None
     if paper:
@@ -295,7 +311,7 @@ def run_sweep(
     t0 = time.perf_counter()
     setups = [
         _Setup(vspec, tuple(ctrls[k] for k in g), float(dt), int(substeps), paper_args,
-               feed.static_joint)
+               feed.static_joint, layout)
         for g in groups
     ] if n_local else []  # fmt: skip
     programs = _compile(feed, setups, groups, gains)
