@@ -36,6 +36,10 @@ from fricjax.simulate import LAYOUTS, Controller, Trajectory, _check_inputs, sim
 
 #: Name of the batch axis of :func:`device_mesh`.
 AXIS = "batch"
+#: Default runs per device of a :func:`simulate_batch` call: 1024 runs as 8 calls of 64 per
+#: device ran 8 % faster than one call of 512 per device (2 devices, trailing layout, 512-bit
+#: vectors, 5 of 6 interleaved pairs; docs/performance.md), the sweep's default as well.
+CHUNK_PER_DEVICE = 64
 
 
 def device_mesh(devices=None) -> Mesh:
@@ -197,7 +201,7 @@ def simulate_batch(
     disturbance: jax.Array | None = None,
     dt: float = 1e-3,
     substeps: int = 10,
-    chunk_size: int = 1024,
+    chunk_size: int | None = None,
     devices=None,
     layout: str = "trailing",
 ) -> Trajectory:
@@ -210,7 +214,8 @@ def simulate_batch(
       controller, reference, dt, substeps: as for :func:`~fricjax.simulate.simulate` (shared).
       keys: ``(B, 2)`` PRNG keys of the torque noise (default: ``split(PRNGKey(0), B)``).
       disturbance: ``(n,)`` shared or ``(B, n)`` per run [N m].
-      chunk_size: runs per call (memory bound); rounded up to a multiple of the device count.
+      chunk_size: runs per call (memory bound: ~1 MB per run of 10 s); rounded up to a
+        multiple of the device count. Default :data:`CHUNK_PER_DEVICE` runs per device.
       devices: devices to shard over (default ``jax.local_devices()``), by
         :func:`sharded`.
       layout: ``"trailing"`` (default: the batch as the trailing axis of the scan's per-period
@@ -241,6 +246,8 @@ def simulate_batch(
     joint = static_exponents(joint)  # one integer Stribeck exponent: products, no pow
     if layout not in LAYOUTS:
         raise ParameterError(message("layout", f"one of {LAYOUTS}", layout, "pass 'trailing'"))
+    if chunk_size is None:
+        chunk_size = CHUNK_PER_DEVICE * device_mesh(devices).size
     if not (isinstance(chunk_size, (int, np.integer)) and chunk_size >= 1):
         raise ParameterError(message("chunk_size", "an integer >= 1", chunk_size, "pass e.g. 1024"))
     if keys is None:

@@ -87,3 +87,28 @@ def test_trailing_batch_equals_vmap_of_simulate(kind):
     else:
         assert not np.any(np.asarray(new.status.diverged))
     assert np.all(np.isfinite(np.asarray(new.q)))
+
+
+def test_sweep_layouts_agree():
+    """The sweep in both layouts: the same statuses and torques, RMS to rounding (a traced
+    joint perturbation is simplified inside the scan's body in the trailing layout)."""
+    from fricjax import sweep as sw
+
+    ctrls = {"pd": (pd(), TABLE2_PD), "dob": (dob(), table2_dob(JOINT))}
+    kw = dict(seed=5, duration=0.3, progress=False)
+    a = sw.run_sweep(ctrls, 8, layout="trailing", **kw)
+    b = sw.run_sweep(ctrls, 8, layout="vmap", **kw)
+    np.testing.assert_array_equal(a.metrics.status, b.metrics.status)
+    for f in ("rms", "max_error", "peak_torque", "chatter", "saturated_fraction"):
+        np.testing.assert_allclose(getattr(a.metrics, f), getattr(b.metrics, f), rtol=1e-12)
+
+
+def test_bad_layout_is_a_clear_error():
+    from fricjax import sweep as sw
+    from fricjax.errors import ParameterError, SpecError
+
+    joints, ref = _joints(), paper_reference(duration=0.01)
+    with pytest.raises(ParameterError, match="layout"):
+        simulate_batch(joints, pd(), TABLE2_PD, ref, layout="rows")
+    with pytest.raises(SpecError, match="layout"):
+        sw.run_sweep({"pd": (pd(), TABLE2_PD)}, 2, layout="rows", progress=False)
