@@ -37,7 +37,7 @@ def main(argv=None) -> int:
     p.add_argument("--chunk", type=int, default=None)
     p.add_argument("--devices", type=int, default=os.cpu_count() or 1)
     p.add_argument("--no-reexec", action="store_true")
-    p.add_argument("--layout", default="trailing", help="fricjax.simulate.LAYOUTS")
+    p.add_argument("--layout", default="vmap", help="fricjax.simulate.LAYOUTS (run_sweep's)")
     args = p.parse_args(argv)
     flag = f"--xla_force_host_platform_device_count={args.devices}"
     if not args.no_reexec and flag not in os.environ.get("XLA_FLAGS", ""):

@@ -142,7 +142,7 @@ class _Setup(NamedTuple):
     substeps: int
     paper: tuple[float, float] | None  # (f, t0) of the paper reference, None: custom
     joint: Joint | None  # the nominal joint as a compile-time constant when it is hashable
-    layout: str = "trailing"  # fricjax.simulate.LAYOUTS
+    layout: str = "vmap"  # fricjax.simulate.LAYOUTS
 
 
 def _evaluate(setup: _Setup, joint, gains, reference, values, keys, index, mesh=None):
@@ -252,7 +252,7 @@ def run_sweep(
     process_index: int | None = None,
     process_count: int | None = None,
     fuse: bool | None = None,
-    layout: str = "trailing",
+    layout: str = "vmap",
 ) -> SweepResult:
     """Run every controller on ``n_samples`` joints drawn from ``spec``.
 
@@ -275,8 +275,11 @@ def run_sweep(
         fused for at most :data:`FUSE_BELOW_RUNS` runs (samples x controllers), where compile
         time dominates.
       layout: how a chunk's runs are laid out in the simulation's scan
-        (:data:`fricjax.simulate.LAYOUTS`): ``"trailing"`` (default, faster) or ``"vmap"``;
-        the results agree to rounding (~2e-13 relative in RMS, docs/performance.md).
+        (:data:`fricjax.simulate.LAYOUTS`): ``"vmap"`` (default) or ``"trailing"``
+        (:func:`fricjax.simulate.simulate_trailing`). At the sweep's 64 runs per device both
+        ran as fast (docs/performance.md); the default keeps the results of earlier versions
+        bit for bit ("trailing" moves the RMS by up to ~5e-13 relative: XLA simplifies the
+        joint's perturbation inside the scan's body).
 
     Returns a :class:`SweepResult`. A diverged run is a row with status ``DIVERGED`` (never an
     exception). Bad input raises a :class:`fricjax.errors.FricjaxError` before anything runs.
