@@ -103,6 +103,14 @@ def register(subparsers) -> None:
         type=number(ge=1, integer=True, example=64),
         help="samples per compiled batch (default: ~64 runs per device)",
     )
+    p.add_argument(
+        "--layout",
+        choices=("vmap", "trailing"),
+        default="vmap",
+        help="the runs' layout in the simulation's scan (default vmap; trailing: the batch as "
+        "the last axis of every per-period array, as fast at the default chunk, results equal "
+        "to ~5e-13 relative; docs/performance.md)",
+    )
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
 
     add_certificate_flag(p)
@@ -217,6 +225,7 @@ def run(args) -> int:
         seed=args.seed,
         chunk=args.chunk,
         progress=not args.no_progress,
+        layout=args.layout,
         **extra,
     )
     bound = None
