@@ -5,7 +5,10 @@ batch split over every local device (``jax.local_devices()``): ``jax.vmap`` with
 inputs and the outputs constrained to be split along the devices, so XLA's SPMD partitioner
 gives each device the loop over its own slice. :func:`simulate_batch` (batches of
 :func:`fricjax.simulate.simulate`), the Monte Carlo sweep (``fricjax.sweep``) and the
-tuner's batch of starts (``fricjax.tune.tuner``, through :func:`batched`) all run through it.
+tuner's batch of starts (``fricjax.tune.tuner``, through :func:`batched`) all run through it;
+:func:`sharded` is the same for a function already batched (``simulate_batch``'s default
+trailing-axis layout, :func:`fricjax.simulate.simulate_trailing`). Every program here is
+compiled with 512-bit vectors (:func:`fricjax._xla.batch_compiler_options`).
 
 Why this layout (measured in benchmarks/bench_simulate.py, docs/performance.md): with fricjax's
 XLA options (:mod:`fricjax._xla`) a closed-loop scan compiles into one kernel, which runs on one
@@ -220,7 +223,8 @@ def simulate_batch(
         :func:`sharded`.
       layout: ``"trailing"`` (default: the batch as the trailing axis of the scan's per-period
         arrays, :func:`fricjax.simulate.simulate_trailing`) or ``"vmap"`` (``vmap`` of the
-        scan); the same results bit for bit, the first faster (docs/performance.md).
+        scan); the same results bit for bit, and as fast at the default chunk
+        (docs/performance.md).
 
     Returns a :class:`~fricjax.simulate.Trajectory` whose fields have a leading ``(B,)`` axis,
     identical (to rounding) to ``jax.vmap(simulate)`` over the same inputs.

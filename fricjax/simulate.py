@@ -437,7 +437,8 @@ def _closed_loop(joint, controller, gains, reference, key, disturbance, dt, subs
 
 #: Layouts of a batch of runs (:func:`simulate_runs`): ``"trailing"`` (the default,
 #: :func:`simulate_trailing`) or ``"vmap"`` (``jax.vmap`` of the scan; the batch leads every
-#: per-period array). The same arithmetic, bit for bit (tests/test_batch_trailing.py).
+#: per-period array). The same arithmetic (tests/test_batch_trailing.py; see
+#: :func:`simulate_trailing` for when the results are bit for bit the same).
 LAYOUTS = ("trailing", "vmap")
 
 
@@ -460,7 +461,11 @@ def simulate_runs(make, axes, args, controller, dt, substeps, layout: str = "tra
 def simulate_trailing(make, axes, args, controller: Controller, dt: float, substeps: int):
     """``B`` runs of :func:`_simulate` (the built-in plant and drive) with the batch as the
     trailing axis of every per-period array of the scan; what ``jax.vmap`` of :func:`simulate`
-    computes, bit for bit.
+    computes: bit for bit when the runs' joints and gains are arguments
+    (:func:`fricjax.batch.simulate_batch`, tests/test_batch_trailing.py); a ``make`` that
+    computes them from traced values (the sweep's perturbed joints) is evaluated inside the
+    scan's body too, where XLA may simplify its arithmetic differently (~5e-13 relative
+    measured in the sweep's RMS).
 
     ``make(*run_args) -> (joint, gains, reference, key, disturbance)`` builds one run from its
     share of ``args``, which ``vmap`` maps along ``axes`` (0 or None per argument or leaf):
