@@ -16,15 +16,17 @@ starts, so this must run before any JAX computation (``import fricjax`` does it 
   count the user set is kept.
 
 * :func:`batch_compiler_options`: the ``compiler_options`` of fricjax's batched closed-loop
-  programs (:mod:`fricjax.batch`, the sweep, the tuner's objective): LLVM may use 512-bit
-  vectors (``xla_cpu_prefer_vector_width``; XLA's default 256 leaves half of an AVX-512 core's
-  lanes idle). A vmapped scan's loop body works on ``(batch,)`` vectors, so this runs 8
-  float64 runs per instruction instead of 4: 9 to 26 % less time per run at 64 to 256 runs per
-  device, none measured at 1024 (benchmarks/bench_simulate.py, docs/performance.md); results
-  bit-identical (elementwise IEEE arithmetic, no reassociation). Harmless on a CPU without AVX-512 (LLVM caps it at the widest
-  registers the CPU has) and on other backends. Per program, not in ``XLA_FLAGS``, so that no
-  other computation (identification's reductions) changes its rounding. A value of the flag
-  the user set in ``XLA_FLAGS`` wins.
+  programs (:func:`fricjax.batch.simulate_batch`, the sweep; both run 64 runs per device by
+  default; not the tuner's objective, not measured there): LLVM may use 512-bit vectors
+  (``xla_cpu_prefer_vector_width``; XLA's default 256 leaves half of an AVX-512 core's lanes
+  idle). A vmapped scan's loop body works on ``(batch,)`` vectors, so this runs 8 float64
+  runs per instruction instead of 4: 9 to 26 % less time per run at 64 to 256 runs per device,
+  but 4 and 46 % more at 1024 on one device (benchmarks/bench_simulate.py,
+  docs/performance.md), hence the 64-run chunks; results bit-identical (elementwise IEEE
+  arithmetic, no reassociation). Harmless on a CPU without AVX-512 (LLVM caps it at the
+  widest registers the CPU has) and on other backends. Per program, not in ``XLA_FLAGS``, so
+  that no other computation (identification's reductions) changes its rounding. A value of
+  the flag the user set in ``XLA_FLAGS`` wins.
 
 ``FRICJAX_XLA_FLAGS=0`` turns all of this off. If the backend had already started when fricjax
 was imported, :func:`configure` warns once (:class:`XlaFlagsWarning`) naming the fix.

@@ -8,7 +8,8 @@ gives each device the loop over its own slice. :func:`simulate_batch` (batches o
 tuner's batch of starts (``fricjax.tune.tuner``, through :func:`batched`) all run through it;
 :func:`sharded` is the same for a function already batched (``simulate_batch``'s default
 trailing-axis layout, :func:`fricjax.simulate.simulate_trailing`). Every program here is
-compiled with 512-bit vectors (:func:`fricjax._xla.batch_compiler_options`).
+compiled with 512-bit vectors (:func:`fricjax._xla.batch_compiler_options`) but
+:func:`batched`'s (not measured there: 512-bit code ran slower on 1024 runs per device).
 
 Why this layout (measured in benchmarks/bench_simulate.py, docs/performance.md): with fricjax's
 XLA options (:mod:`fricjax._xla`) a closed-loop scan compiles into one kernel, which runs on one
@@ -131,10 +132,7 @@ def batched(fn, devices=None):
         B = sizes.pop()
         nd = max(1, min(B, len(devs)))
         if nd not in programs:
-            programs[nd] = jax.jit(
-                sharded_vmap(fn, 0, device_mesh(devs[:nd])),
-                compiler_options=batch_compiler_options(),
-            )
+            programs[nd] = jax.jit(sharded_vmap(fn, 0, device_mesh(devs[:nd])))
         size = -(-B // nd) * nd
         out = programs[nd](*pad_batch(args, size))
         return out if size == B else jax.tree_util.tree_map(lambda x: x[:B], out)

@@ -53,7 +53,6 @@ from fricjax.tune.cost import (  # noqa: F401 (public names of fricjax.tune.obje
     penalized,
 )
 
-from fricjax._xla import batch_compiler_options
 from fricjax.controllers.serialize import controller_for
 from fricjax.errors import ParameterError, SpecError, message
 from fricjax.simulate import _check_inputs, _simulate
@@ -294,7 +293,6 @@ def make_batch_objective(
         mean_rms = jnp.sum(jnp.where(ok, rms, 0.0)) / jnp.maximum(jnp.sum(ok), 1)
         return Model(total, grad, hess, mean_rms, jnp.max(chr_), jnp.sum(bad))
 
-    opts = batch_compiler_options()  # 512-bit vectors over the batch (fricjax._xla)
-    ev = jax.jit(jax.vmap(evaluate_one), compiler_options=opts)
-    mo = jax.jit(jax.vmap(model_one), compiler_options=opts)
+    ev = jax.jit(jax.vmap(evaluate_one))
+    mo = jax.jit(jax.vmap(model_one))
     return BatchObjective(ev, mo, n_tasks, N, K, len(lay.names))
