@@ -5,7 +5,11 @@ batch split over every local device (``jax.local_devices()``): ``jax.vmap`` with
 inputs and the outputs constrained to be split along the devices, so XLA's SPMD partitioner
 gives each device the loop over its own slice. :func:`simulate_batch` (batches of
 :func:`fricjax.simulate.simulate`), the Monte Carlo sweep (``fricjax.sweep``) and the
-tuner's batch of starts (``fricjax.tune.tuner``, through :func:`batched`) all run through it.
+tuner's batch of starts (``fricjax.tune.tuner``, through :func:`batched`) all run through it;
+:func:`sharded` is the same for a function already batched (``simulate_batch``'s default
+trailing-axis layout, :func:`fricjax.simulate.simulate_trailing`). Every program here is
+compiled with 512-bit vectors (:func:`fricjax._xla.batch_compiler_options`) but
+:func:`batched`'s (not measured there: 512-bit code ran slower on 1024 runs per device).
 
 Why this layout (measured in benchmarks/bench_simulate.py, docs/performance.md): with fricjax's
 XLA options (:mod:`fricjax._xla`) a closed-loop scan compiles into one kernel, which runs on one
@@ -27,14 +31,19 @@ import jax.numpy as jnp
 import numpy as np
 from jax.sharding import Mesh, NamedSharding, PartitionSpec
 
+from fricjax._xla import batch_compiler_options
 from fricjax.errors import ParameterError, ShapeError, message
 from fricjax.friction import static_exponents
 from fricjax.plant import Joint
 from fricjax.reference import Reference
-from fricjax.simulate import Controller, Trajectory, _check_inputs, _simulate
+from fricjax.simulate import LAYOUTS, Controller, Trajectory, _check_inputs, simulate_runs
 
 #: Name of the batch axis of :func:`device_mesh`.
 AXIS = "batch"
+#: Default runs per device of a :func:`simulate_batch` call: 1024 runs as 8 calls of 64 per
+#: device ran 8 % faster than one call of 512 per device (2 devices, trailing layout, 512-bit
+#: vectors, 5 of 6 interleaved pairs; docs/performance.md), the sweep's default as well.
+CHUNK_PER_DEVICE = 64
 
 
 def device_mesh(devices=None) -> Mesh:
@@ -60,9 +69,16 @@ def sharded_vmap(fn, in_axes, mesh: Mesh):
     ``vmap`` with axis None, the sweep's results changed with the device count at ~4e-16
     (closed over, they are bit-identical; tests/test_sweep.py).
     """
-    vf = jax.vmap(fn, in_axes=in_axes)
+    return sharded(jax.vmap(fn, in_axes=in_axes), in_axes, mesh)
+
+
+def sharded(batched_fn, in_axes, mesh: Mesh):
+    """:func:`sharded_vmap` for a function that is already batched: ``batched_fn`` maps over
+    the leading axis of the arguments ``in_axes`` marks 0 and returns outputs batched along
+    their leading axis (e.g. :func:`fricjax.simulate.simulate_trailing`, a ``vmap`` nested
+    inside its scan). The same sharding constraints as :func:`sharded_vmap`."""
     if mesh.size == 1:  # nothing to split
-        return vf
+        return batched_fn
     split, rep = NamedSharding(mesh, PartitionSpec(AXIS)), NamedSharding(mesh, PartitionSpec())
     in_axes = tuple(in_axes) if isinstance(in_axes, list) else in_axes
 
@@ -80,7 +96,7 @@ def sharded_vmap(fn, in_axes, mesh: Mesh):
             )
             for ax_tree, arg in zip(axes, args)
         )
-        out = vf(*args)
+        out = batched_fn(*args)
         return jax.tree_util.tree_map(lambda y: jax.lax.with_sharding_constraint(y, split), out)
 
     return run
@@ -124,8 +140,14 @@ def batched(fn, devices=None):
     return call
 
 
-@functools.partial(jax.jit, static_argnames=("controller", "dt", "substeps", "axes", "mesh"))
-def _vmapped(joint, controller, gains, reference, keys, disturbance, dt, substeps, axes, mesh):
+@functools.partial(
+    jax.jit,
+    static_argnames=("controller", "dt", "substeps", "axes", "mesh", "layout"),
+    compiler_options=batch_compiler_options(),  # 512-bit vectors (fricjax._xla)
+)
+def _vmapped(
+    joint, controller, gains, reference, keys, disturbance, dt, substeps, axes, mesh, layout
+):
     (tree_j, leaves_j), (tree_g, leaves_g), axis_d = axes
     in_axes = (
         jax.tree_util.tree_unflatten(tree_j, leaves_j),
@@ -134,10 +156,18 @@ def _vmapped(joint, controller, gains, reference, keys, disturbance, dt, substep
         axis_d,
     )
 
-    def one(j, g, k, d):
-        return _simulate(j, controller, g, reference, k, d, dt, substeps)
+    def run(j, g, k, d):  # default: the batch as the scan's trailing axis (fricjax.simulate)
+        return simulate_runs(
+            lambda j1, g1, k1, d1: (j1, g1, reference, k1, d1),
+            in_axes,
+            (j, g, k, d),
+            controller,
+            dt,
+            substeps,
+            layout,
+        )
 
-    return sharded_vmap(one, in_axes, mesh)(joint, gains, keys, disturbance)
+    return sharded(run, in_axes, mesh)(joint, gains, keys, disturbance)
 
 
 def _batch_size(tree, name):
@@ -172,8 +202,9 @@ def simulate_batch(
     disturbance: jax.Array | None = None,
     dt: float = 1e-3,
     substeps: int = 10,
-    chunk_size: int = 1024,
+    chunk_size: int | None = None,
     devices=None,
+    layout: str = "trailing",
 ) -> Trajectory:
     """``B`` closed-loop runs of :func:`fricjax.simulate.simulate`, sharded over ``devices``.
 
@@ -184,9 +215,14 @@ def simulate_batch(
       controller, reference, dt, substeps: as for :func:`~fricjax.simulate.simulate` (shared).
       keys: ``(B, 2)`` PRNG keys of the torque noise (default: ``split(PRNGKey(0), B)``).
       disturbance: ``(n,)`` shared or ``(B, n)`` per run [N m].
-      chunk_size: runs per call (memory bound); rounded up to a multiple of the device count.
+      chunk_size: runs per call (memory bound: ~1 MB per run of 10 s); rounded up to a
+        multiple of the device count. Default :data:`CHUNK_PER_DEVICE` runs per device.
       devices: devices to shard over (default ``jax.local_devices()``), by
-        :func:`sharded_vmap`.
+        :func:`sharded`.
+      layout: ``"trailing"`` (default: the batch as the trailing axis of the scan's per-period
+        arrays, :func:`fricjax.simulate.simulate_trailing`) or ``"vmap"`` (``vmap`` of the
+        scan); the same results bit for bit, and as fast at the default chunk
+        (docs/performance.md).
 
     Returns a :class:`~fricjax.simulate.Trajectory` whose fields have a leading ``(B,)`` axis,
     identical (to rounding) to ``jax.vmap(simulate)`` over the same inputs.
@@ -210,6 +246,10 @@ def simulate_batch(
         )
     B = b_sizes.pop()
     joint = static_exponents(joint)  # one integer Stribeck exponent: products, no pow
+    if layout not in LAYOUTS:
+        raise ParameterError(message("layout", f"one of {LAYOUTS}", layout, "pass 'trailing'"))
+    if chunk_size is None:
+        chunk_size = CHUNK_PER_DEVICE * device_mesh(devices).size
     if not (isinstance(chunk_size, (int, np.integer)) and chunk_size >= 1):
         raise ParameterError(message("chunk_size", "an integer >= 1", chunk_size, "pass e.g. 1024"))
     if keys is None:
@@ -265,6 +305,7 @@ def simulate_batch(
             int(substeps),
             axes,
             mesh,
+            layout,
         )
         outs.append(jax.tree_util.tree_map(lambda x, m=hi - lo: x[:m], out))
     if len(outs) == 1:
