@@ -79,8 +79,8 @@ def register(subparsers) -> None:
         "--method",
         choices=METHODS,
         default=dc.Settings().method,
-        help="tuning method of fricjax.tune.tune (default best: the trust region and CMA-ES "
-        "race in each kind's share of --budget, the lower certified cost wins; "
+        help="tuning method of fricjax.tune.tune (default best: the trust region, CMA-ES and "
+        "Nelder-Mead race in each kind's share of --budget, the lowest certified cost wins; "
         "trust-region stops at that share too; nelder-mead and cma run 150 evaluations per "
         "kind instead of the budget)",
     )
