@@ -38,7 +38,7 @@ def test_render_writes_the_docs_styles():
     assert rp.render(2.8234e-4, None) == "2.8e-4"
     assert rp.render(2.8234e-4, ".3g") == "2.82e-4"
     assert rp.render(0.953, "%") == "95 %" and rp.render(0.891, "1-%") == "11 %"
-    assert rp.render(0.94, "1-.3f") == "0.060"
+    assert rp.render(0.94, "1-.3f") == "0.060" and rp.render(0.11177, "1/.2g") == "8.9"
     assert rp.render(0.01262, ".4g") == "0.01262" and rp.render(1.075e-4, ".3g") == "1.07e-4"
     text = "a <!--fig:x:.2f-->9.99<!--/fig--> b"
     assert rp.render_docs(text, {"x": {"value": 1.234}}) == "a <!--fig:x:.2f-->1.23<!--/fig--> b"

@@ -97,6 +97,7 @@ def demo_figures(r: dict) -> dict:
         "table2.proposed.rms": rms["proposed"],
         "table2.pd_over_proposed": rms["pd"] / rms["proposed"],
         "table2.dob_cutoff_hz": r["dob_sweep"]["chosen_cutoff_hz"],
+        "calibration.pd_without_friction.rms": rms["pd_no_coulomb"],
         "calibration.pd_without_friction_over_pd": rms["pd_no_coulomb"] / rms["pd"],
         "v2.pd.rms": rms["pd_tuned"],
         "v2.dob.rms": rms["dob_tuned"],
@@ -501,7 +502,8 @@ def write_readme(path) -> None:
 
 #: A documented figure in any Markdown file: ``<!--fig:NAME-->2.82e-4<!--/fig-->`` (README's
 #: style, :func:`_fmt`), ``<!--fig:NAME:.3g-->`` (a format spec), ``<!--fig:NAME:%-->`` (a
-#: share in percent), ``<!--fig:NAME:1-%-->`` or ``<!--fig:NAME:1-.3f-->`` (its complement).
+#: share in percent), ``<!--fig:NAME:1-%-->`` or ``<!--fig:NAME:1-.3f-->`` (its complement),
+#: ``<!--fig:NAME:1/.2g-->`` (its reciprocal).
 #: The comment is invisible where the Markdown is read; the text between is what
 #: :func:`render_docs` writes from figures.json.
 FIG = re.compile(r"<!--fig:([\w.]+)(?::([^>]*?))?-->(.*?)<!--/fig-->", re.S)
@@ -509,7 +511,8 @@ FIG = re.compile(r"<!--fig:([\w.]+)(?::([^>]*?))?-->(.*?)<!--/fig-->", re.S)
 
 def render(value: float, spec: str | None) -> str:
     """The text of a figure: :func:`_fmt` without ``spec``, ``"%"`` a percentage without
-    decimals (``"1-%"``: of the complement; ``"1-.3f"``: the complement in a format spec), else
+    decimals (``"1-%"``: of the complement; ``"1-.3f"``: the complement in a format spec;
+    ``"1/.2g"``: the reciprocal in a format spec), else
     Python's format spec (``.3g``: below 1e-3 in
     e-notation with as many digits, ``e-04`` written ``e-4``)."""
     if not spec:
@@ -519,6 +522,8 @@ def render(value: float, spec: str | None) -> str:
     if spec.startswith("1-"):  # the complement: a share within a bound quoted as over it, P(a
         # beats b) from P(b beats a)
         return render(1.0 - value, spec[2:])
+    if spec.startswith("1/"):  # the reciprocal: a ratio quoted the other way round
+        return render(1.0 / value, spec[2:])
     text = format(value, spec)
     if spec.endswith("g") and 0 < abs(value) < 1e-3:  # the docs write 2.32e-4, not 0.000232
         digits = int(spec.strip(".g") or 6)
