@@ -140,6 +140,15 @@ def test_bench_stage_turns_the_benchmarks_json_lines_into_figures():
     tune = json.loads((BENCH_DATA / "tune.json").read_text())["nominal"]["runs"][0]
     assert f["bench.tune.nominal.nm_final"] == tune["nm_final"] != tune["cma_final"]
     assert "bench.tune.nominal.best_final" not in f  # the race's result spreads too far
+    cp = json.loads((BENCH_DATA / "common_p.json").read_text())["rows"]
+    assert set(cp) == set(rp.COMMON_P_ROWS)  # every row of the bench has its figures
+    for row, name in rp.COMMON_P_ROWS.items():
+        frac = f[f"bench.common_p.{name}.box_fraction"]
+        assert frac == cp[row]["box_fraction"] and (32 * frac).is_integer()  # bisection step
+        assert f[f"bench.common_p.{name}.box_percent"] == pytest.approx(20 * frac)
+        assert f[f"bench.common_p.{name}.largest_radius"] == cp[row]["largest_radius"]
+        assert f[f"bench.common_p.{name}.dropped_nodes"] == len(cp[row]["dropped_for_common"])
+    assert f["bench.common_p.proposed_v2.largest_radius"] > 1  # tuned without a certificate
     bench = {n: d for n, d in rp.documented().items() if n.startswith("bench.")}
     assert bench and set(bench) <= set(f)
     for n, d in bench.items():

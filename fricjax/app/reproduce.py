@@ -27,7 +27,7 @@ interrupted run keeps what it finished):
    third-party benchmark, not package data) and ``fricjax design`` of what it identified, the
    defaults (docs/your_joint.md, "One command: fricjax design"); skipped, with one line saying
    so, without ``--emps``;
-6. ``bench`` (only with ``--bench``, full or quick run, 5 to 7 minutes on 2 shared cores):
+6. ``bench`` (only with ``--bench``, full or quick run, 6 to 10 minutes on 2 shared cores):
    the benchmarks the docs quote (:data:`BENCHES`), each a fresh process of ``benchmarks/`` (a
    source checkout's; skipped with one line without it), their closing JSON lines turned into
    named figures (:func:`bench_figures`: ratios of two timings of one process where the docs
@@ -53,8 +53,9 @@ from fricjax import formats
 from fricjax import sweep as sw
 from fricjax.app.cliargs import input_file, output_dir
 from fricjax.app.demo import run_demo
-from fricjax.app.reproduce_bench import (  # noqa: F401  (BENCHES, bench_json: reproduce's API)
+from fricjax.app.reproduce_bench import (  # noqa: F401  (BENCHES, COMMON_P_ROWS, bench_json: reproduce's API)
     BENCHES,
+    COMMON_P_ROWS,
     bench_figures,
     bench_json,
     benchmarks_dir,
@@ -599,8 +600,8 @@ def register(subparsers) -> None:
     p.add_argument("--bench", action="store_true",
                    help="also run the benchmarks the docs quote (benchmarks/ of a source "
                    "checkout: bench_sweep, bench_lmi, bench_cli --identify, bench_tune's "
-                   "nominal problem; their figures in docs/performance.md, docs/lmi.md and "
-                   "docs/tune.md; 5 to 7 minutes on 2 "
+                   "nominal problem, bench_common_p; their figures in docs/performance.md, "
+                   "docs/lmi.md and docs/tune.md; 6 to 10 minutes on 2 "
                    "shared cores; skipped with one line without benchmarks/)")  # fmt: skip
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
     p.set_defaults(func=run)

@@ -9,6 +9,7 @@ themselves have a name; docs/performance.md gives the others' measured ranges.""
 from __future__ import annotations
 
 import json
+import math
 import os
 import subprocess
 import sys
@@ -22,15 +23,28 @@ from fricjax.errors import NoAnswerError
 #: (1000 samples x 3 controllers, cold: no persistent cache), bench_lmi whole, bench_cli's
 #: identify on EMPS with 3 warm runs, bench_tune's nominal problem at seed 0 only (30 s of each
 #: method's clock, CMA-ES at sigma0 0.3 alone, the race's; docs/tune.md's table is 3 seeds and
-#: the robust problem too, about 25 minutes). Not bench_simulate: none of its figures came back
-#: within a quarter of itself over six runs on the shared 2-core machine (docs/performance.md
-#: gives their range), so no tolerance would be both honest and useful.
+#: the robust problem too, about 25 minutes), bench_common_p whole (docs/lmi.md's table of
+#: the largest box with a common P; 1 to 3 minutes, 6 at load ~9). Not bench_simulate: none
+#: of its figures came back within a quarter of itself over six runs on the shared 2-core
+#: machine (docs/performance.md gives their range), so no tolerance would be both honest and
+#: useful.
 BENCHES = (
     ("sweep", "bench_sweep.py", ("--samples", "1000"), {"FRICJAX_CACHE": "0"}),
     ("lmi", "bench_lmi.py", (), {}),
     ("identify", "bench_cli.py", ("--identify", "--repeats", "3"), {}),
     ("tune", "bench_tune.py", ("--only", "nominal", "--seeds", "0", "--cma-sigma", "0.3"), {}),
+    ("common_p", "bench_common_p.py", (), {}),
 )
+
+#: bench_common_p's rows (its controllers) and the names of their figures.
+COMMON_P_ROWS = {
+    "proposed (synthesized)": "proposed_synthesized",
+    "proposed (fricjax tune)": "proposed_gradient",
+    "pd (tuned v2, robust)": "pd_v2",
+    "dob (tuned v2, robust)": "dob_v2",
+    "proposed (tuned v2, robust)": "proposed_v2",
+    "fuzzy_ff (tuned v2, robust)": "fuzzy_ff_v2",
+}
 
 
 def bench_json(stdout: str) -> dict:
@@ -52,7 +66,12 @@ def bench_figures(key: str, r: dict) -> dict:
     cost [rad] of the trust region, Nelder-Mead and CMA-ES on bench_tune's nominal problem
     (each stops improving before its 30 s ends, so the load moves them little). Not the race
     ``best`` (it handed its time to the trust region in one run of four and to CMA-ES in the
-    others: 1.60e-4 to 2.27e-4 rad) nor the sweep's throughput over numba's (1.60 to 2.59).
+    others: 1.60e-4 to 2.27e-4 rad) nor the sweep's throughput over numba's (1.60 to 2.59);
+    per controller of bench_common_p (:data:`COMMON_P_ROWS`) its largest frozen-vertex spectral
+    radius, the largest fraction of the +-20 % box with a common P (a multiple of its bisection
+    step 1/32; NaN where not even the nodes' nominal models share one: outside any
+    tolerance), that box's half-width in
+    percent of every parameter (20 x the fraction) and the nodes the common P drops (a count).
     Every other figure of a benchmark stays in its output (``DIR/bench/KEY.txt``)."""
     if key == "sweep":
         return {"bench.sweep.run_share": r["run_s"] / r["wall_s"]}
@@ -67,6 +86,17 @@ def bench_figures(key: str, r: dict) -> dict:
         run = r["nominal"]["runs"][0]
         return {f"bench.tune.nominal.{m}_final": run[f"{m}_final"]
                 for m in ("grad", "nm", "cma")}  # fmt: skip
+    if key == "common_p":
+        out = {}
+        for row, name in COMMON_P_ROWS.items():
+            c = r["rows"][row]
+            frac = c["box_fraction"]
+            frac = math.nan if frac is None else frac  # None: no node set shares a common P
+            out[f"bench.common_p.{name}.largest_radius"] = c["largest_radius"]
+            out[f"bench.common_p.{name}.box_fraction"] = frac
+            out[f"bench.common_p.{name}.box_percent"] = 20.0 * frac
+            out[f"bench.common_p.{name}.dropped_nodes"] = float(len(c["dropped_for_common"]))
+        return out
     raise KeyError(key)
 
 
