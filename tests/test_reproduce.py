@@ -38,7 +38,7 @@ def test_render_writes_the_docs_styles():
     assert rp.render(2.8234e-4, None) == "2.8e-4"
     assert rp.render(2.8234e-4, ".3g") == "2.82e-4"
     assert rp.render(0.953, "%") == "95 %" and rp.render(0.891, "1-%") == "11 %"
-    assert rp.render(0.94, "1-.3f") == "0.060"
+    assert rp.render(0.94, "1-.3f") == "0.060" and rp.render(0.11177, "1/.2g") == "8.9"
     assert rp.render(0.01262, ".4g") == "0.01262" and rp.render(1.075e-4, ".3g") == "1.07e-4"
     text = "a <!--fig:x:.2f-->9.99<!--/fig--> b"
     assert rp.render_docs(text, {"x": {"value": 1.234}}) == "a <!--fig:x:.2f-->1.23<!--/fig--> b"
@@ -140,6 +140,15 @@ def test_bench_stage_turns_the_benchmarks_json_lines_into_figures():
     tune = json.loads((BENCH_DATA / "tune.json").read_text())["nominal"]["runs"][0]
     assert f["bench.tune.nominal.nm_final"] == tune["nm_final"] != tune["cma_final"]
     assert "bench.tune.nominal.best_final" not in f  # the race's result spreads too far
+    cp = json.loads((BENCH_DATA / "common_p.json").read_text())["rows"]
+    assert set(cp) == set(rp.COMMON_P_ROWS)  # every row of the bench has its figures
+    for row, name in rp.COMMON_P_ROWS.items():
+        frac = f[f"bench.common_p.{name}.box_fraction"]
+        assert frac == cp[row]["box_fraction"] and (32 * frac).is_integer()  # bisection step
+        assert f[f"bench.common_p.{name}.box_percent"] == pytest.approx(20 * frac)
+        assert f[f"bench.common_p.{name}.largest_radius"] == cp[row]["largest_radius"]
+        assert f[f"bench.common_p.{name}.dropped_nodes"] == len(cp[row]["dropped_for_common"])
+    assert f["bench.common_p.proposed_v2.largest_radius"] > 1  # tuned without a certificate
     bench = {n: d for n, d in rp.documented().items() if n.startswith("bench.")}
     assert bench and set(bench) <= set(f)
     for n, d in bench.items():
