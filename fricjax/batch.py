@@ -36,7 +36,7 @@ from fricjax.errors import ParameterError, ShapeError, message
 from fricjax.friction import static_exponents
 from fricjax.plant import Joint
 from fricjax.reference import Reference
-from fricjax.simulate import LAYOUTS, Controller, Trajectory, _check_inputs, simulate_runs
+from fricjax.simulate import Controller, Trajectory, _check_inputs, check_layout, simulate_runs
 
 #: Name of the batch axis of :func:`device_mesh`.
 AXIS = "batch"
@@ -246,8 +246,7 @@ def simulate_batch(
         )
     B = b_sizes.pop()
     joint = static_exponents(joint)  # one integer Stribeck exponent: products, no pow
-    if layout not in LAYOUTS:
-        raise ParameterError(message("layout", f"one of {LAYOUTS}", layout, "pass 'trailing'"))
+    check_layout(layout)
     if chunk_size is None:
         chunk_size = CHUNK_PER_DEVICE * device_mesh(devices).size
     if not (isinstance(chunk_size, (int, np.integer)) and chunk_size >= 1):

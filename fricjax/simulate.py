@@ -442,14 +442,20 @@ def _closed_loop(joint, controller, gains, reference, key, disturbance, dt, subs
 LAYOUTS = ("trailing", "vmap")
 
 
+def check_layout(layout, error=ParameterError) -> None:
+    """``layout`` one of :data:`LAYOUTS`, else ``error`` naming it (the callers check it before
+    anything is traced)."""
+    if layout not in LAYOUTS:
+        raise error(message("layout", f"one of {LAYOUTS}", layout, "pass 'trailing'"))
+
+
 def simulate_runs(make, axes, args, controller, dt, substeps, layout: str = "trailing"):
     """``B`` runs of the closed loop in ``layout`` (:data:`LAYOUTS`): ``make``, ``axes`` and
     ``args`` as for :func:`simulate_trailing`; returns a :class:`Trajectory` with a leading
     ``(B,)`` axis."""
+    check_layout(layout)
     if layout == "trailing":
         return simulate_trailing(make, axes, args, controller, dt, substeps)
-    if layout != "vmap":
-        raise ParameterError(message("layout", f"one of {LAYOUTS}", layout, "pass 'trailing'"))
 
     def one(*a):
         j, g, r, k, d = make(*a)

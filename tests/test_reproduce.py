@@ -200,7 +200,7 @@ def fake_design() -> dict:
     h = {"rms_median": 1.0, "rms_p95": 2.0, "chatter_margin": 1.0, "chatter_over_bound": 0.1}
     cert = {"largest_vertex_radius": 0.99, "n_vertices": 10}
     return {"rules": {"chatter_bound": 2.9}, "ranking": ["dob", "fuzzy_ff", "pd", "proposed"],
-            "kinds": {k: {"heldout": h, "certificate": cert} for k in rp.EMPS_KINDS},
+            "kinds": {k: {"heldout": h, "certificate": cert} for k in rp.DEFAULT_KINDS},
             "p_beats_dob": {"fuzzy_ff": 0.25}, "p_beats_dob_ci95": {"fuzzy_ff": [0.2, 0.3]},
             "limits": {"rms": 1.0, "switched_off": {"filter": {"ratio": 0.9}}}}  # fmt: skip
 

@@ -231,10 +231,6 @@ def _stage_seeds(out: Path, quick: bool, progress: bool, state: dict) -> dict:
     return seeds_figures(scores)
 
 
-#: The kinds ``fricjax design`` ranks on EMPS (its defaults).
-EMPS_KINDS = DEFAULT_KINDS
-
-
 def emps_design_figures(d: dict) -> dict:
     """Figures of ``fricjax design``'s ``design.json`` dict ``d`` on EMPS: per kind its rank
     (1 = the lowest held-out median), held-out median / p95 RMS [m], chatter margin (bound /
@@ -246,7 +242,7 @@ def emps_design_figures(d: dict) -> dict:
     switched off). A kind that was not ranked gives no figures."""
     out = {"emps.design.chatter_bound": d["rules"]["chatter_bound"]}
     ranking = d.get("ranking", [])
-    for k in EMPS_KINDS:
+    for k in DEFAULT_KINDS:  # the kinds fricjax design ranks by default
         if k not in ranking:
             continue
         e = d["kinds"][k]

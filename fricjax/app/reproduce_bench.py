@@ -65,8 +65,9 @@ def bench_figures(key: str, r: dict) -> dict:
     time [s] (user + system, less moved by the load than its wall time); the final certified
     cost [rad] of the trust region, Nelder-Mead and CMA-ES on bench_tune's nominal problem
     (each stops improving before its 30 s ends, so the load moves them little). Not the race
-    ``best`` (it handed its time to the trust region in one run of four and to CMA-ES in the
-    others: 1.60e-4 to 2.27e-4 rad) nor the sweep's throughput over numba's (1.60 to 2.59);
+    ``best`` (which search it backs turns on the timing of its early steps: 1.691e-4, 1.691e-4
+    and 1.732e-4 rad in three runs of the race of three, 1.60e-4 to 2.27e-4 before; docs/tune.md)
+    nor the sweep's throughput over numba's (1.60 to 2.59);
     per controller of bench_common_p (:data:`COMMON_P_ROWS`) its largest frozen-vertex spectral
     radius, the largest fraction of the +-20 % box with a common P (a multiple of its bisection
     step 1/32; NaN where not even the nodes' nominal models share one: outside any

@@ -25,7 +25,7 @@ from fricjax.friction import static_exponents
 from fricjax.metrics import chatter as torque_chatter
 from fricjax.plant import Joint, paper_joint, validate_joint
 from fricjax.reference import Reference, paper_reference
-from fricjax.simulate import LAYOUTS, Controller, _check_inputs, rms_error, simulate_runs
+from fricjax.simulate import Controller, _check_inputs, check_layout, rms_error, simulate_runs
 from fricjax.sweep.sampling import (
     _DRAW_BLOCK,
     _LANES,
@@ -286,8 +286,7 @@ def run_sweep(
     """
     joint = paper_joint() if joint is None else joint
     seed = _check_counts(n_samples, seed, chunk)
-    if layout not in LAYOUTS:
-        raise SpecError(message("layout", f"one of {LAYOUTS}", layout, "pass 'trailing'"))
+    check_layout(layout, SpecError)
     names, ctrls, gains = _controller_set(controllers)
     paper = reference is None
     if paper:
